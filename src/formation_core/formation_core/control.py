@@ -1,0 +1,196 @@
+"""Control laws of the paper, vectorised over agents (shapes lead with N).
+
+Per agent i (errata 1-3 applied):
+
+* altitude (20):     ``F = (m g - a1 ż - a2 (z - z^d)) / (cos φ cos θ)``, clipped to [0, F_max]
+* horizontal chain:  near hover ``p̈_h = g β`` with the world tilt ``β = R2(ψ) α``,
+  ``α = (s_θ θ, s_φ φ)`` and the signs ``s_θ, s_φ`` of :mod:`formation_core.conventions`.
+  The four-integrator consensus (29)-(47) with formation offsets (59)-(65) uses the
+  scalar (errata 2) consensus variable per horizontal axis
+
+      ``w_i = p⁽³⁾ + 3λ p̈ + 3λ² ṗ + λ³ (p - d_i) = (d/dt + λ)³ (p - d_i)``
+
+  with ``p̈ = g β`` and ``p⁽³⁾ = g β̇`` from the small-angle chain, and
+
+      ``ū_i = -Σ_j a_ij (w_i - w_j) + b_i u_CM``              (40), (64), (76)
+      ``p⁽⁴⁾_des = ū_i - 3λ p⁽³⁾ - 3λ² p̈ - λ³ ṗ``              (47), (65)
+
+  so that ``ẇ_i = ū_i`` and the closed loop is first-order consensus on w.
+  ``β̈_des = p⁽⁴⁾_des / g`` is turned into roll and pitch accelerations exactly,
+  including the yaw-rotation terms.
+* yaw consensus (57): ``ψ̈ = -Σ_j a_ij [(ψ_i - ψ_j) + (ψ̇_i - ψ̇_j)] - λ_ψ ψ̇_i``
+* feedback linearisation (11), corrected order (errata 1):
+  ``M = ω × J ω + J H⁻¹ (τ̃ - Ḣ ω)`` gives ``Φ̈ = τ̃`` exactly.
+* centroid term (77): ``u_CM = N k sat(w^d_CM - w_CM)``, elementwise saturation.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from formation_core.conventions import PITCH_TO_X_SIGN, ROLL_TO_Y_SIGN
+from formation_core.dynamics import ANGULAR_VELOCITY, POSITION, QUATERNION, VELOCITY, VehicleParams
+from formation_core.rotation import (euler_rate_matrix, euler_rate_matrix_derivative,
+                                     euler_rate_matrix_inverse, quat_to_euler, wrap_angle)
+
+
+@dataclass(frozen=True)
+class ControlGains:
+    """Gains of the control laws (units in brackets)."""
+
+    lam: float
+    """λ of (30)-(47): triple pole of each agent's chain [1/s]."""
+    altitude_a1: float
+    """a1 of (20) [N·s/m]."""
+    altitude_a2: float
+    """a2 of (20) [N/m]."""
+    yaw_damping: float
+    """λ of (57) [1/s]."""
+    centroid_k: float
+    """k of (77) [1/s]."""
+    centroid_saturation: float
+    """Bound of sat(·) in (77), per axis [m/s³] (units of w)."""
+
+
+@dataclass(frozen=True)
+class ConsensusVariables:
+    """What an agent shares with its neighbours, for N agents.
+
+    ``w (N, 2)`` [m/s³] per horizontal axis, ``yaw (N,)`` [rad], ``yaw_rate (N,)`` [rad/s].
+    """
+
+    w: np.ndarray
+    yaw: np.ndarray
+    yaw_rate: np.ndarray
+
+
+@dataclass(frozen=True)
+class AttitudeState:
+    """Euler angles, their rates and the horizontal tilt chain of N vehicles."""
+
+    euler: np.ndarray
+    """(N, 3) ZYX (φ, θ, ψ) [rad]"""
+    euler_rate: np.ndarray
+    """(N, 3) [rad/s]"""
+    tilt: np.ndarray
+    """(N, 2) world tilt β [rad]: near hover p̈_h = g β"""
+    tilt_rate: np.ndarray
+    """(N, 2) β̇ [rad/s]"""
+    body_tilt: np.ndarray
+    """(N, 2) α = (s_θ θ, s_φ φ) [rad]"""
+    body_tilt_rate: np.ndarray
+    """(N, 2) α̇ [rad/s]"""
+
+
+_SIGNS = np.array([PITCH_TO_X_SIGN, ROLL_TO_Y_SIGN])
+_S = np.array([[0.0, -1.0], [1.0, 0.0]])
+
+
+def _yaw_rotation(yaw: np.ndarray) -> np.ndarray:
+    """``R2(ψ)`` (N, 2, 2)."""
+    c, s = np.cos(yaw), np.sin(yaw)
+    return np.stack((np.stack((c, -s), axis=-1), np.stack((s, c), axis=-1)), axis=-2)
+
+
+def attitude_state(states: np.ndarray) -> AttitudeState:
+    """Attitude quantities of states ``(N, 13)``."""
+    euler = quat_to_euler(states[:, QUATERNION])
+    euler_rate = np.einsum('nij,nj->ni', euler_rate_matrix(euler), states[:, ANGULAR_VELOCITY])
+    body_tilt = _SIGNS * euler[:, [1, 0]]
+    body_tilt_rate = _SIGNS * euler_rate[:, [1, 0]]
+    rot = _yaw_rotation(euler[:, 2])
+    tilt = np.einsum('nij,nj->ni', rot, body_tilt)
+    spin = euler_rate[:, 2:3] * np.einsum('nij,jk,nk->ni', rot, _S, body_tilt)
+    tilt_rate = spin + np.einsum('nij,nj->ni', rot, body_tilt_rate)
+    return AttitudeState(euler, euler_rate, tilt, tilt_rate, body_tilt, body_tilt_rate)
+
+
+def consensus_variables(states: np.ndarray, offsets: np.ndarray, lam: float,
+                        gravity: float, attitude: AttitudeState | None = None) -> ConsensusVariables:
+    """``w_i = (d/dt + λ)³ (p_i - d_i)`` per horizontal axis, yaw and yaw rate.
+
+    ``states (N, 13)``, ``offsets (N, 2)`` [m].
+    """
+    att = attitude_state(states) if attitude is None else attitude
+    pos = states[:, POSITION][:, :2]
+    vel = states[:, VELOCITY][:, :2]
+    w = (gravity * att.tilt_rate + 3.0 * lam * gravity * att.tilt
+         + 3.0 * lam ** 2 * vel + lam ** 3 * (pos - offsets))
+    return ConsensusVariables(w=w, yaw=att.euler[:, 2].copy(), yaw_rate=att.euler_rate[:, 2].copy())
+
+
+def disagreement(own: ConsensusVariables, neighbours: ConsensusVariables,
+                 senders: np.ndarray, receivers: np.ndarray, weights: np.ndarray,
+                 n_agents: int) -> tuple[np.ndarray, np.ndarray]:
+    """Neighbour sums of the receivers, one entry per edge.
+
+    ``own`` holds each agent's current variables, ``neighbours`` the variables each
+    sender last sent (same agent indexing). Returns
+    ``Σ_j a_ij (w_i - w_j)`` (N, 2) and ``Σ_j a_ij [wrap(ψ_i - ψ_j) + (ψ̇_i - ψ̇_j)]`` (N,).
+    """
+    dw = weights[:, None] * (own.w[receivers] - neighbours.w[senders])
+    dyaw = weights * (wrap_angle(own.yaw[receivers] - neighbours.yaw[senders])
+                      + own.yaw_rate[receivers] - neighbours.yaw_rate[senders])
+    w_term = np.stack((np.bincount(receivers, dw[:, 0], n_agents),
+                       np.bincount(receivers, dw[:, 1], n_agents)), axis=-1)
+    return w_term, np.bincount(receivers, dyaw, n_agents)
+
+
+def centroid_input(w_centroid: np.ndarray, w_reference: np.ndarray, n_agents: int,
+                   k: float, saturation: float) -> np.ndarray:
+    """``u_CM = N k sat(w^d_CM - w_CM)`` (77), per axis (2,) [m/s⁴]."""
+    return n_agents * k * np.clip(np.asarray(w_reference) - np.asarray(w_centroid),
+                                  -saturation, saturation)
+
+
+def commands(states: np.ndarray, shared: ConsensusVariables, w_term: np.ndarray,
+             yaw_term: np.ndarray, external: np.ndarray, altitude_ref: np.ndarray,
+             gains: ControlGains, params: VehicleParams,
+             attitude: AttitudeState | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Thrust ``(N,)`` [N] and body torques ``(N, 3)`` [N·m] of N agents.
+
+    ``w_term (N, 2)`` and ``yaw_term (N,)`` are the neighbour sums of :func:`disagreement`;
+    ``external (N, 2)`` the injected ``b u_CM`` [m/s⁴]; ``altitude_ref (N,)`` z^d [m].
+    Torques are clipped to ``params.max_torque``, thrust to ``[0, params.max_thrust]``.
+    """
+    att = attitude_state(states) if attitude is None else attitude
+    lam, g = gains.lam, params.gravity
+    euler, euler_rate = att.euler, att.euler_rate
+    roll, pitch, yaw_rate = euler[:, 0], euler[:, 1], euler_rate[:, 2]
+
+    z, vz = states[:, 2], states[:, 5]
+    thrust = ((params.mass * g - gains.altitude_a1 * vz - gains.altitude_a2 * (z - altitude_ref))
+              / (np.cos(roll) * np.cos(pitch)))
+    thrust = np.clip(thrust, 0.0, params.max_thrust)
+
+    vel = states[:, VELOCITY][:, :2]
+    u_bar = -w_term + external
+    snap = u_bar - 3.0 * lam * g * att.tilt_rate - 3.0 * lam ** 2 * g * att.tilt - lam ** 3 * vel
+    tilt_accel = snap / g
+
+    yaw_accel = -yaw_term - gains.yaw_damping * yaw_rate
+    rot = _yaw_rotation(euler[:, 2])
+    alpha, alpha_rate = att.body_tilt, att.body_tilt_rate
+    # β = R α  =>  β̈ = R [α̈ + (ψ̈ S - ψ̇² I) α + 2 ψ̇ S α̇]; solve for α̈.
+    body_accel = (np.einsum('nji,nj->ni', rot, tilt_accel)
+                  - yaw_accel[:, None] * (alpha @ _S.T)
+                  + (yaw_rate ** 2)[:, None] * alpha
+                  - 2.0 * yaw_rate[:, None] * (alpha_rate @ _S.T))
+    euler_accel = np.stack((body_accel[:, 1] / _SIGNS[1], body_accel[:, 0] / _SIGNS[0],
+                            yaw_accel), axis=-1)
+    torque = linearizing_torque(states, euler, euler_rate, euler_accel, params)
+    torque = np.clip(torque, -np.asarray(params.max_torque), np.asarray(params.max_torque))
+    return thrust, torque
+
+
+def linearizing_torque(states: np.ndarray, euler: np.ndarray, euler_rate: np.ndarray,
+                       euler_accel: np.ndarray, params: VehicleParams) -> np.ndarray:
+    """Corrected (11): ``M = ω × J ω + J H⁻¹ (τ̃ - Ḣ ω)`` so that ``Φ̈ = τ̃``; (N, 3) [N·m]."""
+    omega = states[:, ANGULAR_VELOCITY]
+    inertia = np.asarray(params.inertia)
+    h_dot = euler_rate_matrix_derivative(euler, euler_rate)
+    inner = euler_accel - np.einsum('nij,nj->ni', h_dot, omega)
+    return np.cross(omega, omega * inertia) + inertia * np.einsum(
+        'nij,nj->ni', euler_rate_matrix_inverse(euler), inner)

@@ -1,0 +1,110 @@
+"""In-process reference engine: the whole closed loop with the distributed timing model.
+
+Timing model (implemented identically over ROS 2 by the nodes; ``docs/timing.md``)
+---------------------------------------------------------------------------------
+Control ticks ``k = 0, 1, ...`` at ``t_k = k T`` (T = 1 / control_rate).
+
+1. The simulator holds the states ``s_k`` and publishes each vehicle's odometry
+   stamped ``t_k``.
+2. Agent i, on its odometry ``s_i,k``, computes its shared consensus variables
+   ``c_i,k = (w_i, ψ_i, ψ̇_i)`` and publishes them stamped ``t_k``. Its command for
+   tick k uses its own ``s_i,k``, ``c_i,k`` and the neighbours' variables of the
+   *previous* tick ``c_j,k-1`` (one control period of transport delay; at k = 0 no
+   neighbour data exists and the neighbour sums are zero); the leader agent adds
+   ``u_CM,k-1``.
+3. The leader node, on ``c_i,k`` of every agent, computes ``w_CM,k`` and
+   ``u_CM,k = N k sat(w^d(t_k) - w_CM,k)``, published stamped ``t_k``.
+4. The simulator, once it holds every command of tick k, integrates
+   ``s_k -> s_{k+1}`` with the commands held (zero-order hold) over T in
+   ``physics_rate / control_rate`` RK4 steps.
+
+Because every message carries the tick it belongs to, the lockstep ROS run computes
+exactly these numbers in any arrival order.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Iterator
+
+import numpy as np
+
+from formation_core.control import (ConsensusVariables, attitude_state, centroid_input, commands,
+                                    consensus_variables, disagreement)
+from formation_core.dynamics import Multirotor, Wrench
+from formation_core.reference import consensus_reference
+from formation_core.scenario import Scenario, initial_states
+
+
+@dataclass(frozen=True)
+class TickRecord:
+    """Everything of tick k, for N agents."""
+
+    tick: int
+    time: float
+    """t_k [s]"""
+    states: np.ndarray
+    """(N, 13) s_k"""
+    thrust: np.ndarray
+    """(N,) [N] commands of tick k"""
+    torque: np.ndarray
+    """(N, 3) [N·m]"""
+    shared: ConsensusVariables
+    """c_i,k"""
+    centroid_input: np.ndarray
+    """(2,) u_CM,k computed by the leader at tick k [m/s⁴] (zero without leader)"""
+    reference: np.ndarray | None
+    """(5, 3) x^d(t_k) and derivatives, None without reference"""
+
+
+class Engine:
+    """Runs a scenario's closed loop in one process (vectorised over agents)."""
+
+    def __init__(self, scenario: Scenario) -> None:
+        self.scenario = scenario
+        self.multirotor = Multirotor(scenario.vehicle, scenario.timing.physics_dt)
+        self.senders, self.receivers, self.weights = scenario.graph.edge_arrays()
+        self.leader_index = scenario.index(scenario.leader) if scenario.leader else None
+
+    def run(self, ticks: int | None = None) -> Iterator[TickRecord]:
+        """Yield the record of every tick ``k = 0 .. ticks`` (the last has no successor step)."""
+        sc = self.scenario
+        n = sc.n_agents
+        dt = sc.timing.control_dt
+        ticks = sc.timing.ticks if ticks is None else ticks
+        states = initial_states(sc)
+        previous: ConsensusVariables | None = None
+        u_cm_previous = np.zeros(2)
+        altitude_ref = np.full(n, sc.altitude)
+        for k in range(ticks + 1):
+            t = k * dt
+            att = attitude_state(states)
+            shared = consensus_variables(states, sc.offsets, sc.gains.lam, sc.vehicle.gravity, att)
+            if previous is None:
+                w_term, yaw_term = np.zeros((n, 2)), np.zeros(n)
+            else:
+                w_term, yaw_term = disagreement(shared, previous, self.senders, self.receivers,
+                                                self.weights, n)
+            external = np.zeros((n, 2))
+            if self.leader_index is not None:
+                external[self.leader_index] = u_cm_previous
+            reference = sc.reference.sample(t) if sc.reference is not None else None
+            if reference is not None:
+                altitude_ref[:] = reference[0, 2]
+            thrust, torque = commands(states, shared, w_term, yaw_term, external, altitude_ref,
+                                      sc.gains, sc.vehicle, att)
+            u_cm = np.zeros(2)
+            if self.leader_index is not None and reference is not None:
+                u_cm = centroid_input(shared.w.mean(axis=0),
+                                      consensus_reference(reference, sc.gains.lam), n,
+                                      sc.gains.centroid_k, sc.gains.centroid_saturation)
+            yield TickRecord(k, t, states, thrust, torque, shared, u_cm, reference)
+            if k < ticks:
+                states = self.multirotor.step(states, Wrench(thrust, torque), dt)
+            previous, u_cm_previous = shared, u_cm
+
+
+def simulate_positions(scenario: Scenario, ticks: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Times ``(T,)`` [s] and states ``(T, N, 13)`` of a whole run (for tests and sweeps)."""
+    records = list(Engine(scenario).run(ticks))
+    return (np.array([r.time for r in records]), np.stack([r.states for r in records]))

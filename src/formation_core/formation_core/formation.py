@@ -1,0 +1,106 @@
+"""Formation shapes: per-agent offsets ``d_i`` or edge-relative offsets (66)-(75).
+
+A shape is a set of horizontal offsets ``d_i`` [m], world frame, with ``Σ d_i = 0`` so
+that the centroid of the vehicles is the centroid reference. The formation error of a
+pair is ``|(p_i - p_j) - (d_i - d_j)|``.
+
+Edge-relative offsets ``p_a - p_b = r_ab`` (the paper's form) define the shape only if
+they agree around every cycle: summed around a closed walk the relative offsets must
+vanish. :func:`offsets_from_relative` checks every independent cycle and names the
+first one that does not close together with its residual.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+CYCLE_TOLERANCE = 1e-9
+"""[m] largest residual accepted around a cycle (round-off of printed decimals)."""
+
+
+@dataclass(frozen=True)
+class RelativeOffset:
+    """``p_a - p_b = offset`` [m] (horizontal, world frame)."""
+
+    a: str
+    b: str
+    offset: tuple[float, float]
+
+
+class FormationError(ValueError):
+    """An inconsistent or incomplete formation; the message names the culprit."""
+
+
+def centred(offsets: np.ndarray) -> np.ndarray:
+    """Offsets ``(N, 2)`` shifted so that their mean is zero."""
+    offsets = np.asarray(offsets, dtype=float)
+    return offsets - offsets.mean(axis=0)
+
+
+def offsets_from_relative(agents: tuple[str, ...], relations: tuple[RelativeOffset, ...],
+                          tolerance: float = CYCLE_TOLERANCE) -> np.ndarray:
+    """Per-agent offsets ``(N, 2)`` (mean zero) from edge-relative offsets.
+
+    Raises :class:`FormationError` naming the cycle and its residual when the
+    relations do not close, or naming the agents the relations do not reach.
+    """
+    index = {a: i for i, a in enumerate(agents)}
+    links: dict[str, list[tuple[str, np.ndarray]]] = {a: [] for a in agents}
+    for rel in relations:
+        vec = np.asarray(rel.offset, dtype=float)
+        links[rel.a].append((rel.b, -vec))   # p_b = p_a - r_ab
+        links[rel.b].append((rel.a, vec))    # p_a = p_b + r_ab
+    position: dict[str, np.ndarray] = {agents[0]: np.zeros(2)}
+    parent: dict[str, str | None] = {agents[0]: None}
+    queue = deque([agents[0]])
+    while queue:
+        here = queue.popleft()
+        for there, step in links[here]:
+            if there not in position:
+                position[there] = position[here] + step
+                parent[there] = here
+                queue.append(there)
+    missing = [a for a in agents if a not in position]
+    if missing:
+        raise FormationError(
+            f'the relative offsets do not connect {", ".join(missing)} to {agents[0]}: '
+            'every agent needs a path of relations to fix its place in the shape')
+    for rel in relations:
+        residual = (position[rel.a] - position[rel.b]) - np.asarray(rel.offset, dtype=float)
+        if np.linalg.norm(residual) > tolerance:
+            cycle = _cycle_through(rel.a, rel.b, parent)
+            raise FormationError(
+                f'relative offsets are inconsistent around the cycle {" -> ".join(cycle)}: '
+                f'they sum to ({residual[0]:+.6g}, {residual[1]:+.6g}) m instead of 0 '
+                f'(check the relation {rel.a} - {rel.b})')
+    result = np.array([position[a] for a in agents])
+    assert result.shape == (len(index), 2)
+    return centred(result)
+
+
+def _cycle_through(a: str, b: str, parent: dict[str, str | None]) -> list[str]:
+    """The closed walk a -> ... -> b -> a made of tree paths and the edge (a, b)."""
+    def path_to_root(node: str) -> list[str]:
+        path = [node]
+        while parent[path[-1]] is not None:
+            path.append(parent[path[-1]])
+        return path
+
+    up_a, up_b = path_to_root(a), path_to_root(b)
+    common = next(n for n in up_a if n in set(up_b))
+    walk = up_a[:up_a.index(common) + 1] + list(reversed(up_b[:up_b.index(common)]))
+    return walk + [a]
+
+
+def formation_errors(positions: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+    """Pairwise horizontal formation errors ``(T, P)`` [m] for positions ``(T, N, 2|3)``.
+
+    ``P = N (N - 1) / 2`` pairs ``i < j``; entry ``|(p_i - p_j) - (d_i - d_j)|``.
+    """
+    pos = np.asarray(positions, dtype=float)[..., :2]
+    rel = pos - np.asarray(offsets)[None, :, :]
+    i, j = np.triu_indices(pos.shape[1], k=1)
+    return np.linalg.norm(rel[:, i, :] - rel[:, j, :], axis=-1)

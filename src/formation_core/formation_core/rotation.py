@@ -1,0 +1,124 @@
+"""Attitude kinematics, vectorised over vehicles.
+
+All quaternions are ``(x, y, z, w)`` (see :mod:`formation_core.conventions`), arrays of
+shape ``(..., 4)``; Euler angles are ZYX ``(φ, θ, ψ)`` [rad], shape ``(..., 3)``;
+angular velocities are body-frame ``ω = (P, Q, R)`` [rad/s], shape ``(..., 3)``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def quat_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton product ``a ⊗ b`` of ``(x, y, z, w)`` quaternions, shape ``(..., 4)``."""
+    ax, ay, az, aw = np.moveaxis(a, -1, 0)
+    bx, by, bz, bw = np.moveaxis(b, -1, 0)
+    return np.stack((
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
+        aw * bw - ax * bx - ay * by - az * bz,
+    ), axis=-1)
+
+
+def quat_derivative(q: np.ndarray, omega_body: np.ndarray) -> np.ndarray:
+    """``q̇ = ½ q ⊗ (ω, 0)`` for body-frame ω; shapes ``(..., 4)``, ``(..., 3)``."""
+    x, y, z, w = np.moveaxis(q, -1, 0)
+    p, r_q, r = np.moveaxis(omega_body, -1, 0)
+    return 0.5 * np.stack((
+        w * p + y * r - z * r_q,
+        w * r_q + z * p - x * r,
+        w * r + x * r_q - y * p,
+        -x * p - y * r_q - z * r,
+    ), axis=-1)
+
+
+def quat_to_matrix(q: np.ndarray) -> np.ndarray:
+    """Rotation matrix body→world of unit quaternions, shape ``(..., 3, 3)``."""
+    x, y, z, w = np.moveaxis(q, -1, 0)
+    xx, yy, zz = x * x, y * y, z * z
+    xy, xz, yz = x * y, x * z, y * z
+    wx, wy, wz = w * x, w * y, w * z
+    return np.stack((
+        np.stack((1 - 2 * (yy + zz), 2 * (xy - wz), 2 * (xz + wy)), axis=-1),
+        np.stack((2 * (xy + wz), 1 - 2 * (xx + zz), 2 * (yz - wx)), axis=-1),
+        np.stack((2 * (xz - wy), 2 * (yz + wx), 1 - 2 * (xx + yy)), axis=-1),
+    ), axis=-2)
+
+
+def quat_body_z(q: np.ndarray) -> np.ndarray:
+    """Third column of the rotation matrix (body z axis in world), shape ``(..., 3)``."""
+    x, y, z, w = np.moveaxis(q, -1, 0)
+    return np.stack((2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)), axis=-1)
+
+
+def quat_to_euler(q: np.ndarray) -> np.ndarray:
+    """ZYX Euler angles ``(φ, θ, ψ)`` [rad] of unit quaternions."""
+    x, y, z, w = np.moveaxis(q, -1, 0)
+    roll = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    pitch = np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0))
+    yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    return np.stack((roll, pitch, yaw), axis=-1)
+
+
+def euler_to_quat(euler: np.ndarray) -> np.ndarray:
+    """Unit quaternion ``(x, y, z, w)`` of ZYX Euler angles ``(φ, θ, ψ)``."""
+    euler = np.asarray(euler, dtype=float)
+    half = 0.5 * euler
+    cr, cp, cy = np.cos(half[..., 0]), np.cos(half[..., 1]), np.cos(half[..., 2])
+    sr, sp, sy = np.sin(half[..., 0]), np.sin(half[..., 1]), np.sin(half[..., 2])
+    return np.stack((
+        sr * cp * cy - cr * sp * sy,
+        cr * sp * cy + sr * cp * sy,
+        cr * cp * sy - sr * sp * cy,
+        cr * cp * cy + sr * sp * sy,
+    ), axis=-1)
+
+
+def euler_rate_matrix(euler: np.ndarray) -> np.ndarray:
+    """``H(Φ)`` of eq. (7): ``Φ̇ = H(Φ) ω``, shape ``(..., 3, 3)``."""
+    roll, pitch = euler[..., 0], euler[..., 1]
+    sr, cr = np.sin(roll), np.cos(roll)
+    tp, cp = np.tan(pitch), np.cos(pitch)
+    one, zero = np.ones_like(roll), np.zeros_like(roll)
+    return np.stack((
+        np.stack((one, sr * tp, cr * tp), axis=-1),
+        np.stack((zero, cr, -sr), axis=-1),
+        np.stack((zero, sr / cp, cr / cp), axis=-1),
+    ), axis=-2)
+
+
+def euler_rate_matrix_inverse(euler: np.ndarray) -> np.ndarray:
+    """``H(Φ)⁻¹``: ``ω = H⁻¹ Φ̇``, shape ``(..., 3, 3)``."""
+    roll, pitch = euler[..., 0], euler[..., 1]
+    sr, cr = np.sin(roll), np.cos(roll)
+    sp, cp = np.sin(pitch), np.cos(pitch)
+    one, zero = np.ones_like(roll), np.zeros_like(roll)
+    return np.stack((
+        np.stack((one, zero, -sp), axis=-1),
+        np.stack((zero, cr, sr * cp), axis=-1),
+        np.stack((zero, -sr, cr * cp), axis=-1),
+    ), axis=-2)
+
+
+def euler_rate_matrix_derivative(euler: np.ndarray, euler_rate: np.ndarray) -> np.ndarray:
+    """``Ḣ(Φ, Φ̇)``, the time derivative of (7), shape ``(..., 3, 3)``."""
+    roll, pitch = euler[..., 0], euler[..., 1]
+    droll, dpitch = euler_rate[..., 0], euler_rate[..., 1]
+    sr, cr = np.sin(roll), np.cos(roll)
+    tp, cp = np.tan(pitch), np.cos(pitch)
+    sec2 = 1.0 / (cp * cp)
+    zero = np.zeros_like(roll)
+    return np.stack((
+        np.stack((zero, cr * tp * droll + sr * sec2 * dpitch,
+                  -sr * tp * droll + cr * sec2 * dpitch), axis=-1),
+        np.stack((zero, -sr * droll, -cr * droll), axis=-1),
+        np.stack((zero, (cr * droll + sr * tp * dpitch) / cp,
+                  (-sr * droll + cr * tp * dpitch) / cp), axis=-1),
+    ), axis=-2)
+
+
+def wrap_angle(angle: np.ndarray) -> np.ndarray:
+    """Wrap angles to ``[-π, π)`` [rad]."""
+    return (np.asarray(angle) + np.pi) % (2.0 * np.pi) - np.pi

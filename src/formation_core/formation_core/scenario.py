@@ -1,0 +1,577 @@
+"""Scenario files: one YAML per scenario, the single source of truth of a run.
+
+:func:`load_scenario` / :func:`parse_scenario` validate everything at once and raise
+:class:`ScenarioError` listing every problem as ``key.path: what is wrong (got ...)``.
+The format is documented in ``docs/scenario-format.md``.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from formation_core.control import ControlGains
+from formation_core.dynamics import VehicleParams
+from formation_core.formation import FormationError, RelativeOffset, centred, offsets_from_relative
+from formation_core.graph import Edge, Graph
+from formation_core.reference import CircleReference, HoverReference, Reference, WaypointReference
+from formation_core.rotation import euler_to_quat
+
+AGENT_NAME = re.compile(r'^[A-Za-z][A-Za-z0-9_]*$')
+COMPRESSIONS = ('zstd', 'lz4', 'none')
+
+
+class ScenarioError(ValueError):
+    """A scenario that cannot be flown; ``problems`` holds one line per culprit."""
+
+    def __init__(self, source: str, problems: list[str]) -> None:
+        self.source = source
+        self.problems = problems
+        super().__init__(f'{source}: invalid scenario\n' + '\n'.join(f'  {p}' for p in problems))
+
+
+@dataclass(frozen=True)
+class Timing:
+    """Time grid of a run: control ticks and RK4 steps."""
+
+    duration: float
+    """[s]"""
+    control_rate: float
+    """[Hz]"""
+    physics_rate: float
+    """[Hz], an integer multiple of control_rate"""
+
+    @property
+    def control_period_ns(self) -> int:
+        return int(round(1e9 / self.control_rate))
+
+    @property
+    def control_dt(self) -> float:
+        return self.control_period_ns * 1e-9
+
+    @property
+    def substeps(self) -> int:
+        return int(round(self.physics_rate / self.control_rate))
+
+    @property
+    def physics_dt(self) -> float:
+        return self.control_dt / self.substeps
+
+    @property
+    def ticks(self) -> int:
+        """Number of control ticks; the run ends at ``ticks * control_dt``."""
+        return int(round(self.duration * self.control_rate))
+
+
+@dataclass(frozen=True)
+class InitialState:
+    position: tuple[float, float, float]
+    """world ENU [m]"""
+    velocity: tuple[float, float, float]
+    """world ENU [m/s]"""
+    euler: tuple[float, float, float]
+    """ZYX (φ, θ, ψ) [rad]"""
+    angular_velocity: tuple[float, float, float]
+    """body FLU [rad/s]"""
+
+
+@dataclass(frozen=True)
+class LoggingConfig:
+    compression: str = 'zstd'
+    chunk_size: int = 262144
+    """[bytes] target uncompressed chunk size; small chunks lose little after a crash"""
+
+
+@dataclass(frozen=True, eq=False)
+class Scenario:
+    """A validated scenario. Agent order is the order of ``agents`` everywhere."""
+
+    name: str
+    description: str
+    seed: int
+    agents: tuple[str, ...]
+    leader: str | None
+    """Agent that receives the centroid term (77); None flies without reference."""
+    graph: Graph
+    offsets: np.ndarray = field(repr=False)
+    """(N, 2) [m], mean zero"""
+    gains: ControlGains
+    vehicle: VehicleParams
+    initial: tuple[InitialState, ...]
+    reference: Reference | None
+    timing: Timing
+    logging: LoggingConfig
+    source_text: str = field(repr=False, default='')
+    """The YAML text the scenario was read from (recorded in the log)."""
+
+    @property
+    def n_agents(self) -> int:
+        return len(self.agents)
+
+    def index(self, agent: str) -> int:
+        return self.agents.index(agent)
+
+    @property
+    def altitude(self) -> float:
+        """Desired altitude z^d [m] when holding (reference altitude, or 1 m without one)."""
+        return self.reference.sample(0.0)[0, 2] if self.reference is not None else 1.0
+
+
+class _Checker:
+    """Collects problems with their key paths."""
+
+    def __init__(self) -> None:
+        self.problems: list[str] = []
+
+    def fail(self, path: str, message: str) -> None:
+        self.problems.append(f'{path}: {message}')
+
+    def mapping(self, node: Any, path: str, required: tuple[str, ...],
+                optional: tuple[str, ...] = ()) -> dict | None:
+        if not isinstance(node, dict):
+            self.fail(path, f'must be a mapping (got {_show(node)})')
+            return None
+        for key in node:
+            if key not in required and key not in optional:
+                allowed = ', '.join(required + optional)
+                self.fail(f'{path}.{key}', f'unknown key (allowed here: {allowed})')
+        for key in required:
+            if key not in node:
+                self.fail(f'{path}.{key}', 'missing required key')
+        return node
+
+    def number(self, node: Any, path: str, *, gt: float | None = None, ge: float | None = None,
+               lt: float | None = None, le: float | None = None) -> float | None:
+        if isinstance(node, bool) or not isinstance(node, (int, float)):
+            self.fail(path, f'must be a number (got {_show(node)})')
+            return None
+        value = float(node)
+        if not math.isfinite(value):
+            self.fail(path, f'must be finite (got {node})')
+            return None
+        for bound, ok, word in ((gt, lambda v, b: v > b, '>'), (ge, lambda v, b: v >= b, '>='),
+                                (lt, lambda v, b: v < b, '<'), (le, lambda v, b: v <= b, '<=')):
+            if bound is not None and not ok(value, bound):
+                self.fail(path, f'must be {word} {bound:g} (got {_show(node)})')
+                return None
+        return value
+
+    def integer(self, node: Any, path: str, *, ge: int | None = None) -> int | None:
+        if isinstance(node, bool) or not isinstance(node, int):
+            self.fail(path, f'must be an integer (got {_show(node)})')
+            return None
+        if ge is not None and node < ge:
+            self.fail(path, f'must be >= {ge} (got {node})')
+            return None
+        return node
+
+    def vector(self, node: Any, path: str, length: int, **bounds: float) -> tuple[float, ...] | None:
+        if not isinstance(node, (list, tuple)) or len(node) != length:
+            self.fail(path, f'must be a list of {length} numbers (got {_show(node)})')
+            return None
+        values = [self.number(v, f'{path}[{i}]', **bounds) for i, v in enumerate(node)]
+        return None if any(v is None for v in values) else tuple(values)  # type: ignore[misc]
+
+    def string(self, node: Any, path: str) -> str | None:
+        if not isinstance(node, str) or not node:
+            self.fail(path, f'must be a non-empty string (got {_show(node)})')
+            return None
+        return node
+
+    def agent(self, node: Any, path: str, agents: tuple[str, ...]) -> str | None:
+        name = self.string(node, path)
+        if name is not None and name not in agents:
+            self.fail(path, f'unknown agent {name!r} (agents: {", ".join(agents)})')
+            return None
+        return name
+
+
+def _show(node: Any) -> str:
+    if node is None:
+        return 'nothing'
+    text = repr(node) if isinstance(node, str) else str(node)
+    return text if len(text) <= 60 else text[:57] + '...'
+
+
+TOP_REQUIRED = ('agents', 'graph', 'formation', 'gains', 'initial', 'timing')
+TOP_OPTIONAL = ('name', 'description', 'seed', 'leader', 'reference', 'vehicle', 'logging')
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read and validate a scenario file; :class:`ScenarioError` on any problem."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding='utf-8')
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ScenarioError(str(path), [f'(file): cannot be read: {exc}']) from None
+    return parse_scenario(text, source=str(path), default_name=path.stem)
+
+
+def parse_scenario(text: str, source: str = '<scenario>', default_name: str = 'scenario') -> Scenario:
+    """Validate scenario YAML text; :class:`ScenarioError` lists every problem."""
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, 'problem_mark', None)
+        where = f' at line {mark.line + 1}, column {mark.column + 1}' if mark else ''
+        raise ScenarioError(source, [f'(file): not valid YAML{where}: '
+                                     f'{getattr(exc, "problem", None) or exc}']) from None
+    if data is None:
+        raise ScenarioError(source, ['(file): empty scenario file'])
+    check = _Checker()
+    top = check.mapping(data, '(top level)', TOP_REQUIRED, TOP_OPTIONAL)
+    if top is None:
+        raise ScenarioError(source, check.problems)
+    check.problems = [p.replace('(top level).', '') for p in check.problems]
+
+    name = check.string(top.get('name', default_name), 'name') or default_name
+    description = top.get('description', '')
+    if not isinstance(description, str):
+        check.fail('description', f'must be a string (got {_show(description)})')
+        description = ''
+    seed = check.integer(top.get('seed', 0), 'seed', ge=0) or 0
+
+    agents = _agents(check, top.get('agents'))
+    leader = _leader(check, top, agents)
+    graph = _graph(check, top.get('graph'), agents, needs_balance=leader is not None)
+    offsets = _formation(check, top.get('formation'), agents)
+    gains = _gains(check, top.get('gains'))
+    vehicle = _vehicle(check, top.get('vehicle', {}))
+    initial = _initial(check, top.get('initial'), agents)
+    reference = _reference(check, top.get('reference')) if 'reference' in top else None
+    if leader is not None and 'reference' not in top:
+        check.fail('reference', 'a leader is set but there is no reference for it to track')
+    timing = _timing(check, top.get('timing'))
+    logging_cfg = _logging(check, top.get('logging', {}))
+
+    if check.problems:
+        raise ScenarioError(source, check.problems)
+    return Scenario(name=name, description=description, seed=seed, agents=agents, leader=leader,
+                    graph=graph, offsets=offsets, gains=gains, vehicle=vehicle, initial=initial,
+                    reference=reference, timing=timing, logging=logging_cfg, source_text=text)
+
+
+def _agents(check: _Checker, node: Any) -> tuple[str, ...]:
+    if not isinstance(node, list) or not node:
+        check.fail('agents', f'must be a non-empty list of agent names (got {_show(node)})')
+        return ()
+    names: list[str] = []
+    for i, item in enumerate(node):
+        if not isinstance(item, str) or not AGENT_NAME.match(item):
+            check.fail(f'agents[{i}]', 'must be a name of letters, digits and _ starting with a '
+                                       f'letter, usable as a ROS namespace (got {_show(item)})')
+        elif item in names:
+            check.fail(f'agents[{i}]', f'duplicate agent {item!r}')
+        else:
+            names.append(item)
+    return tuple(names)
+
+
+def _leader(check: _Checker, top: dict, agents: tuple[str, ...]) -> str | None:
+    if 'leader' in top:
+        if top['leader'] is None:
+            return None
+        return check.agent(top['leader'], 'leader', agents)
+    # The paper's leader is agent 1 whenever there is a reference to track.
+    return agents[0] if agents and 'reference' in top else None
+
+
+def _graph(check: _Checker, node: Any, agents: tuple[str, ...], needs_balance: bool) -> Graph:
+    empty = Graph(agents, ())
+    graph_node = check.mapping(node, 'graph', ('edges',), ('directed',))
+    if graph_node is None:
+        return empty
+    directed = graph_node.get('directed', True)
+    if not isinstance(directed, bool):
+        check.fail('graph.directed', f'must be true or false (got {_show(directed)})')
+        directed = True
+    edges_node = graph_node.get('edges')
+    if not isinstance(edges_node, list) or not edges_node:
+        if 'edges' in graph_node:
+            check.fail('graph.edges', f'must be a non-empty list of edges (got {_show(edges_node)})')
+        return empty
+    edges: list[Edge] = []
+    seen: set[tuple[str, str]] = set()
+    for i, item in enumerate(edges_node):
+        path = f'graph.edges[{i}]'
+        parsed = _edge(check, item, path, agents)
+        if parsed is None:
+            continue
+        sender, receiver, weight = parsed
+        pairs = [(sender, receiver)] + ([] if directed else [(receiver, sender)])
+        for pair in pairs:
+            if pair in seen:
+                check.fail(path, f'duplicate edge {pair[0]} -> {pair[1]}')
+            seen.add(pair)
+            edges.append(Edge(pair[0], pair[1], weight))
+    graph = Graph(agents, tuple(edges))
+    if not agents or any(p.startswith('graph') or p.startswith('agents') for p in check.problems):
+        return graph
+    props = graph.properties()
+    if not props.has_spanning_tree:
+        check.fail('graph.edges', 'the graph has no spanning tree: no agent\'s data reaches every '
+                                  'other agent, so the agents cannot agree on a formation')
+    elif needs_balance and not props.balanced:
+        culprits = ', '.join(f'{a} in-out={d:+g}' for a, d in props.imbalance.items() if abs(d) > 1e-12)
+        check.fail('graph.edges', 'the centroid term (77) needs a balanced graph (weighted in-degree '
+                                  '= out-degree at every agent, so that 1ᵀL = 0 and the centroid of w '
+                                  f'moves only with u_CM); unbalanced at: {culprits}. '
+                                  'Make the graph balanced or set leader: null')
+    return graph
+
+
+def _edge(check: _Checker, item: Any, path: str,
+          agents: tuple[str, ...]) -> tuple[str, str, float] | None:
+    if isinstance(item, dict):
+        node = check.mapping(item, path, ('from', 'to'), ('weight',))
+        if node is None or 'from' not in node or 'to' not in node:
+            return None
+        raw = [node['from'], node['to'], node.get('weight', 1.0)]
+        names = (f'{path}.from', f'{path}.to', f'{path}.weight')
+    elif isinstance(item, list) and len(item) in (2, 3):
+        raw = list(item) + ([1.0] if len(item) == 2 else [])
+        names = (f'{path}[0]', f'{path}[1]', f'{path}[2]')
+    else:
+        check.fail(path, 'must be [sender, receiver], [sender, receiver, weight] or '
+                         f'{{from: sender, to: receiver, weight: w}} (got {_show(item)})')
+        return None
+    sender = check.agent(raw[0], names[0], agents)
+    receiver = check.agent(raw[1], names[1], agents)
+    weight = check.number(raw[2], names[2], gt=0.0)
+    if sender is None or receiver is None or weight is None:
+        return None
+    if sender == receiver:
+        check.fail(path, f'self-loop on {sender}: an agent is not its own neighbour')
+        return None
+    return sender, receiver, weight
+
+
+def _formation(check: _Checker, node: Any, agents: tuple[str, ...]) -> np.ndarray:
+    zeros = np.zeros((len(agents), 2))
+    if not isinstance(node, dict):
+        check.fail('formation', f'must be a mapping with offsets or relative (got {_show(node)})')
+        return zeros
+    check.mapping(node, 'formation', (), ('offsets', 'relative'))
+    if ('offsets' in node) == ('relative' in node):
+        check.fail('formation', 'give exactly one of offsets (per agent) or relative (per pair)')
+        return zeros
+    if 'offsets' in node:
+        table = check.mapping(node['offsets'], 'formation.offsets', agents)
+        if table is None:
+            return zeros
+        rows = [check.vector(table.get(a), f'formation.offsets.{a}', 2) if a in table else None
+                for a in agents]
+        if any(r is None for r in rows):
+            return zeros
+        return centred(np.array(rows))
+    relations = _relations(check, node['relative'], agents)
+    if relations is None or not agents:
+        return zeros
+    try:
+        return offsets_from_relative(agents, relations)
+    except FormationError as exc:
+        check.fail('formation.relative', str(exc))
+        return zeros
+
+
+def _relations(check: _Checker, node: Any,
+               agents: tuple[str, ...]) -> tuple[RelativeOffset, ...] | None:
+    if not isinstance(node, list) or not node:
+        check.fail('formation.relative', f'must be a non-empty list of {{a, b, offset}} '
+                                         f'(got {_show(node)})')
+        return None
+    out: list[RelativeOffset] = []
+    ok = True
+    for i, item in enumerate(node):
+        path = f'formation.relative[{i}]'
+        rel = check.mapping(item, path, ('a', 'b', 'offset'))
+        if rel is None or any(k not in rel for k in ('a', 'b', 'offset')):
+            ok = False
+            continue
+        a = check.agent(rel['a'], f'{path}.a', agents)
+        b = check.agent(rel['b'], f'{path}.b', agents)
+        vec = check.vector(rel['offset'], f'{path}.offset', 2)
+        if a is None or b is None or vec is None:
+            ok = False
+        elif a == b:
+            check.fail(path, f'a relation of {a} with itself')
+            ok = False
+        else:
+            out.append(RelativeOffset(a, b, (vec[0], vec[1])))
+    return tuple(out) if ok else None
+
+
+def _gains(check: _Checker, node: Any) -> ControlGains:
+    fallback = ControlGains(1.0, 1.0, 1.0, 1.0, 1.0, 1.0)
+    gains = check.mapping(node, 'gains', ('lambda', 'altitude'), ('yaw_damping', 'centroid'))
+    if gains is None:
+        return fallback
+    lam = check.number(gains.get('lambda'), 'gains.lambda', gt=0.0) if 'lambda' in gains else None
+    alt = check.mapping(gains.get('altitude'), 'gains.altitude', ('a1', 'a2')) \
+        if 'altitude' in gains else None
+    a1 = check.number(alt.get('a1'), 'gains.altitude.a1', gt=0.0) if alt and 'a1' in alt else None
+    a2 = check.number(alt.get('a2'), 'gains.altitude.a2', gt=0.0) if alt and 'a2' in alt else None
+    yaw = check.number(gains['yaw_damping'], 'gains.yaw_damping', gt=0.0) \
+        if 'yaw_damping' in gains else lam
+    k, sat = 1.0, 1.0
+    if 'centroid' in gains:
+        cen = check.mapping(gains['centroid'], 'gains.centroid', ('k', 'saturation'))
+        if cen is not None:
+            k = check.number(cen.get('k'), 'gains.centroid.k', gt=0.0) if 'k' in cen else None
+            sat = check.number(cen.get('saturation'), 'gains.centroid.saturation', gt=0.0) \
+                if 'saturation' in cen else None
+    values = (lam, a1, a2, yaw, k, sat)
+    if any(v is None for v in values):
+        return fallback
+    return ControlGains(*values)  # type: ignore[arg-type]
+
+
+def _vehicle(check: _Checker, node: Any) -> VehicleParams:
+    default = VehicleParams()
+    veh = check.mapping(node, 'vehicle', (),
+                        ('mass', 'inertia', 'gravity', 'max_thrust', 'max_torque'))
+    if veh is None:
+        return default
+    mass = check.number(veh.get('mass', default.mass), 'vehicle.mass', gt=0.0)
+    inertia = check.vector(veh.get('inertia', list(default.inertia)), 'vehicle.inertia', 3, gt=0.0)
+    gravity = check.number(veh.get('gravity', default.gravity), 'vehicle.gravity', gt=0.0)
+    max_thrust = check.number(veh.get('max_thrust', default.max_thrust), 'vehicle.max_thrust', gt=0.0)
+    max_torque = check.vector(veh.get('max_torque', list(default.max_torque)),
+                              'vehicle.max_torque', 3, gt=0.0)
+    if None in (mass, inertia, gravity, max_thrust, max_torque):
+        return default
+    if max_thrust <= mass * gravity:  # type: ignore[operator]
+        check.fail('vehicle.max_thrust', f'must exceed the weight m g = {mass * gravity:.4g} N '
+                                         f'or the vehicle cannot hover (got {max_thrust:g})')
+        return default
+    return VehicleParams(mass, inertia, gravity, max_thrust, max_torque)  # type: ignore[arg-type]
+
+
+def _initial(check: _Checker, node: Any, agents: tuple[str, ...]) -> tuple[InitialState, ...]:
+    table = check.mapping(node, 'initial', agents)
+    if table is None:
+        return ()
+    states: list[InitialState] = []
+    for agent in agents:
+        if agent not in table:
+            continue
+        path = f'initial.{agent}'
+        item = check.mapping(table[agent], path, ('position',),
+                             ('velocity', 'euler', 'angular_velocity'))
+        if item is None:
+            continue
+        pos = check.vector(item.get('position'), f'{path}.position', 3) if 'position' in item else None
+        vel = check.vector(item.get('velocity', [0.0, 0.0, 0.0]), f'{path}.velocity', 3)
+        euler = check.vector(item.get('euler', [0.0, 0.0, 0.0]), f'{path}.euler', 3)
+        if euler is not None and max(abs(euler[0]), abs(euler[1])) >= math.pi / 2:
+            check.fail(f'{path}.euler', f'roll and pitch must be within ±π/2 (got {list(euler)})')
+            euler = None
+        rate = check.vector(item.get('angular_velocity', [0.0, 0.0, 0.0]),
+                            f'{path}.angular_velocity', 3)
+        if None not in (pos, vel, euler, rate):
+            states.append(InitialState(pos, vel, euler, rate))  # type: ignore[arg-type]
+    return tuple(states)
+
+
+def _reference(check: _Checker, node: Any) -> Reference | None:
+    if not isinstance(node, dict) or 'type' not in node:
+        check.fail('reference', f'must be a mapping with a type: hover, circle or waypoints '
+                                f'(got {_show(node)})')
+        return None
+    kind = node['type']
+    if kind == 'hover':
+        ref = check.mapping(node, 'reference', ('type', 'position', 'altitude'))
+        if ref is None or 'position' not in ref or 'altitude' not in ref:
+            return None
+        pos = check.vector(ref['position'], 'reference.position', 2)
+        alt = check.number(ref['altitude'], 'reference.altitude', gt=0.0)
+        return None if pos is None or alt is None else HoverReference(pos, alt)  # type: ignore[arg-type]
+    if kind == 'circle':
+        ref = check.mapping(node, 'reference', ('type', 'center', 'radius', 'speed', 'altitude'),
+                            ('phase',))
+        if ref is None or any(k not in ref for k in ('center', 'radius', 'speed', 'altitude')):
+            return None
+        center = check.vector(ref['center'], 'reference.center', 2)
+        radius = check.number(ref['radius'], 'reference.radius', gt=0.0)
+        speed = check.number(ref['speed'], 'reference.speed')
+        alt = check.number(ref['altitude'], 'reference.altitude', gt=0.0)
+        phase = check.number(ref.get('phase', 0.0), 'reference.phase')
+        if None in (center, radius, speed, alt, phase):
+            return None
+        return CircleReference(center, radius, speed, alt, phase)  # type: ignore[arg-type]
+    if kind == 'waypoints':
+        ref = check.mapping(node, 'reference', ('type', 'points', 'durations'))
+        if ref is None or 'points' not in ref or 'durations' not in ref:
+            return None
+        points, durations = ref['points'], ref['durations']
+        if not isinstance(points, list) or len(points) < 2:
+            check.fail('reference.points', f'must be a list of at least 2 [x, y, z] points '
+                                           f'(got {_show(points)})')
+            return None
+        pts = [check.vector(p, f'reference.points[{i}]', 3) for i, p in enumerate(points)]
+        if not isinstance(durations, list) or len(durations) != len(points) - 1:
+            check.fail('reference.durations', f'must be a list of {len(points) - 1} segment '
+                                              f'durations (got {_show(durations)})')
+            return None
+        durs = [check.number(d, f'reference.durations[{i}]', gt=0.0) for i, d in enumerate(durations)]
+        for i, p in enumerate(pts):
+            if p is not None and p[2] <= 0.0:
+                check.fail(f'reference.points[{i}][2]', f'altitude must be > 0 (got {p[2]:g})')
+                return None
+        if None in pts or None in durs:
+            return None
+        return WaypointReference(tuple(pts), tuple(durs))  # type: ignore[arg-type]
+    check.fail('reference.type', f'must be hover, circle or waypoints (got {_show(kind)})')
+    return None
+
+
+def _timing(check: _Checker, node: Any) -> Timing:
+    fallback = Timing(1.0, 100.0, 1000.0)
+    tim = check.mapping(node, 'timing', ('duration',), ('control_rate', 'physics_rate'))
+    if tim is None or 'duration' not in tim:
+        return fallback
+    duration = check.number(tim['duration'], 'timing.duration', gt=0.0)
+    control = check.number(tim.get('control_rate', 100.0), 'timing.control_rate', gt=0.0, le=10000.0)
+    physics = check.number(tim.get('physics_rate', 1000.0), 'timing.physics_rate', gt=0.0, le=1e6)
+    if None in (duration, control, physics):
+        return fallback
+    ratio = physics / control  # type: ignore[operator]
+    if ratio < 1.0 - 1e-9 or abs(ratio - round(ratio)) > 1e-9:
+        check.fail('timing.physics_rate', f'must be a whole multiple of control_rate {control:g} Hz '
+                                          f'(got {physics:g})')
+        return fallback
+    if abs(1e9 / control - round(1e9 / control)) > 1e-6:  # type: ignore[operator]
+        check.fail('timing.control_rate', f'must give a whole number of nanoseconds per tick '
+                                          f'(got {control:g})')
+        return fallback
+    return Timing(duration, control, physics)  # type: ignore[arg-type]
+
+
+def _logging(check: _Checker, node: Any) -> LoggingConfig:
+    log = check.mapping(node, 'logging', (), ('compression', 'chunk_size'))
+    if log is None:
+        return LoggingConfig()
+    compression = log.get('compression', 'zstd')
+    if compression not in COMPRESSIONS:
+        check.fail('logging.compression', f'must be one of {", ".join(COMPRESSIONS)} '
+                                          f'(got {_show(compression)})')
+        compression = 'zstd'
+    chunk = check.integer(log.get('chunk_size', 262144), 'logging.chunk_size', ge=1024)
+    return LoggingConfig(compression, chunk or 262144)
+
+
+def initial_states(scenario: Scenario) -> np.ndarray:
+    """States ``(N, 13)`` of the scenario's initial conditions."""
+    out = np.zeros((scenario.n_agents, 13))
+    for i, init in enumerate(scenario.initial):
+        out[i, 0:3] = init.position
+        out[i, 3:6] = init.velocity
+        out[i, 6:10] = euler_to_quat(np.asarray(init.euler))
+        out[i, 10:13] = init.angular_velocity
+    return out

@@ -1,0 +1,19 @@
+from setuptools import find_packages, setup
+
+package_name = 'formation_core'
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='formation developers',
+    maintainer_email='dev@formation-robotics.org',
+    description='ROS-free core of formation: dynamics, control laws, graphs, formations, scenarios.',
+    license='Apache-2.0',
+)

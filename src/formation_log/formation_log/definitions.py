@@ -1,0 +1,105 @@
+"""Message definitions and type hashes from the installed interface files.
+
+rosbag2 stores, per schema, the root ``.msg`` text followed by each dependency once,
+in depth-first order of first use, each after a line of 80 ``=`` and ``MSG: pkg/Type``.
+The type hash (``RIHS01_...``) is read from the ``share/<pkg>/msg/<Type>.json`` that
+rosidl installs beside every ``.msg``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+from functools import lru_cache
+from pathlib import Path
+
+PRIMITIVES = frozenset((
+    'bool', 'byte', 'char', 'float32', 'float64', 'int8', 'uint8', 'int16', 'uint16',
+    'int32', 'uint32', 'int64', 'uint64', 'string', 'wstring'))
+SEPARATOR = '=' * 80
+_FIELD = re.compile(r'^\s*([A-Za-z][\w/]*)(?:<=\d+)?(?:\[[^\]]*\])?\s+([A-Za-z]\w*)(\s|$)')
+
+
+class DefinitionError(LookupError):
+    """An interface whose files cannot be found in any prefix."""
+
+
+def prefixes() -> list[Path]:
+    """The ament prefixes searched, from ``AMENT_PREFIX_PATH``."""
+    return [Path(p) for p in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep) if p]
+
+
+def split_type(type_name: str) -> tuple[str, str]:
+    """``pkg/msg/Type`` or ``pkg/Type`` -> ``(pkg, Type)``."""
+    parts = type_name.split('/')
+    if len(parts) == 3 and parts[1] == 'msg':
+        return parts[0], parts[2]
+    if len(parts) == 2:
+        return parts[0], parts[1]
+    raise DefinitionError(f'not a message type name: {type_name!r} (expected pkg/msg/Type)')
+
+
+def _interface_file(package: str, name: str, suffix: str) -> Path:
+    for prefix in prefixes():
+        candidate = prefix / 'share' / package / 'msg' / f'{name}{suffix}'
+        if candidate.is_file():
+            return candidate
+    raise DefinitionError(f'{package}/msg/{name}{suffix} not found under AMENT_PREFIX_PATH '
+                          '(is the workspace sourced?)')
+
+
+@lru_cache(maxsize=None)
+def msg_text(type_name: str) -> str:
+    """The ``.msg`` text of a type."""
+    package, name = split_type(type_name)
+    return _interface_file(package, name, '.msg').read_text(encoding='utf-8')
+
+
+def dependencies(type_name: str) -> list[str]:
+    """Direct non-primitive field types of a message, as ``pkg/Type``, in order of use."""
+    package, _ = split_type(type_name)
+    found: list[str] = []
+    for line in msg_text(type_name).splitlines():
+        line = line.split('#', 1)[0]
+        match = _FIELD.match(line)
+        if not match or match.group(1) in PRIMITIVES:
+            continue  # not a field (comment, constant) or a primitive field
+        field_type = match.group(1)
+        if field_type == 'Header':
+            field_type = 'std_msgs/Header'
+        elif '/' not in field_type:
+            field_type = f'{package}/{field_type}'
+        if field_type not in found:
+            found.append(field_type)
+    return found
+
+
+@lru_cache(maxsize=None)
+def full_definition(type_name: str) -> str:
+    """The rosbag2 ``ros2msg`` schema text of ``pkg/msg/Type``."""
+    order: list[str] = []
+
+    def visit(current: str) -> None:
+        for dep in dependencies(current):
+            if dep not in order:
+                order.append(dep)
+                visit(dep)
+
+    visit(type_name)
+    parts = [msg_text(type_name)]
+    for dep in order:
+        parts.append(f'{SEPARATOR}\nMSG: {dep}\n{msg_text(dep)}')
+    return '\n'.join(parts)
+
+
+@lru_cache(maxsize=None)
+def type_hash(type_name: str) -> str:
+    """``RIHS01_<hex>`` of ``pkg/msg/Type`` from its installed ``.json``."""
+    package, name = split_type(type_name)
+    data = json.loads(_interface_file(package, name, '.json').read_text(encoding='utf-8'))
+    full = f'{package}/msg/{name}'
+    for entry in data.get('type_hashes', []):
+        if entry.get('type_name') == full:
+            return entry['hash_string']
+    raise DefinitionError(f'no type hash for {full} in its .json')

@@ -1,0 +1,1 @@
+"""ROS 2 glue shared by the formation nodes (QoS, topic names, message conversions)."""

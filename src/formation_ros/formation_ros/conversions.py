@@ -1,0 +1,62 @@
+"""Messages <-> core arrays. The only place that knows both layouts.
+
+States are rows of :mod:`formation_core.dynamics` (quaternion x, y, z, w, the order of
+the ROS messages); times are integer nanoseconds of simulation time.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import WrenchStamped
+from nav_msgs.msg import Odometry
+
+from formation_core.conventions import WORLD_FRAME, body_frame
+from formation_core.rotation import quat_to_matrix
+
+
+def stamp(ns: int) -> Time:
+    """``builtin_interfaces/Time`` of integer nanoseconds."""
+    return Time(sec=int(ns // 1_000_000_000), nanosec=int(ns % 1_000_000_000))
+
+
+def stamp_ns(time_msg: Time) -> int:
+    return int(time_msg.sec) * 1_000_000_000 + int(time_msg.nanosec)
+
+
+def odometry(agent: str, state: np.ndarray, ns: int) -> Odometry:
+    """Odometry of one state row (13,): pose in ``world``, twist in ``<agent>/base_link``."""
+    msg = Odometry()
+    msg.header.stamp = stamp(ns)
+    msg.header.frame_id = WORLD_FRAME
+    msg.child_frame_id = body_frame(agent)
+    pos, ori = msg.pose.pose.position, msg.pose.pose.orientation
+    pos.x, pos.y, pos.z = (float(v) for v in state[0:3])
+    ori.x, ori.y, ori.z, ori.w = (float(v) for v in state[6:10])
+    body_velocity = quat_to_matrix(state[6:10]).T @ state[3:6]
+    lin, ang = msg.twist.twist.linear, msg.twist.twist.angular
+    lin.x, lin.y, lin.z = (float(v) for v in body_velocity)
+    ang.x, ang.y, ang.z = (float(v) for v in state[10:13])
+    return msg
+
+
+def state_from_odometry(msg: Odometry) -> np.ndarray:
+    """State row (13,) of an Odometry (inverse of :func:`odometry`)."""
+    pos, ori = msg.pose.pose.position, msg.pose.pose.orientation
+    lin, ang = msg.twist.twist.linear, msg.twist.twist.angular
+    state = np.empty(13)
+    state[0:3] = (pos.x, pos.y, pos.z)
+    state[6:10] = (ori.x, ori.y, ori.z, ori.w)
+    state[3:6] = quat_to_matrix(state[6:10]) @ np.array((lin.x, lin.y, lin.z))
+    state[10:13] = (ang.x, ang.y, ang.z)
+    return state
+
+
+def wrench(agent: str, thrust: float, torque: np.ndarray, ns: int) -> WrenchStamped:
+    """Command: ``force = (0, 0, F)`` [N] and ``torque`` [N·m], body frame ``<agent>/base_link``."""
+    msg = WrenchStamped()
+    msg.header.stamp = stamp(ns)
+    msg.header.frame_id = body_frame(agent)
+    msg.wrench.force.z = float(thrust)
+    msg.wrench.torque.x, msg.wrench.torque.y, msg.wrench.torque.z = (float(v) for v in torque)
+    return msg

@@ -1,0 +1,20 @@
+"""Topic names. Per-vehicle topics are relative, under the namespace ``/<agent>``."""
+
+CLOCK = '/clock'
+REFERENCE = '/formation/reference'
+EVENTS = '/formation/events'
+HEALTH = '/formation/health'
+
+ODOM = 'odom'
+"""nav_msgs/Odometry, published by the simulator for each vehicle."""
+CMD = 'cmd'
+"""geometry_msgs/WrenchStamped: collective thrust (force.z) and body torques."""
+CONSENSUS = 'consensus'
+"""formation_interfaces/ConsensusState shared with the neighbours."""
+CENTROID_INPUT = 'centroid_input'
+"""formation_interfaces/CentroidInput injected by the leader node."""
+
+
+def vehicle_topic(agent: str, name: str) -> str:
+    """Absolute name of a per-vehicle topic: ``/<agent>/<name>``."""
+    return f'/{agent}/{name}'

@@ -1,0 +1,128 @@
+"""``formation``: check, simulate and fly scenarios, and study their logs.
+
+Exit codes: 0 success, 1 a run or tool failed, 2 bad input (invalid scenario, bad
+arguments, unreadable log). No traceback reaches the user for bad input.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from formation_core.formation import formation_errors
+from formation_core.rotation import quat_to_euler
+from formation_core.scenario import Scenario, ScenarioError, load_scenario
+from formation_log.reader import LogError, read_odometry
+
+EXIT_OK, EXIT_FAILED, EXIT_INVALID = 0, 1, 2
+
+
+def _load(path: str) -> Scenario:
+    return load_scenario(path)
+
+
+def cmd_check(args: argparse.Namespace) -> int:
+    scenario = _load(args.scenario)
+    props = scenario.graph.properties()
+    print(f'{args.scenario}: valid scenario {scenario.name!r}')
+    print(f'  agents ({scenario.n_agents}): {", ".join(scenario.agents)}'
+          f'; leader: {scenario.leader or "none"}')
+    print(f'  edges ({len(scenario.graph.edges)}): '
+          + ', '.join(f'{e.sender}->{e.receiver}' + (f' ({e.weight:g})' if e.weight != 1 else '')
+                      for e in scenario.graph.edges))
+    print(f'  strongly connected: {"yes" if props.strongly_connected else "no"}'
+          f'; spanning tree: {"yes" if props.has_spanning_tree else "no"}'
+          f'; balanced: {"yes" if props.balanced else "no"}')
+    eig = ', '.join(f'{e.real:.4g}' + (f'{e.imag:+.4g}j' if abs(e.imag) > 1e-12 else '')
+                    for e in props.eigenvalues)
+    print(f'  Laplacian eigenvalues: {eig}')
+    print(f'  algebraic connectivity: {props.algebraic_connectivity:.4g}')
+    print('  formation offsets [m]: ' + ', '.join(
+        f'{a} ({d[0]:+.3f}, {d[1]:+.3f})' for a, d in zip(scenario.agents, scenario.offsets)))
+    t = scenario.timing
+    print(f'  timing: {t.duration:g} s, control {t.control_rate:g} Hz, physics {t.physics_rate:g} Hz')
+    return EXIT_OK
+
+
+def summarize_log(scenario: Scenario, mcap_path: Path, settle_from: float = 20.0) -> dict[str, float]:
+    """Formation error, altitude error and tilt of a log, after ``settle_from`` [s]."""
+    tracks = read_odometry(mcap_path)
+    names = [f'/{a}/odom' for a in scenario.agents]
+    missing = [n for n in names if n not in tracks]
+    if missing:
+        raise LogError(f'{mcap_path}: no odometry on {", ".join(missing)}')
+    length = min(len(tracks[n].stamps) for n in names)
+    times = tracks[names[0]].stamps[:length] * 1e-9
+    pos = np.stack([tracks[n].positions[:length] for n in names], axis=1)
+    quat = np.stack([tracks[n].quaternions[:length] for n in names], axis=1)
+    err = formation_errors(pos, scenario.offsets).max(axis=1)
+    late = times >= settle_from
+    tilt = np.degrees(np.abs(quat_to_euler(quat)[..., :2]).max())
+    return {
+        'duration_s': float(times[-1]),
+        'formation_error_final_m': float(err[-1]),
+        'formation_error_max_after_m': float(err[late].max()) if late.any() else float('nan'),
+        'altitude_error_max_after_m': float(np.abs(pos[late, :, 2] - scenario.altitude).max())
+        if late.any() else float('nan'),
+        'max_tilt_deg': float(tilt),
+    }
+
+
+def print_summary(summary: dict[str, float], settle_from: float = 20.0) -> None:
+    print(f'  duration                      {summary["duration_s"]:.2f} s')
+    print(f'  formation error, final        {summary["formation_error_final_m"]:.3e} m')
+    print(f'  formation error, max t>={settle_from:g} s  {summary["formation_error_max_after_m"]:.3e} m')
+    print(f'  altitude error,  max t>={settle_from:g} s  {summary["altitude_error_max_after_m"]:.3e} m')
+    print(f'  max tilt                      {summary["max_tilt_deg"]:.2f} deg')
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    from formation_tools.simulate import simulate
+    scenario = _load(args.scenario)
+    out = Path(args.out)
+    path = simulate(scenario, out)
+    print(f'formation simulate: {scenario.name}: wrote {path}')
+    print_summary(summarize_log(scenario, path))
+    return EXIT_OK
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog='formation', description=__doc__.split('\n')[0])
+    sub = parser.add_subparsers(dest='command', required=True, metavar='COMMAND')
+
+    check = sub.add_parser('check', help='validate a scenario and print its graph properties')
+    check.add_argument('scenario', help='scenario YAML file')
+    check.set_defaults(func=cmd_check)
+
+    sim = sub.add_parser('simulate', help='run a scenario in one process and log it to MCAP')
+    sim.add_argument('scenario', help='scenario YAML file')
+    sim.add_argument('--out', required=True, help='output directory (run.mcap is written there)')
+    sim.set_defaults(func=cmd_simulate)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except ScenarioError as exc:
+        print(exc, file=sys.stderr)
+        return EXIT_INVALID
+    except LogError as exc:
+        print(f'formation {args.command}: {exc}', file=sys.stderr)
+        return EXIT_INVALID
+    except OSError as exc:
+        print(f'formation {args.command}: {exc.strerror or exc}: {exc.filename or ""}',
+              file=sys.stderr)
+        return EXIT_FAILED
+    except KeyboardInterrupt:
+        print(f'formation {args.command}: interrupted', file=sys.stderr)
+        return 130
+
+
+if __name__ == '__main__':
+    sys.exit(main())

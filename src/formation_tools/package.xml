@@ -1,0 +1,20 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>formation_tools</name>
+  <version>0.1.0</version>
+  <description>The formation command: scenario checks, in-process engine, orchestration, analysis, and a ros2 CLI subset.</description>
+  <maintainer email="dev@formation-robotics.org">formation developers</maintainer>
+  <license>Apache-2.0</license>
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>formation_core</exec_depend>
+  <exec_depend>formation_ros</exec_depend>
+  <exec_depend>formation_log</exec_depend>
+  <exec_depend>formation_sim</exec_depend>
+  <exec_depend>formation_agent</exec_depend>
+  <exec_depend>formation_leader</exec_depend>
+  <test_depend>python3-pytest</test_depend>
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>
