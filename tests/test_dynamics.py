@@ -1,0 +1,95 @@
+"""Physics of the core dynamics against the laws they must obey."""
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from formation_core.conventions import PITCH_TO_X_SIGN, ROLL_TO_Y_SIGN
+from formation_core.dynamics import (Multirotor, VehicleParams, Wrench, hover_state, rk4_step,
+                                     state_derivative)
+from formation_core.rotation import euler_to_quat, quat_to_euler, quat_to_matrix
+
+PARAMS = VehicleParams()
+
+
+def test_hover_is_an_equilibrium():
+    state = hover_state(np.array([[1.0, -2.0, 1.5], [0.0, 0.0, 3.0]]), yaw=np.array([0.3, -1.0]))
+    thrust = np.full(2, PARAMS.hover_thrust)
+    after = Multirotor(PARAMS, 1e-3).step(state, Wrench(thrust, np.zeros((2, 3))), 10.0)
+    assert np.abs(after - state).max() < 1e-12
+
+
+def test_free_fall_matches_half_g_t_squared():
+    state = hover_state(np.array([[0.0, 0.0, 100.0]]))
+    state[0, 3:6] = (0.5, -0.25, 0.0)
+    t = 3.0
+    after = Multirotor(PARAMS, 1e-3).step(state, Wrench(np.zeros(1), np.zeros((1, 3))), t)
+    expected = np.array([0.5 * t, -0.25 * t, 100.0 - 0.5 * PARAMS.gravity * t * t])
+    assert np.abs(after[0, 0:3] - expected).max() < 1e-9
+    assert abs(after[0, 5] + PARAMS.gravity * t) < 1e-9
+
+
+def test_torque_free_tumbling_conserves_energy_and_world_angular_momentum():
+    rng = np.random.default_rng(7)
+    state = hover_state(np.zeros((4, 3)))
+    state[:, 6:10] = euler_to_quat(rng.uniform(-1.0, 1.0, (4, 3)))
+    state[:, 10:13] = rng.uniform(-3.0, 3.0, (4, 3))
+    inertia = np.asarray(PARAMS.inertia)
+
+    def invariants(s):
+        omega = s[:, 10:13]
+        energy = 0.5 * np.sum(inertia * omega ** 2, axis=1)
+        momentum = np.einsum('nij,nj->ni', quat_to_matrix(s[:, 6:10]), inertia * omega)
+        return energy, momentum
+
+    e0, h0 = invariants(state)
+    free = Wrench(np.zeros(4), np.zeros((4, 3)))
+    after = Multirotor(PARAMS, 1e-3).step(state, free, 10.0)
+    e1, h1 = invariants(after)
+    assert np.max(np.abs(e1 - e0) / e0) <= 1e-9
+    assert np.max(np.linalg.norm(h1 - h0, axis=1) / np.linalg.norm(h0, axis=1)) <= 1e-9
+    assert not np.allclose(after[:, 6:10], state[:, 6:10])  # it really tumbled
+
+
+def test_rk4_converges_with_fourth_order_against_solve_ivp():
+    rng = np.random.default_rng(3)
+    state = hover_state(np.array([[0.0, 0.0, 1.0]]))
+    state[0, 3:6] = (0.3, -0.2, 0.1)
+    state[0, 6:10] = euler_to_quat(np.array([0.2, -0.1, 0.5]))
+    state[0, 10:13] = rng.uniform(-2.0, 2.0, 3)
+    thrust = np.array([1.1 * PARAMS.hover_thrust])
+    torque = np.array([[2e-6, -1e-6, 5e-7]])
+    horizon = 1.0
+
+    def rhs(_t, y):
+        return state_derivative(y[None, :], thrust, torque, PARAMS)[0]
+
+    exact = solve_ivp(rhs, (0.0, horizon), state[0], method='DOP853', rtol=1e-13, atol=1e-14).y[:, -1]
+    errors = []
+    steps = (0.04, 0.02, 0.01)
+    for dt in steps:
+        s = state.copy()
+        for _ in range(int(round(horizon / dt))):
+            s = rk4_step(s, thrust, torque, dt, PARAMS, normalize=False)
+        errors.append(np.linalg.norm(s[0] - exact))
+    orders = [np.log2(errors[i] / errors[i + 1]) for i in range(len(errors) - 1)]
+    assert all(3.7 < p < 4.3 for p in orders), (errors, orders)
+
+
+@pytest.mark.parametrize('yaw', [0.0, 0.7])
+def test_sign_conventions_match_the_nonlinear_dynamics(yaw):
+    """ẍ = g(θ cosψ + φ sinψ)·s_θ..., i.e. the signs in conventions are the dynamics' own."""
+    for roll, pitch in ((0.0, 0.01), (0.01, 0.0)):
+        state = hover_state(np.zeros((1, 3)))
+        state[0, 6:10] = euler_to_quat(np.array([roll, pitch, yaw]))
+        thrust = np.array([PARAMS.hover_thrust / (np.cos(roll) * np.cos(pitch))])
+        accel = state_derivative(state, thrust, np.zeros((1, 3)), PARAMS)[0, 3:5]
+        alpha = np.array([PITCH_TO_X_SIGN * pitch, ROLL_TO_Y_SIGN * roll])
+        rot = np.array([[np.cos(yaw), -np.sin(yaw)], [np.sin(yaw), np.cos(yaw)]])
+        assert np.allclose(accel, PARAMS.gravity * rot @ alpha, rtol=1e-3, atol=1e-9)
+
+
+def test_euler_quaternion_round_trip():
+    rng = np.random.default_rng(11)
+    euler = rng.uniform([-1.5, -1.5, -3.1], [1.5, 1.5, 3.1], (100, 3))
+    assert np.allclose(quat_to_euler(euler_to_quat(euler)), euler, atol=1e-12)
