@@ -89,8 +89,6 @@ class Engine:
             if self.leader_index is not None:
                 external[self.leader_index] = u_cm_previous
             reference = sc.reference.sample(t) if sc.reference is not None else None
-            if reference is not None:
-                altitude_ref[:] = reference[0, 2]
             thrust, torque = commands(states, shared, w_term, yaw_term, external, altitude_ref,
                                       sc.gains, sc.vehicle, att)
             u_cm = np.zeros(2)

@@ -8,10 +8,12 @@ from __future__ import annotations
 
 import numpy as np
 from builtin_interfaces.msg import Time
-from geometry_msgs.msg import WrenchStamped
+from geometry_msgs.msg import PoseStamped, WrenchStamped
 from nav_msgs.msg import Odometry
 
+from formation_core.agent import NeighbourDatum
 from formation_core.conventions import WORLD_FRAME, body_frame
+from formation_interfaces.msg import CentroidInput, ConsensusState, Event
 from formation_core.rotation import quat_to_matrix
 
 
@@ -59,4 +61,56 @@ def wrench(agent: str, thrust: float, torque: np.ndarray, ns: int) -> WrenchStam
     msg.header.frame_id = body_frame(agent)
     msg.wrench.force.z = float(thrust)
     msg.wrench.torque.x, msg.wrench.torque.y, msg.wrench.torque.z = (float(v) for v in torque)
+    return msg
+
+
+def command_from_wrench(msg: WrenchStamped) -> tuple[float, np.ndarray]:
+    """Thrust [N] and torque (3,) [N·m] of a command."""
+    t = msg.wrench.torque
+    return float(msg.wrench.force.z), np.array((t.x, t.y, t.z))
+
+
+def consensus_state(agent: str, shared, position: np.ndarray, ns: int) -> ConsensusState:
+    """The consensus variables of one agent (N = 1 :class:`ConsensusVariables`)."""
+    msg = ConsensusState()
+    msg.header.stamp = stamp(ns)
+    msg.header.frame_id = WORLD_FRAME
+    msg.agent = agent
+    msg.w_x, msg.w_y = float(shared.w[0, 0]), float(shared.w[0, 1])
+    msg.yaw, msg.yaw_rate = float(shared.yaw[0]), float(shared.yaw_rate[0])
+    msg.position.x, msg.position.y, msg.position.z = (float(v) for v in position[0:3])
+    return msg
+
+
+def neighbour_datum(msg: ConsensusState) -> NeighbourDatum:
+    return NeighbourDatum(w=(msg.w_x, msg.w_y), yaw=msg.yaw, yaw_rate=msg.yaw_rate)
+
+
+def centroid_message(u_cm: np.ndarray, w_centroid: np.ndarray, w_reference: np.ndarray,
+                     saturation: float, ns: int) -> CentroidInput:
+    msg = CentroidInput()
+    msg.header.stamp = stamp(ns)
+    msg.header.frame_id = WORLD_FRAME
+    msg.u_x, msg.u_y = float(u_cm[0]), float(u_cm[1])
+    msg.w_centroid_x, msg.w_centroid_y = float(w_centroid[0]), float(w_centroid[1])
+    msg.w_reference_x, msg.w_reference_y = float(w_reference[0]), float(w_reference[1])
+    msg.saturated = bool(np.any(np.abs(w_reference - w_centroid) > saturation))
+    return msg
+
+
+def event(level: int, source: str, kind: str, agent: str, detail: str, ns: int) -> Event:
+    msg = Event()
+    msg.header.stamp = stamp(ns)
+    msg.header.frame_id = WORLD_FRAME
+    msg.level, msg.source, msg.kind, msg.agent, msg.detail = level, source, kind, agent, detail
+    return msg
+
+
+def reference_pose(position: np.ndarray, ns: int) -> PoseStamped:
+    """The centroid reference x^d [m] as a pose in ``world`` (identity orientation)."""
+    msg = PoseStamped()
+    msg.header.stamp = stamp(ns)
+    msg.header.frame_id = WORLD_FRAME
+    msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = (float(v) for v in position)
+    msg.pose.orientation.w = 1.0
     return msg

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -89,6 +90,34 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def cmd_fly(args: argparse.Namespace) -> int:
+    from formation_tools.fly import FlyError, FlyOptions, fly
+    scenario = _load(args.scenario)
+    if args.rate is not None and args.rate < 0:
+        print('formation fly: --rate must be >= 0', file=sys.stderr)
+        return EXIT_INVALID
+    if args.domain is not None and not 0 <= args.domain <= 232:
+        print(f'formation fly: --domain must be 0..232 (got {args.domain})', file=sys.stderr)
+        return EXIT_INVALID
+    out = Path(args.out) if args.out else Path('runs') / time.strftime('%Y%m%d-%H%M%S')
+    options = FlyOptions(out_dir=out, rate=args.rate or 0.0, realtime=args.realtime,
+                         domain=args.domain, ready_timeout=args.ready_timeout)
+    try:
+        code = fly(scenario, options)
+    except FlyError as exc:
+        print(f'formation fly: {exc}', file=sys.stderr)
+        return EXIT_FAILED
+    mcap = out / 'run.mcap'
+    if mcap.is_file() and code in (EXIT_OK, EXIT_FAILED):
+        try:
+            print(f'results: {out.resolve()}')
+            print_summary(summarize_log(scenario, mcap))
+        except LogError as exc:
+            print(f'formation fly: the log could not be read: {exc}', file=sys.stderr)
+            return EXIT_FAILED
+    return code
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog='formation', description=__doc__.split('\n')[0])
     sub = parser.add_subparsers(dest='command', required=True, metavar='COMMAND')
@@ -101,6 +130,18 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument('scenario', help='scenario YAML file')
     sim.add_argument('--out', required=True, help='output directory (run.mcap is written there)')
     sim.set_defaults(func=cmd_simulate)
+
+    fl = sub.add_parser('fly', help='fly a scenario as separate ROS 2 node processes')
+    fl.add_argument('scenario', help='scenario YAML file')
+    fl.add_argument('--out', help='run directory (default runs/<date-time>)')
+    fl.add_argument('--rate', type=float, help='real-time factor to pace at (1.0 = real time); '
+                                               'default: as fast as possible (lockstep) or 1.0')
+    fl.add_argument('--realtime', action='store_true',
+                    help='free-running: nodes on their own clocks, no lockstep')
+    fl.add_argument('--domain', type=int, help='ROS_DOMAIN_ID to use (default: a free one)')
+    fl.add_argument('--ready-timeout', type=float, default=60.0,
+                    help='longest wait for every node to appear [s] (default 60)')
+    fl.set_defaults(func=cmd_fly)
     return parser
 
 

@@ -4,28 +4,16 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from geometry_msgs.msg import PoseStamped
-
 from formation_core.engine import Engine
 from formation_core.scenario import Scenario
 from formation_log.writer import RunLogWriter
 from formation_ros import qos, topics
-from formation_ros.conversions import odometry, stamp, wrench
+from formation_ros.conversions import odometry, reference_pose, wrench
 from formation_tools.run_metadata import run_metadata
 
 ODOMETRY_TYPE = 'nav_msgs/msg/Odometry'
 WRENCH_TYPE = 'geometry_msgs/msg/WrenchStamped'
 POSE_TYPE = 'geometry_msgs/msg/PoseStamped'
-
-
-def reference_pose(position, ns: int) -> PoseStamped:
-    """The centroid reference as a pose in ``world`` (orientation identity)."""
-    msg = PoseStamped()
-    msg.header.stamp = stamp(ns)
-    msg.header.frame_id = 'world'
-    msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = (float(v) for v in position)
-    msg.pose.orientation.w = 1.0
-    return msg
 
 
 def simulate(scenario: Scenario, out_dir: Path) -> Path:

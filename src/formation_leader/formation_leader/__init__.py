@@ -1,0 +1,1 @@
+"""Leader node: generates the centroid reference and injects the centroid term u_CM into the leader agent."""

@@ -1,0 +1,24 @@
+from setuptools import find_packages, setup
+
+package_name = 'formation_leader'
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='formation developers',
+    maintainer_email='dev@formation-robotics.org',
+    description='Leader node: generates the centroid reference and injects the centroid term u_CM into the leader agent.',
+    license='Apache-2.0',
+    entry_points={
+        'console_scripts': [
+            'leader = formation_leader.leader_node:main',
+        ],
+    },
+)

@@ -1,0 +1,126 @@
+"""``ros2 run formation_log recorder``: records topics to one rosbag2-layout MCAP file.
+
+Parameters (see :data:`formation_ros.params.RECORDER`): ``output``, ``topics`` (an
+allow-list of names, or ``[all]``), ``compression``, ``chunk_size``, ``metadata_file``
+(JSON object stored as the ``formation`` metadata record), ``discovery_period``.
+
+Topics are found by polling the graph; each is subscribed raw (the CDR bytes go to
+the file undecoded) with a QoS that every publisher can serve: reliable and transient
+local only when all publishers offer it, so a late subscription still gets the
+publishers' history. ``log_time`` is the receive time on the node's clock (simulation
+time under ``use_sim_time``). The file is finalized on every exit path but SIGKILL;
+see ``formation recover`` for that one.
+"""
+
+from __future__ import annotations
+
+import importlib
+import json
+from functools import partial
+from pathlib import Path
+
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from formation_log.writer import RunLogWriter
+from formation_ros import params as P
+from formation_ros.spin import run
+
+
+def message_class(type_name: str) -> type:
+    package, kind, name = type_name.split('/')
+    return getattr(importlib.import_module(f'{package}.{kind}'), name)
+
+
+def adapted_qos(offered: list[QoSProfile]) -> QoSProfile:
+    """The strongest subscription QoS every offering publisher is compatible with."""
+    reliable = all(q.reliability == ReliabilityPolicy.RELIABLE for q in offered)
+    durable = all(q.durability == DurabilityPolicy.TRANSIENT_LOCAL for q in offered)
+    depth = max([q.depth for q in offered] + [100])
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
+                      reliability=ReliabilityPolicy.RELIABLE if reliable
+                      else ReliabilityPolicy.BEST_EFFORT,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL if durable
+                      else DurabilityPolicy.VOLATILE)
+
+
+class RecorderNode(Node):
+    """The recorder; see the module docstring."""
+
+    def __init__(self) -> None:
+        super().__init__('recorder')
+        p = P.declare(self, P.RECORDER)
+        if p['compression'] not in ('zstd', 'lz4', 'none'):
+            raise ValueError(f'parameter compression: must be zstd, lz4 or none '
+                             f'(got {p["compression"]!r})')
+        self.output = Path(p['output'])
+        self.record_all = 'all' in p['topics']
+        self.allow = {t for t in p['topics'] if t and t != 'all'}
+        self.compression = p['compression']
+        self.chunk_size = p['chunk_size']
+        self.metadata_file = p['metadata_file']
+        self.writer: RunLogWriter | None = None
+        self.recorded: dict[str, object] = {}
+        self.unknown_types: set[str] = set()
+        self.discovery = self.create_timer(p['discovery_period'], self.discover,
+                                           clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def open(self) -> None:
+        """Open the output (file I/O is kept out of the constructor)."""
+        self.output.parent.mkdir(parents=True, exist_ok=True)
+        self.writer = RunLogWriter(self.output, self.compression, self.chunk_size)
+        if self.metadata_file:
+            data = json.loads(Path(self.metadata_file).read_text(encoding='utf-8'))
+            self.writer.add_metadata('formation', {str(k): str(v) for k, v in data.items()})
+        self.get_logger().info(f'recording to {self.output}')
+        self.discover()
+
+    def wanted(self, topic: str) -> bool:
+        return topic in self.allow or self.record_all
+
+    def discover(self) -> None:
+        if self.writer is None:
+            return
+        for topic, types in self.get_topic_names_and_types():
+            if topic in self.recorded or not self.wanted(topic) or not types:
+                continue
+            offered = [info.qos_profile for info in self.get_publishers_info_by_topic(topic)]
+            if not offered:
+                continue  # only subscribers so far: wait for a publisher's QoS
+            type_name = types[0]
+            try:
+                cls = message_class(type_name)
+                self.writer.add_topic(topic, type_name, offered)
+            except (ImportError, AttributeError, LookupError) as exc:
+                if type_name not in self.unknown_types:
+                    self.unknown_types.add(type_name)
+                    self.get_logger().warning(f'not recording {topic}: type {type_name} is not '
+                                              f'installed here ({exc})')
+                continue
+            self.recorded[topic] = self.create_subscription(
+                cls, topic, partial(self.on_message, topic), adapted_qos(offered), raw=True)
+            self.get_logger().info(f'recording {topic} [{type_name}]')
+
+    def on_message(self, topic: str, data: bytes) -> None:
+        self.writer.write(topic, data, self.get_clock().now().nanoseconds)
+
+    def destroy_node(self) -> None:
+        if self.writer is not None:
+            self.writer.close()
+            self.get_logger().info(f'closed {self.output}: {self.writer.message_count} messages')
+        super().destroy_node()
+
+
+def make_recorder() -> RecorderNode:
+    node = RecorderNode()
+    node.open()
+    return node
+
+
+def main(args: list[str] | None = None) -> int:
+    return run(make_recorder, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,239 @@
+"""Node parameters: declared once with descriptors and ranges, read once, and made
+from a scenario by the orchestrator (``params.yaml`` of a run).
+
+Each node's parameters are a tuple of :class:`Spec`; :func:`declare` declares them on
+a node and returns their values, :func:`scenario_params` writes the values a scenario
+gives every node, so a node started by hand with ``--params-file params.yaml`` behaves
+exactly as under ``formation fly``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import yaml
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
+from rclpy.node import Node
+
+from formation_core.control import ControlGains
+from formation_core.dynamics import VehicleParams
+from formation_core.reference import CircleReference, HoverReference, Reference, WaypointReference
+from formation_core.scenario import Scenario
+
+BIG = 1e9
+
+
+@dataclass(frozen=True)
+class Spec:
+    """One parameter: name, default (its type is the parameter's), meaning, range."""
+
+    name: str
+    default: Any
+    description: str
+    low: float | None = None
+    high: float | None = None
+
+    @property
+    def type(self) -> int:
+        d = self.default
+        if isinstance(d, bool):
+            return ParameterType.PARAMETER_BOOL
+        if isinstance(d, int):
+            return ParameterType.PARAMETER_INTEGER
+        if isinstance(d, float):
+            return ParameterType.PARAMETER_DOUBLE
+        if isinstance(d, str):
+            return ParameterType.PARAMETER_STRING
+        if isinstance(d, list) and d and isinstance(d[0], str) or self.name in _STRING_ARRAYS:
+            return ParameterType.PARAMETER_STRING_ARRAY
+        return ParameterType.PARAMETER_DOUBLE_ARRAY
+
+    def descriptor(self) -> ParameterDescriptor:
+        desc = ParameterDescriptor(name=self.name, type=self.type, description=self.description,
+                                   read_only=True)
+        if self.low is not None and self.type == ParameterType.PARAMETER_DOUBLE:
+            desc.floating_point_range = [FloatingPointRange(from_value=float(self.low),
+                                                            to_value=float(self.high), step=0.0)]
+        elif self.low is not None and self.type == ParameterType.PARAMETER_INTEGER:
+            desc.integer_range = [IntegerRange(from_value=int(self.low), to_value=int(self.high),
+                                               step=1)]
+        return desc
+
+
+_STRING_ARRAYS = frozenset(('agents', 'neighbours', 'topics'))
+
+VEHICLE = (
+    Spec('vehicle.mass', 0.030, 'vehicle mass [kg]', 1e-6, BIG),
+    Spec('vehicle.inertia', [1.43e-5, 1.43e-5, 2.89e-5], 'principal inertia Jx, Jy, Jz [kg m^2]'),
+    Spec('vehicle.gravity', 9.81, 'gravity [m/s^2]', 0.0, 100.0),
+    Spec('vehicle.max_thrust', 0.575, 'largest collective thrust [N]', 0.0, BIG),
+    Spec('vehicle.max_torque', [1.0e-2, 1.0e-2, 3.0e-3], 'largest |torque| per body axis [N m]'),
+)
+TIMING = (
+    Spec('control_rate', 100.0, 'control ticks per simulated second [Hz]', 0.1, 10000.0),
+    Spec('lockstep', True, 'wait for every tick\'s inputs (deterministic) instead of free-running'),
+)
+
+SIM = VEHICLE + TIMING + (
+    Spec('agents', [''], 'names of the vehicles (one namespace each)'),
+    Spec('initial_position', [0.0], 'initial positions, 3 per agent, world ENU [m]'),
+    Spec('initial_velocity', [0.0], 'initial velocities, 3 per agent, world ENU [m/s]'),
+    Spec('initial_euler', [0.0], 'initial ZYX roll, pitch, yaw, 3 per agent [rad]'),
+    Spec('initial_angular_velocity', [0.0], 'initial body rates, 3 per agent [rad/s]'),
+    Spec('physics_rate', 1000.0, 'RK4 steps per simulated second [Hz]', 1.0, 1e6),
+    Spec('duration', 30.0, 'simulated time to run [s]', 0.0, 1e7),
+    Spec('rate', 0.0, 'real-time factor to pace at; 0 runs as fast as the graph allows', 0.0, 1e4),
+    Spec('autostart', True, 'start on its own once every agent\'s command publisher is seen; '
+                            'false waits for the ~/start service'),
+    Spec('health_period', 0.5, 'wall-clock period of /formation/health [s]', 0.01, 60.0),
+)
+
+AGENT = VEHICLE + TIMING + (
+    Spec('agent', '', 'this agent\'s name (its namespace)'),
+    Spec('neighbours', [''], 'agents whose consensus data this agent uses (graph in-neighbours); '
+                             "[''] for none"),
+    Spec('neighbour_weights', [1.0], 'edge weight a_ij of each neighbour'),
+    Spec('offset', [0.0, 0.0], 'formation offset d_i, world frame [m]'),
+    Spec('is_leader', False, 'receives the centroid term u_CM from the leader node'),
+    Spec('altitude', 1.0, 'desired altitude z^d [m]', -BIG, BIG),
+    Spec('gains.lambda', 1.0, 'lambda of (30)-(47) [1/s]', 1e-6, BIG),
+    Spec('gains.altitude_a1', 0.12, 'a1 of (20) [N s/m]', 0.0, BIG),
+    Spec('gains.altitude_a2', 0.12, 'a2 of (20) [N/m]', 0.0, BIG),
+    Spec('gains.yaw_damping', 1.0, 'lambda of (57) [1/s]', 0.0, BIG),
+)
+
+LEADER = TIMING + (
+    Spec('agents', [''], 'every agent of the formation'),
+    Spec('leader_agent', '', 'the agent that receives u_CM'),
+    Spec('gains.lambda', 1.0, 'lambda of (30)-(47) [1/s]', 1e-6, BIG),
+    Spec('gains.centroid_k', 0.5, 'k of (77) [1/s]', 0.0, BIG),
+    Spec('gains.centroid_saturation', 1.0, 'bound of sat() in (77) [m/s^3]', 0.0, BIG),
+    Spec('reference.type', 'hover', 'hover, circle or waypoints'),
+    Spec('reference.position', [0.0, 0.0], 'hover: centroid set-point [m]'),
+    Spec('reference.altitude', 1.0, 'hover and circle: altitude [m]', -BIG, BIG),
+    Spec('reference.center', [0.0, 0.0], 'circle: centre [m]'),
+    Spec('reference.radius', 1.0, 'circle: radius [m]', 1e-9, BIG),
+    Spec('reference.speed', 0.0, 'circle: tangential speed [m/s]', -BIG, BIG),
+    Spec('reference.phase', 0.0, 'circle: angle at t = 0 [rad]', -BIG, BIG),
+    Spec('reference.points', [0.0], 'waypoints: x, y, z per point [m]'),
+    Spec('reference.durations', [0.0], 'waypoints: duration of each segment [s]'),
+)
+
+RECORDER = (
+    Spec('output', 'run.mcap', 'MCAP file to write'),
+    Spec('topics', ['all'], 'topics to record, or [all]'),
+    Spec('compression', 'zstd', 'chunk compression: zstd, lz4 or none'),
+    Spec('chunk_size', 262144, 'uncompressed chunk size [bytes]', 1024, 1 << 30),
+    Spec('metadata_file', '', 'JSON file of run metadata to store in the log (optional)'),
+    Spec('discovery_period', 0.5, 'wall-clock period of topic discovery [s]', 0.01, 60.0),
+)
+
+
+def declare(node: Node, specs: tuple[Spec, ...]) -> dict[str, Any]:
+    """Declare every spec on ``node`` and return the values, read once."""
+    values: dict[str, Any] = {}
+    for spec in specs:
+        param = node.declare_parameter(spec.name, spec.default, spec.descriptor())
+        values[spec.name] = param.value
+    return values
+
+
+def vehicle_from(values: dict[str, Any]) -> VehicleParams:
+    return VehicleParams(mass=values['vehicle.mass'], inertia=tuple(values['vehicle.inertia']),
+                         gravity=values['vehicle.gravity'], max_thrust=values['vehicle.max_thrust'],
+                         max_torque=tuple(values['vehicle.max_torque']))
+
+
+def gains_from(values: dict[str, Any]) -> ControlGains:
+    """Control gains of an agent or leader (the other node's gains take defaults)."""
+    return ControlGains(lam=values['gains.lambda'],
+                        altitude_a1=values.get('gains.altitude_a1', 0.0),
+                        altitude_a2=values.get('gains.altitude_a2', 0.0),
+                        yaw_damping=values.get('gains.yaw_damping', 0.0),
+                        centroid_k=values.get('gains.centroid_k', 0.0),
+                        centroid_saturation=values.get('gains.centroid_saturation', 0.0))
+
+
+def reference_from(values: dict[str, Any]) -> Reference:
+    kind = values['reference.type']
+    if kind == 'hover':
+        return HoverReference(tuple(values['reference.position']), values['reference.altitude'])
+    if kind == 'circle':
+        return CircleReference(tuple(values['reference.center']), values['reference.radius'],
+                               values['reference.speed'], values['reference.altitude'],
+                               values['reference.phase'])
+    if kind == 'waypoints':
+        flat = list(values['reference.points'])
+        points = tuple(tuple(flat[i:i + 3]) for i in range(0, len(flat), 3))
+        return WaypointReference(points, tuple(values['reference.durations']))
+    raise ValueError(f'reference.type: must be hover, circle or waypoints (got {kind!r})')
+
+
+def _vehicle_values(v: VehicleParams) -> dict[str, Any]:
+    return {'vehicle.mass': v.mass, 'vehicle.inertia': list(v.inertia), 'vehicle.gravity': v.gravity,
+            'vehicle.max_thrust': v.max_thrust, 'vehicle.max_torque': list(v.max_torque)}
+
+
+def _reference_values(ref: Reference) -> dict[str, Any]:
+    if isinstance(ref, HoverReference):
+        return {'reference.type': 'hover', 'reference.position': list(ref.position),
+                'reference.altitude': ref.altitude}
+    if isinstance(ref, CircleReference):
+        return {'reference.type': 'circle', 'reference.center': list(ref.center),
+                'reference.radius': ref.radius, 'reference.speed': ref.speed,
+                'reference.altitude': ref.altitude, 'reference.phase': ref.phase}
+    return {'reference.type': 'waypoints',
+            'reference.points': [float(c) for p in ref.points for c in p],
+            'reference.durations': list(ref.durations)}
+
+
+def scenario_params(scenario: Scenario, lockstep: bool = True, rate: float = 0.0,
+                    autostart: bool = False) -> dict[str, dict[str, Any]]:
+    """Parameters of every node of a run, keyed by fully qualified node name."""
+    vehicle = _vehicle_values(scenario.vehicle)
+    timing = {'control_rate': scenario.timing.control_rate, 'lockstep': lockstep}
+    init = scenario.initial
+    out: dict[str, dict[str, Any]] = {
+        '/sim': {**vehicle, **timing,
+                 'agents': list(scenario.agents),
+                 'initial_position': [float(c) for s in init for c in s.position],
+                 'initial_velocity': [float(c) for s in init for c in s.velocity],
+                 'initial_euler': [float(c) for s in init for c in s.euler],
+                 'initial_angular_velocity': [float(c) for s in init for c in s.angular_velocity],
+                 'physics_rate': scenario.timing.physics_rate,
+                 'duration': scenario.timing.duration,
+                 'rate': float(rate), 'autostart': autostart},
+    }
+    g = scenario.gains
+    for i, agent in enumerate(scenario.agents):
+        neighbours = scenario.graph.in_neighbours(agent)
+        out[f'/{agent}/agent'] = {
+            **vehicle, **timing, 'agent': agent,
+            'neighbours': [n for n, _ in neighbours] or [''],
+            'neighbour_weights': [w for _, w in neighbours] or [0.0],
+            'offset': [float(v) for v in scenario.offsets[i]],
+            'is_leader': agent == scenario.leader,
+            'altitude': float(scenario.altitude),
+            'gains.lambda': g.lam, 'gains.altitude_a1': g.altitude_a1,
+            'gains.altitude_a2': g.altitude_a2, 'gains.yaw_damping': g.yaw_damping}
+    if scenario.leader is not None and scenario.reference is not None:
+        out['/leader'] = {**timing, 'agents': list(scenario.agents),
+                          'leader_agent': scenario.leader, 'gains.lambda': g.lam,
+                          'gains.centroid_k': g.centroid_k,
+                          'gains.centroid_saturation': g.centroid_saturation,
+                          **_reference_values(scenario.reference)}
+    return out
+
+
+def params_file_text(params: dict[str, dict[str, Any]]) -> str:
+    """A ROS 2 ``--params-file`` YAML of :func:`scenario_params` (floats stay floats)."""
+    doc = {node: {'ros__parameters': values} for node, values in params.items()}
+    return yaml.dump(doc, Dumper=_PlainDumper, sort_keys=False, default_flow_style=None)
+
+
+class _PlainDumper(yaml.SafeDumper):
+    """YAML without anchors and aliases (the rcl parameter parser knows neither)."""
+
+    def ignore_aliases(self, data: Any) -> bool:
+        return True

@@ -1,0 +1,258 @@
+"""``ros2 run formation_sim sim``: the simulator node.
+
+Owns the N vehicles and integrates them with :class:`formation_core.dynamics.Multirotor`
+(vectorised, RK4, zero-order hold over each control period).
+
+Publishes ``/clock``, ``/<agent>/odom`` (nav_msgs/Odometry, stamp = simulation time),
+``/formation/health`` (diagnostic_msgs/DiagnosticArray, wall-clock period) and
+``/formation/events``; subscribes ``/<agent>/cmd`` (geometry_msgs/WrenchStamped:
+force.z = collective thrust [N], torque = body torques [N·m]); serves ``~/start``.
+
+Lockstep (``lockstep: true``): tick k's odometry is published, then the simulator
+advances to k+1 only when every agent's command stamped t_k has arrived, paced to
+``rate`` times real time if ``rate > 0``. Free-running (``lockstep: false``): a
+wall-clock timer advances one control period every ``1 / (control_rate · rate)``
+seconds with the newest valid command of each vehicle, counting a deadline miss for
+each vehicle whose command for the previous tick had not arrived.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from functools import partial
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import WrenchStamped
+from nav_msgs.msg import Odometry
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.task import Future
+from rosgraph_msgs.msg import Clock as ClockMsg
+from std_srvs.srv import Trigger
+
+from formation_core.dynamics import Multirotor, Wrench
+from formation_core.rotation import euler_to_quat, quat_to_euler
+from formation_interfaces.msg import Event
+from formation_ros import params as P
+from formation_ros import qos, topics
+from formation_ros.conversions import command_from_wrench, event, odometry, stamp, stamp_ns
+from formation_ros.spin import run
+
+
+class SimNode(Node):
+    """The simulator; see the module docstring for its topics and timing."""
+
+    def __init__(self) -> None:
+        super().__init__('sim')
+        p = P.declare(self, P.SIM)
+        self.agents: list[str] = [a for a in p['agents'] if a]
+        n = len(self.agents)
+        if n == 0:
+            raise ValueError('parameter agents: no vehicles to simulate')
+        for key in ('initial_position', 'initial_velocity', 'initial_euler',
+                    'initial_angular_velocity'):
+            if len(p[key]) != 3 * n:
+                raise ValueError(f'parameter {key}: needs 3 values per agent ({3 * n}), '
+                                 f'got {len(p[key])}')
+        self.vehicle = P.vehicle_from(p)
+        self.period_ns = int(round(1e9 / p['control_rate']))
+        substeps = int(round(p['physics_rate'] / p['control_rate']))
+        self.control_dt = self.period_ns * 1e-9
+        self.multirotor = Multirotor(self.vehicle, self.control_dt / max(1, substeps))
+        self.final_tick = int(round(p['duration'] * p['control_rate']))
+        self.lockstep: bool = p['lockstep']
+        self.rate: float = p['rate'] if p['rate'] > 0.0 or self.lockstep else 1.0
+        self.autostart: bool = p['autostart']
+
+        state = np.zeros((n, 13))
+        state[:, 0:3] = np.reshape(p['initial_position'], (n, 3))
+        state[:, 3:6] = np.reshape(p['initial_velocity'], (n, 3))
+        state[:, 6:10] = euler_to_quat(np.reshape(p['initial_euler'], (n, 3)))
+        state[:, 10:13] = np.reshape(p['initial_angular_velocity'], (n, 3))
+        self.state = state
+        self.thrust = np.full(n, self.vehicle.hover_thrust)
+        self.torque = np.zeros((n, 3))
+        self.tick = 0
+        self.started = False
+        self.done = Future()
+        self.pending: dict[int, dict[int, tuple[float, np.ndarray]]] = {}
+        self.last_command_tick = np.full(n, -1, dtype=np.int64)
+        self.rejected = np.zeros(n, dtype=np.int64)
+        self.deadline_misses = np.zeros(n, dtype=np.int64)
+        self.wall_start = 0.0
+        self.due = True
+
+        self.clock_pub = self.create_publisher(ClockMsg, topics.CLOCK, qos.CLOCK)
+        self.health_pub = self.create_publisher(DiagnosticArray, topics.HEALTH, qos.EVENTS)
+        self.event_pub = self.create_publisher(Event, topics.EVENTS, qos.EVENTS)
+        self.odom_pubs = [self.create_publisher(Odometry, topics.vehicle_topic(a, topics.ODOM),
+                                                qos.STATE) for a in self.agents]
+        self.cmd_subs = [self.create_subscription(
+            WrenchStamped, topics.vehicle_topic(a, topics.CMD),
+            partial(self.on_command, i), qos.STATE) for i, a in enumerate(self.agents)]
+        self.create_service(Trigger, '~/start', self.on_start)
+        wall = Clock(clock_type=ClockType.STEADY_TIME)
+        self.health_timer = self.create_timer(p['health_period'], self.publish_health, clock=wall)
+        self.start_timer = self.create_timer(0.05, self.check_autostart, clock=wall) \
+            if self.autostart else None
+        tick_wall = self.control_dt / self.rate if self.rate > 0.0 else None
+        self.pace_timer = None
+        if tick_wall is not None:
+            self.pace_timer = self.create_timer(tick_wall, self.on_pace, clock=wall)
+            self.pace_timer.cancel()
+            self.due = False
+
+    # -- start -----------------------------------------------------------------------------
+    def check_autostart(self) -> None:
+        if all(sub.get_publisher_count() > 0 for sub in self.cmd_subs):
+            self.start()
+
+    def on_start(self, _request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        response.success = self.start()
+        response.message = 'started' if response.success else 'already running'
+        return response
+
+    def start(self) -> bool:
+        if self.started:
+            return False
+        self.started = True
+        if self.start_timer is not None:
+            self.start_timer.cancel()
+        self.wall_start = time.monotonic()
+        self.emit(Event.INFO, 'run_started', '', f'{len(self.agents)} vehicles, '
+                  f'{"lockstep" if self.lockstep else "free-running"}, rate {self.rate:g}')
+        self.publish_tick()
+        if self.pace_timer is not None:
+            self.pace_timer.reset()
+        return True
+
+    # -- lockstep and free-running ---------------------------------------------------------
+    def on_command(self, index: int, msg: WrenchStamped) -> None:
+        tick = int(round(stamp_ns(msg.header.stamp) / self.period_ns))
+        thrust, torque = command_from_wrench(msg)
+        if not self.valid_command(index, thrust, torque):
+            thrust, torque = float(self.thrust[index]), self.torque[index].copy()
+        self.last_command_tick[index] = max(self.last_command_tick[index], tick)
+        if not self.lockstep:
+            self.thrust[index], self.torque[index] = thrust, torque
+            return
+        if tick < self.tick:
+            return  # a late duplicate of a tick already integrated
+        self.pending.setdefault(tick, {})[index] = (thrust, torque)
+        self.try_advance()
+
+    def valid_command(self, index: int, thrust: float, torque: np.ndarray) -> bool:
+        limit = np.asarray(self.vehicle.max_torque) * (1.0 + 1e-9)
+        problem = ''
+        if not (math.isfinite(thrust) and np.all(np.isfinite(torque))):
+            problem = f'non-finite command (thrust {thrust}, torque {torque.tolist()})'
+        elif not 0.0 <= thrust <= self.vehicle.max_thrust * (1.0 + 1e-9):
+            problem = f'thrust {thrust:g} N outside [0, {self.vehicle.max_thrust:g}]'
+        elif np.any(np.abs(torque) > limit):
+            problem = f'torque {torque.tolist()} N m beyond {list(self.vehicle.max_torque)}'
+        if problem:
+            self.rejected[index] += 1
+            self.emit(Event.WARN, 'command_rejected', self.agents[index],
+                      problem + '; keeping the last valid command')
+            return False
+        return True
+
+    def on_pace(self) -> None:
+        if not self.lockstep:
+            self.advance_free_running()
+            return
+        self.due = True
+        self.pace_timer.cancel()
+        self.try_advance()
+
+    def try_advance(self) -> None:
+        commands = self.pending.get(self.tick)
+        if not self.started or commands is None or len(commands) < len(self.agents) or not self.due:
+            return
+        del self.pending[self.tick]
+        for i, (thrust, torque) in commands.items():
+            self.thrust[i], self.torque[i] = thrust, torque
+        if self.tick >= self.final_tick:
+            self.finish()
+            return
+        self.state = self.multirotor.step(self.state, Wrench(self.thrust, self.torque),
+                                          self.control_dt)
+        self.tick += 1
+        if self.pace_timer is not None:
+            self.due = False
+            self.pace_timer.reset()
+        self.publish_tick()
+        if self.tick in self.pending:
+            self.try_advance()
+
+    def advance_free_running(self) -> None:
+        self.deadline_misses += self.last_command_tick < self.tick
+        if self.tick >= self.final_tick:
+            self.finish()
+            return
+        self.state = self.multirotor.step(self.state, Wrench(self.thrust, self.torque),
+                                          self.control_dt)
+        self.tick += 1
+        self.publish_tick()
+
+    def publish_tick(self) -> None:
+        ns = self.tick * self.period_ns
+        self.clock_pub.publish(ClockMsg(clock=stamp(ns)))
+        for i, agent in enumerate(self.agents):
+            self.odom_pubs[i].publish(odometry(agent, self.state[i], ns))
+
+    def finish(self) -> None:
+        if self.pace_timer is not None:
+            self.pace_timer.cancel()
+        self.publish_health()
+        self.emit(Event.INFO, 'run_complete', '',
+                  f'{self.tick} ticks in {time.monotonic() - self.wall_start:.3f} s wall; '
+                  f'deadline misses {int(self.deadline_misses.sum())}, '
+                  f'rejected commands {int(self.rejected.sum())}')
+        self.done.set_result(0)
+
+    # -- reporting -------------------------------------------------------------------------
+    def emit(self, level: int, kind: str, agent: str, detail: str) -> None:
+        self.event_pub.publish(event(level, self.get_fully_qualified_name(), kind, agent, detail,
+                                     self.tick * self.period_ns))
+        log = self.get_logger().warning if level else self.get_logger().info
+        log(f'{kind}{" " + agent if agent else ""}: {detail}')
+
+    def real_time_factor(self) -> float:
+        wall = time.monotonic() - self.wall_start
+        return self.tick * self.control_dt / wall if self.started and wall > 0 else 0.0
+
+    def publish_health(self) -> None:
+        ns = self.tick * self.period_ns
+        msg = DiagnosticArray()
+        msg.header.stamp = stamp(ns)
+        summary = DiagnosticStatus(level=DiagnosticStatus.OK, name='sim', hardware_id='sim',
+                                   message='running' if self.started else 'waiting to start')
+        summary.values = [KeyValue(key='sim_time', value=f'{ns * 1e-9:.3f}'),
+                          KeyValue(key='tick', value=str(self.tick)),
+                          KeyValue(key='final_tick', value=str(self.final_tick)),
+                          KeyValue(key='real_time_factor', value=f'{self.real_time_factor():.3f}'),
+                          KeyValue(key='deadline_misses', value=str(int(self.deadline_misses.sum())))]
+        msg.status.append(summary)
+        tilt = np.degrees(np.abs(quat_to_euler(self.state[:, 6:10])[:, :2]).max(axis=1))
+        for i, agent in enumerate(self.agents):
+            status = DiagnosticStatus(level=DiagnosticStatus.OK, name=agent, hardware_id=agent,
+                                      message='ok')
+            x, y, z = self.state[i, 0:3]
+            status.values = [KeyValue(key='position', value=f'{x:.6f} {y:.6f} {z:.6f}'),
+                             KeyValue(key='tilt_deg', value=f'{tilt[i]:.3f}'),
+                             KeyValue(key='last_command_tick', value=str(self.last_command_tick[i])),
+                             KeyValue(key='rejected_commands', value=str(self.rejected[i])),
+                             KeyValue(key='deadline_misses', value=str(self.deadline_misses[i]))]
+            msg.status.append(status)
+        self.health_pub.publish(msg)
+
+
+def main(args: list[str] | None = None) -> int:
+    return run(SimNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,337 @@
+"""``formation fly``: run a scenario as a multi-process ROS 2 system.
+
+Validates the scenario, writes the run's ``params.yaml`` (every node's parameters, so
+each node can be started by hand the same way), starts the recorder, the simulator,
+the leader and one agent per vehicle with ``ros2 run`` (each in its own process group),
+waits until the graph shows everything connected, starts the simulator, shows progress,
+and stops everything at the end, on Ctrl-C or SIGTERM, or when a node fails.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import json
+import os
+import signal
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.experimental import EventsExecutor
+from rclpy.signals import SignalHandlerOptions
+from std_srvs.srv import Trigger
+
+from formation_core.formation import formation_errors
+from formation_core.scenario import Scenario
+from formation_interfaces.msg import Event
+from formation_ros import params as P
+from formation_ros import qos, topics
+from formation_tools import processes
+from formation_tools.run_metadata import run_metadata
+
+DOMAIN_LOCKS = Path('/tmp/formation-domains')
+DOMAIN_RANGE = range(1, 102)
+"""ROS_DOMAIN_ID values formation picks from (0, the default, is left to other software)."""
+
+
+class FlyError(RuntimeError):
+    """A run that could not be flown; the message names the culprit."""
+
+
+@dataclass(frozen=True)
+class FlyOptions:
+    out_dir: Path
+    rate: float = 0.0
+    """real-time factor for lockstep pacing; 0 = as fast as possible"""
+    realtime: bool = False
+    domain: int | None = None
+    ready_timeout: float = 60.0
+    """[s] longest wait for the graph to come up"""
+    stall_timeout: float = 30.0
+    """[s] longest time without simulation progress before the run is declared stalled"""
+    discovery_range: str = 'LOCALHOST'
+
+
+class DomainLock:
+    """Holds an advisory lock on one ROS domain id for the life of a run."""
+
+    def __init__(self, requested: int | None) -> None:
+        DOMAIN_LOCKS.mkdir(parents=True, exist_ok=True)
+        candidates = [requested] if requested is not None else list(DOMAIN_RANGE)
+        for domain in candidates:
+            handle = open(DOMAIN_LOCKS / f'{domain}.lock', 'w')
+            try:
+                fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                handle.close()
+                continue
+            self.domain, self._handle = domain, handle
+            return
+        if requested is not None:
+            raise FlyError(f'--domain {requested}: another formation run on this machine uses it')
+        raise FlyError('every ROS domain formation uses (1-101) is taken by a running flight')
+
+    def release(self) -> None:
+        self._handle.close()
+
+
+def node_names(scenario: Scenario) -> list[str]:
+    names = ['/recorder', '/sim'] + [f'/{a}/agent' for a in scenario.agents]
+    if scenario.leader is not None:
+        names.insert(2, '/leader')
+    return names
+
+
+def recorded_topics(scenario: Scenario) -> list[str]:
+    """Topics the recorder must have subscribed before the simulator may start."""
+    out = [topics.CLOCK, topics.HEALTH, topics.EVENTS]
+    for agent in scenario.agents:
+        out += [topics.vehicle_topic(agent, t) for t in (topics.ODOM, topics.CMD, topics.CONSENSUS)]
+    if scenario.leader is not None:
+        out += [topics.REFERENCE, topics.vehicle_topic(scenario.leader, topics.CENTROID_INPUT)]
+    return out
+
+
+def _children(scenario: Scenario, run_dir: Path, params_path: Path, meta_path: Path,
+              use_sim_time: bool) -> list[processes.Child]:
+    logs = run_dir / 'logs'
+    sim_time = ['-p', f'use_sim_time:={"true" if use_sim_time else "false"}']
+    common = ['--params-file', str(params_path)]
+    kids = [processes.Child('/recorder', [
+        'ros2', 'run', 'formation_log', 'recorder', '--ros-args', '-p',
+        f'output:={run_dir / "run.mcap"}', '-p', f'metadata_file:={meta_path}',
+        '-p', f'compression:={scenario.logging.compression}',
+        '-p', f'chunk_size:={scenario.logging.chunk_size}', *sim_time], logs / 'recorder.log')]
+    kids.append(processes.Child('/sim', ['ros2', 'run', 'formation_sim', 'sim', '--ros-args',
+                                         *common], logs / 'sim.log'))
+    if scenario.leader is not None:
+        kids.append(processes.Child('/leader', ['ros2', 'run', 'formation_leader', 'leader',
+                                                '--ros-args', *common, *sim_time],
+                                    logs / 'leader.log'))
+    for agent in scenario.agents:
+        kids.append(processes.Child(f'/{agent}/agent', [
+            'ros2', 'run', 'formation_agent', 'agent', '--ros-args', '-r', f'__ns:=/{agent}',
+            *common, *sim_time], logs / f'{agent}.log'))
+    return kids
+
+
+class _Observer:
+    """The orchestrator's own hidden node: it watches the graph and the run's health."""
+
+    def __init__(self) -> None:
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, signal_handler_options=SignalHandlerOptions.NO,
+                   args=['--ros-args', '--disable-rosout-logs'])
+        self.node = rclpy.create_node('_formation_orchestrator', context=self.context,
+                                      start_parameter_services=False)
+        self.executor = EventsExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.health: DiagnosticArray | None = None
+        self.events: list = []
+        self.node.create_subscription(DiagnosticArray, topics.HEALTH,
+                                      lambda m: setattr(self, 'health', m), qos.EVENTS)
+        self.node.create_subscription(Event, topics.EVENTS, self.events.append, qos.EVENTS)
+
+    def spin(self, seconds: float) -> None:
+        self.executor.spin_once(timeout_sec=seconds)
+
+    def missing(self, scenario: Scenario) -> list[str]:
+        """What the graph does not show yet, in words."""
+        present = {ns.rstrip('/') + '/' + n for n, ns in self.node.get_node_names_and_namespaces()}
+        gaps = [f'node {n}' for n in node_names(scenario) if n not in present]
+        if gaps:
+            return gaps
+        for topic in recorded_topics(scenario):
+            subs = self.node.get_subscriptions_info_by_topic(topic)
+            if not any(s.node_name == 'recorder' for s in subs):
+                gaps.append(f'the recorder on {topic}')
+        for agent in scenario.agents:
+            pubs = self.node.get_publishers_info_by_topic(topics.vehicle_topic(agent, topics.CMD))
+            if not any(p.node_namespace == f'/{agent}' for p in pubs):
+                gaps.append(f'the command publisher of {agent}')
+        return gaps
+
+    def start_simulator(self, limit: float) -> bool:
+        client = self.node.create_client(Trigger, '/sim/start')
+        deadline = time.monotonic() + limit
+        while not client.service_is_ready():
+            if time.monotonic() > deadline:
+                return False
+            self.spin(0.05)
+        future = client.call_async(Trigger.Request())
+        while not future.done():
+            if time.monotonic() > deadline:
+                return False
+            self.spin(0.05)
+        return bool(future.result().success)
+
+    def close(self) -> None:
+        self.node.destroy_node()
+        self.executor.shutdown(timeout_sec=0.0)
+        rclpy.try_shutdown(context=self.context)
+
+
+def _health_values(health) -> tuple[dict[str, str], dict[str, dict[str, str]]]:
+    statuses = {s.name: {kv.key: kv.value for kv in s.values} for s in health.status}
+    return statuses.pop('sim', {}), statuses
+
+
+class _Progress:
+    """One status line: simulation time, real-time factor, live formation error."""
+
+    def __init__(self, scenario: Scenario) -> None:
+        self.scenario = scenario
+        self.tty = sys.stdout.isatty()
+        self.last_print = 0.0
+
+    def show(self, health, final: bool = False) -> None:
+        sim, vehicles = _health_values(health)
+        try:
+            pos = np.array([[float(v) for v in vehicles[a]['position'].split()]
+                            for a in self.scenario.agents])
+        except (KeyError, ValueError):
+            return
+        err = float(formation_errors(pos[None], self.scenario.offsets).max())
+        line = (f't = {float(sim.get("sim_time", 0)):7.2f} / {self.scenario.timing.duration:g} s   '
+                f'real-time factor {float(sim.get("real_time_factor", 0)):5.2f}x   '
+                f'formation error {err:.3e} m')
+        now = time.monotonic()
+        if self.tty:
+            print('\r' + line, end='\n' if final else '', flush=True)
+        elif final or now - self.last_print >= 5.0:
+            print(line, flush=True)
+            self.last_print = now
+
+
+def fly(scenario: Scenario, options: FlyOptions) -> int:
+    """Fly ``scenario``; returns the exit code (0 success, 1 a node failed or the run stalled)."""
+    run_dir = options.out_dir
+    try:
+        run_dir.mkdir(parents=True, exist_ok=True)
+        probe = run_dir / '.write-test'
+        probe.write_text('ok')
+        probe.unlink()
+    except OSError as exc:
+        raise FlyError(f'output directory {run_dir}: not writable ({exc.strerror or exc})') from None
+    lockstep = not options.realtime
+    rate = options.rate if options.rate > 0 else (1.0 if options.realtime else 0.0)
+    params_path = run_dir / 'params.yaml'
+    params_path.write_text(P.params_file_text(P.scenario_params(scenario, lockstep=lockstep,
+                                                                rate=rate, autostart=False)))
+    meta_path = run_dir / 'metadata.json'
+    meta_path.write_text(json.dumps(run_metadata(scenario, 'fly lockstep' if lockstep
+                                                 else 'fly free-running'), indent=1))
+    (run_dir / 'scenario.yaml').write_text(scenario.source_text)
+
+    lock = DomainLock(options.domain)
+    env = dict(os.environ)
+    env.update({'ROS_DOMAIN_ID': str(lock.domain), 'PYTHONUNBUFFERED': '1',
+                'RCUTILS_COLORIZED_OUTPUT': '0',
+                'ROS_AUTOMATIC_DISCOVERY_RANGE': options.discovery_range})
+    os.environ.update({k: env[k] for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE')})
+    print(f'formation fly: {scenario.name}, {scenario.n_agents} agents, '
+          f'{"lockstep" if lockstep else "free-running"}, '
+          f'{"as fast as possible" if rate == 0 else f"{rate:g}x real time"}')
+    print(f'ROS_DOMAIN_ID={lock.domain}')
+    print(f'join from another shell:  export ROS_DOMAIN_ID={lock.domain} '
+          f'ROS_AUTOMATIC_DISCOVERY_RANGE={options.discovery_range}; '
+          f'source {Path(os.environ.get("FORMATION_WS", "ros2_ws")) / "install" / "setup.bash"}')
+
+    stop_request: list[str] = []
+
+    def on_signal(signum, _frame):
+        stop_request.append(signal.Signals(signum).name)
+
+    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    children = _children(scenario, run_dir, params_path, meta_path, use_sim_time=True)
+    observer = None
+    failure = ''
+    try:
+        for child in children:
+            processes.start(child, env)
+        observer = _Observer()
+        failure = _wait_ready(observer, scenario, children, options, stop_request)
+        if not failure and not stop_request:
+            if not observer.start_simulator(options.ready_timeout):
+                failure = 'the simulator did not accept ~/start'
+        if not failure and not stop_request:
+            failure = _watch_flight(observer, scenario, children, options, stop_request)
+    finally:
+        sim = next(c for c in children if c.name == '/sim')
+        others = [c for c in children if c.name not in ('/sim', '/recorder')]
+        processes.stop([sim] + others)
+        processes.stop([c for c in children if c.name == '/recorder'], grace=10.0)
+        if observer is not None:
+            observer.close()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+        lock.release()
+
+    print('nodes:')
+    for child in children:
+        print(f'  {processes.describe_exit(child)}')
+    bad = [c for c in children if (c.poll() or 0) != 0]
+    if stop_request:
+        print(f'formation fly: stopped by {stop_request[0]}; everything was shut down', file=sys.stderr)
+        return 130
+    if failure:
+        print(f'formation fly: {failure}', file=sys.stderr)
+        return 1
+    if bad:
+        print('formation fly: failed nodes: ' + ', '.join(c.name for c in bad)
+              + f' (logs in {run_dir / "logs"})', file=sys.stderr)
+        return 1
+    return 0
+
+
+def _wait_ready(observer: _Observer, scenario: Scenario, children: list[processes.Child],
+                options: FlyOptions, stop_request: list[str]) -> str:
+    deadline = time.monotonic() + options.ready_timeout
+    gaps = ['everything']
+    while not stop_request:
+        gaps = observer.missing(scenario)
+        if not gaps:
+            return ''
+        dead = [c for c in children if c.poll() is not None]
+        if dead:
+            return 'a node exited before the run started: ' + '; '.join(
+                processes.describe_exit(c) + f' (log: {c.log_path})' for c in dead)
+        if time.monotonic() > deadline:
+            return (f'not ready after {options.ready_timeout:g} s; never appeared: '
+                    + ', '.join(gaps[:8]) + (' ...' if len(gaps) > 8 else ''))
+        observer.spin(0.1)
+    return ''
+
+
+def _watch_flight(observer: _Observer, scenario: Scenario, children: list[processes.Child],
+                  options: FlyOptions, stop_request: list[str]) -> str:
+    sim = next(c for c in children if c.name == '/sim')
+    progress = _Progress(scenario)
+    last_tick, last_change = -1, time.monotonic()
+    while not stop_request:
+        observer.spin(0.2)
+        code = sim.poll()
+        if observer.health is not None:
+            progress.show(observer.health, final=code is not None)
+            tick = int(_health_values(observer.health)[0].get('tick', -1))
+            if tick != last_tick:
+                last_tick, last_change = tick, time.monotonic()
+        if code is not None:
+            return '' if code == 0 else f'the simulator failed: {processes.describe_exit(sim)}'
+        dead = [c for c in children if c is not sim and c.poll() is not None]
+        if dead:
+            return 'node died during the flight: ' + '; '.join(
+                processes.describe_exit(c) + f' (log: {c.log_path})' for c in dead)
+        if time.monotonic() - last_change > options.stall_timeout:
+            waiting = ''
+            if observer.health is not None:
+                _, vehicles = _health_values(observer.health)
+                late = [a for a in scenario.agents
+                        if int(vehicles.get(a, {}).get('last_command_tick', -1)) < last_tick]
+                waiting = f'; no command for tick {last_tick} from ' + ', '.join(late) if late else ''
+            return f'no simulation progress for {options.stall_timeout:g} s at tick {last_tick}{waiting}'
+    return ''
