@@ -93,3 +93,17 @@ def test_euler_quaternion_round_trip():
     rng = np.random.default_rng(11)
     euler = rng.uniform([-1.5, -1.5, -3.1], [1.5, 1.5, 3.1], (100, 3))
     assert np.allclose(quat_to_euler(euler_to_quat(euler)), euler, atol=1e-12)
+
+
+def test_compiled_rk4_equals_the_numpy_reference():
+    rng = np.random.default_rng(9)
+    n = 50
+    state = hover_state(rng.normal(size=(n, 3)))
+    state[:, 3:6] = rng.normal(size=(n, 3))
+    state[:, 6:10] = euler_to_quat(rng.uniform(-0.8, 0.8, (n, 3)))
+    state[:, 10:13] = rng.normal(size=(n, 3))
+    wrench = Wrench(rng.uniform(0.0, 0.5, n), rng.uniform(-1e-4, 1e-4, (n, 3)))
+    wind = rng.normal(scale=0.01, size=(n, 3))
+    fast = Multirotor(PARAMS, 1e-3, compiled=True).step(state, wrench, 0.05, wind)
+    slow = Multirotor(PARAMS, 1e-3, compiled=False).step(state, wrench, 0.05, wind)
+    assert np.abs(fast - slow).max() < 1e-12

@@ -137,13 +137,26 @@ class Multirotor:
 
     ``physics_dt`` [s] is the RK4 step; :meth:`step` advances a longer interval
     (a control period) in whole RK4 steps with the wrench held (zero-order hold).
+    With ``compiled`` (the default when numba is installed) the loop runs as machine
+    code (:mod:`formation_core.fast_dynamics`), otherwise as numpy (:func:`rk4_step`).
     """
 
-    def __init__(self, params: VehicleParams, physics_dt: float) -> None:
+    def __init__(self, params: VehicleParams, physics_dt: float,
+                 compiled: bool | None = None) -> None:
         if physics_dt <= 0.0:
             raise ValueError(f'physics_dt must be > 0 (got {physics_dt})')
         self.params = params
         self.physics_dt = physics_dt
+        self._compiled = None
+        if compiled is None or compiled:
+            try:
+                from formation_core.fast_dynamics import rk4_steps
+            except ImportError:
+                if compiled:
+                    raise
+            else:
+                self._compiled = rk4_steps
+        self._inertia = np.asarray(params.inertia, dtype=float)
 
     def step(self, state: np.ndarray, wrench: Wrench, duration: float,
              external_force: np.ndarray | None = None) -> np.ndarray:
@@ -152,6 +165,14 @@ class Multirotor:
         if substeps < 1 or abs(substeps * self.physics_dt - duration) > 1e-9 * duration:
             raise ValueError(f'duration {duration} s is not a whole number of physics steps '
                              f'of {self.physics_dt} s')
+        if self._compiled is not None:
+            force = (np.zeros((state.shape[0], 3)) if external_force is None
+                     else np.ascontiguousarray(external_force, dtype=float))
+            return self._compiled(np.ascontiguousarray(state, dtype=float),
+                                  np.ascontiguousarray(wrench.thrust, dtype=float),
+                                  np.ascontiguousarray(wrench.torque, dtype=float),
+                                  self.physics_dt, substeps, self.params.mass, self._inertia,
+                                  self.params.gravity, force)
         for _ in range(substeps):
             state = rk4_step(state, wrench.thrust, wrench.torque, self.physics_dt,
                              self.params, external_force)

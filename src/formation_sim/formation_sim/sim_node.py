@@ -40,6 +40,9 @@ from formation_ros import qos, topics
 from formation_ros.conversions import command_from_wrench, event, odometry, stamp, stamp_ns
 from formation_ros.spin import run
 
+MAX_CATCH_UP = 5
+"""Most ticks a paced lockstep run may run back to back after falling behind."""
+
 
 class SimNode(Node):
     """The simulator; see the module docstring for its topics and timing."""
@@ -82,7 +85,8 @@ class SimNode(Node):
         self.rejected = np.zeros(n, dtype=np.int64)
         self.deadline_misses = np.zeros(n, dtype=np.int64)
         self.wall_start = 0.0
-        self.due = True
+        self.credit = 1
+        """ticks the pacing timer allows now; unpaced runs never run out"""
 
         self.clock_pub = self.create_publisher(ClockMsg, topics.CLOCK, qos.CLOCK)
         self.health_pub = self.create_publisher(DiagnosticArray, topics.HEALTH, qos.EVENTS)
@@ -97,12 +101,12 @@ class SimNode(Node):
         self.health_timer = self.create_timer(p['health_period'], self.publish_health, clock=wall)
         self.start_timer = self.create_timer(0.05, self.check_autostart, clock=wall) \
             if self.autostart else None
-        tick_wall = self.control_dt / self.rate if self.rate > 0.0 else None
         self.pace_timer = None
-        if tick_wall is not None:
-            self.pace_timer = self.create_timer(tick_wall, self.on_pace, clock=wall)
+        if self.rate > 0.0:
+            self.pace_timer = self.create_timer(self.control_dt / self.rate, self.on_pace,
+                                                clock=wall)
             self.pace_timer.cancel()
-            self.due = False
+            self.credit = 0
 
     # -- start -----------------------------------------------------------------------------
     def check_autostart(self) -> None:
@@ -163,13 +167,14 @@ class SimNode(Node):
         if not self.lockstep:
             self.advance_free_running()
             return
-        self.due = True
-        self.pace_timer.cancel()
+        # the timer keeps its own schedule; a late tick may catch up a few periods
+        self.credit = min(self.credit + 1, MAX_CATCH_UP)
         self.try_advance()
 
     def try_advance(self) -> None:
         commands = self.pending.get(self.tick)
-        if not self.started or commands is None or len(commands) < len(self.agents) or not self.due:
+        if not self.started or commands is None or len(commands) < len(self.agents) \
+                or self.credit <= 0:
             return
         del self.pending[self.tick]
         for i, (thrust, torque) in commands.items():
@@ -181,8 +186,7 @@ class SimNode(Node):
                                           self.control_dt)
         self.tick += 1
         if self.pace_timer is not None:
-            self.due = False
-            self.pace_timer.reset()
+            self.credit -= 1
         self.publish_tick()
         if self.tick in self.pending:
             self.try_advance()

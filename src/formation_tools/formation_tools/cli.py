@@ -118,6 +118,55 @@ def cmd_fly(args: argparse.Namespace) -> int:
     return code
 
 
+def compare_logs(path_a: Path, path_b: Path) -> dict[str, float | int | list[str]]:
+    """Max position difference [m] of the odometry two logs share (same topic, same stamp)."""
+    a, b = read_odometry(path_a), read_odometry(path_b)
+    common = sorted(set(a) & set(b))
+    if not common:
+        raise LogError(f'{path_a} and {path_b} share no odometry topic')
+    worst, samples = 0.0, 0
+    for topic in common:
+        stamps, ia, ib = np.intersect1d(a[topic].stamps, b[topic].stamps, return_indices=True)
+        if len(stamps):
+            diff = np.linalg.norm(a[topic].positions[ia] - b[topic].positions[ib], axis=1)
+            worst = max(worst, float(diff.max()))
+        samples += len(stamps)
+    return {'max_position_difference_m': worst, 'samples': samples, 'topics': common,
+            'only_in_a': sorted(set(a) - set(b)), 'only_in_b': sorted(set(b) - set(a)),
+            'unmatched_samples': sum(len(a[t].stamps) + len(b[t].stamps) for t in common) - 2 * samples}
+
+
+def cmd_compare(args: argparse.Namespace) -> int:
+    result = compare_logs(Path(args.run_a), Path(args.run_b))
+    print(f'compared {result["samples"]} odometry samples on {len(result["topics"])} topics')
+    print(f'max position difference: {result["max_position_difference_m"]:.3e} m')
+    for key in ('only_in_a', 'only_in_b'):
+        if result[key]:
+            print(f'{key.replace("_", " ")}: {", ".join(result[key])}')
+    if result['unmatched_samples']:
+        print(f'samples with no counterpart: {result["unmatched_samples"]}')
+    if args.tolerance is not None and (result['max_position_difference_m'] > args.tolerance
+                                       or result['unmatched_samples']):
+        print(f'DIFFERENT: beyond the tolerance {args.tolerance:g} m or not the same samples')
+        return EXIT_FAILED
+    return EXIT_OK
+
+
+def cmd_params(args: argparse.Namespace) -> int:
+    from formation_ros.params import params_file_text, scenario_params
+    scenario = _load(args.scenario)
+    text = params_file_text(scenario_params(scenario, lockstep=not args.realtime,
+                                            rate=args.rate, autostart=True))
+    if args.out:
+        Path(args.out).write_text(text)
+        print(f'wrote {args.out}: start the nodes with  ros2 run PKG EXE --ros-args '
+              f'--params-file {args.out} (agents: -r __ns:=/<agent>; all but the sim: '
+              '-p use_sim_time:=true)')
+    else:
+        sys.stdout.write(text)
+    return EXIT_OK
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog='formation', description=__doc__.split('\n')[0])
     sub = parser.add_subparsers(dest='command', required=True, metavar='COMMAND')
@@ -142,6 +191,19 @@ def build_parser() -> argparse.ArgumentParser:
     fl.add_argument('--ready-timeout', type=float, default=60.0,
                     help='longest wait for every node to appear [s] (default 60)')
     fl.set_defaults(func=cmd_fly)
+
+    prm = sub.add_parser('params', help='write the ROS parameters file of a scenario\'s nodes')
+    prm.add_argument('scenario', help='scenario YAML file')
+    prm.add_argument('--out', help='file to write (default: standard output)')
+    prm.add_argument('--rate', type=float, default=0.0, help='simulator real-time factor (0: unpaced)')
+    prm.add_argument('--realtime', action='store_true', help='free-running instead of lockstep')
+    prm.set_defaults(func=cmd_params)
+
+    cmp_ = sub.add_parser('compare', help='max trajectory difference of two logs')
+    cmp_.add_argument('run_a', help='first run.mcap')
+    cmp_.add_argument('run_b', help='second run.mcap')
+    cmp_.add_argument('--tolerance', type=float, help='exit 1 when the difference exceeds it [m]')
+    cmp_.set_defaults(func=cmd_compare)
     return parser
 
 

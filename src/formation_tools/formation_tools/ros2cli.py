@@ -4,8 +4,11 @@
 [--field F]``, ``ros2 topic hz TOPIC``, ``ros2 topic info TOPIC [-v]``, ``ros2 node list``,
 ``ros2 param list|get|set NODE ...``. Output and error messages follow ros2cli's. It is
 installed as ``ros2`` only where no real ros2cli exists (scripts/install_ros2_shim.py).
-There is no daemon: each call discovers the graph itself, waiting until it stops
-changing (bounded). rclpy is imported only by the verbs that need it, so that
+There is no daemon: each call discovers the graph itself, waiting until it has not
+changed for GRAPH_SETTLE seconds (bounded by GRAPH_LIMIT). With localhost-only
+discovery a new participant reaches some peers only at their next announcement,
+about a second apart, so listing verbs take 2-3 s; verbs on one topic return as
+soon as that topic is seen. rclpy is imported only by the verbs that need it, so that
 ``ros2 run`` execs its node without paying for it.
 """
 
@@ -22,10 +25,12 @@ from typing import Any
 
 import yaml
 
-GRAPH_SETTLE = 0.5
+GRAPH_SETTLE = 2.0
 """[s] the graph must stay unchanged this long to count as discovered"""
-GRAPH_LIMIT = 3.0
+GRAPH_LIMIT = 6.0
 """[s] longest discovery wait"""
+UNKNOWN_NODE = '_NODE_NAME_UNKNOWN_'
+"""rmw's node name of an endpoint whose node is not discovered yet"""
 
 
 # -- ros2 run ------------------------------------------------------------------------------
@@ -91,11 +96,19 @@ class _Session:
         seen = None
         while True:
             now = time.monotonic()
-            graph = (sorted(self.node.get_topic_names_and_types()),
-                     sorted(self.node.get_node_names_and_namespaces()))
+            others = [(n, ns) for n, ns in self.node.get_node_names_and_namespaces()
+                      if n != self.node.get_name()]
+            topics = sorted(self.node.get_topic_names_and_types())
+            graph = (topics, sorted(others))
             if graph != seen:
                 seen, last_change = graph, now
-            if now - last_change >= GRAPH_SETTLE and seen[1] or now - start >= GRAPH_LIMIT:
+            # endpoints are discovered before their node's name: wait until every
+            # endpoint has a known node
+            named = all(info.node_name != UNKNOWN_NODE
+                        for name, _ in topics
+                        for info in (self.node.get_publishers_info_by_topic(name)
+                                     + self.node.get_subscriptions_info_by_topic(name)))
+            if (now - last_change >= GRAPH_SETTLE and others and named) or now - start >= GRAPH_LIMIT:
                 return
             self.spin(0.05)
 

@@ -1,0 +1,73 @@
+"""Helpers for tests with real node processes: own ROS domain, bounded waits, cleanup."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import yaml
+
+from conftest import CONFIG
+
+_NEXT_DOMAIN = [150 + os.getpid() % 40]
+
+
+def fresh_domain() -> int:
+    """A ROS domain for one test (150-229; formation fly's own picks are 1-101)."""
+    _NEXT_DOMAIN[0] = 150 + (_NEXT_DOMAIN[0] - 149) % 80
+    return _NEXT_DOMAIN[0]
+
+
+def ros_env(domain: int) -> dict[str, str]:
+    env = dict(os.environ)
+    env.update({'ROS_DOMAIN_ID': str(domain), 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
+                'PYTHONUNBUFFERED': '1'})
+    return env
+
+
+def short_scenario(tmp_path: Path, duration: float, name: str = 'paper_cyclic') -> Path:
+    data = yaml.safe_load((CONFIG / f'{name}.yaml').read_text())
+    data['timing']['duration'] = duration
+    path = tmp_path / f'{name}_{duration:g}s.yaml'
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    return path
+
+
+def processes_mentioning(text: str) -> list[str]:
+    """Command lines of live processes that contain ``text`` (zombies excluded)."""
+    out = []
+    for entry in Path('/proc').iterdir():
+        if not entry.name.isdigit() or int(entry.name) == os.getpid():
+            continue
+        try:
+            stat = (entry / 'stat').read_text()
+            if stat.rsplit(')', 1)[1].split()[0] == 'Z':
+                continue
+            cmd = (entry / 'cmdline').read_bytes().replace(b'\0', b' ').decode(errors='replace')
+        except OSError:
+            continue
+        if text in cmd:
+            out.append(cmd)
+    return out
+
+
+def wait_for(predicate, limit: float, what: str, step: float = 0.1):
+    deadline = time.monotonic() + limit
+    while time.monotonic() < deadline:
+        value = predicate()
+        if value:
+            return value
+        time.sleep(step)
+    raise AssertionError(f'timed out after {limit:g} s waiting for {what}')
+
+
+def terminate(process: subprocess.Popen) -> None:
+    if process.poll() is None:
+        try:
+            os.killpg(process.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+        process.wait(timeout=10)

@@ -1,0 +1,198 @@
+"""The distributed system over real DDS: real processes, own ROS domain per test."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import time
+
+import numpy as np
+import pytest
+
+from formation_core.formation import formation_errors
+from formation_core.scenario import load_scenario
+from formation_log.reader import read_odometry
+
+from conftest import CONFIG
+from ros_helpers import (fresh_domain, processes_mentioning, ros_env, short_scenario, terminate,
+                         wait_for)
+
+
+def fly(scenario, out, *extra, timeout=240):
+    return subprocess.run(['formation', 'fly', str(scenario), '--out', str(out),
+                           '--domain', str(fresh_domain()), *extra],
+                          capture_output=True, text=True, timeout=timeout)
+
+
+@pytest.fixture(scope='module')
+def paper_flight(tmp_path_factory):
+    """The paper scenario flown by `formation fly`, and the same run in process."""
+    root = tmp_path_factory.mktemp('paper')
+    run = fly(CONFIG / 'paper_cyclic.yaml', root / 'fly')
+    sim = subprocess.run(['formation', 'simulate', str(CONFIG / 'paper_cyclic.yaml'), '--out',
+                          str(root / 'sim')], capture_output=True, text=True, timeout=240)
+    return root, run, sim
+
+
+def test_fly_converges_with_separate_processes_and_leaves_none(paper_flight):
+    root, run, _ = paper_flight
+    assert run.returncode == 0, run.stdout + run.stderr
+    # six node processes: recorder, sim, leader, three agents, each with its own log
+    logs = sorted(p.name for p in (root / 'fly' / 'logs').iterdir())
+    assert logs == ['leader.log', 'recorder.log', 'sim.log', 'uav1.log', 'uav2.log', 'uav3.log']
+    for node in ('/sim', '/leader', '/recorder', '/uav1/agent', '/uav2/agent', '/uav3/agent'):
+        assert f'{node}: exited with code 0' in run.stdout
+    assert processes_mentioning(str(root / 'fly')) == []
+    scenario = load_scenario(CONFIG / 'paper_cyclic.yaml')
+    tracks = read_odometry(root / 'fly' / 'run.mcap')
+    pos = np.stack([tracks[f'/{a}/odom'].positions for a in scenario.agents], axis=1)
+    t = tracks['/uav1/odom'].stamps * 1e-9
+    assert len(t) == 3001
+    err = formation_errors(pos, scenario.offsets).max(axis=1)
+    assert err[t >= 20.0].max() < 0.01 and err[0] > 1.0
+
+
+def test_lockstep_run_equals_the_in_process_engine(paper_flight):
+    root, run, sim = paper_flight
+    assert run.returncode == 0 and sim.returncode == 0, sim.stderr
+    out = subprocess.run(['formation', 'compare', str(root / 'fly' / 'run.mcap'),
+                          str(root / 'sim' / 'run.mcap'), '--tolerance', '1e-6'],
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stdout
+    assert 'compared 9003 odometry samples' in out.stdout
+    diff = float(out.stdout.split('max position difference:')[1].split()[0])
+    assert diff <= 1e-6
+
+
+def test_two_lockstep_runs_are_identical(tmp_path):
+    scenario = short_scenario(tmp_path, 4.0)
+    a, b = fly(scenario, tmp_path / 'a'), fly(scenario, tmp_path / 'b')
+    assert a.returncode == 0 and b.returncode == 0, a.stderr + b.stderr
+    out = subprocess.run(['formation', 'compare', str(tmp_path / 'a' / 'run.mcap'),
+                          str(tmp_path / 'b' / 'run.mcap'), '--tolerance', '0'],
+                         capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stdout
+    assert 'max position difference: 0.000e+00 m' in out.stdout
+
+
+def test_fly_rejects_an_invalid_scenario_before_starting_anything(tmp_path):
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text((CONFIG / 'paper_cyclic.yaml').read_text().replace('lambda: 1.0', 'lambda: -1.0'))
+    out = fly(bad, tmp_path / 'run')
+    assert out.returncode == 2 and 'gains.lambda: must be > 0' in out.stderr
+    assert not (tmp_path / 'run').exists()
+
+
+def test_nodes_started_by_hand_with_a_params_file_join_and_fly(tmp_path):
+    """The params file of a scenario starts each node by hand; the late agent joins the
+    running graph (the simulator waits for it) and the flight completes as in process."""
+    scenario = short_scenario(tmp_path, 3.0)
+    params = tmp_path / 'params.yaml'
+    assert subprocess.run(['formation', 'params', str(scenario), '--out', str(params)],
+                          capture_output=True, timeout=60).returncode == 0
+    env = ros_env(fresh_domain())
+    base = ['--ros-args', '--params-file', str(params)]
+    sim_time = ['-p', 'use_sim_time:=true']
+    procs = []
+    try:
+        sim = subprocess.Popen(['ros2', 'run', 'formation_sim', 'sim', *base], env=env,
+                               stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                               start_new_session=True)
+        procs.append(sim)
+        for cmd in (['formation_leader', 'leader', *base, *sim_time],
+                    ['formation_agent', 'agent', *base, '-r', '__ns:=/uav1', *sim_time],
+                    ['formation_agent', 'agent', *base, '-r', '__ns:=/uav2', *sim_time]):
+            procs.append(subprocess.Popen(['ros2', 'run', *cmd], env=env, start_new_session=True,
+                                          stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+        time.sleep(0.0)
+        assert sim.poll() is None
+        late = subprocess.Popen(['ros2', 'run', 'formation_agent', 'agent', *base, '-r',
+                                 '__ns:=/uav3', *sim_time], env=env, start_new_session=True,
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        procs.append(late)
+        out, _ = sim.communicate(timeout=120)
+        assert sim.returncode == 0, out
+        assert 'run_started: 3 vehicles, lockstep' in out
+        assert 'run_complete: 300 ticks' in out
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                os.killpg(p.pid, signal.SIGINT)
+        for p in procs:
+            try:
+                p.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                terminate(p)
+
+
+def test_ros2_cli_works_from_a_second_shell_and_ctrl_c_leaves_nothing(tmp_path):
+    scenario = short_scenario(tmp_path, 600.0)
+    domain = fresh_domain()
+    run_dir = tmp_path / 'live'
+    orchestrator = subprocess.Popen(['formation', 'fly', str(scenario), '--out', str(run_dir),
+                                     '--rate', '1.0', '--domain', str(domain)],
+                                    stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                    start_new_session=True)
+    env = ros_env(domain)
+
+    def ros2(*args, limit=60):
+        return subprocess.run(['ros2', *args], env=env, capture_output=True, text=True, timeout=limit)
+
+    try:
+        wait_for(lambda: (run_dir / 'logs' / 'sim.log').is_file()
+                 and 'run_started' in (run_dir / 'logs' / 'sim.log').read_text(), 90, 'the run to start')
+        echo = ros2('topic', 'echo', '/uav1/odom', '--once')
+        assert echo.returncode == 0, echo.stderr
+        assert 'child_frame_id: uav1/base_link' in echo.stdout
+        assert 'frame_id: world' in echo.stdout and echo.stdout.rstrip().endswith('---')
+        assert 'orientation:' in echo.stdout and 'covariance:' in echo.stdout
+        field = ros2('topic', 'echo', '/uav2/odom', '--once', '--field', 'pose.pose.position')
+        assert field.returncode == 0 and 'x: ' in field.stdout and 'orientation' not in field.stdout
+        topics = ros2('topic', 'list', '-t').stdout.splitlines()
+        assert '/uav1/odom [nav_msgs/msg/Odometry]' in topics
+        assert '/uav3/consensus [formation_interfaces/msg/ConsensusState]' in topics
+        nodes = ros2('node', 'list').stdout.splitlines()
+        for node in ('/sim', '/leader', '/recorder', '/uav1/agent', '/uav2/agent', '/uav3/agent'):
+            assert node in nodes
+        info = ros2('topic', 'info', '/uav1/cmd', '-v')
+        assert 'Type: geometry_msgs/msg/WrenchStamped' in info.stdout
+        assert 'Publisher count: 1' in info.stdout and 'Node name: agent' in info.stdout
+        assert 'Durability: TRANSIENT_LOCAL' in info.stdout
+        got = ros2('param', 'get', '/uav2/agent', 'neighbours')
+        assert got.stdout.strip() == "String values are: ['uav1']", got.stdout + got.stderr
+        # locality, seen in the graph: each agent subscribes to its in-neighbours' data only
+        for agent, hears in (('uav1', 'uav3'), ('uav2', 'uav1'), ('uav3', 'uav2')):
+            for other in ('uav1', 'uav2', 'uav3'):
+                subs = ros2('topic', 'info', f'/{other}/consensus', '-v').stdout
+                subs = subs.split('Subscription count:')[1]
+                listening = f'Node name: agent\nNode namespace: /{agent}\n' in subs
+                assert listening == (other == hears), (agent, other)
+    finally:
+        os.killpg(orchestrator.pid, signal.SIGINT)
+        try:
+            out, err = orchestrator.communicate(timeout=30)
+        finally:
+            terminate(orchestrator)
+    assert orchestrator.returncode == 130, err
+    assert 'stopped by SIGINT' in err
+    assert processes_mentioning(str(run_dir)) == []
+    # the log was finalized and holds the flight up to the interruption
+    tracks = read_odometry(run_dir / 'run.mcap')
+    assert len(tracks['/uav1/odom'].stamps) > 100
+
+
+def test_ros2_run_reports_unknown_package_and_executable_like_ros2cli():
+    pkg = subprocess.run(['ros2', 'run', 'no_such_pkg', 'x'], capture_output=True, text=True, timeout=30)
+    assert pkg.returncode == 1 and pkg.stderr.strip() == "Package 'no_such_pkg' not found"
+    exe = subprocess.run(['ros2', 'run', 'formation_sim', 'nope'], capture_output=True, text=True,
+                         timeout=30)
+    assert exe.returncode == 1 and exe.stderr.strip() == 'No executable found'
+
+
+def test_fly_writes_params_metadata_and_scenario(paper_flight):
+    root, run, _ = paper_flight
+    meta = json.loads((root / 'fly' / 'metadata.json').read_text())
+    assert meta['scenario_name'] == 'paper_cyclic' and meta['mode'] == 'fly lockstep'
+    assert (root / 'fly' / 'params.yaml').read_text().count('ros__parameters') == 5
