@@ -8,6 +8,7 @@ rosidl installs beside every ``.msg``.
 
 from __future__ import annotations
 
+import importlib
 import json
 import os
 import re
@@ -103,3 +104,9 @@ def type_hash(type_name: str) -> str:
         if entry.get('type_name') == full:
             return entry['hash_string']
     raise DefinitionError(f'no type hash for {full} in its .json')
+
+
+def message_class(type_name: str) -> type:
+    """The Python class of ``pkg/msg/Type`` (ImportError/AttributeError if not installed)."""
+    package, kind, name = type_name.split('/')
+    return getattr(importlib.import_module(f'{package}.{kind}'), name)

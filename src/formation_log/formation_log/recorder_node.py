@@ -14,7 +14,6 @@ see ``formation recover`` for that one.
 
 from __future__ import annotations
 
-import importlib
 import json
 from functools import partial
 from pathlib import Path
@@ -23,14 +22,10 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+from formation_log.definitions import message_class
 from formation_log.writer import RunLogWriter
 from formation_ros import params as P
 from formation_ros.spin import run
-
-
-def message_class(type_name: str) -> type:
-    package, kind, name = type_name.split('/')
-    return getattr(importlib.import_module(f'{package}.{kind}'), name)
 
 
 def adapted_qos(offered: list[QoSProfile]) -> QoSProfile:

@@ -106,21 +106,27 @@ class RunLogWriter:
         """Register a channel for ``topic`` of ``pkg/msg/Type``; returns its id."""
         if topic in self._channels:
             return self._channels[topic]
-        if type_name not in self._schemas:
-            self._schemas[type_name] = self._writer.register_schema(
-                name=type_name, encoding=SchemaEncoding.ROS2,
-                data=full_definition(type_name).encode('utf-8'))
-        qos = qos_yaml(qos_profiles)
-        digest = type_hash(type_name)
-        channel = self._writer.register_channel(
-            topic=topic, message_encoding=MessageEncoding.CDR,
-            schema_id=self._schemas[type_name],
-            metadata={'offered_qos_profiles': qos, 'topic_type_hash': digest})
+        return self.add_raw_topic(topic, type_name, full_definition(type_name).encode('utf-8'),
+                                  {'offered_qos_profiles': qos_yaml(qos_profiles),
+                                   'topic_type_hash': type_hash(type_name)})
+
+    def add_raw_topic(self, topic: str, schema_name: str, schema_data: bytes,
+                      metadata: dict[str, str]) -> int:
+        """Register a channel with a given schema text and channel metadata (recovery)."""
+        if topic in self._channels:
+            return self._channels[topic]
+        if schema_name not in self._schemas:
+            self._schemas[schema_name] = self._writer.register_schema(
+                name=schema_name, encoding=SchemaEncoding.ROS2, data=schema_data)
+        channel = self._writer.register_channel(topic=topic, message_encoding=MessageEncoding.CDR,
+                                                schema_id=self._schemas[schema_name],
+                                                metadata=dict(metadata))
         self._channels[topic] = channel
         self._sequence[topic] = 0
         self._topics[topic] = {'topic_metadata': {
-            'name': topic, 'type': type_name, 'serialization_format': 'cdr',
-            'offered_qos_profiles': qos, 'type_description_hash': digest},
+            'name': topic, 'type': schema_name, 'serialization_format': 'cdr',
+            'offered_qos_profiles': metadata.get('offered_qos_profiles', ''),
+            'type_description_hash': metadata.get('topic_type_hash', '')},
             'message_count': 0}
         return channel
 

@@ -8,8 +8,9 @@ from __future__ import annotations
 
 import numpy as np
 from builtin_interfaces.msg import Time
-from geometry_msgs.msg import PoseStamped, WrenchStamped
+from geometry_msgs.msg import Point, PoseStamped, WrenchStamped
 from nav_msgs.msg import Odometry
+from visualization_msgs.msg import Marker, MarkerArray
 
 from formation_core.agent import NeighbourDatum
 from formation_core.conventions import WORLD_FRAME, body_frame
@@ -114,3 +115,35 @@ def reference_pose(position: np.ndarray, ns: int) -> PoseStamped:
     msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = (float(v) for v in position)
     msg.pose.orientation.w = 1.0
     return msg
+
+
+def vehicle_markers(agents: list[str], positions: np.ndarray, edges: list[tuple[int, int]],
+                    ns: int) -> MarkerArray:
+    """Spheres and names of the vehicles and lines of the graph edges, in ``world``."""
+    out = MarkerArray()
+    when = stamp(ns)
+    for i, agent in enumerate(agents):
+        x, y, z = (float(v) for v in positions[i])
+        for kind, mtype, scale, dz in (('vehicles', Marker.SPHERE, 0.12, 0.0),
+                                       ('labels', Marker.TEXT_VIEW_FACING, 0.12, 0.15)):
+            m = Marker(ns=kind, id=i, type=mtype, action=Marker.ADD)
+            m.header.stamp, m.header.frame_id = when, WORLD_FRAME
+            m.pose.position.x, m.pose.position.y, m.pose.position.z = x, y, z + dz
+            m.pose.orientation.w = 1.0
+            m.scale.x = m.scale.y = m.scale.z = scale
+            m.color.r, m.color.g, m.color.b, m.color.a = (0.1, 0.4, 0.9, 1.0) if dz == 0 else (1.0,) * 4
+            if mtype == Marker.TEXT_VIEW_FACING:
+                m.text = agent
+            out.markers.append(m)
+    lines = Marker(ns='edges', id=0, type=Marker.LINE_LIST, action=Marker.ADD)
+    lines.header.stamp, lines.header.frame_id = when, WORLD_FRAME
+    lines.pose.orientation.w = 1.0
+    lines.scale.x = 0.015
+    lines.color.r, lines.color.g, lines.color.b, lines.color.a = 0.6, 0.6, 0.6, 0.8
+    for a, b in edges:
+        for k in (a, b):
+            p = Point()
+            p.x, p.y, p.z = (float(v) for v in positions[k])
+            lines.points.append(p)
+    out.markers.append(lines)
+    return out

@@ -61,7 +61,7 @@ class Spec:
         return desc
 
 
-_STRING_ARRAYS = frozenset(('agents', 'neighbours', 'topics'))
+_STRING_ARRAYS = frozenset(('agents', 'neighbours', 'topics', 'display_edges'))
 
 VEHICLE = (
     Spec('vehicle.mass', 0.030, 'vehicle mass [kg]', 1e-6, BIG),
@@ -87,6 +87,8 @@ SIM = VEHICLE + TIMING + (
     Spec('autostart', True, 'start on its own once every agent\'s command publisher is seen; '
                             'false waits for the ~/start service'),
     Spec('health_period', 0.5, 'wall-clock period of /formation/health [s]', 0.01, 60.0),
+    Spec('marker_period_ticks', 10, 'ticks between /formation/markers (0: none)', 0, 1_000_000),
+    Spec('display_edges', [''], 'graph edges to draw, as sender>receiver (display only)'),
 )
 
 AGENT = VEHICLE + TIMING + (
@@ -101,6 +103,7 @@ AGENT = VEHICLE + TIMING + (
     Spec('gains.altitude_a1', 0.12, 'a1 of (20) [N s/m]', 0.0, BIG),
     Spec('gains.altitude_a2', 0.12, 'a2 of (20) [N/m]', 0.0, BIG),
     Spec('gains.yaw_damping', 1.0, 'lambda of (57) [1/s]', 0.0, BIG),
+    Spec('health_period', 1.0, 'wall-clock period of the neighbour-age report [s]', 0.01, 60.0),
 )
 
 LEADER = TIMING + (
@@ -203,7 +206,9 @@ def scenario_params(scenario: Scenario, lockstep: bool = True, rate: float = 0.0
                  'initial_angular_velocity': [float(c) for s in init for c in s.angular_velocity],
                  'physics_rate': scenario.timing.physics_rate,
                  'duration': scenario.timing.duration,
-                 'rate': float(rate), 'autostart': autostart},
+                 'rate': float(rate), 'autostart': autostart,
+                 'display_edges': [f'{e.sender}>{e.receiver}' for e in scenario.graph.edges]
+                 or ['']},
     }
     g = scenario.gains
     for i, agent in enumerate(scenario.agents):

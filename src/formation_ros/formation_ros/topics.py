@@ -4,6 +4,8 @@ CLOCK = '/clock'
 REFERENCE = '/formation/reference'
 EVENTS = '/formation/events'
 HEALTH = '/formation/health'
+MARKERS = '/formation/markers'
+"""visualization_msgs/MarkerArray: vehicles, labels and graph edges for 3D views"""
 
 ODOM = 'odom'
 """nav_msgs/Odometry, published by the simulator for each vehicle."""

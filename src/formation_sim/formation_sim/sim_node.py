@@ -30,6 +30,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock as ClockMsg
+from visualization_msgs.msg import MarkerArray
 from std_srvs.srv import Trigger
 
 from formation_core.dynamics import Multirotor, Wrench
@@ -37,7 +38,8 @@ from formation_core.rotation import euler_to_quat, quat_to_euler
 from formation_interfaces.msg import Event
 from formation_ros import params as P
 from formation_ros import qos, topics
-from formation_ros.conversions import command_from_wrench, event, odometry, stamp, stamp_ns
+from formation_ros.conversions import (command_from_wrench, event, odometry, stamp, stamp_ns,
+                                       vehicle_markers)
 from formation_ros.spin import run
 
 MAX_CATCH_UP = 5
@@ -68,6 +70,15 @@ class SimNode(Node):
         self.lockstep: bool = p['lockstep']
         self.rate: float = p['rate'] if p['rate'] > 0.0 or self.lockstep else 1.0
         self.autostart: bool = p['autostart']
+        self.marker_period = p['marker_period_ticks']
+        self.display_edges = []
+        for text in (e for e in p['display_edges'] if e):
+            sender, _, receiver = text.partition('>')
+            if sender not in self.agents or receiver not in self.agents:
+                raise ValueError(f'parameter display_edges: {text!r} is not sender>receiver of two agents')
+            pair = tuple(sorted((self.agents.index(sender), self.agents.index(receiver))))
+            if pair not in self.display_edges:
+                self.display_edges.append(pair)
 
         state = np.zeros((n, 13))
         state[:, 0:3] = np.reshape(p['initial_position'], (n, 3))
@@ -91,6 +102,7 @@ class SimNode(Node):
         self.clock_pub = self.create_publisher(ClockMsg, topics.CLOCK, qos.CLOCK)
         self.health_pub = self.create_publisher(DiagnosticArray, topics.HEALTH, qos.EVENTS)
         self.event_pub = self.create_publisher(Event, topics.EVENTS, qos.EVENTS)
+        self.marker_pub = self.create_publisher(MarkerArray, topics.MARKERS, qos.STATE)
         self.odom_pubs = [self.create_publisher(Odometry, topics.vehicle_topic(a, topics.ODOM),
                                                 qos.STATE) for a in self.agents]
         self.cmd_subs = [self.create_subscription(
@@ -206,6 +218,9 @@ class SimNode(Node):
         self.clock_pub.publish(ClockMsg(clock=stamp(ns)))
         for i, agent in enumerate(self.agents):
             self.odom_pubs[i].publish(odometry(agent, self.state[i], ns))
+        if self.marker_period and self.tick % self.marker_period == 0:
+            self.marker_pub.publish(vehicle_markers(self.agents, self.state[:, 0:3],
+                                                    self.display_edges, ns))
 
     def finish(self) -> None:
         if self.pace_timer is not None:

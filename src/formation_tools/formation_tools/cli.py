@@ -13,8 +13,6 @@ from pathlib import Path
 
 import numpy as np
 
-from formation_core.formation import formation_errors
-from formation_core.rotation import quat_to_euler
 from formation_core.scenario import Scenario, ScenarioError, load_scenario
 from formation_log.reader import LogError, read_odometry
 
@@ -48,36 +46,16 @@ def cmd_check(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def summarize_log(scenario: Scenario, mcap_path: Path, settle_from: float = 20.0) -> dict[str, float]:
-    """Formation error, altitude error and tilt of a log, after ``settle_from`` [s]."""
-    tracks = read_odometry(mcap_path)
-    names = [f'/{a}/odom' for a in scenario.agents]
-    missing = [n for n in names if n not in tracks]
-    if missing:
-        raise LogError(f'{mcap_path}: no odometry on {", ".join(missing)}')
-    length = min(len(tracks[n].stamps) for n in names)
-    times = tracks[names[0]].stamps[:length] * 1e-9
-    pos = np.stack([tracks[n].positions[:length] for n in names], axis=1)
-    quat = np.stack([tracks[n].quaternions[:length] for n in names], axis=1)
-    err = formation_errors(pos, scenario.offsets).max(axis=1)
-    late = times >= settle_from
-    tilt = np.degrees(np.abs(quat_to_euler(quat)[..., :2]).max())
-    return {
-        'duration_s': float(times[-1]),
-        'formation_error_final_m': float(err[-1]),
-        'formation_error_max_after_m': float(err[late].max()) if late.any() else float('nan'),
-        'altitude_error_max_after_m': float(np.abs(pos[late, :, 2] - scenario.altitude).max())
-        if late.any() else float('nan'),
-        'max_tilt_deg': float(tilt),
-    }
-
-
-def print_summary(summary: dict[str, float], settle_from: float = 20.0) -> None:
-    print(f'  duration                      {summary["duration_s"]:.2f} s')
-    print(f'  formation error, final        {summary["formation_error_final_m"]:.3e} m')
-    print(f'  formation error, max t>={settle_from:g} s  {summary["formation_error_max_after_m"]:.3e} m')
-    print(f'  altitude error,  max t>={settle_from:g} s  {summary["altitude_error_max_after_m"]:.3e} m')
-    print(f'  max tilt                      {summary["max_tilt_deg"]:.2f} deg')
+def report(mcap: Path, out: Path | None = None) -> int:
+    """Analyse a run's log: metrics.json, figures and the terminal table."""
+    from formation_tools.analysis import analyze, metrics_table
+    metrics, figures = analyze(mcap, out)
+    where = (out or mcap.parent).resolve()
+    print(f'metrics ({where / "metrics.json"}):')
+    print(metrics_table(metrics))
+    if figures:
+        print(f'figures: {", ".join(p.name for p in figures)} in {where}')
+    return EXIT_OK
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
@@ -86,8 +64,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     out = Path(args.out)
     path = simulate(scenario, out)
     print(f'formation simulate: {scenario.name}: wrote {path}')
-    print_summary(summarize_log(scenario, path))
-    return EXIT_OK
+    return report(path) if not args.no_analysis else EXIT_OK
 
 
 def cmd_fly(args: argparse.Namespace) -> int:
@@ -108,14 +85,19 @@ def cmd_fly(args: argparse.Namespace) -> int:
         print(f'formation fly: {exc}', file=sys.stderr)
         return EXIT_FAILED
     mcap = out / 'run.mcap'
-    if mcap.is_file() and code in (EXIT_OK, EXIT_FAILED):
+    if mcap.is_file() and code == EXIT_OK and not args.no_analysis:
         try:
-            print(f'results: {out.resolve()}')
-            print_summary(summarize_log(scenario, mcap))
+            report(mcap)
         except LogError as exc:
-            print(f'formation fly: the log could not be read: {exc}', file=sys.stderr)
+            print(f'formation fly: the log could not be analysed: {exc}', file=sys.stderr)
             return EXIT_FAILED
+    if mcap.is_file():
+        print(f'results: {out.resolve()}')
     return code
+
+
+def cmd_analyze(args: argparse.Namespace) -> int:
+    return report(Path(args.run), Path(args.out) if args.out else None)
 
 
 def compare_logs(path_a: Path, path_b: Path) -> dict[str, float | int | list[str]]:
@@ -167,6 +149,22 @@ def cmd_params(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def cmd_recover(args: argparse.Namespace) -> int:
+    from formation_log.recover import recover
+    try:
+        result = recover(args.run, args.out)
+    except ValueError as exc:
+        print(f'formation recover: {exc}', file=sys.stderr)
+        return EXIT_INVALID
+    print(f'formation recover: {result.messages} messages on {result.topics} topics '
+          f'written to {result.output}')
+    print(f'  read {result.bytes_read} of {result.bytes_total} bytes; '
+          f'lost the last {result.bytes_lost} bytes ({result.stopped_because})')
+    if result.last_log_time_ns is not None:
+        print(f'  last message recovered at log time {result.last_log_time_ns * 1e-9:.3f} s')
+    return EXIT_OK if result.messages else EXIT_FAILED
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog='formation', description=__doc__.split('\n')[0])
     sub = parser.add_subparsers(dest='command', required=True, metavar='COMMAND')
@@ -178,6 +176,7 @@ def build_parser() -> argparse.ArgumentParser:
     sim = sub.add_parser('simulate', help='run a scenario in one process and log it to MCAP')
     sim.add_argument('scenario', help='scenario YAML file')
     sim.add_argument('--out', required=True, help='output directory (run.mcap is written there)')
+    sim.add_argument('--no-analysis', action='store_true', help='skip metrics and figures')
     sim.set_defaults(func=cmd_simulate)
 
     fl = sub.add_parser('fly', help='fly a scenario as separate ROS 2 node processes')
@@ -190,7 +189,18 @@ def build_parser() -> argparse.ArgumentParser:
     fl.add_argument('--domain', type=int, help='ROS_DOMAIN_ID to use (default: a free one)')
     fl.add_argument('--ready-timeout', type=float, default=60.0,
                     help='longest wait for every node to appear [s] (default 60)')
+    fl.add_argument('--no-analysis', action='store_true', help='skip metrics and figures')
     fl.set_defaults(func=cmd_fly)
+
+    rec = sub.add_parser('recover', help='finalize what an unfinished (killed) MCAP file holds')
+    rec.add_argument('run', help='the unfinished MCAP file')
+    rec.add_argument('--out', help='recovered file (default: <name>.recovered.mcap)')
+    rec.set_defaults(func=cmd_recover)
+
+    an = sub.add_parser('analyze', help='metrics.json, figures and a table of a run.mcap')
+    an.add_argument('run', help='a rosbag2-layout MCAP file')
+    an.add_argument('--out', help='output directory (default: beside the file)')
+    an.set_defaults(func=cmd_analyze)
 
     prm = sub.add_parser('params', help='write the ROS parameters file of a scenario\'s nodes')
     prm.add_argument('scenario', help='scenario YAML file')

@@ -15,7 +15,6 @@ soon as that topic is seen. rclpy is imported only by the verbs that need it, so
 from __future__ import annotations
 
 import argparse
-import importlib
 import math
 import os
 import sys
@@ -24,6 +23,8 @@ from pathlib import Path
 from typing import Any
 
 import yaml
+
+from formation_log.definitions import message_class
 
 GRAPH_SETTLE = 2.0
 """[s] the graph must stay unchanged this long to count as discovered"""
@@ -124,11 +125,6 @@ class _Session:
 
 def _visible(name: str) -> bool:
     return not any(part.startswith('_') for part in name.split('/') if part)
-
-
-def message_class(type_name: str):
-    package, kind, name = type_name.split('/')
-    return getattr(importlib.import_module(f'{package}.{kind}'), name)
 
 
 def cmd_topic_list(args: argparse.Namespace) -> int | str:

@@ -4,16 +4,25 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from formation_core.control import ConsensusVariables
 from formation_core.engine import Engine
+from formation_core.reference import consensus_reference
 from formation_core.scenario import Scenario
 from formation_log.writer import RunLogWriter
 from formation_ros import qos, topics
-from formation_ros.conversions import odometry, reference_pose, wrench
+from formation_ros.conversions import (centroid_message, consensus_state, odometry,
+                                       reference_pose, wrench)
 from formation_tools.run_metadata import run_metadata
 
 ODOMETRY_TYPE = 'nav_msgs/msg/Odometry'
 WRENCH_TYPE = 'geometry_msgs/msg/WrenchStamped'
 POSE_TYPE = 'geometry_msgs/msg/PoseStamped'
+CONSENSUS_TYPE = 'formation_interfaces/msg/ConsensusState'
+CENTROID_TYPE = 'formation_interfaces/msg/CentroidInput'
+
+
+def _row(shared: ConsensusVariables, i: int) -> ConsensusVariables:
+    return ConsensusVariables(shared.w[i:i + 1], shared.yaw[i:i + 1], shared.yaw_rate[i:i + 1])
 
 
 def simulate(scenario: Scenario, out_dir: Path) -> Path:
@@ -26,8 +35,12 @@ def simulate(scenario: Scenario, out_dir: Path) -> Path:
         for agent in scenario.agents:
             log.add_topic(topics.vehicle_topic(agent, topics.ODOM), ODOMETRY_TYPE, [qos.STATE])
             log.add_topic(topics.vehicle_topic(agent, topics.CMD), WRENCH_TYPE, [qos.STATE])
-        if scenario.reference is not None:
+            log.add_topic(topics.vehicle_topic(agent, topics.CONSENSUS), CONSENSUS_TYPE, [qos.STATE])
+        leader_input = None
+        if scenario.leader is not None and scenario.reference is not None:
+            leader_input = topics.vehicle_topic(scenario.leader, topics.CENTROID_INPUT)
             log.add_topic(topics.REFERENCE, POSE_TYPE, [qos.LATCHED])
+            log.add_topic(leader_input, CENTROID_TYPE, [qos.STATE])
         for record in Engine(scenario).run():
             ns = record.tick * period
             for i, agent in enumerate(scenario.agents):
@@ -35,6 +48,13 @@ def simulate(scenario: Scenario, out_dir: Path) -> Path:
                                   odometry(agent, record.states[i], ns), ns)
                 log.write_message(topics.vehicle_topic(agent, topics.CMD),
                                   wrench(agent, record.thrust[i], record.torque[i], ns), ns)
-            if record.reference is not None:
+                log.write_message(topics.vehicle_topic(agent, topics.CONSENSUS),
+                                  consensus_state(agent, _row(record.shared, i), record.states[i], ns),
+                                  ns)
+            if leader_input is not None:
                 log.write_message(topics.REFERENCE, reference_pose(record.reference[0], ns), ns)
+                w_ref = consensus_reference(record.reference, scenario.gains.lam)
+                log.write_message(leader_input, centroid_message(
+                    record.centroid_input, record.shared.w.mean(axis=0), w_ref,
+                    scenario.gains.centroid_saturation, ns), ns)
     return path

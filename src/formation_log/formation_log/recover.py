@@ -1,0 +1,98 @@
+"""``formation recover``: get back what a killed writer left in an unfinished MCAP file.
+
+An MCAP file cut off before ``finish()`` (the recorder was SIGKILLed, the disk filled)
+has no summary or footer, and standard readers refuse it. Its complete chunks are
+still there: this reads the records in order until the first incomplete one and writes
+them to a new, finalized file in the same rosbag2 layout.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from mcap.records import Channel, Message, Metadata, Schema
+from mcap.stream_reader import StreamReader
+
+from formation_log.writer import RunLogWriter
+
+
+@dataclass(frozen=True)
+class Recovery:
+    source: Path
+    output: Path
+    messages: int
+    topics: int
+    bytes_read: int
+    """bytes of the source up to the end of the last complete record"""
+    bytes_total: int
+    last_log_time_ns: int | None
+    stopped_because: str
+
+    @property
+    def bytes_lost(self) -> int:
+        return self.bytes_total - self.bytes_read
+
+
+class _CountingFile:
+    def __init__(self, path: Path) -> None:
+        self._file = open(path, 'rb')
+        self.position = 0
+
+    def read(self, size: int = -1) -> bytes:
+        data = self._file.read(size)
+        self.position += len(data)
+        return data
+
+    def close(self) -> None:
+        self._file.close()
+
+
+def recover(source: str | Path, output: str | Path | None = None) -> Recovery:
+    """Copy every complete record of ``source`` into ``output`` (default ``<name>.recovered.mcap``)."""
+    source = Path(source)
+    output = Path(output) if output else source.with_suffix('.recovered.mcap')
+    if output.resolve() == source.resolve():
+        raise ValueError('the recovered file must not overwrite its source')
+    total = source.stat().st_size
+    stream = _CountingFile(source)
+    schemas: dict[int, Schema] = {}
+    channels: dict[int, Channel] = {}
+    registered: set[int] = set()
+    last_good = 0
+    last_time = None
+    count = 0
+    reason = 'end of file'
+    writer = RunLogWriter(output)
+    try:
+        records = StreamReader(stream).records
+        while True:
+            try:
+                record = next(records)
+            except StopIteration:
+                break
+            except Exception as exc:  # a cut-off or damaged record: stop here
+                reason = f'{type(exc).__name__} at byte {last_good}: {exc}'
+                break
+            # the records of a chunk come out only once the whole chunk was read
+            if isinstance(record, Schema):
+                schemas[record.id] = record
+            elif isinstance(record, Channel):
+                channels[record.id] = record
+            elif isinstance(record, Message) and record.channel_id in channels:
+                channel = channels[record.channel_id]
+                if record.channel_id not in registered:
+                    schema = schemas.get(channel.schema_id)
+                    writer.add_raw_topic(channel.topic, schema.name if schema else '',
+                                         schema.data if schema else b'', channel.metadata)
+                    registered.add(record.channel_id)
+                writer.write(channel.topic, record.data, record.log_time, record.publish_time)
+                count += 1
+                last_time = record.log_time if last_time is None else max(last_time, record.log_time)
+            elif isinstance(record, Metadata) and record.name != 'rosbag2':
+                writer.add_metadata(record.name, dict(record.metadata))
+            last_good = stream.position
+    finally:
+        stream.close()
+        writer.close()
+    return Recovery(source, output, count, len(registered), last_good, total, last_time, reason)

@@ -1,0 +1,239 @@
+"""``formation analyze``: the numbers of a run, from its MCAP log alone.
+
+The scenario is read back from the log's ``formation`` metadata record, so a log can be
+studied without its scenario file. Every metric is defined in ``docs/metrics.md``.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from formation_core.formation import formation_errors
+from formation_core.rotation import quat_to_euler
+from formation_core.scenario import Scenario, ScenarioError, parse_scenario
+from formation_log.reader import LogError, LogSummary, deserialize_all, read_series, summarize
+
+SETTLE_THRESHOLDS = (0.05, 0.01)
+"""[m] formation-error levels whose settling times are reported"""
+
+
+@dataclass(frozen=True)
+class RunData:
+    """A run's aligned arrays: times (T,) [s], positions (T, N, 3) [m], ..."""
+
+    scenario: Scenario
+    summary: LogSummary
+    times: np.ndarray
+    positions: np.ndarray
+    quaternions: np.ndarray
+    thrust: np.ndarray | None
+    """(T, N) [N] commands at the same ticks, None if not logged"""
+    torque: np.ndarray | None
+    reference: np.ndarray | None
+    """(T, 3) [m] centroid reference x^d at the same ticks, None if not logged"""
+    consensus_w: np.ndarray | None
+    """(T, N, 2) [m/s³]"""
+
+
+def scenario_of(path: Path, summary: LogSummary) -> Scenario:
+    record = summary.metadata.get('formation')
+    if record is None or 'scenario_yaml' not in record:
+        found = ', '.join(f'{t} [{ty}]' for t, (ty, _) in sorted(summary.topics.items())) or 'no topics'
+        raise LogError(f'{path}: nothing formation-related in it (no "formation" metadata record; '
+                       f'profile {summary.profile!r}, written by {summary.library!r}; found: {found})')
+    try:
+        return parse_scenario(record['scenario_yaml'], source=f'{path} (embedded scenario)')
+    except ScenarioError as exc:
+        raise LogError(str(exc)) from None
+
+
+def _aligned(series, topics_by_agent: list[str], stamps: np.ndarray, columns: slice):
+    """Values of each agent's topic at the given stamps (T, N, K), or None if any is missing."""
+    out = []
+    for topic in topics_by_agent:
+        s = series.get(topic)
+        if s is None:
+            return None
+        idx = np.searchsorted(s.stamps, stamps)
+        idx = np.clip(idx, 0, len(s.stamps) - 1)
+        if not np.array_equal(s.stamps[idx], stamps):
+            return None
+        out.append(s.values[idx, columns])
+    return np.stack(out, axis=1)
+
+
+def load_run(path: str | Path) -> RunData:
+    path = Path(path)
+    summary = summarize(path)
+    scenario = scenario_of(path, summary)
+    series = read_series(path)
+    odom_topics = [f'/{a}/odom' for a in scenario.agents]
+    missing = [t for t in odom_topics if t not in series]
+    if missing:
+        raise LogError(f'{path}: no odometry on {", ".join(missing)}')
+    stamps = series[odom_topics[0]].stamps
+    for topic in odom_topics[1:]:
+        stamps = np.intersect1d(stamps, series[topic].stamps)
+    if len(stamps) < 2:
+        raise LogError(f'{path}: fewer than two odometry samples common to every agent')
+    pose = _aligned(series, odom_topics, stamps, slice(0, 7))
+    cmd = _aligned(series, [f'/{a}/cmd' for a in scenario.agents], stamps, slice(0, 6))
+    w = _aligned(series, [f'/{a}/consensus' for a in scenario.agents], stamps, slice(0, 2))
+    reference = None
+    ref = series.get('/formation/reference')
+    if ref is not None:
+        idx = np.clip(np.searchsorted(ref.stamps, stamps, side='right') - 1, 0, len(ref.stamps) - 1)
+        reference = ref.values[idx, 0:3]
+    return RunData(scenario=scenario, summary=summary, times=stamps * 1e-9,
+                   positions=pose[..., 0:3], quaternions=pose[..., 3:7],
+                   thrust=None if cmd is None else cmd[..., 2],
+                   torque=None if cmd is None else cmd[..., 3:6],
+                   reference=reference, consensus_w=w)
+
+
+def settling_time(times: np.ndarray, error: np.ndarray, level: float) -> float | None:
+    """First time after which ``error`` stays below ``level`` [s]; None if it never does."""
+    above = np.nonzero(error >= level)[0]
+    if len(above) == 0:
+        return float(times[0])
+    if above[-1] == len(error) - 1:
+        return None
+    return float(times[above[-1] + 1])
+
+
+def health_metrics(path: Path) -> dict[str, float | int | None]:
+    """Deadline misses, real-time factor and neighbour-data age from /formation/health."""
+    messages = deserialize_all(path, ['/formation/health']).get('/formation/health', [])
+    out: dict[str, float | int | None] = {'deadline_misses': None, 'real_time_factor': None,
+                                          'neighbour_age_p50_ms': None, 'neighbour_age_p99_ms': None,
+                                          'neighbour_age_max_ticks': None}
+    p50s, p99s, max_ticks = [], [], []
+    for _, msg in messages:
+        for status in msg.status:
+            values = {kv.key: kv.value for kv in status.values}
+            if status.name == 'sim':
+                out['deadline_misses'] = int(values.get('deadline_misses', 0))
+                out['real_time_factor'] = float(values.get('real_time_factor', 0.0))
+            elif status.name.endswith('/agent') and values.get('neighbour_age_p50_ms'):
+                p50s.append(float(values['neighbour_age_p50_ms']))
+                p99s.append(float(values['neighbour_age_p99_ms']))
+                if values.get('neighbour_age_max_ticks'):
+                    max_ticks.append(int(values['neighbour_age_max_ticks']))
+    # each report covers one window of the agent's health period: the run's p50 is the
+    # median of the windows' medians, its p99 the worst window's p99
+    out['neighbour_age_p50_ms'] = float(np.median(p50s)) if p50s else None
+    out['neighbour_age_p99_ms'] = float(max(p99s)) if p99s else None
+    out['neighbour_age_max_ticks'] = max(max_ticks) if max_ticks else None
+    return out
+
+
+def compute_metrics(run: RunData, settle_from: float | None = None) -> dict:
+    """Every metric of ``docs/metrics.md`` (values in SI units, None where not logged)."""
+    sc, t = run.scenario, run.times
+    pair_err = formation_errors(run.positions, sc.offsets)
+    err_max = pair_err.max(axis=1) if pair_err.shape[1] else np.zeros(len(t))
+    err_rms = np.sqrt((pair_err ** 2).mean(axis=1)) if pair_err.shape[1] else np.zeros(len(t))
+    settle = {f'settling_time_{int(round(level * 100))}cm_s': settling_time(t, err_max, level)
+              for level in SETTLE_THRESHOLDS}
+    start = settle_from if settle_from is not None else (settle['settling_time_1cm_s'] or t[-1])
+    late = t >= start
+    euler = quat_to_euler(run.quaternions)
+    tilt = np.degrees(np.abs(euler[..., :2]).max(axis=(1, 2)))
+    altitude_err = np.abs(run.positions[..., 2] - sc.altitude).max(axis=1)
+    m = {
+        'scenario': sc.name, 'agents': sc.n_agents, 'duration_s': float(t[-1] - t[0]),
+        'samples': int(len(t)),
+        'formation_error_initial_m': float(err_max[0]),
+        'formation_error_final_m': float(err_max[-1]),
+        'formation_error_rms_final_m': float(err_rms[-1]),
+        **settle,
+        'steady_state_from_s': float(start),
+        'formation_error_max_steady_m': float(err_max[late].max()) if late.any() else None,
+        'formation_error_rms_steady_m': float(np.sqrt((err_rms[late] ** 2).mean())) if late.any() else None,
+        'max_tilt_deg': float(tilt.max()),
+        'altitude_error_final_m': float(altitude_err[-1]),
+        'altitude_error_max_steady_m': float(altitude_err[late].max()) if late.any() else None,
+    }
+    centroid = run.positions[..., :2].mean(axis=1)
+    if run.reference is not None:
+        c_err = np.linalg.norm(centroid - run.reference[:, :2], axis=1)
+        m.update({'centroid_error_final_m': float(c_err[-1]),
+                  'centroid_error_max_steady_m': float(c_err[late].max()) if late.any() else None,
+                  'centroid_error_rms_steady_m': float(np.sqrt((c_err[late] ** 2).mean()))
+                  if late.any() else None})
+    else:
+        m.update({'centroid_error_final_m': None, 'centroid_error_max_steady_m': None,
+                  'centroid_error_rms_steady_m': None})
+    if run.consensus_w is not None:
+        spread = np.ptp(run.consensus_w, axis=1).max(axis=1)
+        m.update({'consensus_disagreement_initial': float(spread[0]),
+                  'consensus_disagreement_final': float(spread[-1])})
+    else:
+        m.update({'consensus_disagreement_initial': None, 'consensus_disagreement_final': None})
+    if run.thrust is not None:
+        dt = np.diff(t).mean()
+        hover = sc.vehicle.hover_thrust
+        m.update({'thrust_deviation_rms_n': float(np.sqrt(((run.thrust - hover) ** 2).mean())),
+                  'torque_rms_nm': float(np.sqrt((run.torque ** 2).sum(axis=2).mean())),
+                  'control_effort_n2s': float((((run.thrust - hover) ** 2).sum(axis=1) * dt).sum())})
+    else:
+        m.update({'thrust_deviation_rms_n': None, 'torque_rms_nm': None, 'control_effort_n2s': None})
+    return m
+
+
+def analyze(path: str | Path, out_dir: str | Path | None = None,
+            figures: bool = True) -> tuple[dict, list[Path]]:
+    """Metrics (also written to ``metrics.json``) and figures of a run."""
+    path = Path(path)
+    out = Path(out_dir) if out_dir is not None else path.parent
+    run = load_run(path)
+    metrics = compute_metrics(run)
+    metrics.update(health_metrics(path))
+    meta = run.summary.metadata.get('formation', {})
+    metrics['mode'] = meta.get('mode', '')
+    out.mkdir(parents=True, exist_ok=True)
+    (out / 'metrics.json').write_text(json.dumps(metrics, indent=2) + '\n')
+    made: list[Path] = []
+    if figures:
+        from formation_tools.figures import make_figures
+        made = make_figures(run, metrics, out)
+    return metrics, made
+
+
+def metrics_table(metrics: dict) -> str:
+    """A short terminal table of the headline metrics."""
+    rows = [
+        ('formation error, initial', metrics['formation_error_initial_m'], 'm'),
+        ('formation error, final (max pair)', metrics['formation_error_final_m'], 'm'),
+        ('settling time to 5 cm', metrics['settling_time_5cm_s'], 's'),
+        ('settling time to 1 cm', metrics['settling_time_1cm_s'], 's'),
+        (f'formation error, max after {metrics["steady_state_from_s"]:.2f} s',
+         metrics['formation_error_max_steady_m'], 'm'),
+        ('centroid error vs reference, final', metrics['centroid_error_final_m'], 'm'),
+        ('consensus disagreement, final', metrics['consensus_disagreement_final'], 'm/s^3'),
+        ('max tilt', metrics['max_tilt_deg'], 'deg'),
+        ('altitude error, final', metrics['altitude_error_final_m'], 'm'),
+        ('thrust deviation from hover, rms', metrics['thrust_deviation_rms_n'], 'N'),
+        ('torque, rms', metrics['torque_rms_nm'], 'N m'),
+        ('neighbour-data age p50 / p99',
+         None if metrics['neighbour_age_p50_ms'] is None else
+         f'{metrics["neighbour_age_p50_ms"]:.3f} / {metrics["neighbour_age_p99_ms"]:.3f}', 'ms'),
+        ('deadline misses', metrics['deadline_misses'], ''),
+        ('real-time factor', metrics['real_time_factor'], 'x'),
+    ]
+    lines = []
+    for name, value, unit in rows:
+        if value is None:
+            shown = 'n/a'
+        elif isinstance(value, str):
+            shown = value
+        elif isinstance(value, int):
+            shown = str(value)
+        else:
+            shown = f'{value:.4g}' if abs(value) >= 1e-3 or value == 0 else f'{value:.3e}'
+        lines.append(f'  {name:<42} {shown:>14} {unit}')
+    return '\n'.join(lines)
