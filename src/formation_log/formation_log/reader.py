@@ -91,7 +91,19 @@ def _parser(n_strings: int, n_doubles: int):
 _PARSERS = {name: _parser(*layout) for name, layout in LAYOUTS.items()}
 
 
+MAGIC = b'\x89MCAP0\r\n'
+
+
 def _open_summary(path: Path, stream):
+    size = stream.seek(0, 2)
+    stream.seek(0)
+    head = stream.read(len(MAGIC))
+    stream.seek(max(0, size - len(MAGIC)))
+    tail = stream.read(len(MAGIC))
+    stream.seek(0)
+    if head == MAGIC and tail != MAGIC:
+        raise LogError(f'{path}: unfinished MCAP file (no footer: its writer was killed or ran '
+                       f'out of disk); `formation recover {path}` gets back what it holds')
     try:
         reader = make_reader(stream)
         header = reader.get_header()

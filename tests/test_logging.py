@@ -1,0 +1,169 @@
+"""MCAP logs: rosbag2 layout, read back by an independent reader, finalized on every exit."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from mcap.reader import make_reader
+from rosbags.highlevel import AnyReader
+
+from formation_log.definitions import full_definition, msg_text, prefixes
+from formation_log.reader import read_odometry, summarize
+
+from conftest import CONFIG, FIXTURES
+from ros_helpers import fresh_domain, processes_mentioning, ros_env, short_scenario, terminate, wait_for
+
+
+@pytest.fixture(scope='module')
+def flown(tmp_path_factory):
+    root = tmp_path_factory.mktemp('logged')
+    scenario = short_scenario(root, 5.0)
+    run = subprocess.run(['formation', 'fly', str(scenario), '--out', str(root / 'run'),
+                          '--domain', str(fresh_domain())], capture_output=True, text=True, timeout=240)
+    assert run.returncode == 0, run.stdout + run.stderr
+    return root / 'run'
+
+
+def test_rosbags_reads_every_message_of_a_real_run(flown):
+    expected = {'/uav1/odom', '/uav2/cmd', '/uav3/consensus', '/uav1/centroid_input',
+                '/formation/reference', '/formation/markers', '/formation/health',
+                '/formation/events', '/clock'}
+    with AnyReader([flown / 'run.mcap']) as reader:
+        total = reader.message_count
+        topics = {c.topic for c in reader.connections}
+        decoded = sum(1 for conn, _, raw in reader.messages()
+                      if reader.deserialize(raw, conn.msgtype) is not None)
+    assert expected <= topics
+    assert decoded == total > 500 * 9
+
+
+def test_every_tick_of_every_stream_was_recorded(flown):
+    info = summarize(flown / 'run.mcap')
+    for agent in ('uav1', 'uav2', 'uav3'):
+        for stream in ('odom', 'cmd', 'consensus'):
+            assert info.topics[f'/{agent}/{stream}'][1] == 501, (agent, stream)
+    assert info.topics['/uav1/centroid_input'][1] == 501
+    assert info.topics['/clock'][1] == 501
+
+
+def test_rosbag2_layout_schemas_channels_and_metadata(flown):
+    with open(flown / 'run.mcap', 'rb') as stream:
+        reader = make_reader(stream)
+        assert reader.get_header().profile == 'ros2'
+        summary = reader.get_summary()
+        metadata = {m.name: m.metadata for m in reader.iter_metadata()}
+        assert all(ci.compression == 'zstd' for ci in summary.chunk_indexes)
+        assert len(summary.chunk_indexes) > 1
+    for schema in summary.schemas.values():
+        assert schema.encoding == 'ros2msg'
+        assert schema.data.decode() == full_definition(schema.name)
+        root_text = schema.data.decode().split('=' * 80)[0]
+        assert root_text.rstrip('\n') == msg_text(schema.name).rstrip('\n')
+    odom = next(s for s in summary.schemas.values() if s.name == 'nav_msgs/msg/Odometry')
+    deps = [line[5:] for line in odom.data.decode().splitlines() if line.startswith('MSG: ')]
+    assert deps == ['std_msgs/Header', 'builtin_interfaces/Time', 'geometry_msgs/PoseWithCovariance',
+                    'geometry_msgs/Pose', 'geometry_msgs/Point', 'geometry_msgs/Quaternion',
+                    'geometry_msgs/TwistWithCovariance', 'geometry_msgs/Twist', 'geometry_msgs/Vector3']
+    installed = next(p for p in prefixes() if (p / 'share' / 'nav_msgs' / 'msg' / 'Odometry.msg').is_file())
+    for channel in summary.channels.values():
+        assert channel.message_encoding == 'cdr'
+        assert channel.metadata['topic_type_hash'].startswith('RIHS01_')
+        qos = yaml.safe_load(channel.metadata['offered_qos_profiles'])
+        assert isinstance(qos, list) and {'reliability', 'durability', 'depth'} <= set(qos[0])
+    odom_channel = next(c for c in summary.channels.values() if c.topic == '/uav1/odom')
+    hash_file = json.loads((installed / 'share' / 'nav_msgs' / 'msg' / 'Odometry.json').read_text())
+    assert odom_channel.metadata['topic_type_hash'] == hash_file['type_hashes'][0]['hash_string']
+    bag = yaml.safe_load(metadata['rosbag2']['serialized_metadata'])
+    assert bag['version'] == 8 and bag['storage_identifier'] == 'mcap'
+    counted = {t['topic_metadata']['name']: t['message_count'] for t in bag['topics_with_message_count']}
+    assert counted['/uav1/odom'] == 501 and bag['message_count'] == sum(counted.values())
+    run = metadata['formation']
+    assert yaml.safe_load(run['scenario_yaml'])['agents'] == ['uav1', 'uav2', 'uav3']
+    assert json.loads(run['edges'])[0] == ['uav1', 'uav2', 1.0]
+    assert run['seed'] == '1' and run['software_version']
+    assert (flown / 'metadata.yaml').is_file()
+
+
+def _recorder(tmp_path: Path, domain: int) -> subprocess.Popen:
+    return subprocess.Popen(['ros2', 'run', 'formation_log', 'recorder', '--ros-args', '-p',
+                             f'output:={tmp_path / "rec.mcap"}', '-p', 'chunk_size:=4096',
+                             '-p', 'discovery_period:=0.1'],
+                            env=ros_env(domain), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True, start_new_session=True)
+
+
+def _talker(domain: int) -> subprocess.Popen:
+    code = ('import rclpy, time\n'
+            'from rclpy.executors import ExternalShutdownException\n'
+            'from std_msgs.msg import String\n'
+            'rclpy.init(); n = rclpy.create_node("talker"); p = n.create_publisher(String, "chatter", 10)\n'
+            'i = 0\n'
+            'try:\n'
+            '    while True:\n'
+            '        p.publish(String(data=f"hello {i}" * 20)); i += 1; time.sleep(0.002)\n'
+            'except (KeyboardInterrupt, ExternalShutdownException):\n'
+            '    pass\n')
+    return subprocess.Popen(['python', '-c', code], env=ros_env(domain), start_new_session=True,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM, signal.SIGKILL])
+def test_recorder_leaves_a_readable_file_on_every_exit(tmp_path, sig):
+    domain = fresh_domain()
+    talker, recorder = _talker(domain), _recorder(tmp_path, domain)
+    try:
+        wait_for(lambda: (tmp_path / 'rec.mcap').is_file() and (tmp_path / 'rec.mcap').stat().st_size > 40_000,
+                 60, 'the recorder to write data')
+        os.kill(recorder.pid, sig)
+        recorder.wait(timeout=20)
+    finally:
+        terminate(talker)
+        terminate(recorder)
+    path = tmp_path / 'rec.mcap'
+    if sig != signal.SIGKILL:
+        with AnyReader([path]) as reader:
+            assert reader.message_count > 50
+            assert all(reader.deserialize(raw, c.msgtype).data.startswith('hello')
+                       for c, _, raw in reader.messages() if c.topic == '/chatter')
+        return
+    # a SIGKILLed recorder leaves an unfinished file: standard readers refuse it, recover gets it back
+    out = subprocess.run(['formation', 'analyze', str(path)], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 2 and 'formation recover' in out.stderr and 'Traceback' not in out.stderr
+    rec = subprocess.run(['formation', 'recover', str(path)], capture_output=True, text=True, timeout=60)
+    assert rec.returncode == 0, rec.stderr
+    assert 'lost the last' in rec.stdout
+    with AnyReader([tmp_path / 'rec.recovered.mcap']) as reader:
+        recovered = [reader.deserialize(raw, c.msgtype).data for c, _, raw in reader.messages()
+                     if c.topic == '/chatter']
+    assert len(recovered) > 50
+    lost = int(rec.stdout.split('lost the last ')[1].split()[0])
+    assert lost < 4096 * 4  # at most about one (small) chunk
+
+
+@pytest.mark.parametrize('fixture', sorted(p.name for p in FIXTURES.glob('*.mcap')))
+def test_analysis_of_foreign_rosbag2_files_fails_cleanly(fixture):
+    out = subprocess.run(['formation', 'analyze', str(FIXTURES / fixture), '--out', '/tmp/unused'],
+                         capture_output=True, text=True, timeout=60)
+    assert out.returncode == 2
+    assert 'nothing formation-related' in out.stderr and 'found:' in out.stderr
+    assert 'Traceback' not in out.stderr
+
+
+def test_odometry_reader_matches_rosbags_on_a_real_rosbag2_style_log(flown):
+    ours = read_odometry(flown / 'run.mcap')['/uav2/odom']
+    with AnyReader([flown / 'run.mcap']) as reader:
+        conns = [c for c in reader.connections if c.topic == '/uav2/odom']
+        theirs = [reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages(connections=conns)]
+    assert len(theirs) == len(ours.stamps)
+    xs = np.array([m.pose.pose.position.x for m in theirs])
+    ws = np.array([m.twist.twist.angular.z for m in theirs])
+    assert np.array_equal(xs, ours.positions[:, 0]) and np.array_equal(ws, ours.angular_velocity[:, 2])
+    assert processes_mentioning(str(flown)) == []

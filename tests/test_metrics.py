@@ -1,0 +1,77 @@
+"""Metrics of a known synthetic run equal hand-computed values."""
+
+import json
+
+import numpy as np
+import pytest
+import yaml
+
+from formation_log.writer import RunLogWriter
+from formation_ros import qos
+from formation_ros.conversions import odometry, reference_pose, wrench
+from formation_tools.analysis import analyze, settling_time
+from formation_tools.run_metadata import run_metadata
+from formation_core.scenario import parse_scenario
+
+from conftest import CONFIG
+
+
+def _two_agent_scenario():
+    data = yaml.safe_load((CONFIG / 'paper_chain.yaml').read_text())
+    data['agents'] = ['a', 'b']
+    data['leader'] = 'a'
+    data['graph'] = {'directed': False, 'edges': [['a', 'b']]}
+    data['formation'] = {'offsets': {'a': [0.5, 0.0], 'b': [-0.5, 0.0]}}
+    data['initial'] = {'a': {'position': [0.0, 0.0, 1.0]}, 'b': {'position': [0.0, 0.0, 1.0]}}
+    data['timing'] = {'duration': 10.0}
+    return parse_scenario(yaml.safe_dump(data))
+
+
+def test_metrics_of_a_synthetic_run(tmp_path):
+    """b sits at the origin; a approaches its offset: gap(t) = 1 - 0.9 t/10 +..., known exactly."""
+    sc = _two_agent_scenario()
+    times = np.arange(0, 1001) * 0.01
+    # pair error |(p_a - p_b) - (d_a - d_b)| = |x_a - 1|; make it e(t) = 0.5 * 0.5**t
+    error = 0.5 * 0.5 ** times
+    path = tmp_path / 'run.mcap'
+    with RunLogWriter(path) as log:
+        log.add_metadata('formation', run_metadata(sc, 'synthetic'))
+        for agent in sc.agents:
+            log.add_topic(f'/{agent}/odom', 'nav_msgs/msg/Odometry', [qos.STATE])
+            log.add_topic(f'/{agent}/cmd', 'geometry_msgs/msg/WrenchStamped', [qos.STATE])
+        log.add_topic('/formation/reference', 'geometry_msgs/msg/PoseStamped', [qos.LATCHED])
+        for k, t in enumerate(times):
+            ns = k * 10_000_000
+            sa = np.zeros(13)
+            sa[0:3] = (1.0 - error[k], 0.0, 1.2)
+            sa[9] = 1.0
+            sb = np.zeros(13)
+            sb[0:3] = (0.0, 0.0, 1.0)
+            sb[6:10] = (np.sin(0.05), 0.0, 0.0, np.cos(0.05))    # roll 0.1 rad
+            log.write_message('/a/odom', odometry('a', sa, ns), ns)
+            log.write_message('/b/odom', odometry('b', sb, ns), ns)
+            log.write_message('/a/cmd', wrench('a', sc.vehicle.hover_thrust + 0.01, np.zeros(3), ns), ns)
+            log.write_message('/b/cmd', wrench('b', sc.vehicle.hover_thrust - 0.01, np.array([3e-6, 0, 4e-6]), ns), ns)
+            log.write_message('/formation/reference', reference_pose(np.array([0.0, 0.0, 1.0]), ns), ns)
+    metrics, figures = analyze(path, tmp_path)
+    assert json.loads((tmp_path / 'metrics.json').read_text()) == json.loads(json.dumps(metrics))
+    assert len(figures) == 5 and all(p.stat().st_size > 10_000 for p in figures)
+    assert metrics['formation_error_initial_m'] == pytest.approx(0.5)
+    assert metrics['formation_error_final_m'] == pytest.approx(0.5 * 0.5 ** 10)
+    # e(t) < 0.05 from t > log2(10) = 3.3219 s; first sample after that: 3.33 s
+    assert metrics['settling_time_5cm_s'] == pytest.approx(3.33)
+    assert metrics['settling_time_1cm_s'] == pytest.approx(5.65)   # log2(50) = 5.6439 -> 5.65
+    assert metrics['max_tilt_deg'] == pytest.approx(np.degrees(0.1))
+    assert metrics['altitude_error_final_m'] == pytest.approx(0.2)
+    # centroid x = (1 - e)/2, reference 0
+    assert metrics['centroid_error_final_m'] == pytest.approx((1 - 0.5 * 0.5 ** 10) / 2)
+    assert metrics['thrust_deviation_rms_n'] == pytest.approx(0.01)
+    assert metrics['torque_rms_nm'] == pytest.approx(np.sqrt((25e-12) / 2))
+    assert metrics['consensus_disagreement_final'] is None     # not logged here
+
+
+def test_settling_time_definition():
+    t = np.arange(5.0)
+    assert settling_time(t, np.array([1.0, 0.5, 0.01, 0.2, 0.001]), 0.1) == 4.0
+    assert settling_time(t, np.array([0.01] * 5), 0.1) == 0.0
+    assert settling_time(t, np.array([0.5] * 5), 0.1) is None
