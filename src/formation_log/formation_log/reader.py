@@ -1,8 +1,9 @@
 """Reading rosbag2-layout MCAP logs into numpy, fast.
 
 The messages formation analyses are a header stamp, a few strings and then only
-doubles, so they are decoded straight from the CDR bytes (no rclpy) at several hundred
-thousand messages per second; other types are left to :func:`deserialize_all`.
+doubles, so they are decoded straight from the chunks' CDR bytes (no rclpy, no per-field
+Python): the chunk records are walked once and the doubles gathered with numpy.
+Other types are left to :func:`deserialize_all`.
 """
 
 from __future__ import annotations
@@ -12,7 +13,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterable
 
+import lz4.frame
 import numpy as np
+import zstandard
 from mcap.reader import make_reader
 
 ODOMETRY_TYPE = 'nav_msgs/msg/Odometry'
@@ -68,29 +71,6 @@ class LogSummary:
     metadata: dict[str, dict[str, str]]
 
 
-def _parser(n_strings: int, n_doubles: int):
-    doubles_le, doubles_be = struct.Struct('<%dd' % n_doubles), struct.Struct('>%dd' % n_doubles)
-    stamp_le, stamp_be = struct.Struct('<iI'), struct.Struct('>iI')
-    u32_le, u32_be = struct.Struct('<I'), struct.Struct('>I')
-
-    def parse(data: bytes) -> tuple[int, tuple[float, ...]]:
-        little = data[1] == 1
-        stamp, u32, doubles = (stamp_le, u32_le, doubles_le) if little else (stamp_be, u32_be, doubles_be)
-        # alignment is relative to the end of the 4-byte encapsulation header
-        sec, nsec = stamp.unpack_from(data, 4)
-        offset = 8
-        for _ in range(n_strings):
-            (length,) = u32.unpack_from(data, 4 + offset)
-            offset = (offset + 4 + length + 3) & ~3
-        offset = (offset + 7) & ~7
-        return sec * 1_000_000_000 + nsec, doubles.unpack_from(data, 4 + offset)
-
-    return parse
-
-
-_PARSERS = {name: _parser(*layout) for name, layout in LAYOUTS.items()}
-
-
 MAGIC = b'\x89MCAP0\r\n'
 
 
@@ -132,50 +112,122 @@ def summarize(path: str | Path) -> LogSummary:
     return LogSummary(header.profile, header.library, topics, metadata)
 
 
+_CHUNK_HEAD = struct.Struct('<QQQI')        # start, end, uncompressed size, crc
+_RECORD = struct.Struct('<BQ')                 # opcode, length
+_MESSAGE = struct.Struct('<HIQQ')              # channel, sequence, log time, publish time
+_OP_MESSAGE = 0x05
+_U32 = struct.Struct('<I')
+
+
+def _decompress(compression: str, data: bytes, size: int) -> bytes:
+    if compression == 'zstd':
+        return zstandard.ZstdDecompressor().decompress(data, max_output_size=size)
+    if compression == 'lz4':
+        return lz4.frame.decompress(data)
+    if compression == '':
+        return data
+    raise LogError(f'unknown chunk compression {compression!r}')
+
+
+def _chunks(stream, summary):
+    """The decompressed record bytes of every chunk, in file order."""
+    for index in sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset):
+        stream.seek(index.chunk_start_offset)
+        opcode, length = _RECORD.unpack(stream.read(_RECORD.size))
+        body = stream.read(length)
+        _, _, size, _ = _CHUNK_HEAD.unpack_from(body, 0)
+        (name_len,) = _U32.unpack_from(body, _CHUNK_HEAD.size)
+        at = _CHUNK_HEAD.size + 4
+        compression = body[at:at + name_len].decode()
+        at += name_len
+        (records_len,) = struct.unpack_from('<Q', body, at)
+        at += 8
+        yield _decompress(compression, body[at:at + records_len], size)
+
+
+def _scan(records: bytes, wanted: dict[int, tuple[int, int]], found: dict[int, list]) -> None:
+    """Offsets of the doubles of each wanted message of one chunk.
+
+    ``wanted`` maps channel id -> (strings, doubles); ``found`` collects per channel
+    (data offset, doubles offset, log time) rows. Little-endian CDR only: a big-endian
+    message raises LogError (the slow path is not worth having for it).
+    """
+    end = len(records)
+    pos = 0
+    unpack_record, unpack_message, unpack_u32 = _RECORD.unpack_from, _MESSAGE.unpack_from, _U32.unpack_from
+    while pos < end:
+        opcode, length = unpack_record(records, pos)
+        body = pos + 9
+        if opcode == _OP_MESSAGE:
+            channel, _, log_time, _ = unpack_message(records, body)
+            layout = wanted.get(channel)
+            if layout is not None:
+                data = body + 22
+                if records[data + 1] != 1:
+                    raise LogError('big-endian CDR message: not supported by the fast reader')
+                offset = 8
+                for _ in range(layout[0]):
+                    offset = (offset + 4 + unpack_u32(records, data + 4 + offset)[0] + 3) & ~3
+                found[channel].append((data, data + 4 + ((offset + 7) & ~7), log_time))
+        pos = body + length
+
+
 def read_series(path: str | Path, topics: Iterable[str] | None = None,
                 types: Iterable[str] | None = None) -> dict[str, Series]:
     """Fixed-layout topics of a log as numpy, by topic, ordered by header stamp.
 
     ``topics`` and ``types`` narrow the selection; topics of other types are skipped.
+    Chunks are walked directly and the doubles gathered with numpy (no per-field Python).
     """
     path = Path(path)
     wanted_types = set(types) if types is not None else set(LAYOUTS)
-    rows: dict[str, list] = {}
-    logs: dict[str, list[int]] = {}
+    topic_filter = set(topics) if topics is not None else None
     try:
         stream = open(path, 'rb')
     except OSError as exc:
         raise LogError(f'{path}: cannot be read ({exc.strerror})') from None
+    out: dict[str, Series] = {}
     with stream:
-        reader, _, summary = _open_summary(path, stream)
+        _, _, summary = _open_summary(path, stream)
         channel_type = {cid: summary.schemas[ch.schema_id].name
                         for cid, ch in summary.channels.items() if ch.schema_id in summary.schemas}
-        selected = {cid for cid, name in channel_type.items()
-                    if name in _PARSERS and name in wanted_types
-                    and (topics is None or summary.channels[cid].topic in set(topics))}
-        if not selected:
+        wanted = {cid: LAYOUTS[name] for cid, name in channel_type.items()
+                  if name in LAYOUTS and name in wanted_types
+                  and (topic_filter is None or summary.channels[cid].topic in topic_filter)}
+        if not wanted:
             return {}
-        names = sorted({summary.channels[c].topic for c in selected})
+        parts: dict[int, list[tuple[np.ndarray, np.ndarray, np.ndarray]]] = {c: [] for c in wanted}
         try:
-            for _, channel, message in reader.iter_messages(topics=names, log_time_order=False):
-                if channel.id in selected:
-                    rows.setdefault(channel.topic, []).append(
-                        _PARSERS[channel_type[channel.id]](message.data))
-                    logs.setdefault(channel.topic, []).append(message.log_time)
+            for records in _chunks(stream, summary):
+                found: dict[int, list] = {c: [] for c in wanted}
+                _scan(records, wanted, found)
+                buffer = np.frombuffer(records, dtype=np.uint8)
+                for channel, rows in found.items():
+                    if not rows:
+                        continue
+                    at = np.array(rows, dtype=np.int64)
+                    n_doubles = wanted[channel][1]
+                    stamp_idx = at[:, 0:1] + 4 + np.arange(8)
+                    stamp_bytes = buffer[stamp_idx].copy()
+                    sec = stamp_bytes[:, 0:4].view('<i4')[:, 0].astype(np.int64)
+                    nsec = stamp_bytes[:, 4:8].view('<u4')[:, 0].astype(np.int64)
+                    value_idx = at[:, 1:2] + np.arange(8 * n_doubles)
+                    values = buffer[value_idx].copy().view('<f8').reshape(len(rows), n_doubles)
+                    parts[channel].append((sec * 1_000_000_000 + nsec, values, at[:, 2]))
         except LogError:
             raise
-        except Exception as exc:  # corrupt chunk or record
+        except Exception as exc:  # a damaged chunk or record
             raise LogError(f'{path}: damaged ({type(exc).__name__}: {exc}); '
                            f'try `formation recover {path}`') from None
-    out: dict[str, Series] = {}
-    for topic, items in rows.items():
-        stamps = np.fromiter((r[0] for r in items), dtype=np.int64, count=len(items))
-        values = np.array([r[1] for r in items], dtype=float)
-        log_times = np.asarray(logs[topic], dtype=np.int64)
+    for channel, chunks in parts.items():
+        if not chunks:
+            continue
+        stamps = np.concatenate([c[0] for c in chunks])
+        values = np.concatenate([c[1] for c in chunks])
+        logs = np.concatenate([c[2] for c in chunks])
         order = np.argsort(stamps, kind='stable')
-        out[topic] = Series(channel_type[next(c for c in selected
-                                              if summary.channels[c].topic == topic)],
-                            stamps[order], values[order], log_times[order])
+        out[summary.channels[channel].topic] = Series(channel_type[channel], stamps[order],
+                                                      values[order], logs[order])
     return out
 
 

@@ -1,0 +1,59 @@
+"""``make bench``: every benchmark, a table and one JSON line per figure.
+
+Figures (one name each; see docs/performance.md):
+  analysis_load_rate            all odometry of a 16-agent run into numpy [msg/s]
+  recorder_messages_per_second  16 vehicles x (odom + cmd) x 100 Hz offered to the recorder
+  recorder_drops                offered minus recorded (must be 0)
+  recorder_cpu                  the recorder's CPU [% of one core]
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+from common import machine_header  # noqa: E402
+
+BENCHES = [
+    ['bench_load.py'],
+    ['bench_recorder.py', '--agents', '16', '--seconds', '20'],
+]
+
+
+def main(argv: list[str]) -> int:
+    smoke = '--smoke' in argv
+    header = machine_header()
+    print('# ' + json.dumps(header))
+    rows, failed = [], []
+    for bench in BENCHES:
+        args = list(bench)
+        if smoke:
+            args += SMOKE_ARGS.get(bench[0], [])
+        out = subprocess.run([sys.executable, str(HERE / args[0]), *args[1:]], capture_output=True,
+                             text=True)
+        for line in out.stdout.splitlines():
+            if line.startswith('{'):
+                print(line, flush=True)
+                rows.append(json.loads(line))
+        if out.returncode != 0:
+            failed.append(f'{args[0]}: exit {out.returncode}: {out.stderr.strip()[-500:]}')
+    print()
+    print(f'{"figure":<34} {"agents":>6} {"value":>14}  unit')
+    for row in rows:
+        print(f'{row["figure"]:<34} {str(row.get("agents", "")):>6} {row["value"]:>14}  {row["unit"]}')
+    for line in failed:
+        print(f'FAILED {line}', file=sys.stderr)
+    return 1 if failed else 0
+
+
+SMOKE_ARGS = {
+    'bench_load.py': ['--agents', '3', '--duration', '2'],
+    'bench_recorder.py': ['--agents', '2', '--seconds', '1'],
+}
+
+if __name__ == '__main__':
+    sys.exit(main(sys.argv[1:]))

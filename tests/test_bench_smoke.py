@@ -1,0 +1,22 @@
+"""A smoke run of the benchmark harness (the benchmarks themselves are `make bench`)."""
+
+import json
+import subprocess
+import sys
+
+from conftest import ROOT
+
+
+def test_bench_harness_smoke_run_prints_header_figures_and_table():
+    out = subprocess.run([sys.executable, str(ROOT / 'bench' / 'run_all.py'), '--smoke'],
+                         capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stdout + out.stderr
+    lines = out.stdout.splitlines()
+    header = json.loads(lines[0][2:])
+    assert {'cpu', 'cores', 'python', 'rmw', 'executor'} <= set(header)
+    figures = [json.loads(line) for line in lines if line.startswith('{')]
+    names = {f['figure'] for f in figures}
+    assert {'analysis_load_rate', 'recorder_drops', 'recorder_cpu'} <= names
+    assert all({'figure', 'value', 'unit'} <= set(f) for f in figures)
+    assert next(f for f in figures if f['figure'] == 'recorder_drops')['value'] == 0
+    assert 'figure' in out.stdout.split('\n\n', 1)[1]
