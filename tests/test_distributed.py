@@ -15,7 +15,7 @@ from formation_core.formation import formation_errors
 from formation_core.scenario import load_scenario
 from formation_log.reader import read_odometry
 
-from conftest import CONFIG
+from conftest import CONFIG, ROOT
 from ros_helpers import (fresh_domain, processes_mentioning, ros_env, short_scenario, terminate,
                          wait_for)
 
@@ -152,7 +152,8 @@ def test_ros2_cli_works_from_a_second_shell_and_ctrl_c_leaves_nothing(tmp_path):
         assert field.returncode == 0 and 'x: ' in field.stdout and 'orientation' not in field.stdout
         topics = ros2('topic', 'list', '-t').stdout.splitlines()
         assert '/uav1/odom [nav_msgs/msg/Odometry]' in topics
-        assert '/uav3/consensus [formation_interfaces/msg/ConsensusState]' in topics
+        assert '/formation/states [formation_interfaces/msg/VehicleStates]' in topics
+        assert not any('consensus' in t for t in topics)
         nodes = ros2('node', 'list').stdout.splitlines()
         for node in ('/sim', '/leader', '/recorder', '/uav1/agent', '/uav2/agent', '/uav3/agent'):
             assert node in nodes
@@ -162,13 +163,6 @@ def test_ros2_cli_works_from_a_second_shell_and_ctrl_c_leaves_nothing(tmp_path):
         assert 'Durability: TRANSIENT_LOCAL' in info.stdout
         got = ros2('param', 'get', '/uav2/agent', 'neighbours')
         assert got.stdout.strip() == "String values are: ['uav1']", got.stdout + got.stderr
-        # locality, seen in the graph: each agent subscribes to its in-neighbours' data only
-        for agent, hears in (('uav1', 'uav3'), ('uav2', 'uav1'), ('uav3', 'uav2')):
-            for other in ('uav1', 'uav2', 'uav3'):
-                subs = ros2('topic', 'info', f'/{other}/consensus', '-v').stdout
-                subs = subs.split('Subscription count:')[1]
-                listening = f'Node name: agent\nNode namespace: /{agent}\n' in subs
-                assert listening == (other == hears), (agent, other)
     finally:
         os.killpg(orchestrator.pid, signal.SIGINT)
         try:
@@ -196,3 +190,22 @@ def test_fly_writes_params_metadata_and_scenario(paper_flight):
     meta = json.loads((root / 'fly' / 'metadata.json').read_text())
     assert meta['scenario_name'] == 'paper_cyclic' and meta['mode'] == 'fly lockstep'
     assert (root / 'fly' / 'params.yaml').read_text().count('ros__parameters') == 5
+
+
+def test_an_agent_process_ignores_every_non_neighbour_row_of_the_broadcast(tmp_path):
+    """A real agent process fed broadcasts in which a non-neighbour moves: same commands."""
+    params = tmp_path / 'params.yaml'
+    assert subprocess.run(['formation', 'params', str(CONFIG / 'paper_cyclic.yaml'), '--out',
+                           str(params)], capture_output=True, timeout=60).returncode == 0
+    domain = fresh_domain()
+    agent = subprocess.Popen(['ros2', 'run', 'formation_agent', 'agent', '--ros-args', '-r',
+                              '__ns:=/uav2', '--params-file', str(params)], env=ros_env(domain),
+                             start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    probe = subprocess.run(['python', str(ROOT / 'tests' / 'broadcast_probe.py')], env=ros_env(domain),
+                           capture_output=True, text=True, timeout=120)
+    terminate(agent)
+    assert probe.returncode == 0, probe.stdout + probe.stderr
+    result = json.loads(probe.stdout.strip().splitlines()[-1])
+    # uav2 hears uav1 only: moving uav3 changes nothing, moving uav1 changes the command
+    assert result['moved_uav3'] == result['baseline']
+    assert result['moved_uav1'] != result['baseline']

@@ -33,7 +33,7 @@ def flown(tmp_path_factory):
 
 
 def test_rosbags_reads_every_message_of_a_real_run(flown):
-    expected = {'/uav1/odom', '/uav2/cmd', '/uav3/consensus', '/uav1/centroid_input',
+    expected = {'/uav1/odom', '/uav2/cmd', '/formation/states', '/uav1/centroid_input',
                 '/formation/reference', '/formation/markers', '/formation/health',
                 '/formation/events', '/clock'}
     with AnyReader([flown / 'run.mcap']) as reader:
@@ -48,10 +48,11 @@ def test_rosbags_reads_every_message_of_a_real_run(flown):
 def test_every_tick_of_every_stream_was_recorded(flown):
     info = summarize(flown / 'run.mcap')
     for agent in ('uav1', 'uav2', 'uav3'):
-        for stream in ('odom', 'cmd', 'consensus'):
+        for stream in ('odom', 'cmd'):
             assert info.topics[f'/{agent}/{stream}'][1] == 501, (agent, stream)
+    assert info.topics['/formation/states'][1] == 501
     assert info.topics['/uav1/centroid_input'][1] == 501
-    assert info.topics['/clock'][1] == 501
+    assert info.topics['/clock'][1] == 51      # lockstep: every 10th tick
 
 
 def test_rosbag2_layout_schemas_channels_and_metadata(flown):

@@ -67,7 +67,8 @@ def test_metrics_of_a_synthetic_run(tmp_path):
     assert metrics['centroid_error_final_m'] == pytest.approx((1 - 0.5 * 0.5 ** 10) / 2)
     assert metrics['thrust_deviation_rms_n'] == pytest.approx(0.01)
     assert metrics['torque_rms_nm'] == pytest.approx(np.sqrt((25e-12) / 2))
-    assert metrics['consensus_disagreement_final'] is None     # not logged here
+    # w = g β' + 3λ g β + 3λ² v + λ³ (p - d): b's 0.1 rad roll gives |Δw_y| = 3 g 0.1 (λ = 1)
+    assert metrics['consensus_disagreement_final'] == pytest.approx(3 * 9.81 * 0.1)
 
 
 def test_settling_time_definition():

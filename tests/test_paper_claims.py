@@ -43,5 +43,5 @@ def test_formation_converges_below_one_centimetre_from_20_s(tmp_path, name):
             count += 1
             if conn.topic == '/uav2/odom':
                 last = msg
-    assert count == total == 11 * 3001   # odom, cmd, consensus per agent; reference; centroid input
+    assert count == total == 9 * 3001   # odom and cmd per agent; states; reference; centroid input
     assert abs(last.pose.pose.position.x - tracks['/uav2/odom'].positions[-1, 0]) < 1e-15

@@ -7,9 +7,9 @@ find_package(std_msgs REQUIRED)
 find_package(geometry_msgs REQUIRED)
 
 rosidl_generate_interfaces(${PROJECT_NAME}
-  "msg/ConsensusState.msg"
   "msg/CentroidInput.msg"
   "msg/Event.msg"
+  "msg/VehicleStates.msg"
   DEPENDENCIES std_msgs geometry_msgs
 )
 

@@ -1,8 +1,10 @@
 """One agent's controller: what an agent node computes each tick, with only local data.
 
-It is the engine's vectorised law evaluated for a single agent; its inputs are the
-agent's own state and the consensus variables its graph in-neighbours sent. Data of
-any other agent is refused, so locality holds by construction.
+It is the engine's vectorised law evaluated for one agent. Its inputs are the agent's
+own state and the states of its graph in-neighbours (as a motion-capture broadcast
+delivers them); the agent knows its own formation offset and its neighbours' (the
+edge-relative shape). Data of any other agent is refused, so locality holds by
+construction.
 """
 
 from __future__ import annotations
@@ -11,27 +13,20 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from formation_core.control import (ConsensusVariables, ControlGains, attitude_state, commands,
-                                    consensus_variables, disagreement)
+from formation_core.control import ControlGains, attitude_state, commands, consensus_variables, disagreement
 from formation_core.dynamics import VehicleParams
-
-
-@dataclass(frozen=True)
-class NeighbourDatum:
-    """Consensus variables received from one neighbour: w (2,) [m/s³], yaw [rad], yaw rate [rad/s]."""
-
-    w: tuple[float, float]
-    yaw: float
-    yaw_rate: float
 
 
 @dataclass(frozen=True)
 class AgentConfig:
     name: str
     neighbours: tuple[str, ...]
+    """graph in-neighbours, in edge order"""
     weights: tuple[float, ...]
     offset: tuple[float, float]
     """d_i [m]"""
+    neighbour_offsets: tuple[tuple[float, float], ...]
+    """d_j of each neighbour [m]"""
     is_leader: bool
     altitude: float
     """z^d [m]"""
@@ -40,53 +35,45 @@ class AgentConfig:
 
 
 class AgentController:
-    """``shared(state)`` then ``command(state, shared, neighbours, u_cm)`` once per tick."""
+    """``command(state, neighbour_states, u_cm)`` once per tick."""
 
     def __init__(self, config: AgentConfig) -> None:
-        if len(config.neighbours) != len(config.weights):
-            raise ValueError(f'{config.name}: {len(config.neighbours)} neighbours but '
-                             f'{len(config.weights)} weights')
+        k = len(config.neighbours)
+        if len(config.weights) != k or len(config.neighbour_offsets) != k:
+            raise ValueError(f'{config.name}: {k} neighbours but {len(config.weights)} weights '
+                             f'and {len(config.neighbour_offsets)} neighbour offsets')
         self.config = config
-        self._offset = np.asarray(config.offset, dtype=float).reshape(1, 2)
-        self._altitude = np.array([config.altitude])
+        self._offsets = np.vstack([np.asarray(config.offset, dtype=float).reshape(1, 2),
+                                   np.asarray(config.neighbour_offsets, dtype=float).reshape(k, 2)])
+        self._weights = np.asarray(config.weights, dtype=float)
 
-    def shared(self, state: np.ndarray) -> ConsensusVariables:
-        """This tick's consensus variables (N = 1) of own state ``(13,)``."""
-        return consensus_variables(state.reshape(1, 13), self._offset, self.config.gains.lam,
-                                   self.config.vehicle.gravity)
-
-    def command(self, state: np.ndarray, shared: ConsensusVariables,
-                neighbours: dict[str, NeighbourDatum],
+    def command(self, state: np.ndarray, neighbour_states: dict[str, np.ndarray],
                 centroid_input: np.ndarray | None = None) -> tuple[float, np.ndarray]:
-        """Thrust [N] and body torque (3,) [N·m].
+        """Thrust [N] and body torque (3,) [N·m] from own state (13,) and neighbours' states.
 
-        ``neighbours`` holds the data available this tick, by sender; an in-neighbour
-        missing from it contributes nothing (its edge is absent this tick); a sender that
-        is not an in-neighbour is an error.
+        An in-neighbour missing from ``neighbour_states`` contributes nothing (its edge is
+        absent this tick); a state of an agent that is not an in-neighbour is an error.
         """
-        strangers = set(neighbours) - set(self.config.neighbours)
+        strangers = set(neighbour_states) - set(self.config.neighbours)
         if strangers:
             raise ValueError(f'{self.config.name}: data from {", ".join(sorted(strangers))}, '
                              'which are not its neighbours')
-        present = [(n, w) for n, w in zip(self.config.neighbours, self.config.weights)
-                   if n in neighbours]
-        states = state.reshape(1, 13)
-        if present:
-            data = [neighbours[n] for n, _ in present]
-            # index 0 is this agent, 1..k its neighbours
-            table = ConsensusVariables(
-                w=np.vstack([shared.w, np.array([d.w for d in data])]),
-                yaw=np.concatenate([shared.yaw, [d.yaw for d in data]]),
-                yaw_rate=np.concatenate([shared.yaw_rate, [d.yaw_rate for d in data]]))
-            senders = np.arange(1, len(data) + 1)
-            receivers = np.zeros(len(data), dtype=np.intp)
-            weights = np.array([w for _, w in present])
-            w_term, yaw_term = disagreement(shared, table, senders, receivers, weights, 1)
-        else:
-            w_term, yaw_term = np.zeros((1, 2)), np.zeros(1)
-        external = np.zeros((1, 2))
+        present = [i for i, n in enumerate(self.config.neighbours) if n in neighbour_states]
+        rows = np.vstack([state.reshape(1, 13)]
+                         + [neighbour_states[self.config.neighbours[i]].reshape(1, 13) for i in present])
+        offsets = self._offsets[[0] + [i + 1 for i in present]]
+        att = attitude_state(rows)
+        shared = consensus_variables(rows, offsets, self.config.gains.lam,
+                                     self.config.vehicle.gravity, att)
+        senders = np.arange(1, len(present) + 1)
+        receivers = np.zeros(len(present), dtype=np.intp)
+        w_term, yaw_term = disagreement(shared, shared, senders, receivers,
+                                        self._weights[present], len(rows))
+        external = np.zeros((len(rows), 2))
         if self.config.is_leader and centroid_input is not None:
             external[0] = centroid_input
-        thrust, torque = commands(states, shared, w_term, yaw_term, external, self._altitude,
-                                  self.config.gains, self.config.vehicle, attitude_state(states))
+        # the law is evaluated for every row (vectorised, as cheap as one); row 0 is ours
+        thrust, torque = commands(rows, shared, w_term, yaw_term, external,
+                                  np.full(len(rows), self.config.altitude),
+                                  self.config.gains, self.config.vehicle, att)
         return float(thrust[0]), torque[0]

@@ -91,7 +91,9 @@ _S = np.array([[0.0, -1.0], [1.0, 0.0]])
 def _yaw_rotation(yaw: np.ndarray) -> np.ndarray:
     """``R2(ψ)`` (N, 2, 2)."""
     c, s = np.cos(yaw), np.sin(yaw)
-    return np.stack((np.stack((c, -s), axis=-1), np.stack((s, c), axis=-1)), axis=-2)
+    out = np.empty(yaw.shape + (2, 2))
+    out[..., 0, 0], out[..., 0, 1], out[..., 1, 0], out[..., 1, 1] = c, -s, s, c
+    return out
 
 
 def attitude_state(states: np.ndarray) -> AttitudeState:
@@ -133,8 +135,9 @@ def disagreement(own: ConsensusVariables, neighbours: ConsensusVariables,
     dw = weights[:, None] * (own.w[receivers] - neighbours.w[senders])
     dyaw = weights * (wrap_angle(own.yaw[receivers] - neighbours.yaw[senders])
                       + own.yaw_rate[receivers] - neighbours.yaw_rate[senders])
-    w_term = np.stack((np.bincount(receivers, dw[:, 0], n_agents),
-                       np.bincount(receivers, dw[:, 1], n_agents)), axis=-1)
+    w_term = np.empty((n_agents, 2))
+    w_term[:, 0] = np.bincount(receivers, dw[:, 0], n_agents)
+    w_term[:, 1] = np.bincount(receivers, dw[:, 1], n_agents)
     return w_term, np.bincount(receivers, dyaw, n_agents)
 
 
@@ -178,8 +181,10 @@ def commands(states: np.ndarray, shared: ConsensusVariables, w_term: np.ndarray,
                   - yaw_accel[:, None] * (alpha @ _S.T)
                   + (yaw_rate ** 2)[:, None] * alpha
                   - 2.0 * yaw_rate[:, None] * (alpha_rate @ _S.T))
-    euler_accel = np.stack((body_accel[:, 1] / _SIGNS[1], body_accel[:, 0] / _SIGNS[0],
-                            yaw_accel), axis=-1)
+    euler_accel = np.empty((len(states), 3))
+    euler_accel[:, 0] = body_accel[:, 1] / _SIGNS[1]
+    euler_accel[:, 1] = body_accel[:, 0] / _SIGNS[0]
+    euler_accel[:, 2] = yaw_accel
     torque = linearizing_torque(states, euler, euler_rate, euler_accel, params)
     torque = np.clip(torque, -np.asarray(params.max_torque), np.asarray(params.max_torque))
     return thrust, torque
@@ -192,5 +197,14 @@ def linearizing_torque(states: np.ndarray, euler: np.ndarray, euler_rate: np.nda
     inertia = np.asarray(params.inertia)
     h_dot = euler_rate_matrix_derivative(euler, euler_rate)
     inner = euler_accel - np.einsum('nij,nj->ni', h_dot, omega)
-    return np.cross(omega, omega * inertia) + inertia * np.einsum(
+    return _cross(omega, omega * inertia) + inertia * np.einsum(
         'nij,nj->ni', euler_rate_matrix_inverse(euler), inner)
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise cross product of (N, 3) arrays (np.cross costs 10x more for small N)."""
+    out = np.empty_like(a)
+    out[:, 0] = a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1]
+    out[:, 1] = a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2]
+    out[:, 2] = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+    return out

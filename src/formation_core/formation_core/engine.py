@@ -6,13 +6,14 @@ Control ticks ``k = 0, 1, ...`` at ``t_k = k T`` (T = 1 / control_rate).
 
 1. The simulator holds the states ``s_k`` and publishes each vehicle's odometry
    stamped ``t_k``.
-2. Agent i, on its odometry ``s_i,k``, computes its shared consensus variables
-   ``c_i,k = (w_i, ψ_i, ψ̇_i)`` and publishes them stamped ``t_k``. Its command for
-   tick k uses its own ``s_i,k``, ``c_i,k`` and the neighbours' variables of the
-   *previous* tick ``c_j,k-1`` (one control period of transport delay; at k = 0 no
-   neighbour data exists and the neighbour sums are zero); the leader agent adds
-   ``u_CM,k-1``.
-3. The leader node, on ``c_i,k`` of every agent, computes ``w_CM,k`` and
+   It also broadcasts every vehicle's state of tick k in one message, the way a
+   motion-capture system does.
+2. Agent i, on the broadcast of tick k, takes its own state ``s_i,k`` and its
+   in-neighbours' ``s_j,k`` (nothing else), computes the consensus variables
+   ``c = (w, ψ, ψ̇)`` of itself and of each neighbour (it knows their formation
+   offsets), and its command for tick k; the leader agent adds ``u_CM,k-1`` (one control
+   period late: the leader node computes it from the same broadcast in parallel).
+3. The leader node, on the broadcast of tick k, computes ``w_CM,k`` and
    ``u_CM,k = N k sat(w^d(t_k) - w_CM,k)``, published stamped ``t_k``.
 4. The simulator, once it holds every command of tick k, integrates
    ``s_k -> s_{k+1}`` with the commands held (zero-order hold) over T in
@@ -73,18 +74,14 @@ class Engine:
         dt = sc.timing.control_dt
         ticks = sc.timing.ticks if ticks is None else ticks
         states = initial_states(sc)
-        previous: ConsensusVariables | None = None
         u_cm_previous = np.zeros(2)
         altitude_ref = np.full(n, sc.altitude)
         for k in range(ticks + 1):
             t = k * dt
             att = attitude_state(states)
             shared = consensus_variables(states, sc.offsets, sc.gains.lam, sc.vehicle.gravity, att)
-            if previous is None:
-                w_term, yaw_term = np.zeros((n, 2)), np.zeros(n)
-            else:
-                w_term, yaw_term = disagreement(shared, previous, self.senders, self.receivers,
-                                                self.weights, n)
+            w_term, yaw_term = disagreement(shared, shared, self.senders, self.receivers,
+                                            self.weights, n)
             external = np.zeros((n, 2))
             if self.leader_index is not None:
                 external[self.leader_index] = u_cm_previous
@@ -99,7 +96,7 @@ class Engine:
             yield TickRecord(k, t, states, thrust, torque, shared, u_cm, reference)
             if k < ticks:
                 states = self.multirotor.step(states, Wrench(thrust, torque), dt)
-            previous, u_cm_previous = shared, u_cm
+            u_cm_previous = u_cm
 
 
 def simulate_positions(scenario: Scenario, ticks: int | None = None) -> tuple[np.ndarray, np.ndarray]:

@@ -36,15 +36,21 @@ def quat_derivative(q: np.ndarray, omega_body: np.ndarray) -> np.ndarray:
 
 def quat_to_matrix(q: np.ndarray) -> np.ndarray:
     """Rotation matrix body→world of unit quaternions, shape ``(..., 3, 3)``."""
-    x, y, z, w = np.moveaxis(q, -1, 0)
+    x, y, z, w = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
     xx, yy, zz = x * x, y * y, z * z
     xy, xz, yz = x * y, x * z, y * z
     wx, wy, wz = w * x, w * y, w * z
-    return np.stack((
-        np.stack((1 - 2 * (yy + zz), 2 * (xy - wz), 2 * (xz + wy)), axis=-1),
-        np.stack((2 * (xy + wz), 1 - 2 * (xx + zz), 2 * (yz - wx)), axis=-1),
-        np.stack((2 * (xz - wy), 2 * (yz + wx), 1 - 2 * (xx + yy)), axis=-1),
-    ), axis=-2)
+    out = np.empty(q.shape[:-1] + (3, 3))
+    out[..., 0, 0] = 1 - 2 * (yy + zz)
+    out[..., 0, 1] = 2 * (xy - wz)
+    out[..., 0, 2] = 2 * (xz + wy)
+    out[..., 1, 0] = 2 * (xy + wz)
+    out[..., 1, 1] = 1 - 2 * (xx + zz)
+    out[..., 1, 2] = 2 * (yz - wx)
+    out[..., 2, 0] = 2 * (xz - wy)
+    out[..., 2, 1] = 2 * (yz + wx)
+    out[..., 2, 2] = 1 - 2 * (xx + yy)
+    return out
 
 
 def quat_body_z(q: np.ndarray) -> np.ndarray:
@@ -55,11 +61,12 @@ def quat_body_z(q: np.ndarray) -> np.ndarray:
 
 def quat_to_euler(q: np.ndarray) -> np.ndarray:
     """ZYX Euler angles ``(φ, θ, ψ)`` [rad] of unit quaternions."""
-    x, y, z, w = np.moveaxis(q, -1, 0)
-    roll = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-    pitch = np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0))
-    yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-    return np.stack((roll, pitch, yaw), axis=-1)
+    x, y, z, w = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    out = np.empty(q.shape[:-1] + (3,))
+    out[..., 0] = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    out[..., 1] = np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0))
+    out[..., 2] = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    return out
 
 
 def euler_to_quat(euler: np.ndarray) -> np.ndarray:
@@ -81,12 +88,15 @@ def euler_rate_matrix(euler: np.ndarray) -> np.ndarray:
     roll, pitch = euler[..., 0], euler[..., 1]
     sr, cr = np.sin(roll), np.cos(roll)
     tp, cp = np.tan(pitch), np.cos(pitch)
-    one, zero = np.ones_like(roll), np.zeros_like(roll)
-    return np.stack((
-        np.stack((one, sr * tp, cr * tp), axis=-1),
-        np.stack((zero, cr, -sr), axis=-1),
-        np.stack((zero, sr / cp, cr / cp), axis=-1),
-    ), axis=-2)
+    out = np.zeros(euler.shape[:-1] + (3, 3))
+    out[..., 0, 0] = 1.0
+    out[..., 0, 1] = sr * tp
+    out[..., 0, 2] = cr * tp
+    out[..., 1, 1] = cr
+    out[..., 1, 2] = -sr
+    out[..., 2, 1] = sr / cp
+    out[..., 2, 2] = cr / cp
+    return out
 
 
 def euler_rate_matrix_inverse(euler: np.ndarray) -> np.ndarray:
@@ -94,12 +104,14 @@ def euler_rate_matrix_inverse(euler: np.ndarray) -> np.ndarray:
     roll, pitch = euler[..., 0], euler[..., 1]
     sr, cr = np.sin(roll), np.cos(roll)
     sp, cp = np.sin(pitch), np.cos(pitch)
-    one, zero = np.ones_like(roll), np.zeros_like(roll)
-    return np.stack((
-        np.stack((one, zero, -sp), axis=-1),
-        np.stack((zero, cr, sr * cp), axis=-1),
-        np.stack((zero, -sr, cr * cp), axis=-1),
-    ), axis=-2)
+    out = np.zeros(euler.shape[:-1] + (3, 3))
+    out[..., 0, 0] = 1.0
+    out[..., 0, 2] = -sp
+    out[..., 1, 1] = cr
+    out[..., 1, 2] = sr * cp
+    out[..., 2, 1] = -sr
+    out[..., 2, 2] = cr * cp
+    return out
 
 
 def euler_rate_matrix_derivative(euler: np.ndarray, euler_rate: np.ndarray) -> np.ndarray:
@@ -109,14 +121,14 @@ def euler_rate_matrix_derivative(euler: np.ndarray, euler_rate: np.ndarray) -> n
     sr, cr = np.sin(roll), np.cos(roll)
     tp, cp = np.tan(pitch), np.cos(pitch)
     sec2 = 1.0 / (cp * cp)
-    zero = np.zeros_like(roll)
-    return np.stack((
-        np.stack((zero, cr * tp * droll + sr * sec2 * dpitch,
-                  -sr * tp * droll + cr * sec2 * dpitch), axis=-1),
-        np.stack((zero, -sr * droll, -cr * droll), axis=-1),
-        np.stack((zero, (cr * droll + sr * tp * dpitch) / cp,
-                  (-sr * droll + cr * tp * dpitch) / cp), axis=-1),
-    ), axis=-2)
+    out = np.zeros(euler.shape[:-1] + (3, 3))
+    out[..., 0, 1] = cr * tp * droll + sr * sec2 * dpitch
+    out[..., 0, 2] = -sr * tp * droll + cr * sec2 * dpitch
+    out[..., 1, 1] = -sr * droll
+    out[..., 1, 2] = -cr * droll
+    out[..., 2, 1] = (cr * droll + sr * tp * dpitch) / cp
+    out[..., 2, 2] = (-sr * droll + cr * tp * dpitch) / cp
+    return out
 
 
 def wrap_angle(angle: np.ndarray) -> np.ndarray:

@@ -4,32 +4,31 @@ Publishes ``/formation/reference`` (geometry_msgs/PoseStamped, the centroid refe
 x^d(t_k) in ``world``) and ``/<leader_agent>/centroid_input``
 (formation_interfaces/CentroidInput, u_CM = N k sat(w^d - w_CM)).
 
-How it obtains w_CM: it subscribes to every agent's ``consensus`` topic and averages
-the w_i of one tick. The paper assumes w_CM can be observed from agent 1's input and
-output but gives no observer; an open-loop estimate (w_CM integrates u_CM / N on a
-balanced graph) drifts as soon as the nonlinear vehicle departs from the four-integrator
-model. Listening to the agents' broadcasts, as a ground station hears every radio,
-measures w_CM exactly; it is the only non-local information in the system and it goes
-to one agent only, as in (76).
+How it obtains w_CM: from the simulator's state broadcast ``/formation/states`` (as a
+ground station sees every vehicle on the motion-capture system) it computes every
+``w_i = (d/dt + λ)³ (p_i - d_i)`` with the same core function the agents use, and
+averages them. The paper assumes w_CM can be observed from agent 1's input and output
+but gives no observer; an open-loop estimate (w_CM integrates u_CM / N on a balanced
+graph) drifts as soon as the nonlinear vehicle departs from the four-integrator model.
+The measurement is exact; it is the only non-local information in the system and it
+goes to one agent only, as in (76).
 
-Lockstep: u_CM of tick k is computed once every agent's consensus stamped t_k is in.
-Free-running: on each consensus of the leader agent, with every agent's newest data.
+Lockstep and free-running alike: u_CM of tick k is computed on the broadcast of tick k;
+the leader agent applies it at tick k+1.
 """
 
 from __future__ import annotations
-
-from functools import partial
 
 import numpy as np
 from geometry_msgs.msg import PoseStamped
 from rclpy.node import Node
 
-from formation_core.control import centroid_input
+from formation_core.control import centroid_input, consensus_variables
 from formation_core.reference import consensus_reference
-from formation_interfaces.msg import CentroidInput, ConsensusState
+from formation_interfaces.msg import CentroidInput, VehicleStates
 from formation_ros import params as P
 from formation_ros import qos, topics
-from formation_ros.conversions import centroid_message, reference_pose, stamp_ns
+from formation_ros.conversions import VehicleStatesView, centroid_message, reference_pose
 from formation_ros.spin import run
 
 
@@ -45,36 +44,34 @@ class LeaderNode(Node):
         self.leader_agent = p['leader_agent'] or self.agents[0]
         if self.leader_agent not in self.agents:
             raise ValueError(f'parameter leader_agent: {self.leader_agent!r} is not one of the agents')
+        if len(p['offsets']) != 2 * len(self.agents):
+            raise ValueError(f'parameter offsets: needs 2 values per agent ({2 * len(self.agents)}), '
+                             f'got {len(p["offsets"])}')
+        self.offsets = np.reshape(p['offsets'], (len(self.agents), 2))
         self.reference = P.reference_from(p)
         self.gains = P.gains_from(p)
+        self.gravity = p['vehicle.gravity']
         self.period_ns = int(round(1e9 / p['control_rate']))
-        self.lockstep: bool = p['lockstep']
-        self.by_tick: dict[int, dict[str, np.ndarray]] = {}
-        self.latest: dict[str, np.ndarray] = {}
-        self.next_tick = 0
+        self.last_tick = -1
 
         self.reference_pub = self.create_publisher(PoseStamped, topics.REFERENCE, qos.LATCHED)
         self.centroid_pub = self.create_publisher(
             CentroidInput, topics.vehicle_topic(self.leader_agent, topics.CENTROID_INPUT), qos.STATE)
-        for agent in self.agents:
-            self.create_subscription(ConsensusState, topics.vehicle_topic(agent, topics.CONSENSUS),
-                                     partial(self.on_consensus, agent), qos.STATE)
+        self.create_subscription(VehicleStates, topics.STATES, self.on_states, qos.STATE, raw=True)
 
-    def on_consensus(self, agent: str, msg: ConsensusState) -> None:
-        tick = int(round(stamp_ns(msg.header.stamp) / self.period_ns))
-        w = np.array((msg.w_x, msg.w_y))
-        self.latest[agent] = w
-        if not self.lockstep:
-            if agent == self.leader_agent and len(self.latest) == len(self.agents):
-                self.publish(tick, np.array([self.latest[a] for a in self.agents]))
+    def on_states(self, data: bytes) -> None:
+        view = VehicleStatesView(data)
+        tick = int(round(view.stamp_ns / self.period_ns))
+        if tick <= self.last_tick:
+            return  # a late duplicate
+        try:
+            states = view.states[view.rows(tuple(self.agents))]
+        except KeyError as exc:
+            self.get_logger().warning(f'tick {tick}: {exc.args[0]}', throttle_duration_sec=5.0)
             return
-        if tick < self.next_tick:
-            return
-        self.by_tick.setdefault(tick, {})[agent] = w
-        while len(self.by_tick.get(self.next_tick, {})) == len(self.agents):
-            data = self.by_tick.pop(self.next_tick)
-            self.publish(self.next_tick, np.array([data[a] for a in self.agents]))
-            self.next_tick += 1
+        self.last_tick = tick
+        w = consensus_variables(states, self.offsets, self.gains.lam, self.gravity).w
+        self.publish(tick, w)
 
     def publish(self, tick: int, w: np.ndarray) -> None:
         ns = tick * self.period_ns

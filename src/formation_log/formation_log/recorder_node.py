@@ -7,8 +7,9 @@ allow-list of names, or ``[all]``), ``compression``, ``chunk_size``, ``metadata_
 Topics are found by polling the graph; each is subscribed raw (the CDR bytes go to
 the file undecoded) with a QoS that every publisher can serve: reliable and transient
 local only when all publishers offer it, so a late subscription still gets the
-publishers' history. ``log_time`` is the receive time on the node's clock (simulation
-time under ``use_sim_time``). The file is finalized on every exit path but SIGKILL;
+publishers' history. ``log_time`` is the receive time on the node's clock: wall time,
+as rosbag2 records by default (simulation time under ``use_sim_time``); the messages'
+header stamps carry simulation time. The file is finalized on every exit path but SIGKILL;
 see ``formation recover`` for that one.
 """
 

@@ -70,8 +70,9 @@ VEHICLE = (
     Spec('vehicle.max_thrust', 0.575, 'largest collective thrust [N]', 0.0, BIG),
     Spec('vehicle.max_torque', [1.0e-2, 1.0e-2, 3.0e-3], 'largest |torque| per body axis [N m]'),
 )
+CONTROL_RATE = Spec('control_rate', 100.0, 'control ticks per simulated second [Hz]', 0.1, 10000.0)
 TIMING = (
-    Spec('control_rate', 100.0, 'control ticks per simulated second [Hz]', 0.1, 10000.0),
+    CONTROL_RATE,
     Spec('lockstep', True, 'wait for every tick\'s inputs (deterministic) instead of free-running'),
 )
 
@@ -87,6 +88,7 @@ SIM = VEHICLE + TIMING + (
     Spec('autostart', True, 'start on its own once every agent\'s command publisher is seen; '
                             'false waits for the ~/start service'),
     Spec('health_period', 0.5, 'wall-clock period of /formation/health [s]', 0.01, 60.0),
+    Spec('clock_period_ticks', 1, 'ticks between /clock messages', 1, 1_000_000),
     Spec('marker_period_ticks', 10, 'ticks between /formation/markers (0: none)', 0, 1_000_000),
     Spec('display_edges', [''], 'graph edges to draw, as sender>receiver (display only)'),
 )
@@ -97,6 +99,7 @@ AGENT = VEHICLE + TIMING + (
                              "[''] for none"),
     Spec('neighbour_weights', [1.0], 'edge weight a_ij of each neighbour'),
     Spec('offset', [0.0, 0.0], 'formation offset d_i, world frame [m]'),
+    Spec('neighbour_offsets', [0.0], 'formation offset d_j of each neighbour, 2 values each [m]'),
     Spec('is_leader', False, 'receives the centroid term u_CM from the leader node'),
     Spec('altitude', 1.0, 'desired altitude z^d [m]', -BIG, BIG),
     Spec('gains.lambda', 1.0, 'lambda of (30)-(47) [1/s]', 1e-6, BIG),
@@ -106,9 +109,12 @@ AGENT = VEHICLE + TIMING + (
     Spec('health_period', 1.0, 'wall-clock period of the neighbour-age report [s]', 0.01, 60.0),
 )
 
-LEADER = TIMING + (
+LEADER = (
+    CONTROL_RATE,
     Spec('agents', [''], 'every agent of the formation'),
     Spec('leader_agent', '', 'the agent that receives u_CM'),
+    Spec('offsets', [0.0], 'formation offsets d_i of every agent, 2 values each [m]'),
+    Spec('vehicle.gravity', 9.81, 'gravity [m/s^2]', 0.0, 100.0),
     Spec('gains.lambda', 1.0, 'lambda of (30)-(47) [1/s]', 1e-6, BIG),
     Spec('gains.centroid_k', 0.5, 'k of (77) [1/s]', 0.0, BIG),
     Spec('gains.centroid_saturation', 1.0, 'bound of sat() in (77) [m/s^3]', 0.0, BIG),
@@ -191,6 +197,12 @@ def _reference_values(ref: Reference) -> dict[str, Any]:
             'reference.durations': list(ref.durations)}
 
 
+LOCKSTEP_CLOCK_PERIOD = 10
+"""Ticks between /clock messages in lockstep: nodes there need simulation time only for
+their log stamps (every message carries its tick), and each /clock costs every node one
+delivery, so lockstep publishes it at a tenth of the control rate."""
+
+
 def scenario_params(scenario: Scenario, lockstep: bool = True, rate: float = 0.0,
                     autostart: bool = False) -> dict[str, dict[str, Any]]:
     """Parameters of every node of a run, keyed by fully qualified node name."""
@@ -207,6 +219,7 @@ def scenario_params(scenario: Scenario, lockstep: bool = True, rate: float = 0.0
                  'physics_rate': scenario.timing.physics_rate,
                  'duration': scenario.timing.duration,
                  'rate': float(rate), 'autostart': autostart,
+                 'clock_period_ticks': LOCKSTEP_CLOCK_PERIOD if lockstep else 1,
                  'display_edges': [f'{e.sender}>{e.receiver}' for e in scenario.graph.edges]
                  or ['']},
     }
@@ -218,13 +231,17 @@ def scenario_params(scenario: Scenario, lockstep: bool = True, rate: float = 0.0
             'neighbours': [n for n, _ in neighbours] or [''],
             'neighbour_weights': [w for _, w in neighbours] or [0.0],
             'offset': [float(v) for v in scenario.offsets[i]],
+            'neighbour_offsets': [float(v) for n, _ in neighbours
+                                  for v in scenario.offsets[scenario.index(n)]] or [0.0],
             'is_leader': agent == scenario.leader,
             'altitude': float(scenario.altitude),
             'gains.lambda': g.lam, 'gains.altitude_a1': g.altitude_a1,
             'gains.altitude_a2': g.altitude_a2, 'gains.yaw_damping': g.yaw_damping}
     if scenario.leader is not None and scenario.reference is not None:
-        out['/leader'] = {**timing, 'agents': list(scenario.agents),
-                          'leader_agent': scenario.leader, 'gains.lambda': g.lam,
+        out['/leader'] = {'control_rate': scenario.timing.control_rate, 'agents': list(scenario.agents),
+                          'leader_agent': scenario.leader,
+                          'offsets': [float(v) for v in scenario.offsets.ravel()],
+                          'vehicle.gravity': scenario.vehicle.gravity, 'gains.lambda': g.lam,
                           'gains.centroid_k': g.centroid_k,
                           'gains.centroid_saturation': g.centroid_saturation,
                           **_reference_values(scenario.reference)}

@@ -6,13 +6,13 @@ EVENTS = '/formation/events'
 HEALTH = '/formation/health'
 MARKERS = '/formation/markers'
 """visualization_msgs/MarkerArray: vehicles, labels and graph edges for 3D views"""
+STATES = '/formation/states'
+"""formation_interfaces/VehicleStates: every vehicle's state each tick (the broadcast)"""
 
 ODOM = 'odom'
 """nav_msgs/Odometry, published by the simulator for each vehicle."""
 CMD = 'cmd'
 """geometry_msgs/WrenchStamped: collective thrust (force.z) and body torques."""
-CONSENSUS = 'consensus'
-"""formation_interfaces/ConsensusState shared with the neighbours."""
 CENTROID_INPUT = 'centroid_input'
 """formation_interfaces/CentroidInput injected by the leader node."""
 

@@ -3,7 +3,9 @@
 Owns the N vehicles and integrates them with :class:`formation_core.dynamics.Multirotor`
 (vectorised, RK4, zero-order hold over each control period).
 
-Publishes ``/clock``, ``/<agent>/odom`` (nav_msgs/Odometry, stamp = simulation time),
+Publishes ``/clock``, ``/formation/states`` (formation_interfaces/VehicleStates: every
+vehicle's state, the broadcast the agents fly on), ``/<agent>/odom`` (nav_msgs/Odometry,
+stamp = simulation time), ``/formation/markers`` (for 3D views),
 ``/formation/health`` (diagnostic_msgs/DiagnosticArray, wall-clock period) and
 ``/formation/events``; subscribes ``/<agent>/cmd`` (geometry_msgs/WrenchStamped:
 force.z = collective thrust [N], torque = body torques [N·m]); serves ``~/start``.
@@ -34,12 +36,12 @@ from visualization_msgs.msg import MarkerArray
 from std_srvs.srv import Trigger
 
 from formation_core.dynamics import Multirotor, Wrench
-from formation_core.rotation import euler_to_quat, quat_to_euler
-from formation_interfaces.msg import Event
+from formation_core.rotation import euler_to_quat, quat_to_euler, quat_to_matrix
+from formation_interfaces.msg import Event, VehicleStates
 from formation_ros import params as P
 from formation_ros import qos, topics
-from formation_ros.conversions import (command_from_wrench, event, odometry, stamp, stamp_ns,
-                                       vehicle_markers)
+from formation_ros.conversions import (OdometryEncoder, VehicleStatesEncoder, event, parse_wrench,
+                                       stamp, vehicle_markers)
 from formation_ros.spin import run
 
 MAX_CATCH_UP = 5
@@ -71,6 +73,7 @@ class SimNode(Node):
         self.rate: float = p['rate'] if p['rate'] > 0.0 or self.lockstep else 1.0
         self.autostart: bool = p['autostart']
         self.marker_period = p['marker_period_ticks']
+        self.clock_period = p['clock_period_ticks']
         self.display_edges = []
         for text in (e for e in p['display_edges'] if e):
             sender, _, receiver = text.partition('>')
@@ -103,11 +106,15 @@ class SimNode(Node):
         self.health_pub = self.create_publisher(DiagnosticArray, topics.HEALTH, qos.EVENTS)
         self.event_pub = self.create_publisher(Event, topics.EVENTS, qos.EVENTS)
         self.marker_pub = self.create_publisher(MarkerArray, topics.MARKERS, qos.STATE)
+        self.states_pub = self.create_publisher(VehicleStates, topics.STATES, qos.STATE)
+        self.status = np.zeros(n, dtype=np.uint8)
         self.odom_pubs = [self.create_publisher(Odometry, topics.vehicle_topic(a, topics.ODOM),
                                                 qos.STATE) for a in self.agents]
         self.cmd_subs = [self.create_subscription(
             WrenchStamped, topics.vehicle_topic(a, topics.CMD),
-            partial(self.on_command, i), qos.STATE) for i, a in enumerate(self.agents)]
+            partial(self.on_command, i), qos.STATE, raw=True) for i, a in enumerate(self.agents)]
+        self.odom_encoders = [OdometryEncoder(a) for a in self.agents]
+        self.states_encoder = VehicleStatesEncoder(self.agents)
         self.create_service(Trigger, '~/start', self.on_start)
         wall = Clock(clock_type=ClockType.STEADY_TIME)
         self.health_timer = self.create_timer(p['health_period'], self.publish_health, clock=wall)
@@ -145,9 +152,9 @@ class SimNode(Node):
         return True
 
     # -- lockstep and free-running ---------------------------------------------------------
-    def on_command(self, index: int, msg: WrenchStamped) -> None:
-        tick = int(round(stamp_ns(msg.header.stamp) / self.period_ns))
-        thrust, torque = command_from_wrench(msg)
+    def on_command(self, index: int, data: bytes) -> None:
+        ns, thrust, torque = parse_wrench(data)
+        tick = int(round(ns / self.period_ns))
         if not self.valid_command(index, thrust, torque):
             thrust, torque = float(self.thrust[index]), self.torque[index].copy()
         self.last_command_tick[index] = max(self.last_command_tick[index], tick)
@@ -215,9 +222,12 @@ class SimNode(Node):
 
     def publish_tick(self) -> None:
         ns = self.tick * self.period_ns
-        self.clock_pub.publish(ClockMsg(clock=stamp(ns)))
-        for i, agent in enumerate(self.agents):
-            self.odom_pubs[i].publish(odometry(agent, self.state[i], ns))
+        if self.tick % self.clock_period == 0:
+            self.clock_pub.publish(ClockMsg(clock=stamp(ns)))
+        self.states_pub.publish(self.states_encoder.encode(self.state, self.status, ns))
+        body_velocity = np.einsum('nji,nj->ni', quat_to_matrix(self.state[:, 6:10]), self.state[:, 3:6])
+        for i, encoder in enumerate(self.odom_encoders):
+            self.odom_pubs[i].publish(encoder.encode(self.state[i], ns, body_velocity[i]))
         if self.marker_period and self.tick % self.marker_period == 0:
             self.marker_pub.publish(vehicle_markers(self.agents, self.state[:, 0:3],
                                                     self.display_edges, ns))

@@ -13,7 +13,8 @@ from pathlib import Path
 import numpy as np
 
 from formation_core.formation import formation_errors
-from formation_core.rotation import quat_to_euler
+from formation_core.control import consensus_variables
+from formation_core.rotation import quat_to_euler, quat_to_matrix
 from formation_core.scenario import Scenario, ScenarioError, parse_scenario
 from formation_log.reader import LogError, LogSummary, deserialize_all, read_series, summarize
 
@@ -35,8 +36,8 @@ class RunData:
     torque: np.ndarray | None
     reference: np.ndarray | None
     """(T, 3) [m] centroid reference x^d at the same ticks, None if not logged"""
-    consensus_w: np.ndarray | None
-    """(T, N, 2) [m/s³]"""
+    consensus_w: np.ndarray
+    """(T, N, 2) [m/s³] w_i = (d/dt + λ)³ (p_i - d_i), from the odometry"""
 
 
 def scenario_of(path: Path, summary: LogSummary) -> Scenario:
@@ -81,8 +82,14 @@ def load_run(path: str | Path) -> RunData:
     if len(stamps) < 2:
         raise LogError(f'{path}: fewer than two odometry samples common to every agent')
     pose = _aligned(series, odom_topics, stamps, slice(0, 7))
+    twist = _aligned(series, odom_topics, stamps, slice(43, 49))
     cmd = _aligned(series, [f'/{a}/cmd' for a in scenario.agents], stamps, slice(0, 6))
-    w = _aligned(series, [f'/{a}/consensus' for a in scenario.agents], stamps, slice(0, 2))
+    states = np.empty(pose.shape[:2] + (13,))
+    states[..., 0:3], states[..., 6:10], states[..., 10:13] = pose[..., 0:3], pose[..., 3:7], twist[..., 3:6]
+    states[..., 3:6] = np.einsum('tnij,tnj->tni', quat_to_matrix(pose[..., 3:7]), twist[..., 0:3])
+    flat = states.reshape(-1, 13)
+    w = consensus_variables(flat, np.tile(scenario.offsets, (len(stamps), 1)), scenario.gains.lam,
+                            scenario.vehicle.gravity).w.reshape(len(stamps), scenario.n_agents, 2)
     reference = None
     ref = series.get('/formation/reference')
     if ref is not None:
@@ -168,12 +175,9 @@ def compute_metrics(run: RunData, settle_from: float | None = None) -> dict:
     else:
         m.update({'centroid_error_final_m': None, 'centroid_error_max_steady_m': None,
                   'centroid_error_rms_steady_m': None})
-    if run.consensus_w is not None:
-        spread = np.ptp(run.consensus_w, axis=1).max(axis=1)
-        m.update({'consensus_disagreement_initial': float(spread[0]),
-                  'consensus_disagreement_final': float(spread[-1])})
-    else:
-        m.update({'consensus_disagreement_initial': None, 'consensus_disagreement_final': None})
+    spread = np.ptp(run.consensus_w, axis=1).max(axis=1)
+    m.update({'consensus_disagreement_initial': float(spread[0]),
+              'consensus_disagreement_final': float(spread[-1])})
     if run.thrust is not None:
         dt = np.diff(t).mean()
         hover = sc.vehicle.hover_thrust

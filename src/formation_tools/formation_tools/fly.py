@@ -88,9 +88,9 @@ def node_names(scenario: Scenario) -> list[str]:
 
 def recorded_topics(scenario: Scenario) -> list[str]:
     """Topics the recorder must have subscribed before the simulator may start."""
-    out = [topics.CLOCK, topics.HEALTH, topics.EVENTS]
+    out = [topics.CLOCK, topics.HEALTH, topics.EVENTS, topics.STATES, topics.MARKERS]
     for agent in scenario.agents:
-        out += [topics.vehicle_topic(agent, t) for t in (topics.ODOM, topics.CMD, topics.CONSENSUS)]
+        out += [topics.vehicle_topic(agent, t) for t in (topics.ODOM, topics.CMD)]
     if scenario.leader is not None:
         out += [topics.REFERENCE, topics.vehicle_topic(scenario.leader, topics.CENTROID_INPUT)]
     return out
@@ -105,7 +105,7 @@ def _children(scenario: Scenario, run_dir: Path, params_path: Path, meta_path: P
         'ros2', 'run', 'formation_log', 'recorder', '--ros-args', '-p',
         f'output:={run_dir / "run.mcap"}', '-p', f'metadata_file:={meta_path}',
         '-p', f'compression:={scenario.logging.compression}',
-        '-p', f'chunk_size:={scenario.logging.chunk_size}', *sim_time], logs / 'recorder.log')]
+        '-p', f'chunk_size:={scenario.logging.chunk_size}'], logs / 'recorder.log')]
     kids.append(processes.Child('/sim', ['ros2', 'run', 'formation_sim', 'sim', '--ros-args',
                                          *common], logs / 'sim.log'))
     if scenario.leader is not None:

@@ -4,25 +4,22 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from formation_core.control import ConsensusVariables
+import numpy as np
+
 from formation_core.engine import Engine
 from formation_core.reference import consensus_reference
 from formation_core.scenario import Scenario
 from formation_log.writer import RunLogWriter
 from formation_ros import qos, topics
-from formation_ros.conversions import (centroid_message, consensus_state, odometry,
-                                       reference_pose, wrench)
+from formation_ros.conversions import (centroid_message, odometry, reference_pose,
+                                       vehicle_states, wrench)
 from formation_tools.run_metadata import run_metadata
 
 ODOMETRY_TYPE = 'nav_msgs/msg/Odometry'
 WRENCH_TYPE = 'geometry_msgs/msg/WrenchStamped'
 POSE_TYPE = 'geometry_msgs/msg/PoseStamped'
-CONSENSUS_TYPE = 'formation_interfaces/msg/ConsensusState'
+STATES_TYPE = 'formation_interfaces/msg/VehicleStates'
 CENTROID_TYPE = 'formation_interfaces/msg/CentroidInput'
-
-
-def _row(shared: ConsensusVariables, i: int) -> ConsensusVariables:
-    return ConsensusVariables(shared.w[i:i + 1], shared.yaw[i:i + 1], shared.yaw_rate[i:i + 1])
 
 
 def simulate(scenario: Scenario, out_dir: Path) -> Path:
@@ -35,7 +32,8 @@ def simulate(scenario: Scenario, out_dir: Path) -> Path:
         for agent in scenario.agents:
             log.add_topic(topics.vehicle_topic(agent, topics.ODOM), ODOMETRY_TYPE, [qos.STATE])
             log.add_topic(topics.vehicle_topic(agent, topics.CMD), WRENCH_TYPE, [qos.STATE])
-            log.add_topic(topics.vehicle_topic(agent, topics.CONSENSUS), CONSENSUS_TYPE, [qos.STATE])
+        log.add_topic(topics.STATES, STATES_TYPE, [qos.STATE])
+        status = np.zeros(scenario.n_agents, dtype=np.uint8)
         leader_input = None
         if scenario.leader is not None and scenario.reference is not None:
             leader_input = topics.vehicle_topic(scenario.leader, topics.CENTROID_INPUT)
@@ -48,9 +46,8 @@ def simulate(scenario: Scenario, out_dir: Path) -> Path:
                                   odometry(agent, record.states[i], ns), ns)
                 log.write_message(topics.vehicle_topic(agent, topics.CMD),
                                   wrench(agent, record.thrust[i], record.torque[i], ns), ns)
-                log.write_message(topics.vehicle_topic(agent, topics.CONSENSUS),
-                                  consensus_state(agent, _row(record.shared, i), record.states[i], ns),
-                                  ns)
+            log.write_message(topics.STATES, vehicle_states(list(scenario.agents), record.states,
+                                                            status, ns), ns)
             if leader_input is not None:
                 log.write_message(topics.REFERENCE, reference_pose(record.reference[0], ns), ns)
                 w_ref = consensus_reference(record.reference, scenario.gains.lam)
