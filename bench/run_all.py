@@ -1,6 +1,11 @@
 """``make bench``: every benchmark, a table and one JSON line per figure.
 
 Figures (one name each; see docs/performance.md):
+  lockstep_real_time_factor     formation fly, N agents on a ring, each its own process [x]
+  lockstep_tick_wall_p50/_p99   wall time of one control tick of the whole system [ms]
+  startup_to_ready              process launch to every node ready [s]
+  agent_process_rss             memory of one agent process [MB]
+  engine_vehicle_steps_per_second  formation simulate's loop, N vehicles [1/s]
   analysis_load_rate            all odometry of a 16-agent run into numpy [msg/s]
   recorder_messages_per_second  16 vehicles x (odom + cmd) x 100 Hz offered to the recorder
   recorder_drops                offered minus recorded (must be 0)
@@ -19,6 +24,8 @@ sys.path.insert(0, str(HERE))
 from common import machine_header  # noqa: E402
 
 BENCHES = [
+    ['bench_lockstep.py'],
+    ['bench_engine.py'],
     ['bench_load.py'],
     ['bench_recorder.py', '--agents', '16', '--seconds', '20'],
 ]
@@ -51,6 +58,8 @@ def main(argv: list[str]) -> int:
 
 
 SMOKE_ARGS = {
+    'bench_lockstep.py': ['--agents', '2', '--duration', '1'],
+    'bench_engine.py': ['--agents', '10,100', '--ticks', '5'],
     'bench_load.py': ['--agents', '3', '--duration', '2'],
     'bench_recorder.py': ['--agents', '2', '--seconds', '1'],
 }

@@ -156,7 +156,7 @@ def test_ros2_cli_works_from_a_second_shell_and_ctrl_c_leaves_nothing(tmp_path):
         assert not any('consensus' in t for t in topics)
         nodes = ros2('node', 'list').stdout.splitlines()
         for node in ('/sim', '/leader', '/recorder', '/uav1/agent', '/uav2/agent', '/uav3/agent'):
-            assert node in nodes
+            assert node in nodes, nodes
         info = ros2('topic', 'info', '/uav1/cmd', '-v')
         assert 'Type: geometry_msgs/msg/WrenchStamped' in info.stdout
         assert 'Publisher count: 1' in info.stdout and 'Node name: agent' in info.stdout
@@ -209,3 +209,15 @@ def test_an_agent_process_ignores_every_non_neighbour_row_of_the_broadcast(tmp_p
     # uav2 hears uav1 only: moving uav3 changes nothing, moving uav1 changes the command
     assert result['moved_uav3'] == result['baseline']
     assert result['moved_uav1'] != result['baseline']
+
+
+def test_free_running_mode_runs_near_real_time_and_reports_deadline_misses(tmp_path):
+    scenario = short_scenario(tmp_path, 6.0)
+    out = fly(scenario, tmp_path / 'rt', '--realtime')
+    assert out.returncode == 0, out.stdout + out.stderr
+    assert 'free-running' in out.stdout
+    metrics = json.loads((tmp_path / 'rt' / 'metrics.json').read_text())
+    assert 0.8 < metrics['real_time_factor'] < 1.1
+    assert isinstance(metrics['deadline_misses'], int)
+    assert metrics['formation_error_final_m'] < 0.5 * metrics['formation_error_initial_m']
+    assert metrics['neighbour_age_p99_ms'] is not None

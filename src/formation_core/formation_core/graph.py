@@ -10,8 +10,11 @@ pair of directed edges with the same weight.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import connected_components
 
 
 @dataclass(frozen=True)
@@ -32,7 +35,8 @@ class GraphProperties:
     balanced: bool
     eigenvalues: tuple[complex, ...]
     algebraic_connectivity: float
-    """Smallest real part of the non-zero Laplacian eigenvalues (Fiedler value if undirected)."""
+    """Smallest real part of the non-zero Laplacian eigenvalues (Fiedler value if undirected);
+    NaN above SPECTRUM_LIMIT agents."""
     imbalance: dict[str, float]
     """Per agent: weighted in-degree minus out-degree (all zero when balanced)."""
 
@@ -44,8 +48,12 @@ class Graph:
     agents: tuple[str, ...]
     edges: tuple[Edge, ...]
 
+    @cached_property
+    def _positions(self) -> dict[str, int]:
+        return {a: i for i, a in enumerate(self.agents)}
+
     def index(self, agent: str) -> int:
-        return self.agents.index(agent)
+        return self._positions[agent]
 
     @property
     def adjacency(self) -> np.ndarray:
@@ -64,7 +72,14 @@ class Graph:
 
     def in_neighbours(self, agent: str) -> tuple[tuple[str, float], ...]:
         """The agents whose data ``agent`` uses, with weights, in edge order."""
-        return tuple((e.sender, e.weight) for e in self.edges if e.receiver == agent)
+        return self._in_neighbours.get(agent, ())
+
+    @cached_property
+    def _in_neighbours(self) -> dict[str, tuple[tuple[str, float], ...]]:
+        table: dict[str, list[tuple[str, float]]] = {}
+        for e in self.edges:
+            table.setdefault(e.receiver, []).append((e.sender, e.weight))
+        return {a: tuple(v) for a, v in table.items()}
 
     def edge_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(sender_index, receiver_index, weight)`` arrays, for vectorised sums."""
@@ -79,34 +94,45 @@ class Graph:
                                         if e.sender not in lost and e.receiver not in lost))
 
     def properties(self) -> GraphProperties:
-        adj = self.adjacency
-        lap = self.laplacian
+        """Connectivity and balance in O(N + E); the Laplacian spectrum up to
+        :data:`SPECTRUM_LIMIT` agents (dense eigenvalues cost O(N³))."""
         n = len(self.agents)
-        reach = _reachability(adj > 0)
-        strongly = bool(reach.all())
-        # A spanning tree exists iff some agent's data reaches every agent.
-        spanning = bool(reach.all(axis=0).any()) if n else False
-        in_deg = adj.sum(axis=1)
-        out_deg = adj.sum(axis=0)
+        senders, receivers, weights = self.edge_arrays()
+        in_deg = np.bincount(receivers, weights, n) if n else np.zeros(0)
+        out_deg = np.bincount(senders, weights, n) if n else np.zeros(0)
         imbalance = {a: float(in_deg[i] - out_deg[i]) for i, a in enumerate(self.agents)}
         balanced = bool(np.allclose(in_deg, out_deg, atol=1e-12))
-        eig = np.linalg.eigvals(lap) if n else np.array([])
-        eig = eig[np.lexsort((eig.imag, eig.real))]
-        nonzero = [e.real for e in eig if abs(e) > 1e-9]
-        return GraphProperties(
-            strongly_connected=strongly,
-            has_spanning_tree=spanning,
-            balanced=balanced,
-            eigenvalues=tuple(complex(round(e.real, 12), round(e.imag, 12)) for e in eig),
-            algebraic_connectivity=float(min(nonzero)) if nonzero and spanning else 0.0,
-            imbalance=imbalance,
-        )
+        strongly, spanning = _connectivity(n, senders, receivers)
+        eigenvalues: tuple[complex, ...] = ()
+        connectivity = float('nan') if spanning else 0.0
+        if n <= SPECTRUM_LIMIT:
+            eig = np.linalg.eigvals(self.laplacian) if n else np.array([])
+            eig = eig[np.lexsort((eig.imag, eig.real))]
+            eigenvalues = tuple(complex(round(e.real, 12), round(e.imag, 12)) for e in eig)
+            nonzero = [e.real for e in eig if abs(e) > 1e-9]
+            connectivity = float(min(nonzero)) if nonzero and spanning else 0.0
+        return GraphProperties(strongly_connected=strongly, has_spanning_tree=spanning,
+                               balanced=balanced, eigenvalues=eigenvalues,
+                               algebraic_connectivity=connectivity, imbalance=imbalance)
 
 
-def _reachability(links: np.ndarray) -> np.ndarray:
-    """``R[i, j]``: data of agent j reaches agent i along edges (reflexive)."""
-    n = links.shape[0]
-    reach = links | np.eye(n, dtype=bool)
-    for _ in range(max(1, int(np.ceil(np.log2(max(n, 2)))) + 1)):
-        reach = reach | ((reach.astype(np.int64) @ reach.astype(np.int64)) > 0)
-    return reach
+SPECTRUM_LIMIT = 400
+"""Largest graph whose Laplacian eigenvalues are computed (beyond it they are not reported)."""
+
+
+def _connectivity(n: int, senders: np.ndarray, receivers: np.ndarray) -> tuple[bool, bool]:
+    """(strongly connected, has a spanning tree) of the digraph sender -> receiver.
+
+    A spanning tree exists iff exactly one strongly connected component receives no edge
+    from another component (the root component of the condensation).
+    """
+    if n == 0:
+        return False, False
+    links = csr_matrix((np.ones(len(senders)), (senders, receivers)), shape=(n, n))
+    count, label = connected_components(links, directed=True, connection='strong')
+    if count == 1:
+        return True, True
+    entered = np.zeros(count, dtype=bool)
+    crossing = label[senders] != label[receivers]
+    entered[label[receivers[crossing]]] = True
+    return False, int((~entered).sum()) == 1

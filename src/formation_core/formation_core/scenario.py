@@ -115,7 +115,7 @@ class Scenario:
         return len(self.agents)
 
     def index(self, agent: str) -> int:
-        return self.agents.index(agent)
+        return self.graph.index(agent)
 
     @property
     def altitude(self) -> float:

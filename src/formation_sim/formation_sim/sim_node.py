@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections import deque
 from functools import partial
 
 import numpy as np
@@ -99,6 +100,8 @@ class SimNode(Node):
         self.rejected = np.zeros(n, dtype=np.int64)
         self.deadline_misses = np.zeros(n, dtype=np.int64)
         self.wall_start = 0.0
+        self.tick_walls: deque[float] = deque(maxlen=100_000)
+        self.last_advance = 0.0
         self.credit = 1
         """ticks the pacing timer allows now; unpaced runs never run out"""
 
@@ -143,7 +146,7 @@ class SimNode(Node):
         self.started = True
         if self.start_timer is not None:
             self.start_timer.cancel()
-        self.wall_start = time.monotonic()
+        self.wall_start = self.last_advance = time.monotonic()
         self.emit(Event.INFO, 'run_started', '', f'{len(self.agents)} vehicles, '
                   f'{"lockstep" if self.lockstep else "free-running"}, rate {self.rate:g}')
         self.publish_tick()
@@ -204,6 +207,9 @@ class SimNode(Node):
         self.state = self.multirotor.step(self.state, Wrench(self.thrust, self.torque),
                                           self.control_dt)
         self.tick += 1
+        now = time.monotonic()
+        self.tick_walls.append(now - self.last_advance)
+        self.last_advance = now
         if self.pace_timer is not None:
             self.credit -= 1
         self.publish_tick()
@@ -264,6 +270,10 @@ class SimNode(Node):
                           KeyValue(key='final_tick', value=str(self.final_tick)),
                           KeyValue(key='real_time_factor', value=f'{self.real_time_factor():.3f}'),
                           KeyValue(key='deadline_misses', value=str(int(self.deadline_misses.sum())))]
+        if self.tick_walls:
+            walls = np.array(self.tick_walls) * 1e3
+            summary.values += [KeyValue(key='tick_wall_p50_ms', value=f'{np.percentile(walls, 50):.4f}'),
+                               KeyValue(key='tick_wall_p99_ms', value=f'{np.percentile(walls, 99):.4f}')]
         msg.status.append(summary)
         tilt = np.degrees(np.abs(quat_to_euler(self.state[:, 6:10])[:, :2]).max(axis=1))
         for i, agent in enumerate(self.agents):

@@ -117,7 +117,8 @@ def health_metrics(path: Path) -> dict[str, float | int | None]:
     messages = deserialize_all(path, ['/formation/health']).get('/formation/health', [])
     out: dict[str, float | int | None] = {'deadline_misses': None, 'real_time_factor': None,
                                           'neighbour_age_p50_ms': None, 'neighbour_age_p99_ms': None,
-                                          'neighbour_age_max_ticks': None}
+                                          'neighbour_age_max_ticks': None,
+                                          'tick_wall_p50_ms': None, 'tick_wall_p99_ms': None}
     p50s, p99s, max_ticks = [], [], []
     for _, msg in messages:
         for status in msg.status:
@@ -125,6 +126,9 @@ def health_metrics(path: Path) -> dict[str, float | int | None]:
             if status.name == 'sim':
                 out['deadline_misses'] = int(values.get('deadline_misses', 0))
                 out['real_time_factor'] = float(values.get('real_time_factor', 0.0))
+                if 'tick_wall_p50_ms' in values:
+                    out['tick_wall_p50_ms'] = float(values['tick_wall_p50_ms'])
+                    out['tick_wall_p99_ms'] = float(values['tick_wall_p99_ms'])
             elif status.name.endswith('/agent') and values.get('neighbour_age_p50_ms'):
                 p50s.append(float(values['neighbour_age_p50_ms']))
                 p99s.append(float(values['neighbour_age_p99_ms']))
@@ -228,6 +232,9 @@ def metrics_table(metrics: dict) -> str:
          f'{metrics["neighbour_age_p50_ms"]:.3f} / {metrics["neighbour_age_p99_ms"]:.3f}', 'ms'),
         ('deadline misses', metrics['deadline_misses'], ''),
         ('real-time factor', metrics['real_time_factor'], 'x'),
+        ('wall time per tick p50 / p99',
+         None if metrics['tick_wall_p50_ms'] is None else
+         f'{metrics["tick_wall_p50_ms"]:.3f} / {metrics["tick_wall_p99_ms"]:.3f}', 'ms'),
     ]
     lines = []
     for name, value, unit in rows:

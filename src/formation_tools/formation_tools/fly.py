@@ -254,7 +254,10 @@ def fly(scenario: Scenario, options: FlyOptions) -> int:
         for child in children:
             processes.start(child, env)
         observer = _Observer()
+        launched = time.monotonic()
         failure = _wait_ready(observer, scenario, children, options, stop_request)
+        if not failure and not stop_request:
+            print(f'all {len(children)} nodes ready after {time.monotonic() - launched:.2f} s', flush=True)
         if not failure and not stop_request:
             if not observer.start_simulator(options.ready_timeout):
                 failure = 'the simulator did not accept ~/start'

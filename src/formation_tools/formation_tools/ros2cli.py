@@ -7,7 +7,7 @@ installed as ``ros2`` only where no real ros2cli exists (scripts/install_ros2_sh
 There is no daemon: each call discovers the graph itself, waiting until it has not
 changed for GRAPH_SETTLE seconds (bounded by GRAPH_LIMIT). With localhost-only
 discovery a new participant reaches some peers only at their next announcement,
-about a second apart, so listing verbs take 2-3 s; verbs on one topic return as
+up to 3 s apart, so listing verbs take 3-4 s; verbs on one topic return as
 soon as that topic is seen. rclpy is imported only by the verbs that need it, so that
 ``ros2 run`` execs its node without paying for it.
 """
@@ -26,9 +26,10 @@ import yaml
 
 from formation_log.definitions import message_class
 
-GRAPH_SETTLE = 2.0
-"""[s] the graph must stay unchanged this long to count as discovered"""
-GRAPH_LIMIT = 6.0
+GRAPH_SETTLE = 3.0
+"""[s] the graph must stay unchanged this long to count as discovered: Fast DDS's
+participant announcement period, so every live participant has announced once"""
+GRAPH_LIMIT = 10.0
 """[s] longest discovery wait"""
 UNKNOWN_NODE = '_NODE_NAME_UNKNOWN_'
 """rmw's node name of an endpoint whose node is not discovered yet"""
