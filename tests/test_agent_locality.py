@@ -5,37 +5,48 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from formation_core.agent import AgentConfig, AgentController
+from formation_core.agent import AgentController, LeaderInput, agent_config
 from formation_core.engine import Engine
 from formation_core.scenario import load_scenario
+from formation_core.tracking import centroid_reference
 
 from conftest import CONFIG
 
 
 def _controller(scenario, agent):
-    neighbours = scenario.graph.in_neighbours(agent)
-    return AgentController(AgentConfig(
-        name=agent, neighbours=tuple(n for n, _ in neighbours), weights=tuple(w for _, w in neighbours),
-        offset=tuple(scenario.offsets[scenario.index(agent)]),
-        neighbour_offsets=tuple(tuple(scenario.offsets[scenario.index(n)]) for n, _ in neighbours),
-        is_leader=agent == scenario.leader, altitude=scenario.altitude, gains=scenario.gains,
-        vehicle=scenario.vehicle))
+    return AgentController(agent_config(scenario, agent))
 
 
-def test_agent_controller_reproduces_the_engine_bit_for_bit_and_refuses_strangers():
-    scenario = load_scenario(CONFIG / 'paper_cyclic.yaml')
-    records = list(Engine(scenario).run(ticks=50))
-    prev, now = records[49], records[50]
-    for agent in scenario.agents:
+def _leader_input(scenario, prev, now):
+    """What the leader node sent at tick k-1 for tick k (both tracking families)."""
+    w_ref, rate = centroid_reference(now.reference, scenario.gains.lam, scenario.tracking.mode)
+    return LeaderInput(prev.centroid_input, w_ref, rate)
+
+
+@pytest.mark.parametrize('name', ['paper_cyclic.yaml', 'circle_tracking.yaml', 'figure8_ring6.yaml'])
+def test_agent_controller_reproduces_the_engine_bit_for_bit_and_refuses_strangers(name):
+    """Every agent, fed tick by tick with only its neighbours' rows, computes exactly the
+    engine's commands: paper law, consensus tracking (neighbour rates from the previous
+    tick) and across a topology switch (figure8_ring6 switches at 40 s; run to 40.5 s)."""
+    scenario = load_scenario(CONFIG / name)
+    ticks = 50 if name == 'paper_cyclic.yaml' else 4050
+    controllers = {a: _controller(scenario, a) for a in scenario.agents}
+    prev = None
+    for now in Engine(scenario).run(ticks=ticks):
+        for agent, ctrl in controllers.items():
+            i = scenario.index(agent)
+            data = {n: now.states[scenario.index(n)] for n in ctrl.config.neighbours}
+            u = (_leader_input(scenario, prev, now)
+                 if agent == scenario.leader and prev is not None else None)
+            thrust, torque = ctrl.command(now.tick, now.states[i], data, u)
+            assert thrust == now.thrust[i] and np.array_equal(torque, now.torque[i]), (agent, now.tick)
+        prev = now
+    for agent, ctrl in controllers.items():
         i = scenario.index(agent)
-        ctrl = _controller(scenario, agent)
         data = {n: now.states[scenario.index(n)] for n in ctrl.config.neighbours}
-        u = prev.centroid_input if agent == scenario.leader else None
-        thrust, torque = ctrl.command(now.states[i], data, u)
-        assert thrust == now.thrust[i] and np.array_equal(torque, now.torque[i])
         stranger = next(a for a in scenario.agents if a != agent and a not in data)
         with pytest.raises(ValueError, match='not its neighbours'):
-            ctrl.command(now.states[i], {**data, stranger: now.states[scenario.index(stranger)]}, u)
+            ctrl.command(now.tick + 1, now.states[i], {**data, stranger: now.states[scenario.index(stranger)]})
 
 
 def test_a_non_neighbours_state_cannot_change_an_agents_command():

@@ -4,7 +4,7 @@ import numpy as np
 import yaml
 
 from formation_core.control import (ControlGains, attitude_state, commands, consensus_variables,
-                                    linearizing_torque)
+                                    fixed_offset_chain, linearizing_torque)
 from formation_core.dynamics import VehicleParams, hover_state, state_derivative
 from formation_core.engine import Engine
 from formation_core.rotation import (euler_rate_matrix, euler_rate_matrix_derivative,
@@ -65,7 +65,7 @@ def _chain_closed_loop(laplacian: np.ndarray, lam: float) -> np.ndarray:
         w_term = np.zeros((n, 2))
         for s, r in zip(senders, receivers):
             w_term[r] += adj[r, s] * (w[r] - w[s])
-        _, torque = commands(state, shared, w_term, np.zeros(n), np.zeros((n, 2)), np.zeros(n),
+        _, torque = commands(state, -w_term, None, np.zeros(n), np.zeros(n),
                              ControlGains(lam, 0.12, 0.12, 1.0, 0.5, 1.0),
                              VehicleParams(max_torque=(1e9, 1e9, 1e9)))
         euler_now = quat_to_euler(state[:, 6:10])
@@ -118,7 +118,8 @@ def test_leaderless_consensus_meets_at_mean_w0_over_lambda_cubed(cyclic_data):
                                   'velocity': [float(v) for v in rng.uniform(-0.2, 0.2, 2)] + [0.0]}
     scenario = parse_scenario(yaml.safe_dump(data))
     start = initial_states(scenario)
-    w0 = consensus_variables(start, scenario.offsets, scenario.gains.lam, scenario.vehicle.gravity).w
+    w0 = consensus_variables(start, fixed_offset_chain(scenario.offsets, scenario.gains.lam),
+                             scenario.gains.lam, scenario.vehicle.gravity).w
     predicted = w0.mean(axis=0) / scenario.gains.lam ** 3
     mean_position = start[:, 0:2].mean(axis=0)
     assert np.linalg.norm(predicted - mean_position) > 0.1  # the claim is not a trivial one

@@ -61,7 +61,7 @@ INVALID = [
     ('initial.uav1.euler', [0.0, 2.0, 0.0], 'initial.uav1.euler: roll and pitch must be within'),
     ('timing.duration', 0, 'timing.duration: must be > 0'),
     ('timing.physics_rate', 150.0, 'timing.physics_rate: must be a whole multiple of control_rate'),
-    ('reference.type', 'spiral', "reference.type: must be hover, circle or waypoints (got 'spiral')"),
+    ('reference.type', 'spiral', "reference.type: must be one of hover, circle, waypoints, lissajous (got 'spiral')"),
     ('reference.altitude', -1.0, 'reference.altitude: must be > 0'),
     ('reference', DELETE, 'reference: a leader is set but there is no reference'),
     ('leader', 'uav5', "leader: unknown agent 'uav5'"),

@@ -9,7 +9,10 @@ find_package(geometry_msgs REQUIRED)
 rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/CentroidInput.msg"
   "msg/Event.msg"
+  "msg/FormationChange.msg"
   "msg/VehicleStates.msg"
+  "srv/SetFormation.srv"
+  "srv/SetReference.srv"
   DEPENDENCIES std_msgs geometry_msgs
 )
 

@@ -5,7 +5,8 @@ motion-capture-like broadcast, decoded from its raw bytes) and, on the leader ag
 ``centroid_input``; publishes ``cmd`` (geometry_msgs/WrenchStamped) and its
 neighbour-data age on ``/formation/health``. From each broadcast it takes its own row
 and its graph in-neighbours' rows, nothing else, and hands them to
-:class:`formation_core.agent.AgentController`.
+:class:`formation_core.agent.AgentController`. Shape changes announced on
+``/formation/shape`` are followed from their start time (own and neighbours' offsets).
 
 Lockstep: the command of tick k is computed once the broadcast stamped t_k and (leader)
 the centroid input stamped t_(k-1) are in, in whatever order they arrive: the engine's
@@ -24,11 +25,13 @@ from geometry_msgs.msg import WrenchStamped
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
-from formation_core.agent import AgentConfig, AgentController
-from formation_interfaces.msg import CentroidInput, VehicleStates
+from formation_core.agent import AgentConfig, AgentController, LeaderInput
+from formation_core.formation import FormationError, ShapeChange
+from formation_core.tracking import MODES, Tracking
+from formation_interfaces.msg import CentroidInput, Event, FormationChange, VehicleStates
 from formation_ros import params as P
 from formation_ros import qos, topics
-from formation_ros.conversions import VehicleStatesView, WrenchEncoder, stamp, stamp_ns
+from formation_ros.conversions import VehicleStatesView, WrenchEncoder, event, stamp, stamp_ns
 from formation_ros.spin import run
 
 
@@ -55,20 +58,26 @@ class AgentNode(Node):
             raise ValueError(f'parameter neighbours: {name} lists itself')
         if len(p['offset']) != 2:
             raise ValueError(f'parameter offset: needs 2 values (got {len(p["offset"])})')
+        if p['tracking.mode'] not in MODES:
+            raise ValueError(f'parameter tracking.mode: must be one of {", ".join(MODES)} '
+                             f'(got {p["tracking.mode"]!r})')
         self.config = AgentConfig(
             name=name, neighbours=neighbours, weights=weights,
             offset=(p['offset'][0], p['offset'][1]),
             neighbour_offsets=tuple((offsets[2 * i], offsets[2 * i + 1]) for i in range(k)),
             is_leader=p['is_leader'], altitude=p['altitude'],
-            gains=P.gains_from(p), vehicle=P.vehicle_from(p))
+            gains=P.gains_from(p), vehicle=P.vehicle_from(p),
+            tracking=Tracking(p['tracking.mode'], p['tracking.gamma']),
+            control_dt=1.0 / p['control_rate'], switches=_switches(p, k))
         self.controller = AgentController(self.config)
         self.period_ns = int(round(1e9 / p['control_rate']))
         self.lockstep: bool = p['lockstep']
         self.wanted = (name,) + neighbours
 
         self.broadcasts: dict[int, tuple[np.ndarray, float]] = {}
-        self.centroid: dict[int, np.ndarray] = {}
-        self.latest_centroid: np.ndarray | None = None
+        self.centroid: dict[int, LeaderInput] = {}
+        self.latest_centroid: LeaderInput | None = None
+        self.shape_sequence = 0
         self.next_tick = 0
         self.ages_wall: deque[float] = deque(maxlen=100_000)
         self.ages_ticks: deque[int] = deque(maxlen=100_000)
@@ -78,6 +87,8 @@ class AgentNode(Node):
         self.cmd_pub = self.create_publisher(WrenchStamped, topics.CMD, qos.STATE)
         self.wrench_encoder = WrenchEncoder(name)
         self.health_pub = self.create_publisher(DiagnosticArray, topics.HEALTH, qos.EVENTS)
+        self.events_pub = self.create_publisher(Event, topics.EVENTS, qos.EVENTS)
+        self.create_subscription(FormationChange, topics.SHAPE, self.on_shape, qos.EVENTS)
         self.create_subscription(VehicleStates, topics.STATES, self.on_states, qos.STATE, raw=True)
         if self.config.is_leader:
             self.create_subscription(CentroidInput, topics.CENTROID_INPUT, self.on_centroid, qos.STATE)
@@ -99,9 +110,36 @@ class AgentNode(Node):
             self.broadcasts[tick] = (rows, time.monotonic())
             self.try_compute()
 
+    def on_shape(self, msg: FormationChange) -> None:
+        """Follow a shape change: own and neighbours' new offsets from ``msg.start``."""
+        if msg.sequence <= self.shape_sequence:
+            return  # already followed (a transient-local replay)
+        index = {a: i for i, a in enumerate(msg.agents)}
+        offsets = np.reshape(msg.offsets, (-1, 2))
+        missing = [a for a in self.wanted if a not in index]
+        late = self.next_tick * self.period_ns * 1e-9 > msg.start
+        try:
+            if missing or len(offsets) != len(msg.agents):
+                raise FormationError(f'the change lacks offsets of {", ".join(missing) or "some agents"}')
+            self.controller.change_shape(ShapeChange(msg.start, msg.duration,
+                                                     offsets[[index[a] for a in self.wanted]]))
+        except FormationError as exc:
+            self.report(Event.ERROR, 'formation_change_ignored', f'change {msg.sequence}: {exc}')
+            return
+        self.shape_sequence = msg.sequence
+        if late:
+            self.report(Event.WARN, 'formation_change_late',
+                        f'change {msg.sequence} arrived after its start t = {msg.start:g} s')
+
+    def report(self, level: int, kind: str, detail: str) -> None:
+        self.get_logger().warning(f'{kind}: {detail}')
+        self.events_pub.publish(event(level, self.get_fully_qualified_name(), kind,
+                                      self.config.name, detail, self.last_ns))
+
     def on_centroid(self, msg: CentroidInput) -> None:
         tick = int(round(stamp_ns(msg.header.stamp) / self.period_ns))
-        u = np.array((msg.u_x, msg.u_y))
+        u = LeaderInput(np.array((msg.u_x, msg.u_y)), np.array((msg.w_reference_x, msg.w_reference_y)),
+                        np.array((msg.w_reference_rate_x, msg.w_reference_rate_y)))
         self.latest_centroid = u
         if self.lockstep and tick + 1 >= self.next_tick:
             self.centroid[tick] = u
@@ -121,14 +159,14 @@ class AgentNode(Node):
             self.centroid.pop(k - 1, None)
             self.next_tick = k + 1
 
-    def compute(self, tick: int, rows: np.ndarray, centroid: np.ndarray | None,
+    def compute(self, tick: int, rows: np.ndarray, centroid: LeaderInput | None,
                 received: float) -> None:
         """Command of ``tick`` from own state ``rows[0]`` and the neighbours' ``rows[1:]``."""
         ns = tick * self.period_ns
         self.computed += 1
         self.last_ns = ns
         neighbours = {n: rows[i + 1] for i, n in enumerate(self.config.neighbours)}
-        thrust, torque = self.controller.command(rows[0], neighbours, centroid)
+        thrust, torque = self.controller.command(tick, rows[0], neighbours, centroid)
         self.cmd_pub.publish(self.wrench_encoder.encode(thrust, torque, ns))
         if self.config.neighbours:
             self.ages_wall.append(time.monotonic() - received)
@@ -152,6 +190,18 @@ class AgentNode(Node):
         msg = DiagnosticArray(status=[status])
         msg.header.stamp = stamp(self.last_ns)
         self.health_pub.publish(msg)
+
+
+def _switches(p: dict, k: int) -> tuple[tuple[float, tuple[float, ...]], ...]:
+    """Topology switches from the parameters ``switch_times`` and ``switch_weights``."""
+    times = [t for t in p['switch_times'] if t >= 0.0]
+    weights = list(p['switch_weights']) if times else []
+    if len(weights) != k * len(times):
+        raise ValueError(f'parameter switch_weights: needs {k} values per switch '
+                         f'({k * len(times)}), got {len(p["switch_weights"])}')
+    if any(b <= a for a, b in zip(times, times[1:])):
+        raise ValueError(f'parameter switch_times: must increase (got {times})')
+    return tuple((t, tuple(weights[i * k:(i + 1) * k])) for i, t in enumerate(times))
 
 
 def main(args: list[str] | None = None) -> int:

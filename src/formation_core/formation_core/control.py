@@ -21,7 +21,7 @@ Per agent i (errata 1-3 applied):
 * yaw consensus (57): ``ψ̈ = -Σ_j a_ij [(ψ_i - ψ_j) + (ψ̇_i - ψ̇_j)] - λ_ψ ψ̇_i``
 * feedback linearisation (11), corrected order (errata 1):
   ``M = ω × J ω + J H⁻¹ (τ̃ - Ḣ ω)`` gives ``Φ̈ = τ̃`` exactly.
-* centroid term (77): ``u_CM = N k sat(w^d_CM - w_CM)``, elementwise saturation.
+* the centroid term (77) and the other tracking laws: :mod:`formation_core.tracking`.
 """
 
 from __future__ import annotations
@@ -109,17 +109,23 @@ def attitude_state(states: np.ndarray) -> AttitudeState:
     return AttitudeState(euler, euler_rate, tilt, tilt_rate, body_tilt, body_tilt_rate)
 
 
-def consensus_variables(states: np.ndarray, offsets: np.ndarray, lam: float,
+def fixed_offset_chain(offsets: np.ndarray, lam: float) -> np.ndarray:
+    """``(d/dt + λ)³ d_i = λ³ d_i`` of a fixed shape ``offsets (N, 2)`` [m]; (N, 2) [m/s³]."""
+    return lam ** 3 * np.asarray(offsets, dtype=float)
+
+
+def consensus_variables(states: np.ndarray, offset_chain: np.ndarray, lam: float,
                         gravity: float, attitude: AttitudeState | None = None) -> ConsensusVariables:
     """``w_i = (d/dt + λ)³ (p_i - d_i)`` per horizontal axis, yaw and yaw rate.
 
-    ``states (N, 13)``, ``offsets (N, 2)`` [m].
+    ``states (N, 13)``; ``offset_chain (N, 2)`` is ``(d/dt + λ)³ d_i`` [m/s³]
+    (:func:`fixed_offset_chain` for a fixed shape, ``OffsetSchedule.chain`` while it changes).
     """
     att = attitude_state(states) if attitude is None else attitude
     pos = states[:, POSITION][:, :2]
     vel = states[:, VELOCITY][:, :2]
     w = (gravity * att.tilt_rate + 3.0 * lam * gravity * att.tilt
-         + 3.0 * lam ** 2 * vel + lam ** 3 * (pos - offsets))
+         + 3.0 * lam ** 2 * vel + lam ** 3 * pos - offset_chain)
     return ConsensusVariables(w=w, yaw=att.euler[:, 2].copy(), yaw_rate=att.euler_rate[:, 2].copy())
 
 
@@ -141,22 +147,17 @@ def disagreement(own: ConsensusVariables, neighbours: ConsensusVariables,
     return w_term, np.bincount(receivers, dyaw, n_agents)
 
 
-def centroid_input(w_centroid: np.ndarray, w_reference: np.ndarray, n_agents: int,
-                   k: float, saturation: float) -> np.ndarray:
-    """``u_CM = N k sat(w^d_CM - w_CM)`` (77), per axis (2,) [m/s⁴]."""
-    return n_agents * k * np.clip(np.asarray(w_reference) - np.asarray(w_centroid),
-                                  -saturation, saturation)
-
-
-def commands(states: np.ndarray, shared: ConsensusVariables, w_term: np.ndarray,
-             yaw_term: np.ndarray, external: np.ndarray, altitude_ref: np.ndarray,
-             gains: ControlGains, params: VehicleParams,
+def commands(states: np.ndarray, u_bar: np.ndarray, offset_rate: np.ndarray | None,
+             yaw_term: np.ndarray, altitude_ref: np.ndarray, gains: ControlGains,
+             params: VehicleParams,
              attitude: AttitudeState | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Thrust ``(N,)`` [N] and body torques ``(N, 3)`` [N·m] of N agents.
 
-    ``w_term (N, 2)`` and ``yaw_term (N,)`` are the neighbour sums of :func:`disagreement`;
-    ``external (N, 2)`` the injected ``b u_CM`` [m/s⁴]; ``altitude_ref (N,)`` z^d [m].
-    Torques are clipped to ``params.max_torque``, thrust to ``[0, params.max_thrust]``.
+    ``u_bar (N, 2)`` is the commanded ``ẇ_i`` [m/s⁴] (the paper's ``-Σ a_ij (w_i - w_j)
+    + b_i u_CM``, or a law of :mod:`formation_core.tracking`); ``offset_rate (N, 2)`` the
+    time derivative of the offset chain while the shape changes (None: fixed shape);
+    ``yaw_term (N,)`` the yaw neighbour sum of :func:`disagreement`; ``altitude_ref (N,)``
+    z^d [m]. Torques are clipped to ``params.max_torque``, thrust to ``[0, params.max_thrust]``.
     """
     att = attitude_state(states) if attitude is None else attitude
     lam, g = gains.lam, params.gravity
@@ -169,7 +170,8 @@ def commands(states: np.ndarray, shared: ConsensusVariables, w_term: np.ndarray,
     thrust = np.clip(thrust, 0.0, params.max_thrust)
 
     vel = states[:, VELOCITY][:, :2]
-    u_bar = -w_term + external
+    if offset_rate is not None:
+        u_bar = u_bar + offset_rate
     snap = u_bar - 3.0 * lam * g * att.tilt_rate - 3.0 * lam ** 2 * g * att.tilt - lam ** 3 * vel
     tilt_accel = snap / g
 

@@ -12,7 +12,10 @@ Control ticks ``k = 0, 1, ...`` at ``t_k = k T`` (T = 1 / control_rate).
    in-neighbours' ``s_j,k`` (nothing else), computes the consensus variables
    ``c = (w, ψ, ψ̇)`` of itself and of each neighbour (it knows their formation
    offsets), and its command for tick k; the leader agent adds ``u_CM,k-1`` (one control
-   period late: the leader node computes it from the same broadcast in parallel).
+   period late: the leader node computes it from the same broadcast in parallel). In
+   the consensus tracking mode the agent also differences each neighbour's w against
+   the previous tick's (its rate estimate), and the leader agent is pinned to
+   ``w^d(t_k)``, which the leader node sent on the broadcast of tick k-1.
 3. The leader node, on the broadcast of tick k, computes ``w_CM,k`` and
    ``u_CM,k = N k sat(w^d(t_k) - w_CM,k)``, published stamped ``t_k``.
 4. The simulator, once it holds every command of tick k, integrates
@@ -30,11 +33,12 @@ from typing import Iterator
 
 import numpy as np
 
-from formation_core.control import (ConsensusVariables, attitude_state, centroid_input, commands,
-                                    consensus_variables, disagreement)
+from formation_core.control import (ConsensusVariables, attitude_state, commands, consensus_variables,
+                                    disagreement)
 from formation_core.dynamics import Multirotor, Wrench
-from formation_core.reference import consensus_reference
+from formation_core.formation import OffsetSchedule
 from formation_core.scenario import Scenario, initial_states
+from formation_core.tracking import centroid_input, centroid_reference, consensus_tracking_input
 
 
 @dataclass(frozen=True)
@@ -53,18 +57,26 @@ class TickRecord:
     shared: ConsensusVariables
     """c_i,k"""
     centroid_input: np.ndarray
-    """(2,) u_CM,k computed by the leader at tick k [m/s⁴] (zero without leader)"""
+    """(2,) u_CM,k computed by the leader at tick k [m/s⁴] (zero without leader or in
+    consensus mode)"""
     reference: np.ndarray | None
     """(5, 3) x^d(t_k) and derivatives, None without reference"""
+    u_bar: np.ndarray
+    """(N, 2) commanded ẇ_i [m/s⁴]"""
 
 
 class Engine:
-    """Runs a scenario's closed loop in one process (vectorised over agents)."""
+    """Runs a scenario's closed loop in one process (vectorised over agents).
 
-    def __init__(self, scenario: Scenario) -> None:
+    ``shape``: the formation offsets over time (default: the scenario's, fixed).
+    """
+
+    def __init__(self, scenario: Scenario, shape: OffsetSchedule | None = None) -> None:
         self.scenario = scenario
+        self.shape = shape if shape is not None else OffsetSchedule(scenario.offsets)
         self.multirotor = Multirotor(scenario.vehicle, scenario.timing.physics_dt)
-        self.senders, self.receivers, self.weights = scenario.graph.edge_arrays()
+        self.phases = scenario.phases
+        self.edges = [g.edge_arrays() for g in self.phases.graphs]
         self.leader_index = scenario.index(scenario.leader) if scenario.leader else None
 
     def run(self, ticks: int | None = None) -> Iterator[TickRecord]:
@@ -72,34 +84,50 @@ class Engine:
         sc = self.scenario
         n = sc.n_agents
         dt = sc.timing.control_dt
+        lam, mode = sc.gains.lam, sc.tracking.mode
         ticks = sc.timing.ticks if ticks is None else ticks
         states = initial_states(sc)
         u_cm_previous = np.zeros(2)
+        w_previous: np.ndarray | None = None
         altitude_ref = np.full(n, sc.altitude)
         for k in range(ticks + 1):
             t = k * dt
+            senders, receivers, weights = self.edges[self.phases.phase(t)]
             att = attitude_state(states)
-            shared = consensus_variables(states, sc.offsets, sc.gains.lam, sc.vehicle.gravity, att)
-            w_term, yaw_term = disagreement(shared, shared, self.senders, self.receivers,
-                                            self.weights, n)
-            external = np.zeros((n, 2))
-            if self.leader_index is not None:
-                external[self.leader_index] = u_cm_previous
+            offset_chain, offset_rate = self.shape.chain(t, lam)
+            shared = consensus_variables(states, offset_chain, lam, sc.vehicle.gravity, att)
+            w_term, yaw_term = disagreement(shared, shared, senders, receivers, weights, n)
             reference = sc.reference.sample(t) if sc.reference is not None else None
-            thrust, torque = commands(states, shared, w_term, yaw_term, external, altitude_ref,
+            if mode == 'consensus':
+                pinned = np.zeros(n)
+                w_ref = w_ref_rate = np.zeros(2)
+                if self.leader_index is not None and reference is not None and k > 0:
+                    # the leader node sent w^d(t_k) on the broadcast of tick k-1
+                    pinned[self.leader_index] = 1.0
+                    w_ref, w_ref_rate = centroid_reference(reference, lam, mode)
+                rates = (np.zeros((n, 2)) if w_previous is None else (shared.w - w_previous) / dt)
+                u_bar = consensus_tracking_input(shared.w, rates, senders, receivers, weights,
+                                                 pinned, w_ref, w_ref_rate, sc.tracking.gamma)
+            else:
+                u_bar = -w_term
+                if self.leader_index is not None:
+                    u_bar[self.leader_index] += u_cm_previous
+            thrust, torque = commands(states, u_bar, offset_rate, yaw_term, altitude_ref,
                                       sc.gains, sc.vehicle, att)
             u_cm = np.zeros(2)
-            if self.leader_index is not None and reference is not None:
-                u_cm = centroid_input(shared.w.mean(axis=0),
-                                      consensus_reference(reference, sc.gains.lam), n,
+            if self.leader_index is not None and reference is not None and mode != 'consensus':
+                w_ref, w_ref_rate = centroid_reference(reference, lam, mode)
+                u_cm = centroid_input(mode, shared.w.mean(axis=0), w_ref, w_ref_rate, n,
                                       sc.gains.centroid_k, sc.gains.centroid_saturation)
-            yield TickRecord(k, t, states, thrust, torque, shared, u_cm, reference)
+            yield TickRecord(k, t, states, thrust, torque, shared, u_cm, reference, u_bar)
             if k < ticks:
                 states = self.multirotor.step(states, Wrench(thrust, torque), dt)
             u_cm_previous = u_cm
+            w_previous = shared.w
 
 
-def simulate_positions(scenario: Scenario, ticks: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+def simulate_positions(scenario: Scenario, ticks: int | None = None,
+                       shape: OffsetSchedule | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Times ``(T,)`` [s] and states ``(T, N, 13)`` of a whole run (for tests and sweeps)."""
-    records = list(Engine(scenario).run(ticks))
+    records = list(Engine(scenario, shape).run(ticks))
     return (np.array([r.time for r in records]), np.stack([r.states for r in records]))

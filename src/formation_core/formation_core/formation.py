@@ -17,6 +17,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from formation_core.smooth import DERIVATIVES, blend, chain
+
 CYCLE_TOLERANCE = 1e-9
 """[m] largest residual accepted around a cycle (round-off of printed decimals)."""
 
@@ -98,9 +100,76 @@ def _cycle_through(a: str, b: str, parent: dict[str, str | None]) -> list[str]:
 def formation_errors(positions: np.ndarray, offsets: np.ndarray) -> np.ndarray:
     """Pairwise horizontal formation errors ``(T, P)`` [m] for positions ``(T, N, 2|3)``.
 
+    ``offsets``: the shape, ``(N, 2)`` or per sample ``(T, N, 2)`` [m].
     ``P = N (N - 1) / 2`` pairs ``i < j``; entry ``|(p_i - p_j) - (d_i - d_j)|``.
     """
     pos = np.asarray(positions, dtype=float)[..., :2]
-    rel = pos - np.asarray(offsets)[None, :, :]
+    offsets = np.asarray(offsets, dtype=float)
+    rel = pos - (offsets[None, :, :] if offsets.ndim == 2 else offsets)
     i, j = np.triu_indices(pos.shape[1], k=1)
     return np.linalg.norm(rel[:, i, :] - rel[:, j, :], axis=-1)
+
+
+@dataclass(frozen=True)
+class ShapeChange:
+    """A switch to ``offsets (N, 2)`` [m] over ``[start, start + duration]`` [s] (smooth.blend)."""
+
+    start: float
+    duration: float
+    offsets: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class OffsetSchedule:
+    """Formation offsets over time: ``initial (N, 2)`` [m], then each change in turn.
+
+    Changes do not overlap (:meth:`then` refuses it), so at any time at most one
+    C⁴ transition is under way and the offsets, with their 1st..4th derivatives, are
+    continuous: switching shape mid-flight makes no command jump.
+    """
+
+    initial: np.ndarray
+    changes: tuple[ShapeChange, ...] = ()
+
+    def then(self, change: ShapeChange) -> 'OffsetSchedule':
+        """This schedule followed by ``change``; FormationError if it overlaps or mismatches."""
+        end = self.changes[-1].start + self.changes[-1].duration if self.changes else -np.inf
+        if change.start < end:
+            raise FormationError(f'a shape change is under way until t = {end:g} s; '
+                                 f'the next can start from then (asked t = {change.start:g} s)')
+        if np.shape(change.offsets) != np.shape(self.initial):
+            raise FormationError(f'new offsets have shape {np.shape(change.offsets)}, '
+                                 f'expected {np.shape(self.initial)}')
+        return OffsetSchedule(self.initial, self.changes + (change,))
+
+    def select(self, rows: list[int]) -> 'OffsetSchedule':
+        """The schedule of the agents ``rows`` only (what one agent needs)."""
+        return OffsetSchedule(self.initial[rows], tuple(
+            ShapeChange(c.start, c.duration, c.offsets[rows]) for c in self.changes))
+
+    def offsets_at(self, t: float) -> np.ndarray:
+        """``d_i(t)`` (N, 2) [m]."""
+        return self.stack(t)[0]
+
+    def stack(self, t: float) -> np.ndarray:
+        """``d_i(t)`` and its 1st..4th derivatives, (5, N, 2)."""
+        before = self.initial
+        for change in self.changes:
+            if t < change.start + change.duration:
+                if t <= change.start:
+                    break
+                return blend(_held(before), _held(change.offsets), t, change.start, change.duration)
+            before = change.offsets
+        return _held(before)
+
+    def chain(self, t: float, lam: float) -> tuple[np.ndarray, np.ndarray | None]:
+        """``(d/dt + λ)³ d_i`` (N, 2) and its rate (None when the shape is not changing)."""
+        stack = self.stack(t)
+        value, rate = chain(stack, lam)
+        return value, (rate if stack[1:].any() else None)
+
+
+def _held(offsets: np.ndarray) -> np.ndarray:
+    out = np.zeros((DERIVATIVES,) + np.shape(offsets))
+    out[0] = offsets
+    return out

@@ -14,7 +14,7 @@ from functools import cached_property
 
 import numpy as np
 from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import connected_components
+from scipy.sparse.csgraph import breadth_first_order, connected_components
 
 
 @dataclass(frozen=True)
@@ -93,6 +93,15 @@ class Graph:
         return Graph(self.agents, tuple(e for e in self.edges
                                         if e.sender not in lost and e.receiver not in lost))
 
+    def reaches_all_from(self, root: str) -> list[str]:
+        """The agents that ``root``'s data does not reach along directed edges (empty: all)."""
+        n = len(self.agents)
+        senders, receivers, _ = self.edge_arrays()
+        links = csr_matrix((np.ones(len(senders)), (senders, receivers)), shape=(n, n))
+        reached = set(breadth_first_order(links, self.index(root), directed=True,
+                                          return_predecessors=False).tolist())
+        return [a for i, a in enumerate(self.agents) if i not in reached]
+
     def properties(self) -> GraphProperties:
         """Connectivity and balance in O(N + E); the Laplacian spectrum up to
         :data:`SPECTRUM_LIMIT` agents (dense eigenvalues cost O(N³))."""
@@ -114,6 +123,59 @@ class Graph:
         return GraphProperties(strongly_connected=strongly, has_spanning_tree=spanning,
                                balanced=balanced, eigenvalues=eigenvalues,
                                algebraic_connectivity=connectivity, imbalance=imbalance)
+
+
+@dataclass(frozen=True)
+class Topology:
+    """A graph that switches over time: ``graphs[p]`` is in force from ``starts[p]`` [s].
+
+    ``starts[0] == 0`` and starts increase. A phase begins at the first control tick at
+    or after its start (:meth:`phase`), the same tick in every node.
+    """
+
+    starts: tuple[float, ...]
+    graphs: tuple[Graph, ...]
+
+    @staticmethod
+    def fixed(graph: Graph) -> 'Topology':
+        return Topology((0.0,), (graph,))
+
+    @property
+    def switching(self) -> bool:
+        return len(self.graphs) > 1
+
+    def phase(self, t: float) -> int:
+        """Index of the phase in force at time t [s]."""
+        return phase_index(self.starts, t)
+
+    def graph_at(self, t: float) -> Graph:
+        return self.graphs[self.phase(t)]
+
+    def in_neighbours(self, agent: str) -> tuple[str, ...]:
+        """Every agent whose data ``agent`` uses in some phase, first-appearance order."""
+        seen: dict[str, None] = {}
+        for graph in self.graphs:
+            for name, _ in graph.in_neighbours(agent):
+                seen.setdefault(name, None)
+        return tuple(seen)
+
+    def weights(self, agent: str) -> tuple[tuple[float, ...], ...]:
+        """Per phase, the weight of each of :meth:`in_neighbours` (0 where there is no edge)."""
+        union = self.in_neighbours(agent)
+        table = []
+        for graph in self.graphs:
+            mine = dict(graph.in_neighbours(agent))
+            table.append(tuple(mine.get(n, 0.0) for n in union))
+        return tuple(table)
+
+
+def phase_index(starts: tuple[float, ...], t: float) -> int:
+    """Index of the last of the increasing ``starts`` [s] at or before t (1 ns of slack
+    for tick round-off)."""
+    p = 0
+    while p + 1 < len(starts) and starts[p + 1] <= t + 1e-9:
+        p += 1
+    return p
 
 
 SPECTRUM_LIMIT = 400

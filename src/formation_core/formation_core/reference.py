@@ -9,7 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 import numpy as np
 
-DERIVATIVES = 5
+from formation_core.smooth import DERIVATIVES, blend, smoothstep
 
 
 @dataclass(frozen=True)
@@ -23,6 +23,10 @@ class HoverReference:
         out = np.zeros((DERIVATIVES, 3))
         out[0] = (self.position[0], self.position[1], self.altitude)
         return out
+
+    def to_mapping(self) -> dict:
+        """The scenario-file mapping of this reference (``reference:`` key)."""
+        return {'type': 'hover', 'position': list(self.position), 'altitude': self.altitude}
 
 
 @dataclass(frozen=True)
@@ -51,9 +55,9 @@ class CircleReference:
         out[0, 2] = self.altitude
         return out
 
-
-_SMOOTHSTEP9 = np.array([0, 0, 0, 0, 0, 126, -420, 540, -315, 70], dtype=float)
-"""Coefficients of the degree-9 polynomial s(τ), s(0)=0, s(1)=1, derivatives 1..4 zero at both ends."""
+    def to_mapping(self) -> dict:
+        return {'type': 'circle', 'center': list(self.center), 'radius': self.radius,
+                'speed': self.speed, 'altitude': self.altitude, 'phase': self.phase}
 
 
 @dataclass(frozen=True)
@@ -76,30 +80,64 @@ class WaypointReference:
             if t < start + length:
                 tau = max(0.0, (t - start) / length)
                 delta = pts[k + 1] - pts[k]
+                profile = smoothstep(tau)
                 for order in range(DERIVATIVES):
-                    out[order] = delta * _poly_derivative(tau, order) / length ** order
+                    out[order] = delta * profile[order] / length ** order
                 out[0] += pts[k]
                 return out
             start += length
         out[0] = pts[-1]
         return out
 
-
-def _poly_derivative(tau: float, order: int) -> float:
-    """``d^order s / dτ^order`` of the degree-9 smoothstep at τ."""
-    total = 0.0
-    for power, coef in enumerate(_SMOOTHSTEP9):
-        if coef and power >= order:
-            falling = 1.0
-            for i in range(order):
-                falling *= power - i
-            total += coef * falling * tau ** (power - order)
-    return total
+    def to_mapping(self) -> dict:
+        return {'type': 'waypoints', 'points': [list(p) for p in self.points],
+                'durations': list(self.durations)}
 
 
-Reference = HoverReference | CircleReference | WaypointReference
+@dataclass(frozen=True)
+class LissajousReference:
+    """``center + (A_x sin(ω_x t + φ_x), A_y sin(ω_y t + φ_y))`` at ``altitude`` [m].
+
+    ``amplitude`` [m], ``frequency`` ω [rad/s] and ``phase`` φ [rad] per axis; a
+    figure-eight is ``frequency = (ω, 2ω)``.
+    """
+
+    center: tuple[float, float]
+    amplitude: tuple[float, float]
+    frequency: tuple[float, float]
+    altitude: float
+    phase: tuple[float, float] = (0.0, 0.0)
+
+    def sample(self, t: float) -> np.ndarray:
+        out = np.zeros((DERIVATIVES, 3))
+        for axis in range(2):
+            rate = self.frequency[axis]
+            angle = rate * t + self.phase[axis]
+            for order in range(DERIVATIVES):
+                # d^k/dt^k sin(rate t) = rate^k sin(rate t + k π/2)
+                out[order, axis] = self.amplitude[axis] * rate ** order * np.sin(angle + order * np.pi / 2.0)
+        out[0, :2] += self.center
+        out[0, 2] = self.altitude
+        return out
+
+    def to_mapping(self) -> dict:
+        return {'type': 'lissajous', 'center': list(self.center), 'amplitude': list(self.amplitude),
+                'frequency': list(self.frequency), 'altitude': self.altitude, 'phase': list(self.phase)}
 
 
-def consensus_reference(reference: np.ndarray, lam: float) -> np.ndarray:
-    """``w^d = λ³ x^d`` (paper, Section IV-C) per horizontal axis, (2,) [m/s³]."""
-    return lam ** 3 * reference[0, :2]
+@dataclass(frozen=True)
+class BlendedReference:
+    """A switch from ``old`` to ``new`` over ``[start, start + duration]`` [s], C⁴ (smooth.blend)."""
+
+    old: 'Reference'
+    new: 'Reference'
+    start: float
+    duration: float
+
+    def sample(self, t: float) -> np.ndarray:
+        if t >= self.start + self.duration:
+            return self.new.sample(t)
+        return blend(self.old.sample(t), self.new.sample(t), t, self.start, self.duration)
+
+
+Reference = HoverReference | CircleReference | WaypointReference | LissajousReference | BlendedReference

@@ -19,8 +19,10 @@ import yaml
 from formation_core.control import ControlGains
 from formation_core.dynamics import VehicleParams
 from formation_core.formation import FormationError, RelativeOffset, centred, offsets_from_relative
-from formation_core.graph import Edge, Graph
-from formation_core.reference import CircleReference, HoverReference, Reference, WaypointReference
+from formation_core.graph import Edge, Graph, Topology
+from formation_core.reference import (CircleReference, HoverReference, LissajousReference, Reference,
+                                      WaypointReference)
+from formation_core.tracking import MODES, Tracking
 from formation_core.rotation import euler_to_quat
 
 AGENT_NAME = re.compile(r'^[A-Za-z][A-Za-z0-9_]*$')
@@ -99,6 +101,7 @@ class Scenario:
     leader: str | None
     """Agent that receives the centroid term (77); None flies without reference."""
     graph: Graph
+    """the graph at t = 0 (``topology`` holds the switches)"""
     offsets: np.ndarray = field(repr=False)
     """(N, 2) [m], mean zero"""
     gains: ControlGains
@@ -107,8 +110,16 @@ class Scenario:
     reference: Reference | None
     timing: Timing
     logging: LoggingConfig
+    tracking: Tracking = Tracking()
+    topology: Topology | None = None
+    """the graph over time; None: ``graph`` throughout"""
     source_text: str = field(repr=False, default='')
     """The YAML text the scenario was read from (recorded in the log)."""
+
+    @property
+    def phases(self) -> Topology:
+        """The topology over time (one phase when the graph does not switch)."""
+        return self.topology if self.topology is not None else Topology.fixed(self.graph)
 
     @property
     def n_agents(self) -> int:
@@ -184,6 +195,13 @@ class _Checker:
             return None
         return node
 
+    def choice(self, node: Any, path: str, options: tuple[str, ...], fallback: str) -> str:
+        """``node`` if it is one of ``options``, else the fallback (and a problem)."""
+        if node not in options:
+            self.fail(path, f'must be one of {", ".join(options)} (got {_show(node)})')
+            return fallback
+        return node
+
     def agent(self, node: Any, path: str, agents: tuple[str, ...]) -> str | None:
         name = self.string(node, path)
         if name is not None and name not in agents:
@@ -200,7 +218,8 @@ def _show(node: Any) -> str:
 
 
 TOP_REQUIRED = ('agents', 'graph', 'formation', 'gains', 'initial', 'timing')
-TOP_OPTIONAL = ('name', 'description', 'seed', 'leader', 'reference', 'vehicle', 'logging')
+TOP_OPTIONAL = ('name', 'description', 'seed', 'leader', 'reference', 'vehicle', 'logging',
+                'tracking')
 
 
 def load_scenario(path: str | Path) -> Scenario:
@@ -239,7 +258,9 @@ def parse_scenario(text: str, source: str = '<scenario>', default_name: str = 's
 
     agents = _agents(check, top.get('agents'))
     leader = _leader(check, top, agents)
-    graph = _graph(check, top.get('graph'), agents, needs_balance=leader is not None)
+    tracking = _tracking(check, top.get('tracking', {}))
+    topology = _graph(check, top.get('graph'), agents, leader, tracking.mode)
+    graph = topology.graphs[0]
     offsets = _formation(check, top.get('formation'), agents)
     gains = _gains(check, top.get('gains'))
     vehicle = _vehicle(check, top.get('vehicle', {}))
@@ -254,7 +275,8 @@ def parse_scenario(text: str, source: str = '<scenario>', default_name: str = 's
         raise ScenarioError(source, check.problems)
     return Scenario(name=name, description=description, seed=seed, agents=agents, leader=leader,
                     graph=graph, offsets=offsets, gains=gains, vehicle=vehicle, initial=initial,
-                    reference=reference, timing=timing, logging=logging_cfg, source_text=text)
+                    reference=reference, timing=timing, logging=logging_cfg, tracking=tracking,
+                    topology=topology if topology.switching else None, source_text=text)
 
 
 def _agents(check: _Checker, node: Any) -> tuple[str, ...]:
@@ -282,48 +304,88 @@ def _leader(check: _Checker, top: dict, agents: tuple[str, ...]) -> str | None:
     return agents[0] if agents and 'reference' in top else None
 
 
-def _graph(check: _Checker, node: Any, agents: tuple[str, ...], needs_balance: bool) -> Graph:
-    empty = Graph(agents, ())
-    graph_node = check.mapping(node, 'graph', ('edges',), ('directed',))
+def _graph(check: _Checker, node: Any, agents: tuple[str, ...], leader: str | None,
+           mode: str) -> Topology:
+    empty = Topology.fixed(Graph(agents, ()))
+    graph_node = check.mapping(node, 'graph', ('edges',), ('directed', 'switches'))
     if graph_node is None:
         return empty
     directed = graph_node.get('directed', True)
     if not isinstance(directed, bool):
         check.fail('graph.directed', f'must be true or false (got {_show(directed)})')
         directed = True
-    edges_node = graph_node.get('edges')
-    if not isinstance(edges_node, list) or not edges_node:
-        if 'edges' in graph_node:
-            check.fail('graph.edges', f'must be a non-empty list of edges (got {_show(edges_node)})')
+    first = _edges(check, graph_node.get('edges'), 'graph.edges', agents, directed, leader, mode,
+                   'edges' in graph_node)
+    if first is None:
         return empty
+    starts, graphs = [0.0], [first]
+    switches = graph_node.get('switches', [])
+    if not isinstance(switches, list):
+        check.fail('graph.switches', f'must be a list of {{at, edges}} (got {_show(switches)})')
+        switches = []
+    for i, item in enumerate(switches):
+        path = f'graph.switches[{i}]'
+        sw = check.mapping(item, path, ('at', 'edges'))
+        if sw is None or 'at' not in sw or 'edges' not in sw:
+            continue
+        at = check.number(sw['at'], f'{path}.at', gt=starts[-1])
+        phase = _edges(check, sw['edges'], f'{path}.edges', agents, directed, leader, mode, True)
+        if at is not None and phase is not None:
+            starts.append(at)
+            graphs.append(phase)
+    return Topology(tuple(starts), tuple(graphs))
+
+
+def _edges(check: _Checker, edges_node: Any, path: str, agents: tuple[str, ...], directed: bool,
+           leader: str | None, mode: str, given: bool) -> Graph | None:
+    """One phase's edges, checked for what the tracking law needs of the graph."""
+    if not isinstance(edges_node, list) or not edges_node:
+        if given:
+            check.fail(path, f'must be a non-empty list of edges (got {_show(edges_node)})')
+        return None
+    before = len(check.problems)
     edges: list[Edge] = []
     seen: set[tuple[str, str]] = set()
     for i, item in enumerate(edges_node):
-        path = f'graph.edges[{i}]'
-        parsed = _edge(check, item, path, agents)
+        parsed = _edge(check, item, f'{path}[{i}]', agents)
         if parsed is None:
             continue
         sender, receiver, weight = parsed
         pairs = [(sender, receiver)] + ([] if directed else [(receiver, sender)])
         for pair in pairs:
             if pair in seen:
-                check.fail(path, f'duplicate edge {pair[0]} -> {pair[1]}')
+                check.fail(f'{path}[{i}]', f'duplicate edge {pair[0]} -> {pair[1]}')
             seen.add(pair)
             edges.append(Edge(pair[0], pair[1], weight))
     graph = Graph(agents, tuple(edges))
-    if not agents or any(p.startswith('graph') or p.startswith('agents') for p in check.problems):
+    if not agents or len(check.problems) > before or any(p.startswith('agents') for p in check.problems):
         return graph
     props = graph.properties()
     if not props.has_spanning_tree:
-        check.fail('graph.edges', 'the graph has no spanning tree: no agent\'s data reaches every '
-                                  'other agent, so the agents cannot agree on a formation')
-    elif needs_balance and not props.balanced:
+        check.fail(path, 'the graph has no spanning tree: no agent\'s data reaches every '
+                         'other agent, so the agents cannot agree on a formation')
+    elif leader is not None and mode == 'consensus':
+        missed = graph.reaches_all_from(leader)
+        if missed:
+            check.fail(path, f'consensus tracking needs the leader {leader}\'s data to reach every '
+                             f'agent along directed edges (so that L + B is non-singular); it does '
+                             f'not reach {", ".join(missed)}')
+    elif leader is not None and not props.balanced:
         culprits = ', '.join(f'{a} in-out={d:+g}' for a, d in props.imbalance.items() if abs(d) > 1e-12)
-        check.fail('graph.edges', 'the centroid term (77) needs a balanced graph (weighted in-degree '
-                                  '= out-degree at every agent, so that 1ᵀL = 0 and the centroid of w '
-                                  f'moves only with u_CM); unbalanced at: {culprits}. '
-                                  'Make the graph balanced or set leader: null')
+        check.fail(path, 'the centroid term (77) needs a balanced graph (weighted in-degree '
+                         '= out-degree at every agent, so that 1ᵀL = 0 and the centroid of w '
+                         f'moves only with u_CM); unbalanced at: {culprits}. '
+                         'Make the graph balanced, set tracking.mode: consensus, or set leader: null')
     return graph
+
+
+def _tracking(check: _Checker, node: Any) -> Tracking:
+    trk = check.mapping(node, 'tracking', (), ('mode', 'gamma'))
+    if trk is None:
+        return Tracking()
+    mode = check.choice(trk.get('mode', 'paper'), 'tracking.mode', MODES, 'paper')
+    gamma = check.number(trk.get('gamma', 1.0), 'tracking.gamma', gt=0.0)
+    return Tracking(mode, 1.0 if gamma is None else gamma)
 
 
 def _edge(check: _Checker, item: Any, path: str,
@@ -479,9 +541,30 @@ def _initial(check: _Checker, node: Any, agents: tuple[str, ...]) -> tuple[Initi
     return tuple(states)
 
 
+REFERENCE_TYPES = ('hover', 'circle', 'waypoints', 'lissajous')
+
+
+def parse_reference(node: Any, source: str = '<reference>') -> Reference:
+    """A reference mapping as under a scenario's ``reference`` key; ScenarioError if invalid."""
+    check = _Checker()
+    ref = _reference(check, node)
+    if check.problems or ref is None:
+        raise ScenarioError(source, check.problems or ['reference: invalid'])
+    return ref
+
+
+def parse_formation(node: Any, agents: tuple[str, ...], source: str = '<formation>') -> np.ndarray:
+    """Centred offsets (N, 2) of a mapping as under a scenario's ``formation`` key."""
+    check = _Checker()
+    offsets = _formation(check, node, agents)
+    if check.problems:
+        raise ScenarioError(source, check.problems)
+    return offsets
+
+
 def _reference(check: _Checker, node: Any) -> Reference | None:
     if not isinstance(node, dict) or 'type' not in node:
-        check.fail('reference', f'must be a mapping with a type: hover, circle or waypoints '
+        check.fail('reference', f'must be a mapping with a type: {", ".join(REFERENCE_TYPES)} '
                                 f'(got {_show(node)})')
         return None
     kind = node['type']
@@ -527,7 +610,20 @@ def _reference(check: _Checker, node: Any) -> Reference | None:
         if None in pts or None in durs:
             return None
         return WaypointReference(tuple(pts), tuple(durs))  # type: ignore[arg-type]
-    check.fail('reference.type', f'must be hover, circle or waypoints (got {_show(kind)})')
+    if kind == 'lissajous':
+        ref = check.mapping(node, 'reference', ('type', 'center', 'amplitude', 'frequency', 'altitude'),
+                            ('phase',))
+        if ref is None or any(k not in ref for k in ('center', 'amplitude', 'frequency', 'altitude')):
+            return None
+        center = check.vector(ref['center'], 'reference.center', 2)
+        amplitude = check.vector(ref['amplitude'], 'reference.amplitude', 2, ge=0.0)
+        frequency = check.vector(ref['frequency'], 'reference.frequency', 2, ge=0.0)
+        alt = check.number(ref['altitude'], 'reference.altitude', gt=0.0)
+        phase = check.vector(ref.get('phase', [0.0, 0.0]), 'reference.phase', 2)
+        if None in (center, amplitude, frequency, alt, phase):
+            return None
+        return LissajousReference(center, amplitude, frequency, alt, phase)  # type: ignore[arg-type]
+    check.fail('reference.type', f'must be one of {", ".join(REFERENCE_TYPES)} (got {_show(kind)})')
     return None
 
 
@@ -557,11 +653,8 @@ def _logging(check: _Checker, node: Any) -> LoggingConfig:
     log = check.mapping(node, 'logging', (), ('compression', 'chunk_size'))
     if log is None:
         return LoggingConfig()
-    compression = log.get('compression', 'zstd')
-    if compression not in COMPRESSIONS:
-        check.fail('logging.compression', f'must be one of {", ".join(COMPRESSIONS)} '
-                                          f'(got {_show(compression)})')
-        compression = 'zstd'
+    compression = check.choice(log.get('compression', 'zstd'), 'logging.compression', COMPRESSIONS,
+                               'zstd')
     chunk = check.integer(log.get('chunk_size', 262144), 'logging.chunk_size', ge=1024)
     return LoggingConfig(compression, chunk or 262144)
 

@@ -1,8 +1,12 @@
-# The leader node's centroid term u_CM = N k sat(w_CM^d - w_CM), eq. (77), injected into
-# the leader agent. header.stamp: the tick whose consensus variables gave w_CM.
+# What the leader node sends the leader agent each tick (formation_core.tracking).
+# header.stamp: the tick whose state broadcast it was computed from; the leader agent
+# applies it at the next tick.
+uint8 MODE_PAPER=0
+uint8 MODE_PAPER_FEEDFORWARD=1
+uint8 MODE_CONSENSUS=2
 std_msgs/Header header
 
-# u_CM per horizontal axis [m/s^4].
+# Paper modes: u_CM per horizontal axis [m/s^4], eq. (77) (zero in MODE_CONSENSUS).
 float64 u_x
 float64 u_y
 
@@ -10,9 +14,17 @@ float64 u_y
 float64 w_centroid_x
 float64 w_centroid_y
 
-# Its reference w_CM^d [m/s^3].
+# Reference w^d [m/s^3]: of the stamped tick in the paper modes; of the next tick (the
+# one it is applied at) in MODE_CONSENSUS, where the leader agent is pinned to it.
 float64 w_reference_x
 float64 w_reference_y
 
-# True when sat() clipped either axis.
+# Its rate dw^d/dt [m/s^4] at the same time (zero in MODE_PAPER).
+float64 w_reference_rate_x
+float64 w_reference_rate_y
+
+# True when sat() clipped either axis (paper modes).
 bool saturated
+
+# The scenario's tracking law, MODE_*.
+uint8 mode

@@ -25,7 +25,7 @@ LAYOUTS: dict[str, tuple[int, int]] = {
     'nav_msgs/msg/Odometry': (2, 7 + 36 + 6),
     'geometry_msgs/msg/WrenchStamped': (1, 6),
     'geometry_msgs/msg/PoseStamped': (1, 7),
-    'formation_interfaces/msg/CentroidInput': (1, 6),
+    'formation_interfaces/msg/CentroidInput': (1, 8),
 }
 """Fixed-layout message types and how to find their doubles."""
 

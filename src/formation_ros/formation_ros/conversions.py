@@ -68,15 +68,24 @@ def wrench(agent: str, thrust: float, torque: np.ndarray, ns: int) -> WrenchStam
     return msg
 
 
-def centroid_message(u_cm: np.ndarray, w_centroid: np.ndarray, w_reference: np.ndarray,
-                     saturation: float, ns: int) -> CentroidInput:
+TRACKING_MODE_CODES = {'paper': CentroidInput.MODE_PAPER,
+                       'paper_feedforward': CentroidInput.MODE_PAPER_FEEDFORWARD,
+                       'consensus': CentroidInput.MODE_CONSENSUS}
+
+
+def centroid_message(mode: str, u_cm: np.ndarray, w_centroid: np.ndarray, w_reference: np.ndarray,
+                     w_reference_rate: np.ndarray, saturation: float, ns: int) -> CentroidInput:
+    """The leader's message of the tick at ``ns`` (fields: CentroidInput.msg)."""
     msg = CentroidInput()
+    msg.mode = TRACKING_MODE_CODES[mode]
     msg.header.stamp = stamp(ns)
     msg.header.frame_id = WORLD_FRAME
     msg.u_x, msg.u_y = float(u_cm[0]), float(u_cm[1])
     msg.w_centroid_x, msg.w_centroid_y = float(w_centroid[0]), float(w_centroid[1])
     msg.w_reference_x, msg.w_reference_y = float(w_reference[0]), float(w_reference[1])
-    msg.saturated = bool(np.any(np.abs(w_reference - w_centroid) > saturation))
+    msg.w_reference_rate_x = float(w_reference_rate[0])
+    msg.w_reference_rate_y = float(w_reference_rate[1])
+    msg.saturated = mode != 'consensus' and bool(np.any(np.abs(w_reference - w_centroid) > saturation))
     return msg
 
 

@@ -16,9 +16,9 @@ import yaml
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
 from rclpy.node import Node
 
+from formation_core.agent import agent_config
 from formation_core.control import ControlGains
 from formation_core.dynamics import VehicleParams
-from formation_core.reference import CircleReference, HoverReference, Reference, WaypointReference
 from formation_core.scenario import Scenario
 
 BIG = 1e9
@@ -62,6 +62,7 @@ class Spec:
 
 
 _STRING_ARRAYS = frozenset(('agents', 'neighbours', 'topics', 'display_edges'))
+TRACKING_MODE = Spec('tracking.mode', 'paper', 'tracking law: paper, paper_feedforward or consensus')
 
 VEHICLE = (
     Spec('vehicle.mass', 0.030, 'vehicle mass [kg]', 1e-6, BIG),
@@ -97,7 +98,7 @@ AGENT = VEHICLE + TIMING + (
     Spec('agent', '', 'this agent\'s name (its namespace)'),
     Spec('neighbours', [''], 'agents whose consensus data this agent uses (graph in-neighbours); '
                              "[''] for none"),
-    Spec('neighbour_weights', [1.0], 'edge weight a_ij of each neighbour'),
+    Spec('neighbour_weights', [1.0], 'edge weight a_ij of each neighbour from t = 0 (0: no edge)'),
     Spec('offset', [0.0, 0.0], 'formation offset d_i, world frame [m]'),
     Spec('neighbour_offsets', [0.0], 'formation offset d_j of each neighbour, 2 values each [m]'),
     Spec('is_leader', False, 'receives the centroid term u_CM from the leader node'),
@@ -106,6 +107,12 @@ AGENT = VEHICLE + TIMING + (
     Spec('gains.altitude_a1', 0.12, 'a1 of (20) [N s/m]', 0.0, BIG),
     Spec('gains.altitude_a2', 0.12, 'a2 of (20) [N/m]', 0.0, BIG),
     Spec('gains.yaw_damping', 1.0, 'lambda of (57) [1/s]', 0.0, BIG),
+    TRACKING_MODE,
+    Spec('tracking.gamma', 1.0, 'consensus mode: convergence rate of w_i to w^d [1/s]', 1e-9, BIG),
+    Spec('switch_times', [-1.0], 'topology switches: start time of each phase after the first [s]; '
+                                 '[-1.0] for none'),
+    Spec('switch_weights', [0.0], 'topology switches: the weight of each neighbour in each of '
+                                  'those phases, phase after phase (0: no edge)'),
     Spec('health_period', 1.0, 'wall-clock period of the neighbour-age report [s]', 0.01, 60.0),
 )
 
@@ -118,15 +125,9 @@ LEADER = (
     Spec('gains.lambda', 1.0, 'lambda of (30)-(47) [1/s]', 1e-6, BIG),
     Spec('gains.centroid_k', 0.5, 'k of (77) [1/s]', 0.0, BIG),
     Spec('gains.centroid_saturation', 1.0, 'bound of sat() in (77) [m/s^3]', 0.0, BIG),
-    Spec('reference.type', 'hover', 'hover, circle or waypoints'),
-    Spec('reference.position', [0.0, 0.0], 'hover: centroid set-point [m]'),
-    Spec('reference.altitude', 1.0, 'hover and circle: altitude [m]', -BIG, BIG),
-    Spec('reference.center', [0.0, 0.0], 'circle: centre [m]'),
-    Spec('reference.radius', 1.0, 'circle: radius [m]', 1e-9, BIG),
-    Spec('reference.speed', 0.0, 'circle: tangential speed [m/s]', -BIG, BIG),
-    Spec('reference.phase', 0.0, 'circle: angle at t = 0 [rad]', -BIG, BIG),
-    Spec('reference.points', [0.0], 'waypoints: x, y, z per point [m]'),
-    Spec('reference.durations', [0.0], 'waypoints: duration of each segment [s]'),
+    TRACKING_MODE,
+    Spec('reference', '{type: hover, position: [0.0, 0.0], altitude: 1.0}',
+         'centroid reference as a scenario-file mapping (YAML): hover, circle, waypoints, lissajous'),
 )
 
 RECORDER = (
@@ -164,37 +165,9 @@ def gains_from(values: dict[str, Any]) -> ControlGains:
                         centroid_saturation=values.get('gains.centroid_saturation', 0.0))
 
 
-def reference_from(values: dict[str, Any]) -> Reference:
-    kind = values['reference.type']
-    if kind == 'hover':
-        return HoverReference(tuple(values['reference.position']), values['reference.altitude'])
-    if kind == 'circle':
-        return CircleReference(tuple(values['reference.center']), values['reference.radius'],
-                               values['reference.speed'], values['reference.altitude'],
-                               values['reference.phase'])
-    if kind == 'waypoints':
-        flat = list(values['reference.points'])
-        points = tuple(tuple(flat[i:i + 3]) for i in range(0, len(flat), 3))
-        return WaypointReference(points, tuple(values['reference.durations']))
-    raise ValueError(f'reference.type: must be hover, circle or waypoints (got {kind!r})')
-
-
 def _vehicle_values(v: VehicleParams) -> dict[str, Any]:
     return {'vehicle.mass': v.mass, 'vehicle.inertia': list(v.inertia), 'vehicle.gravity': v.gravity,
             'vehicle.max_thrust': v.max_thrust, 'vehicle.max_torque': list(v.max_torque)}
-
-
-def _reference_values(ref: Reference) -> dict[str, Any]:
-    if isinstance(ref, HoverReference):
-        return {'reference.type': 'hover', 'reference.position': list(ref.position),
-                'reference.altitude': ref.altitude}
-    if isinstance(ref, CircleReference):
-        return {'reference.type': 'circle', 'reference.center': list(ref.center),
-                'reference.radius': ref.radius, 'reference.speed': ref.speed,
-                'reference.altitude': ref.altitude, 'reference.phase': ref.phase}
-    return {'reference.type': 'waypoints',
-            'reference.points': [float(c) for p in ref.points for c in p],
-            'reference.durations': list(ref.durations)}
 
 
 LOCKSTEP_CLOCK_PERIOD = 10
@@ -224,28 +197,35 @@ def scenario_params(scenario: Scenario, lockstep: bool = True, rate: float = 0.0
                  or ['']},
     }
     g = scenario.gains
-    for i, agent in enumerate(scenario.agents):
-        neighbours = scenario.graph.in_neighbours(agent)
+    tracking = {'tracking.mode': scenario.tracking.mode}
+    for agent in scenario.agents:
+        cfg = agent_config(scenario, agent)
         out[f'/{agent}/agent'] = {
-            **vehicle, **timing, 'agent': agent,
-            'neighbours': [n for n, _ in neighbours] or [''],
-            'neighbour_weights': [w for _, w in neighbours] or [0.0],
-            'offset': [float(v) for v in scenario.offsets[i]],
-            'neighbour_offsets': [float(v) for n, _ in neighbours
-                                  for v in scenario.offsets[scenario.index(n)]] or [0.0],
-            'is_leader': agent == scenario.leader,
-            'altitude': float(scenario.altitude),
+            **vehicle, **timing, **tracking, 'agent': agent,
+            'neighbours': list(cfg.neighbours) or [''],
+            'neighbour_weights': list(cfg.weights) or [0.0],
+            'offset': list(cfg.offset),
+            'neighbour_offsets': [v for o in cfg.neighbour_offsets for v in o] or [0.0],
+            'is_leader': cfg.is_leader, 'altitude': cfg.altitude,
             'gains.lambda': g.lam, 'gains.altitude_a1': g.altitude_a1,
-            'gains.altitude_a2': g.altitude_a2, 'gains.yaw_damping': g.yaw_damping}
+            'gains.altitude_a2': g.altitude_a2, 'gains.yaw_damping': g.yaw_damping,
+            'tracking.gamma': scenario.tracking.gamma,
+            'switch_times': [start for start, _ in cfg.switches] or [-1.0],
+            'switch_weights': [w for _, weights in cfg.switches for w in weights] or [0.0]}
     if scenario.leader is not None and scenario.reference is not None:
         out['/leader'] = {'control_rate': scenario.timing.control_rate, 'agents': list(scenario.agents),
                           'leader_agent': scenario.leader,
                           'offsets': [float(v) for v in scenario.offsets.ravel()],
                           'vehicle.gravity': scenario.vehicle.gravity, 'gains.lambda': g.lam,
                           'gains.centroid_k': g.centroid_k,
-                          'gains.centroid_saturation': g.centroid_saturation,
-                          **_reference_values(scenario.reference)}
+                          'gains.centroid_saturation': g.centroid_saturation, **tracking,
+                          'reference': _flow_yaml(scenario.reference.to_mapping())}
     return out
+
+
+def _flow_yaml(mapping: dict) -> str:
+    """One-line YAML with floats kept as floats."""
+    return yaml.safe_dump(mapping, default_flow_style=True, sort_keys=False).strip()
 
 
 def params_file_text(params: dict[str, dict[str, Any]]) -> str:

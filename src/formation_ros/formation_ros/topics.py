@@ -8,6 +8,8 @@ MARKERS = '/formation/markers'
 """visualization_msgs/MarkerArray: vehicles, labels and graph edges for 3D views"""
 STATES = '/formation/states'
 """formation_interfaces/VehicleStates: every vehicle's state each tick (the broadcast)"""
+SHAPE = '/formation/shape'
+"""formation_interfaces/FormationChange: shape changes accepted by the leader node"""
 
 ODOM = 'odom'
 """nav_msgs/Odometry, published by the simulator for each vehicle."""

@@ -12,8 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
-from formation_core.formation import formation_errors
-from formation_core.control import consensus_variables
+from formation_core.formation import OffsetSchedule, ShapeChange, formation_errors
+from formation_core.control import consensus_variables, fixed_offset_chain
 from formation_core.rotation import quat_to_euler, quat_to_matrix
 from formation_core.scenario import Scenario, ScenarioError, parse_scenario
 from formation_log.reader import LogError, LogSummary, deserialize_all, read_series, summarize
@@ -38,6 +38,8 @@ class RunData:
     """(T, 3) [m] centroid reference x^d at the same ticks, None if not logged"""
     consensus_w: np.ndarray
     """(T, N, 2) [m/s³] w_i = (d/dt + λ)³ (p_i - d_i), from the odometry"""
+    offsets: np.ndarray
+    """(T, N, 2) [m] the desired shape d_i(t) (the scenario's, then any logged shape change)"""
 
 
 def scenario_of(path: Path, summary: LogSummary) -> Scenario:
@@ -88,7 +90,15 @@ def load_run(path: str | Path) -> RunData:
     states[..., 0:3], states[..., 6:10], states[..., 10:13] = pose[..., 0:3], pose[..., 3:7], twist[..., 3:6]
     states[..., 3:6] = np.einsum('tnij,tnj->tni', quat_to_matrix(pose[..., 3:7]), twist[..., 0:3])
     flat = states.reshape(-1, 13)
-    w = consensus_variables(flat, np.tile(scenario.offsets, (len(stamps), 1)), scenario.gains.lam,
+    shape = shape_schedule(path, scenario)
+    times = stamps * 1e-9
+    if shape.changes:
+        offsets = np.stack([shape.offsets_at(t) for t in times])
+        chains = np.concatenate([shape.chain(t, scenario.gains.lam)[0] for t in times])
+    else:
+        offsets = np.broadcast_to(scenario.offsets, (len(times),) + scenario.offsets.shape)
+        chains = np.tile(fixed_offset_chain(scenario.offsets, scenario.gains.lam), (len(times), 1))
+    w = consensus_variables(flat, chains, scenario.gains.lam,
                             scenario.vehicle.gravity).w.reshape(len(stamps), scenario.n_agents, 2)
     reference = None
     ref = series.get('/formation/reference')
@@ -99,7 +109,22 @@ def load_run(path: str | Path) -> RunData:
                    positions=pose[..., 0:3], quaternions=pose[..., 3:7],
                    thrust=None if cmd is None else cmd[..., 2],
                    torque=None if cmd is None else cmd[..., 3:6],
-                   reference=reference, consensus_w=w)
+                   reference=reference, consensus_w=w, offsets=offsets)
+
+
+def shape_schedule(path: Path, scenario: Scenario) -> OffsetSchedule:
+    """The scenario's shape followed by every change logged on /formation/shape."""
+    shape = OffsetSchedule(scenario.offsets)
+    index = {a: i for i, a in enumerate(scenario.agents)}
+    for _, msg in deserialize_all(path, ['/formation/shape']).get('/formation/shape', []):
+        offsets = np.reshape(msg.offsets, (-1, 2))
+        if sorted(msg.agents) != sorted(scenario.agents) or len(offsets) != len(msg.agents):
+            raise LogError(f'{path}: shape change {msg.sequence} does not list every agent')
+        order = np.empty((len(msg.agents), 2))
+        for row, agent in enumerate(msg.agents):
+            order[index[agent]] = offsets[row]
+        shape = shape.then(ShapeChange(msg.start, msg.duration, order))
+    return shape
 
 
 def settling_time(times: np.ndarray, error: np.ndarray, level: float) -> float | None:
@@ -145,7 +170,7 @@ def health_metrics(path: Path) -> dict[str, float | int | None]:
 def compute_metrics(run: RunData, settle_from: float | None = None) -> dict:
     """Every metric of ``docs/metrics.md`` (values in SI units, None where not logged)."""
     sc, t = run.scenario, run.times
-    pair_err = formation_errors(run.positions, sc.offsets)
+    pair_err = formation_errors(run.positions, run.offsets)
     err_max = pair_err.max(axis=1) if pair_err.shape[1] else np.zeros(len(t))
     err_rms = np.sqrt((pair_err ** 2).mean(axis=1)) if pair_err.shape[1] else np.zeros(len(t))
     settle = {f'settling_time_{int(round(level * 100))}cm_s': settling_time(t, err_max, level)

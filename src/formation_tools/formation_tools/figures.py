@@ -97,7 +97,7 @@ def top_view(run, out: Path) -> Path:
 
 
 def formation_error(run, metrics: dict, out: Path) -> Path:
-    err = formation_errors(run.positions, run.scenario.offsets)
+    err = formation_errors(run.positions, run.offsets)
     fig, ax = plt.subplots(figsize=(7.5, 4.0))
     floor = 1e-12
     ax.semilogy(run.times, np.maximum(err.max(axis=1), floor), lw=1.5, label='max over pairs')

@@ -2,7 +2,7 @@
 
 ``ros2 run PKG EXE [args]``, ``ros2 topic list [-t]``, ``ros2 topic echo TOPIC [--once]
 [--field F]``, ``ros2 topic hz TOPIC``, ``ros2 topic info TOPIC [-v]``, ``ros2 node list``,
-``ros2 param list|get|set NODE ...``. Output and error messages follow ros2cli's. It is
+``ros2 param list|get|set NODE ...``, ``ros2 service call SERVICE TYPE [VALUES]``. Output and error messages follow ros2cli's. It is
 installed as ``ros2`` only where no real ros2cli exists (scripts/install_ros2_shim.py).
 There is no daemon: each call discovers the graph itself, waiting until it has not
 changed for GRAPH_SETTLE seconds (bounded by GRAPH_LIMIT). With localhost-only
@@ -355,6 +355,49 @@ def cmd_param_set(args: argparse.Namespace) -> int | str:
     return f'{message}: {result.reason}' if result.reason else message
 
 
+# -- ros2 service --------------------------------------------------------------------------
+def _fill(msg: Any, values: Any, path: str = '') -> None:
+    """Set the fields of ``msg`` from a YAML mapping (nested messages by sub-mappings)."""
+    if values is None:
+        return
+    if not isinstance(values, dict):
+        raise ValueError(f'{path or "values"}: expected a mapping of field names (got {values!r})')
+    fields = msg.get_fields_and_field_types()
+    for key, value in values.items():
+        if key not in fields:
+            raise ValueError(f'{path}{key}: no such field (fields: {", ".join(fields)})')
+        current = getattr(msg, key)
+        if hasattr(current, 'get_fields_and_field_types'):
+            _fill(current, value, f'{path}{key}.')
+        else:
+            setattr(msg, key, float(value) if isinstance(current, float) and isinstance(value, int)
+                    else value)
+
+
+def cmd_service_call(args: argparse.Namespace) -> int | str:
+    try:
+        srv_type = message_class(args.service_type)
+    except (ImportError, AttributeError, ValueError):
+        return f'The passed service type is invalid: {args.service_type}'
+    request = srv_type.Request()
+    try:
+        _fill(request, yaml.safe_load(args.values) if args.values else None)
+    except (ValueError, TypeError, AssertionError, yaml.YAMLError) as exc:
+        return f'Failed to populate field: {exc}'
+    with _Session() as s:
+        client = s.node.create_client(srv_type, args.service_name)
+        if not client.wait_for_service(timeout_sec=0.2):
+            print('waiting for service to become available...', flush=True)
+            if not client.wait_for_service(timeout_sec=GRAPH_LIMIT):
+                return f'Service {args.service_name} not available within {GRAPH_LIMIT:g} s'
+        print(f'requester: making request: {request}\n', flush=True)
+        future = client.call_async(request)
+        while not future.done():
+            s.spin(0.05)
+        print(f'response:\n{future.result()}\n')
+    return 0
+
+
 # -- parser --------------------------------------------------------------------------------
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog='ros2', description='ros2 is an extensible command-line '
@@ -412,6 +455,15 @@ def build_parser() -> argparse.ArgumentParser:
     pset.add_argument('parameter_name', help='Name of the parameter')
     pset.add_argument('value', help='Value of the parameter')
     pset.set_defaults(func=cmd_param_set)
+
+    service = sub.add_parser('service', help='Various service related sub-commands')
+    sverbs = service.add_subparsers(dest='verb', metavar='Commands', required=True)
+    call = sverbs.add_parser('call', help='Call a service')
+    call.add_argument('service_name', help="Name of the ROS service to call to (e.g. '/add_two_ints')")
+    call.add_argument('service_type', help="Type of the ROS service (e.g. 'std_srvs/srv/Empty')")
+    call.add_argument('values', nargs='?', default='{}',
+                      help='Values to fill the service request with in YAML format')
+    call.set_defaults(func=cmd_service_call)
     return parser
 
 

@@ -7,8 +7,8 @@ from pathlib import Path
 import numpy as np
 
 from formation_core.engine import Engine
-from formation_core.reference import consensus_reference
 from formation_core.scenario import Scenario
+from formation_core.tracking import centroid_reference
 from formation_log.writer import RunLogWriter
 from formation_ros import qos, topics
 from formation_ros.conversions import (centroid_message, odometry, reference_pose,
@@ -39,6 +39,8 @@ def simulate(scenario: Scenario, out_dir: Path) -> Path:
             leader_input = topics.vehicle_topic(scenario.leader, topics.CENTROID_INPUT)
             log.add_topic(topics.REFERENCE, POSE_TYPE, [qos.LATCHED])
             log.add_topic(leader_input, CENTROID_TYPE, [qos.STATE])
+        mode = scenario.tracking.mode
+        dt = scenario.timing.control_dt
         for record in Engine(scenario).run():
             ns = record.tick * period
             for i, agent in enumerate(scenario.agents):
@@ -50,8 +52,11 @@ def simulate(scenario: Scenario, out_dir: Path) -> Path:
                                                             status, ns), ns)
             if leader_input is not None:
                 log.write_message(topics.REFERENCE, reference_pose(record.reference[0], ns), ns)
-                w_ref = consensus_reference(record.reference, scenario.gains.lam)
+                # as the leader node sends it: consensus mode carries the next tick's w^d
+                sample = (scenario.reference.sample((record.tick + 1) * dt) if mode == 'consensus'
+                          else record.reference)
+                w_ref, w_ref_rate = centroid_reference(sample, scenario.gains.lam, mode)
                 log.write_message(leader_input, centroid_message(
-                    record.centroid_input, record.shared.w.mean(axis=0), w_ref,
+                    mode, record.centroid_input, record.shared.w.mean(axis=0), w_ref, w_ref_rate,
                     scenario.gains.centroid_saturation, ns), ns)
     return path

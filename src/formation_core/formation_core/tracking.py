@@ -1,0 +1,93 @@
+"""How the formation follows its centroid reference: three selectable laws.
+
+All three act on the consensus variables ``w_i = (d/dt + λ)³ (p_i - d_i)`` of
+:mod:`formation_core.control`, whose closed loop is ``ẇ_i = ū_i`` per horizontal axis.
+
+``paper``
+    Section IV-C, (76)-(77): ``ū_i = -Σ_j a_ij (w_i - w_j) + b_i u_CM`` with
+    ``u_CM = N k sat(w^d - w_CM)`` and ``w^d = λ³ x^d``. Exact at a fixed set-point; on a
+    moving reference the centroid lags (errata 6) and, because only the leader receives
+    ``u_CM``, the formation is distorted (errata 7).
+``paper_feedforward``
+    the same with the exact ``w^d = (d/dt + λ)³ x^d(t)`` and its rate:
+    ``u_CM = N [ẇ^d + k sat(w^d - w_CM)]``. The centroid tracks exactly
+    (``ẇ_CM = ẇ^d + k sat(·)`` on a balanced graph); the distortion stays.
+``consensus``
+    distributed consensus tracking of a time-varying reference (Ren, "Multi-vehicle
+    consensus with a time-varying reference state", Systems & Control Letters 56, 2007,
+    the first-order law of his Section 3), only the leader pinned:
+
+        ``ū_i = [Σ_j a_ij (ẇ_j - γ (w_i - w_j)) + b_i (ẇ^d - γ (w_i - w^d))] / (Σ_j a_ij + b_i)``
+
+    With ``e_i = w_i - w^d`` and ``z = ė + γ e`` this reads ``(L + B) z = 0``: when the
+    leader reaches every agent along directed edges ``L + B`` is non-singular, so
+    ``z = 0`` and every ``e_i → 0`` at rate γ. Each agent then tracks
+    ``p_i → x^d + d_i``: formation and centroid exact (``Σ d_i = 0``). Neighbour
+    rates ``ẇ_j`` come from the neighbours' states only: the backward difference of
+    ``w_j`` over the last control period, which with the command held over the period
+    is that period's ``ū_j`` (a one-tick-old value; ``docs/tracking.md`` quantifies it).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from formation_core.smooth import chain
+
+MODES = ('paper', 'paper_feedforward', 'consensus')
+
+
+@dataclass(frozen=True)
+class Tracking:
+    """The tracking law of a scenario."""
+
+    mode: str = 'paper'
+    """one of MODES"""
+    gamma: float = 1.0
+    """consensus mode: γ, the rate at which every w_i converges to w^d [1/s]"""
+
+
+def centroid_reference(sample: np.ndarray, lam: float, mode: str) -> tuple[np.ndarray, np.ndarray]:
+    """``w^d`` (2,) [m/s³] and ``ẇ^d`` (2,) [m/s⁴] of a reference sample (5, 3).
+
+    ``paper`` keeps the paper's ``λ³ x^d`` and no rate; the other modes the exact chain.
+    """
+    if mode == 'paper':
+        return lam ** 3 * sample[0, :2], np.zeros(2)
+    return chain(sample[:, :2], lam)
+
+
+def centroid_input(mode: str, w_centroid: np.ndarray, w_reference: np.ndarray,
+                   w_reference_rate: np.ndarray, n_agents: int, k: float,
+                   saturation: float) -> np.ndarray:
+    """The leader's injected term (2,) [m/s⁴] of the two paper modes.
+
+    ``paper``: ``N k sat(w^d - w_CM)`` (77); ``paper_feedforward``: ``N [ẇ^d + k sat(·)]``.
+    """
+    term = k * np.clip(np.asarray(w_reference) - np.asarray(w_centroid), -saturation, saturation)
+    if mode == 'paper_feedforward':
+        term = term + w_reference_rate
+    return n_agents * term
+
+
+def consensus_tracking_input(w: np.ndarray, neighbour_rates: np.ndarray, senders: np.ndarray,
+                             receivers: np.ndarray, weights: np.ndarray, pinned: np.ndarray,
+                             w_reference: np.ndarray, w_reference_rate: np.ndarray,
+                             gamma: float) -> np.ndarray:
+    """``ū (N, 2)`` of the consensus mode, one entry per edge ``senders[e] -> receivers[e]``.
+
+    ``w (N, 2)`` current consensus variables, ``neighbour_rates (N, 2)`` the estimated
+    ``ẇ_j`` of each agent as its receivers see it, ``pinned (N,)`` b_i (1 for the agent
+    that hears the reference this tick, else 0). An agent with neither neighbours nor
+    pinning gets ``ū = 0``.
+    """
+    n = len(w)
+    coupling = weights[:, None] * (neighbour_rates[senders] - gamma * (w[receivers] - w[senders]))
+    numerator = np.empty((n, 2))
+    numerator[:, 0] = np.bincount(receivers, coupling[:, 0], n)
+    numerator[:, 1] = np.bincount(receivers, coupling[:, 1], n)
+    numerator += pinned[:, None] * (w_reference_rate - gamma * (w - w_reference))
+    degree = np.bincount(receivers, weights, n) + pinned
+    return numerator / np.where(degree > 0.0, degree, 1.0)[:, None]
