@@ -17,7 +17,7 @@ from formation_core.control import ControlGains, attitude_state, commands, conse
 from formation_core.dynamics import VehicleParams
 from formation_core.formation import OffsetSchedule, ShapeChange
 from formation_core.graph import phase_index
-from formation_core.tracking import Tracking, consensus_tracking_input
+from formation_core.tracking import Tracking, consensus_tracking_input, neighbour_rate
 
 
 @dataclass(frozen=True)
@@ -90,6 +90,7 @@ class AgentController:
         self._phase_weights = [np.asarray(config.weights, dtype=float)] + [
             np.asarray(w, dtype=float) for _, w in config.switches]
         self._previous: dict[str, tuple[int, np.ndarray]] = {}
+        """neighbour -> (tick, its w then) of the last tick it was heard"""
 
     def change_shape(self, change: ShapeChange) -> None:
         """Follow a formation change; ``change.offsets`` holds own then neighbour rows."""
@@ -134,8 +135,8 @@ class AgentController:
             rates = np.zeros((len(rows), 2))
             for row in active:
                 before = self._previous.get(cfg.neighbours[present[row - 1]])
-                if before is not None and before[0] == tick - 1:
-                    rates[row] = (shared.w[row] - before[1]) / cfg.control_dt
+                w_previous = before[1] if before is not None and before[0] == tick - 1 else None
+                rates[row] = neighbour_rate(shared.w[row], w_previous, cfg.control_dt)
             pinned = np.zeros(len(rows))
             w_ref = w_ref_rate = np.zeros(2)
             if cfg.is_leader and leader_input is not None:

@@ -38,7 +38,8 @@ from formation_core.control import (ConsensusVariables, attitude_state, commands
 from formation_core.dynamics import Multirotor, Wrench
 from formation_core.formation import OffsetSchedule
 from formation_core.scenario import Scenario, initial_states
-from formation_core.tracking import centroid_input, centroid_reference, consensus_tracking_input
+from formation_core.tracking import (centroid_input, centroid_reference, consensus_tracking_input,
+                                     neighbour_rate)
 
 
 @dataclass(frozen=True)
@@ -105,7 +106,7 @@ class Engine:
                     # the leader node sent w^d(t_k) on the broadcast of tick k-1
                     pinned[self.leader_index] = 1.0
                     w_ref, w_ref_rate = centroid_reference(reference, lam, mode)
-                rates = (np.zeros((n, 2)) if w_previous is None else (shared.w - w_previous) / dt)
+                rates = neighbour_rate(shared.w, w_previous, dt)
                 u_bar = consensus_tracking_input(shared.w, rates, senders, receivers, weights,
                                                  pinned, w_ref, w_ref_rate, sc.tracking.gamma)
             else:

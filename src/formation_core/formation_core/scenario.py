@@ -562,6 +562,13 @@ def parse_formation(node: Any, agents: tuple[str, ...], source: str = '<formatio
     return offsets
 
 
+def _keys(check: _Checker, node: dict, required: tuple[str, ...],
+          optional: tuple[str, ...]) -> dict | None:
+    """The reference mapping if it has every required key (problems listed otherwise)."""
+    ref = check.mapping(node, 'reference', ('type',) + required, optional)
+    return None if ref is None or any(k not in ref for k in required) else ref
+
+
 def _reference(check: _Checker, node: Any) -> Reference | None:
     if not isinstance(node, dict) or 'type' not in node:
         check.fail('reference', f'must be a mapping with a type: {", ".join(REFERENCE_TYPES)} '
@@ -576,9 +583,8 @@ def _reference(check: _Checker, node: Any) -> Reference | None:
         alt = check.number(ref['altitude'], 'reference.altitude', gt=0.0)
         return None if pos is None or alt is None else HoverReference(pos, alt)  # type: ignore[arg-type]
     if kind == 'circle':
-        ref = check.mapping(node, 'reference', ('type', 'center', 'radius', 'speed', 'altitude'),
-                            ('phase',))
-        if ref is None or any(k not in ref for k in ('center', 'radius', 'speed', 'altitude')):
+        ref = _keys(check, node, ('center', 'radius', 'speed', 'altitude'), ('phase',))
+        if ref is None:
             return None
         center = check.vector(ref['center'], 'reference.center', 2)
         radius = check.number(ref['radius'], 'reference.radius', gt=0.0)
@@ -611,9 +617,8 @@ def _reference(check: _Checker, node: Any) -> Reference | None:
             return None
         return WaypointReference(tuple(pts), tuple(durs))  # type: ignore[arg-type]
     if kind == 'lissajous':
-        ref = check.mapping(node, 'reference', ('type', 'center', 'amplitude', 'frequency', 'altitude'),
-                            ('phase',))
-        if ref is None or any(k not in ref for k in ('center', 'amplitude', 'frequency', 'altitude')):
+        ref = _keys(check, node, ('center', 'amplitude', 'frequency', 'altitude'), ('phase',))
+        if ref is None:
             return None
         center = check.vector(ref['center'], 'reference.center', 2)
         amplitude = check.vector(ref['amplitude'], 'reference.amplitude', 2, ge=0.0)

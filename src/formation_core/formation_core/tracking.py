@@ -23,9 +23,10 @@ All three act on the consensus variables ``w_i = (d/dt + λ)³ (p_i - d_i)`` of
     leader reaches every agent along directed edges ``L + B`` is non-singular, so
     ``z = 0`` and every ``e_i → 0`` at rate γ. Each agent then tracks
     ``p_i → x^d + d_i``: formation and centroid exact (``Σ d_i = 0``). Neighbour
-    rates ``ẇ_j`` come from the neighbours' states only: the backward difference of
-    ``w_j`` over the last control period, which with the command held over the period
-    is that period's ``ū_j`` (a one-tick-old value; ``docs/tracking.md`` quantifies it).
+    rates ``ẇ_j`` come from the neighbours' states only (:func:`neighbour_rate`): each
+    neighbour holds its command over a period, so the difference of ``w_j`` over the
+    last period is that period's ``ū_j``, one period old (``docs/tracking.md``
+    quantifies what this costs).
 """
 
 from __future__ import annotations
@@ -70,6 +71,21 @@ def centroid_input(mode: str, w_centroid: np.ndarray, w_reference: np.ndarray,
     if mode == 'paper_feedforward':
         term = term + w_reference_rate
     return n_agents * term
+
+
+def neighbour_rate(w: np.ndarray, w_previous: np.ndarray | None, dt: float) -> np.ndarray:
+    """Estimate of a neighbour's ``ẇ_j``, ``(..., 2)`` [m/s⁴], from its w of this tick and
+    of the previous one (zero without one).
+
+    Each neighbour holds its command over a period, so ``(w_k - w_{k-1}) / T`` is its
+    last period's ``ū_j``: one period old. Extrapolating the last two periods would cut
+    the lag but makes the loop unstable on a directed cycle (the characteristic roots of
+    ``z² - 2 p z + p`` leave the unit circle for the cycle's complex eigenvalues p of
+    ``(D + B)⁻¹ A``), so the one-period value it is; docs/tracking.md gives its cost.
+    """
+    if w_previous is None:
+        return np.zeros_like(w)
+    return (w - w_previous) / dt
 
 
 def consensus_tracking_input(w: np.ndarray, neighbour_rates: np.ndarray, senders: np.ndarray,

@@ -139,8 +139,8 @@ class LeaderNode(Node):
                                  'their altitude set-point for the whole run)')
         except (ScenarioError, ValueError, yaml.YAMLError) as exc:
             return self.refuse(response, 'reference_refused', str(exc))
-        # the first tick this node has not answered yet
-        start = (max(self.last_tick, -1) + 1) * self.period_ns * 1e-9
+        # no earlier than the first tick this node has not answered yet
+        start = max(request.start, (max(self.last_tick, -1) + 1) * self.period_ns * 1e-9)
         self.reference = BlendedReference(self.reference, new, start, duration)
         response.accepted, response.start = True, start
         self.announce('reference_changed', f'new reference from t = {start:g} s over {duration:g} s: '
@@ -149,7 +149,7 @@ class LeaderNode(Node):
 
     def on_set_formation(self, request: SetFormation.Request,
                          response: SetFormation.Response) -> SetFormation.Response:
-        start = self.now + FORMATION_LEAD
+        start = max(request.start, self.now + FORMATION_LEAD)
         try:
             offsets = parse_formation(yaml.safe_load(request.formation), tuple(self.agents), 'request')
             duration = _duration(request.duration, 'duration')

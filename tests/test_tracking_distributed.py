@@ -1,0 +1,109 @@
+"""Consensus tracking flown as the distributed system, with a formation change, a new
+reference and refused requests made mid-flight through the leader's services, from a
+second shell."""
+
+from __future__ import annotations
+
+import subprocess
+from dataclasses import replace
+
+import numpy as np
+import yaml
+
+from formation_core.engine import Engine
+from formation_core.formation import OffsetSchedule, ShapeChange
+from formation_core.reference import BlendedReference
+from formation_core.scenario import load_scenario, parse_reference
+from formation_log.reader import deserialize_all
+from formation_tools.analysis import compute_metrics, load_run, shape_schedule
+
+from ros_helpers import fresh_domain, ros_env, short_scenario, terminate, wait_for
+
+WIDER = {'uav1': [0.8, 0.0], 'uav2': [-0.4, 0.6928203230275509], 'uav3': [-0.4, -0.6928203230275509]}
+CHANGE_AT, CHANGE_FOR = 35.0, 5.0
+NEW_REFERENCE = '{type: circle, center: [0.0, 0.0], radius: 2.5, speed: 0.4, altitude: 1.0}'
+BLEND_AT, BLEND_FOR = 42.0, 10.0
+
+
+def _call(env, shape: str, duration: float, start: float) -> str:
+    values = f'{{formation: "{shape}", duration: {duration}, start: {start}}}'
+    out = subprocess.run(['ros2', 'service', 'call', '/leader/set_formation',
+                          'formation_interfaces/srv/SetFormation', values],
+                         env=env, capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    return out.stdout
+
+
+def _call_reference(env, reference: str, duration: float, start: float) -> str:
+    values = f'{{reference: "{reference}", blend_duration: {duration}, start: {start}}}'
+    out = subprocess.run(['ros2', 'service', 'call', '/leader/set_reference',
+                          'formation_interfaces/srv/SetReference', values],
+                         env=env, capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    return out.stdout
+
+
+def test_circle_tracking_distributed_with_mid_flight_shape_and_reference_changes(tmp_path):
+    scenario_path = short_scenario(tmp_path, 60.0, 'circle_tracking')
+    domain = fresh_domain()
+    run_dir = tmp_path / 'fly'
+    orchestrator = subprocess.Popen(['formation', 'fly', str(scenario_path), '--out', str(run_dir),
+                                     '--domain', str(domain)], stdout=subprocess.PIPE,
+                                    stderr=subprocess.PIPE, text=True, start_new_session=True)
+    env = ros_env(domain)
+    try:
+        sim_log = run_dir / 'logs' / 'sim.log'
+        wait_for(lambda: sim_log.is_file() and 'run_started' in sim_log.read_text(), 90,
+                 'the run to start')
+        refused = _call(env, '{offsets: {uav1: [0.0, 0.0]}}', 5.0, 0.0)
+        assert 'accepted=False' in refused and 'formation.offsets.uav2: missing required key' in refused
+        shape = '{offsets: {' + ', '.join(f'{a}: {v}' for a, v in WIDER.items()) + '}}'
+        accepted = _call(env, shape, CHANGE_FOR, CHANGE_AT)
+        assert 'accepted=True' in accepted and f'start={CHANGE_AT}' in accepted, accepted
+        higher = NEW_REFERENCE.replace('altitude: 1.0', 'altitude: 2.0')
+        refused = _call_reference(env, higher, BLEND_FOR, BLEND_AT)
+        assert 'accepted=False' in refused and 'reference.altitude: must stay 1 m' in refused
+        accepted = _call_reference(env, NEW_REFERENCE, BLEND_FOR, BLEND_AT)
+        assert 'accepted=True' in accepted, accepted
+        out, err = orchestrator.communicate(timeout=240)
+    finally:
+        terminate(orchestrator)
+    assert orchestrator.returncode == 0, out + err
+
+    log = run_dir / 'run.mcap'
+    scenario = load_scenario(scenario_path)
+    run = load_run(log)
+    metrics = compute_metrics(run, settle_from=30.0)
+    # the Done-when of the tracking issue, measured on the logged flight
+    assert metrics['formation_error_max_steady_m'] < 0.01
+    assert metrics['centroid_error_max_steady_m'] < 0.01
+    assert metrics['max_tilt_deg'] < 18.0
+    wider = np.array([WIDER[a] for a in scenario.agents])
+    assert np.allclose(run.offsets[-1], wider - wider.mean(axis=0))
+
+    # visible in the log: the change, and both the refusal and the acceptance as events
+    changes = deserialize_all(log, ['/formation/shape'])['/formation/shape']
+    assert len(changes) == 1 and changes[0][1].start == CHANGE_AT
+    kinds = [m.kind for _, m in deserialize_all(log, ['/formation/events'])['/formation/events']]
+    assert 'formation_refused' in kinds and 'formation_changed' in kinds
+    assert 'reference_refused' in kinds and 'reference_changed' in kinds
+    radius = np.linalg.norm(run.reference[run.times >= BLEND_AT + BLEND_FOR, :2], axis=1)
+    assert np.allclose(radius, 2.5)
+
+    # lockstep with runtime changes is still the engine's run with those changes
+    schedule = shape_schedule(log, scenario)
+    blended = BlendedReference(scenario.reference, parse_reference(yaml.safe_load(NEW_REFERENCE)),
+                               BLEND_AT, BLEND_FOR)
+    records = list(Engine(replace(scenario, reference=blended), schedule).run())
+    engine_pos = np.stack([r.states[:, :3] for r in records])
+    assert np.abs(engine_pos - run.positions).max() <= 1e-6
+
+    # no command jump: the logged torque steps during the change are a tiny fraction of
+    # those of the same change made within one tick
+    abrupt = OffsetSchedule(scenario.offsets).then(ShapeChange(CHANGE_AT, 0.01, schedule.changes[0].offsets))
+    abrupt_torque = np.stack([r.torque for r in Engine(replace(scenario, reference=blended),
+                                                       abrupt).run()])
+    window = (run.times[1:] >= CHANGE_AT - 1.0) & (run.times[1:] <= CHANGE_AT + CHANGE_FOR + 1.0)
+    logged_step = np.abs(np.diff(run.torque, axis=0)).max(axis=(1, 2))[window].max()
+    abrupt_step = np.abs(np.diff(abrupt_torque, axis=0)).max(axis=(1, 2))[window].max()
+    assert logged_step < 0.01 * abrupt_step
