@@ -2,7 +2,8 @@
 
 Every agent is its own process, the recorder is on, 100 Hz control, 1 kHz RK4. Reported
 per N: real-time factor, wall time per tick p50/p99, start-up to all-ready time, and
-the memory (RSS) of one agent process.
+the memory (RSS) of one agent process. Then the free-running mode at real time
+(``--realtime``): neighbour-data age p50/p99 and deadline misses.
 """
 
 from __future__ import annotations
@@ -18,8 +19,29 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import emit  # noqa: E402
+from common import emit, process_cpu_seconds  # noqa: E402
 from scenarios import write_ring  # noqa: E402
+
+
+ROLES = (('formation_sim/', 'sim'), ('formation_agent/', 'agents'), ('formation_leader/', 'leader'),
+         ('formation_log/', 'recorder'))
+
+
+def run_processes(run_dir: Path) -> dict[int, str]:
+    """pid -> role of this run's node processes."""
+    out = {}
+    for proc in Path('/proc').iterdir():
+        if not proc.name.isdigit():
+            continue
+        try:
+            cmd = (proc / 'cmdline').read_bytes().replace(b'\0', b' ').decode()
+        except OSError:
+            continue
+        if str(run_dir) in cmd:
+            for marker, role in ROLES:
+                if marker in cmd:
+                    out[int(proc.name)] = role
+    return out
 
 
 def agent_rss_mb(run_dir: Path) -> float | None:
@@ -38,37 +60,69 @@ def agent_rss_mb(run_dir: Path) -> float | None:
     return None
 
 
-def fly(n: int, duration: float, workdir: Path) -> dict:
+def fly(n: int, duration: float, workdir: Path, realtime: bool = False) -> dict:
     scenario = write_ring(workdir / f'ring{n}.yaml', n, duration)
-    run_dir = workdir / f'run{n}'
+    run_dir = workdir / f'run{n}{"rt" if realtime else ""}'
     samples: list[float] = []
     done = threading.Event()
+    cpu_start: dict[int, float] = {}
+    cpu_last: dict[int, float] = {}
+    role_of: dict[int, str] = {}
+    window: list[float] = []
+    sim_log = run_dir / 'logs' / 'sim.log'
 
     def sample() -> None:
-        while not done.wait(1.0):
-            rss = agent_rss_mb(run_dir)
-            if rss is not None:
-                samples.append(rss)
+        """RSS once a second; CPU per process from the run's start (after start-up) on."""
+        count = 0
+        while not done.wait(0.1):
+            count += 1
+            if count % 10 == 0:
+                rss = agent_rss_mb(run_dir)
+                if rss is not None:
+                    samples.append(rss)
+            started = sim_log.is_file() and 'run_started' in sim_log.read_text(errors='replace')
+            if not started:
+                continue
+            for pid, role in run_processes(run_dir).items():
+                try:
+                    cpu = process_cpu_seconds(pid)
+                except (OSError, ValueError, IndexError):
+                    continue
+                cpu_start.setdefault(pid, cpu)
+                cpu_last[pid] = cpu
+                role_of[pid] = role
+            window.append(time.monotonic())
 
     sampler = threading.Thread(target=sample, daemon=True)
     sampler.start()
     out = subprocess.run(['formation', 'fly', str(scenario), '--out', str(run_dir), '--ready-timeout',
-                          '120'], capture_output=True, text=True, timeout=duration * 40 + 300)
+                          '120'] + (['--realtime'] if realtime else []),
+                         capture_output=True, text=True, timeout=duration * 40 + 300)
     done.set()
     sampler.join()
     if out.returncode != 0:
-        raise RuntimeError(f'N={n}: formation fly failed: {out.stderr[-800:]}')
+        nodes = out.stdout[out.stdout.find('nodes:'):].split('metrics')[0]
+        raise RuntimeError(f'N={n}: formation fly failed: {out.stderr[-800:]}\n{nodes}')
     ready = float(re.search(r'ready after ([0-9.]+) s', out.stdout).group(1))
     metrics = json.loads((run_dir / 'metrics.json').read_text())
-    return {'rtf': metrics['real_time_factor'], 'p50': metrics['tick_wall_p50_ms'],
+    ticks = (window[-1] - window[0]) * metrics['real_time_factor'] * 100.0 if len(window) > 1 else 0
+    cpu_per_tick: dict[str, float] = {}
+    if ticks:
+        for pid, cpu in cpu_last.items():
+            used = (cpu - cpu_start[pid]) / ticks * 1e6
+            cpu_per_tick[role_of[pid]] = cpu_per_tick.get(role_of[pid], 0.0) + used
+    return {'cpu_per_tick': cpu_per_tick,'rtf': metrics['real_time_factor'], 'p50': metrics['tick_wall_p50_ms'],
             'p99': metrics['tick_wall_p99_ms'], 'ready': ready,
-            'rss': max(samples) if samples else None}
+            'rss': max(samples) if samples else None, 'misses': metrics['deadline_misses'],
+            'age_p50': metrics['neighbour_age_p50_ms'], 'age_p99': metrics['neighbour_age_p99_ms']}
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     parser.add_argument('--agents', default='3,6,12,16,24,32')
     parser.add_argument('--duration', type=float, default=10.0, help='simulated seconds per run')
+    parser.add_argument('--realtime-agents', default='16',
+                        help='agent counts flown free-running at real time (--realtime); "" for none')
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         for n in (int(v) for v in args.agents.split(',')):
@@ -79,6 +133,14 @@ def main() -> int:
             emit('startup_to_ready', round(r['ready'], 2), 's', agents=n)
             if r['rss'] is not None:
                 emit('agent_process_rss', round(r['rss'], 1), 'MB', agents=n)
+            for role, micros in sorted(r['cpu_per_tick'].items()):
+                emit(f'lockstep_cpu_per_tick_{role}', round(micros, 1), 'us', agents=n)
+        for n in (int(v) for v in args.realtime_agents.split(',') if v):
+            r = fly(n, args.duration, Path(tmp), realtime=True)
+            emit('realtime_real_time_factor', round(r['rtf'], 3), 'x', agents=n)
+            emit('realtime_neighbour_age_p50', round(r['age_p50'], 3), 'ms', agents=n)
+            emit('realtime_neighbour_age_p99', round(r['age_p99'], 3), 'ms', agents=n)
+            emit('realtime_deadline_misses', r['misses'], 'ticks', agents=n)
     return 0
 
 

@@ -10,6 +10,11 @@ Figures (one name each; see docs/performance.md):
   recorder_messages_per_second  16 vehicles x (odom + cmd) x 100 Hz offered to the recorder
   recorder_drops                offered minus recorded (must be 0)
   recorder_cpu                  the recorder's CPU [% of one core]
+  realtime_real_time_factor     formation fly --realtime, N agents: achieved pace [x]
+  realtime_neighbour_age_p50/_p99  age of the broadcast when an agent used it [ms]
+  realtime_deadline_misses      vehicle-ticks stepped without that tick's command
+  tracking_*                    bench_tracking.py (not in make bench: 6 flights of 90 s);
+                                docs/tracking.md
 """
 
 from __future__ import annotations
@@ -58,7 +63,7 @@ def main(argv: list[str]) -> int:
 
 
 SMOKE_ARGS = {
-    'bench_lockstep.py': ['--agents', '2', '--duration', '1'],
+    'bench_lockstep.py': ['--agents', '2', '--duration', '1', '--realtime-agents', '2'],
     'bench_engine.py': ['--agents', '10,100', '--ticks', '5'],
     'bench_load.py': ['--agents', '3', '--duration', '2'],
     'bench_recorder.py': ['--agents', '2', '--seconds', '1'],

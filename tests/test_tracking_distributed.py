@@ -25,22 +25,23 @@ NEW_REFERENCE = '{type: circle, center: [0.0, 0.0], radius: 2.5, speed: 0.4, alt
 BLEND_AT, BLEND_FOR = 42.0, 10.0
 
 
-def _call(env, shape: str, duration: float, start: float) -> str:
-    values = f'{{formation: "{shape}", duration: {duration}, start: {start}}}'
-    out = subprocess.run(['ros2', 'service', 'call', '/leader/set_formation',
-                          'formation_interfaces/srv/SetFormation', values],
+def _service(env, name: str, values: str) -> str:
+    """``ros2 service call /leader/set_<name>``; its output."""
+    srv = {'formation': 'SetFormation', 'reference': 'SetReference'}[name]
+    out = subprocess.run(['ros2', 'service', 'call', f'/leader/set_{name}',
+                          f'formation_interfaces/srv/{srv}', values],
                          env=env, capture_output=True, text=True, timeout=60)
     assert out.returncode == 0, out.stderr
     return out.stdout
+
+
+def _call(env, shape: str, duration: float, start: float) -> str:
+    return _service(env, 'formation', f'{{formation: "{shape}", duration: {duration}, start: {start}}}')
 
 
 def _call_reference(env, reference: str, duration: float, start: float) -> str:
-    values = f'{{reference: "{reference}", blend_duration: {duration}, start: {start}}}'
-    out = subprocess.run(['ros2', 'service', 'call', '/leader/set_reference',
-                          'formation_interfaces/srv/SetReference', values],
-                         env=env, capture_output=True, text=True, timeout=60)
-    assert out.returncode == 0, out.stderr
-    return out.stdout
+    return _service(env, 'reference',
+                    f'{{reference: "{reference}", blend_duration: {duration}, start: {start}}}')
 
 
 def test_circle_tracking_distributed_with_mid_flight_shape_and_reference_changes(tmp_path):

@@ -8,6 +8,7 @@ node is destroyed and the context shut down.
 
 from __future__ import annotations
 
+import gc
 from typing import Callable
 
 import rclpy
@@ -41,6 +42,10 @@ def run(make_node: Callable[[], Node], args: list[str] | None = None) -> int:
             return 2
         executor = EventsExecutor()
         executor.add_node(node)
+        # Everything made so far (modules, the node) lives for the whole run: keep it out
+        # of the cyclic collector, whose full passes over it cost milliseconds at random
+        # ticks (deadline misses in free-running mode).
+        gc.freeze()
         done = getattr(node, 'done', None)
         # EventsExecutor.spin() and spin_until_future_complete() without a timeout
         # (rclpy 7.1.6 wheels) never return and ignore SIGINT/SIGTERM; spin_once with a

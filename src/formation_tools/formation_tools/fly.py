@@ -96,6 +96,11 @@ def recorded_topics(scenario: Scenario) -> list[str]:
     return out
 
 
+RECORDER_NICENESS = 5
+"""The recorder yields the CPU to the control loop (nothing waits on it; its reliable
+subscriptions keep every sample), which cuts free-running deadline misses."""
+
+
 def _children(scenario: Scenario, run_dir: Path, params_path: Path, meta_path: Path,
               use_sim_time: bool) -> list[processes.Child]:
     logs = run_dir / 'logs'
@@ -105,7 +110,8 @@ def _children(scenario: Scenario, run_dir: Path, params_path: Path, meta_path: P
         'ros2', 'run', 'formation_log', 'recorder', '--ros-args', '-p',
         f'output:={run_dir / "run.mcap"}', '-p', f'metadata_file:={meta_path}',
         '-p', f'compression:={scenario.logging.compression}',
-        '-p', f'chunk_size:={scenario.logging.chunk_size}'], logs / 'recorder.log')]
+        '-p', f'chunk_size:={scenario.logging.chunk_size}'], logs / 'recorder.log',
+        niceness=RECORDER_NICENESS)]
     kids.append(processes.Child('/sim', ['ros2', 'run', 'formation_sim', 'sim', '--ros-args',
                                          *common], logs / 'sim.log'))
     if scenario.leader is not None:
