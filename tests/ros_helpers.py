@@ -38,6 +38,15 @@ def short_scenario(tmp_path: Path, duration: float, name: str = 'paper_cyclic') 
 
 def processes_mentioning(text: str) -> list[str]:
     """Command lines of live processes that contain ``text`` (zombies excluded)."""
+    return [cmd for _, cmd in _live_processes(text)]
+
+
+def pids_mentioning(*texts: str) -> list[int]:
+    """Pids of live processes whose command line contains every one of ``texts``."""
+    return [pid for pid, cmd in _live_processes(texts[0]) if all(t in cmd for t in texts)]
+
+
+def _live_processes(text: str) -> list[tuple[int, str]]:
     out = []
     for entry in Path('/proc').iterdir():
         if not entry.name.isdigit() or int(entry.name) == os.getpid():
@@ -50,7 +59,7 @@ def processes_mentioning(text: str) -> list[str]:
         except OSError:
             continue
         if text in cmd:
-            out.append(cmd)
+            out.append((int(entry.name), cmd))
     return out
 
 

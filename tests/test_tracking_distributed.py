@@ -49,7 +49,8 @@ def test_circle_tracking_distributed_with_mid_flight_shape_and_reference_changes
     domain = fresh_domain()
     run_dir = tmp_path / 'fly'
     orchestrator = subprocess.Popen(['formation', 'fly', str(scenario_path), '--out', str(run_dir),
-                                     '--domain', str(domain)], stdout=subprocess.PIPE,
+                                     '--domain', str(domain), '--rate', '2.0'],
+                                    stdout=subprocess.PIPE,
                                     stderr=subprocess.PIPE, text=True, start_new_session=True)
     env = ros_env(domain)
     try:
@@ -66,6 +67,10 @@ def test_circle_tracking_distributed_with_mid_flight_shape_and_reference_changes
         assert 'accepted=False' in refused and 'reference.altitude: must stay 1 m' in refused
         accepted = _call_reference(env, NEW_REFERENCE, BLEND_FOR, BLEND_AT)
         assert 'accepted=True' in accepted, accepted
+        # paced at twice real time the requests come long before 42 s; were one late, the
+        # leader would start at its next tick and say so
+        blend_at = float(accepted.split('start=')[1].split(')')[0])
+        assert blend_at >= BLEND_AT
         out, err = orchestrator.communicate(timeout=240)
     finally:
         terminate(orchestrator)
@@ -88,13 +93,13 @@ def test_circle_tracking_distributed_with_mid_flight_shape_and_reference_changes
     kinds = [m.kind for _, m in deserialize_all(log, ['/formation/events'])['/formation/events']]
     assert 'formation_refused' in kinds and 'formation_changed' in kinds
     assert 'reference_refused' in kinds and 'reference_changed' in kinds
-    radius = np.linalg.norm(run.reference[run.times >= BLEND_AT + BLEND_FOR, :2], axis=1)
+    radius = np.linalg.norm(run.reference[run.times >= blend_at + BLEND_FOR, :2], axis=1)
     assert np.allclose(radius, 2.5)
 
     # lockstep with runtime changes is still the engine's run with those changes
     schedule = shape_schedule(log, scenario)
     blended = BlendedReference(scenario.reference, parse_reference(yaml.safe_load(NEW_REFERENCE)),
-                               BLEND_AT, BLEND_FOR)
+                               blend_at, BLEND_FOR)
     records = list(Engine(replace(scenario, reference=blended), schedule).run())
     engine_pos = np.stack([r.states[:, :3] for r in records])
     assert np.abs(engine_pos - run.positions).max() <= 1e-6

@@ -78,6 +78,8 @@ class AgentNode(Node):
         self.centroid: dict[int, LeaderInput] = {}
         self.latest_centroid: LeaderInput | None = None
         self.shape_sequence = 0
+        self.dropped: set[str] = set()
+        """neighbours whose edge is dropped (their vehicle is in failsafe)"""
         self.next_tick = 0
         self.ages_wall: deque[float] = deque(maxlen=100_000)
         self.ages_ticks: deque[int] = deque(maxlen=100_000)
@@ -99,15 +101,17 @@ class AgentNode(Node):
         view = VehicleStatesView(data)
         tick = int(round(view.stamp_ns / self.period_ns))
         try:
-            rows = view.states[view.rows(self.wanted)]
+            index = view.rows(self.wanted)
         except KeyError as exc:
             self.get_logger().warning(f'tick {tick}: {exc.args[0]}', throttle_duration_sec=5.0)
             return
+        rows = view.states[index]
+        ok = view.status[index] == VehicleStates.STATUS_OK
         if not self.lockstep:
-            self.compute(tick, rows, self.latest_centroid, time.monotonic())
+            self.compute(tick, rows, ok, self.latest_centroid, time.monotonic())
             return
         if tick >= self.next_tick:
-            self.broadcasts[tick] = (rows, time.monotonic())
+            self.broadcasts[tick] = (rows, ok, time.monotonic())
             self.try_compute()
 
     def on_shape(self, msg: FormationChange) -> None:
@@ -132,7 +136,11 @@ class AgentNode(Node):
                         f'change {msg.sequence} arrived after its start t = {msg.start:g} s')
 
     def report(self, level: int, kind: str, detail: str) -> None:
-        self.get_logger().warning(f'{kind}: {detail}')
+        # rclpy refuses two severities from one call site: one call per severity
+        if level == Event.INFO:
+            self.get_logger().info(f'{kind}: {detail}')
+        else:
+            self.get_logger().warning(f'{kind}: {detail}')
         self.events_pub.publish(event(level, self.get_fully_qualified_name(), kind,
                                       self.config.name, detail, self.last_ns))
 
@@ -154,18 +162,27 @@ class AgentNode(Node):
                 centroid = self.centroid.get(k - 1)
                 if centroid is None:
                     return
-            rows, received = self.broadcasts.pop(k)
-            self.compute(k, rows, centroid, received)
+            rows, ok, received = self.broadcasts.pop(k)
+            self.compute(k, rows, ok, centroid, received)
             self.centroid.pop(k - 1, None)
             self.next_tick = k + 1
 
-    def compute(self, tick: int, rows: np.ndarray, centroid: LeaderInput | None,
+    def compute(self, tick: int, rows: np.ndarray, ok: np.ndarray, centroid: LeaderInput | None,
                 received: float) -> None:
-        """Command of ``tick`` from own state ``rows[0]`` and the neighbours' ``rows[1:]``."""
+        """Command of ``tick`` from own state ``rows[0]`` and the neighbours' ``rows[1:]``;
+        a neighbour whose status is not OK (its agent lost) contributes no edge."""
         ns = tick * self.period_ns
         self.computed += 1
         self.last_ns = ns
-        neighbours = {n: rows[i + 1] for i, n in enumerate(self.config.neighbours)}
+        neighbours = {n: rows[i + 1] for i, n in enumerate(self.config.neighbours) if ok[i + 1]}
+        dropped = {n for i, n in enumerate(self.config.neighbours) if not ok[i + 1]}
+        if dropped != self.dropped:
+            for name in sorted(dropped - self.dropped):
+                self.report(Event.WARN, 'edge_dropped', f'{name} -> {self.config.name}: '
+                                                        f'{name} is not flying its formation (tick {tick})')
+            for name in sorted(self.dropped - dropped):
+                self.report(Event.INFO, 'edge_restored', f'{name} -> {self.config.name} (tick {tick})')
+            self.dropped = dropped
         thrust, torque = self.controller.command(tick, rows[0], neighbours, centroid)
         self.cmd_pub.publish(self.wrench_encoder.encode(thrust, torque, ns))
         if self.config.neighbours:

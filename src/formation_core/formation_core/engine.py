@@ -36,6 +36,7 @@ import numpy as np
 from formation_core.control import (ConsensusVariables, attitude_state, commands, consensus_variables,
                                     disagreement)
 from formation_core.dynamics import Multirotor, Wrench
+from formation_core.failsafe import FailsafeConfig, failsafe_commands
 from formation_core.formation import OffsetSchedule
 from formation_core.scenario import Scenario, initial_states
 from formation_core.tracking import (centroid_input, centroid_reference, consensus_tracking_input,
@@ -70,11 +71,20 @@ class Engine:
     """Runs a scenario's closed loop in one process (vectorised over agents).
 
     ``shape``: the formation offsets over time (default: the scenario's, fixed).
+    ``losses``: agent -> the tick at which the simulator declared it lost (docs/faults.md):
+    from that tick its vehicle flies the failsafe, and from the next broadcast on its
+    status is FAILSAFE, so its neighbours and the leader node leave it out.
     """
 
-    def __init__(self, scenario: Scenario, shape: OffsetSchedule | None = None) -> None:
+    def __init__(self, scenario: Scenario, shape: OffsetSchedule | None = None,
+                 losses: dict[str, int] | None = None,
+                 failsafe: FailsafeConfig = FailsafeConfig()) -> None:
         self.scenario = scenario
         self.shape = shape if shape is not None else OffsetSchedule(scenario.offsets)
+        self.loss_ticks = np.full(scenario.n_agents, np.iinfo(np.int64).max, dtype=np.int64)
+        for agent, tick in (losses or {}).items():
+            self.loss_ticks[scenario.index(agent)] = tick
+        self.failsafe = failsafe
         self.multirotor = Multirotor(scenario.vehicle, scenario.timing.physics_dt)
         self.phases = scenario.phases
         self.edges = [g.edge_arrays() for g in self.phases.graphs]
@@ -91,9 +101,14 @@ class Engine:
         u_cm_previous = np.zeros(2)
         w_previous: np.ndarray | None = None
         altitude_ref = np.full(n, sc.altitude)
+        hold = np.zeros((n, 3))
         for k in range(ticks + 1):
             t = k * dt
             senders, receivers, weights = self.edges[self.phases.phase(t)]
+            ok = self.loss_ticks >= k  # status OK in broadcast k: lost before k is FAILSAFE
+            if not ok.all():
+                kept = ok[senders]
+                senders, receivers, weights = senders[kept], receivers[kept], weights[kept]
             att = attitude_state(states)
             offset_chain, offset_rate = self.shape.chain(t, lam)
             shared = consensus_variables(states, offset_chain, lam, sc.vehicle.gravity, att)
@@ -115,11 +130,18 @@ class Engine:
                     u_bar[self.leader_index] += u_cm_previous
             thrust, torque = commands(states, u_bar, offset_rate, yaw_term, altitude_ref,
                                       sc.gains, sc.vehicle, att)
+            lost = self.loss_ticks <= k
+            if lost.any():
+                hold[self.loss_ticks == k] = states[self.loss_ticks == k, 0:3]
+                thrust[lost], torque[lost] = failsafe_commands(
+                    states[lost], hold[lost], (k - self.loss_ticks[lost]) * dt, sc.vehicle,
+                    self.failsafe)
             u_cm = np.zeros(2)
             if self.leader_index is not None and reference is not None and mode != 'consensus':
                 w_ref, w_ref_rate = centroid_reference(reference, lam, mode)
-                u_cm = centroid_input(mode, shared.w.mean(axis=0), w_ref, w_ref_rate, n,
-                                      sc.gains.centroid_k, sc.gains.centroid_saturation)
+                u_cm = centroid_input(mode, shared.w[ok].mean(axis=0), w_ref, w_ref_rate,
+                                      int(ok.sum()), sc.gains.centroid_k,
+                                      sc.gains.centroid_saturation)
             yield TickRecord(k, t, states, thrust, torque, shared, u_cm, reference, u_bar)
             if k < ticks:
                 states = self.multirotor.step(states, Wrench(thrust, torque), dt)
@@ -128,7 +150,8 @@ class Engine:
 
 
 def simulate_positions(scenario: Scenario, ticks: int | None = None,
-                       shape: OffsetSchedule | None = None) -> tuple[np.ndarray, np.ndarray]:
+                       shape: OffsetSchedule | None = None,
+                       losses: dict[str, int] | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Times ``(T,)`` [s] and states ``(T, N, 13)`` of a whole run (for tests and sweeps)."""
-    records = list(Engine(scenario, shape).run(ticks))
+    records = list(Engine(scenario, shape, losses).run(ticks))
     return (np.array([r.time for r in records]), np.stack([r.states for r in records]))

@@ -101,17 +101,22 @@ class LeaderNode(Node):
         if tick <= self.last_tick:
             return  # a late duplicate
         try:
-            states = view.states[view.rows(tuple(self.agents))]
+            index = view.rows(tuple(self.agents))
         except KeyError as exc:
             self.get_logger().warning(f'tick {tick}: {exc.args[0]}', throttle_duration_sec=5.0)
             return
         self.last_tick = tick
+        # vehicles in failsafe are no longer part of the formation's centroid
+        ok = view.status[index] == VehicleStates.STATUS_OK
+        if not ok.any():
+            return
         t = tick * self.period_ns * 1e-9
         chain, _ = self.shape.chain(t, self.gains.lam)
-        w = consensus_variables(states, chain, self.gains.lam, self.gravity).w
-        self.publish(tick, w)
+        w = consensus_variables(view.states[index], chain, self.gains.lam, self.gravity).w
+        self.publish(tick, w[ok])
 
     def publish(self, tick: int, w: np.ndarray) -> None:
+        """The messages of ``tick`` from the w (M, 2) of the M vehicles flying the formation."""
         ns = tick * self.period_ns
         sample = self.reference.sample(ns * 1e-9)
         w_cm = w.mean(axis=0)
@@ -122,7 +127,7 @@ class LeaderNode(Node):
             u_cm = np.zeros(2)
         else:
             w_ref, w_ref_rate = centroid_reference(sample, self.gains.lam, self.mode)
-            u_cm = centroid_input(self.mode, w_cm, w_ref, w_ref_rate, len(self.agents),
+            u_cm = centroid_input(self.mode, w_cm, w_ref, w_ref_rate, len(w),
                                   self.gains.centroid_k, self.gains.centroid_saturation)
         self.centroid_pub.publish(centroid_message(self.mode, u_cm, w_cm, w_ref, w_ref_rate,
                                                    self.gains.centroid_saturation, ns))

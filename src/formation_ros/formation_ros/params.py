@@ -89,6 +89,13 @@ SIM = VEHICLE + TIMING + (
     Spec('autostart', True, 'start on its own once every agent\'s command publisher is seen; '
                             'false waits for the ~/start service'),
     Spec('health_period', 0.5, 'wall-clock period of /formation/health [s]', 0.01, 60.0),
+    Spec('command_timeout', 2.0, 'an agent silent this long is declared lost and its vehicle '
+                                 'flies the failsafe (lockstep: wall time waiting on a tick; '
+                                 'free-running: simulation time) [s]; 0: never', 0.0, 1e6),
+    Spec('failsafe.hold_time', 2.0, 'failsafe: hover in place this long before landing [s]',
+         0.0, 1e6),
+    Spec('failsafe.descent_rate', 0.3, 'failsafe: landing speed [m/s]', 1e-3, 10.0),
+    Spec('failsafe.ground', 0.0, 'failsafe: altitude of the landing point [m]', -BIG, BIG),
     Spec('clock_period_ticks', 1, 'ticks between /clock messages', 1, 1_000_000),
     Spec('marker_period_ticks', 10, 'ticks between /formation/markers (0: none)', 0, 1_000_000),
     Spec('display_edges', [''], 'graph edges to draw, as sender>receiver (display only)'),

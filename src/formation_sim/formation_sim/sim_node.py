@@ -16,6 +16,14 @@ advances to k+1 only when every agent's command stamped t_k has arrived, paced t
 wall-clock timer advances one control period every ``1 / (control_rate · rate)``
 seconds with the newest valid command of each vehicle, counting a deadline miss for
 each vehicle whose command for the previous tick had not arrived.
+
+Agent loss (docs/faults.md): a vehicle whose agent sends no command for
+``command_timeout`` seconds (lockstep: wall time waiting on the current tick;
+free-running: simulation time) is declared lost at the current tick: an ``agent_lost``
+event, status FAILSAFE in the broadcast from the next tick on (its neighbours drop the
+edge), and the simulator flies it itself with :mod:`formation_core.failsafe` (hold, then
+land). Lockstep then stops waiting for it, so the run goes on, deterministically from
+that tick. Later commands of a lost agent are ignored (reported once).
 """
 
 from __future__ import annotations
@@ -37,6 +45,7 @@ from visualization_msgs.msg import MarkerArray
 from std_srvs.srv import Trigger
 
 from formation_core.dynamics import Multirotor, Wrench
+from formation_core.failsafe import FailsafeConfig, failsafe_commands
 from formation_core.rotation import euler_to_quat, quat_to_euler, quat_to_matrix
 from formation_interfaces.msg import Event, VehicleStates
 from formation_ros import params as P
@@ -104,6 +113,13 @@ class SimNode(Node):
         self.last_advance = 0.0
         self.credit = 1
         """ticks the pacing timer allows now; unpaced runs never run out"""
+        self.command_timeout: float = p['command_timeout']
+        self.failsafe = FailsafeConfig(p['failsafe.hold_time'], p['failsafe.descent_rate'],
+                                       p['failsafe.ground'])
+        self.loss_tick = np.full(n, -1, dtype=np.int64)
+        """tick at which each vehicle was declared lost, -1 while its agent flies it"""
+        self.hold = np.zeros((n, 3))
+        self.ignored_reported = np.zeros(n, dtype=bool)
 
         self.clock_pub = self.create_publisher(ClockMsg, topics.CLOCK, qos.CLOCK)
         self.health_pub = self.create_publisher(DiagnosticArray, topics.HEALTH, qos.EVENTS)
@@ -123,6 +139,8 @@ class SimNode(Node):
         self.health_timer = self.create_timer(p['health_period'], self.publish_health, clock=wall)
         self.start_timer = self.create_timer(0.05, self.check_autostart, clock=wall) \
             if self.autostart else None
+        if self.lockstep and self.command_timeout > 0.0:
+            self.create_timer(min(0.1, self.command_timeout / 4), self.check_lost, clock=wall)
         self.pace_timer = None
         if self.rate > 0.0:
             self.pace_timer = self.create_timer(self.control_dt / self.rate, self.on_pace,
@@ -158,6 +176,13 @@ class SimNode(Node):
     def on_command(self, index: int, data: bytes) -> None:
         ns, thrust, torque = parse_wrench(data)
         tick = int(round(ns / self.period_ns))
+        if self.loss_tick[index] >= 0:
+            if not self.ignored_reported[index]:
+                self.ignored_reported[index] = True
+                self.emit(Event.WARN, 'command_from_lost_agent', self.agents[index],
+                          f'command of tick {tick} ignored: declared lost at tick '
+                          f'{self.loss_tick[index]}, its vehicle stays in failsafe')
+            return
         if not self.valid_command(index, thrust, torque):
             thrust, torque = float(self.thrust[index]), self.torque[index].copy()
         self.last_command_tick[index] = max(self.last_command_tick[index], tick)
@@ -193,38 +218,73 @@ class SimNode(Node):
         self.credit = min(self.credit + 1, MAX_CATCH_UP)
         self.try_advance()
 
-    def try_advance(self) -> None:
-        commands = self.pending.get(self.tick)
-        if not self.started or commands is None or len(commands) < len(self.agents) \
-                or self.credit <= 0:
+    # -- agent loss ----------------------------------------------------------------------
+    def check_lost(self) -> None:
+        """Lockstep watchdog: declare lost every agent the current tick still waits for."""
+        if not self.started or self.done.done() \
+                or time.monotonic() - self.last_advance < self.command_timeout:
             return
-        del self.pending[self.tick]
-        for i, (thrust, torque) in commands.items():
-            self.thrust[i], self.torque[i] = thrust, torque
+        have = self.pending.get(self.tick, {})
+        waiting = [i for i in range(len(self.agents)) if i not in have and self.loss_tick[i] < 0]
+        for i in waiting:
+            self.declare_lost(i, f'no command for tick {self.tick} within {self.command_timeout:g} s')
+        self.try_advance()
+
+    def declare_lost(self, index: int, why: str) -> None:
+        self.loss_tick[index] = self.tick
+        self.hold[index] = self.state[index, 0:3]
+        self.status[index] = VehicleStates.STATUS_FAILSAFE
+        self.emit(Event.ERROR, 'agent_lost', self.agents[index],
+                  f'{why}; tick {self.tick}: failsafe (hold {self.failsafe.hold_time:g} s at '
+                  f'{np.round(self.hold[index], 3).tolist()}, then land), neighbours drop the edge')
+
+    def fly_lost(self) -> None:
+        """Failsafe commands of the lost vehicles for the current tick."""
+        lost = self.loss_tick >= 0
+        if lost.any():
+            elapsed = (self.tick - self.loss_tick[lost]) * self.control_dt
+            self.thrust[lost], self.torque[lost] = failsafe_commands(
+                self.state[lost], self.hold[lost], elapsed, self.vehicle, self.failsafe)
+
+    def try_advance(self) -> None:
+        """Advance while the current tick has every flying agent's command (and pacing
+        allows); with every agent lost it runs on by itself."""
+        while self.started and not self.done.done() and self.credit > 0:
+            commands = self.pending.get(self.tick, {})
+            if len(commands) < int((self.loss_tick < 0).sum()):
+                return
+            self.pending.pop(self.tick, None)
+            for i, (thrust, torque) in commands.items():
+                self.thrust[i], self.torque[i] = thrust, torque
+            if not self.step():
+                return
+            now = time.monotonic()
+            self.tick_walls.append(now - self.last_advance)
+            self.last_advance = now
+            if self.pace_timer is not None:
+                self.credit -= 1
+
+    def step(self) -> bool:
+        """Integrate the current tick's commands (the lost vehicles' from the failsafe) and
+        broadcast the next tick; False, after finishing, when the run is over."""
+        self.fly_lost()
         if self.tick >= self.final_tick:
             self.finish()
-            return
+            return False
         self.state = self.multirotor.step(self.state, Wrench(self.thrust, self.torque),
                                           self.control_dt)
         self.tick += 1
-        now = time.monotonic()
-        self.tick_walls.append(now - self.last_advance)
-        self.last_advance = now
-        if self.pace_timer is not None:
-            self.credit -= 1
         self.publish_tick()
-        if self.tick in self.pending:
-            self.try_advance()
+        return True
 
     def advance_free_running(self) -> None:
-        self.deadline_misses += self.last_command_tick < self.tick
-        if self.tick >= self.final_tick:
-            self.finish()
-            return
-        self.state = self.multirotor.step(self.state, Wrench(self.thrust, self.torque),
-                                          self.control_dt)
-        self.tick += 1
-        self.publish_tick()
+        flying = self.loss_tick < 0
+        self.deadline_misses += (self.last_command_tick < self.tick) & flying
+        if self.command_timeout > 0.0:
+            silent = (self.tick - np.maximum(self.last_command_tick, 0)) * self.control_dt
+            for i in np.nonzero(flying & (silent > self.command_timeout))[0]:
+                self.declare_lost(int(i), f'no command for {self.command_timeout:g} s')
+        self.step()
 
     def publish_tick(self) -> None:
         ns = self.tick * self.period_ns
@@ -245,15 +305,20 @@ class SimNode(Node):
         self.emit(Event.INFO, 'run_complete', '',
                   f'{self.tick} ticks in {time.monotonic() - self.wall_start:.3f} s wall; '
                   f'deadline misses {int(self.deadline_misses.sum())}, '
-                  f'rejected commands {int(self.rejected.sum())}')
+                  f'rejected commands {int(self.rejected.sum())}, '
+                  f'lost agents {int((self.loss_tick >= 0).sum())}')
         self.done.set_result(0)
 
     # -- reporting -------------------------------------------------------------------------
     def emit(self, level: int, kind: str, agent: str, detail: str) -> None:
         self.event_pub.publish(event(level, self.get_fully_qualified_name(), kind, agent, detail,
                                      self.tick * self.period_ns))
-        log = self.get_logger().warning if level else self.get_logger().info
-        log(f'{kind}{" " + agent if agent else ""}: {detail}')
+        text = f'{kind}{" " + agent if agent else ""}: {detail}'
+        # rclpy refuses two severities from one call site: one call per severity
+        if level == Event.INFO:
+            self.get_logger().info(text)
+        else:
+            self.get_logger().warning(text)
 
     def real_time_factor(self) -> float:
         wall = time.monotonic() - self.wall_start
@@ -277,8 +342,11 @@ class SimNode(Node):
         msg.status.append(summary)
         tilt = np.degrees(np.abs(quat_to_euler(self.state[:, 6:10])[:, :2]).max(axis=1))
         for i, agent in enumerate(self.agents):
-            status = DiagnosticStatus(level=DiagnosticStatus.OK, name=agent, hardware_id=agent,
-                                      message='ok')
+            lost = self.loss_tick[i] >= 0
+            status = DiagnosticStatus(level=DiagnosticStatus.ERROR if lost else DiagnosticStatus.OK,
+                                      name=agent, hardware_id=agent,
+                                      message=f'lost at tick {self.loss_tick[i]}: failsafe' if lost
+                                      else 'ok')
             x, y, z = self.state[i, 0:3]
             status.values = [KeyValue(key='position', value=f'{x:.6f} {y:.6f} {z:.6f}'),
                              KeyValue(key='tilt_deg', value=f'{tilt[i]:.3f}'),

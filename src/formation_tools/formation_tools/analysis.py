@@ -40,6 +40,10 @@ class RunData:
     """(T, N, 2) [m/s³] w_i = (d/dt + λ)³ (p_i - d_i), from the odometry"""
     offsets: np.ndarray
     """(T, N, 2) [m] the desired shape d_i(t) (the scenario's, then any logged shape change)"""
+    flying: np.ndarray
+    """(T, N) bool: the vehicle flies the formation (false once its agent was declared lost)"""
+    losses: dict[str, float]
+    """agent -> simulation time at which it was declared lost [s]"""
 
 
 def scenario_of(path: Path, summary: LogSummary) -> Scenario:
@@ -109,7 +113,20 @@ def load_run(path: str | Path) -> RunData:
                    positions=pose[..., 0:3], quaternions=pose[..., 3:7],
                    thrust=None if cmd is None else cmd[..., 2],
                    torque=None if cmd is None else cmd[..., 3:6],
-                   reference=reference, consensus_w=w, offsets=offsets)
+                   reference=reference, consensus_w=w, offsets=offsets,
+                   **_flying(path, scenario, stamps * 1e-9))
+
+
+def _flying(path: Path, scenario: Scenario, times: np.ndarray) -> dict:
+    """Which vehicles fly the formation when, from the log's agent_lost events."""
+    losses: dict[str, float] = {}
+    for _, msg in deserialize_all(path, ['/formation/events']).get('/formation/events', []):
+        if msg.kind == 'agent_lost' and msg.agent in scenario.agents:
+            losses.setdefault(msg.agent, msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9)
+    flying = np.ones((len(times), scenario.n_agents), dtype=bool)
+    for agent, at in losses.items():
+        flying[times > at + 1e-9, scenario.index(agent)] = False
+    return {'flying': flying, 'losses': losses}
 
 
 def shape_schedule(path: Path, scenario: Scenario) -> OffsetSchedule:
@@ -167,19 +184,35 @@ def health_metrics(path: Path) -> dict[str, float | int | None]:
     return out
 
 
+def formation_error_series(run: RunData) -> tuple[np.ndarray, np.ndarray]:
+    """Max and RMS over pairs of the formation error (T,) [m]; vehicles in failsafe (agent
+    lost) have left the formation, so only pairs of flying vehicles count."""
+    i, j = np.triu_indices(run.scenario.n_agents, k=1)
+    if len(i) == 0:
+        return np.zeros(len(run.times)), np.zeros(len(run.times))
+    pair_ok = run.flying[:, i] & run.flying[:, j]
+    pair_err = np.where(pair_ok, formation_errors(run.positions, run.offsets), 0.0)
+    pairs = np.maximum(pair_ok.sum(axis=1), 1)
+    return pair_err.max(axis=1), np.sqrt((pair_err ** 2).sum(axis=1) / pairs)
+
+
+def flying_centroid(run: RunData) -> np.ndarray:
+    """Horizontal centroid (T, 2) [m] of the vehicles flying the formation."""
+    weights = run.flying / np.maximum(run.flying.sum(axis=1, keepdims=True), 1)
+    return np.einsum('tn,tnk->tk', weights, run.positions[..., :2])
+
+
 def compute_metrics(run: RunData, settle_from: float | None = None) -> dict:
     """Every metric of ``docs/metrics.md`` (values in SI units, None where not logged)."""
     sc, t = run.scenario, run.times
-    pair_err = formation_errors(run.positions, run.offsets)
-    err_max = pair_err.max(axis=1) if pair_err.shape[1] else np.zeros(len(t))
-    err_rms = np.sqrt((pair_err ** 2).mean(axis=1)) if pair_err.shape[1] else np.zeros(len(t))
+    err_max, err_rms = formation_error_series(run)
     settle = {f'settling_time_{int(round(level * 100))}cm_s': settling_time(t, err_max, level)
               for level in SETTLE_THRESHOLDS}
     start = settle_from if settle_from is not None else (settle['settling_time_1cm_s'] or t[-1])
     late = t >= start
     euler = quat_to_euler(run.quaternions)
-    tilt = np.degrees(np.abs(euler[..., :2]).max(axis=(1, 2)))
-    altitude_err = np.abs(run.positions[..., 2] - sc.altitude).max(axis=1)
+    tilt = np.degrees(np.where(run.flying, np.abs(euler[..., :2]).max(axis=2), 0.0).max(axis=1))
+    altitude_err = np.where(run.flying, np.abs(run.positions[..., 2] - sc.altitude), 0.0).max(axis=1)
     m = {
         'scenario': sc.name, 'agents': sc.n_agents, 'duration_s': float(t[-1] - t[0]),
         'samples': int(len(t)),
@@ -193,8 +226,9 @@ def compute_metrics(run: RunData, settle_from: float | None = None) -> dict:
         'max_tilt_deg': float(tilt.max()),
         'altitude_error_final_m': float(altitude_err[-1]),
         'altitude_error_max_steady_m': float(altitude_err[late].max()) if late.any() else None,
+        'lost_agents': {a: float(at) for a, at in sorted(run.losses.items())},
     }
-    centroid = run.positions[..., :2].mean(axis=1)
+    centroid = flying_centroid(run)
     if run.reference is not None:
         c_err = np.linalg.norm(centroid - run.reference[:, :2], axis=1)
         m.update({'centroid_error_final_m': float(c_err[-1]),
@@ -257,6 +291,8 @@ def metrics_table(metrics: dict) -> str:
          f'{metrics["neighbour_age_p50_ms"]:.3f} / {metrics["neighbour_age_p99_ms"]:.3f}', 'ms'),
         ('deadline misses', metrics['deadline_misses'], ''),
         ('real-time factor', metrics['real_time_factor'], 'x'),
+        ('agents lost (failsafe) at', ', '.join(f'{a} {t:.2f} s' for a, t in
+                                                metrics['lost_agents'].items()) or 'none', ''),
         ('wall time per tick p50 / p99',
          None if metrics['tick_wall_p50_ms'] is None else
          f'{metrics["tick_wall_p50_ms"]:.3f} / {metrics["tick_wall_p99_ms"]:.3f}', 'ms'),

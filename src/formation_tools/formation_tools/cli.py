@@ -78,14 +78,16 @@ def cmd_fly(args: argparse.Namespace) -> int:
         return EXIT_INVALID
     out = Path(args.out) if args.out else Path('runs') / time.strftime('%Y%m%d-%H%M%S')
     options = FlyOptions(out_dir=out, rate=args.rate or 0.0, realtime=args.realtime,
-                         domain=args.domain, ready_timeout=args.ready_timeout)
+                         domain=args.domain, ready_timeout=args.ready_timeout,
+                         on_node_exit=args.on_node_exit)
     try:
         code = fly(scenario, options)
     except FlyError as exc:
         print(f'formation fly: {exc}', file=sys.stderr)
         return EXIT_FAILED
     mcap = out / 'run.mcap'
-    if mcap.is_file() and code == EXIT_OK and not args.no_analysis:
+    # a run that lost a node still flew to the end (on-node-exit continue): analyse it too
+    if mcap.is_file() and code in (EXIT_OK, EXIT_FAILED) and not args.no_analysis:
         try:
             report(mcap)
         except LogError as exc:
@@ -190,6 +192,9 @@ def build_parser() -> argparse.ArgumentParser:
     fl.add_argument('--ready-timeout', type=float, default=60.0,
                     help='longest wait for every node to appear [s] (default 60)')
     fl.add_argument('--no-analysis', action='store_true', help='skip metrics and figures')
+    fl.add_argument('--on-node-exit', choices=('continue', 'abort'), default='continue',
+                    help='an agent or the leader exiting mid-flight: continue (its vehicle flies '
+                         'the failsafe, docs/faults.md) or abort the run (default: continue)')
     fl.set_defaults(func=cmd_fly)
 
     rec = sub.add_parser('recover', help='finalize what an unfinished (killed) MCAP file holds')

@@ -10,7 +10,7 @@ matplotlib.use('Agg')
 import matplotlib.pyplot as plt  # noqa: E402  (after selecting the headless backend)
 import numpy as np  # noqa: E402
 
-from formation_core.formation import formation_errors  # noqa: E402
+from formation_tools.analysis import flying_centroid, formation_error_series  # noqa: E402
 from formation_core.rotation import quat_to_euler  # noqa: E402
 
 DPI = 150
@@ -76,7 +76,7 @@ def top_view(run, out: Path) -> Path:
     for k in _snapshot_times(run.times):
         for a, b in _edges(run):
             ax.plot(*zip(pos[k, a, :2], pos[k, b, :2]), color='0.35', lw=0.9, ls='--')
-    centroid = pos[..., :2].mean(axis=1)
+    centroid = flying_centroid(run)
     ax.plot(centroid[:, 0], centroid[:, 1], color='k', lw=1.0, label='centroid')
     if run.reference is not None:
         ax.plot(run.reference[:, 0], run.reference[:, 1], color='r', lw=1.0, ls=':',
@@ -97,12 +97,11 @@ def top_view(run, out: Path) -> Path:
 
 
 def formation_error(run, metrics: dict, out: Path) -> Path:
-    err = formation_errors(run.positions, run.offsets)
+    err_max, err_rms = formation_error_series(run)
     fig, ax = plt.subplots(figsize=(7.5, 4.0))
     floor = 1e-12
-    ax.semilogy(run.times, np.maximum(err.max(axis=1), floor), lw=1.5, label='max over pairs')
-    ax.semilogy(run.times, np.maximum(np.sqrt((err ** 2).mean(axis=1)), floor), lw=1.2,
-                label='RMS over pairs')
+    ax.semilogy(run.times, np.maximum(err_max, floor), lw=1.5, label='max over pairs')
+    ax.semilogy(run.times, np.maximum(err_rms, floor), lw=1.2, label='RMS over pairs')
     for level, style in ((0.05, ':'), (0.01, '--')):
         ax.axhline(level, color='0.4', ls=style, lw=0.9, label=f'{level * 100:g} cm')
     settle = metrics.get('settling_time_1cm_s')
@@ -148,7 +147,7 @@ def states(run, out: Path) -> Path:
 
 
 def centroid(run, out: Path) -> Path:
-    c = run.positions[..., :2].mean(axis=1)
+    c = flying_centroid(run)
     fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(7.5, 5.5), sharex=True)
     for axis, name in ((0, 'x'), (1, 'y')):
         ax1.plot(run.times, c[:, axis], lw=1.3, label=f'centroid {name}')

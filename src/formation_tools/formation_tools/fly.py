@@ -54,6 +54,9 @@ class FlyOptions:
     stall_timeout: float = 30.0
     """[s] longest time without simulation progress before the run is declared stalled"""
     discovery_range: str = 'LOCALHOST'
+    on_node_exit: str = 'continue'
+    """an agent or leader process that exits mid-flight: 'continue' (the simulator flies
+    its vehicle's failsafe, the rest go on) or 'abort' (stop the run)"""
 
 
 class DomainLock:
@@ -321,6 +324,7 @@ def _watch_flight(observer: _Observer, scenario: Scenario, children: list[proces
     sim = next(c for c in children if c.name == '/sim')
     progress = _Progress(scenario)
     last_tick, last_change = -1, time.monotonic()
+    reported: list[processes.Child] = []
     while not stop_request:
         observer.spin(0.2)
         code = sim.poll()
@@ -331,10 +335,14 @@ def _watch_flight(observer: _Observer, scenario: Scenario, children: list[proces
                 last_tick, last_change = tick, time.monotonic()
         if code is not None:
             return '' if code == 0 else f'the simulator failed: {processes.describe_exit(sim)}'
-        dead = [c for c in children if c is not sim and c.poll() is not None]
-        if dead:
-            return 'node died during the flight: ' + '; '.join(
-                processes.describe_exit(c) + f' (log: {c.log_path})' for c in dead)
+        dead = [c for c in children if c is not sim and c.poll() is not None and c not in reported]
+        for child in dead:
+            reported.append(child)
+            what = processes.describe_exit(child) + f' (log: {child.log_path})'
+            if options.on_node_exit == 'abort' or child.name == '/recorder':
+                return 'node died during the flight: ' + what
+            print(f'\nformation fly: node exited during the flight: {what}; going on '
+                  '(--on-node-exit continue)', file=sys.stderr, flush=True)
         if time.monotonic() - last_change > options.stall_timeout:
             waiting = ''
             if observer.health is not None:
