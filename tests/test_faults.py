@@ -8,15 +8,18 @@ import signal
 import subprocess
 import time
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
+import yaml
 
 from formation_core.dynamics import Multirotor, VehicleParams, Wrench
-from formation_core.engine import Engine
+from formation_core.engine import Engine, simulate_positions
 from formation_core.failsafe import FailsafeConfig, failsafe_commands
 from formation_core.formation import formation_errors
 from formation_core.rotation import euler_to_quat
-from formation_core.scenario import load_scenario
+from formation_core.scenario import ScenarioError, load_scenario, parse_scenario
 from formation_log.reader import deserialize_all
 from formation_tools.analysis import compute_metrics, load_run
 
@@ -112,3 +115,72 @@ def test_a_sigkilled_agent_is_declared_lost_and_the_lockstep_run_goes_on(tmp_pat
     engine = np.stack([r.states[:, :3] for r in records])
     assert np.abs(engine - run.positions).max() <= 1e-6
 
+
+
+def _with_links(links: dict, duration: float = 30.0):
+    data = yaml.safe_load((CONFIG / 'paper_cyclic.yaml').read_text())
+    data['links'] = links
+    data['timing']['duration'] = duration
+    return parse_scenario(yaml.safe_dump(data))
+
+
+def test_the_paper_scenario_converges_with_20_percent_drops_and_50_ms_delay_on_every_edge():
+    scenario = _with_links({'delay': 0.05, 'jitter': 0.02, 'drop': 0.2})
+    times, states = simulate_positions(scenario)
+    error = formation_errors(states[..., :3], scenario.offsets).max(axis=1)
+    assert error[times >= 20.0].max() < 0.01
+    # seeded: the same arrivals again, and a different seed gives different ones
+    assert np.array_equal(simulate_positions(scenario, ticks=300)[1], states[:301])
+    reseeded = replace(scenario, seed=scenario.seed + 1)
+    assert not np.array_equal(simulate_positions(reseeded, ticks=300)[1], states[:301])
+
+
+def test_ideal_links_through_the_agents_controllers_equal_the_vectorised_law():
+    """A range limit that never bites routes every command through the per-agent link
+    path; it must give the vectorised engine's run exactly."""
+    ideal = load_scenario(CONFIG / 'paper_cyclic.yaml')
+    routed = _with_links({'range': 1000.0}, ideal.timing.duration)
+    assert routed.links and not ideal.links
+    assert np.array_equal(simulate_positions(routed, ticks=500)[1],
+                          simulate_positions(ideal, ticks=500)[1])
+
+
+def test_a_range_limit_cuts_the_edges_of_distant_vehicles():
+    """The paper's vehicles start about 3 m apart: within 1.5 m nobody hears anyone and
+    no formation forms; within 10 m it forms as with ideal links."""
+    scenario = _with_links({'range': 1.5}, 20.0)
+    _, states = simulate_positions(scenario)
+    assert formation_errors(states[-1:, :, :3], scenario.offsets).max() > 1.0
+    scenario = _with_links({'range': 10.0}, 20.0)
+    _, states = simulate_positions(scenario)
+    assert formation_errors(states[-1:, :, :3], scenario.offsets).max() < 1e-3
+
+
+def test_link_settings_are_validated_naming_the_key():
+    with pytest.raises(ScenarioError) as info:
+        _with_links({'drop': 1.0, 'delay': -0.1, 'edges': [{'from': 'uav1', 'to': 'uav3'}]})
+    problems = info.value.problems
+    assert 'links.drop: must be < 1 (got 1.0)' in problems
+    assert 'links.delay: must be >= 0 (got -0.1)' in problems
+    assert 'links.edges[0]: uav1 -> uav3 is not an edge of the graph' in problems
+
+
+def test_impaired_links_flown_distributed_equal_the_engine(tmp_path):
+    """The agents' link model is the engine's: a lockstep flight with delays, jitter and
+    drops on every edge equals `formation simulate` of the same scenario."""
+    data = yaml.safe_load((CONFIG / 'paper_cyclic.yaml').read_text())
+    data['links'] = {'delay': 0.05, 'jitter': 0.02, 'drop': 0.2}
+    data['timing']['duration'] = 10.0
+    path = tmp_path / 'lossy.yaml'
+    path.write_text(yaml.safe_dump(data))
+    fly = subprocess.run(['formation', 'fly', str(path), '--out', str(tmp_path / 'fly'),
+                          '--domain', str(fresh_domain()), '--no-analysis'],
+                         capture_output=True, text=True, timeout=240)
+    assert fly.returncode == 0, fly.stdout + fly.stderr
+    sim = subprocess.run(['formation', 'simulate', str(path), '--out', str(tmp_path / 'sim'),
+                          '--no-analysis'], capture_output=True, text=True, timeout=240)
+    assert sim.returncode == 0, sim.stderr
+    out = subprocess.run(['formation', 'compare', str(tmp_path / 'fly' / 'run.mcap'),
+                          str(tmp_path / 'sim' / 'run.mcap'), '--tolerance', '1e-6'],
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stdout

@@ -27,6 +27,7 @@ from rclpy.node import Node
 
 from formation_core.agent import AgentConfig, AgentController, LeaderInput
 from formation_core.formation import FormationError, ShapeChange
+from formation_core.links import LinkConfig
 from formation_core.tracking import MODES, Tracking
 from formation_interfaces.msg import CentroidInput, Event, FormationChange, VehicleStates
 from formation_ros import params as P
@@ -68,7 +69,8 @@ class AgentNode(Node):
             is_leader=p['is_leader'], altitude=p['altitude'],
             gains=P.gains_from(p), vehicle=P.vehicle_from(p),
             tracking=Tracking(p['tracking.mode'], p['tracking.gamma']),
-            control_dt=1.0 / p['control_rate'], switches=_switches(p, k))
+            control_dt=1.0 / p['control_rate'], switches=_switches(p, k), links=_links(p, k),
+            seed=p['seed'])
         self.controller = AgentController(self.config)
         self.period_ns = int(round(1e9 / p['control_rate']))
         self.lockstep: bool = p['lockstep']
@@ -207,6 +209,24 @@ class AgentNode(Node):
         msg = DiagnosticArray(status=[status])
         msg.header.stamp = stamp(self.last_ns)
         self.health_pub.publish(msg)
+
+
+def _links(p: dict, k: int) -> tuple[LinkConfig, ...]:
+    """Each neighbour's link impairment from the ``links.*`` parameters (empty: ideal)."""
+    columns = [list(p[f'links.{key}']) for key in ('delay', 'jitter', 'drop', 'range')]
+    if all(len(c) <= 1 and not any(c) for c in columns):
+        return ()
+    for key, column in zip(('delay', 'jitter', 'drop', 'range'), columns):
+        if len(column) != k:
+            raise ValueError(f'parameter links.{key}: needs one value per neighbour ({k}), '
+                             f'got {len(column)}')
+    out = []
+    for delay, jitter, drop, reach in zip(*columns):
+        if delay < 0.0 or jitter < 0.0 or not 0.0 <= drop < 1.0 or reach < 0.0:
+            raise ValueError(f'parameter links.*: delay {delay}, jitter {jitter}, drop {drop}, '
+                             f'range {reach} (delays and range >= 0, drop in [0, 1))')
+        out.append(LinkConfig(delay, jitter, drop, reach or None))
+    return tuple(out)
 
 
 def _switches(p: dict, k: int) -> tuple[tuple[float, tuple[float, ...]], ...]:

@@ -17,6 +17,7 @@ from formation_core.control import ControlGains, attitude_state, commands, conse
 from formation_core.dynamics import VehicleParams
 from formation_core.formation import OffsetSchedule, ShapeChange
 from formation_core.graph import phase_index
+from formation_core.links import ImpairedNeighbourhood, LinkConfig
 from formation_core.tracking import Tracking, consensus_tracking_input, neighbour_rate
 
 
@@ -53,6 +54,10 @@ class AgentConfig:
     """control period T [s] (consensus mode: neighbour rates over one tick)"""
     switches: tuple[tuple[float, tuple[float, ...]], ...] = field(default=())
     """topology switches: (start time [s], weight of each neighbour from then on)"""
+    links: tuple[LinkConfig, ...] = field(default=())
+    """impairment of each neighbour's link (empty: none; formation_core.links)"""
+    seed: int = 0
+    """the scenario seed (the links' random draws)"""
 
 
 def agent_config(scenario, agent: str) -> AgentConfig:
@@ -67,7 +72,9 @@ def agent_config(scenario, agent: str) -> AgentConfig:
                                 for n in neighbours),
         is_leader=agent == scenario.leader, altitude=float(scenario.altitude), gains=scenario.gains,
         vehicle=scenario.vehicle, tracking=scenario.tracking, control_dt=scenario.timing.control_dt,
-        switches=tuple(zip(topology.starts[1:], table[1:])))
+        switches=tuple(zip(topology.starts[1:], table[1:])),
+        links=tuple(scenario.links.get((n, agent), LinkConfig()) for n in neighbours)
+        if scenario.links else (), seed=scenario.seed)
 
 
 class AgentController:
@@ -89,6 +96,11 @@ class AgentController:
         self._starts = (0.0,) + tuple(s for s, _ in config.switches)
         self._phase_weights = [np.asarray(config.weights, dtype=float)] + [
             np.asarray(w, dtype=float) for _, w in config.switches]
+        if config.links and len(config.links) != k:
+            raise ValueError(f'{config.name}: {len(config.links)} links for {k} neighbours')
+        self.links = ImpairedNeighbourhood(config.name, dict(zip(config.neighbours, config.links)),
+                                           config.control_dt, config.seed) \
+            if any(link.impaired for link in config.links) else None
         self._previous: dict[str, tuple[int, np.ndarray]] = {}
         """neighbour -> (tick, its w then) of the last tick it was heard"""
 
@@ -108,12 +120,16 @@ class AgentController:
 
         An active neighbour missing from ``neighbour_states`` contributes nothing (its edge
         is absent this tick); a state of an agent that is not an in-neighbour is an error.
+        With impaired links the neighbours' states pass through them first (call once per
+        tick, ticks in order: the links hold their samples in flight).
         """
         cfg = self.config
         strangers = set(neighbour_states) - set(cfg.neighbours)
         if strangers:
             raise ValueError(f'{cfg.name}: data from {", ".join(sorted(strangers))}, '
                              'which are not its neighbours')
+        if self.links is not None:
+            neighbour_states = self.links.view(tick, state, neighbour_states)
         t = tick * cfg.control_dt
         weights = self._phase_weights[phase_index(self._starts, t)]
         present = [i for i, n in enumerate(cfg.neighbours) if n in neighbour_states]

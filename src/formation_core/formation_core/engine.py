@@ -33,6 +33,7 @@ from typing import Iterator
 
 import numpy as np
 
+from formation_core.agent import AgentController, LeaderInput, agent_config
 from formation_core.control import (ConsensusVariables, attitude_state, commands, consensus_variables,
                                     disagreement)
 from formation_core.dynamics import Multirotor, Wrench
@@ -89,6 +90,32 @@ class Engine:
         self.phases = scenario.phases
         self.edges = [g.edge_arrays() for g in self.phases.graphs]
         self.leader_index = scenario.index(scenario.leader) if scenario.leader else None
+        # With impaired links every agent's command comes from its own controller, fed as
+        # its node feeds it: the vectorised law has no place for per-edge histories.
+        self.controllers: dict[str, AgentController] = {}
+        if scenario.links:
+            for agent in scenario.agents:
+                controller = AgentController(agent_config(scenario, agent))
+                rows = [scenario.index(a) for a in (agent,) + controller.config.neighbours]
+                for change in self.shape.select(rows).changes:
+                    controller.change_shape(change)
+                self.controllers[agent] = controller
+
+    def _agent_commands(self, k: int, states: np.ndarray, ok: np.ndarray,
+                        reference: np.ndarray | None, u_cm_previous: np.ndarray,
+                        thrust: np.ndarray, torque: np.ndarray) -> None:
+        """Overwrite ``thrust``/``torque`` with each agent controller's command of tick k."""
+        sc = self.scenario
+        leader_input = None
+        if k > 0 and reference is not None:
+            w_ref, w_ref_rate = centroid_reference(reference, sc.gains.lam, sc.tracking.mode)
+            leader_input = LeaderInput(u_cm_previous, w_ref, w_ref_rate)
+        for agent, controller in self.controllers.items():
+            i = sc.index(agent)
+            neighbours = {n: states[sc.index(n)] for n in controller.config.neighbours
+                          if ok[sc.index(n)]}
+            thrust[i], torque[i] = controller.command(
+                k, states[i], neighbours, leader_input if controller.config.is_leader else None)
 
     def run(self, ticks: int | None = None) -> Iterator[TickRecord]:
         """Yield the record of every tick ``k = 0 .. ticks`` (the last has no successor step)."""
@@ -130,6 +157,8 @@ class Engine:
                     u_bar[self.leader_index] += u_cm_previous
             thrust, torque = commands(states, u_bar, offset_rate, yaw_term, altitude_ref,
                                       sc.gains, sc.vehicle, att)
+            if self.controllers:
+                self._agent_commands(k, states, ok, reference, u_cm_previous, thrust, torque)
             lost = self.loss_ticks <= k
             if lost.any():
                 hold[self.loss_ticks == k] = states[self.loss_ticks == k, 0:3]

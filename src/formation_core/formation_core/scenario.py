@@ -20,6 +20,7 @@ from formation_core.control import ControlGains
 from formation_core.dynamics import VehicleParams
 from formation_core.formation import FormationError, RelativeOffset, centred, offsets_from_relative
 from formation_core.graph import Edge, Graph, Topology
+from formation_core.links import LinkConfig
 from formation_core.reference import (CircleReference, HoverReference, LissajousReference, Reference,
                                       WaypointReference)
 from formation_core.tracking import MODES, Tracking
@@ -113,6 +114,8 @@ class Scenario:
     tracking: Tracking = Tracking()
     topology: Topology | None = None
     """the graph over time; None: ``graph`` throughout"""
+    links: dict[tuple[str, str], LinkConfig] = field(default_factory=dict)
+    """(sender, receiver) -> impairment of every edge (empty: ideal links)"""
     source_text: str = field(repr=False, default='')
     """The YAML text the scenario was read from (recorded in the log)."""
 
@@ -219,7 +222,7 @@ def _show(node: Any) -> str:
 
 TOP_REQUIRED = ('agents', 'graph', 'formation', 'gains', 'initial', 'timing')
 TOP_OPTIONAL = ('name', 'description', 'seed', 'leader', 'reference', 'vehicle', 'logging',
-                'tracking')
+                'tracking', 'links')
 
 
 def load_scenario(path: str | Path) -> Scenario:
@@ -270,13 +273,15 @@ def parse_scenario(text: str, source: str = '<scenario>', default_name: str = 's
         check.fail('reference', 'a leader is set but there is no reference for it to track')
     timing = _timing(check, top.get('timing'))
     logging_cfg = _logging(check, top.get('logging', {}))
+    links = _links(check, top['links'], topology) if 'links' in top else {}
 
     if check.problems:
         raise ScenarioError(source, check.problems)
     return Scenario(name=name, description=description, seed=seed, agents=agents, leader=leader,
                     graph=graph, offsets=offsets, gains=gains, vehicle=vehicle, initial=initial,
                     reference=reference, timing=timing, logging=logging_cfg, tracking=tracking,
-                    topology=topology if topology.switching else None, source_text=text)
+                    topology=topology if topology.switching else None, links=links,
+                    source_text=text)
 
 
 def _agents(check: _Checker, node: Any) -> tuple[str, ...]:
@@ -377,6 +382,45 @@ def _edges(check: _Checker, edges_node: Any, path: str, agents: tuple[str, ...],
                          f'moves only with u_CM); unbalanced at: {culprits}. '
                          'Make the graph balanced, set tracking.mode: consensus, or set leader: null')
     return graph
+
+
+LINK_KEYS = ('delay', 'jitter', 'drop', 'range')
+
+
+def _link(check: _Checker, node: dict, path: str, base: LinkConfig) -> LinkConfig:
+    before = len(check.problems)
+    delay = check.number(node.get('delay', base.delay), f'{path}.delay', ge=0.0)
+    jitter = check.number(node.get('jitter', base.jitter), f'{path}.jitter', ge=0.0)
+    drop = check.number(node.get('drop', base.drop), f'{path}.drop', ge=0.0, lt=1.0)
+    reach = node.get('range', base.range)
+    reach = None if reach is None else check.number(reach, f'{path}.range', gt=0.0)
+    if len(check.problems) > before:
+        return base
+    return LinkConfig(delay, jitter, drop, reach)  # type: ignore[arg-type]
+
+
+def _links(check: _Checker, node: Any, topology: Topology) -> dict[tuple[str, str], LinkConfig]:
+    table = check.mapping(node, 'links', (), LINK_KEYS + ('edges',))
+    if table is None:
+        return {}
+    base = _link(check, table, 'links', LinkConfig())
+    pairs = {(e.sender, e.receiver) for g in topology.graphs for e in g.edges}
+    out = {pair: base for pair in pairs}
+    overrides = table.get('edges', [])
+    if not isinstance(overrides, list):
+        check.fail('links.edges', f'must be a list of {{from, to, ...}} (got {_show(overrides)})')
+        return out
+    for i, item in enumerate(overrides):
+        path = f'links.edges[{i}]'
+        entry = check.mapping(item, path, ('from', 'to'), LINK_KEYS)
+        if entry is None or 'from' not in entry or 'to' not in entry:
+            continue
+        pair = (entry['from'], entry['to'])
+        if pair not in pairs:
+            check.fail(path, f'{pair[0]} -> {pair[1]} is not an edge of the graph')
+            continue
+        out[pair] = _link(check, entry, path, base)
+    return out if any(link.impaired for link in out.values()) else {}
 
 
 def _tracking(check: _Checker, node: Any) -> Tracking:

@@ -121,6 +121,13 @@ AGENT = VEHICLE + TIMING + (
     Spec('switch_weights', [0.0], 'topology switches: the weight of each neighbour in each of '
                                   'those phases, phase after phase (0: no edge)'),
     Spec('health_period', 1.0, 'wall-clock period of the neighbour-age report [s]', 0.01, 60.0),
+    Spec('seed', 0, 'the scenario seed (random draws of impaired links)', 0, 2 ** 31 - 1),
+    Spec('links.delay', [0.0], 'impaired links: latency of each neighbour\'s link [s]; [0.0] for '
+                               'ideal links'),
+    Spec('links.jitter', [0.0], 'impaired links: extra latency, uniform in [0, jitter) [s]'),
+    Spec('links.drop', [0.0], 'impaired links: probability that a sample is lost'),
+    Spec('links.range', [0.0], 'impaired links: the edge exists only within this distance [m]; '
+                               '0 for any distance'),
 )
 
 LEADER = (
@@ -218,7 +225,12 @@ def scenario_params(scenario: Scenario, lockstep: bool = True, rate: float = 0.0
             'gains.altitude_a2': g.altitude_a2, 'gains.yaw_damping': g.yaw_damping,
             'tracking.gamma': scenario.tracking.gamma,
             'switch_times': [start for start, _ in cfg.switches] or [-1.0],
-            'switch_weights': [w for _, weights in cfg.switches for w in weights] or [0.0]}
+            'switch_weights': [w for _, weights in cfg.switches for w in weights] or [0.0],
+            'seed': scenario.seed,
+            'links.delay': [link.delay for link in cfg.links] or [0.0],
+            'links.jitter': [link.jitter for link in cfg.links] or [0.0],
+            'links.drop': [link.drop for link in cfg.links] or [0.0],
+            'links.range': [link.range or 0.0 for link in cfg.links] or [0.0]}
     if scenario.leader is not None and scenario.reference is not None:
         out['/leader'] = {'control_rate': scenario.timing.control_rate, 'agents': list(scenario.agents),
                           'leader_agent': scenario.leader,
