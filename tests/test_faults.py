@@ -165,13 +165,9 @@ def test_link_settings_are_validated_naming_the_key():
     assert 'links.edges[0]: uav1 -> uav3 is not an edge of the graph' in problems
 
 
-def test_impaired_links_flown_distributed_equal_the_engine(tmp_path):
-    """The agents' link model is the engine's: a lockstep flight with delays, jitter and
-    drops on every edge equals `formation simulate` of the same scenario."""
-    data = yaml.safe_load((CONFIG / 'paper_cyclic.yaml').read_text())
-    data['links'] = {'delay': 0.05, 'jitter': 0.02, 'drop': 0.2}
-    data['timing']['duration'] = 10.0
-    path = tmp_path / 'lossy.yaml'
+def _assert_fly_equals_simulate(tmp_path, data: dict) -> None:
+    """`formation fly` (lockstep) of ``data`` equals `formation simulate` to 1e-6 m."""
+    path = tmp_path / 'scenario.yaml'
     path.write_text(yaml.safe_dump(data))
     fly = subprocess.run(['formation', 'fly', str(path), '--out', str(tmp_path / 'fly'),
                           '--domain', str(fresh_domain()), '--no-analysis'],
@@ -184,3 +180,66 @@ def test_impaired_links_flown_distributed_equal_the_engine(tmp_path):
                           str(tmp_path / 'sim' / 'run.mcap'), '--tolerance', '1e-6'],
                          capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stdout
+
+
+def test_impaired_links_flown_distributed_equal_the_engine(tmp_path):
+    """The agents' link model is the engine's: a lockstep flight with delays, jitter and
+    drops on every edge equals `formation simulate` of the same scenario."""
+    data = yaml.safe_load((CONFIG / 'paper_cyclic.yaml').read_text())
+    data['links'] = {'delay': 0.05, 'jitter': 0.02, 'drop': 0.2}
+    data['timing']['duration'] = 10.0
+    _assert_fly_equals_simulate(tmp_path, data)
+
+
+def test_an_unwritable_output_directory_is_refused_before_anything_starts(tmp_path):
+    blocker = tmp_path / 'a_file'
+    blocker.write_text('not a directory')
+    out = subprocess.run(['formation', 'fly', str(CONFIG / 'paper_cyclic.yaml'), '--out',
+                          str(blocker / 'run'), '--domain', str(fresh_domain())],
+                         capture_output=True, text=True, timeout=60)
+    assert out.returncode == 1
+    assert f'output directory {blocker / "run"}: not writable' in out.stderr
+    assert 'Traceback' not in out.stderr and 'ROS_DOMAIN_ID' not in out.stdout
+
+
+NOISE = {'position': 0.001, 'velocity': 0.005, 'attitude': 0.002, 'angular_velocity': 0.01}
+
+
+def _disturbed(disturbances: dict, observer: float = 0.0, duration: float = 40.0):
+    data = yaml.safe_load((CONFIG / 'paper_cyclic.yaml').read_text())
+    data['disturbances'] = disturbances
+    data['gains']['disturbance_observer'] = observer
+    data['timing']['duration'] = duration
+    return parse_scenario(yaml.safe_dump(data))
+
+
+def _late_formation_error(scenario, after: float = 20.0) -> float:
+    times, states = simulate_positions(scenario)
+    return float(formation_errors(states[..., :3], scenario.offsets).max(axis=1)[times >= after].max())
+
+
+def test_steady_wind_distorts_the_paper_law_and_the_disturbance_observer_removes_it():
+    wind = {'wind': {'mean': [0.2, 0.0, 0.0]}}
+    # leader-only injection and w's near-hover model: 0.2 m/s of wind bends the triangle
+    assert _late_formation_error(_disturbed(wind)) > 0.2
+    assert _late_formation_error(_disturbed(wind, observer=0.5)) < 1e-4
+    # and sensor noise costs less with it
+    noisy = _late_formation_error(_disturbed({'noise': NOISE}))
+    assert _late_formation_error(_disturbed({'noise': NOISE}, observer=0.5)) < 0.7 * noisy
+
+
+def test_noise_and_gusts_are_seeded():
+    scenario = _disturbed({'noise': NOISE, 'wind': {'mean': [0.2, 0.1, 0.0], 'gust_std': 0.2}},
+                          duration=3.0)
+    first, again = simulate_positions(scenario)[1], simulate_positions(scenario)[1]
+    other = simulate_positions(replace(scenario, seed=scenario.seed + 1))[1]
+    assert np.array_equal(first, again) and not np.array_equal(first, other)
+
+
+def test_noise_wind_and_the_observer_flown_distributed_equal_the_engine(tmp_path):
+    """The simulator's noise and gusts and the agents' observer are the engine's."""
+    data = yaml.safe_load((CONFIG / 'paper_cyclic.yaml').read_text())
+    data['disturbances'] = {'noise': NOISE, 'wind': {'mean': [0.2, 0.1, 0.0], 'gust_std': 0.2}}
+    data['gains']['disturbance_observer'] = 0.5
+    data['timing']['duration'] = 10.0
+    _assert_fly_equals_simulate(tmp_path, data)

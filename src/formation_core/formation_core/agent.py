@@ -13,7 +13,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from formation_core.control import ControlGains, attitude_state, commands, consensus_variables, disagreement
+from formation_core.control import (ControlGains, attitude_state, commands, consensus_variables,
+                                    disagreement, observe_disturbance)
 from formation_core.dynamics import VehicleParams
 from formation_core.formation import OffsetSchedule, ShapeChange
 from formation_core.graph import phase_index
@@ -102,6 +103,9 @@ class AgentController:
                                            config.control_dt, config.seed) \
             if any(link.impaired for link in config.links) else None
         self._previous: dict[str, tuple[int, np.ndarray]] = {}
+        self._own: tuple[int, np.ndarray, np.ndarray] | None = None
+        """(tick, own w, own ū) of the last command (the disturbance observer)"""
+        self._estimate = np.zeros((1, 2))
         """neighbour -> (tick, its w then) of the last tick it was heard"""
 
     def change_shape(self, change: ShapeChange) -> None:
@@ -166,6 +170,14 @@ class AgentController:
             u_bar = -w_term
             if cfg.is_leader and leader_input is not None:
                 u_bar[0] += leader_input.u_cm
+        if cfg.gains.observer_time > 0.0:
+            own = self._own if self._own is not None and self._own[0] == tick - 1 else None
+            self._estimate = observe_disturbance(
+                shared.w[:1], None if own is None else own[1], None if own is None else own[2],
+                self._estimate, cfg.control_dt, cfg.gains.observer_time)
+            u_bar = u_bar.copy()
+            u_bar[:1] = u_bar[:1] - self._estimate
+            self._own = (tick, shared.w[:1], u_bar[:1])
         # the law is evaluated for every row (vectorised, as cheap as one); row 0 is ours
         thrust, torque = commands(rows, u_bar, offset_rate, yaw_term,
                                   np.full(len(rows), cfg.altitude), cfg.gains, cfg.vehicle, att)

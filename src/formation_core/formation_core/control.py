@@ -52,6 +52,9 @@ class ControlGains:
     """k of (77) [1/s]."""
     centroid_saturation: float
     """Bound of sat(·) in (77), per axis [m/s³] (units of w)."""
+    observer_time: float = 0.0
+    """Time constant of each agent's disturbance observer [s]; 0: off (the paper's law).
+    See :func:`observe_disturbance`."""
 
 
 @dataclass(frozen=True)
@@ -190,6 +193,24 @@ def commands(states: np.ndarray, u_bar: np.ndarray, offset_rate: np.ndarray | No
     torque = linearizing_torque(states, euler, euler_rate, euler_accel, params)
     torque = np.clip(torque, -np.asarray(params.max_torque), np.asarray(params.max_torque))
     return thrust, torque
+
+
+def observe_disturbance(w: np.ndarray, w_previous: np.ndarray | None,
+                        u_previous: np.ndarray | None, estimate: np.ndarray,
+                        dt: float, time_constant: float) -> np.ndarray:
+    """Updated estimate ``(N, 2)`` [m/s⁴] of what pushes each agent's w off its command.
+
+    Every agent knows the ``ū`` it commanded last period and sees how its own w moved:
+    ``(w_k − w_{k−1}) / T − ū_{k−1}`` is what the four-integrator model missed over that
+    period (wind: ``3 λ² a`` per axis for a steady push ``a``; tilt nonlinearities;
+    torque saturation). Low-passed with ``time_constant`` (sensor noise) and subtracted
+    from the next command, it restores ``ẇ_i = ū_i`` and with it the consensus laws'
+    guarantees. Local: only the agent's own state. Beyond the paper.
+    """
+    if w_previous is None or u_previous is None:
+        return estimate
+    raw = (w - w_previous) / dt - u_previous
+    return estimate + min(1.0, dt / time_constant) * (raw - estimate)
 
 
 def linearizing_torque(states: np.ndarray, euler: np.ndarray, euler_rate: np.ndarray,

@@ -35,7 +35,8 @@ import numpy as np
 
 from formation_core.agent import AgentController, LeaderInput, agent_config
 from formation_core.control import (ConsensusVariables, attitude_state, commands, consensus_variables,
-                                    disagreement)
+                                    disagreement, observe_disturbance)
+from formation_core.disturbance import DisturbanceModel
 from formation_core.dynamics import Multirotor, Wrench
 from formation_core.failsafe import FailsafeConfig, failsafe_commands
 from formation_core.formation import OffsetSchedule
@@ -52,7 +53,7 @@ class TickRecord:
     time: float
     """t_k [s]"""
     states: np.ndarray
-    """(N, 13) s_k"""
+    """(N, 13) s_k, the true states (the nodes see them through the sensor noise, if any)"""
     thrust: np.ndarray
     """(N,) [N] commands of tick k"""
     torque: np.ndarray
@@ -124,13 +125,18 @@ class Engine:
         dt = sc.timing.control_dt
         lam, mode = sc.gains.lam, sc.tracking.mode
         ticks = sc.timing.ticks if ticks is None else ticks
-        states = initial_states(sc)
+        truth = initial_states(sc)
+        disturbances = DisturbanceModel(sc.disturbances, n, dt, sc.seed)
         u_cm_previous = np.zeros(2)
         w_previous: np.ndarray | None = None
+        u_previous: np.ndarray | None = None
+        estimate = np.zeros((n, 2))
         altitude_ref = np.full(n, sc.altitude)
         hold = np.zeros((n, 3))
         for k in range(ticks + 1):
             t = k * dt
+            # the nodes see the broadcast (measured); the failsafe and physics the truth
+            states = disturbances.measure(truth)
             senders, receivers, weights = self.edges[self.phases.phase(t)]
             ok = self.loss_ticks >= k  # status OK in broadcast k: lost before k is FAILSAFE
             if not ok.all():
@@ -155,15 +161,20 @@ class Engine:
                 u_bar = -w_term
                 if self.leader_index is not None:
                     u_bar[self.leader_index] += u_cm_previous
+            if sc.gains.observer_time > 0.0:
+                estimate = observe_disturbance(shared.w, w_previous, u_previous, estimate, dt,
+                                               sc.gains.observer_time)
+                u_bar = u_bar - estimate
+            u_previous = u_bar
             thrust, torque = commands(states, u_bar, offset_rate, yaw_term, altitude_ref,
                                       sc.gains, sc.vehicle, att)
             if self.controllers:
                 self._agent_commands(k, states, ok, reference, u_cm_previous, thrust, torque)
             lost = self.loss_ticks <= k
             if lost.any():
-                hold[self.loss_ticks == k] = states[self.loss_ticks == k, 0:3]
+                hold[self.loss_ticks == k] = truth[self.loss_ticks == k, 0:3]
                 thrust[lost], torque[lost] = failsafe_commands(
-                    states[lost], hold[lost], (k - self.loss_ticks[lost]) * dt, sc.vehicle,
+                    truth[lost], hold[lost], (k - self.loss_ticks[lost]) * dt, sc.vehicle,
                     self.failsafe)
             u_cm = np.zeros(2)
             if self.leader_index is not None and reference is not None and mode != 'consensus':
@@ -171,9 +182,10 @@ class Engine:
                 u_cm = centroid_input(mode, shared.w[ok].mean(axis=0), w_ref, w_ref_rate,
                                       int(ok.sum()), sc.gains.centroid_k,
                                       sc.gains.centroid_saturation)
-            yield TickRecord(k, t, states, thrust, torque, shared, u_cm, reference, u_bar)
+            yield TickRecord(k, t, truth, thrust, torque, shared, u_cm, reference, u_bar)
             if k < ticks:
-                states = self.multirotor.step(states, Wrench(thrust, torque), dt)
+                truth = self.multirotor.step(truth, Wrench(thrust, torque), dt,
+                                             disturbances.wind_force())
             u_cm_previous = u_cm
             w_previous = shared.w
 

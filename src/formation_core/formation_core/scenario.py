@@ -17,6 +17,7 @@ import numpy as np
 import yaml
 
 from formation_core.control import ControlGains
+from formation_core.disturbance import Disturbances, NoiseConfig, WindConfig
 from formation_core.dynamics import VehicleParams
 from formation_core.formation import FormationError, RelativeOffset, centred, offsets_from_relative
 from formation_core.graph import Edge, Graph, Topology
@@ -116,6 +117,8 @@ class Scenario:
     """the graph over time; None: ``graph`` throughout"""
     links: dict[tuple[str, str], LinkConfig] = field(default_factory=dict)
     """(sender, receiver) -> impairment of every edge (empty: ideal links)"""
+    disturbances: Disturbances = Disturbances()
+    """sensor noise and wind (formation_core.disturbance)"""
     source_text: str = field(repr=False, default='')
     """The YAML text the scenario was read from (recorded in the log)."""
 
@@ -222,7 +225,7 @@ def _show(node: Any) -> str:
 
 TOP_REQUIRED = ('agents', 'graph', 'formation', 'gains', 'initial', 'timing')
 TOP_OPTIONAL = ('name', 'description', 'seed', 'leader', 'reference', 'vehicle', 'logging',
-                'tracking', 'links')
+                'tracking', 'links', 'disturbances')
 
 
 def load_scenario(path: str | Path) -> Scenario:
@@ -274,6 +277,8 @@ def parse_scenario(text: str, source: str = '<scenario>', default_name: str = 's
     timing = _timing(check, top.get('timing'))
     logging_cfg = _logging(check, top.get('logging', {}))
     links = _links(check, top['links'], topology) if 'links' in top else {}
+    disturbances = _disturbances(check, top['disturbances']) if 'disturbances' in top \
+        else Disturbances()
 
     if check.problems:
         raise ScenarioError(source, check.problems)
@@ -281,6 +286,7 @@ def parse_scenario(text: str, source: str = '<scenario>', default_name: str = 's
                     graph=graph, offsets=offsets, gains=gains, vehicle=vehicle, initial=initial,
                     reference=reference, timing=timing, logging=logging_cfg, tracking=tracking,
                     topology=topology if topology.switching else None, links=links,
+                    disturbances=disturbances,
                     source_text=text)
 
 
@@ -423,6 +429,32 @@ def _links(check: _Checker, node: Any, topology: Topology) -> dict[tuple[str, st
     return out if any(link.impaired for link in out.values()) else {}
 
 
+def _disturbances(check: _Checker, node: Any) -> Disturbances:
+    top = check.mapping(node, 'disturbances', (), ('noise', 'wind'))
+    if top is None:
+        return Disturbances()
+    noise, wind = NoiseConfig(), WindConfig()
+    if 'noise' in top:
+        sec = check.mapping(top['noise'], 'disturbances.noise', (),
+                            ('position', 'velocity', 'attitude', 'angular_velocity'))
+        if sec is not None:
+            values = {k: check.number(sec[k], f'disturbances.noise.{k}', ge=0.0) for k in sec
+                      if k in ('position', 'velocity', 'attitude', 'angular_velocity')}
+            if None not in values.values():
+                noise = NoiseConfig(**values)  # type: ignore[arg-type]
+    if 'wind' in top:
+        sec = check.mapping(top['wind'], 'disturbances.wind', (),
+                            ('mean', 'gust_std', 'gust_time', 'drag'))
+        if sec is not None:
+            mean = check.vector(sec.get('mean', [0.0, 0.0, 0.0]), 'disturbances.wind.mean', 3)
+            std = check.number(sec.get('gust_std', 0.0), 'disturbances.wind.gust_std', ge=0.0)
+            tau = check.number(sec.get('gust_time', 2.0), 'disturbances.wind.gust_time', gt=0.0)
+            drag = check.number(sec.get('drag', 0.01), 'disturbances.wind.drag', ge=0.0)
+            if None not in (mean, std, tau, drag):
+                wind = WindConfig(mean, std, tau, drag)  # type: ignore[arg-type]
+    return Disturbances(noise, wind)
+
+
 def _tracking(check: _Checker, node: Any) -> Tracking:
     trk = check.mapping(node, 'tracking', (), ('mode', 'gamma'))
     if trk is None:
@@ -515,7 +547,8 @@ def _relations(check: _Checker, node: Any,
 
 def _gains(check: _Checker, node: Any) -> ControlGains:
     fallback = ControlGains(1.0, 1.0, 1.0, 1.0, 1.0, 1.0)
-    gains = check.mapping(node, 'gains', ('lambda', 'altitude'), ('yaw_damping', 'centroid'))
+    gains = check.mapping(node, 'gains', ('lambda', 'altitude'),
+                          ('yaw_damping', 'centroid', 'disturbance_observer'))
     if gains is None:
         return fallback
     lam = check.number(gains.get('lambda'), 'gains.lambda', gt=0.0) if 'lambda' in gains else None
@@ -532,7 +565,9 @@ def _gains(check: _Checker, node: Any) -> ControlGains:
             k = check.number(cen.get('k'), 'gains.centroid.k', gt=0.0) if 'k' in cen else None
             sat = check.number(cen.get('saturation'), 'gains.centroid.saturation', gt=0.0) \
                 if 'saturation' in cen else None
-    values = (lam, a1, a2, yaw, k, sat)
+    observer = check.number(gains.get('disturbance_observer', 0.0), 'gains.disturbance_observer',
+                            ge=0.0)
+    values = (lam, a1, a2, yaw, k, sat, observer)
     if any(v is None for v in values):
         return fallback
     return ControlGains(*values)  # type: ignore[arg-type]

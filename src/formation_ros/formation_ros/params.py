@@ -96,6 +96,15 @@ SIM = VEHICLE + TIMING + (
          0.0, 1e6),
     Spec('failsafe.descent_rate', 0.3, 'failsafe: landing speed [m/s]', 1e-3, 10.0),
     Spec('failsafe.ground', 0.0, 'failsafe: altitude of the landing point [m]', -BIG, BIG),
+    Spec('seed', 0, 'the scenario seed (sensor noise and wind gusts)', 0, 2 ** 31 - 1),
+    Spec('noise.position', 0.0, 'σ of the broadcast positions [m]', 0.0, BIG),
+    Spec('noise.velocity', 0.0, 'σ of the broadcast velocities [m/s]', 0.0, BIG),
+    Spec('noise.attitude', 0.0, 'σ of the broadcast attitude error per axis [rad]', 0.0, BIG),
+    Spec('noise.angular_velocity', 0.0, 'σ of the broadcast body rates [rad/s]', 0.0, BIG),
+    Spec('wind.mean', [0.0, 0.0, 0.0], 'mean wind, world ENU [m/s]'),
+    Spec('wind.gust_std', 0.0, 'gusts: σ per axis [m/s]', 0.0, BIG),
+    Spec('wind.gust_time', 2.0, 'gusts: correlation time [s]', 1e-6, BIG),
+    Spec('wind.drag', 0.01, 'force per unit wind speed [N s/m]', 0.0, BIG),
     Spec('clock_period_ticks', 1, 'ticks between /clock messages', 1, 1_000_000),
     Spec('marker_period_ticks', 10, 'ticks between /formation/markers (0: none)', 0, 1_000_000),
     Spec('display_edges', [''], 'graph edges to draw, as sender>receiver (display only)'),
@@ -114,6 +123,8 @@ AGENT = VEHICLE + TIMING + (
     Spec('gains.altitude_a1', 0.12, 'a1 of (20) [N s/m]', 0.0, BIG),
     Spec('gains.altitude_a2', 0.12, 'a2 of (20) [N/m]', 0.0, BIG),
     Spec('gains.yaw_damping', 1.0, 'lambda of (57) [1/s]', 0.0, BIG),
+    Spec('gains.disturbance_observer', 0.0, 'time constant of the disturbance observer [s]; '
+                                            '0: off', 0.0, BIG),
     TRACKING_MODE,
     Spec('tracking.gamma', 1.0, 'consensus mode: convergence rate of w_i to w^d [1/s]', 1e-9, BIG),
     Spec('switch_times', [-1.0], 'topology switches: start time of each phase after the first [s]; '
@@ -176,7 +187,8 @@ def gains_from(values: dict[str, Any]) -> ControlGains:
                         altitude_a2=values.get('gains.altitude_a2', 0.0),
                         yaw_damping=values.get('gains.yaw_damping', 0.0),
                         centroid_k=values.get('gains.centroid_k', 0.0),
-                        centroid_saturation=values.get('gains.centroid_saturation', 0.0))
+                        centroid_saturation=values.get('gains.centroid_saturation', 0.0),
+                        observer_time=values.get('gains.disturbance_observer', 0.0))
 
 
 def _vehicle_values(v: VehicleParams) -> dict[str, Any]:
@@ -208,7 +220,8 @@ def scenario_params(scenario: Scenario, lockstep: bool = True, rate: float = 0.0
                  'rate': float(rate), 'autostart': autostart,
                  'clock_period_ticks': LOCKSTEP_CLOCK_PERIOD if lockstep else 1,
                  'display_edges': [f'{e.sender}>{e.receiver}' for e in scenario.graph.edges]
-                 or ['']},
+                 or [''],
+                 **_disturbance_values(scenario)},
     }
     g = scenario.gains
     tracking = {'tracking.mode': scenario.tracking.mode}
@@ -223,6 +236,7 @@ def scenario_params(scenario: Scenario, lockstep: bool = True, rate: float = 0.0
             'is_leader': cfg.is_leader, 'altitude': cfg.altitude,
             'gains.lambda': g.lam, 'gains.altitude_a1': g.altitude_a1,
             'gains.altitude_a2': g.altitude_a2, 'gains.yaw_damping': g.yaw_damping,
+            'gains.disturbance_observer': g.observer_time,
             'tracking.gamma': scenario.tracking.gamma,
             'switch_times': [start for start, _ in cfg.switches] or [-1.0],
             'switch_weights': [w for _, weights in cfg.switches for w in weights] or [0.0],
@@ -240,6 +254,14 @@ def scenario_params(scenario: Scenario, lockstep: bool = True, rate: float = 0.0
                           'gains.centroid_saturation': g.centroid_saturation, **tracking,
                           'reference': _flow_yaml(scenario.reference.to_mapping())}
     return out
+
+
+def _disturbance_values(scenario: Scenario) -> dict[str, Any]:
+    noise, wind = scenario.disturbances.noise, scenario.disturbances.wind
+    return {'seed': scenario.seed, 'noise.position': noise.position, 'noise.velocity': noise.velocity,
+            'noise.attitude': noise.attitude, 'noise.angular_velocity': noise.angular_velocity,
+            'wind.mean': [float(v) for v in wind.mean], 'wind.gust_std': wind.gust_std,
+            'wind.gust_time': wind.gust_time, 'wind.drag': wind.drag}
 
 
 def _flow_yaml(mapping: dict) -> str:

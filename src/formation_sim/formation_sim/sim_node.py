@@ -44,6 +44,7 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from visualization_msgs.msg import MarkerArray
 from std_srvs.srv import Trigger
 
+from formation_core.disturbance import Disturbances, DisturbanceModel, NoiseConfig, WindConfig
 from formation_core.dynamics import Multirotor, Wrench
 from formation_core.failsafe import FailsafeConfig, failsafe_commands
 from formation_core.rotation import euler_to_quat, quat_to_euler, quat_to_matrix
@@ -120,6 +121,13 @@ class SimNode(Node):
         """tick at which each vehicle was declared lost, -1 while its agent flies it"""
         self.hold = np.zeros((n, 3))
         self.ignored_reported = np.zeros(n, dtype=bool)
+        if len(p['wind.mean']) != 3:
+            raise ValueError(f'parameter wind.mean: needs 3 values (got {len(p["wind.mean"])})')
+        self.disturbances = DisturbanceModel(Disturbances(
+            NoiseConfig(p['noise.position'], p['noise.velocity'], p['noise.attitude'],
+                        p['noise.angular_velocity']),
+            WindConfig(tuple(p['wind.mean']), p['wind.gust_std'], p['wind.gust_time'], p['wind.drag'])),
+            n, self.control_dt, p['seed'])
 
         self.clock_pub = self.create_publisher(ClockMsg, topics.CLOCK, qos.CLOCK)
         self.health_pub = self.create_publisher(DiagnosticArray, topics.HEALTH, qos.EVENTS)
@@ -272,7 +280,7 @@ class SimNode(Node):
             self.finish()
             return False
         self.state = self.multirotor.step(self.state, Wrench(self.thrust, self.torque),
-                                          self.control_dt)
+                                          self.control_dt, self.disturbances.wind_force())
         self.tick += 1
         self.publish_tick()
         return True
@@ -290,7 +298,9 @@ class SimNode(Node):
         ns = self.tick * self.period_ns
         if self.tick % self.clock_period == 0:
             self.clock_pub.publish(ClockMsg(clock=stamp(ns)))
-        self.states_pub.publish(self.states_encoder.encode(self.state, self.status, ns))
+        # the broadcast is the measurement; odometry stays the ground truth
+        measured = self.disturbances.measure(self.state)
+        self.states_pub.publish(self.states_encoder.encode(measured, self.status, ns))
         body_velocity = np.einsum('nji,nj->ni', quat_to_matrix(self.state[:, 6:10]), self.state[:, 3:6])
         for i, encoder in enumerate(self.odom_encoders):
             self.odom_pubs[i].publish(encoder.encode(self.state[i], ns, body_velocity[i]))
