@@ -6,6 +6,7 @@ from __future__ import annotations
 import os
 import signal
 import subprocess
+import sys
 import time
 
 from dataclasses import replace
@@ -24,8 +25,8 @@ from formation_log.reader import deserialize_all
 from formation_tools.analysis import compute_metrics, load_run
 
 from conftest import CONFIG
-from ros_helpers import (fresh_domain, pids_mentioning, processes_mentioning, short_scenario,
-                         terminate, wait_for)
+from ros_helpers import (fresh_domain, pids_mentioning, processes_mentioning, ros_env,
+                         short_scenario, terminate, wait_for)
 
 
 def test_failsafe_holds_in_place_then_lands_below():
@@ -243,3 +244,111 @@ def test_noise_wind_and_the_observer_flown_distributed_equal_the_engine(tmp_path
     data['gains']['disturbance_observer'] = 0.5
     data['timing']['duration'] = 10.0
     _assert_fly_equals_simulate(tmp_path, data)
+
+
+def _fragile(policy: str, duration: float = 20.0) -> dict:
+    """circle_tracking with a 2° tilt envelope: uav1 leaves it while climbing and turning."""
+    data = yaml.safe_load((CONFIG / 'circle_tracking.yaml').read_text())
+    data['safety'] = {'max_tilt': 0.035, 'on_crash': policy}
+    data['timing']['duration'] = duration
+    return data
+
+
+def test_a_vehicle_leaving_the_envelope_is_marked_crashed_and_the_others_fly_on(tmp_path):
+    data = _fragile('continue')
+    scenario = parse_scenario(yaml.safe_dump(data))
+    records = list(Engine(scenario).run())
+    assert len(records) == scenario.timing.ticks + 1
+    # uav1 stopped where it crashed; uav2 and uav3 kept their pair's shape
+    states = np.stack([r.states for r in records])
+    i1, i2, i3 = (scenario.index(a) for a in ('uav1', 'uav2', 'uav3'))
+    assert np.array_equal(states[-1, i1], states[-50, i1]) and states[-1, i1, 2] < 0.9
+    assert formation_errors(states[-1:, [i2, i3], :3], scenario.offsets[[i2, i3]]).max() < 1e-3
+    # the distributed run marks it the same way (the engine is the reference) and logs why
+    _assert_fly_equals_simulate(tmp_path, data)
+    events = deserialize_all(tmp_path / 'fly' / 'run.mcap', ['/formation/events'])['/formation/events']
+    crashed = [m for _, m in events if m.kind == 'vehicle_crashed']
+    assert [m.agent for m in crashed] == ['uav1'] and 'tilt' in crashed[0].detail
+
+
+def test_on_crash_abort_stops_the_run_and_says_why(tmp_path):
+    path = tmp_path / 'abort.yaml'
+    path.write_text(yaml.safe_dump(_fragile('abort')))
+    fly = subprocess.run(['formation', 'fly', str(path), '--out', str(tmp_path / 'fly'),
+                          '--domain', str(fresh_domain()), '--no-analysis'],
+                         capture_output=True, text=True, timeout=240)
+    assert fly.returncode == 1 and 'the simulator failed: /sim: exited with code 3' in fly.stderr
+    events = deserialize_all(tmp_path / 'fly' / 'run.mcap', ['/formation/events'])['/formation/events']
+    aborted = [m for _, m in events if m.kind == 'run_aborted']
+    assert len(aborted) == 1 and 'uav1 crashed' in aborted[0].detail
+    assert processes_mentioning(str(tmp_path / 'fly')) == []
+
+
+INTRUDER = '''
+import sys, time
+import rclpy
+from geometry_msgs.msg import WrenchStamped
+rclpy.init()
+node = rclpy.create_node('intruder')
+pub = node.create_publisher(WrenchStamped, '/uav9/cmd', 10)
+end = time.monotonic() + float(sys.argv[1])
+while time.monotonic() < end:
+    msg = WrenchStamped()
+    msg.wrench.force.z = 1e9
+    pub.publish(msg)
+    time.sleep(0.05)
+node.destroy_node()
+rclpy.shutdown()
+'''
+
+
+def test_commands_of_a_vehicle_not_in_the_scenario_are_ignored_and_reported(tmp_path):
+    domain = fresh_domain()
+    scenario = short_scenario(tmp_path, 20.0)
+    orchestrator = subprocess.Popen(['formation', 'fly', str(scenario), '--out', str(tmp_path / 'fly'),
+                                     '--domain', str(domain), '--rate', '2.0', '--no-analysis'],
+                                    stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                    start_new_session=True)
+    try:
+        sim_log = tmp_path / 'fly' / 'logs' / 'sim.log'
+        wait_for(lambda: sim_log.is_file() and 'run_started' in sim_log.read_text(), 90,
+                 'the run to start')
+        subprocess.run([sys.executable, '-c', INTRUDER, '4.0'], env=ros_env(domain), timeout=60,
+                       check=True)
+        out, err = orchestrator.communicate(timeout=180)
+    finally:
+        terminate(orchestrator)
+    assert orchestrator.returncode == 0, out + err
+    events = deserialize_all(tmp_path / 'fly' / 'run.mcap', ['/formation/events'])['/formation/events']
+    strangers = [m for _, m in events if m.kind == 'unknown_agent']
+    assert [m.agent for m in strangers] == ['uav9']
+    # nothing it sent reached a vehicle: the flight is the undisturbed one
+    run = load_run(tmp_path / 'fly' / 'run.mcap')
+    assert compute_metrics(run)['formation_error_final_m'] < 1e-3
+
+
+def test_two_runs_at_once_never_cross(tmp_path):
+    """Both fly uav1..uav3 on one machine at the same time, each on a domain of its own:
+    either would be corrupted by the other's messages, yet each equals its engine run."""
+    runs = []
+    for name in ('paper_cyclic', 'paper_chain'):
+        scenario = short_scenario(tmp_path, 8.0, name)
+        runs.append((name, scenario, subprocess.Popen(
+            ['formation', 'fly', str(scenario), '--out', str(tmp_path / name), '--no-analysis'],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)))
+    domains = []
+    for name, scenario, process in runs:
+        try:
+            out, err = process.communicate(timeout=240)
+        finally:
+            terminate(process)
+        assert process.returncode == 0, out + err
+        domains.append(out.split('ROS_DOMAIN_ID=')[1].split()[0])
+        sim = subprocess.run(['formation', 'simulate', str(scenario), '--out', str(tmp_path / f'{name}_sim'),
+                              '--no-analysis'], capture_output=True, text=True, timeout=240)
+        assert sim.returncode == 0, sim.stderr
+        same = subprocess.run(['formation', 'compare', str(tmp_path / name / 'run.mcap'),
+                               str(tmp_path / f'{name}_sim' / 'run.mcap'), '--tolerance', '1e-6'],
+                              capture_output=True, text=True, timeout=120)
+        assert same.returncode == 0, same.stdout
+    assert domains[0] != domains[1]

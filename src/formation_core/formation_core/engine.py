@@ -38,6 +38,7 @@ from formation_core.control import (ConsensusVariables, attitude_state, commands
                                     disagreement, observe_disturbance)
 from formation_core.disturbance import DisturbanceModel
 from formation_core.dynamics import Multirotor, Wrench
+from formation_core.safety import envelope_violations, frozen
 from formation_core.failsafe import FailsafeConfig, failsafe_commands
 from formation_core.formation import OffsetSchedule
 from formation_core.scenario import Scenario, initial_states
@@ -133,12 +134,15 @@ class Engine:
         estimate = np.zeros((n, 2))
         altitude_ref = np.full(n, sc.altitude)
         hold = np.zeros((n, 3))
+        crash_ticks = np.full(n, np.iinfo(np.int64).max, dtype=np.int64)
+        wreck = np.zeros((n, 13))
         for k in range(ticks + 1):
             t = k * dt
             # the nodes see the broadcast (measured); the failsafe and physics the truth
             states = disturbances.measure(truth)
             senders, receivers, weights = self.edges[self.phases.phase(t)]
-            ok = self.loss_ticks >= k  # status OK in broadcast k: lost before k is FAILSAFE
+            # status OK in broadcast k: lost before k is FAILSAFE, crashed by k CRASHED
+            ok = (self.loss_ticks >= k) & (crash_ticks > k)
             if not ok.all():
                 kept = ok[senders]
                 senders, receivers, weights = senders[kept], receivers[kept], weights[kept]
@@ -183,9 +187,18 @@ class Engine:
                                       int(ok.sum()), sc.gains.centroid_k,
                                       sc.gains.centroid_saturation)
             yield TickRecord(k, t, truth, thrust, torque, shared, u_cm, reference, u_bar)
+            if (crash_ticks <= k).any() and sc.safety.on_crash == 'abort':
+                return
             if k < ticks:
                 truth = self.multirotor.step(truth, Wrench(thrust, torque), dt,
                                              disturbances.wind_force())
+                crashed = crash_ticks <= k
+                truth[crashed] = wreck[crashed]
+                for i, why in enumerate(envelope_violations(truth, sc.safety)):
+                    if why and not crashed[i]:
+                        crash_ticks[i] = k + 1
+                        wreck[i] = frozen(truth[i])
+                        truth[i] = wreck[i]
             u_cm_previous = u_cm
             w_previous = shared.w
 

@@ -26,6 +26,7 @@ from formation_core.reference import (CircleReference, HoverReference, Lissajous
                                       WaypointReference)
 from formation_core.tracking import MODES, Tracking
 from formation_core.rotation import euler_to_quat
+from formation_core.safety import ON_CRASH, SafetyConfig
 
 AGENT_NAME = re.compile(r'^[A-Za-z][A-Za-z0-9_]*$')
 COMPRESSIONS = ('zstd', 'lz4', 'none')
@@ -119,6 +120,8 @@ class Scenario:
     """(sender, receiver) -> impairment of every edge (empty: ideal links)"""
     disturbances: Disturbances = Disturbances()
     """sensor noise and wind (formation_core.disturbance)"""
+    safety: SafetyConfig = SafetyConfig()
+    """the flight envelope (formation_core.safety)"""
     source_text: str = field(repr=False, default='')
     """The YAML text the scenario was read from (recorded in the log)."""
 
@@ -225,7 +228,7 @@ def _show(node: Any) -> str:
 
 TOP_REQUIRED = ('agents', 'graph', 'formation', 'gains', 'initial', 'timing')
 TOP_OPTIONAL = ('name', 'description', 'seed', 'leader', 'reference', 'vehicle', 'logging',
-                'tracking', 'links', 'disturbances')
+                'tracking', 'links', 'disturbances', 'safety')
 
 
 def load_scenario(path: str | Path) -> Scenario:
@@ -279,6 +282,7 @@ def parse_scenario(text: str, source: str = '<scenario>', default_name: str = 's
     links = _links(check, top['links'], topology) if 'links' in top else {}
     disturbances = _disturbances(check, top['disturbances']) if 'disturbances' in top \
         else Disturbances()
+    safety = _safety(check, top['safety']) if 'safety' in top else SafetyConfig()
 
     if check.problems:
         raise ScenarioError(source, check.problems)
@@ -286,7 +290,7 @@ def parse_scenario(text: str, source: str = '<scenario>', default_name: str = 's
                     graph=graph, offsets=offsets, gains=gains, vehicle=vehicle, initial=initial,
                     reference=reference, timing=timing, logging=logging_cfg, tracking=tracking,
                     topology=topology if topology.switching else None, links=links,
-                    disturbances=disturbances,
+                    disturbances=disturbances, safety=safety,
                     source_text=text)
 
 
@@ -427,6 +431,25 @@ def _links(check: _Checker, node: Any, topology: Topology) -> dict[tuple[str, st
             continue
         out[pair] = _link(check, entry, path, base)
     return out if any(link.impaired for link in out.values()) else {}
+
+
+def _safety(check: _Checker, node: Any) -> SafetyConfig:
+    sec = check.mapping(node, 'safety', (), ('max_tilt', 'min_altitude', 'max_altitude', 'on_crash'))
+    if sec is None:
+        return SafetyConfig()
+    default = SafetyConfig()
+    tilt = check.number(sec.get('max_tilt', default.max_tilt), 'safety.max_tilt', gt=0.0,
+                        le=math.pi)
+    low = check.number(sec.get('min_altitude', default.min_altitude), 'safety.min_altitude')
+    high = check.number(sec.get('max_altitude', default.max_altitude), 'safety.max_altitude')
+    policy = check.choice(sec.get('on_crash', default.on_crash), 'safety.on_crash', ON_CRASH,
+                          default.on_crash)
+    if None in (tilt, low, high):
+        return default
+    if high <= low:  # type: ignore[operator]
+        check.fail('safety.max_altitude', f'must be > safety.min_altitude {low:g} (got {high:g})')
+        return default
+    return SafetyConfig(tilt, low, high, policy)  # type: ignore[arg-type]
 
 
 def _disturbances(check: _Checker, node: Any) -> Disturbances:

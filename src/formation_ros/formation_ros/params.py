@@ -96,6 +96,10 @@ SIM = VEHICLE + TIMING + (
          0.0, 1e6),
     Spec('failsafe.descent_rate', 0.3, 'failsafe: landing speed [m/s]', 1e-3, 10.0),
     Spec('failsafe.ground', 0.0, 'failsafe: altitude of the landing point [m]', -BIG, BIG),
+    Spec('safety.max_tilt', 1.2, 'crash when |roll| or |pitch| exceeds this [rad]', 1e-6, 3.1416),
+    Spec('safety.min_altitude', -0.5, 'crash below this altitude [m]', -BIG, BIG),
+    Spec('safety.max_altitude', 100.0, 'crash above this altitude [m]', -BIG, BIG),
+    Spec('safety.on_crash', 'continue', 'after a crash: continue or abort the run'),
     Spec('seed', 0, 'the scenario seed (sensor noise and wind gusts)', 0, 2 ** 31 - 1),
     Spec('noise.position', 0.0, 'σ of the broadcast positions [m]', 0.0, BIG),
     Spec('noise.velocity', 0.0, 'σ of the broadcast velocities [m/s]', 0.0, BIG),
@@ -257,8 +261,9 @@ def scenario_params(scenario: Scenario, lockstep: bool = True, rate: float = 0.0
 
 
 def _disturbance_values(scenario: Scenario) -> dict[str, Any]:
-    noise, wind = scenario.disturbances.noise, scenario.disturbances.wind
-    return {'seed': scenario.seed, 'noise.position': noise.position, 'noise.velocity': noise.velocity,
+    noise, wind, safety = scenario.disturbances.noise, scenario.disturbances.wind, scenario.safety
+    return {'safety.max_tilt': safety.max_tilt, 'safety.min_altitude': safety.min_altitude,
+            'safety.max_altitude': safety.max_altitude, 'safety.on_crash': safety.on_crash,'seed': scenario.seed, 'noise.position': noise.position, 'noise.velocity': noise.velocity,
             'noise.attitude': noise.attitude, 'noise.angular_velocity': noise.angular_velocity,
             'wind.mean': [float(v) for v in wind.mean], 'wind.gust_std': wind.gust_std,
             'wind.gust_time': wind.gust_time, 'wind.drag': wind.drag}

@@ -48,6 +48,7 @@ from formation_core.disturbance import Disturbances, DisturbanceModel, NoiseConf
 from formation_core.dynamics import Multirotor, Wrench
 from formation_core.failsafe import FailsafeConfig, failsafe_commands
 from formation_core.rotation import euler_to_quat, quat_to_euler, quat_to_matrix
+from formation_core.safety import ON_CRASH, SafetyConfig, envelope_violations, frozen
 from formation_interfaces.msg import Event, VehicleStates
 from formation_ros import params as P
 from formation_ros import qos, topics
@@ -121,6 +122,14 @@ class SimNode(Node):
         """tick at which each vehicle was declared lost, -1 while its agent flies it"""
         self.hold = np.zeros((n, 3))
         self.ignored_reported = np.zeros(n, dtype=bool)
+        if p['safety.on_crash'] not in ON_CRASH:
+            raise ValueError(f'parameter safety.on_crash: must be continue or abort '
+                             f'(got {p["safety.on_crash"]!r})')
+        self.safety = SafetyConfig(p['safety.max_tilt'], p['safety.min_altitude'],
+                                   p['safety.max_altitude'], p['safety.on_crash'])
+        self.crashed = np.zeros(n, dtype=bool)
+        self.strangers: set[str] = set()
+        self.wreck = np.zeros((n, 13))
         if len(p['wind.mean']) != 3:
             raise ValueError(f'parameter wind.mean: needs 3 values (got {len(p["wind.mean"])})')
         self.disturbances = DisturbanceModel(Disturbances(
@@ -282,8 +291,30 @@ class SimNode(Node):
         self.state = self.multirotor.step(self.state, Wrench(self.thrust, self.torque),
                                           self.control_dt, self.disturbances.wind_force())
         self.tick += 1
+        self.state[self.crashed] = self.wreck[self.crashed]
+        crashes = self.check_envelope()
         self.publish_tick()
+        if crashes and self.safety.on_crash == 'abort':
+            self.emit(Event.ERROR, 'run_aborted', '', f'safety.on_crash is abort: '
+                      f'{", ".join(crashes)} crashed at tick {self.tick}')
+            self.finish(code=3)
+            return False
         return True
+
+    def check_envelope(self) -> list[str]:
+        """Mark every vehicle that left the safe envelope crashed; returns their names."""
+        crashes = []
+        for i, why in enumerate(envelope_violations(self.state, self.safety)):
+            if why and not self.crashed[i]:
+                self.crashed[i] = True
+                self.wreck[i] = frozen(self.state[i])
+                self.state[i] = self.wreck[i]
+                self.status[i] = VehicleStates.STATUS_CRASHED
+                crashes.append(self.agents[i])
+                self.emit(Event.ERROR, 'vehicle_crashed', self.agents[i],
+                          f'{why} at tick {self.tick}: stopped where it was, its commands ignored, '
+                          f'neighbours drop the edge')
+        return crashes
 
     def advance_free_running(self) -> None:
         flying = self.loss_tick < 0
@@ -308,7 +339,7 @@ class SimNode(Node):
             self.marker_pub.publish(vehicle_markers(self.agents, self.state[:, 0:3],
                                                     self.display_edges, ns))
 
-    def finish(self) -> None:
+    def finish(self, code: int = 0) -> None:
         if self.pace_timer is not None:
             self.pace_timer.cancel()
         self.publish_health()
@@ -316,8 +347,9 @@ class SimNode(Node):
                   f'{self.tick} ticks in {time.monotonic() - self.wall_start:.3f} s wall; '
                   f'deadline misses {int(self.deadline_misses.sum())}, '
                   f'rejected commands {int(self.rejected.sum())}, '
-                  f'lost agents {int((self.loss_tick >= 0).sum())}')
-        self.done.set_result(0)
+                  f'lost agents {int((self.loss_tick >= 0).sum())}, '
+                  f'crashed vehicles {int(self.crashed.sum())}')
+        self.done.set_result(code)
 
     # -- reporting -------------------------------------------------------------------------
     def emit(self, level: int, kind: str, agent: str, detail: str) -> None:
@@ -334,7 +366,19 @@ class SimNode(Node):
         wall = time.monotonic() - self.wall_start
         return self.tick * self.control_dt / wall if self.started and wall > 0 else 0.0
 
+    def report_strangers(self) -> None:
+        """Report, once each, command topics of vehicles that are not in the scenario: the
+        simulator never subscribes to them, so their messages are ignored."""
+        for name, _ in self.get_topic_names_and_types():
+            parts = name.strip('/').split('/')
+            if len(parts) == 2 and parts[1] == topics.CMD and parts[0] not in self.agents \
+                    and name not in self.strangers and self.count_publishers(name) > 0:
+                self.strangers.add(name)
+                self.emit(Event.WARN, 'unknown_agent', parts[0],
+                          f'{name} is published but {parts[0]} is not in the scenario: ignored')
+
     def publish_health(self) -> None:
+        self.report_strangers()
         ns = self.tick * self.period_ns
         msg = DiagnosticArray()
         msg.header.stamp = stamp(ns)
