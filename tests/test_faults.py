@@ -69,27 +69,34 @@ def test_losing_an_agent_leaves_the_rest_in_formation(lost):
     assert np.all(records[-1].states[kept, 2] > 0.99)
 
 
-def test_a_sigkilled_agent_is_declared_lost_and_the_lockstep_run_goes_on(tmp_path):
-    scenario_path = short_scenario(tmp_path, 30.0)
+def _fly_and_kill(tmp_path, scenario_path, *options: str, after: float, victim: str = 'uav3'):
+    """Fly with ``options``, SIGKILL ``victim``'s agent ``after`` s (wall) into the run;
+    returns (exit code, stdout, stderr, run directory)."""
     run_dir = tmp_path / 'fly'
     orchestrator = subprocess.Popen(['formation', 'fly', str(scenario_path), '--out', str(run_dir),
-                                     '--domain', str(fresh_domain()), '--rate', '2.0'],
+                                     '--domain', str(fresh_domain()), *options],
                                     stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                                     start_new_session=True)
     try:
         sim_log = run_dir / 'logs' / 'sim.log'
         wait_for(lambda: sim_log.is_file() and 'run_started' in sim_log.read_text(), 90,
                  'the run to start')
-        time.sleep(3.0)  # let it fly for a while (about 6 s of simulated time) first
-        pids = pids_mentioning(str(run_dir.parent), 'formation_agent', '__ns:=/uav3')
-        assert pids, 'no uav3 agent process'
+        time.sleep(after)  # let it fly for a while first
+        pids = pids_mentioning(str(run_dir.parent), 'formation_agent', f'__ns:=/{victim}')
+        assert pids, f'no {victim} agent process'
         for pid in pids:
             os.kill(pid, signal.SIGKILL)
-        out, err = orchestrator.communicate(timeout=180)
+        out, err = orchestrator.communicate(timeout=240)
     finally:
         terminate(orchestrator)
+    return orchestrator.returncode, out, err, run_dir
+
+
+def test_a_sigkilled_agent_is_declared_lost_and_the_lockstep_run_goes_on(tmp_path):
+    code, out, err, run_dir = _fly_and_kill(tmp_path, short_scenario(tmp_path, 30.0), '--rate', '2.0',
+                                            after=3.0)
     # the flight went on to the end; the dead node is named and the exit code says so
-    assert orchestrator.returncode == 1, out + err
+    assert code == 1, out + err
     assert 'node exited during the flight: /uav3/agent: killed by SIGKILL' in err
     assert 'formation fly: failed nodes: /uav3/agent' in err
     assert processes_mentioning(str(run_dir)) == []
@@ -285,16 +292,25 @@ def test_on_crash_abort_stops_the_run_and_says_why(tmp_path):
 
 
 INTRUDER = '''
-import sys, time
+import itertools, math, sys, time
 import rclpy
 from geometry_msgs.msg import WrenchStamped
+from rclpy.qos import DurabilityPolicy, QoSProfile
+BAD = [(1e9, 0.0), (math.nan, 0.0), (0.3, math.inf), (-1.0, 0.0), (0.3, 50.0)]
+"""(thrust [N], roll torque [N m]) pairs no vehicle may integrate"""
 rclpy.init()
 node = rclpy.create_node('intruder')
-pub = node.create_publisher(WrenchStamped, '/uav9/cmd', 10)
-end = time.monotonic() + float(sys.argv[1])
-while time.monotonic() < end:
+# what the simulator's command subscription asks for (formation_ros.qos.STATE); a
+# volatile publisher is never matched (the simulator logs the incompatible QoS)
+pub = node.create_publisher(WrenchStamped, sys.argv[1],
+                            QoSProfile(depth=10, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+end = time.monotonic() + float(sys.argv[2])
+for thrust, roll in itertools.cycle(BAD):
+    if time.monotonic() > end:
+        break
     msg = WrenchStamped()
-    msg.wrench.force.z = 1e9
+    msg.header.stamp = node.get_clock().now().to_msg()
+    msg.wrench.force.z, msg.wrench.torque.x = thrust, roll
     pub.publish(msg)
     time.sleep(0.05)
 node.destroy_node()
@@ -302,28 +318,51 @@ rclpy.shutdown()
 '''
 
 
-def test_commands_of_a_vehicle_not_in_the_scenario_are_ignored_and_reported(tmp_path):
+def _fly_with_intruder(tmp_path, topic: str, *options: str):
+    """Fly 20 s at double speed while INTRUDER publishes on ``topic`` for 4 s; returns
+    the run directory and its events."""
     domain = fresh_domain()
     scenario = short_scenario(tmp_path, 20.0)
     orchestrator = subprocess.Popen(['formation', 'fly', str(scenario), '--out', str(tmp_path / 'fly'),
-                                     '--domain', str(domain), '--rate', '2.0', '--no-analysis'],
+                                     '--domain', str(domain), '--rate', '2.0', '--no-analysis', *options],
                                     stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                                     start_new_session=True)
     try:
         sim_log = tmp_path / 'fly' / 'logs' / 'sim.log'
         wait_for(lambda: sim_log.is_file() and 'run_started' in sim_log.read_text(), 90,
                  'the run to start')
-        subprocess.run([sys.executable, '-c', INTRUDER, '4.0'], env=ros_env(domain), timeout=60,
+        subprocess.run([sys.executable, '-c', INTRUDER, topic, '4.0'], env=ros_env(domain), timeout=60,
                        check=True)
         out, err = orchestrator.communicate(timeout=180)
     finally:
         terminate(orchestrator)
     assert orchestrator.returncode == 0, out + err
     events = deserialize_all(tmp_path / 'fly' / 'run.mcap', ['/formation/events'])['/formation/events']
-    strangers = [m for _, m in events if m.kind == 'unknown_agent']
+    return tmp_path / 'fly', [m for _, m in events]
+
+
+def test_invalid_commands_are_rejected_and_never_integrated(tmp_path):
+    """Free-running, so a bad command arriving between two of the agent's would be flown
+    for a period if it were accepted: 1e9 N of thrust would throw the vehicle out of the
+    envelope at once."""
+    run_dir, events = _fly_with_intruder(tmp_path, '/uav2/cmd', '--realtime')
+    rejected = [e.detail for e in events if e.kind == 'command_rejected' and e.agent == 'uav2']
+    assert len(rejected) > 20
+    for problem in ('thrust 1e+09 N outside', 'non-finite command (thrust nan', 'torque [inf,',
+                    'thrust -1 N outside', 'torque [50.0'):
+        assert any(problem in r and 'keeping the last valid command' in r for r in rejected), problem
+    assert not any(e.kind in ('vehicle_crashed', 'command_rejected') and e.agent != 'uav2' for e in events)
+    run = load_run(run_dir / 'run.mcap')
+    assert np.all(np.isfinite(run.positions))
+    assert compute_metrics(run)['formation_error_final_m'] < 0.01
+
+
+def test_commands_of_a_vehicle_not_in_the_scenario_are_ignored_and_reported(tmp_path):
+    run_dir, events = _fly_with_intruder(tmp_path, '/uav9/cmd')
+    strangers = [m for m in events if m.kind == 'unknown_agent']
     assert [m.agent for m in strangers] == ['uav9']
     # nothing it sent reached a vehicle: the flight is the undisturbed one
-    run = load_run(tmp_path / 'fly' / 'run.mcap')
+    run = load_run(run_dir / 'run.mcap')
     assert compute_metrics(run)['formation_error_final_m'] < 1e-3
 
 
@@ -352,3 +391,99 @@ def test_two_runs_at_once_never_cross(tmp_path):
                               capture_output=True, text=True, timeout=120)
         assert same.returncode == 0, same.stdout
     assert domains[0] != domains[1]
+
+
+def test_a_sigkilled_agent_in_free_running_mode_is_declared_lost(tmp_path):
+    code, out, err, run_dir = _fly_and_kill(tmp_path, short_scenario(tmp_path, 20.0), '--realtime',
+                                            '--no-analysis', after=5.0)
+    assert code == 1 and 'killed by SIGKILL' in err, out + err
+    events = [m for _, m in deserialize_all(run_dir / 'run.mcap', ['/formation/events'])['/formation/events']]
+    lost = [e for e in events if e.kind == 'agent_lost']
+    assert [e.agent for e in lost] == ['uav3'] and 'no command for 2 s' in lost[0].detail
+    at = lost[0].header.stamp.sec + lost[0].header.stamp.nanosec * 1e-9
+    assert 5.0 < at < 12.0  # killed about 5 s in, declared 2 s of simulated time later
+    assert any(e.kind == 'edge_dropped' and e.agent == 'uav1' for e in events)
+    run = load_run(run_dir / 'run.mcap')
+    assert abs(run.positions[-1, run.scenario.index('uav3'), 2]) < 0.05  # landed
+    assert processes_mentioning(str(run_dir)) == []
+
+
+def test_a_respawned_agent_rejoins_and_its_neighbour_restores_the_edge_smoothly(tmp_path):
+    """With a 0.3 s command timeout the restarted process (1-2 s to come up) finds its
+    vehicle in failsafe and takes it back. (With the default 2 s a respawn is usually
+    back before the timeout: it answers the tick the simulator waits on from the
+    replayed broadcasts, and nothing is lost at all.)"""
+    data = yaml.safe_load((CONFIG / 'paper_cyclic.yaml').read_text())
+    data['timing']['duration'] = 50.0
+    data['safety'] = {'command_timeout': 0.3}
+    scenario_path = tmp_path / 'respawn.yaml'
+    scenario_path.write_text(yaml.safe_dump(data))
+    _, out, err, run_dir = _fly_and_kill(tmp_path, scenario_path, '--rate', '2.0', '--respawn',
+                                         after=4.0)
+    assert 'respawned /uav3/agent' in err, out + err
+    assert processes_mentioning(str(run_dir)) == []
+    log = run_dir / 'run.mcap'
+    events = [m for _, m in deserialize_all(log, ['/formation/events'])['/formation/events']]
+    kinds = [(e.kind, e.agent) for e in events]
+    assert ('agent_lost', 'uav3') in kinds and ('agent_rejoined', 'uav3') in kinds
+    restored = [e for e in events if e.kind == 'edge_restored' and e.agent == 'uav1']
+    assert len(restored) == 1
+    back = restored[0].header.stamp.sec + restored[0].header.stamp.nanosec * 1e-9
+    assert back < 40.0
+    run = load_run(log)
+    # all three fly the triangle again by the end
+    final = formation_errors(run.positions[-1:], run.offsets[-1]).max()
+    assert final < 0.01, final
+    # uav1's command has no jump where the edge comes back: no single tick carries more
+    # than a few percent of how much its torque changes over the ramp
+    i1 = run.scenario.index('uav1')
+    window = (run.times >= back - 0.5) & (run.times <= back + 3.0)
+    torque = run.torque[window, i1]
+    span = np.ptp(torque, axis=0).max()
+    assert np.abs(np.diff(torque, axis=0)).max() < 0.05 * span
+
+
+@pytest.fixture
+def small_disk(tmp_path):
+    """A tmpfs of a given size mounted under tmp_path (root only)."""
+    mounts = []
+
+    def mount(size: str):
+        point = tmp_path / f'disk_{size}'
+        point.mkdir()
+        done = subprocess.run(['mount', '-t', 'tmpfs', '-o', f'size={size}', 'tmpfs', str(point)],
+                              capture_output=True, text=True, timeout=30)
+        if done.returncode != 0:
+            pytest.skip(f'cannot mount a tmpfs here: {done.stderr.strip()}')
+        mounts.append(point)
+        return point
+
+    yield mount
+    for point in mounts:
+        subprocess.run(['umount', '-l', str(point)], capture_output=True, timeout=30)
+
+
+@pytest.mark.skipif(os.geteuid() != 0, reason='mounting a small disk needs root')
+def test_a_full_disk_is_refused_before_the_flight_or_stops_it_keeping_the_log(tmp_path, small_disk):
+    tiny = small_disk('1m')
+    refused = subprocess.run(['formation', 'fly', str(CONFIG / 'paper_cyclic.yaml'), '--out',
+                              str(tiny / 'run'), '--domain', str(fresh_domain())],
+                             capture_output=True, text=True, timeout=60)
+    assert refused.returncode == 1 and 'MiB free, the log needs at least' in refused.stderr
+    assert 'ROS_DOMAIN_ID' not in refused.stdout  # nothing was started
+
+    disk = small_disk('3m')
+    run_dir = disk / 'run'
+    fly = subprocess.run(['formation', 'fly', str(short_scenario(tmp_path, 60.0)), '--out', str(run_dir),
+                          '--domain', str(fresh_domain())], capture_output=True, text=True, timeout=240)
+    assert fly.returncode == 1
+    assert 'node died during the flight: /recorder: exited with code 4' in fly.stderr, fly.stderr
+    assert 'recording stopped: only' in (run_dir / 'logs' / 'recorder.log').read_text()
+    assert processes_mentioning(str(run_dir)) == []
+    # what was recorded is a finalized log that every reader opens
+    from rosbags.highlevel import AnyReader
+    with AnyReader([run_dir / 'run.mcap']) as reader:
+        count = sum(1 for _ in reader.messages())
+    assert count > 1000
+    run = load_run(run_dir / 'run.mcap')
+    assert 5.0 < run.times[-1] < 60.0

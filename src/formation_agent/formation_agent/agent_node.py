@@ -80,6 +80,7 @@ class AgentNode(Node):
         self.centroid: dict[int, LeaderInput] = {}
         self.latest_centroid: LeaderInput | None = None
         self.shape_sequence = 0
+        self.joined = False
         self.dropped: set[str] = set()
         """neighbours whose edge is dropped (their vehicle is in failsafe)"""
         self.next_tick = 0
@@ -112,6 +113,10 @@ class AgentNode(Node):
         if not self.lockstep:
             self.compute(tick, rows, ok, self.latest_centroid, time.monotonic())
             return
+        if not self.joined:
+            # the first broadcast heard: tick 0 at a normal start, the oldest replayed
+            # one (transient local) for an agent (re)started mid-flight
+            self.joined, self.next_tick = True, tick
         if tick >= self.next_tick:
             self.broadcasts[tick] = (rows, ok, time.monotonic())
             self.try_compute()
@@ -157,6 +162,11 @@ class AgentNode(Node):
 
     def try_compute(self) -> None:
         """Compute every tick whose inputs are complete, in order."""
+        if self.broadcasts and self.next_tick not in self.broadcasts:
+            # Reliable delivery is in order, so a later tick heard first means this one
+            # is gone: evicted from the simulator's history before a (re)started agent
+            # caught up with the replay. Lockstep never skips a tick it waits on us for.
+            self.next_tick = min(self.broadcasts)
         while self.next_tick in self.broadcasts:
             k = self.next_tick
             centroid = None

@@ -28,6 +28,9 @@ class SafetyConfig:
     """[m]"""
     on_crash: str = 'continue'
     """'continue' or 'abort'"""
+    command_timeout: float = 2.0
+    """[s] an agent silent this long is declared lost (lockstep: wall time waiting on a
+    tick; free-running: simulation time); 0: never"""
 
 
 def envelope_violations(states: np.ndarray, config: SafetyConfig) -> list[str]:

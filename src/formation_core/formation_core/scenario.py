@@ -434,7 +434,8 @@ def _links(check: _Checker, node: Any, topology: Topology) -> dict[tuple[str, st
 
 
 def _safety(check: _Checker, node: Any) -> SafetyConfig:
-    sec = check.mapping(node, 'safety', (), ('max_tilt', 'min_altitude', 'max_altitude', 'on_crash'))
+    sec = check.mapping(node, 'safety', (), ('max_tilt', 'min_altitude', 'max_altitude', 'on_crash',
+                                             'command_timeout'))
     if sec is None:
         return SafetyConfig()
     default = SafetyConfig()
@@ -444,12 +445,14 @@ def _safety(check: _Checker, node: Any) -> SafetyConfig:
     high = check.number(sec.get('max_altitude', default.max_altitude), 'safety.max_altitude')
     policy = check.choice(sec.get('on_crash', default.on_crash), 'safety.on_crash', ON_CRASH,
                           default.on_crash)
-    if None in (tilt, low, high):
+    timeout = check.number(sec.get('command_timeout', default.command_timeout),
+                           'safety.command_timeout', ge=0.0)
+    if None in (tilt, low, high, timeout):
         return default
     if high <= low:  # type: ignore[operator]
         check.fail('safety.max_altitude', f'must be > safety.min_altitude {low:g} (got {high:g})')
         return default
-    return SafetyConfig(tilt, low, high, policy)  # type: ignore[arg-type]
+    return SafetyConfig(tilt, low, high, policy, timeout)  # type: ignore[arg-type]
 
 
 def _disturbances(check: _Checker, node: Any) -> Disturbances:

@@ -34,6 +34,16 @@ def smoothstep(tau: float) -> np.ndarray:
     return out
 
 
+RESTORE_RAMP = 2.0
+"""[s] a vehicle heard again after a gap (an agent that rejoins) regains its weight, in
+its neighbours' laws and in the leader's centroid, over this"""
+
+
+def ramp_up(elapsed: float, duration: float = RESTORE_RAMP) -> float:
+    """Weight ``elapsed`` [s] into a C⁴ rise from 0 to 1 over ``duration`` [s]."""
+    return float(smoothstep(elapsed / duration)[0])
+
+
 def blend(old: np.ndarray, new: np.ndarray, t: float, start: float, duration: float) -> np.ndarray:
     """Derivative stack of ``old + s((t - start)/duration) (new - old)``.
 

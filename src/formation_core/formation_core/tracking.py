@@ -61,7 +61,7 @@ def centroid_reference(sample: np.ndarray, lam: float, mode: str) -> tuple[np.nd
 
 
 def centroid_input(mode: str, w_centroid: np.ndarray, w_reference: np.ndarray,
-                   w_reference_rate: np.ndarray, n_agents: int, k: float,
+                   w_reference_rate: np.ndarray, n_agents: float, k: float,
                    saturation: float) -> np.ndarray:
     """The leader's injected term (2,) [m/s⁴] of the two paper modes.
 

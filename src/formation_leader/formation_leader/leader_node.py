@@ -36,6 +36,7 @@ from formation_core.control import consensus_variables
 from formation_core.formation import FormationError, OffsetSchedule, ShapeChange
 from formation_core.reference import BlendedReference
 from formation_core.scenario import ScenarioError, parse_formation, parse_reference
+from formation_core.smooth import RESTORE_RAMP, ramp_up
 from formation_core.tracking import MODES, centroid_input, centroid_reference
 from formation_interfaces.msg import CentroidInput, Event, FormationChange, VehicleStates
 from formation_interfaces.srv import SetFormation, SetReference
@@ -80,6 +81,10 @@ class LeaderNode(Node):
         self.period_ns = int(round(1e9 / p['control_rate']))
         self.last_tick = -1
         self.changes = 0
+        self.heard: dict[int, int] = {}
+        """vehicle row -> the last tick it flew the formation"""
+        self.back: dict[int, int] = {}
+        """vehicle row -> the tick it came back (while its weight ramps up)"""
 
         self.reference_pub = self.create_publisher(PoseStamped, topics.REFERENCE, qos.LATCHED)
         self.centroid_pub = self.create_publisher(
@@ -113,13 +118,35 @@ class LeaderNode(Node):
         t = tick * self.period_ns * 1e-9
         chain, _ = self.shape.chain(t, self.gains.lam)
         w = consensus_variables(view.states[index], chain, self.gains.lam, self.gravity).w
-        self.publish(tick, w[ok])
+        self.publish(tick, w[ok], self.weights(tick, ok)[ok])
 
-    def publish(self, tick: int, w: np.ndarray) -> None:
-        """The messages of ``tick`` from the w (M, 2) of the M vehicles flying the formation."""
+    def weights(self, tick: int, ok: np.ndarray) -> np.ndarray:
+        """Each vehicle's weight in the centroid: 1, or rising over RESTORE_RAMP after it is
+        back in the formation (a rejoined agent), so that u_CM does not jump."""
+        out = np.ones(len(ok))
+        for i in np.nonzero(ok)[0]:
+            last = self.heard.get(i)
+            if last is not None and last < tick - 1:
+                self.back[i] = tick
+            self.heard[i] = tick
+            if i in self.back:
+                elapsed = (tick - self.back[i]) * self.period_ns * 1e-9
+                if elapsed >= RESTORE_RAMP:
+                    del self.back[i]
+                else:
+                    out[i] = ramp_up(elapsed)
+        return out
+
+    def publish(self, tick: int, w: np.ndarray, weights: np.ndarray) -> None:
+        """The messages of ``tick`` from the w (M, 2) of the M vehicles flying the formation
+        and their weights (M,) in the centroid."""
         ns = tick * self.period_ns
         sample = self.reference.sample(ns * 1e-9)
-        w_cm = w.mean(axis=0)
+        if (weights == 1.0).all():
+            w_cm, count = w.mean(axis=0), len(w)
+        else:
+            count = float(weights.sum())
+            w_cm = (weights[:, None] * w).sum(axis=0) / count
         if self.mode == 'consensus':
             # the pinning reference of the tick the leader agent applies this at
             w_ref, w_ref_rate = centroid_reference(
@@ -127,7 +154,7 @@ class LeaderNode(Node):
             u_cm = np.zeros(2)
         else:
             w_ref, w_ref_rate = centroid_reference(sample, self.gains.lam, self.mode)
-            u_cm = centroid_input(self.mode, w_cm, w_ref, w_ref_rate, len(w),
+            u_cm = centroid_input(self.mode, w_cm, w_ref, w_ref_rate, count,
                                   self.gains.centroid_k, self.gains.centroid_saturation)
         self.centroid_pub.publish(centroid_message(self.mode, u_cm, w_cm, w_ref, w_ref_rate,
                                                    self.gains.centroid_saturation, ns))

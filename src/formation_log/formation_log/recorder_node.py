@@ -10,18 +10,23 @@ local only when all publishers offer it, so a late subscription still gets the
 publishers' history. ``log_time`` is the receive time on the node's clock: wall time,
 as rosbag2 records by default (simulation time under ``use_sim_time``); the messages'
 header stamps carry simulation time. The file is finalized on every exit path but SIGKILL;
-see ``formation recover`` for that one.
+see ``formation recover`` for that one. It stops recording on its own, finalizing the
+file, when the disk would no longer hold the rest of a chunk and the summary
+(:func:`disk_reserve`), or when a write fails: exit code 4, and `formation fly` stops the
+flight.
 """
 
 from __future__ import annotations
 
 import json
+import shutil
 from functools import partial
 from pathlib import Path
 
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.task import Future
 
 from formation_log.definitions import message_class
 from formation_log.writer import RunLogWriter
@@ -59,6 +64,9 @@ class RecorderNode(Node):
         self.writer: RunLogWriter | None = None
         self.recorded: dict[str, object] = {}
         self.unknown_types: set[str] = set()
+        self.reserve = disk_reserve(self.chunk_size)
+        self.done = Future()
+        """completed (with an exit code) when the recorder must stop on its own: disk full"""
         self.discovery = self.create_timer(p['discovery_period'], self.discover,
                                            clock=Clock(clock_type=ClockType.STEADY_TIME))
 
@@ -77,6 +85,11 @@ class RecorderNode(Node):
 
     def discover(self) -> None:
         if self.writer is None:
+            return
+        free = shutil.disk_usage(self.output.parent).free
+        if free < self.reserve:
+            self.stop(f'only {free / 2 ** 20:.2f} MiB left on the disk of {self.output} (keeps '
+                      f'{self.reserve / 2 ** 20:.2f} MiB to finalize the file)')
             return
         for topic, types in self.get_topic_names_and_types():
             if topic in self.recorded or not self.wanted(topic) or not types:
@@ -99,13 +112,40 @@ class RecorderNode(Node):
             self.get_logger().info(f'recording {topic} [{type_name}]')
 
     def on_message(self, topic: str, data: bytes) -> None:
-        self.writer.write(topic, data, self.get_clock().now().nanoseconds)
+        if self.writer is None:
+            return
+        try:
+            self.writer.write(topic, data, self.get_clock().now().nanoseconds)
+        except OSError as exc:
+            self.stop(f'writing {self.output} failed: {exc.strerror or exc}')
+
+    def stop(self, why: str) -> None:
+        """Stop recording: finalize what was recorded (if the disk allows) and end the
+        process with exit code 4, which makes `formation fly` stop the flight."""
+        self.get_logger().error(f'recording stopped: {why}')
+        writer, self.writer = self.writer, None
+        try:
+            writer.close()
+            self.get_logger().error(f'closed {self.output}: {writer.message_count} messages kept')
+        except OSError as exc:
+            self.get_logger().error(f'{self.output} could not be finalized ({exc.strerror or exc}): '
+                                    '`formation recover` gets back its complete chunks')
+        if not self.done.done():
+            self.done.set_result(DISK_FULL_EXIT)
 
     def destroy_node(self) -> None:
         if self.writer is not None:
             self.writer.close()
             self.get_logger().info(f'closed {self.output}: {self.writer.message_count} messages')
         super().destroy_node()
+
+
+DISK_FULL_EXIT = 4
+
+
+def disk_reserve(chunk_size: int) -> int:
+    """Free bytes the recorder keeps to finalize its file: a few chunks and the summary."""
+    return 4 * chunk_size + (1 << 20)
 
 
 def make_recorder() -> RecorderNode:

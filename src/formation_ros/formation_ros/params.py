@@ -92,6 +92,7 @@ SIM = VEHICLE + TIMING + (
     Spec('command_timeout', 2.0, 'an agent silent this long is declared lost and its vehicle '
                                  'flies the failsafe (lockstep: wall time waiting on a tick; '
                                  'free-running: simulation time) [s]; 0: never', 0.0, 1e6),
+    Spec('rejoin', True, 'a lost agent heard again flies its vehicle again (else it is ignored)'),
     Spec('failsafe.hold_time', 2.0, 'failsafe: hover in place this long before landing [s]',
          0.0, 1e6),
     Spec('failsafe.descent_rate', 0.3, 'failsafe: landing speed [m/s]', 1e-3, 10.0),
@@ -263,7 +264,8 @@ def scenario_params(scenario: Scenario, lockstep: bool = True, rate: float = 0.0
 def _disturbance_values(scenario: Scenario) -> dict[str, Any]:
     noise, wind, safety = scenario.disturbances.noise, scenario.disturbances.wind, scenario.safety
     return {'safety.max_tilt': safety.max_tilt, 'safety.min_altitude': safety.min_altitude,
-            'safety.max_altitude': safety.max_altitude, 'safety.on_crash': safety.on_crash,'seed': scenario.seed, 'noise.position': noise.position, 'noise.velocity': noise.velocity,
+            'safety.max_altitude': safety.max_altitude, 'safety.on_crash': safety.on_crash,
+            'command_timeout': safety.command_timeout,'seed': scenario.seed, 'noise.position': noise.position, 'noise.velocity': noise.velocity,
             'noise.attitude': noise.attitude, 'noise.angular_velocity': noise.angular_velocity,
             'wind.mean': [float(v) for v in wind.mean], 'wind.gust_std': wind.gust_std,
             'wind.gust_time': wind.gust_time, 'wind.drag': wind.drag}

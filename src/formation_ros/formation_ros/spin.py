@@ -18,7 +18,8 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 
-ACK_TIMEOUT = Duration(seconds=2.0)
+ACK_TIMEOUT = Duration(seconds=10.0)
+"""longest wait, at a normal end, for subscribers (the recorder) to acknowledge the last samples"""
 SPIN_SLICE = 1.0
 """[s] longest wait of one spin_once; the loop wakes on every event anyway"""
 

@@ -23,7 +23,9 @@ free-running: simulation time) is declared lost at the current tick: an ``agent_
 event, status FAILSAFE in the broadcast from the next tick on (its neighbours drop the
 edge), and the simulator flies it itself with :mod:`formation_core.failsafe` (hold, then
 land). Lockstep then stops waiting for it, so the run goes on, deterministically from
-that tick. Later commands of a lost agent are ignored (reported once).
+that tick. A lost agent that is heard again (``rejoin: true``, e.g. respawned) flies its
+vehicle again from the next tick's broadcast on; otherwise its later commands are
+ignored (reported once).
 """
 
 from __future__ import annotations
@@ -122,6 +124,8 @@ class SimNode(Node):
         """tick at which each vehicle was declared lost, -1 while its agent flies it"""
         self.hold = np.zeros((n, 3))
         self.ignored_reported = np.zeros(n, dtype=bool)
+        self.rejoin: bool = p['rejoin']
+        self.rejoining = np.zeros(n, dtype=bool)
         if p['safety.on_crash'] not in ON_CRASH:
             raise ValueError(f'parameter safety.on_crash: must be continue or abort '
                              f'(got {p["safety.on_crash"]!r})')
@@ -194,7 +198,9 @@ class SimNode(Node):
         ns, thrust, torque = parse_wrench(data)
         tick = int(round(ns / self.period_ns))
         if self.loss_tick[index] >= 0:
-            if not self.ignored_reported[index]:
+            if self.rejoin and not self.crashed[index]:
+                self.rejoining[index] = True  # flies again from the next broadcast on
+            elif not self.ignored_reported[index]:
                 self.ignored_reported[index] = True
                 self.emit(Event.WARN, 'command_from_lost_agent', self.agents[index],
                           f'command of tick {tick} ignored: declared lost at tick '
@@ -291,6 +297,7 @@ class SimNode(Node):
         self.state = self.multirotor.step(self.state, Wrench(self.thrust, self.torque),
                                           self.control_dt, self.disturbances.wind_force())
         self.tick += 1
+        self.readmit()
         self.state[self.crashed] = self.wreck[self.crashed]
         crashes = self.check_envelope()
         self.publish_tick()
@@ -300,6 +307,18 @@ class SimNode(Node):
             self.finish(code=3)
             return False
         return True
+
+    def readmit(self) -> None:
+        """Lost agents heard again fly their vehicles from this tick's broadcast on (OK
+        status: neighbours restore the edge; lockstep waits for them again)."""
+        for i in np.nonzero(self.rejoining)[0]:
+            self.rejoining[i] = False
+            self.emit(Event.INFO, 'agent_rejoined', self.agents[i],
+                      f'heard again; flies its vehicle from tick {self.tick} on (lost at tick '
+                      f'{self.loss_tick[i]})')
+            self.loss_tick[i] = -1
+            self.status[i] = VehicleStates.STATUS_OK
+            self.last_command_tick[i] = self.tick
 
     def check_envelope(self) -> list[str]:
         """Mark every vehicle that left the safe envelope crashed; returns their names."""

@@ -41,9 +41,10 @@ class RunData:
     offsets: np.ndarray
     """(T, N, 2) [m] the desired shape d_i(t) (the scenario's, then any logged shape change)"""
     flying: np.ndarray
-    """(T, N) bool: the vehicle flies the formation (false once its agent was declared lost)"""
+    """(T, N) bool: the vehicle flies the formation (false while its agent is lost and
+    once it crashed)"""
     losses: dict[str, float]
-    """agent -> simulation time at which it was declared lost [s]"""
+    """agent -> simulation time at which it was first declared lost or crashed [s]"""
 
 
 def scenario_of(path: Path, summary: LogSummary) -> Scenario:
@@ -58,8 +59,11 @@ def scenario_of(path: Path, summary: LogSummary) -> Scenario:
         raise LogError(str(exc)) from None
 
 
-def _aligned(series, topics_by_agent: list[str], stamps: np.ndarray, columns: slice):
-    """Values of each agent's topic at the given stamps (T, N, K), or None if any is missing."""
+def _aligned(series, topics_by_agent: list[str], stamps: np.ndarray, columns: slice,
+             gaps: bool = False):
+    """Values of each agent's topic at the given stamps (T, N, K), or None if a topic is
+    missing or lacks a stamp; with ``gaps`` a lacking stamp is NaN instead (commands of
+    an agent that was lost for a while)."""
     out = []
     for topic in topics_by_agent:
         s = series.get(topic)
@@ -67,9 +71,12 @@ def _aligned(series, topics_by_agent: list[str], stamps: np.ndarray, columns: sl
             return None
         idx = np.searchsorted(s.stamps, stamps)
         idx = np.clip(idx, 0, len(s.stamps) - 1)
-        if not np.array_equal(s.stamps[idx], stamps):
+        found = s.stamps[idx] == stamps
+        if not found.all() and not gaps:
             return None
-        out.append(s.values[idx, columns])
+        values = s.values[idx, columns].astype(float)
+        values[~found] = np.nan
+        out.append(values)
     return np.stack(out, axis=1)
 
 
@@ -89,7 +96,7 @@ def load_run(path: str | Path) -> RunData:
         raise LogError(f'{path}: fewer than two odometry samples common to every agent')
     pose = _aligned(series, odom_topics, stamps, slice(0, 7))
     twist = _aligned(series, odom_topics, stamps, slice(43, 49))
-    cmd = _aligned(series, [f'/{a}/cmd' for a in scenario.agents], stamps, slice(0, 6))
+    cmd = _aligned(series, [f'/{a}/cmd' for a in scenario.agents], stamps, slice(0, 6), gaps=True)
     states = np.empty(pose.shape[:2] + (13,))
     states[..., 0:3], states[..., 6:10], states[..., 10:13] = pose[..., 0:3], pose[..., 3:7], twist[..., 3:6]
     states[..., 3:6] = np.einsum('tnij,tnj->tni', quat_to_matrix(pose[..., 3:7]), twist[..., 0:3])
@@ -118,14 +125,20 @@ def load_run(path: str | Path) -> RunData:
 
 
 def _flying(path: Path, scenario: Scenario, times: np.ndarray) -> dict:
-    """Which vehicles fly the formation when, from the log's agent_lost events."""
+    """Which vehicles fly the formation when, from the log's agent_lost, agent_rejoined
+    and vehicle_crashed events."""
     losses: dict[str, float] = {}
-    for _, msg in deserialize_all(path, ['/formation/events']).get('/formation/events', []):
-        if msg.kind == 'agent_lost' and msg.agent in scenario.agents:
-            losses.setdefault(msg.agent, msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9)
     flying = np.ones((len(times), scenario.n_agents), dtype=bool)
-    for agent, at in losses.items():
-        flying[times > at + 1e-9, scenario.index(agent)] = False
+    for _, msg in deserialize_all(path, ['/formation/events']).get('/formation/events', []):
+        if msg.agent not in scenario.agents:
+            continue
+        at = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+        column = scenario.index(msg.agent)
+        if msg.kind in ('agent_lost', 'vehicle_crashed'):
+            losses.setdefault(msg.agent, at)
+            flying[times > at + 1e-9, column] = False
+        elif msg.kind == 'agent_rejoined':
+            flying[times >= at - 1e-9, column] = True
     return {'flying': flying, 'losses': losses}
 
 
@@ -244,9 +257,10 @@ def compute_metrics(run: RunData, settle_from: float | None = None) -> dict:
     if run.thrust is not None:
         dt = np.diff(t).mean()
         hover = sc.vehicle.hover_thrust
-        m.update({'thrust_deviation_rms_n': float(np.sqrt(((run.thrust - hover) ** 2).mean())),
-                  'torque_rms_nm': float(np.sqrt((run.torque ** 2).sum(axis=2).mean())),
-                  'control_effort_n2s': float((((run.thrust - hover) ** 2).sum(axis=1) * dt).sum())})
+        # commands missing while an agent was lost are NaN: left out
+        m.update({'thrust_deviation_rms_n': float(np.sqrt(np.nanmean((run.thrust - hover) ** 2))),
+                  'torque_rms_nm': float(np.sqrt(np.nanmean((run.torque ** 2).sum(axis=2)))),
+                  'control_effort_n2s': float((np.nansum((run.thrust - hover) ** 2, axis=1) * dt).sum())})
     else:
         m.update({'thrust_deviation_rms_n': None, 'torque_rms_nm': None, 'control_effort_n2s': None})
     return m

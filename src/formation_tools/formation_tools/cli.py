@@ -79,7 +79,7 @@ def cmd_fly(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else Path('runs') / time.strftime('%Y%m%d-%H%M%S')
     options = FlyOptions(out_dir=out, rate=args.rate or 0.0, realtime=args.realtime,
                          domain=args.domain, ready_timeout=args.ready_timeout,
-                         on_node_exit=args.on_node_exit)
+                         on_node_exit=args.on_node_exit, respawn=args.respawn)
     try:
         code = fly(scenario, options)
     except FlyError as exc:
@@ -195,6 +195,8 @@ def build_parser() -> argparse.ArgumentParser:
     fl.add_argument('--on-node-exit', choices=('continue', 'abort'), default='continue',
                     help='an agent or the leader exiting mid-flight: continue (its vehicle flies '
                          'the failsafe, docs/faults.md) or abort the run (default: continue)')
+    fl.add_argument('--respawn', action='store_true',
+                    help='restart an agent process that exits mid-flight; it rejoins the formation')
     fl.set_defaults(func=cmd_fly)
 
     rec = sub.add_parser('recover', help='finalize what an unfinished (killed) MCAP file holds')

@@ -12,6 +12,7 @@ from __future__ import annotations
 import fcntl
 import json
 import os
+import shutil
 import signal
 import sys
 import time
@@ -28,6 +29,7 @@ from std_srvs.srv import Trigger
 from formation_core.formation import formation_errors
 from formation_core.scenario import Scenario
 from formation_interfaces.msg import Event
+from formation_log.recorder_node import disk_reserve
 from formation_ros import params as P
 from formation_ros import qos, topics
 from formation_tools import processes
@@ -57,6 +59,8 @@ class FlyOptions:
     on_node_exit: str = 'continue'
     """an agent or leader process that exits mid-flight: 'continue' (the simulator flies
     its vehicle's failsafe, the rest go on) or 'abort' (stop the run)"""
+    respawn: bool = False
+    """with 'continue': start an agent that exited again; it rejoins when it is heard"""
 
 
 class DomainLock:
@@ -99,11 +103,6 @@ def recorded_topics(scenario: Scenario) -> list[str]:
     return out
 
 
-RECORDER_NICENESS = 5
-"""The recorder yields the CPU to the control loop (nothing waits on it; its reliable
-subscriptions keep every sample), which cuts free-running deadline misses."""
-
-
 def _children(scenario: Scenario, run_dir: Path, params_path: Path, meta_path: Path,
               use_sim_time: bool) -> list[processes.Child]:
     logs = run_dir / 'logs'
@@ -113,8 +112,7 @@ def _children(scenario: Scenario, run_dir: Path, params_path: Path, meta_path: P
         'ros2', 'run', 'formation_log', 'recorder', '--ros-args', '-p',
         f'output:={run_dir / "run.mcap"}', '-p', f'metadata_file:={meta_path}',
         '-p', f'compression:={scenario.logging.compression}',
-        '-p', f'chunk_size:={scenario.logging.chunk_size}'], logs / 'recorder.log',
-        niceness=RECORDER_NICENESS)]
+        '-p', f'chunk_size:={scenario.logging.chunk_size}'], logs / 'recorder.log')]
     kids.append(processes.Child('/sim', ['ros2', 'run', 'formation_sim', 'sim', '--ros-args',
                                          *common], logs / 'sim.log'))
     if scenario.leader is not None:
@@ -226,6 +224,10 @@ def fly(scenario: Scenario, options: FlyOptions) -> int:
         probe.unlink()
     except OSError as exc:
         raise FlyError(f'output directory {run_dir}: not writable ({exc.strerror or exc})') from None
+    free, needed = shutil.disk_usage(run_dir).free, disk_reserve(scenario.logging.chunk_size) + (1 << 20)
+    if free < needed:
+        raise FlyError(f'output directory {run_dir}: only {free / 2 ** 20:.2f} MiB free, the log needs '
+                       f'at least {needed / 2 ** 20:.2f} MiB to start')
     lockstep = not options.realtime
     rate = options.rate if options.rate > 0 else (1.0 if options.realtime else 0.0)
     params_path = run_dir / 'params.yaml'
@@ -271,7 +273,7 @@ def fly(scenario: Scenario, options: FlyOptions) -> int:
             if not observer.start_simulator(options.ready_timeout):
                 failure = 'the simulator did not accept ~/start'
         if not failure and not stop_request:
-            failure = _watch_flight(observer, scenario, children, options, stop_request)
+            failure = _watch_flight(observer, scenario, children, options, stop_request, env)
     finally:
         sim = next(c for c in children if c.name == '/sim')
         others = [c for c in children if c.name not in ('/sim', '/recorder')]
@@ -320,7 +322,7 @@ def _wait_ready(observer: _Observer, scenario: Scenario, children: list[processe
 
 
 def _watch_flight(observer: _Observer, scenario: Scenario, children: list[processes.Child],
-                  options: FlyOptions, stop_request: list[str]) -> str:
+                  options: FlyOptions, stop_request: list[str], env: dict[str, str]) -> str:
     sim = next(c for c in children if c.name == '/sim')
     progress = _Progress(scenario)
     last_tick, last_change = -1, time.monotonic()
@@ -343,6 +345,13 @@ def _watch_flight(observer: _Observer, scenario: Scenario, children: list[proces
                 return 'node died during the flight: ' + what
             print(f'\nformation fly: node exited during the flight: {what}; going on '
                   '(--on-node-exit continue)', file=sys.stderr, flush=True)
+            if options.respawn and child.name.endswith('/agent'):
+                lives = sum(1 for c in children if c.name == child.name)
+                again = processes.Child(child.name, child.argv,
+                                        child.log_path.with_name(f'{child.log_path.stem}.{lives}.log'))
+                children.append(processes.start(again, env))
+                print(f'formation fly: respawned {child.name} (log: {again.log_path})',
+                      file=sys.stderr, flush=True)
         if time.monotonic() - last_change > options.stall_timeout:
             waiting = ''
             if observer.health is not None:

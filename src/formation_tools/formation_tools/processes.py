@@ -28,8 +28,6 @@ class Child:
     log: IO[bytes] | None = field(default=None, repr=False)
     stop_signal: str = ''
     """the signal that finally stopped it, empty if it exited on its own"""
-    niceness: int = 0
-    """added to the scheduling niceness of the process (``os.nice``)"""
 
     @property
     def pid(self) -> int:
@@ -43,11 +41,9 @@ def start(child: Child, env: dict[str, str]) -> Child:
     """Start ``child`` in a new session (own process group), output to its log."""
     child.log_path.parent.mkdir(parents=True, exist_ok=True)
     child.log = open(child.log_path, 'wb')
-    niceness = child.niceness
     child.process = subprocess.Popen(child.argv, env=env, stdin=subprocess.DEVNULL,
                                      stdout=child.log, stderr=subprocess.STDOUT,
-                                     start_new_session=True,
-                                     preexec_fn=(lambda: os.nice(niceness)) if niceness else None)
+                                     start_new_session=True)
     return child
 
 
