@@ -70,7 +70,9 @@ done
 stamp="$ws/install/.formation-build-stamp"
 changed=""
 if [ -f "$stamp" ]; then
-  changed="$(find "$root/src" "$ws/colcon_defaults.yaml" -newer "$stamp" -print -quit 2>/dev/null)"
+  # bytecode caches appear in src/ through the symlink install whenever Python runs: not a change
+  changed="$(find "$root/src" "$ws/colcon_defaults.yaml" -name __pycache__ -prune \
+             -o -newer "$stamp" -print -quit 2>/dev/null)"
 fi
 if [ ! -f "$stamp" ] || [ -n "$changed" ]; then
   step "colcon: building ros2_ws (packages in src/)"
