@@ -1,6 +1,10 @@
 """Control laws against the theory of the paper (with the errata applied)."""
 
+import subprocess
+import sys
+
 import numpy as np
+import pytest
 import yaml
 
 from formation_core.control import (ControlGains, attitude_state, commands, consensus_variables,
@@ -137,3 +141,44 @@ def test_yaw_consensus_agrees(cyclic_data):
     *_, last = Engine(scenario).run()
     yaw = attitude_state(last.states).euler[:, 2]
     assert np.ptp(yaw) < 1e-4
+
+
+@pytest.mark.parametrize('kernels', ['loops', 'compiled'])
+def test_control_kernels_equal_the_numpy_reference(kernels):
+    """Tilted, yawing, spinning vehicles and commands that saturate some torques."""
+    rng = np.random.default_rng(7)
+    n = 50
+    states = np.zeros((n, 13))
+    states[:, :6] = rng.normal(size=(n, 6))
+    euler = rng.uniform(-0.6, 0.6, size=(n, 3)) * np.array([1.0, 1.0, 5.0])
+    states[:, 6:10] = euler_to_quat(euler)
+    states[:, 10:13] = rng.normal(scale=2.0, size=(n, 3))
+    states[:5, 10:13] *= 100.0  # gyroscopic torques beyond the limits
+    u_bar, offset_rate = rng.normal(size=(n, 2)), rng.normal(size=(n, 2))
+    yaw_term, altitude = rng.normal(size=n), rng.uniform(0.5, 2.0, size=n)
+    gains = ControlGains(lam=1.3, altitude_a1=0.12, altitude_a2=0.1, yaw_damping=1.5,
+                         centroid_k=0.5, centroid_saturation=1.0)
+    params = VehicleParams()
+    fast, slow = attitude_state(states, kernels), attitude_state(states, 'numpy')
+    for field in ('euler', 'euler_rate', 'tilt', 'tilt_rate', 'body_tilt', 'body_tilt_rate'):
+        np.testing.assert_allclose(getattr(fast, field), getattr(slow, field), rtol=1e-12, atol=1e-14)
+    for rate in (offset_rate, None):
+        thrust, torque = commands(states, u_bar, rate, yaw_term, altitude, gains, params,
+                                  kernels=kernels)
+        thrust_ref, torque_ref = commands(states, u_bar, rate, yaw_term, altitude, gains, params,
+                                          kernels='numpy')
+        np.testing.assert_allclose(thrust, thrust_ref, rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(torque, torque_ref, rtol=1e-12, atol=1e-15)
+        saturated = np.abs(torque_ref) >= np.asarray(params.max_torque)
+        assert saturated.any() and (~saturated).any()
+
+
+def test_light_kernels_never_load_numba():
+    """What the nodes use: a node must not pay numba's import in the middle of a run."""
+    probe = ('import sys, numpy as np\n'
+             'from formation_core.control import attitude_state\n'
+             'attitude_state(np.tile(np.eye(1, 13, 9), (40, 1)), "light")\n'
+             'attitude_state(np.tile(np.eye(1, 13, 9), (3, 1)), "light")\n'
+             'assert "numba" not in sys.modules\n')
+    done = subprocess.run([sys.executable, '-c', probe], capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0, done.stderr

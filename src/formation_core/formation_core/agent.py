@@ -9,12 +9,12 @@ any other agent is refused, so locality holds by construction.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 
-from formation_core.control import (ControlGains, attitude_state, commands, consensus_variables,
-                                    disagreement, observe_disturbance)
+from formation_core.control import (AttitudeState, ControlGains, attitude_state, commands,
+                                    consensus_variables, disagreement, observe_disturbance)
 from formation_core.dynamics import VehicleParams
 from formation_core.formation import OffsetSchedule, ShapeChange
 from formation_core.graph import phase_index
@@ -167,7 +167,7 @@ class AgentController:
         selected = [0] + [i + 1 for i in present]
         offset_chain = offset_chain[selected]
         offset_rate = None if offset_rate is None else offset_rate[selected]
-        att = attitude_state(rows)
+        att = attitude_state(rows, 'light')  # an agent's few rows: never numba (KERNELS)
         shared = consensus_variables(rows, offset_chain, cfg.gains.lam, cfg.vehicle.gravity, att)
         # edges of this phase: the neighbours with a non-zero weight now
         active = [row for row, i in enumerate(present, start=1) if weights[i] > 0.0]
@@ -203,7 +203,10 @@ class AgentController:
             u_bar = u_bar.copy()
             u_bar[:1] = u_bar[:1] - self._estimate
             self._own = (tick, shared.w[:1], u_bar[:1])
-        # the law is evaluated for every row (vectorised, as cheap as one); row 0 is ours
-        thrust, torque = commands(rows, u_bar, offset_rate, yaw_term,
-                                  np.full(len(rows), cfg.altitude), cfg.gains, cfg.vehicle, att)
+        # only our own row (0) is flown
+        own_attitude = AttitudeState(*(np.ascontiguousarray(getattr(att, f.name)[:1])
+                                       for f in fields(att)))
+        thrust, torque = commands(rows[:1], u_bar[:1], None if offset_rate is None else offset_rate[:1],
+                                  yaw_term[:1], np.array([cfg.altitude]), cfg.gains, cfg.vehicle,
+                                  own_attitude, 'light')
         return float(thrust[0]), torque[0]

@@ -27,9 +27,11 @@ Per agent i (errata 1-3 applied):
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
+from formation_core import control_kernels
 from formation_core.conventions import PITCH_TO_X_SIGN, ROLL_TO_Y_SIGN
 from formation_core.dynamics import ANGULAR_VELOCITY, POSITION, QUATERNION, VELOCITY, VehicleParams
 from formation_core.rotation import (euler_rate_matrix, euler_rate_matrix_derivative,
@@ -99,8 +101,49 @@ def _yaw_rotation(yaw: np.ndarray) -> np.ndarray:
     return out
 
 
-def attitude_state(states: np.ndarray) -> AttitudeState:
-    """Attitude quantities of states ``(N, 13)``."""
+KERNELS = ('auto', 'light', 'numpy', 'loops', 'compiled')
+"""How :func:`attitude_state` and :func:`commands` evaluate the law (same equations):
+``numpy`` vectorised (the reference); ``loops`` plain Python per vehicle
+(:mod:`formation_core.control_kernels`); ``compiled`` those loops under numba
+(:mod:`formation_core.fast_control`); ``light`` loops up to ``FEW_ROWS`` vehicles, numpy
+above, never importing numba (the nodes: an agent evaluates its own row and its
+neighbours'); ``auto`` loops up to ``FEW_ROWS``, compiled above (numpy without numba)."""
+
+FEW_ROWS = 8
+"""Up to this many vehicles the plain loops beat numpy's fixed per-call cost."""
+
+
+@lru_cache(maxsize=1)
+def _compiled():
+    """:mod:`formation_core.fast_control`, imported on first use (numba costs a process
+    ~0.3 s and ~90 MB), or None without numba."""
+    try:
+        from formation_core import fast_control
+    except ImportError:
+        return None
+    return fast_control
+
+
+def _backend(n: int, kernels: str):
+    """The kernel module for ``n`` vehicles under ``kernels``, or None for numpy."""
+    if kernels == 'numpy':
+        return None
+    if kernels == 'loops' or (kernels in ('auto', 'light') and n <= FEW_ROWS):
+        return control_kernels
+    if kernels in ('auto', 'compiled'):
+        return _compiled()
+    if kernels == 'light':
+        return None
+    raise ValueError(f'kernels: must be one of {", ".join(KERNELS)} (got {kernels!r})')
+
+
+def attitude_state(states: np.ndarray, kernels: str = 'auto') -> AttitudeState:
+    """Attitude quantities of states ``(N, 13)``; ``kernels``: see :data:`KERNELS`."""
+    backend = _backend(len(states), kernels)
+    if backend is not None:
+        euler, euler_rate = backend.attitude(np.ascontiguousarray(states, dtype=float))
+        return AttitudeState(euler, euler_rate, *backend.tilt_chain(
+            euler, euler_rate, float(_SIGNS[0]), float(_SIGNS[1])))
     euler = quat_to_euler(states[:, QUATERNION])
     euler_rate = np.einsum('nij,nj->ni', euler_rate_matrix(euler), states[:, ANGULAR_VELOCITY])
     body_tilt = _SIGNS * euler[:, [1, 0]]
@@ -153,7 +196,8 @@ def disagreement(own: ConsensusVariables, neighbours: ConsensusVariables,
 def commands(states: np.ndarray, u_bar: np.ndarray, offset_rate: np.ndarray | None,
              yaw_term: np.ndarray, altitude_ref: np.ndarray, gains: ControlGains,
              params: VehicleParams,
-             attitude: AttitudeState | None = None) -> tuple[np.ndarray, np.ndarray]:
+             attitude: AttitudeState | None = None,
+             kernels: str = 'auto') -> tuple[np.ndarray, np.ndarray]:
     """Thrust ``(N,)`` [N] and body torques ``(N, 3)`` [N·m] of N agents.
 
     ``u_bar (N, 2)`` is the commanded ``ẇ_i`` [m/s⁴] (the paper's ``-Σ a_ij (w_i - w_j)
@@ -161,8 +205,19 @@ def commands(states: np.ndarray, u_bar: np.ndarray, offset_rate: np.ndarray | No
     time derivative of the offset chain while the shape changes (None: fixed shape);
     ``yaw_term (N,)`` the yaw neighbour sum of :func:`disagreement`; ``altitude_ref (N,)``
     z^d [m]. Torques are clipped to ``params.max_torque``, thrust to ``[0, params.max_thrust]``.
+    ``kernels``: see :data:`KERNELS`.
     """
-    att = attitude_state(states) if attitude is None else attitude
+    att = attitude_state(states, kernels) if attitude is None else attitude
+    backend = _backend(len(states), kernels)
+    if backend is not None:
+        rate = np.zeros_like(u_bar) if offset_rate is None else offset_rate
+        return backend.commands(np.ascontiguousarray(states, dtype=float),
+                              np.ascontiguousarray(u_bar, dtype=float),
+                              np.ascontiguousarray(rate, dtype=float),
+                              np.ascontiguousarray(yaw_term, dtype=float),
+                              np.ascontiguousarray(altitude_ref, dtype=float), att.euler,
+                              att.euler_rate, att.tilt, att.tilt_rate, att.body_tilt,
+                              att.body_tilt_rate, _constants(gains, params))
     lam, g = gains.lam, params.gravity
     euler, euler_rate = att.euler, att.euler_rate
     roll, pitch, yaw_rate = euler[:, 0], euler[:, 1], euler_rate[:, 2]
@@ -193,6 +248,14 @@ def commands(states: np.ndarray, u_bar: np.ndarray, offset_rate: np.ndarray | No
     torque = linearizing_torque(states, euler, euler_rate, euler_accel, params)
     torque = np.clip(torque, -np.asarray(params.max_torque), np.asarray(params.max_torque))
     return thrust, torque
+
+
+@lru_cache(maxsize=16)
+def _constants(gains: ControlGains, params: VehicleParams) -> np.ndarray:
+    """The scalars of :func:`control_kernels.commands`, in its order."""
+    return np.array((gains.lam, params.gravity, params.mass, gains.altitude_a1, gains.altitude_a2,
+                     gains.yaw_damping, params.max_thrust, *params.inertia, *params.max_torque,
+                     _SIGNS[0], _SIGNS[1]), dtype=float)
 
 
 def observe_disturbance(w: np.ndarray, w_previous: np.ndarray | None,

@@ -64,7 +64,7 @@ def failsafe_commands(states: np.ndarray, hold: np.ndarray, elapsed: np.ndarray,
                       params: VehicleParams, config: FailsafeConfig) -> tuple[np.ndarray, np.ndarray]:
     """Thrust (M,) [N] and body torque (M, 3) [N·m] of lost vehicles ``states (M, 13)``."""
     goal, climb = target(hold, elapsed, config)
-    att = attitude_state(states)
+    att = attitude_state(states, 'light')  # runs in the simulator: never loads numba mid-run
     euler, rate = att.euler, att.euler_rate
     g = params.gravity
     kp, kd = POSITION_GAINS

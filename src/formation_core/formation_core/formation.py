@@ -39,6 +39,8 @@ class FormationError(ValueError):
 def centred(offsets: np.ndarray) -> np.ndarray:
     """Offsets ``(N, 2)`` shifted so that their mean is zero."""
     offsets = np.asarray(offsets, dtype=float)
+    if len(offsets) == 0:
+        return offsets  # no agents (an invalid scenario still being checked): nothing to centre
     return offsets - offsets.mean(axis=0)
 
 

@@ -32,7 +32,7 @@ import yaml
 from geometry_msgs.msg import PoseStamped
 from rclpy.node import Node
 
-from formation_core.control import consensus_variables
+from formation_core.control import attitude_state, consensus_variables
 from formation_core.formation import FormationError, OffsetSchedule, ShapeChange
 from formation_core.reference import BlendedReference
 from formation_core.scenario import ScenarioError, parse_formation, parse_reference
@@ -117,7 +117,10 @@ class LeaderNode(Node):
             return
         t = tick * self.period_ns * 1e-9
         chain, _ = self.shape.chain(t, self.gains.lam)
-        w = consensus_variables(view.states[index], chain, self.gains.lam, self.gravity).w
+        states = view.states[index]
+        # 'light': a node never loads numba mid-run (control.KERNELS)
+        w = consensus_variables(states, chain, self.gains.lam, self.gravity,
+                                attitude_state(states, 'light')).w
         self.publish(tick, w[ok], self.weights(tick, ok)[ok])
 
     def weights(self, tick: int, ok: np.ndarray) -> np.ndarray:

@@ -1,0 +1,120 @@
+"""The per-vehicle control kernels of :mod:`formation_core.control`, as explicit loops.
+
+Same equations as the numpy reference (:func:`control.attitude_state` and
+:func:`control.commands` with ``kernels=False``), written out per vehicle. For the two or
+three rows an agent evaluates, numpy's per-call overhead was ~110 µs of its ~150 µs
+tick; these loops take ~30 µs as plain Python, and :mod:`formation_core.fast_control`
+compiles the same functions with numba for large N. A test holds all three within 1e-12.
+
+``constants`` packs the scalars, in this order: λ [1/s], g [m/s²], mass [kg], a1, a2 of
+(20), yaw damping [1/s], max thrust [N], inertia (3) [kg·m²], max torque (3) [N·m], and
+the signs s_θ, s_φ of :mod:`formation_core.conventions` (see ``control._constants``).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+def attitude(states):
+    """ZYX Euler angles (N, 3) [rad] and their rates Φ̇ = H(Φ) ω (N, 3) [rad/s] of
+    states (N, 13)."""
+    # float(): plain Python arithmetic on numpy scalars costs several times more
+    n = states.shape[0]
+    euler = np.empty((n, 3))
+    euler_rate = np.empty((n, 3))
+    for i in range(n):
+        x, y, z, w = float(states[i, 6]), float(states[i, 7]), float(states[i, 8]), float(states[i, 9])
+        roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+        pitch = math.asin(min(1.0, max(-1.0, 2 * (w * y - z * x))))
+        euler[i, 0] = roll
+        euler[i, 1] = pitch
+        euler[i, 2] = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+        sr, cr = math.sin(roll), math.cos(roll)
+        tp, cp = math.tan(pitch), math.cos(pitch)
+        p, q, r = float(states[i, 10]), float(states[i, 11]), float(states[i, 12])
+        euler_rate[i, 0] = p + sr * tp * q + cr * tp * r
+        euler_rate[i, 1] = cr * q - sr * r
+        euler_rate[i, 2] = sr / cp * q + cr / cp * r
+    return euler, euler_rate
+
+
+def tilt_chain(euler, euler_rate, sign_theta, sign_phi):
+    """World tilt β, β̇ and body tilt α, α̇ (each (N, 2)) from Euler angles and rates."""
+    n = euler.shape[0]
+    tilt = np.empty((n, 2))
+    tilt_rate = np.empty((n, 2))
+    body = np.empty((n, 2))
+    body_rate = np.empty((n, 2))
+    for i in range(n):
+        a0, a1 = sign_theta * float(euler[i, 1]), sign_phi * float(euler[i, 0])
+        r0, r1 = sign_theta * float(euler_rate[i, 1]), sign_phi * float(euler_rate[i, 0])
+        yaw, yaw_rate = float(euler[i, 2]), float(euler_rate[i, 2])
+        body[i, 0], body[i, 1], body_rate[i, 0], body_rate[i, 1] = a0, a1, r0, r1
+        c, s = math.cos(yaw), math.sin(yaw)
+        tilt[i, 0] = c * a0 - s * a1
+        tilt[i, 1] = s * a0 + c * a1
+        # β̇ = ψ̇ R S α + R α̇, S = [[0, -1], [1, 0]]
+        tilt_rate[i, 0] = yaw_rate * (c * -a1 - s * a0) + (c * r0 - s * r1)
+        tilt_rate[i, 1] = yaw_rate * (s * -a1 + c * a0) + (s * r0 + c * r1)
+    return tilt, tilt_rate, body, body_rate
+
+
+def commands(states, u_bar, offset_rate, yaw_term, altitude_ref, euler, euler_rate, tilt,
+             tilt_rate, body, body_rate, constants):
+    """Thrust (N,) [N] and body torque (N, 3) [N·m]; the arguments of
+    :func:`control.commands`, ``offset_rate`` zeros for a fixed shape."""
+    lam, g, mass = float(constants[0]), float(constants[1]), float(constants[2])
+    a1, a2, yaw_damping = float(constants[3]), float(constants[4]), float(constants[5])
+    max_thrust = float(constants[6])
+    jx, jy, jz = float(constants[7]), float(constants[8]), float(constants[9])
+    mx, my, mz = float(constants[10]), float(constants[11]), float(constants[12])
+    sign_theta, sign_phi = float(constants[13]), float(constants[14])
+    n = states.shape[0]
+    thrust = np.empty(n)
+    torque = np.empty((n, 3))
+    for i in range(n):
+        roll, pitch, yaw = float(euler[i, 0]), float(euler[i, 1]), float(euler[i, 2])
+        droll, dpitch = float(euler_rate[i, 0]), float(euler_rate[i, 1])
+        yaw_rate = float(euler_rate[i, 2])
+        f = ((mass * g - a1 * float(states[i, 5]) - a2 * (float(states[i, 2]) - float(altitude_ref[i])))
+             / (math.cos(roll) * math.cos(pitch)))
+        thrust[i] = min(max(f, 0.0), max_thrust)
+
+        ta0 = (float(u_bar[i, 0]) + float(offset_rate[i, 0]) - 3.0 * lam * g * float(tilt_rate[i, 0])
+               - 3.0 * lam ** 2 * g * float(tilt[i, 0]) - lam ** 3 * float(states[i, 3])) / g
+        ta1 = (float(u_bar[i, 1]) + float(offset_rate[i, 1]) - 3.0 * lam * g * float(tilt_rate[i, 1])
+               - 3.0 * lam ** 2 * g * float(tilt[i, 1]) - lam ** 3 * float(states[i, 4])) / g
+        yaw_accel = -float(yaw_term[i]) - yaw_damping * yaw_rate
+        c, s = math.cos(yaw), math.sin(yaw)
+        al0, al1 = float(body[i, 0]), float(body[i, 1])
+        ar0, ar1 = float(body_rate[i, 0]), float(body_rate[i, 1])
+        # α̈ = Rᵀ β̈ − ψ̈ S α + ψ̇² α − 2 ψ̇ S α̇, S α = (−α₁, α₀)
+        b0 = (c * ta0 + s * ta1) - yaw_accel * -al1 + yaw_rate ** 2 * al0 - 2.0 * yaw_rate * -ar1
+        b1 = (-s * ta0 + c * ta1) - yaw_accel * al0 + yaw_rate ** 2 * al1 - 2.0 * yaw_rate * ar0
+        e0, e1, e2 = b1 / sign_phi, b0 / sign_theta, yaw_accel
+
+        # (11), corrected: M = ω × J ω + J H⁻¹ (τ̃ − Ḣ ω)
+        p, q, r = float(states[i, 10]), float(states[i, 11]), float(states[i, 12])
+        sr, cr = math.sin(roll), math.cos(roll)
+        sp, cp, tp = math.sin(pitch), math.cos(pitch), math.tan(pitch)
+        sec2 = 1.0 / (cp * cp)
+        hd01 = cr * tp * droll + sr * sec2 * dpitch
+        hd02 = -sr * tp * droll + cr * sec2 * dpitch
+        hd11 = -sr * droll
+        hd12 = -cr * droll
+        hd21 = (cr * droll + sr * tp * dpitch) / cp
+        hd22 = (-sr * droll + cr * tp * dpitch) / cp
+        i0 = e0 - (hd01 * q + hd02 * r)
+        i1 = e1 - (hd11 * q + hd12 * r)
+        i2 = e2 - (hd21 * q + hd22 * r)
+        hx, hy, hz = p * jx, q * jy, r * jz
+        m0 = (q * hz - r * hy) + jx * (i0 - sp * i2)
+        m1 = (r * hx - p * hz) + jy * (cr * i1 + sr * cp * i2)
+        m2 = (p * hy - q * hx) + jz * (-sr * i1 + cr * cp * i2)
+        torque[i, 0] = min(max(m0, -mx), mx)
+        torque[i, 1] = min(max(m1, -my), my)
+        torque[i, 2] = min(max(m2, -mz), mz)
+    return thrust, torque
