@@ -70,9 +70,10 @@ done
 stamp="$ws/install/.formation-build-stamp"
 changed=""
 if [ -f "$stamp" ]; then
-  # bytecode caches appear in src/ through the symlink install whenever Python runs: not a change
+  # Files only: Python and numba write caches into src/ through the symlink install (new
+  # __pycache__ folders also touch their parent folder), which is not a change.
   changed="$(find "$root/src" "$ws/colcon_defaults.yaml" -name __pycache__ -prune \
-             -o -newer "$stamp" -print -quit 2>/dev/null)"
+             -o -type f -newer "$stamp" -print -quit 2>/dev/null)"
 fi
 if [ ! -f "$stamp" ] || [ -n "$changed" ]; then
   step "colcon: building ros2_ws (packages in src/)"
