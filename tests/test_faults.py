@@ -487,3 +487,16 @@ def test_a_full_disk_is_refused_before_the_flight_or_stops_it_keeping_the_log(tm
     assert count > 1000
     run = load_run(run_dir / 'run.mcap')
     assert 5.0 < run.times[-1] < 60.0
+
+
+def test_a_member_heard_again_after_a_gap_ramps_back_in_smoothly():
+    from formation_core.smooth import RESTORE_RAMP, RestoreRamp
+    ramp = RestoreRamp(0.01)
+    assert [ramp.weight('uav3', k) for k in range(5)] == [1.0] * 5  # heard every tick
+    back = 50  # silent for ticks 5..49
+    weights = np.array([ramp.weight('uav3', k) for k in range(back, back + 300)])
+    ramp_ticks = int(round(RESTORE_RAMP / 0.01))
+    assert weights[0] == 0.0 and np.all(np.diff(weights[:ramp_ticks]) > 0.0)
+    assert np.all(weights[ramp_ticks:] == 1.0)
+    assert np.abs(np.diff(weights)).max() < 0.02  # no step: ~1/100 of the rise per tick at most
+    assert ramp.weight('uav2', 400) == 1.0  # first heard: nothing to restore

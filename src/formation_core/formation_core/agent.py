@@ -19,7 +19,7 @@ from formation_core.dynamics import VehicleParams
 from formation_core.formation import OffsetSchedule, ShapeChange
 from formation_core.graph import phase_index
 from formation_core.links import ImpairedNeighbourhood, LinkConfig
-from formation_core.smooth import RESTORE_RAMP, ramp_up
+from formation_core.smooth import RestoreRamp
 from formation_core.tracking import Tracking, consensus_tracking_input, neighbour_rate
 
 
@@ -104,33 +104,12 @@ class AgentController:
                                            config.control_dt, config.seed) \
             if any(link.impaired for link in config.links) else None
         self._previous: dict[str, tuple[int, np.ndarray]] = {}
+        """neighbour -> (tick, its w then) of the last tick it was heard"""
         self._own: tuple[int, np.ndarray, np.ndarray] | None = None
         """(tick, own w, own ū) of the last command (the disturbance observer)"""
         self._estimate = np.zeros((1, 2))
-        self._heard: dict[str, int] = {}
-        """neighbour -> the last tick its data was used"""
-        self._restored: dict[str, int] = {}
-        """neighbour -> the tick its edge came back (while its weight ramps up)"""
-        """neighbour -> (tick, its w then) of the last tick it was heard"""
-
-    def _restoring(self, names: list[str], tick: int) -> np.ndarray:
-        """Weight factor of each active edge: 1, or rising C⁴ from 0 to 1 over
-        RESTORE_RAMP after a neighbour that had gone silent is heard again, so that an
-        edge coming back makes no jump in this agent's command."""
-        factors = np.ones(len(names))
-        for k, name in enumerate(names):
-            last = self._heard.get(name)
-            if last is not None and last < tick - 1:
-                self._restored[name] = tick
-            self._heard[name] = tick
-            since = self._restored.get(name)
-            if since is not None:
-                elapsed = (tick - since) * self.config.control_dt
-                if elapsed >= RESTORE_RAMP:
-                    del self._restored[name]
-                else:
-                    factors[k] = ramp_up(elapsed)
-        return factors
+        self._restore = RestoreRamp(config.control_dt)
+        """each edge's weight factor: ramps back in after its neighbour went silent"""
 
     def change_shape(self, change: ShapeChange) -> None:
         """Follow a formation change; ``change.offsets`` holds own then neighbour rows."""
@@ -173,8 +152,8 @@ class AgentController:
         active = [row for row, i in enumerate(present, start=1) if weights[i] > 0.0]
         senders = np.array(active, dtype=np.intp)
         receivers = np.zeros(len(active), dtype=np.intp)
-        edge_weights = weights[[present[row - 1] for row in active]] \
-            * self._restoring([cfg.neighbours[present[row - 1]] for row in active], tick)
+        edge_weights = weights[[present[row - 1] for row in active]] * np.array(
+            [self._restore.weight(cfg.neighbours[present[row - 1]], tick) for row in active])
         w_term, yaw_term = disagreement(shared, shared, senders, receivers, edge_weights, len(rows))
         if cfg.tracking.mode == 'consensus':
             rates = np.zeros((len(rows), 2))

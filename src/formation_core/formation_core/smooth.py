@@ -44,6 +44,35 @@ def ramp_up(elapsed: float, duration: float = RESTORE_RAMP) -> float:
     return float(smoothstep(elapsed / duration)[0])
 
 
+class RestoreRamp:
+    """Weights of members (an agent's neighbours, the leader's vehicles) that can go
+    silent and come back: 1 while a member is heard every tick, rising C⁴ from 0 to 1
+    over ``RESTORE_RAMP`` after a gap, so that a member coming back makes no jump."""
+
+    def __init__(self, dt: float) -> None:
+        self.dt = dt
+        """[s] one tick"""
+        self._heard: dict[object, int] = {}
+        """member -> the last tick it was heard"""
+        self._back: dict[object, int] = {}
+        """member -> the tick it came back (while its weight ramps up)"""
+
+    def weight(self, member: object, tick: int) -> float:
+        """``member`` is heard at ``tick`` (ticks in order): its weight now."""
+        last = self._heard.get(member)
+        if last is not None and last < tick - 1:
+            self._back[member] = tick
+        self._heard[member] = tick
+        since = self._back.get(member)
+        if since is None:
+            return 1.0
+        elapsed = (tick - since) * self.dt
+        if elapsed >= RESTORE_RAMP:
+            del self._back[member]
+            return 1.0
+        return ramp_up(elapsed)
+
+
 def blend(old: np.ndarray, new: np.ndarray, t: float, start: float, duration: float) -> np.ndarray:
     """Derivative stack of ``old + s((t - start)/duration) (new - old)``.
 

@@ -36,7 +36,7 @@ from formation_core.control import attitude_state, consensus_variables
 from formation_core.formation import FormationError, OffsetSchedule, ShapeChange
 from formation_core.reference import BlendedReference
 from formation_core.scenario import ScenarioError, parse_formation, parse_reference
-from formation_core.smooth import RESTORE_RAMP, ramp_up
+from formation_core.smooth import RestoreRamp
 from formation_core.tracking import MODES, centroid_input, centroid_reference
 from formation_interfaces.msg import CentroidInput, Event, FormationChange, VehicleStates
 from formation_interfaces.srv import SetFormation, SetReference
@@ -81,10 +81,8 @@ class LeaderNode(Node):
         self.period_ns = int(round(1e9 / p['control_rate']))
         self.last_tick = -1
         self.changes = 0
-        self.heard: dict[int, int] = {}
-        """vehicle row -> the last tick it flew the formation"""
-        self.back: dict[int, int] = {}
-        """vehicle row -> the tick it came back (while its weight ramps up)"""
+        self.restore = RestoreRamp(self.period_ns * 1e-9)
+        """each vehicle's weight in the centroid: ramps back in after it was lost"""
 
         self.reference_pub = self.create_publisher(PoseStamped, topics.REFERENCE, qos.LATCHED)
         self.centroid_pub = self.create_publisher(
@@ -128,16 +126,7 @@ class LeaderNode(Node):
         back in the formation (a rejoined agent), so that u_CM does not jump."""
         out = np.ones(len(ok))
         for i in np.nonzero(ok)[0]:
-            last = self.heard.get(i)
-            if last is not None and last < tick - 1:
-                self.back[i] = tick
-            self.heard[i] = tick
-            if i in self.back:
-                elapsed = (tick - self.back[i]) * self.period_ns * 1e-9
-                if elapsed >= RESTORE_RAMP:
-                    del self.back[i]
-                else:
-                    out[i] = ramp_up(elapsed)
+            out[i] = self.restore.weight(int(i), tick)
         return out
 
     def publish(self, tick: int, w: np.ndarray, weights: np.ndarray) -> None:
@@ -145,11 +134,8 @@ class LeaderNode(Node):
         and their weights (M,) in the centroid."""
         ns = tick * self.period_ns
         sample = self.reference.sample(ns * 1e-9)
-        if (weights == 1.0).all():
-            w_cm, count = w.mean(axis=0), len(w)
-        else:
-            count = float(weights.sum())
-            w_cm = (weights[:, None] * w).sum(axis=0) / count
+        count = float(weights.sum())  # N of (77), fractional while a vehicle ramps back in
+        w_cm = (weights[:, None] * w).sum(axis=0) / count
         if self.mode == 'consensus':
             # the pinning reference of the tick the leader agent applies this at
             w_ref, w_ref_rate = centroid_reference(
