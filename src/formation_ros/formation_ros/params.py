@@ -265,7 +265,8 @@ def _disturbance_values(scenario: Scenario) -> dict[str, Any]:
     noise, wind, safety = scenario.disturbances.noise, scenario.disturbances.wind, scenario.safety
     return {'safety.max_tilt': safety.max_tilt, 'safety.min_altitude': safety.min_altitude,
             'safety.max_altitude': safety.max_altitude, 'safety.on_crash': safety.on_crash,
-            'command_timeout': safety.command_timeout,'seed': scenario.seed, 'noise.position': noise.position, 'noise.velocity': noise.velocity,
+            'command_timeout': safety.command_timeout, 'seed': scenario.seed,
+            'noise.position': noise.position, 'noise.velocity': noise.velocity,
             'noise.attitude': noise.attitude, 'noise.angular_velocity': noise.angular_velocity,
             'wind.mean': [float(v) for v in wind.mean], 'wind.gust_std': wind.gust_std,
             'wind.gust_time': wind.gust_time, 'wind.drag': wind.drag}
