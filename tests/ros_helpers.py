@@ -73,6 +73,13 @@ def wait_for(predicate, limit: float, what: str, step: float = 0.1):
     raise AssertionError(f'timed out after {limit:g} s waiting for {what}')
 
 
+def wait_for_run_start(run_dir: Path, limit: float = 90.0) -> None:
+    """Until the simulator of a `formation fly` into ``run_dir`` has started the run."""
+    sim_log = run_dir / 'logs' / 'sim.log'
+    wait_for(lambda: sim_log.is_file() and 'run_started' in sim_log.read_text(), limit,
+             'the run to start')
+
+
 def terminate(process: subprocess.Popen) -> None:
     if process.poll() is None:
         try:

@@ -17,7 +17,7 @@ from formation_log.reader import read_odometry
 
 from conftest import CONFIG, ROOT
 from ros_helpers import (fresh_domain, processes_mentioning, ros_env, short_scenario, terminate,
-                         wait_for)
+                         wait_for_run_start)
 
 
 def fly(scenario, out, *extra, timeout=240):
@@ -141,8 +141,7 @@ def test_ros2_cli_works_from_a_second_shell_and_ctrl_c_leaves_nothing(tmp_path):
         return subprocess.run(['ros2', *args], env=env, capture_output=True, text=True, timeout=limit)
 
     try:
-        wait_for(lambda: (run_dir / 'logs' / 'sim.log').is_file()
-                 and 'run_started' in (run_dir / 'logs' / 'sim.log').read_text(), 90, 'the run to start')
+        wait_for_run_start(run_dir)
         echo = ros2('topic', 'echo', '/uav1/odom', '--once')
         assert echo.returncode == 0, echo.stderr
         assert 'child_frame_id: uav1/base_link' in echo.stdout

@@ -26,7 +26,7 @@ from formation_tools.analysis import compute_metrics, load_run
 
 from conftest import CONFIG
 from ros_helpers import (fresh_domain, pids_mentioning, processes_mentioning, ros_env,
-                         short_scenario, terminate, wait_for)
+                         short_scenario, terminate, wait_for_run_start)
 
 
 def test_failsafe_holds_in_place_then_lands_below():
@@ -78,9 +78,7 @@ def _fly_and_kill(tmp_path, scenario_path, *options: str, after: float, victim: 
                                     stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                                     start_new_session=True)
     try:
-        sim_log = run_dir / 'logs' / 'sim.log'
-        wait_for(lambda: sim_log.is_file() and 'run_started' in sim_log.read_text(), 90,
-                 'the run to start')
+        wait_for_run_start(run_dir)
         time.sleep(after)  # let it fly for a while first
         pids = pids_mentioning(str(run_dir.parent), 'formation_agent', f'__ns:=/{victim}')
         assert pids, f'no {victim} agent process'
@@ -328,9 +326,7 @@ def _fly_with_intruder(tmp_path, topic: str, *options: str):
                                     stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                                     start_new_session=True)
     try:
-        sim_log = tmp_path / 'fly' / 'logs' / 'sim.log'
-        wait_for(lambda: sim_log.is_file() and 'run_started' in sim_log.read_text(), 90,
-                 'the run to start')
+        wait_for_run_start(tmp_path / 'fly')
         subprocess.run([sys.executable, '-c', INTRUDER, topic, '4.0'], env=ros_env(domain), timeout=60,
                        check=True)
         out, err = orchestrator.communicate(timeout=180)

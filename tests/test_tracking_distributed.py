@@ -17,7 +17,7 @@ from formation_core.scenario import load_scenario, parse_reference
 from formation_log.reader import deserialize_all
 from formation_tools.analysis import compute_metrics, load_run, shape_schedule
 
-from ros_helpers import fresh_domain, ros_env, short_scenario, terminate, wait_for
+from ros_helpers import fresh_domain, ros_env, short_scenario, terminate, wait_for_run_start
 
 WIDER = {'uav1': [0.8, 0.0], 'uav2': [-0.4, 0.6928203230275509], 'uav3': [-0.4, -0.6928203230275509]}
 CHANGE_AT, CHANGE_FOR = 35.0, 5.0
@@ -54,9 +54,7 @@ def test_circle_tracking_distributed_with_mid_flight_shape_and_reference_changes
                                     stderr=subprocess.PIPE, text=True, start_new_session=True)
     env = ros_env(domain)
     try:
-        sim_log = run_dir / 'logs' / 'sim.log'
-        wait_for(lambda: sim_log.is_file() and 'run_started' in sim_log.read_text(), 90,
-                 'the run to start')
+        wait_for_run_start(run_dir)
         refused = _call(env, '{offsets: {uav1: [0.0, 0.0]}}', 5.0, 0.0)
         assert 'accepted=False' in refused and 'formation.offsets.uav2: missing required key' in refused
         shape = '{offsets: {' + ', '.join(f'{a}: {v}' for a, v in WIDER.items()) + '}}'
