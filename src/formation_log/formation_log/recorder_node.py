@@ -31,6 +31,7 @@ from rclpy.task import Future
 from formation_log.definitions import message_class
 from formation_log.writer import RunLogWriter
 from formation_ros import params as P
+from formation_ros.exit_codes import DISK_FULL
 from formation_ros.spin import run
 
 
@@ -62,6 +63,7 @@ class RecorderNode(Node):
         self.chunk_size = p['chunk_size']
         self.metadata_file = p['metadata_file']
         self.writer: RunLogWriter | None = None
+        self.received = 0
         self.recorded: dict[str, object] = {}
         self.unknown_types: set[str] = set()
         self.reserve = disk_reserve(self.chunk_size)
@@ -112,6 +114,7 @@ class RecorderNode(Node):
             self.get_logger().info(f'recording {topic} [{type_name}]')
 
     def on_message(self, topic: str, data: bytes) -> None:
+        self.received += 1
         if self.writer is None:
             return
         try:
@@ -131,16 +134,18 @@ class RecorderNode(Node):
             self.get_logger().error(f'{self.output} could not be finalized ({exc.strerror or exc}): '
                                     '`formation recover` gets back its complete chunks')
         if not self.done.done():
-            self.done.set_result(DISK_FULL_EXIT)
+            self.done.set_result(DISK_FULL)
 
-    def destroy_node(self) -> None:
+    def activity(self) -> int:
+        """Messages handled so far (the run loop drains until this stops changing)."""
+        return self.received
+
+    def close(self) -> None:
+        """Finalize the file (called once, at the end of the process)."""
         if self.writer is not None:
             self.writer.close()
             self.get_logger().info(f'closed {self.output}: {self.writer.message_count} messages')
-        super().destroy_node()
-
-
-DISK_FULL_EXIT = 4
+            self.writer = None
 
 
 def disk_reserve(chunk_size: int) -> int:

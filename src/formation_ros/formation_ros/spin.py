@@ -1,15 +1,36 @@
-"""How every formation node process runs: one node, the events executor, clean shutdown.
+"""How every formation node process runs: one node, the events executor, an exit that
+always completes.
 
-Shaped like Jazzy's demo_nodes_py talker: build the node, spin, and whatever ends the
-spin (Ctrl-C, SIGTERM, the node finishing its job) leads to the same ``finally``:
-publishers get a bounded moment to have their last samples acknowledged, then the
-node is destroyed and the context shut down.
+Shaped like Jazzy's demo_nodes_py talker (build the node, spin, clean up), with one
+difference that matters: the process ends with ``os._exit`` after flushing instead of
+destroying its DDS entities. Destroying them at the end of a flight deadlocks Fast DDS
+2.14 now and then (measured: 2 of 6 back-to-back 32-agent flights, before this change):
+a receive thread that processes a peer's endpoint removal holds the PDP mutex and waits
+in ``ResourceEvent::unregister_timer`` for the event thread, which waits for that mutex
+in ``PDP::check_remote_participant_liveliness`` (eProsima/Fast-DDS#6502, open; stacks in
+docs/faults.md). The main thread then blocks in ``destroy_node`` forever and ignores
+SIGINT and SIGTERM. A process that exits without tearing down sends no endpoint
+removals, so its peers never enter that path either; they see it go by lease expiry,
+which the event thread handles alone. What the teardown would have done is done
+explicitly: the node's ``close()`` (the recorder finalizes its file), the publishers'
+last samples acknowledged (bounded), the output flushed. The shared-memory segments the
+process leaves are removed by :mod:`formation_ros.shm` (``formation fly`` does it).
+
+Stop signals (SIGINT, SIGTERM, SIGHUP) are handled here, not by rclpy, so the context
+stays valid until the flush is over; a second stop signal exits at once, and a C-level
+watchdog (``faulthandler``) ends the process with its stacks printed if the flush ever
+hangs.
 """
 
 from __future__ import annotations
 
+import faulthandler
 import gc
-from typing import Callable
+import os
+import signal
+import sys
+import time
+from typing import Callable, NoReturn
 
 import rclpy
 import rclpy.logging
@@ -17,52 +38,123 @@ from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 
-ACK_TIMEOUT = Duration(seconds=10.0)
-"""longest wait, at a normal end, for subscribers (the recorder) to acknowledge the last samples"""
-SPIN_SLICE = 1.0
-"""[s] longest wait of one spin_once; the loop wakes on every event anyway"""
+from formation_ros.exit_codes import BAD_PARAMETERS, OK
+
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+SPIN_SLICE = 0.2
+"""[s] longest wait of one spin_once: the stop flag is looked at this often when idle"""
+ACK_TIMEOUT = 10.0
+"""[s] longest wait, at a normal end, for subscribers (the recorder) to acknowledge the
+last samples"""
+ACK_TIMEOUT_STOPPED = 2.0
+"""[s] the same wait after a stop signal"""
+DRAIN_LIMIT = 2.0
+"""[s] longest time spent handling what is still queued after a stop signal"""
+WATCHDOG = 20.0
+"""[s] from the end of spinning to a forced exit (stacks dumped, exit code FAILED)"""
 
 
-def run(make_node: Callable[[], Node], args: list[str] | None = None) -> int:
-    """Create the node and spin it; returns the process exit code.
+class _Stop:
+    """The stop signals received so far; a second one exits at once."""
+
+    def __init__(self) -> None:
+        self.signals: list[int] = []
+
+    def __call__(self, signum: int, _frame: object) -> None:
+        self.signals.append(signum)
+        if len(self.signals) > 1:
+            exit_now(OK)
+
+    def install(self) -> None:
+        for sig in STOP_SIGNALS:
+            signal.signal(sig, self)
+
+
+def exit_now(code: int) -> NoReturn:
+    """End the process at once with ``code``, output flushed, no DDS teardown (see above)."""
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):
+            pass
+    os._exit(code)
+
+
+def run(make_node: Callable[[], Node], args: list[str] | None = None) -> NoReturn:
+    """Create the node, spin it until it is done or stopped, flush, and end the process.
 
     A node with a ``done`` future (see :class:`rclpy.task.Future`) spins until it
-    completes; its result, if an int, is the exit code. A node whose parameters
-    cannot work raises ValueError (or OSError, for its files) when made: logged,
-    exit code 2.
+    completes; its result, if an int, is the exit code. A node may have ``close()``,
+    called before the flush (the recorder finalizes its file there). A node whose
+    parameters cannot work raises ValueError (or OSError, for its files) when made:
+    logged, exit code BAD_PARAMETERS. Never returns.
     """
-    rclpy.init(args=args)
-    node: Node | None = None
-    code = 0
+    stop = _Stop()
+    stop.install()
+    _follow_parent()
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     try:
-        try:
-            node = make_node()
-        except (ValueError, OSError) as exc:
-            rclpy.logging.get_logger('formation').error(f'cannot start: {exc}')
-            return 2
-        executor = EventsExecutor()
-        executor.add_node(node)
-        # Everything made so far (modules, the node) lives for the whole run: keep it out
-        # of the cyclic collector, whose full passes over it cost milliseconds at random
-        # ticks (deadline misses in free-running mode).
-        gc.freeze()
-        done = getattr(node, 'done', None)
-        # EventsExecutor.spin() and spin_until_future_complete() without a timeout
-        # (rclpy 7.1.6 wheels) never return and ignore SIGINT/SIGTERM; spin_once with a
-        # timeout works and raises ExternalShutdownException on a signal.
-        while done is None or not done.done():
+        node = make_node()
+    except (ValueError, OSError) as exc:
+        rclpy.logging.get_logger('formation').error(f'cannot start: {exc}')
+        exit_now(BAD_PARAMETERS)
+    executor = EventsExecutor()
+    executor.add_node(node)
+    # Everything made so far (modules, the node) lives for the whole run: keep it out of
+    # the cyclic collector, whose full passes over it cost milliseconds at random ticks.
+    gc.freeze()
+    done = getattr(node, 'done', None)
+    code = OK
+    try:
+        # EventsExecutor.spin() and spin_until_future_complete() without a timeout (rclpy
+        # 7.1.6 wheels) never return; spin_once with a timeout does.
+        while not stop.signals and (done is None or not done.done()):
             executor.spin_once(timeout_sec=SPIN_SLICE)
-        result = done.result()
-        code = result if isinstance(result, int) else 0
+        if done is not None and done.done() and isinstance(done.result(), int):
+            code = done.result()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    finally:
-        if node is not None:
-            # After a signal rclpy has already shut the context down: nothing to flush.
-            if node.context.ok():
-                for publisher in node.publishers:
-                    publisher.wait_for_all_acked(ACK_TIMEOUT)
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    faulthandler.dump_traceback_later(WATCHDOG, exit=True)
+    if stop.signals:
+        _drain(executor, node)
+    close = getattr(node, 'close', None)
+    if close is not None:
+        close()
+    timeout = Duration(seconds=ACK_TIMEOUT_STOPPED if stop.signals else ACK_TIMEOUT)
+    for publisher in node.publishers:
+        publisher.wait_for_all_acked(timeout)
+    exit_now(code)
+
+
+PARENT_ENV = 'FORMATION_PARENT_PID'
+"""Set by the orchestrator (formation_tools.processes) for every node it starts."""
+_PR_SET_PDEATHSIG = 1
+
+
+def _follow_parent() -> None:
+    """Under ``formation fly``: SIGTERM from the kernel when the orchestrator dies, so that
+    no node outlives its run (also when the orchestrator is SIGKILLed)."""
+    parent = os.environ.get(PARENT_ENV)
+    if not parent:
+        return
+    import ctypes
+    libc = ctypes.CDLL(None, use_errno=True)
+    libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
+    if os.getppid() != int(parent):  # it died before the request took effect
+        exit_now(OK)
+
+
+def _drain(executor: EventsExecutor, node: Node) -> None:
+    """Handle what is still queued (the recorder's last messages), bounded: until a
+    slice passes without the node's ``activity`` count changing."""
+    activity = getattr(node, 'activity', None)
+    if activity is None:
+        return
+    deadline = time.monotonic() + DRAIN_LIMIT
+    before = -1
+    while time.monotonic() < deadline and activity() != before:
+        before = activity()
+        executor.spin_once(timeout_sec=0.05)
+

@@ -244,5 +244,15 @@ def main(argv: list[str] | None = None) -> int:
         return 130
 
 
+def entry() -> None:
+    """The ``formation`` executable: a process that joined a ROS domain (fly) ends without
+    DDS teardown, like every node (formation_ros.spin explains why)."""
+    code = main()
+    if 'rclpy' in sys.modules:
+        from formation_ros.spin import exit_now
+        exit_now(code)
+    sys.exit(code)
+
+
 if __name__ == '__main__':
-    sys.exit(main())
+    entry()

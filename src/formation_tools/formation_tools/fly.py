@@ -31,13 +31,24 @@ from formation_core.scenario import Scenario
 from formation_interfaces.msg import Event
 from formation_log.recorder_node import disk_reserve
 from formation_ros import params as P
-from formation_ros import qos, topics
+from formation_ros import qos, shm, topics
 from formation_tools import processes
 from formation_tools.run_metadata import run_metadata
 
 DOMAIN_LOCKS = Path('/tmp/formation-domains')
 DOMAIN_RANGE = range(1, 102)
 """ROS_DOMAIN_ID values formation picks from (0, the default, is left to other software)."""
+GHOST_TIME = 30.0
+"""[s] a domain used this recently is taken only if no other is free: Fast DDS keeps a
+participant that vanished without teardown for its lease (20 s) before dropping it"""
+
+
+def _say(*args, **kwargs) -> None:
+    """print, which goes quiet once the terminal is gone (SIGHUP): the stop must go on."""
+    try:
+        print(*args, **kwargs)
+    except OSError:
+        pass
 
 
 class FlyError(RuntimeError):
@@ -64,26 +75,74 @@ class FlyOptions:
 
 
 class DomainLock:
-    """Holds an advisory lock on one ROS domain id for the life of a run."""
+    """Holds an advisory lock on one ROS domain id for the life of a run.
+
+    The lock file stays open in every child (``fd`` is passed down), so a domain whose
+    orchestrator died stays taken while any of its nodes lives: a later run picks
+    another one, and ``--domain`` of a held domain is refused naming the holders. The
+    lowest free domain not used for GHOST_TIME is taken (else the least recently used),
+    so that the participants of a run that just ended (gone without teardown, they
+    linger in discovery until their lease expires) are never taken for the next run's.
+    """
 
     def __init__(self, requested: int | None) -> None:
         DOMAIN_LOCKS.mkdir(parents=True, exist_ok=True)
-        candidates = [requested] if requested is not None else list(DOMAIN_RANGE)
+        now = time.time()
+
+        def recently_used(domain: int) -> tuple[bool, float]:
+            used = _mtime(DOMAIN_LOCKS / f'{domain}.lock')
+            return now - used < GHOST_TIME, used if now - used < GHOST_TIME else domain
+
+        candidates = [requested] if requested is not None else sorted(DOMAIN_RANGE,
+                                                                      key=recently_used)
         for domain in candidates:
-            handle = open(DOMAIN_LOCKS / f'{domain}.lock', 'w')
+            path = DOMAIN_LOCKS / f'{domain}.lock'
+            handle = open(path, 'a')
             try:
                 fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except BlockingIOError:
                 handle.close()
                 continue
-            self.domain, self._handle = domain, handle
+            os.utime(path)
+            os.set_inheritable(handle.fileno(), True)
+            self.domain, self._handle, self.path = domain, handle, path
             return
         if requested is not None:
-            raise FlyError(f'--domain {requested}: another formation run on this machine uses it')
+            holders = lock_holders(DOMAIN_LOCKS / f'{requested}.lock')
+            raise FlyError(f'--domain {requested}: another formation run on this machine uses it'
+                           + (': ' + '; '.join(holders) if holders else ''))
         raise FlyError('every ROS domain formation uses (1-101) is taken by a running flight')
+
+    @property
+    def fd(self) -> int:
+        return self._handle.fileno()
 
     def release(self) -> None:
         self._handle.close()
+
+
+def _mtime(path: Path) -> float:
+    try:
+        return path.stat().st_mtime
+    except OSError:
+        return float('-inf')
+
+
+def lock_holders(path: Path) -> list[str]:
+    """The live processes that hold ``path`` open: "pid <n> (<node or command>)"."""
+    target = str(path.resolve())
+    out = []
+    for proc in Path('/proc').iterdir():
+        if not proc.name.isdigit():
+            continue
+        try:
+            if not any(os.readlink(fd) == target for fd in (proc / 'fd').iterdir()):
+                continue
+            argv = (proc / 'cmdline').read_bytes().decode(errors='replace').split('\0')
+        except OSError:
+            continue
+        out.append(f'pid {proc.name} ({processes.node_of(argv)})')
+    return out
 
 
 def node_names(scenario: Scenario) -> list[str]:
@@ -176,12 +235,6 @@ class _Observer:
             self.spin(0.05)
         return bool(future.result().success)
 
-    def close(self) -> None:
-        self.node.destroy_node()
-        self.executor.shutdown(timeout_sec=0.0)
-        rclpy.try_shutdown(context=self.context)
-
-
 def _health_values(health) -> tuple[dict[str, str], dict[str, dict[str, str]]]:
     statuses = {s.name: {kv.key: kv.value for kv in s.values} for s in health.status}
     return statuses.pop('sim', {}), statuses
@@ -208,9 +261,9 @@ class _Progress:
                 f'formation error {err:.3e} m')
         now = time.monotonic()
         if self.tty:
-            print('\r' + line, end='\n' if final else '', flush=True)
+            _say('\r' + line, end='\n' if final else '', flush=True)
         elif final or now - self.last_print >= 5.0:
-            print(line, flush=True)
+            _say(line, flush=True)
             self.last_print = now
 
 
@@ -244,11 +297,11 @@ def fly(scenario: Scenario, options: FlyOptions) -> int:
                 'RCUTILS_COLORIZED_OUTPUT': '0',
                 'ROS_AUTOMATIC_DISCOVERY_RANGE': options.discovery_range})
     os.environ.update({k: env[k] for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE')})
-    print(f'formation fly: {scenario.name}, {scenario.n_agents} agents, '
+    _say(f'formation fly: {scenario.name}, {scenario.n_agents} agents, '
           f'{"lockstep" if lockstep else "free-running"}, '
           f'{"as fast as possible" if rate == 0 else f"{rate:g}x real time"}')
-    print(f'ROS_DOMAIN_ID={lock.domain}')
-    print(f'join from another shell:  export ROS_DOMAIN_ID={lock.domain} '
+    _say(f'ROS_DOMAIN_ID={lock.domain}')
+    _say(f'join from another shell:  export ROS_DOMAIN_ID={lock.domain} '
           f'ROS_AUTOMATIC_DISCOVERY_RANGE={options.discovery_range}; '
           f'source {Path(os.environ.get("FORMATION_WS", "ros2_ws")) / "install" / "setup.bash"}')
 
@@ -257,18 +310,19 @@ def fly(scenario: Scenario, options: FlyOptions) -> int:
     def on_signal(signum, _frame):
         stop_request.append(signal.Signals(signum).name)
 
-    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    # SIGHUP too: a closed terminal or a dropped SSH session stops the flight like Ctrl-C
+    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)}
+    shm.clean_dead()
     children = _children(scenario, run_dir, params_path, meta_path, use_sim_time=True)
-    observer = None
     failure = ''
     try:
         for child in children:
-            processes.start(child, env)
+            processes.start(child, env, keep_fds=(lock.fd,))
         observer = _Observer()
         launched = time.monotonic()
         failure = _wait_ready(observer, scenario, children, options, stop_request)
         if not failure and not stop_request:
-            print(f'all {len(children)} nodes ready after {time.monotonic() - launched:.2f} s', flush=True)
+            _say(f'all {len(children)} nodes ready after {time.monotonic() - launched:.2f} s', flush=True)
         if not failure and not stop_request:
             if not observer.start_simulator(options.ready_timeout):
                 failure = 'the simulator did not accept ~/start'
@@ -279,24 +333,23 @@ def fly(scenario: Scenario, options: FlyOptions) -> int:
         others = [c for c in children if c.name not in ('/sim', '/recorder')]
         processes.stop([sim] + others)
         processes.stop([c for c in children if c.name == '/recorder'], grace=10.0)
-        if observer is not None:
-            observer.close()
         for sig, handler in previous.items():
             signal.signal(sig, handler)
         lock.release()
+        shm.clean_dead()
 
-    print('nodes:')
+    _say('nodes:')
     for child in children:
-        print(f'  {processes.describe_exit(child)}')
+        _say(f'  {processes.describe_exit(child)}')
     bad = [c for c in children if (c.poll() or 0) != 0]
     if stop_request:
-        print(f'formation fly: stopped by {stop_request[0]}; everything was shut down', file=sys.stderr)
+        _say(f'formation fly: stopped by {stop_request[0]}; everything was shut down', file=sys.stderr)
         return 130
     if failure:
-        print(f'formation fly: {failure}', file=sys.stderr)
+        _say(f'formation fly: {failure}', file=sys.stderr)
         return 1
     if bad:
-        print('formation fly: failed nodes: ' + ', '.join(c.name for c in bad)
+        _say('formation fly: failed nodes: ' + ', '.join(c.name for c in bad)
               + f' (logs in {run_dir / "logs"})', file=sys.stderr)
         return 1
     return 0
@@ -343,14 +396,14 @@ def _watch_flight(observer: _Observer, scenario: Scenario, children: list[proces
             what = processes.describe_exit(child) + f' (log: {child.log_path})'
             if options.on_node_exit == 'abort' or child.name == '/recorder':
                 return 'node died during the flight: ' + what
-            print(f'\nformation fly: node exited during the flight: {what}; going on '
+            _say(f'\nformation fly: node exited during the flight: {what}; going on '
                   '(--on-node-exit continue)', file=sys.stderr, flush=True)
             if options.respawn and child.name.endswith('/agent'):
                 lives = sum(1 for c in children if c.name == child.name)
                 again = processes.Child(child.name, child.argv,
                                         child.log_path.with_name(f'{child.log_path.stem}.{lives}.log'))
-                children.append(processes.start(again, env))
-                print(f'formation fly: respawned {child.name} (log: {again.log_path})',
+                children.append(processes.start(again, env, keep_fds=(lock.fd,)))
+                _say(f'formation fly: respawned {child.name} (log: {again.log_path})',
                       file=sys.stderr, flush=True)
         if time.monotonic() - last_change > options.stall_timeout:
             waiting = ''

@@ -8,12 +8,15 @@ of a run outlives it.
 from __future__ import annotations
 
 import os
+import shutil
 import signal
 import subprocess
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO
+
+from formation_ros.spin import PARENT_ENV
 
 
 @dataclass
@@ -37,14 +40,31 @@ class Child:
         return self.process.poll() if self.process else None
 
 
-def start(child: Child, env: dict[str, str]) -> Child:
-    """Start ``child`` in a new session (own process group), output to its log."""
+def start(child: Child, env: dict[str, str], keep_fds: tuple[int, ...] = ()) -> Child:
+    """Start ``child`` in a new session (own process group), output to its log;
+    ``keep_fds`` stay open in it (the run's domain lock). Its PARENT_ENV makes a node ask
+    the kernel for SIGTERM when this process dies, so even a SIGKILLed orchestrator
+    leaves no node behind."""
     child.log_path.parent.mkdir(parents=True, exist_ok=True)
     child.log = open(child.log_path, 'wb')
-    child.process = subprocess.Popen(child.argv, env=env, stdin=subprocess.DEVNULL,
-                                     stdout=child.log, stderr=subprocess.STDOUT,
-                                     start_new_session=True)
+    child.process = subprocess.Popen(child.argv, env={**env, PARENT_ENV: str(os.getpid())},
+                                     stdin=subprocess.DEVNULL, stdout=child.log,
+                                     stderr=subprocess.STDOUT, start_new_session=True,
+                                     pass_fds=keep_fds)
     return child
+
+
+def node_of(argv: list[str]) -> str:
+    """A readable name of a node process from its command line: "/uav2/agent", "/sim"..."""
+    text = ' '.join(argv)
+    for package, node in (('formation_agent', 'agent'), ('formation_sim', 'sim'),
+                          ('formation_leader', 'leader'), ('formation_log', 'recorder'),
+                          ('formation_live', 'live')):
+        if package in text:
+            ns = next((a.split(':=', 1)[1] for a in argv if a.startswith('__ns:=')), '')
+            return f'{ns.rstrip("/")}/{node}'
+    return text[:80] or '?'
+
 
 
 def _signal_group(child: Child, sig: int) -> None:
@@ -76,6 +96,8 @@ def stop(children: list[Child], grace: float = 3.0, term_grace: float = 1.5) -> 
             break
         for child in pending:
             if child.process.poll() is None:
+                if sig == signal.SIGKILL:
+                    dump_stacks(child)
                 child.stop_signal = signal.Signals(sig).name
             _signal_group(child, sig)
         deadline = time.monotonic() + wait
@@ -88,6 +110,27 @@ def stop(children: list[Child], grace: float = 3.0, term_grace: float = 1.5) -> 
     for child in live:
         if child.log is not None and not child.log.closed:
             child.log.close()
+
+
+def dump_stacks(child: Child) -> None:
+    """Append the Python and native stacks of a child that ignored SIGINT and SIGTERM to
+    its log (py-spy, bounded), so that a hang at shutdown names where it hangs."""
+    spy = shutil.which('py-spy')
+    if spy is None or child.log is None:
+        return
+    try:
+        out = subprocess.run([spy, 'dump', '--native', '--pid', str(child.pid)],
+                             capture_output=True, text=True, timeout=20)
+        text = out.stdout + out.stderr
+        if shutil.which('gdb'):
+            g = subprocess.run(['gdb', '-p', str(child.pid), '-batch', '-ex', 'thread apply all bt'],
+                               capture_output=True, text=True, timeout=60)
+            text += g.stdout[-60000:]
+    except (OSError, subprocess.TimeoutExpired) as exc:
+        text = f'py-spy failed: {exc}'
+    child.log.write(f'\n[formation] still running after SIGINT and SIGTERM; stacks:\n{text}\n'
+                    .encode())
+    child.log.flush()
 
 
 def describe_exit(child: Child) -> str:

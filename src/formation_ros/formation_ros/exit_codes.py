@@ -1,0 +1,25 @@
+"""Every exit code of formation's processes, named once.
+
+Nodes (``ros2 run formation_* ...``) and the ``formation`` command share the small
+numbers; the orchestrator reports a node's code by these names.
+"""
+
+OK = 0
+"""success (a node stopped by SIGINT, SIGTERM or SIGHUP exits OK too, as rclpy's demos do)"""
+FAILED = 1
+"""a run or tool failed (the ``formation`` command); a node that hung at exit and was
+ended by its watchdog (Python's faulthandler exits 1, its stacks in the log)"""
+BAD_PARAMETERS = 2
+"""a node's parameters, or the command's input (scenario, arguments, log), are invalid"""
+RUN_ABORTED = 3
+"""the simulator ended the run early: ``safety.on_crash: abort``"""
+DISK_FULL = 4
+"""the recorder stopped: the disk would not hold more (the file is finalized)"""
+SAMPLES_LOST = 5
+"""the recorder finished but some samples never reached it (counted per topic in the log)"""
+INTERRUPTED = 130
+"""the ``formation`` command was stopped by a signal (128 + SIGINT, as a shell reports it)"""
+
+NODE_CODES = {OK: 'ok', FAILED: 'failed', BAD_PARAMETERS: 'bad parameters', RUN_ABORTED: 'run aborted',
+              DISK_FULL: 'disk full', SAMPLES_LOST: 'samples lost'}
+"""What a node's exit code means, for the orchestrator's report."""

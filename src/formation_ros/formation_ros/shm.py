@@ -1,0 +1,87 @@
+"""Fast DDS shared-memory files of dead processes: find them and remove them.
+
+Every Fast DDS participant on a host keeps a segment ``/dev/shm/fastrtps_<16 chars>``
+with a lock file ``..._el`` that it holds locked for its whole life, and listening
+ports ``fastrtps_port<N>`` with ``..._el``/``..._sl`` lock files and a semaphore
+``sem.fastrtps_port<N>_mutex``. A process that ends without destroying its participant
+(SIGKILL, or formation's nodes, which exit without teardown: see
+:mod:`formation_ros.spin`) leaves its files behind with their locks released. A lock
+file that can be locked exclusively therefore belongs to a dead owner; the same rule
+as Fast DDS's own ``fastdds shm clean``, done here because that tool is not in the pip
+wheels. Lock files younger than ``min_age`` are left alone: a participant that is being
+created may not hold its lock yet.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import os
+import re
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+SHM_DIR = Path('/dev/shm')
+SEGMENT_LOCK = re.compile(r'^fastrtps_[0-9a-z]{16}_(el|sl)$')
+PORT_LOCK = re.compile(r'^fastrtps_port\d{1,5}_(el|sl)$')
+MIN_AGE = 2.0
+"""[s] lock files younger than this are never touched"""
+
+
+@dataclass(frozen=True)
+class Cleaned:
+    """What :func:`clean_dead` removed and what it left because it is in use."""
+
+    segments: int
+    ports: int
+    in_use: int
+    files: tuple[str, ...]
+
+
+def _unlocked(path: Path) -> bool:
+    """True when nobody holds a lock on ``path`` (its owner is dead)."""
+    try:
+        with open(path, 'rb') as handle:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            fcntl.flock(handle, fcntl.LOCK_UN)
+        return True
+    except OSError:
+        return False
+
+
+def clean_dead(shm_dir: Path = SHM_DIR, min_age: float = MIN_AGE) -> Cleaned:
+    """Remove the segments and ports of dead participants under ``shm_dir``."""
+    try:
+        names = sorted(os.listdir(shm_dir))
+    except OSError:
+        return Cleaned(0, 0, 0, ())
+    now = time.time()
+    removed: list[str] = []
+    segments = ports = in_use = 0
+    for name in names:
+        is_segment, is_port = SEGMENT_LOCK.match(name), PORT_LOCK.match(name)
+        if not (is_segment or is_port):
+            continue
+        lock = shm_dir / name
+        try:
+            young = now - lock.stat().st_mtime < min_age
+        except OSError:
+            continue
+        if young or not _unlocked(lock):
+            in_use += 1
+            continue
+        base = name[:-3]
+        victims = [lock, shm_dir / base] + ([shm_dir / f'sem.{base}_mutex'] if is_port else [])
+        for victim in victims:
+            try:
+                victim.unlink()
+                removed.append(victim.name)
+            except FileNotFoundError:
+                pass
+            except OSError:
+                continue
+        if is_segment:
+            segments += 1
+        else:
+            ports += 1
+    return Cleaned(segments, ports, in_use, tuple(removed))
