@@ -13,7 +13,8 @@ from formation_core.dynamics import VehicleParams, hover_state, state_derivative
 from formation_core.engine import Engine
 from formation_core.rotation import (euler_rate_matrix, euler_rate_matrix_derivative,
                                      euler_rate_matrix_inverse, euler_to_quat, quat_to_euler)
-from formation_core.scenario import initial_states, parse_scenario
+from formation_core.fleet import initial_states
+from formation_core.scenario import parse_scenario
 
 PARAMS = VehicleParams()
 
@@ -121,7 +122,7 @@ def test_leaderless_consensus_meets_at_mean_w0_over_lambda_cubed(cyclic_data):
         data['initial'][agent] = {'position': [float(v) for v in rng.uniform(-0.3, 0.3, 2)] + [1.0],
                                   'velocity': [float(v) for v in rng.uniform(-0.2, 0.2, 2)] + [0.0]}
     scenario = parse_scenario(yaml.safe_dump(data))
-    start = initial_states(scenario)
+    start = initial_states(scenario.initial)
     w0 = consensus_variables(start, fixed_offset_chain(scenario.offsets, scenario.gains.lam),
                              scenario.gains.lam, scenario.vehicle.gravity).w
     predicted = w0.mean(axis=0) / scenario.gains.lam ** 3

@@ -13,7 +13,7 @@ import pytest
 
 from formation_core.formation import formation_errors
 from formation_core.scenario import load_scenario
-from formation_log.reader import read_odometry
+from formation_log.reader import read_states
 
 from conftest import CONFIG, ROOT
 from ros_helpers import (fresh_domain, processes_mentioning, ros_env, short_scenario, terminate,
@@ -46,9 +46,8 @@ def test_fly_converges_with_separate_processes_and_leaves_none(paper_flight):
         assert f'{node}: exited with code 0' in run.stdout
     assert processes_mentioning(str(root / 'fly')) == []
     scenario = load_scenario(CONFIG / 'paper_cyclic.yaml')
-    tracks = read_odometry(root / 'fly' / 'run.mcap')
-    pos = np.stack([tracks[f'/{a}/odom'].positions for a in scenario.agents], axis=1)
-    t = tracks['/uav1/odom'].stamps * 1e-9
+    truth = read_states(root / 'fly' / 'run.mcap')
+    pos, t = truth.states[..., 0:3], truth.stamps * 1e-9
     assert len(t) == 3001
     err = formation_errors(pos, scenario.offsets).max(axis=1)
     assert err[t >= 20.0].max() < 0.01 and err[0] > 1.0
@@ -61,7 +60,7 @@ def test_lockstep_run_equals_the_in_process_engine(paper_flight):
                           str(root / 'sim' / 'run.mcap'), '--tolerance', '1e-6'],
                          capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stdout
-    assert 'compared 9003 odometry samples' in out.stdout
+    assert 'compared 9003 vehicle states of 3 vehicles' in out.stdout
     diff = float(out.stdout.split('max position difference:')[1].split()[0])
     assert diff <= 1e-6
 
@@ -152,7 +151,7 @@ def test_ros2_cli_works_from_a_second_shell_and_ctrl_c_leaves_nothing(tmp_path):
         topics = ros2('topic', 'list', '-t').stdout.splitlines()
         assert '/uav1/odom [nav_msgs/msg/Odometry]' in topics
         assert '/formation/states [formation_interfaces/msg/VehicleStates]' in topics
-        assert not any('consensus' in t for t in topics)
+        assert '/uav3/consensus [formation_interfaces/msg/ConsensusState]' in topics
         nodes = ros2('node', 'list').stdout.splitlines()
         for node in ('/sim', '/leader', '/recorder', '/uav1/agent', '/uav2/agent', '/uav3/agent'):
             assert node in nodes, nodes
@@ -172,8 +171,7 @@ def test_ros2_cli_works_from_a_second_shell_and_ctrl_c_leaves_nothing(tmp_path):
     assert 'stopped by SIGINT' in err
     assert processes_mentioning(str(run_dir)) == []
     # the log was finalized and holds the flight up to the interruption
-    tracks = read_odometry(run_dir / 'run.mcap')
-    assert len(tracks['/uav1/odom'].stamps) > 100
+    assert len(read_states(run_dir / 'run.mcap').stamps) > 100
 
 
 def test_ros2_run_reports_unknown_package_and_executable_like_ros2cli():
@@ -189,25 +187,6 @@ def test_fly_writes_params_metadata_and_scenario(paper_flight):
     meta = json.loads((root / 'fly' / 'metadata.json').read_text())
     assert meta['scenario_name'] == 'paper_cyclic' and meta['mode'] == 'fly lockstep'
     assert (root / 'fly' / 'params.yaml').read_text().count('ros__parameters') == 5
-
-
-def test_an_agent_process_ignores_every_non_neighbour_row_of_the_broadcast(tmp_path):
-    """A real agent process fed broadcasts in which a non-neighbour moves: same commands."""
-    params = tmp_path / 'params.yaml'
-    assert subprocess.run(['formation', 'params', str(CONFIG / 'paper_cyclic.yaml'), '--out',
-                           str(params)], capture_output=True, timeout=60).returncode == 0
-    domain = fresh_domain()
-    agent = subprocess.Popen(['ros2', 'run', 'formation_agent', 'agent', '--ros-args', '-r',
-                              '__ns:=/uav2', '--params-file', str(params)], env=ros_env(domain),
-                             start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    probe = subprocess.run(['python', str(ROOT / 'tests' / 'broadcast_probe.py')], env=ros_env(domain),
-                           capture_output=True, text=True, timeout=120)
-    terminate(agent)
-    assert probe.returncode == 0, probe.stdout + probe.stderr
-    result = json.loads(probe.stdout.strip().splitlines()[-1])
-    # uav2 hears uav1 only: moving uav3 changes nothing, moving uav1 changes the command
-    assert result['moved_uav3'] == result['baseline']
-    assert result['moved_uav1'] != result['baseline']
 
 
 def test_free_running_mode_runs_near_real_time_and_reports_deadline_misses(tmp_path):

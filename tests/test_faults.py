@@ -22,7 +22,7 @@ from formation_core.formation import formation_errors
 from formation_core.rotation import euler_to_quat
 from formation_core.scenario import ScenarioError, load_scenario, parse_scenario
 from formation_log.reader import deserialize_all
-from formation_tools.analysis import compute_metrics, load_run
+from formation_tools.analysis import compute_metrics, engine_faults, load_run
 
 from conftest import CONFIG
 from ros_helpers import (fresh_domain, pids_mentioning, processes_mentioning, ros_env,
@@ -116,8 +116,11 @@ def test_a_sigkilled_agent_is_declared_lost_and_the_lockstep_run_goes_on(tmp_pat
     uav3 = run.scenario.index('uav3')
     assert abs(run.positions[-1, uav3, 2]) < 0.05  # landed
 
-    # from the loss on the run is deterministic: the engine with that loss tick gives it
-    records = list(Engine(run.scenario, losses={'uav3': loss_tick}).run())
+    # from the loss on the run is deterministic: the engine with the same faults gives it
+    faults = engine_faults(log, run.scenario)
+    assert faults['losses'] == {'uav3': loss_tick}
+    assert faults['silent_from']['uav3'] in (loss_tick, loss_tick + 1)
+    records = list(Engine(run.scenario, **faults).run())
     engine = np.stack([r.states[:, :3] for r in records])
     assert np.abs(engine - run.positions).max() <= 1e-6
 

@@ -8,7 +8,7 @@ import yaml
 
 from formation_log.writer import RunLogWriter
 from formation_ros import qos
-from formation_ros.conversions import odometry, reference_pose, wrench
+from formation_ros.conversions import reference_pose, vehicle_states, wrench
 from formation_tools.analysis import analyze, settling_time
 from formation_tools.run_metadata import run_metadata
 from formation_core.scenario import parse_scenario
@@ -36,8 +36,8 @@ def test_metrics_of_a_synthetic_run(tmp_path):
     path = tmp_path / 'run.mcap'
     with RunLogWriter(path) as log:
         log.add_metadata('formation', run_metadata(sc, 'synthetic'))
+        log.add_topic('/formation/states', 'formation_interfaces/msg/VehicleStates', [qos.STATE])
         for agent in sc.agents:
-            log.add_topic(f'/{agent}/odom', 'nav_msgs/msg/Odometry', [qos.STATE])
             log.add_topic(f'/{agent}/cmd', 'geometry_msgs/msg/WrenchStamped', [qos.STATE])
         log.add_topic('/formation/reference', 'geometry_msgs/msg/PoseStamped', [qos.LATCHED])
         for k, t in enumerate(times):
@@ -48,8 +48,8 @@ def test_metrics_of_a_synthetic_run(tmp_path):
             sb = np.zeros(13)
             sb[0:3] = (0.0, 0.0, 1.0)
             sb[6:10] = (np.sin(0.05), 0.0, 0.0, np.cos(0.05))    # roll 0.1 rad
-            log.write_message('/a/odom', odometry('a', sa, ns), ns)
-            log.write_message('/b/odom', odometry('b', sb, ns), ns)
+            log.write_message('/formation/states', vehicle_states(['a', 'b'], np.stack([sa, sb]),
+                                                                  np.zeros(2, dtype=np.uint8), ns), ns)
             log.write_message('/a/cmd', wrench('a', sc.vehicle.hover_thrust + 0.01, np.zeros(3), ns), ns)
             log.write_message('/b/cmd', wrench('b', sc.vehicle.hover_thrust - 0.01, np.array([3e-6, 0, 4e-6]), ns), ns)
             log.write_message('/formation/reference', reference_pose(np.array([0.0, 0.0, 1.0]), ns), ns)

@@ -10,7 +10,7 @@ from rosbags.highlevel import AnyReader
 from formation_core.formation import formation_errors
 from formation_core.rotation import quat_to_euler
 from formation_core.scenario import load_scenario
-from formation_log.reader import read_odometry
+from formation_log.reader import read_states
 
 from conftest import CONFIG
 
@@ -22,10 +22,10 @@ def test_formation_converges_below_one_centimetre_from_20_s(tmp_path, name):
                          capture_output=True, text=True, timeout=300)
     assert run.returncode == 0, run.stderr
     scenario = load_scenario(CONFIG / f'{name}.yaml')
-    tracks = read_odometry(out / 'run.mcap')
-    pos = np.stack([tracks[f'/{a}/odom'].positions for a in scenario.agents], axis=1)
-    quat = np.stack([tracks[f'/{a}/odom'].quaternions for a in scenario.agents], axis=1)
-    t = tracks['/uav1/odom'].stamps * 1e-9
+    truth = read_states(out / 'run.mcap')
+    assert truth.agents == scenario.agents
+    pos, quat = truth.states[..., 0:3], truth.states[..., 6:10]
+    t = truth.stamps * 1e-9
     assert abs(t[-1] - 30.0) < 1e-9 and len(t) == 3001
     late = t >= 20.0
     err = formation_errors(pos, scenario.offsets).max(axis=1)
@@ -34,14 +34,21 @@ def test_formation_converges_below_one_centimetre_from_20_s(tmp_path, name):
     assert np.abs(pos[late, :, 2] - 1.0).max() < 0.01
     assert np.degrees(np.abs(quat_to_euler(quat)[..., :2])).max() < 18.0
 
-    # an independent reader decodes every message the same way
+    # an independent reader decodes every message, every tick of every stream is there,
+    # and the ground truth it decodes is the fast reader's
     count = 0
+    per_topic: dict[str, int] = {}
     with AnyReader([Path(out / 'run.mcap')]) as reader:
         total = reader.message_count
         for conn, _, raw in reader.messages():
             msg = reader.deserialize(raw, conn.msgtype)
             count += 1
-            if conn.topic == '/uav2/odom':
+            per_topic[conn.topic] = per_topic.get(conn.topic, 0) + 1
+            if conn.topic == '/formation/states':
                 last = msg
-    assert count == total == 9 * 3001   # odom and cmd per agent; states; reference; centroid input
-    assert abs(last.pose.pose.position.x - tracks['/uav2/odom'].positions[-1, 0]) < 1e-15
+    assert count == total
+    for agent in scenario.agents:
+        for stream in ('odom', 'cmd', 'consensus'):
+            assert per_topic[f'/{agent}/{stream}'] == 3001, (agent, stream)
+    assert per_topic['/formation/states'] == 3001
+    assert abs(last.position[3] - pos[-1, 1, 0]) < 1e-15

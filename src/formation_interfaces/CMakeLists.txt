@@ -8,6 +8,7 @@ find_package(geometry_msgs REQUIRED)
 
 rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/CentroidInput.msg"
+  "msg/ConsensusState.msg"
   "msg/Event.msg"
   "msg/FormationChange.msg"
   "msg/VehicleStates.msg"

@@ -1,38 +1,43 @@
-"""``ros2 run formation_agent agent --ros-args -r __ns:=/<agent>``: one quadrotor's controller.
+"""``ros2 run formation_agent agent --ros-args -r __ns:=/<agent>``: one quadrotor's
+controller, a thin shell around :class:`formation_core.controller.FormationController`.
 
-Subscribes ``/formation/states`` (formation_interfaces/VehicleStates, the simulator's
-motion-capture-like broadcast, decoded from its raw bytes) and, on the leader agent,
-``centroid_input``; publishes ``cmd`` (geometry_msgs/WrenchStamped) and its
-neighbour-data age on ``/formation/health``. From each broadcast it takes its own row
-and its graph in-neighbours' rows, nothing else, and hands them to
-:class:`formation_core.agent.AgentController`. Shape changes announced on
-``/formation/shape`` are followed from their start time (own and neighbours' offsets).
+Subscribes its own vehicle's ``odom`` and ``status``, the ``/<j>/consensus`` topic of
+each of its graph in-neighbours j (nothing else that carries another vehicle's data), the
+leader node's ``centroid_input`` (the leader agent only) and ``/formation/shape``;
+publishes ``cmd`` (geometry_msgs/WrenchStamped) and its own ``consensus``
+(formation_interfaces/ConsensusState), plus events and its neighbour-data age on
+``/formation/health``.
 
-Lockstep: the command of tick k is computed once the broadcast stamped t_k and (leader)
-the centroid input stamped t_(k-1) are in, in whatever order they arrive: the engine's
-timing model exactly. Free-running: each broadcast is answered at once with the newest
-centroid input at hand.
+Lockstep: the command of tick k is computed once the odometry of tick k, every awaited
+neighbour's sample of tick k-1 and (leader agent) the leader's message of tick k-1 are
+in, in whatever order they arrive. A neighbour (or the leader node) that keeps it
+waiting for ``silence_timeout`` is silent: its edge is dropped until it is heard again.
+Free-running: each odometry is answered at once with the newest samples at hand.
 """
 
 from __future__ import annotations
 
 import time
-from collections import deque
+from functools import partial
 
 import numpy as np
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
+from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
-from formation_core.agent import AgentConfig, AgentController, LeaderInput
+from formation_core.controller import FormationController, LeaderInput, Sample
+from formation_core.events import agent_node, edge_event
+from formation_core.fleet import Status
+from formation_core.safety import FIRST_CONTACT
 from formation_core.formation import FormationError, ShapeChange
-from formation_core.links import LinkConfig
-from formation_core.tracking import MODES, Tracking
-from formation_interfaces.msg import CentroidInput, Event, FormationChange, VehicleStates
+from formation_core.timing import Timing
+from formation_interfaces.msg import CentroidInput, ConsensusState, FormationChange
+from formation_ros import conversions as C
 from formation_ros import params as P
 from formation_ros import qos, topics
-from formation_ros.conversions import VehicleStatesView, WrenchEncoder, event, stamp, stamp_ns
+from formation_ros.reporting import AgeWindow, Reporter, diagnostic_status
 from formation_ros.spin import run
 
 
@@ -42,218 +47,166 @@ class AgentNode(Node):
     def __init__(self) -> None:
         super().__init__('agent')
         p = P.declare(self, P.AGENT)
-        name = p['agent'] or self.get_namespace().strip('/')
-        if not name:
+        self.name = p['agent'] or self.get_namespace().strip('/')
+        if not self.name:
             raise ValueError('parameter agent: empty, and the node has no namespace to take it from')
-        neighbours = tuple(n for n in p['neighbours'] if n)
-        k = len(neighbours)
-        weights = tuple(p['neighbour_weights'][:k]) if k else ()
-        offsets = list(p['neighbour_offsets'][:2 * k]) if k else []
-        if len(weights) != k:
-            raise ValueError(f'parameter neighbour_weights: {len(p["neighbour_weights"])} values '
-                             f'for {k} neighbours')
-        if len(offsets) != 2 * k:
-            raise ValueError(f'parameter neighbour_offsets: needs 2 values per neighbour ({2 * k}), '
-                             f'got {len(p["neighbour_offsets"])}')
-        if name in neighbours:
-            raise ValueError(f'parameter neighbours: {name} lists itself')
-        if len(p['offset']) != 2:
-            raise ValueError(f'parameter offset: needs 2 values (got {len(p["offset"])})')
-        if p['tracking.mode'] not in MODES:
-            raise ValueError(f'parameter tracking.mode: must be one of {", ".join(MODES)} '
-                             f'(got {p["tracking.mode"]!r})')
-        self.config = AgentConfig(
-            name=name, neighbours=neighbours, weights=weights,
-            offset=(p['offset'][0], p['offset'][1]),
-            neighbour_offsets=tuple((offsets[2 * i], offsets[2 * i + 1]) for i in range(k)),
-            is_leader=p['is_leader'], altitude=p['altitude'],
-            gains=P.gains_from(p), vehicle=P.vehicle_from(p),
-            tracking=Tracking(p['tracking.mode'], p['tracking.gamma']),
-            control_dt=1.0 / p['control_rate'], switches=_switches(p, k), links=_links(p, k),
-            seed=p['seed'])
-        self.controller = AgentController(self.config)
-        self.period_ns = int(round(1e9 / p['control_rate']))
+        self.controller = FormationController(P.agent_from(p, self.name))
+        self.timing = Timing(1.0, p['control_rate'])
+        self.period = self.timing.control_period_ns
         self.lockstep: bool = p['lockstep']
-        self.wanted = (name,) + neighbours
-
-        self.broadcasts: dict[int, tuple[np.ndarray, float]] = {}
+        self.is_leader = self.controller.config.leader is not None
+        self.wait = p['silence_timeout']
+        self.odoms: dict[int, tuple[np.ndarray, float]] = {}
         self.centroid: dict[int, LeaderInput] = {}
         self.latest_centroid: LeaderInput | None = None
+        self.leader_silent = False
+        self.status, self.status_tick = Status.FLYING, 0
+        self.next_tick, self.joined, self.last_sent = 0, False, -1
+        self.computed_at = 0.0
         self.shape_sequence = 0
-        self.joined = False
-        self.dropped: set[str] = set()
-        """neighbours whose edge is dropped (their vehicle is in failsafe)"""
-        self.next_tick = 0
-        self.ages_wall: deque[float] = deque(maxlen=100_000)
-        self.ages_ticks: deque[int] = deque(maxlen=100_000)
-        self.computed = 0
-        self.last_ns = 0
+        self.ages = AgeWindow(self.timing.control_dt)
 
+        self.consensus_pub = self.create_publisher(ConsensusState, topics.CONSENSUS, qos.STATE)
         self.cmd_pub = self.create_publisher(WrenchStamped, topics.CMD, qos.STATE)
-        self.wrench_encoder = WrenchEncoder(name)
-        self.health_pub = self.create_publisher(DiagnosticArray, topics.HEALTH, qos.EVENTS)
-        self.events_pub = self.create_publisher(Event, topics.EVENTS, qos.EVENTS)
-        self.create_subscription(FormationChange, topics.SHAPE, self.on_shape, qos.EVENTS)
-        self.create_subscription(VehicleStates, topics.STATES, self.on_states, qos.STATE, raw=True)
-        if self.config.is_leader:
+        self.consensus_encoder = C.ConsensusEncoder()
+        self.wrench_encoder = C.WrenchEncoder(self.name)
+        self.reporter = Reporter(self, self.period, tick=lambda: self.next_tick)
+        self.create_subscription(Odometry, topics.ODOM, self.on_odometry, qos.STATE, raw=True)
+        self.create_subscription(DiagnosticArray, topics.STATUS, self.on_status, qos.LATCHED)
+        for sender in dict.fromkeys(self.controller.senders):
+            self.create_subscription(ConsensusState, topics.vehicle_topic(sender, topics.CONSENSUS),
+                                     partial(self.on_sample, sender), qos.STATE, raw=True)
+        if self.is_leader:
             self.create_subscription(CentroidInput, topics.CENTROID_INPUT, self.on_centroid, qos.STATE)
-        self.create_timer(p['health_period'], self.publish_health,
-                          clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.create_subscription(FormationChange, topics.SHAPE, self.on_shape, qos.EVENTS)
+        wall = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(p['health_period'], self.publish_health, clock=wall)
+        if self.lockstep and self.wait > 0.0:
+            self.create_timer(min(0.05, self.wait / 4), self.check_silent, clock=wall)
 
-    def on_states(self, data: bytes) -> None:
-        view = VehicleStatesView(data)
-        tick = int(round(view.stamp_ns / self.period_ns))
-        try:
-            index = view.rows(self.wanted)
-        except KeyError as exc:
-            self.get_logger().warning(f'tick {tick}: {exc.args[0]}', throttle_duration_sec=5.0)
-            return
-        rows = view.states[index]
-        ok = view.status[index] == VehicleStates.STATUS_OK
+    # -- inputs ------------------------------------------------------------------------------
+    def on_odometry(self, data: bytes) -> None:
+        ns, state = C.parse_odometry(data)
+        tick = self.timing.tick_of(ns)
         if not self.lockstep:
-            self.compute(tick, rows, ok, self.latest_centroid, time.monotonic())
+            self.compute(tick, state, self.latest_centroid if self.is_leader else None)
             return
         if not self.joined:
-            # the first broadcast heard: tick 0 at a normal start, the oldest replayed
-            # one (transient local) for an agent (re)started mid-flight
+            # the first odometry heard: tick 0 at a normal start, the oldest replayed one
+            # (transient local) for an agent (re)started mid-flight
             self.joined, self.next_tick = True, tick
         if tick >= self.next_tick:
-            self.broadcasts[tick] = (rows, ok, time.monotonic())
+            self.odoms[tick] = (state, time.monotonic())
             self.try_compute()
 
-    def on_shape(self, msg: FormationChange) -> None:
-        """Follow a shape change: own and neighbours' new offsets from ``msg.start``."""
-        if msg.sequence <= self.shape_sequence:
-            return  # already followed (a transient-local replay)
-        index = {a: i for i, a in enumerate(msg.agents)}
-        offsets = np.reshape(msg.offsets, (-1, 2))
-        missing = [a for a in self.wanted if a not in index]
-        late = self.next_tick * self.period_ns * 1e-9 > msg.start
-        try:
-            if missing or len(offsets) != len(msg.agents):
-                raise FormationError(f'the change lacks offsets of {", ".join(missing) or "some agents"}')
-            self.controller.change_shape(ShapeChange(msg.start, msg.duration,
-                                                     offsets[[index[a] for a in self.wanted]]))
-        except FormationError as exc:
-            self.report(Event.ERROR, 'formation_change_ignored', f'change {msg.sequence}: {exc}')
-            return
-        self.shape_sequence = msg.sequence
-        if late:
-            self.report(Event.WARN, 'formation_change_late',
-                        f'change {msg.sequence} arrived after its start t = {msg.start:g} s')
-
-    def report(self, level: int, kind: str, detail: str) -> None:
-        # rclpy refuses two severities from one call site: one call per severity
-        if level == Event.INFO:
-            self.get_logger().info(f'{kind}: {detail}')
-        else:
-            self.get_logger().warning(f'{kind}: {detail}')
-        self.events_pub.publish(event(level, self.get_fully_qualified_name(), kind,
-                                      self.config.name, detail, self.last_ns))
+    def on_sample(self, sender: str, data: bytes) -> None:
+        self.controller.deliver(sender, C.parse_consensus(data, self.period))
+        if self.lockstep:
+            self.try_compute()
 
     def on_centroid(self, msg: CentroidInput) -> None:
-        tick = int(round(stamp_ns(msg.header.stamp) / self.period_ns))
-        u = LeaderInput(np.array((msg.u_x, msg.u_y)), np.array((msg.w_reference_x, msg.w_reference_y)),
-                        np.array((msg.w_reference_rate_x, msg.w_reference_rate_y)))
-        self.latest_centroid = u
+        tick = self.timing.tick_of(C.stamp_ns(msg.header.stamp))
+        self.latest_centroid = C.leader_input(msg)
+        if self.leader_silent:
+            self.leader_silent = False
+            self.reporter.emit_now('INFO', 'leader_heard', self.name, f'the leader node is heard again '
+                                                                      f'(tick {tick})')
         if self.lockstep and tick + 1 >= self.next_tick:
-            self.centroid[tick] = u
+            self.centroid[tick] = self.latest_centroid
             self.try_compute()
 
+    def on_status(self, msg: DiagnosticArray) -> None:
+        """Its own vehicle's status (the simulator: the vehicle's autopilot)."""
+        ns, status = C.parse_vehicle_status(msg)
+        self.status, self.status_tick = status, self.timing.tick_of(ns)
+        if status != Status.FLYING:
+            # tell the neighbours at once: from this tick the vehicle is not in the formation
+            tick = max(self.status_tick, self.last_sent + 1)
+            self.send(Sample(tick, (0.0, 0.0), (0.0, 0.0), 0.0, 0.0, (0.0, 0.0), flying=False))
+
+    def on_shape(self, msg: FormationChange) -> None:
+        """Follow a shape change: its own new offset from ``msg.start``."""
+        if msg.sequence <= self.shape_sequence:
+            return  # already followed (a transient-local replay)
+        try:
+            if self.name not in msg.agents or len(msg.offsets) != 2 * len(msg.agents):
+                raise FormationError(f'the change lacks the offset of {self.name}')
+            row = msg.agents.index(self.name)
+            self.controller.change_shape(ShapeChange(msg.start, msg.duration,
+                                                     np.array([msg.offsets[2 * row:2 * row + 2]])))
+        except FormationError as exc:
+            self.reporter.emit_now('ERROR', 'formation_change_ignored', self.name,
+                                   f'change {msg.sequence}: {exc}')
+            return
+        self.shape_sequence = msg.sequence
+        if self.timing.time(self.next_tick) > msg.start:
+            self.reporter.emit_now('WARN', 'formation_change_late', self.name,
+                                   f'change {msg.sequence} arrived after its start t = {msg.start:g} s')
+
+    # -- lockstep ----------------------------------------------------------------------------
     def try_compute(self) -> None:
         """Compute every tick whose inputs are complete, in order."""
-        if self.broadcasts and self.next_tick not in self.broadcasts:
-            # Reliable delivery is in order, so a later tick heard first means this one
-            # is gone: evicted from the simulator's history before a (re)started agent
-            # caught up with the replay. Lockstep never skips a tick it waits on us for.
-            self.next_tick = min(self.broadcasts)
-        while self.next_tick in self.broadcasts:
+        if self.odoms and self.next_tick not in self.odoms:
+            # Reliable delivery is in order, so a later tick heard first means this one is
+            # gone (evicted from the simulator's history before a (re)started agent caught
+            # up with the replay): lockstep never waits on us for a tick we cannot have.
+            self.next_tick = min(self.odoms)
+        while self.next_tick in self.odoms and not self.controller.awaited(self.next_tick):
             k = self.next_tick
-            centroid = None
-            if self.config.is_leader and k > 0:
-                centroid = self.centroid.get(k - 1)
-                if centroid is None:
+            leader = None
+            if self.is_leader and k > 0 and not self.leader_silent:
+                leader = self.centroid.get(k - 1)
+                if leader is None:
                     return
-            rows, ok, received = self.broadcasts.pop(k)
-            self.compute(k, rows, ok, centroid, received)
+            state, _ = self.odoms.pop(k)
+            self.compute(k, state, leader)
             self.centroid.pop(k - 1, None)
             self.next_tick = k + 1
+            self.computed_at = time.monotonic()
 
-    def compute(self, tick: int, rows: np.ndarray, ok: np.ndarray, centroid: LeaderInput | None,
-                received: float) -> None:
-        """Command of ``tick`` from own state ``rows[0]`` and the neighbours' ``rows[1:]``;
-        a neighbour whose status is not OK (its agent lost) contributes no edge."""
-        ns = tick * self.period_ns
-        self.computed += 1
-        self.last_ns = ns
-        neighbours = {n: rows[i + 1] for i, n in enumerate(self.config.neighbours) if ok[i + 1]}
-        dropped = {n for i, n in enumerate(self.config.neighbours) if not ok[i + 1]}
-        if dropped != self.dropped:
-            for name in sorted(dropped - self.dropped):
-                self.report(Event.WARN, 'edge_dropped', f'{name} -> {self.config.name}: '
-                                                        f'{name} is not flying its formation (tick {tick})')
-            for name in sorted(self.dropped - dropped):
-                self.report(Event.INFO, 'edge_restored', f'{name} -> {self.config.name} (tick {tick})')
-            self.dropped = dropped
-        thrust, torque = self.controller.command(tick, rows[0], neighbours, centroid)
-        self.cmd_pub.publish(self.wrench_encoder.encode(thrust, torque, ns))
-        if self.config.neighbours:
-            self.ages_wall.append(time.monotonic() - received)
-            self.ages_ticks.append(0)
+    def check_silent(self) -> None:
+        """Peers that kept tick ``next_tick`` waiting for ``silence_timeout`` (counted from
+        its odometry, or the last tick computed) are silent."""
+        ready = self.odoms.get(self.next_tick)
+        waited = 0.0 if ready is None else time.monotonic() - max(ready[1], self.computed_at)
+        if waited < self.wait:
+            return
+        k = self.next_tick
+        for sender in self.controller.awaited(k):
+            if self.controller.heard(sender) or waited >= FIRST_CONTACT:
+                self.controller.silence(sender)
+        if self.is_leader and k > 0 and k - 1 not in self.centroid and not self.leader_silent \
+                and (self.latest_centroid is not None or waited >= FIRST_CONTACT):
+            self.leader_silent = True
+            self.reporter.emit_now('WARN', 'leader_silent', self.name,
+                                   f'no leader input for tick {k}: flying without it (tick {k})')
+        self.try_compute()
+
+    # -- output ------------------------------------------------------------------------------
+    def compute(self, tick: int, state: np.ndarray, leader: LeaderInput | None) -> None:
+        out = self.controller.command(tick, state.reshape(1, -1), leader)
+        for sender, receiver, available, why in out.changes:
+            self.reporter.emit(edge_event(tick, sender, receiver, available, why))
+        # a vehicle in failsafe is not in the formation, but its commands go on: hearing
+        # them is how the simulator readmits a lost agent
+        flying = self.status == Status.FLYING or tick < self.status_tick
+        self.send(out.sample(0, tick, flying))
+        self.cmd_pub.publish(self.wrench_encoder.encode(float(out.thrust[0]), out.torque[0],
+                                                        self.timing.stamp(tick)))
+        self.ages.add(int(out.age[0]))
+
+    def send(self, sample: Sample) -> None:
+        self.consensus_pub.publish(self.consensus_encoder.encode(sample, self.timing.stamp(sample.tick)))
+        self.last_sent = max(self.last_sent, sample.tick)
 
     def publish_health(self) -> None:
-        """Neighbour-data age since the last report (p50/p99 wall [ms], max ticks)."""
-        status = DiagnosticStatus(level=DiagnosticStatus.OK, name=f'{self.config.name}/agent',
-                                  hardware_id=self.config.name, message='ok')
-        wall = np.array(self.ages_wall) * 1e3
-        ticks = np.array(self.ages_ticks, dtype=int)
-        status.values = [
-            KeyValue(key='ticks_computed', value=str(self.computed)),
-            KeyValue(key='neighbour_age_samples', value=str(len(wall))),
-            KeyValue(key='neighbour_age_p50_ms', value=f'{np.percentile(wall, 50):.4f}' if len(wall) else ''),
-            KeyValue(key='neighbour_age_p99_ms', value=f'{np.percentile(wall, 99):.4f}' if len(wall) else ''),
-            KeyValue(key='neighbour_age_max_ticks', value=str(int(ticks.max())) if len(ticks) else ''),
-        ]
-        self.ages_wall.clear()
-        self.ages_ticks.clear()
-        msg = DiagnosticArray(status=[status])
-        msg.header.stamp = stamp(self.last_ns)
-        self.health_pub.publish(msg)
+        self.reporter.health([diagnostic_status(agent_node(self.name).strip('/'), self.name, self.ages.report())],
+                             self.timing.stamp(max(self.next_tick - 1, 0)))
 
 
-def _links(p: dict, k: int) -> tuple[LinkConfig, ...]:
-    """Each neighbour's link impairment from the ``links.*`` parameters (empty: ideal)."""
-    columns = [list(p[f'links.{key}']) for key in ('delay', 'jitter', 'drop', 'range')]
-    if all(len(c) <= 1 and not any(c) for c in columns):
-        return ()
-    for key, column in zip(('delay', 'jitter', 'drop', 'range'), columns):
-        if len(column) != k:
-            raise ValueError(f'parameter links.{key}: needs one value per neighbour ({k}), '
-                             f'got {len(column)}')
-    out = []
-    for delay, jitter, drop, reach in zip(*columns):
-        if delay < 0.0 or jitter < 0.0 or not 0.0 <= drop < 1.0 or reach < 0.0:
-            raise ValueError(f'parameter links.*: delay {delay}, jitter {jitter}, drop {drop}, '
-                             f'range {reach} (delays and range >= 0, drop in [0, 1))')
-        out.append(LinkConfig(delay, jitter, drop, reach or None))
-    return tuple(out)
-
-
-def _switches(p: dict, k: int) -> tuple[tuple[float, tuple[float, ...]], ...]:
-    """Topology switches from the parameters ``switch_times`` and ``switch_weights``."""
-    times = [t for t in p['switch_times'] if t >= 0.0]
-    weights = list(p['switch_weights']) if times else []
-    if len(weights) != k * len(times):
-        raise ValueError(f'parameter switch_weights: needs {k} values per switch '
-                         f'({k * len(times)}), got {len(p["switch_weights"])}')
-    if any(b <= a for a, b in zip(times, times[1:])):
-        raise ValueError(f'parameter switch_times: must increase (got {times})')
-    return tuple((t, tuple(weights[i * k:(i + 1) * k])) for i, t in enumerate(times))
-
-
-def main(args: list[str] | None = None) -> int:
-    return run(AgentNode, args)
+def main(args: list[str] | None = None) -> None:
+    run(AgentNode, args)
 
 
 if __name__ == '__main__':
-    raise SystemExit(main())
+    main()

@@ -134,3 +134,21 @@ def euler_rate_matrix_derivative(euler: np.ndarray, euler_rate: np.ndarray) -> n
 def wrap_angle(angle: np.ndarray) -> np.ndarray:
     """Wrap angles to ``[-π, π)`` [rad]."""
     return (np.asarray(angle) + np.pi) % (2.0 * np.pi) - np.pi
+
+
+def world_to_body(q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """``Rᵀ(q) v``: a world vector in the body frame, shapes ``(..., 4)``, ``(..., 3)``.
+
+    Written out element by element (no BLAS), so that one row gives the same bits
+    alone as in a batch: odometry carries the body-frame velocity, and the agents
+    (one row) and the engine (all rows) must read back the same numbers."""
+    r = quat_to_matrix(q)
+    return np.stack([r[..., 0, i] * v[..., 0] + r[..., 1, i] * v[..., 1] + r[..., 2, i] * v[..., 2]
+                     for i in range(3)], axis=-1)
+
+
+def body_to_world(q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """``R(q) v``: a body vector in the world frame (element by element, as above)."""
+    r = quat_to_matrix(q)
+    return np.stack([r[..., i, 0] * v[..., 0] + r[..., i, 1] * v[..., 1] + r[..., i, 2] * v[..., 2]
+                     for i in range(3)], axis=-1)

@@ -11,11 +11,18 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import math
+
 import numpy as np
 
+from formation_core.errors import require
 from formation_core.rotation import quat_to_euler
 
 ON_CRASH = ('continue', 'abort')
+FIRST_CONTACT = 30.0
+"""[s] of wall time a peer never heard yet is waited for before it counts as silent: until
+its first message it is being discovered (DDS discovery is per pair of processes and
+took up to 16 s for 32 processes here), not silent"""
 
 
 @dataclass(frozen=True)
@@ -29,8 +36,32 @@ class SafetyConfig:
     on_crash: str = 'continue'
     """'continue' or 'abort'"""
     command_timeout: float = 2.0
-    """[s] an agent silent this long is declared lost (lockstep: wall time waiting on a
-    tick; free-running: simulation time); 0: never"""
+    """[s] an agent silent this long is declared lost by the simulator (lockstep: wall time
+    waiting on a tick; free-running: simulation time); 0: never"""
+
+    def __post_init__(self) -> None:
+        require(0.0 < self.max_tilt <= math.pi, 'max_tilt', f'must be in (0, π] (got {self.max_tilt:g})')
+        require(self.max_altitude > self.min_altitude, 'max_altitude',
+                f'must be > min_altitude {self.min_altitude:g} (got {self.max_altitude:g})')
+        require(self.on_crash in ON_CRASH, 'on_crash',
+                f'must be one of {", ".join(ON_CRASH)} (got {self.on_crash!r})')
+        require(self.command_timeout >= 0.0, 'command_timeout',
+                f'must be >= 0 (got {self.command_timeout:g})')
+
+    @property
+    def neighbour_timeout(self) -> float:
+        """[s] an agent waiting this long for a neighbour's sample (or for the leader node's
+        input) counts it silent: a quarter of the command timeout."""
+        return 0.25 * self.command_timeout
+
+    @property
+    def member_timeout(self) -> float:
+        """[s] the leader node waiting this long for an agent's sample counts it silent:
+        three quarters of the command timeout. In lockstep the waits nest: an agent whose
+        neighbour died sends its next sample a neighbour timeout late, so the leader must
+        wait longer than that, and it must decide before the simulator, which waits the
+        whole command timeout for the dead agent's command (docs/faults.md)."""
+        return 0.75 * self.command_timeout
 
 
 def envelope_violations(states: np.ndarray, config: SafetyConfig) -> list[str]:

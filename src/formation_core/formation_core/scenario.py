@@ -19,14 +19,16 @@ import yaml
 from formation_core.control import ControlGains
 from formation_core.disturbance import Disturbances, NoiseConfig, WindConfig
 from formation_core.dynamics import VehicleParams
+from formation_core.failsafe import FailsafeConfig
+from formation_core.fleet import InitialState, PlantConfig
 from formation_core.formation import FormationError, RelativeOffset, centred, offsets_from_relative
 from formation_core.graph import Edge, Graph, Topology
 from formation_core.links import LinkConfig
 from formation_core.reference import (CircleReference, HoverReference, LissajousReference, Reference,
                                       WaypointReference)
 from formation_core.tracking import MODES, Tracking
-from formation_core.rotation import euler_to_quat
 from formation_core.safety import ON_CRASH, SafetyConfig
+from formation_core.timing import Timing
 
 AGENT_NAME = re.compile(r'^[A-Za-z][A-Za-z0-9_]*$')
 COMPRESSIONS = ('zstd', 'lz4', 'none')
@@ -39,51 +41,6 @@ class ScenarioError(ValueError):
         self.source = source
         self.problems = problems
         super().__init__(f'{source}: invalid scenario\n' + '\n'.join(f'  {p}' for p in problems))
-
-
-@dataclass(frozen=True)
-class Timing:
-    """Time grid of a run: control ticks and RK4 steps."""
-
-    duration: float
-    """[s]"""
-    control_rate: float
-    """[Hz]"""
-    physics_rate: float
-    """[Hz], an integer multiple of control_rate"""
-
-    @property
-    def control_period_ns(self) -> int:
-        return int(round(1e9 / self.control_rate))
-
-    @property
-    def control_dt(self) -> float:
-        return self.control_period_ns * 1e-9
-
-    @property
-    def substeps(self) -> int:
-        return int(round(self.physics_rate / self.control_rate))
-
-    @property
-    def physics_dt(self) -> float:
-        return self.control_dt / self.substeps
-
-    @property
-    def ticks(self) -> int:
-        """Number of control ticks; the run ends at ``ticks * control_dt``."""
-        return int(round(self.duration * self.control_rate))
-
-
-@dataclass(frozen=True)
-class InitialState:
-    position: tuple[float, float, float]
-    """world ENU [m]"""
-    velocity: tuple[float, float, float]
-    """world ENU [m/s]"""
-    euler: tuple[float, float, float]
-    """ZYX (φ, θ, ψ) [rad]"""
-    angular_velocity: tuple[float, float, float]
-    """body FLU [rad/s]"""
 
 
 @dataclass(frozen=True)
@@ -769,12 +726,7 @@ def _logging(check: _Checker, node: Any) -> LoggingConfig:
     return LoggingConfig(compression, chunk or 262144)
 
 
-def initial_states(scenario: Scenario) -> np.ndarray:
-    """States ``(N, 13)`` of the scenario's initial conditions."""
-    out = np.zeros((scenario.n_agents, 13))
-    for i, init in enumerate(scenario.initial):
-        out[i, 0:3] = init.position
-        out[i, 3:6] = init.velocity
-        out[i, 6:10] = euler_to_quat(np.asarray(init.euler))
-        out[i, 10:13] = init.angular_velocity
-    return out
+def plant_config(scenario: Scenario, failsafe: FailsafeConfig = FailsafeConfig()) -> PlantConfig:
+    """The plant (formation_core.fleet) of a scenario."""
+    return PlantConfig(vehicle=scenario.vehicle, timing=scenario.timing, safety=scenario.safety,
+                       failsafe=failsafe, disturbances=scenario.disturbances, seed=scenario.seed)

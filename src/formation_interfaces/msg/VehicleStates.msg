@@ -1,7 +1,8 @@
-# The states of every vehicle at one simulation tick, broadcast by the simulator the way a
-# motion-capture system broadcasts poses. Each agent reads its own row and its graph
-# in-neighbours' rows only. Arrays are per agent, in the order of `agents`.
-uint8 STATUS_OK=0
+# The true states of every vehicle at one simulation tick, published by the simulator
+# for the log, the analysis and 3D views. No agent listens to it: agents hear their own
+# vehicle's odometry and their in-neighbours' consensus samples only.
+# Arrays are per agent, in the order of `agents`.
+uint8 STATUS_FLYING=0
 uint8 STATUS_FAILSAFE=1
 uint8 STATUS_CRASHED=2
 

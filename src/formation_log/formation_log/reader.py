@@ -18,16 +18,16 @@ import numpy as np
 import zstandard
 from mcap.reader import make_reader
 
-ODOMETRY_TYPE = 'nav_msgs/msg/Odometry'
+from formation_core.dynamics import STATE_SIZE
+from formation_ros import layouts
 
-LAYOUTS: dict[str, tuple[int, int]] = {
-    # type: (strings after the stamp, doubles after the strings)
-    'nav_msgs/msg/Odometry': (2, 7 + 36 + 6),
-    'geometry_msgs/msg/WrenchStamped': (1, 6),
-    'geometry_msgs/msg/PoseStamped': (1, 7),
-    'formation_interfaces/msg/CentroidInput': (1, 8),
-}
-"""Fixed-layout message types and how to find their doubles."""
+ODOMETRY_TYPE = 'nav_msgs/msg/Odometry'
+STATES_TYPE = 'formation_interfaces/msg/VehicleStates'
+STATES_TOPIC = '/formation/states'
+
+LAYOUTS: dict[str, tuple[int, int]] = {name: (layout.strings, layout.doubles)
+                                       for name, layout in layouts.FIXED.items()}
+"""Fixed-layout message types: (strings after the stamp, doubles after the strings)."""
 
 
 class LogError(ValueError):
@@ -235,8 +235,77 @@ def read_odometry(path: str | Path) -> dict[str, OdometryTrack]:
     tracks: dict[str, OdometryTrack] = {}
     for topic, series in read_series(path, types=[ODOMETRY_TYPE]).items():
         v = series.values
-        tracks[topic] = OdometryTrack(series.stamps, v[:, 0:3], v[:, 3:7], v[:, 43:46], v[:, 46:49])
+        tracks[topic] = OdometryTrack(series.stamps, v[:, layouts.ODOMETRY_POSITION],
+                                      v[:, layouts.ODOMETRY_ORIENTATION], v[:, layouts.ODOMETRY_LINEAR],
+                                      v[:, layouts.ODOMETRY_ANGULAR])
     return tracks
+
+
+@dataclass(frozen=True)
+class StateTrack:
+    """The simulator's ground truth of a run (``/formation/states``): ``stamps (T,)`` [ns],
+    ``states (T, N, 13)`` (world velocity), ``status (T, N)`` (fleet.Status codes)."""
+
+    agents: tuple[str, ...]
+    stamps: np.ndarray
+    states: np.ndarray
+    status: np.ndarray
+    log_times: np.ndarray
+
+
+def read_states(path: str | Path) -> StateTrack | None:
+    """Every ``/formation/states`` message of a log, ordered by stamp (None if it has none).
+
+    The agents are the same in every message of a run, so every message has the same
+    layout: the chunks are walked once and each array gathered with numpy.
+    """
+    path = Path(path)
+    try:
+        stream = open(path, 'rb')
+    except OSError as exc:
+        raise LogError(f'{path}: cannot be read ({exc.strerror})') from None
+    with stream:
+        _, _, summary = _open_summary(path, stream)
+        channel = next((cid for cid, ch in summary.channels.items() if ch.topic == STATES_TOPIC
+                        and summary.schemas[ch.schema_id].name == STATES_TYPE), None)
+        if channel is None:
+            return None
+        agents: tuple[str, ...] | None = None
+        parts = []
+        try:
+            for records in _chunks(stream, summary):
+                found: dict[int, list] = {channel: []}
+                _scan(records, {channel: (0, 0)}, found)
+                if not found[channel]:
+                    continue
+                rows = np.array(found[channel], dtype=np.int64)
+                data = rows[:, 0:1]
+                if agents is None:
+                    first = int(data[0, 0])
+                    agents, starts, status_at = layouts.states_offsets(memoryview(records)[first:])
+                buffer = np.frombuffer(records, dtype=np.uint8)
+                n = len(agents)
+                sec = buffer[data + 4 + np.arange(4)].copy().view('<i4')[:, 0].astype(np.int64)
+                nsec = buffer[data + 8 + np.arange(4)].copy().view('<u4')[:, 0].astype(np.int64)
+                states = np.empty((len(rows), n, STATE_SIZE))
+                for at, columns in zip(starts, layouts.STATE_ARRAYS):
+                    width = columns.stop - columns.start
+                    block = buffer[data + at + np.arange(8 * n * width)].copy().view('<f8')
+                    states[:, :, columns] = block.reshape(len(rows), n, width)
+                status = buffer[data + status_at + np.arange(n)].copy()
+                parts.append((sec * 1_000_000_000 + nsec, states, status, rows[:, 2]))
+        except LogError:
+            raise
+        except Exception as exc:  # a damaged chunk or record
+            raise LogError(f'{path}: damaged ({type(exc).__name__}: {exc}); '
+                           f'try `formation recover {path}`') from None
+    if agents is None:
+        return None
+    stamps = np.concatenate([p[0] for p in parts])
+    order = np.argsort(stamps, kind='stable')
+    return StateTrack(agents, stamps[order], np.concatenate([p[1] for p in parts])[order],
+                      np.concatenate([p[2] for p in parts])[order],
+                      np.concatenate([p[3] for p in parts])[order])
 
 
 def deserialize_all(path: str | Path, topics: Iterable[str]) -> dict[str, list]:

@@ -1,7 +1,10 @@
-"""Messages <-> core arrays. The only place that knows both layouts.
+"""Messages <-> core values. The only place that knows both sides.
 
 States are rows of :mod:`formation_core.dynamics` (quaternion x, y, z, w, the order of
-the ROS messages); times are integer nanoseconds of simulation time.
+the ROS messages); times are integer nanoseconds of simulation time. The hot paths
+(odometry, commands, consensus samples, the state broadcast) are encoded by patching a
+pre-serialised CDR template and decoded straight from the bytes (``layouts``): the same
+bytes rclpy's serialisation gives, at a fraction of the cost.
 """
 
 from __future__ import annotations
@@ -11,25 +14,70 @@ from array import array
 
 import numpy as np
 from builtin_interfaces.msg import Time
-from geometry_msgs.msg import Point, PoseStamped, WrenchStamped
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import Point, PoseStamped, TransformStamped, WrenchStamped
 from nav_msgs.msg import Odometry
 from rclpy.serialization import serialize_message
 from visualization_msgs.msg import Marker, MarkerArray
 
+from formation_core.controller import LeaderInput, Sample
 from formation_core.conventions import WORLD_FRAME, body_frame
-from formation_interfaces.msg import CentroidInput, Event, VehicleStates
-from formation_core.rotation import quat_to_matrix
+from formation_core.dynamics import ANGULAR_VELOCITY, POSITION, QUATERNION, STATE_SIZE, VELOCITY
+from formation_core.events import Event as CoreEvent
+from formation_core.fleet import Status
+from formation_core.leader import CentroidOutput
+from formation_core.rotation import body_to_world, world_to_body
+from formation_core.timing import NS_PER_S
+from formation_interfaces.msg import CentroidInput, ConsensusState, Event, VehicleStates
+from formation_ros import layouts as L
 
 
 def stamp(ns: int) -> Time:
     """``builtin_interfaces/Time`` of integer nanoseconds."""
-    return Time(sec=int(ns // 1_000_000_000), nanosec=int(ns % 1_000_000_000))
+    return Time(sec=int(ns // NS_PER_S), nanosec=int(ns % NS_PER_S))
 
 
 def stamp_ns(time_msg: Time) -> int:
-    return int(time_msg.sec) * 1_000_000_000 + int(time_msg.nanosec)
+    return int(time_msg.sec) * NS_PER_S + int(time_msg.nanosec)
 
 
+# -- raw CDR ---------------------------------------------------------------------------------
+_U32 = struct.Struct('<I')
+_STAMP = struct.Struct('<iI')
+
+
+def _doubles_offset(data: bytes, strings: int) -> int:
+    """Byte offset of the first double after the header stamp and ``strings`` strings."""
+    offset = 8
+    for _ in range(strings):
+        offset = (offset + 4 + _U32.unpack_from(data, 4 + offset)[0] + 3) & ~3
+    return 4 + ((offset + 7) & ~7)
+
+
+def _stamp_of(data: bytes) -> int:
+    if data[1] != 1:
+        raise ValueError('only little-endian CDR is decoded here')
+    sec, nsec = _STAMP.unpack_from(data, 4)
+    return sec * NS_PER_S + nsec
+
+
+class _Template:
+    """A serialized message whose stamp and doubles are patched in place (rclpy publishes
+    serialized bytes as they are)."""
+
+    def __init__(self, msg, layout: L.Layout) -> None:
+        self.data = bytearray(serialize_message(msg))
+        if self.data[1] != 1:
+            raise ValueError('expected little-endian CDR')
+        self.doubles_at = _doubles_offset(bytes(self.data), layout.strings)
+
+    def stamped(self, ns: int) -> bytearray:
+        out = bytearray(self.data)
+        _STAMP.pack_into(out, 4, int(ns // NS_PER_S), int(ns % NS_PER_S))
+        return out
+
+
+# -- odometry: the vehicle's own state, simulator -> its agent ---------------------------------
 def odometry(agent: str, state: np.ndarray, ns: int) -> Odometry:
     """Odometry of one state row (13,): pose in ``world``, twist in ``<agent>/base_link``."""
     msg = Odometry()
@@ -37,27 +85,55 @@ def odometry(agent: str, state: np.ndarray, ns: int) -> Odometry:
     msg.header.frame_id = WORLD_FRAME
     msg.child_frame_id = body_frame(agent)
     pos, ori = msg.pose.pose.position, msg.pose.pose.orientation
-    pos.x, pos.y, pos.z = (float(v) for v in state[0:3])
-    ori.x, ori.y, ori.z, ori.w = (float(v) for v in state[6:10])
-    body_velocity = quat_to_matrix(state[6:10]).T @ state[3:6]
+    pos.x, pos.y, pos.z = (float(v) for v in state[POSITION])
+    ori.x, ori.y, ori.z, ori.w = (float(v) for v in state[QUATERNION])
+    body_velocity = world_to_body(state[QUATERNION], state[VELOCITY])
     lin, ang = msg.twist.twist.linear, msg.twist.twist.angular
     lin.x, lin.y, lin.z = (float(v) for v in body_velocity)
-    ang.x, ang.y, ang.z = (float(v) for v in state[10:13])
+    ang.x, ang.y, ang.z = (float(v) for v in state[ANGULAR_VELOCITY])
     return msg
 
 
-def state_from_odometry(msg: Odometry) -> np.ndarray:
-    """State row (13,) of an Odometry (inverse of :func:`odometry`)."""
-    pos, ori = msg.pose.pose.position, msg.pose.pose.orientation
-    lin, ang = msg.twist.twist.linear, msg.twist.twist.angular
-    state = np.empty(13)
-    state[0:3] = (pos.x, pos.y, pos.z)
-    state[6:10] = (ori.x, ori.y, ori.z, ori.w)
-    state[3:6] = quat_to_matrix(state[6:10]) @ np.array((lin.x, lin.y, lin.z))
-    state[10:13] = (ang.x, ang.y, ang.z)
-    return state
+_ODOM_DOUBLES = struct.Struct(f'<{L.ODOMETRY.doubles}d')
 
 
+class OdometryEncoder:
+    """CDR bytes of :func:`odometry` for one agent, without building the message."""
+
+    _POSE = struct.Struct('<7d')
+    _TWIST = struct.Struct('<6d')
+
+    def __init__(self, agent: str) -> None:
+        rest = np.zeros(STATE_SIZE)
+        rest[QUATERNION.stop - 1] = 1.0
+        self._template = _Template(odometry(agent, rest, 0), L.ODOMETRY)
+
+    def encode(self, state: np.ndarray, ns: int, body_velocity: np.ndarray | None = None) -> bytes:
+        """``body_velocity`` (3,) [m/s] may be given when it is computed for all vehicles at once."""
+        out = self._template.stamped(ns)
+        at = self._template.doubles_at
+        if body_velocity is None:
+            body_velocity = world_to_body(state[QUATERNION], state[VELOCITY])
+        self._POSE.pack_into(out, at + 8 * L.ODOMETRY_POSITION.start, *state[POSITION],
+                             *state[QUATERNION])
+        self._TWIST.pack_into(out, at + 8 * L.ODOMETRY_LINEAR.start, *body_velocity,
+                              *state[ANGULAR_VELOCITY])
+        return bytes(out)
+
+
+def parse_odometry(data: bytes) -> tuple[int, np.ndarray]:
+    """Stamp [ns] and state row (13,) (world velocity) of an Odometry's CDR bytes."""
+    ns = _stamp_of(data)
+    values = np.array(_ODOM_DOUBLES.unpack_from(data, _doubles_offset(data, L.ODOMETRY.strings)))
+    state = np.empty(STATE_SIZE)
+    state[POSITION] = values[L.ODOMETRY_POSITION]
+    state[QUATERNION] = values[L.ODOMETRY_ORIENTATION]
+    state[VELOCITY] = body_to_world(state[QUATERNION], values[L.ODOMETRY_LINEAR])
+    state[ANGULAR_VELOCITY] = values[L.ODOMETRY_ANGULAR]
+    return ns, state
+
+
+# -- commands: agent -> simulator ----------------------------------------------------------------
 def wrench(agent: str, thrust: float, torque: np.ndarray, ns: int) -> WrenchStamped:
     """Command: ``force = (0, 0, F)`` [N] and ``torque`` [N·m], body frame ``<agent>/base_link``."""
     msg = WrenchStamped()
@@ -68,33 +144,77 @@ def wrench(agent: str, thrust: float, torque: np.ndarray, ns: int) -> WrenchStam
     return msg
 
 
+_WRENCH = struct.Struct(f'<{L.WRENCH.doubles}d')
+
+
+class WrenchEncoder:
+    """CDR bytes of :func:`wrench` for one agent."""
+
+    def __init__(self, agent: str) -> None:
+        self._template = _Template(wrench(agent, 0.0, np.zeros(3), 0), L.WRENCH)
+
+    def encode(self, thrust: float, torque: np.ndarray, ns: int) -> bytes:
+        out = self._template.stamped(ns)
+        _WRENCH.pack_into(out, self._template.doubles_at, 0.0, 0.0, float(thrust), *torque)
+        return bytes(out)
+
+
+def parse_wrench(data: bytes) -> tuple[int, float, np.ndarray]:
+    """Stamp [ns], thrust (force.z) [N] and torque (3,) [N·m] of a WrenchStamped's CDR bytes."""
+    values = _WRENCH.unpack_from(data, _doubles_offset(data, L.WRENCH.strings))
+    return _stamp_of(data), values[L.WRENCH_THRUST], np.array(values[L.WRENCH_TORQUE])
+
+
+# -- consensus samples: agent -> its out-neighbours and the leader -------------------------------
+_CONSENSUS = struct.Struct(f'<{L.CONSENSUS.doubles}d?')
+
+
+class ConsensusEncoder:
+    """CDR bytes of a formation_interfaces/ConsensusState of one sample."""
+
+    def __init__(self) -> None:
+        msg = ConsensusState()
+        msg.header.frame_id = WORLD_FRAME
+        self._template = _Template(msg, L.CONSENSUS)
+
+    def encode(self, sample: Sample, ns: int) -> bytes:
+        out = self._template.stamped(ns)
+        _CONSENSUS.pack_into(out, self._template.doubles_at, *sample.w, *sample.rate, sample.yaw,
+                             sample.yaw_rate, *sample.position, sample.flying)
+        return bytes(out)
+
+
+def parse_consensus(data: bytes, period_ns: int) -> Sample:
+    """The sample in a ConsensusState's CDR bytes (its tick from the stamp)."""
+    ns = _stamp_of(data)
+    v = _CONSENSUS.unpack_from(data, _doubles_offset(data, L.CONSENSUS.strings))
+    return Sample(int(round(ns / period_ns)), (v[0], v[1]), (v[2], v[3]), v[L.CONSENSUS_YAW],
+                  v[L.CONSENSUS_YAW_RATE], (v[6], v[7]), bool(v[8]))
+
+
+# -- the leader's input ---------------------------------------------------------------------------
 TRACKING_MODE_CODES = {'paper': CentroidInput.MODE_PAPER,
                        'paper_feedforward': CentroidInput.MODE_PAPER_FEEDFORWARD,
                        'consensus': CentroidInput.MODE_CONSENSUS}
 
 
-def centroid_message(mode: str, u_cm: np.ndarray, w_centroid: np.ndarray, w_reference: np.ndarray,
-                     w_reference_rate: np.ndarray, saturation: float, ns: int) -> CentroidInput:
+def centroid_message(mode: str, out: CentroidOutput, ns: int) -> CentroidInput:
     """The leader's message of the tick at ``ns`` (fields: CentroidInput.msg)."""
     msg = CentroidInput()
     msg.mode = TRACKING_MODE_CODES[mode]
     msg.header.stamp = stamp(ns)
     msg.header.frame_id = WORLD_FRAME
-    msg.u_x, msg.u_y = float(u_cm[0]), float(u_cm[1])
-    msg.w_centroid_x, msg.w_centroid_y = float(w_centroid[0]), float(w_centroid[1])
-    msg.w_reference_x, msg.w_reference_y = float(w_reference[0]), float(w_reference[1])
-    msg.w_reference_rate_x = float(w_reference_rate[0])
-    msg.w_reference_rate_y = float(w_reference_rate[1])
-    msg.saturated = mode != 'consensus' and bool(np.any(np.abs(w_reference - w_centroid) > saturation))
+    msg.u_x, msg.u_y = (float(v) for v in out.u_cm)
+    msg.w_centroid_x, msg.w_centroid_y = (float(v) for v in out.w_centroid)
+    msg.w_reference_x, msg.w_reference_y = (float(v) for v in out.w_reference)
+    msg.w_reference_rate_x, msg.w_reference_rate_y = (float(v) for v in out.w_reference_rate)
+    msg.saturated = out.saturated
     return msg
 
 
-def event(level: int, source: str, kind: str, agent: str, detail: str, ns: int) -> Event:
-    msg = Event()
-    msg.header.stamp = stamp(ns)
-    msg.header.frame_id = WORLD_FRAME
-    msg.level, msg.source, msg.kind, msg.agent, msg.detail = level, source, kind, agent, detail
-    return msg
+def leader_input(msg: CentroidInput) -> LeaderInput:
+    return LeaderInput(np.array((msg.u_x, msg.u_y)), np.array((msg.w_reference_x, msg.w_reference_y)),
+                       np.array((msg.w_reference_rate_x, msg.w_reference_rate_y)))
 
 
 def reference_pose(position: np.ndarray, ns: int) -> PoseStamped:
@@ -105,6 +225,72 @@ def reference_pose(position: np.ndarray, ns: int) -> PoseStamped:
     msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = (float(v) for v in position)
     msg.pose.orientation.w = 1.0
     return msg
+
+
+# -- events and vehicle status ----------------------------------------------------------------
+def event(e: CoreEvent, period_ns: int) -> Event:
+    msg = Event()
+    msg.header.stamp = stamp(e.tick * period_ns)
+    msg.header.frame_id = WORLD_FRAME
+    msg.level, msg.source, msg.kind, msg.agent, msg.detail = e.level, e.source, e.kind, e.agent, e.detail
+    return msg
+
+
+_STATUS_LEVEL = {Status.FLYING: DiagnosticStatus.OK, Status.FAILSAFE: DiagnosticStatus.WARN,
+                 Status.CRASHED: DiagnosticStatus.ERROR}
+
+
+def vehicle_status(agent: str, status: Status, ns: int, detail: str = '') -> DiagnosticArray:
+    """``/<agent>/status``: what the vehicle's own autopilot says about it, from ``ns`` on."""
+    msg = DiagnosticArray()
+    msg.header.stamp = stamp(ns)
+    msg.header.frame_id = body_frame(agent)
+    msg.status = [DiagnosticStatus(level=_STATUS_LEVEL[status], name=agent, hardware_id=agent,
+                                   message=status.name.lower() + (f': {detail}' if detail else ''),
+                                   values=[KeyValue(key='status', value=str(int(status)))])]
+    return msg
+
+
+def parse_vehicle_status(msg: DiagnosticArray) -> tuple[int, Status]:
+    values = {kv.key: kv.value for kv in msg.status[0].values}
+    return stamp_ns(msg.header.stamp), Status(int(values['status']))
+
+
+# -- the simulator's ground-truth broadcast and the 3D view ------------------------------------
+def vehicle_states(agents: list[str], states: np.ndarray, status: np.ndarray, ns: int) -> VehicleStates:
+    """Every vehicle's true state (N, 13) at one tick."""
+    msg = VehicleStates()
+    msg.header.stamp = stamp(ns)
+    msg.header.frame_id = WORLD_FRAME
+    msg.agents = list(agents)
+    msg.position = array('d', states[:, POSITION].ravel())
+    msg.velocity = array('d', states[:, VELOCITY].ravel())
+    msg.orientation = array('d', states[:, QUATERNION].ravel())
+    msg.angular_velocity = array('d', states[:, ANGULAR_VELOCITY].ravel())
+    msg.status = bytes(np.asarray(status, dtype=np.uint8))
+    return msg
+
+
+class VehicleStatesEncoder:
+    """CDR bytes of :func:`vehicle_states` for a fixed list of agents."""
+
+    def __init__(self, agents: list[str]) -> None:
+        n = len(agents)
+        rest = np.zeros((n, STATE_SIZE))
+        rest[:, QUATERNION.stop - 1] = 1.0
+        self._template = _Template(vehicle_states(agents, rest, np.zeros(n, dtype=np.uint8), 0),
+                                   L.Layout(0, 0))
+        self._n = n
+        _, self._starts, self._status_at = L.states_offsets(bytes(self._template.data))
+
+    def encode(self, states: np.ndarray, status: np.ndarray, ns: int) -> bytes:
+        out = self._template.stamped(ns)
+        buffer = np.frombuffer(out, dtype=np.uint8)
+        for at, columns in zip(self._starts, L.STATE_ARRAYS):
+            block = np.ascontiguousarray(states[:, columns], dtype='<f8').view(np.uint8).ravel()
+            buffer[at:at + len(block)] = block
+        buffer[self._status_at:self._status_at + self._n] = np.asarray(status, dtype=np.uint8)
+        return bytes(out)
 
 
 def vehicle_markers(agents: list[str], positions: np.ndarray, edges: list[tuple[int, int]],
@@ -139,181 +325,13 @@ def vehicle_markers(agents: list[str], positions: np.ndarray, edges: list[tuple[
     return out
 
 
-def vehicle_states(agents: list[str], states: np.ndarray, status: np.ndarray, ns: int) -> VehicleStates:
-    """The broadcast of every vehicle's state (N, 13) at one tick."""
-    msg = VehicleStates()
+def transform(agent: str, state: np.ndarray, ns: int) -> TransformStamped:
+    """world -> ``<agent>/base_link`` of a state row (13,)."""
+    msg = TransformStamped()
     msg.header.stamp = stamp(ns)
     msg.header.frame_id = WORLD_FRAME
-    msg.agents = list(agents)
-    msg.position = array('d', states[:, 0:3].ravel())
-    msg.velocity = array('d', states[:, 3:6].ravel())
-    msg.orientation = array('d', states[:, 6:10].ravel())
-    msg.angular_velocity = array('d', states[:, 10:13].ravel())
-    msg.status = bytes(np.asarray(status, dtype=np.uint8))
+    msg.child_frame_id = body_frame(agent)
+    t, r = msg.transform.translation, msg.transform.rotation
+    t.x, t.y, t.z = (float(v) for v in state[POSITION])
+    r.x, r.y, r.z, r.w = (float(v) for v in state[QUATERNION])
     return msg
-
-
-_U32 = struct.Struct('<I')
-_STAMP = struct.Struct('<iI')
-
-
-class VehicleStatesView:
-    """A VehicleStates message decoded straight from its CDR bytes (little endian).
-
-    ``stamp_ns``, ``agents`` (tuple of names), ``states (N, 13)``, ``status (N,)``;
-    about 10 µs for 16 vehicles, against about 100 µs for rclpy's deserialisation.
-    """
-
-    __slots__ = ('stamp_ns', 'agents', 'states', 'status')
-
-    def __init__(self, data: bytes) -> None:
-        if data[1] != 1:
-            raise ValueError('VehicleStates: only little-endian CDR is decoded here')
-        body = memoryview(data)[4:]
-        sec, nsec = _STAMP.unpack_from(body, 0)
-        self.stamp_ns = sec * 1_000_000_000 + nsec
-        offset = 8
-        (length,) = _U32.unpack_from(body, offset)
-        offset = (offset + 4 + length + 3) & ~3
-        (count,) = _U32.unpack_from(body, offset)
-        offset += 4
-        names = []
-        for _ in range(count):
-            (length,) = _U32.unpack_from(body, offset)
-            names.append(bytes(body[offset + 4:offset + 3 + length]).decode())
-            offset = (offset + 4 + length + 3) & ~3
-        self.agents = tuple(names)
-        states = np.empty((count, 13))
-        for columns, width in ((slice(0, 3), 3), (slice(3, 6), 3), (slice(6, 10), 4),
-                               (slice(10, 13), 3)):
-            offset = (offset + 3) & ~3
-            (size,) = _U32.unpack_from(body, offset)
-            offset = (offset + 4 + 7) & ~7
-            states[:, columns] = np.frombuffer(body, dtype='<f8', count=size,
-                                               offset=offset).reshape(count, width)
-            offset += 8 * size
-        offset = (offset + 3) & ~3
-        (size,) = _U32.unpack_from(body, offset)
-        self.status = np.frombuffer(body, dtype=np.uint8, count=size, offset=offset + 4).copy()
-        self.states = states
-
-    def rows(self, names: tuple[str, ...]) -> np.ndarray:
-        """Row indices of ``names`` (KeyError naming an agent the broadcast lacks)."""
-        try:
-            return np.array([self.agents.index(n) for n in names], dtype=np.intp)
-        except ValueError:
-            missing = [n for n in names if n not in self.agents]
-            raise KeyError(f'no state for {", ".join(missing)} in the broadcast') from None
-
-
-def _doubles_offset(data: bytes, strings: int) -> int:
-    """Byte offset of the first double after the header stamp and ``strings`` strings."""
-    offset = 8
-    for _ in range(strings):
-        offset = (offset + 4 + _U32.unpack_from(data, 4 + offset)[0] + 3) & ~3
-    return 4 + ((offset + 7) & ~7)
-
-
-class _Template:
-    """A serialized message whose stamp and doubles are patched in place: the hot-path
-    publishers send these bytes (rclpy publishes serialized bytes as they are), the same
-    bytes rclpy's serialisation gives, at a fraction of the cost."""
-
-    def __init__(self, msg, strings: int) -> None:
-        self.data = bytearray(serialize_message(msg))
-        if self.data[1] != 1:
-            raise ValueError('expected little-endian CDR')
-        self.doubles_at = _doubles_offset(bytes(self.data), strings)
-
-    def stamped(self, ns: int) -> bytearray:
-        out = bytearray(self.data)
-        _STAMP.pack_into(out, 4, int(ns // 1_000_000_000), int(ns % 1_000_000_000))
-        return out
-
-
-class OdometryEncoder:
-    """CDR bytes of :func:`odometry` for one agent, without building the message."""
-
-    _POSE = struct.Struct('<7d')
-    _TWIST = struct.Struct('<6d')
-
-    def __init__(self, agent: str) -> None:
-        self._template = _Template(odometry(agent, np.array([0.0] * 9 + [1.0, 0, 0, 0]), 0), 2)
-
-    def encode(self, state: np.ndarray, ns: int, body_velocity: np.ndarray | None = None) -> bytes:
-        """``body_velocity`` (3,) [m/s] may be given when it is computed for all vehicles at once."""
-        out = self._template.stamped(ns)
-        at = self._template.doubles_at
-        if body_velocity is None:
-            body_velocity = quat_to_matrix(state[6:10]).T @ state[3:6]
-        self._POSE.pack_into(out, at, *state[0:3], *state[6:10])
-        self._TWIST.pack_into(out, at + 43 * 8, *body_velocity, *state[10:13])
-        return bytes(out)
-
-
-class WrenchEncoder:
-    """CDR bytes of :func:`wrench` for one agent."""
-
-    _VALUES = struct.Struct('<6d')
-
-    def __init__(self, agent: str) -> None:
-        self._template = _Template(wrench(agent, 0.0, np.zeros(3), 0), 1)
-
-    def encode(self, thrust: float, torque: np.ndarray, ns: int) -> bytes:
-        out = self._template.stamped(ns)
-        self._VALUES.pack_into(out, self._template.doubles_at, 0.0, 0.0, float(thrust), *torque)
-        return bytes(out)
-
-
-class VehicleStatesEncoder:
-    """CDR bytes of :func:`vehicle_states` for a fixed list of agents."""
-
-    def __init__(self, agents: list[str]) -> None:
-        n = len(agents)
-        probe = np.zeros((n, 13))
-        probe[:, 9] = 1.0
-        self._template = _Template(vehicle_states(agents, probe, np.zeros(n, dtype=np.uint8), 0), 0)
-        view = VehicleStatesView(bytes(self._template.data))
-        if not np.array_equal(view.states, probe):
-            raise ValueError('VehicleStates template does not decode back')
-        self._n = n
-        self._slots = self._array_offsets(bytes(self._template.data), n)
-
-    @staticmethod
-    def _array_offsets(data: bytes, n: int) -> list[tuple[int, slice, int]]:
-        body = memoryview(data)[4:]
-        offset = 8
-        offset = (offset + 4 + _U32.unpack_from(body, offset)[0] + 3) & ~3
-        count = _U32.unpack_from(body, offset)[0]
-        offset += 4
-        for _ in range(count):
-            offset = (offset + 4 + _U32.unpack_from(body, offset)[0] + 3) & ~3
-        slots = []
-        for columns, width in ((slice(0, 3), 3), (slice(3, 6), 3), (slice(6, 10), 4),
-                               (slice(10, 13), 3)):
-            offset = (offset + 3) & ~3
-            offset = (offset + 4 + 7) & ~7
-            slots.append((4 + offset, columns, width))
-            offset += 8 * n * width
-        offset = (offset + 3) & ~3
-        slots.append((4 + offset + 4, slice(None), 0))   # status bytes
-        return slots
-
-    def encode(self, states: np.ndarray, status: np.ndarray, ns: int) -> bytes:
-        out = self._template.stamped(ns)
-        buffer = np.frombuffer(out, dtype=np.uint8)
-        for at, columns, width in self._slots[:4]:
-            buffer[at:at + 8 * self._n * width] = np.ascontiguousarray(
-                states[:, columns], dtype='<f8').view(np.uint8).ravel()
-        at = self._slots[4][0]
-        buffer[at:at + self._n] = np.asarray(status, dtype=np.uint8)
-        return bytes(out)
-
-
-def parse_wrench(data: bytes) -> tuple[int, float, np.ndarray]:
-    """Stamp [ns], thrust (force.z) [N] and torque (3,) [N·m] of a WrenchStamped's CDR bytes."""
-    if data[1] != 1:
-        raise ValueError('WrenchStamped: only little-endian CDR is decoded here')
-    sec, nsec = _STAMP.unpack_from(data, 4)
-    values = struct.unpack_from('<6d', data, _doubles_offset(data, 1))
-    return sec * 1_000_000_000 + nsec, values[2], np.array(values[3:6])

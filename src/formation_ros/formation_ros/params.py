@@ -1,27 +1,46 @@
-"""Node parameters: declared once with descriptors and ranges, read once, and made
-from a scenario by the orchestrator (``params.yaml`` of a run).
+"""Node parameters: declared once with descriptors and ranges, read once, and made from a
+scenario by the orchestrator (``params.yaml`` of a run).
 
-Each node's parameters are a tuple of :class:`Spec`; :func:`declare` declares them on
+Each node's parameters are a tuple of :class:`Spec`, whose defaults come from the core's
+configuration dataclasses (one home for every default); :func:`declare` declares them on
 a node and returns their values, :func:`scenario_params` writes the values a scenario
 gives every node, so a node started by hand with ``--params-file params.yaml`` behaves
-exactly as under ``formation fly``.
+exactly as under ``formation fly``. The ``*_from`` functions turn values into the core's
+configurations, which check themselves (formation_core.errors.ConfigError): a node only
+prefixes the culprit with ``parameter``.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Callable, TypeVar
 
+import numpy as np
 import yaml
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
 from rclpy.node import Node
 
-from formation_core.agent import agent_config
 from formation_core.control import ControlGains
+from formation_core.controller import ControllerConfig, Edge, controller_config
+from formation_core.disturbance import Disturbances, NoiseConfig, WindConfig
 from formation_core.dynamics import VehicleParams
-from formation_core.scenario import Scenario
+from formation_core.errors import ConfigError
+from formation_core.failsafe import FailsafeConfig
+from formation_core.fleet import PlantConfig
+from formation_core.formation import OffsetSchedule
+from formation_core.links import LinkConfig
+from formation_core.safety import SafetyConfig
+from formation_core.scenario import LoggingConfig, Scenario
+from formation_core.timing import Timing
+from formation_core.tracking import Tracking
 
 BIG = 1e9
+MARKER_PERIOD_TICKS = 10
+"""Ticks between two /formation/markers (display rate: a tenth of the control rate)."""
+_VEHICLE, _SAFETY, _FAILSAFE = VehicleParams(), SafetyConfig(), FailsafeConfig()
+_NOISE, _WIND, _TRACKING, _LOGGING = NoiseConfig(), WindConfig(), Tracking(), LoggingConfig()
+_TIMING = Timing(30.0)
 
 
 @dataclass(frozen=True)
@@ -33,6 +52,8 @@ class Spec:
     description: str
     low: float | None = None
     high: float | None = None
+    strings: bool = False
+    """a string array (its default may be [''])"""
 
     @property
     def type(self) -> int:
@@ -45,7 +66,7 @@ class Spec:
             return ParameterType.PARAMETER_DOUBLE
         if isinstance(d, str):
             return ParameterType.PARAMETER_STRING
-        if isinstance(d, list) and d and isinstance(d[0], str) or self.name in _STRING_ARRAYS:
+        if self.strings:
             return ParameterType.PARAMETER_STRING_ARRAY
         return ParameterType.PARAMETER_DOUBLE_ARRAY
 
@@ -61,84 +82,92 @@ class Spec:
         return desc
 
 
-_STRING_ARRAYS = frozenset(('agents', 'neighbours', 'topics', 'display_edges'))
-TRACKING_MODE = Spec('tracking.mode', 'paper', 'tracking law: paper, paper_feedforward or consensus')
+def _names(name: str, description: str) -> Spec:
+    return Spec(name, [''], description, strings=True)
 
+
+TRACKING_MODE = Spec('tracking.mode', _TRACKING.mode,
+                     'tracking law: paper, paper_feedforward or consensus')
 VEHICLE = (
-    Spec('vehicle.mass', 0.030, 'vehicle mass [kg]', 1e-6, BIG),
-    Spec('vehicle.inertia', [1.43e-5, 1.43e-5, 2.89e-5], 'principal inertia Jx, Jy, Jz [kg m^2]'),
-    Spec('vehicle.gravity', 9.81, 'gravity [m/s^2]', 0.0, 100.0),
-    Spec('vehicle.max_thrust', 0.575, 'largest collective thrust [N]', 0.0, BIG),
-    Spec('vehicle.max_torque', [1.0e-2, 1.0e-2, 3.0e-3], 'largest |torque| per body axis [N m]'),
+    Spec('vehicle.mass', _VEHICLE.mass, 'vehicle mass [kg]', 1e-6, BIG),
+    Spec('vehicle.inertia', list(_VEHICLE.inertia), 'principal inertia Jx, Jy, Jz [kg m^2]'),
+    Spec('vehicle.gravity', _VEHICLE.gravity, 'gravity [m/s^2]', 0.0, 100.0),
+    Spec('vehicle.max_thrust', _VEHICLE.max_thrust, 'largest collective thrust [N]', 0.0, BIG),
+    Spec('vehicle.max_torque', list(_VEHICLE.max_torque), 'largest |torque| per body axis [N m]'),
 )
-CONTROL_RATE = Spec('control_rate', 100.0, 'control ticks per simulated second [Hz]', 0.1, 10000.0)
-TIMING = (
-    CONTROL_RATE,
-    Spec('lockstep', True, 'wait for every tick\'s inputs (deterministic) instead of free-running'),
-)
+CONTROL_RATE = Spec('control_rate', _TIMING.control_rate,
+                    'control ticks per simulated second [Hz]', 0.1, 10000.0)
+LOCKSTEP = Spec('lockstep', True, "wait for every tick's inputs (deterministic) instead of "
+                                  'free-running')
+SILENCE = Spec('silence_timeout', _SAFETY.neighbour_timeout,
+               'a peer without a new sample this long is left out (lockstep: wall time waiting '
+               'on a tick; free-running: simulation time) [s]; 0: never', 0.0, 1e6)
+SEED = Spec('seed', 0, 'the scenario seed (every seeded draw)', 0, 2 ** 31 - 1)
 
-SIM = VEHICLE + TIMING + (
-    Spec('agents', [''], 'names of the vehicles (one namespace each)'),
+SIM = VEHICLE + (CONTROL_RATE, LOCKSTEP, SEED) + (
+    _names('agents', 'names of the vehicles (one namespace each)'),
     Spec('initial_position', [0.0], 'initial positions, 3 per agent, world ENU [m]'),
     Spec('initial_velocity', [0.0], 'initial velocities, 3 per agent, world ENU [m/s]'),
     Spec('initial_euler', [0.0], 'initial ZYX roll, pitch, yaw, 3 per agent [rad]'),
     Spec('initial_angular_velocity', [0.0], 'initial body rates, 3 per agent [rad/s]'),
-    Spec('physics_rate', 1000.0, 'RK4 steps per simulated second [Hz]', 1.0, 1e6),
-    Spec('duration', 30.0, 'simulated time to run [s]', 0.0, 1e7),
+    Spec('physics_rate', _TIMING.physics_rate, 'RK4 steps per simulated second [Hz]', 1.0, 1e6),
+    Spec('duration', _TIMING.duration, 'simulated time to run [s]', 0.0, 1e7),
     Spec('rate', 0.0, 'real-time factor to pace at; 0 runs as fast as the graph allows', 0.0, 1e4),
-    Spec('autostart', True, 'start on its own once every agent\'s command publisher is seen; '
+    Spec('autostart', True, "start on its own once every agent's command publisher is seen; "
                             'false waits for the ~/start service'),
     Spec('health_period', 0.5, 'wall-clock period of /formation/health [s]', 0.01, 60.0),
-    Spec('command_timeout', 2.0, 'an agent silent this long is declared lost and its vehicle '
-                                 'flies the failsafe (lockstep: wall time waiting on a tick; '
-                                 'free-running: simulation time) [s]; 0: never', 0.0, 1e6),
-    Spec('rejoin', True, 'a lost agent heard again flies its vehicle again (else it is ignored)'),
-    Spec('failsafe.hold_time', 2.0, 'failsafe: hover in place this long before landing [s]',
+    Spec('command_timeout', _SAFETY.command_timeout,
+         'an agent silent this long is declared lost and its vehicle flies the failsafe '
+         '(lockstep: wall time waiting on a tick; free-running: simulation time) [s]; 0: never',
          0.0, 1e6),
-    Spec('failsafe.descent_rate', 0.3, 'failsafe: landing speed [m/s]', 1e-3, 10.0),
-    Spec('failsafe.ground', 0.0, 'failsafe: altitude of the landing point [m]', -BIG, BIG),
-    Spec('safety.max_tilt', 1.2, 'crash when |roll| or |pitch| exceeds this [rad]', 1e-6, 3.1416),
-    Spec('safety.min_altitude', -0.5, 'crash below this altitude [m]', -BIG, BIG),
-    Spec('safety.max_altitude', 100.0, 'crash above this altitude [m]', -BIG, BIG),
-    Spec('safety.on_crash', 'continue', 'after a crash: continue or abort the run'),
-    Spec('seed', 0, 'the scenario seed (sensor noise and wind gusts)', 0, 2 ** 31 - 1),
-    Spec('noise.position', 0.0, 'σ of the broadcast positions [m]', 0.0, BIG),
-    Spec('noise.velocity', 0.0, 'σ of the broadcast velocities [m/s]', 0.0, BIG),
-    Spec('noise.attitude', 0.0, 'σ of the broadcast attitude error per axis [rad]', 0.0, BIG),
-    Spec('noise.angular_velocity', 0.0, 'σ of the broadcast body rates [rad/s]', 0.0, BIG),
-    Spec('wind.mean', [0.0, 0.0, 0.0], 'mean wind, world ENU [m/s]'),
-    Spec('wind.gust_std', 0.0, 'gusts: σ per axis [m/s]', 0.0, BIG),
-    Spec('wind.gust_time', 2.0, 'gusts: correlation time [s]', 1e-6, BIG),
-    Spec('wind.drag', 0.01, 'force per unit wind speed [N s/m]', 0.0, BIG),
+    Spec('rejoin', True, 'a lost agent heard again flies its vehicle again (else it is ignored)'),
+    Spec('failsafe.hold_time', _FAILSAFE.hold_time,
+         'failsafe: hover in place this long before landing [s]', 0.0, 1e6),
+    Spec('failsafe.descent_rate', _FAILSAFE.descent_rate, 'failsafe: landing speed [m/s]', 1e-3, 10.0),
+    Spec('failsafe.ground', _FAILSAFE.ground, 'failsafe: altitude of the landing point [m]', -BIG, BIG),
+    Spec('safety.max_tilt', _SAFETY.max_tilt, 'crash when |roll| or |pitch| exceeds this [rad]',
+         1e-6, math.pi),
+    Spec('safety.min_altitude', _SAFETY.min_altitude, 'crash below this altitude [m]', -BIG, BIG),
+    Spec('safety.max_altitude', _SAFETY.max_altitude, 'crash above this altitude [m]', -BIG, BIG),
+    Spec('safety.on_crash', _SAFETY.on_crash, 'after a crash: continue or abort the run'),
+    Spec('noise.position', _NOISE.position, 'σ of the reported positions [m]', 0.0, BIG),
+    Spec('noise.velocity', _NOISE.velocity, 'σ of the reported velocities [m/s]', 0.0, BIG),
+    Spec('noise.attitude', _NOISE.attitude, 'σ of the reported attitude error per axis [rad]', 0.0, BIG),
+    Spec('noise.angular_velocity', _NOISE.angular_velocity, 'σ of the reported body rates [rad/s]',
+         0.0, BIG),
+    Spec('wind.mean', list(_WIND.mean), 'mean wind, world ENU [m/s]'),
+    Spec('wind.gust_std', _WIND.gust_std, 'gusts: σ per axis [m/s]', 0.0, BIG),
+    Spec('wind.gust_time', _WIND.gust_time, 'gusts: correlation time [s]', 1e-6, BIG),
+    Spec('wind.drag', _WIND.drag, 'force per unit wind speed [N s/m]', 0.0, BIG),
     Spec('clock_period_ticks', 1, 'ticks between /clock messages', 1, 1_000_000),
-    Spec('marker_period_ticks', 10, 'ticks between /formation/markers (0: none)', 0, 1_000_000),
-    Spec('display_edges', [''], 'graph edges to draw, as sender>receiver (display only)'),
+    Spec('marker_period_ticks', MARKER_PERIOD_TICKS, 'ticks between /formation/markers (0: none)',
+         0, 1_000_000),
+    _names('display_edges', 'graph edges to draw, as sender>receiver (display only)'),
 )
 
-AGENT = VEHICLE + TIMING + (
-    Spec('agent', '', 'this agent\'s name (its namespace)'),
-    Spec('neighbours', [''], 'agents whose consensus data this agent uses (graph in-neighbours); '
-                             "[''] for none"),
+AGENT = VEHICLE + (CONTROL_RATE, LOCKSTEP, SEED, SILENCE) + (
+    Spec('agent', '', "this agent's name (its namespace)"),
+    _names('neighbours', "in-neighbours: agents whose samples this agent uses (in any phase of "
+                         "the topology); [''] for none"),
     Spec('neighbour_weights', [1.0], 'edge weight a_ij of each neighbour from t = 0 (0: no edge)'),
     Spec('offset', [0.0, 0.0], 'formation offset d_i, world frame [m]'),
-    Spec('neighbour_offsets', [0.0], 'formation offset d_j of each neighbour, 2 values each [m]'),
-    Spec('is_leader', False, 'receives the centroid term u_CM from the leader node'),
+    Spec('is_leader', False, 'receives the leader node\'s input'),
     Spec('altitude', 1.0, 'desired altitude z^d [m]', -BIG, BIG),
     Spec('gains.lambda', 1.0, 'lambda of (30)-(47) [1/s]', 1e-6, BIG),
     Spec('gains.altitude_a1', 0.12, 'a1 of (20) [N s/m]', 0.0, BIG),
     Spec('gains.altitude_a2', 0.12, 'a2 of (20) [N/m]', 0.0, BIG),
     Spec('gains.yaw_damping', 1.0, 'lambda of (57) [1/s]', 0.0, BIG),
-    Spec('gains.disturbance_observer', 0.0, 'time constant of the disturbance observer [s]; '
-                                            '0: off', 0.0, BIG),
+    Spec('gains.disturbance_observer', 0.0, 'time constant of the disturbance observer [s]; 0: off',
+         0.0, BIG),
     TRACKING_MODE,
-    Spec('tracking.gamma', 1.0, 'consensus mode: convergence rate of w_i to w^d [1/s]', 1e-9, BIG),
+    Spec('tracking.gamma', _TRACKING.gamma, 'consensus mode: convergence rate of w_i to w^d [1/s]',
+         1e-9, BIG),
     Spec('switch_times', [-1.0], 'topology switches: start time of each phase after the first [s]; '
                                  '[-1.0] for none'),
     Spec('switch_weights', [0.0], 'topology switches: the weight of each neighbour in each of '
                                   'those phases, phase after phase (0: no edge)'),
     Spec('health_period', 1.0, 'wall-clock period of the neighbour-age report [s]', 0.01, 60.0),
-    Spec('seed', 0, 'the scenario seed (random draws of impaired links)', 0, 2 ** 31 - 1),
-    Spec('links.delay', [0.0], 'impaired links: latency of each neighbour\'s link [s]; [0.0] for '
+    Spec('links.delay', [0.0], "impaired links: latency of each neighbour's link [s]; [0.0] for "
                                'ideal links'),
     Spec('links.jitter', [0.0], 'impaired links: extra latency, uniform in [0, jitter) [s]'),
     Spec('links.drop', [0.0], 'impaired links: probability that a sample is lost'),
@@ -146,12 +175,11 @@ AGENT = VEHICLE + TIMING + (
                                '0 for any distance'),
 )
 
-LEADER = (
-    CONTROL_RATE,
-    Spec('agents', [''], 'every agent of the formation'),
-    Spec('leader_agent', '', 'the agent that receives u_CM'),
-    Spec('offsets', [0.0], 'formation offsets d_i of every agent, 2 values each [m]'),
-    Spec('vehicle.gravity', 9.81, 'gravity [m/s^2]', 0.0, 100.0),
+LEADER = (CONTROL_RATE, LOCKSTEP, SILENCE) + (
+    _names('agents', 'every agent of the formation'),
+    Spec('leader_agent', '', 'the agent that receives the leader\'s input'),
+    Spec('offsets', [0.0], 'formation offsets d_i of every agent, 2 values each [m] (shape changes '
+                           'are checked against them)'),
     Spec('gains.lambda', 1.0, 'lambda of (30)-(47) [1/s]', 1e-6, BIG),
     Spec('gains.centroid_k', 0.5, 'k of (77) [1/s]', 0.0, BIG),
     Spec('gains.centroid_saturation', 1.0, 'bound of sat() in (77) [m/s^3]', 0.0, BIG),
@@ -162,9 +190,9 @@ LEADER = (
 
 RECORDER = (
     Spec('output', 'run.mcap', 'MCAP file to write'),
-    Spec('topics', ['all'], 'topics to record, or [all]'),
-    Spec('compression', 'zstd', 'chunk compression: zstd, lz4 or none'),
-    Spec('chunk_size', 262144, 'uncompressed chunk size [bytes]', 1024, 1 << 30),
+    Spec('topics', ['all'], 'topics to record, or [all]', strings=True),
+    Spec('compression', _LOGGING.compression, 'chunk compression: zstd, lz4 or none'),
+    Spec('chunk_size', _LOGGING.chunk_size, 'uncompressed chunk size [bytes]', 1024, 1 << 30),
     Spec('metadata_file', '', 'JSON file of run metadata to store in the log (optional)'),
     Spec('discovery_period', 0.5, 'wall-clock period of topic discovery [s]', 0.01, 60.0),
 )
@@ -177,6 +205,30 @@ def declare(node: Node, specs: tuple[Spec, ...]) -> dict[str, Any]:
         param = node.declare_parameter(spec.name, spec.default, spec.descriptor())
         values[spec.name] = param.value
     return values
+
+
+T = TypeVar('T')
+
+
+def checked(make: Callable[[], T], prefix: str = '') -> T:
+    """``make()``; a ConfigError comes out as ``parameter <prefix><key>: <message>``."""
+    try:
+        return make()
+    except ConfigError as exc:
+        raise ValueError(f'parameter {prefix}{exc.key}: {exc.message}') from None
+
+
+def names(values: dict[str, Any], key: str) -> tuple[str, ...]:
+    """A string-array parameter without its [''] placeholder."""
+    return tuple(v for v in values[key] if v)
+
+
+def triples(values: dict[str, Any], key: str, n: int) -> list[tuple[float, float, float]]:
+    """An array parameter of 3 values per agent."""
+    flat = list(values[key])
+    if len(flat) != 3 * n:
+        raise ValueError(f'parameter {key}: needs 3 values per agent ({3 * n}), got {len(flat)}')
+    return [tuple(flat[3 * i:3 * i + 3]) for i in range(n)]  # type: ignore[misc]
 
 
 def vehicle_from(values: dict[str, Any]) -> VehicleParams:
@@ -194,6 +246,71 @@ def gains_from(values: dict[str, Any]) -> ControlGains:
                         centroid_k=values.get('gains.centroid_k', 0.0),
                         centroid_saturation=values.get('gains.centroid_saturation', 0.0),
                         observer_time=values.get('gains.disturbance_observer', 0.0))
+
+
+def plant_from(values: dict[str, Any]) -> PlantConfig:
+    """The simulator's plant configuration."""
+    timing = Timing(values['duration'], values['control_rate'], values['physics_rate'])
+    safety = checked(lambda: SafetyConfig(values['safety.max_tilt'], values['safety.min_altitude'],
+                                          values['safety.max_altitude'], values['safety.on_crash'],
+                                          values['command_timeout']), 'safety.')
+    if len(values['wind.mean']) != 3:
+        raise ValueError(f'parameter wind.mean: needs 3 values (got {len(values["wind.mean"])})')
+    disturbances = Disturbances(
+        NoiseConfig(values['noise.position'], values['noise.velocity'], values['noise.attitude'],
+                    values['noise.angular_velocity']),
+        WindConfig(tuple(values['wind.mean']), values['wind.gust_std'], values['wind.gust_time'],
+                   values['wind.drag']))
+    return PlantConfig(vehicle_from(values), timing, safety,
+                       FailsafeConfig(values['failsafe.hold_time'], values['failsafe.descent_rate'],
+                                      values['failsafe.ground']), disturbances, values['seed'])
+
+
+def agent_from(values: dict[str, Any], name: str) -> ControllerConfig:
+    """One agent's controller from its parameters."""
+    neighbours = names(values, 'neighbours')
+    k = len(neighbours)
+    if name in neighbours:
+        raise ValueError(f'parameter neighbours: {name} lists itself')
+    weights = list(values['neighbour_weights'][:k]) if k else []
+    if len(weights) != k:
+        raise ValueError(f'parameter neighbour_weights: {len(values["neighbour_weights"])} values '
+                         f'for {k} neighbours')
+    times = [t for t in values['switch_times'] if t >= 0.0]
+    later = list(values['switch_weights']) if times else []
+    if len(later) != k * len(times):
+        raise ValueError(f'parameter switch_weights: needs {k} values per switch '
+                         f'({k * len(times)}), got {len(values["switch_weights"])}')
+    if any(b <= a for a, b in zip(times, times[1:])):
+        raise ValueError(f'parameter switch_times: must increase (got {times})')
+    phases = [weights] + [later[i * k:(i + 1) * k] for i in range(len(times))]
+    links = _links(values, k)
+    if len(values['offset']) != 2:
+        raise ValueError(f'parameter offset: needs 2 values (got {len(values["offset"])})')
+    tracking = checked(lambda: Tracking(values['tracking.mode'], values['tracking.gamma']), 'tracking.')
+    edges = tuple(Edge(n, 0, tuple(float(p[j]) for p in phases), links[j])
+                  for j, n in enumerate(neighbours))
+    return ControllerConfig(
+        receivers=(name,), edges=edges, offsets=OffsetSchedule(np.array([values["offset"]], dtype=float)),
+        leader=0 if values['is_leader'] else None, altitude=values['altitude'],
+        gains=gains_from(values), vehicle=vehicle_from(values), tracking=tracking,
+        control_dt=Timing(1.0, values['control_rate']).control_dt,
+        phase_starts=(0.0,) + tuple(times), silence_timeout=values['silence_timeout'],
+        seed=values['seed'])
+
+
+def _links(values: dict[str, Any], k: int) -> list[LinkConfig]:
+    """Each neighbour's link impairment from the ``links.*`` parameters."""
+    keys = ('delay', 'jitter', 'drop', 'range')
+    columns = [list(values[f'links.{key}']) for key in keys]
+    if all(len(c) <= 1 and not any(c) for c in columns):
+        return [LinkConfig()] * k
+    for key, column in zip(keys, columns):
+        if len(column) != k:
+            raise ValueError(f'parameter links.{key}: needs one value per neighbour ({k}), '
+                             f'got {len(column)}')
+    return [checked(lambda d=d, j=j, p=p, r=r: LinkConfig(d, j, p, r or None), 'links.')
+            for d, j, p, r in zip(*columns)]
 
 
 def _vehicle_values(v: VehicleParams) -> dict[str, Any]:
@@ -214,7 +331,7 @@ def scenario_params(scenario: Scenario, lockstep: bool = True, rate: float = 0.0
     timing = {'control_rate': scenario.timing.control_rate, 'lockstep': lockstep}
     init = scenario.initial
     out: dict[str, dict[str, Any]] = {
-        '/sim': {**vehicle, **timing,
+        '/sim': {**vehicle, **timing, 'seed': scenario.seed,
                  'agents': list(scenario.agents),
                  'initial_position': [float(c) for s in init for c in s.position],
                  'initial_velocity': [float(c) for s in init for c in s.velocity],
@@ -226,46 +343,46 @@ def scenario_params(scenario: Scenario, lockstep: bool = True, rate: float = 0.0
                  'clock_period_ticks': LOCKSTEP_CLOCK_PERIOD if lockstep else 1,
                  'display_edges': [f'{e.sender}>{e.receiver}' for e in scenario.graph.edges]
                  or [''],
-                 **_disturbance_values(scenario)},
+                 **_plant_values(scenario)},
     }
     g = scenario.gains
     tracking = {'tracking.mode': scenario.tracking.mode}
+    silence = {'silence_timeout': scenario.safety.neighbour_timeout}
     for agent in scenario.agents:
-        cfg = agent_config(scenario, agent)
+        cfg = controller_config(scenario, (agent,))
+        phases = list(zip(*(e.weights for e in cfg.edges))) if cfg.edges else [()]
         out[f'/{agent}/agent'] = {
-            **vehicle, **timing, **tracking, 'agent': agent,
-            'neighbours': list(cfg.neighbours) or [''],
-            'neighbour_weights': list(cfg.weights) or [0.0],
-            'offset': list(cfg.offset),
-            'neighbour_offsets': [v for o in cfg.neighbour_offsets for v in o] or [0.0],
-            'is_leader': cfg.is_leader, 'altitude': cfg.altitude,
+            **vehicle, **timing, **tracking, **silence, 'seed': scenario.seed, 'agent': agent,
+            'neighbours': [e.sender for e in cfg.edges] or [''],
+            'neighbour_weights': list(phases[0]) or [0.0],
+            'offset': [float(v) for v in cfg.offsets.initial[0]],
+            'is_leader': cfg.leader is not None, 'altitude': cfg.altitude,
             'gains.lambda': g.lam, 'gains.altitude_a1': g.altitude_a1,
             'gains.altitude_a2': g.altitude_a2, 'gains.yaw_damping': g.yaw_damping,
             'gains.disturbance_observer': g.observer_time,
             'tracking.gamma': scenario.tracking.gamma,
-            'switch_times': [start for start, _ in cfg.switches] or [-1.0],
-            'switch_weights': [w for _, weights in cfg.switches for w in weights] or [0.0],
-            'seed': scenario.seed,
-            'links.delay': [link.delay for link in cfg.links] or [0.0],
-            'links.jitter': [link.jitter for link in cfg.links] or [0.0],
-            'links.drop': [link.drop for link in cfg.links] or [0.0],
-            'links.range': [link.range or 0.0 for link in cfg.links] or [0.0]}
+            'switch_times': list(cfg.phase_starts[1:]) or [-1.0],
+            'switch_weights': [w for phase in phases[1:] for w in phase] or [0.0],
+            'links.delay': [e.link.delay for e in cfg.edges] if scenario.links else [0.0],
+            'links.jitter': [e.link.jitter for e in cfg.edges] if scenario.links else [0.0],
+            'links.drop': [e.link.drop for e in cfg.edges] if scenario.links else [0.0],
+            'links.range': [e.link.range or 0.0 for e in cfg.edges] if scenario.links else [0.0]}
     if scenario.leader is not None and scenario.reference is not None:
-        out['/leader'] = {'control_rate': scenario.timing.control_rate, 'agents': list(scenario.agents),
+        out['/leader'] = {**timing, **tracking, 'silence_timeout': scenario.safety.member_timeout,
+                          'agents': list(scenario.agents),
                           'leader_agent': scenario.leader,
                           'offsets': [float(v) for v in scenario.offsets.ravel()],
-                          'vehicle.gravity': scenario.vehicle.gravity, 'gains.lambda': g.lam,
-                          'gains.centroid_k': g.centroid_k,
-                          'gains.centroid_saturation': g.centroid_saturation, **tracking,
+                          'gains.lambda': g.lam, 'gains.centroid_k': g.centroid_k,
+                          'gains.centroid_saturation': g.centroid_saturation,
                           'reference': _flow_yaml(scenario.reference.to_mapping())}
     return out
 
 
-def _disturbance_values(scenario: Scenario) -> dict[str, Any]:
+def _plant_values(scenario: Scenario) -> dict[str, Any]:
     noise, wind, safety = scenario.disturbances.noise, scenario.disturbances.wind, scenario.safety
     return {'safety.max_tilt': safety.max_tilt, 'safety.min_altitude': safety.min_altitude,
             'safety.max_altitude': safety.max_altitude, 'safety.on_crash': safety.on_crash,
-            'command_timeout': safety.command_timeout, 'seed': scenario.seed,
+            'command_timeout': safety.command_timeout,
             'noise.position': noise.position, 'noise.velocity': noise.velocity,
             'noise.attitude': noise.attitude, 'noise.angular_velocity': noise.angular_velocity,
             'wind.mean': [float(v) for v in wind.mean], 'wind.gust_std': wind.gust_std,

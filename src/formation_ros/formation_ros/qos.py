@@ -1,16 +1,17 @@
-"""Every QoS profile of the system, one per stream, chosen here and nowhere else.
+"""Every QoS profile of the system, one per kind of stream, chosen here and nowhere else.
 
 =================  ===========  ===============  =====  =====================================
 stream             reliability  durability       depth  why
 =================  ===========  ===============  =====  =====================================
-odometry, cmd,     reliable     transient local  10     lockstep waits for each tick's data:
-consensus,                                              a lost sample would stall or change
-centroid input                                          the run; transient local hands a late
-                                                        subscriber (discovery is slow, and per
-                                                        pair of processes) what it missed
+odometry, cmd,     reliable     transient local  STREAM lockstep waits for each tick's data:
+consensus,                                       _DEPTH a lost sample would stall or change
+centroid input,                                         the run; transient local hands a late
+state broadcast                                         subscriber (discovery is per pair of
+                                                        processes) what it missed
 clock              reliable     volatile         1      only the newest time matters
-reference          reliable     transient local  1      a late joiner gets the current reference
+reference, status  reliable     transient local  1      a late joiner gets the one in force
 events, health     reliable     transient local  100    a late recorder still gets the history
+tf, markers        reliable     volatile         10     display only
 =================  ===========  ===============  =====  =====================================
 
 Best effort was measured at most 10-15 % faster (see docs/performance.md) and would
@@ -19,10 +20,13 @@ break lockstep's guarantee, so every stream is reliable.
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-STATE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+STREAM_DEPTH = 10
+"""Samples each stream keeps for readers that fall behind and for late joiners."""
+
+STATE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=STREAM_DEPTH,
                    reliability=ReliabilityPolicy.RELIABLE,
                    durability=DurabilityPolicy.TRANSIENT_LOCAL)
-"""Odometry, commands, consensus variables, centroid input."""
+"""Odometry, commands, consensus samples, centroid input, the state broadcast."""
 
 CLOCK = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
@@ -30,9 +34,13 @@ CLOCK = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
 LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                      reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
-"""The centroid reference."""
+"""The centroid reference, each vehicle's status."""
 
 EVENTS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
                     reliability=ReliabilityPolicy.RELIABLE,
                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
-"""Events and vehicle health."""
+"""Events and health."""
+
+DISPLAY = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                     reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+"""/tf and markers: what a viewer shows now."""

@@ -1,22 +1,29 @@
 """Topic names. Per-vehicle topics are relative, under the namespace ``/<agent>``."""
 
 CLOCK = '/clock'
+TF = '/tf'
+"""tf2_msgs/TFMessage: world -> <agent>/base_link of every vehicle (display rate)"""
 REFERENCE = '/formation/reference'
 EVENTS = '/formation/events'
 HEALTH = '/formation/health'
 MARKERS = '/formation/markers'
 """visualization_msgs/MarkerArray: vehicles, labels and graph edges for 3D views"""
 STATES = '/formation/states'
-"""formation_interfaces/VehicleStates: every vehicle's state each tick (the broadcast)"""
+"""formation_interfaces/VehicleStates: every vehicle's true state each tick, for the log,
+the analysis and the views (no agent listens to it)"""
 SHAPE = '/formation/shape'
 """formation_interfaces/FormationChange: shape changes accepted by the leader node"""
 
 ODOM = 'odom'
-"""nav_msgs/Odometry, published by the simulator for each vehicle."""
+"""nav_msgs/Odometry: the vehicle's own state as its estimator gives it (simulator -> agent)"""
+STATUS = 'status'
+"""diagnostic_msgs/DiagnosticArray: the vehicle's status (flying, failsafe, crashed), on change"""
 CMD = 'cmd'
-"""geometry_msgs/WrenchStamped: collective thrust (force.z) and body torques."""
+"""geometry_msgs/WrenchStamped: collective thrust (force.z) and body torques (agent -> simulator)"""
+CONSENSUS = 'consensus'
+"""formation_interfaces/ConsensusState: the agent's sample for its out-neighbours and the leader"""
 CENTROID_INPUT = 'centroid_input'
-"""formation_interfaces/CentroidInput injected by the leader node."""
+"""formation_interfaces/CentroidInput injected by the leader node (leader -> leader agent)"""
 
 
 def vehicle_topic(agent: str, name: str) -> str:

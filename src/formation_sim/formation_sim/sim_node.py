@@ -1,36 +1,27 @@
-"""``ros2 run formation_sim sim``: the simulator node.
+"""``ros2 run formation_sim sim``: the simulator node, a thin shell around
+:class:`formation_core.fleet.Fleet` (the plant, shared with the in-process engine).
 
-Owns the N vehicles and integrates them with :class:`formation_core.dynamics.Multirotor`
-(vectorised, RK4, zero-order hold over each control period).
-
-Publishes ``/clock``, ``/formation/states`` (formation_interfaces/VehicleStates: every
-vehicle's state, the broadcast the agents fly on), ``/<agent>/odom`` (nav_msgs/Odometry,
-stamp = simulation time), ``/formation/markers`` (for 3D views),
-``/formation/health`` (diagnostic_msgs/DiagnosticArray, wall-clock period) and
-``/formation/events``; subscribes ``/<agent>/cmd`` (geometry_msgs/WrenchStamped:
-force.z = collective thrust [N], torque = body torques [N·m]); serves ``~/start``.
+Publishes, per vehicle, ``/<agent>/odom`` (nav_msgs/Odometry: the state its estimator
+reports, sensor noise included; none once the vehicle crashed) and ``/<agent>/status``
+(on change: flying, failsafe, crashed); for the whole run ``/formation/states`` (every
+true state, for the log and the views), ``/clock``, ``/formation/markers``,
+``/formation/health`` and ``/formation/events``. Subscribes ``/<agent>/cmd``
+(geometry_msgs/WrenchStamped: force.z = collective thrust [N], torque = body torques
+[N·m]); serves ``~/start``.
 
 Lockstep (``lockstep: true``): tick k's odometry is published, then the simulator
-advances to k+1 only when every agent's command stamped t_k has arrived, paced to
-``rate`` times real time if ``rate > 0``. Free-running (``lockstep: false``): a
-wall-clock timer advances one control period every ``1 / (control_rate · rate)``
-seconds with the newest valid command of each vehicle, counting a deadline miss for
-each vehicle whose command for the previous tick had not arrived.
+advances to k+1 once every flying vehicle's command stamped t_k is in
+(:class:`formation_core.lockstep.LockstepGate`), paced to ``rate`` times real time if
+``rate > 0``. Free-running: a wall-clock timer advances one control period every
+``1 / (control_rate · rate)`` seconds with the newest valid command of each vehicle.
 
-Agent loss (docs/faults.md): a vehicle whose agent sends no command for
-``command_timeout`` seconds (lockstep: wall time waiting on the current tick;
-free-running: simulation time) is declared lost at the current tick: an ``agent_lost``
-event, status FAILSAFE in the broadcast from the next tick on (its neighbours drop the
-edge), and the simulator flies it itself with :mod:`formation_core.failsafe` (hold, then
-land). Lockstep then stops waiting for it, so the run goes on, deterministically from
-that tick. A lost agent that is heard again (``rejoin: true``, e.g. respawned) flies its
-vehicle again from the next tick's broadcast on; otherwise its later commands are
-ignored (reported once).
+An agent silent for ``command_timeout`` (lockstep: wall time on one tick; free-running:
+simulation time) is declared lost: its vehicle flies the failsafe, lockstep stops
+waiting for it. A lost agent heard again (``rejoin``) flies its vehicle from the next tick.
 """
 
 from __future__ import annotations
 
-import math
 import time
 from collections import deque
 from functools import partial
@@ -43,131 +34,83 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock as ClockMsg
-from visualization_msgs.msg import MarkerArray
 from std_srvs.srv import Trigger
+from visualization_msgs.msg import MarkerArray
 
-from formation_core.disturbance import Disturbances, DisturbanceModel, NoiseConfig, WindConfig
-from formation_core.dynamics import Multirotor, Wrench
-from formation_core.failsafe import FailsafeConfig, failsafe_commands
-from formation_core.rotation import euler_to_quat, quat_to_euler, quat_to_matrix
-from formation_core.safety import ON_CRASH, SafetyConfig, envelope_violations, frozen
-from formation_interfaces.msg import Event, VehicleStates
+from formation_core.dynamics import POSITION, QUATERNION, VELOCITY
+from formation_core.events import Event, sim_event
+from formation_core.fleet import Fleet, InitialState, Status, initial_states
+from formation_core.lockstep import CommandLedger, LockstepGate, Pacer
+from formation_core.rotation import quat_to_euler, world_to_body
+from formation_core.safety import FIRST_CONTACT
+from formation_interfaces.msg import Event as EventMsg
+from formation_interfaces.msg import VehicleStates
+from formation_ros import conversions as C
 from formation_ros import params as P
 from formation_ros import qos, topics
-from formation_ros.conversions import (OdometryEncoder, VehicleStatesEncoder, event, parse_wrench,
-                                       stamp, vehicle_markers)
+from formation_ros.exit_codes import OK, RUN_ABORTED
 from formation_ros.spin import run
-
-MAX_CATCH_UP = 5
-"""Most ticks a paced lockstep run may run back to back after falling behind."""
 
 
 class SimNode(Node):
-    """The simulator; see the module docstring for its topics and timing."""
+    """The simulator; see the module docstring."""
 
     def __init__(self) -> None:
         super().__init__('sim')
         p = P.declare(self, P.SIM)
-        self.agents: list[str] = [a for a in p['agents'] if a]
+        self.agents = list(P.names(p, 'agents'))
         n = len(self.agents)
         if n == 0:
             raise ValueError('parameter agents: no vehicles to simulate')
-        for key in ('initial_position', 'initial_velocity', 'initial_euler',
-                    'initial_angular_velocity'):
-            if len(p[key]) != 3 * n:
-                raise ValueError(f'parameter {key}: needs 3 values per agent ({3 * n}), '
-                                 f'got {len(p[key])}')
-        self.vehicle = P.vehicle_from(p)
-        self.period_ns = int(round(1e9 / p['control_rate']))
-        substeps = int(round(p['physics_rate'] / p['control_rate']))
-        self.control_dt = self.period_ns * 1e-9
-        self.multirotor = Multirotor(self.vehicle, self.control_dt / max(1, substeps))
-        self.final_tick = int(round(p['duration'] * p['control_rate']))
+        initial = [InitialState(*rows) for rows in zip(
+            *(P.triples(p, key, n) for key in ('initial_position', 'initial_velocity',
+                                               'initial_euler', 'initial_angular_velocity')))]
+        self.fleet = Fleet(P.plant_from(p), initial_states(initial))
+        self.timing = self.fleet.config.timing
         self.lockstep: bool = p['lockstep']
-        self.rate: float = p['rate'] if p['rate'] > 0.0 or self.lockstep else 1.0
-        self.autostart: bool = p['autostart']
-        self.marker_period = p['marker_period_ticks']
-        self.clock_period = p['clock_period_ticks']
-        self.display_edges = []
-        for text in (e for e in p['display_edges'] if e):
-            sender, _, receiver = text.partition('>')
-            if sender not in self.agents or receiver not in self.agents:
-                raise ValueError(f'parameter display_edges: {text!r} is not sender>receiver of two agents')
-            pair = tuple(sorted((self.agents.index(sender), self.agents.index(receiver))))
-            if pair not in self.display_edges:
-                self.display_edges.append(pair)
-
-        state = np.zeros((n, 13))
-        state[:, 0:3] = np.reshape(p['initial_position'], (n, 3))
-        state[:, 3:6] = np.reshape(p['initial_velocity'], (n, 3))
-        state[:, 6:10] = euler_to_quat(np.reshape(p['initial_euler'], (n, 3)))
-        state[:, 10:13] = np.reshape(p['initial_angular_velocity'], (n, 3))
-        self.state = state
-        self.thrust = np.full(n, self.vehicle.hover_thrust)
-        self.torque = np.zeros((n, 3))
-        self.tick = 0
-        self.started = False
-        self.done = Future()
-        self.pending: dict[int, dict[int, tuple[float, np.ndarray]]] = {}
-        self.last_command_tick = np.full(n, -1, dtype=np.int64)
-        self.rejected = np.zeros(n, dtype=np.int64)
-        self.deadline_misses = np.zeros(n, dtype=np.int64)
-        self.wall_start = 0.0
-        self.tick_walls: deque[float] = deque(maxlen=100_000)
-        self.last_advance = 0.0
-        self.credit = 1
-        """ticks the pacing timer allows now; unpaced runs never run out"""
-        self.command_timeout: float = p['command_timeout']
-        self.failsafe = FailsafeConfig(p['failsafe.hold_time'], p['failsafe.descent_rate'],
-                                       p['failsafe.ground'])
-        self.loss_tick = np.full(n, -1, dtype=np.int64)
-        """tick at which each vehicle was declared lost, -1 while its agent flies it"""
-        self.hold = np.zeros((n, 3))
-        self.ignored_reported = np.zeros(n, dtype=bool)
         self.rejoin: bool = p['rejoin']
+        self.marker_period, self.clock_period = p['marker_period_ticks'], p['clock_period_ticks']
+        self.edges = _display_edges(self.agents, P.names(p, 'display_edges'))
+        self.gate = LockstepGate(n)
+        self.ledger = CommandLedger(n)
+        rate = p['rate'] if p['rate'] > 0.0 or self.lockstep else 1.0
+        self.pacer = Pacer(paced=rate > 0.0)
+        self.started, self.done = False, Future()
+        self.wall_start = 0.0
+        self.tick_walls: deque[float] = deque(maxlen=100_001)
+        """wall times [s] of the last advances"""
+        self.rejected = np.zeros(n, dtype=np.int64)
         self.rejoining = np.zeros(n, dtype=bool)
-        if p['safety.on_crash'] not in ON_CRASH:
-            raise ValueError(f'parameter safety.on_crash: must be continue or abort '
-                             f'(got {p["safety.on_crash"]!r})')
-        self.safety = SafetyConfig(p['safety.max_tilt'], p['safety.min_altitude'],
-                                   p['safety.max_altitude'], p['safety.on_crash'])
-        self.crashed = np.zeros(n, dtype=bool)
+        self.reported_lost: set[int] = set()
         self.strangers: set[str] = set()
-        self.wreck = np.zeros((n, 13))
-        if len(p['wind.mean']) != 3:
-            raise ValueError(f'parameter wind.mean: needs 3 values (got {len(p["wind.mean"])})')
-        self.disturbances = DisturbanceModel(Disturbances(
-            NoiseConfig(p['noise.position'], p['noise.velocity'], p['noise.attitude'],
-                        p['noise.angular_velocity']),
-            WindConfig(tuple(p['wind.mean']), p['wind.gust_std'], p['wind.gust_time'], p['wind.drag'])),
-            n, self.control_dt, p['seed'])
+        self.sent_status = np.full(n, Status.FLYING, dtype=np.uint8)
 
         self.clock_pub = self.create_publisher(ClockMsg, topics.CLOCK, qos.CLOCK)
         self.health_pub = self.create_publisher(DiagnosticArray, topics.HEALTH, qos.EVENTS)
-        self.event_pub = self.create_publisher(Event, topics.EVENTS, qos.EVENTS)
-        self.marker_pub = self.create_publisher(MarkerArray, topics.MARKERS, qos.STATE)
+        self.event_pub = self.create_publisher(EventMsg, topics.EVENTS, qos.EVENTS)
+        self.marker_pub = self.create_publisher(MarkerArray, topics.MARKERS, qos.DISPLAY)
         self.states_pub = self.create_publisher(VehicleStates, topics.STATES, qos.STATE)
-        self.status = np.zeros(n, dtype=np.uint8)
         self.odom_pubs = [self.create_publisher(Odometry, topics.vehicle_topic(a, topics.ODOM),
                                                 qos.STATE) for a in self.agents]
-        self.cmd_subs = [self.create_subscription(
-            WrenchStamped, topics.vehicle_topic(a, topics.CMD),
-            partial(self.on_command, i), qos.STATE, raw=True) for i, a in enumerate(self.agents)]
-        self.odom_encoders = [OdometryEncoder(a) for a in self.agents]
-        self.states_encoder = VehicleStatesEncoder(self.agents)
+        self.status_pubs = [self.create_publisher(DiagnosticArray, topics.vehicle_topic(a, topics.STATUS),
+                                                  qos.LATCHED) for a in self.agents]
+        self.cmd_subs = [self.create_subscription(WrenchStamped, topics.vehicle_topic(a, topics.CMD),
+                                                  partial(self.on_command, i), qos.STATE, raw=True)
+                         for i, a in enumerate(self.agents)]
+        self.odom_encoders = [C.OdometryEncoder(a) for a in self.agents]
+        self.states_encoder = C.VehicleStatesEncoder(self.agents)
         self.create_service(Trigger, '~/start', self.on_start)
         wall = Clock(clock_type=ClockType.STEADY_TIME)
-        self.health_timer = self.create_timer(p['health_period'], self.publish_health, clock=wall)
+        self.create_timer(p['health_period'], self.publish_health, clock=wall)
         self.start_timer = self.create_timer(0.05, self.check_autostart, clock=wall) \
-            if self.autostart else None
-        if self.lockstep and self.command_timeout > 0.0:
-            self.create_timer(min(0.1, self.command_timeout / 4), self.check_lost, clock=wall)
+            if p['autostart'] else None
+        timeout = self.fleet.config.safety.command_timeout
+        if self.lockstep and timeout > 0.0:
+            self.create_timer(min(0.1, timeout / 4), self.check_lost, clock=wall)
         self.pace_timer = None
-        if self.rate > 0.0:
-            self.pace_timer = self.create_timer(self.control_dt / self.rate, self.on_pace,
-                                                clock=wall)
+        if rate > 0.0:
+            self.pace_timer = self.create_timer(self.timing.control_dt / rate, self.on_pace, clock=wall)
             self.pace_timer.cancel()
-            self.credit = 0
 
     # -- start -----------------------------------------------------------------------------
     def check_autostart(self) -> None:
@@ -185,254 +128,213 @@ class SimNode(Node):
         self.started = True
         if self.start_timer is not None:
             self.start_timer.cancel()
-        self.wall_start = self.last_advance = time.monotonic()
-        self.emit(Event.INFO, 'run_started', '', f'{len(self.agents)} vehicles, '
-                  f'{"lockstep" if self.lockstep else "free-running"}, rate {self.rate:g}')
+        self.wall_start = time.monotonic()
+        self.gate.started(self.wall_start)
+        self.emit(sim_event(0, 'INFO', 'run_started', '', f'{len(self.agents)} vehicles, '
+                            f'{"lockstep" if self.lockstep else "free-running"}'))
         self.publish_tick()
         if self.pace_timer is not None:
             self.pace_timer.reset()
         return True
 
-    # -- lockstep and free-running ---------------------------------------------------------
+    # -- commands --------------------------------------------------------------------------
     def on_command(self, index: int, data: bytes) -> None:
-        ns, thrust, torque = parse_wrench(data)
-        tick = int(round(ns / self.period_ns))
-        if self.loss_tick[index] >= 0:
-            if self.rejoin and not self.crashed[index]:
-                self.rejoining[index] = True  # flies again from the next broadcast on
-            elif not self.ignored_reported[index]:
-                self.ignored_reported[index] = True
-                self.emit(Event.WARN, 'command_from_lost_agent', self.agents[index],
-                          f'command of tick {tick} ignored: declared lost at tick '
-                          f'{self.loss_tick[index]}, its vehicle stays in failsafe')
+        ns, thrust, torque = C.parse_wrench(data)
+        tick = self.timing.tick_of(ns)
+        status = self.fleet.status[index]
+        if status != Status.FLYING:
+            if status == Status.FAILSAFE and self.rejoin:
+                self.rejoining[index] = True  # flies again from the next tick on
+            elif index not in self.reported_lost:
+                self.reported_lost.add(index)
+                self.emit(sim_event(self.fleet.tick, 'WARN', 'command_ignored', self.agents[index],
+                                    f'command of tick {tick} ignored: the vehicle is '
+                                    f'{Status(status).name.lower()}'))
             return
-        if not self.valid_command(index, thrust, torque):
-            thrust, torque = float(self.thrust[index]), self.torque[index].copy()
-        self.last_command_tick[index] = max(self.last_command_tick[index], tick)
-        if not self.lockstep:
-            self.thrust[index], self.torque[index] = thrust, torque
-            return
-        if tick < self.tick:
-            return  # a late duplicate of a tick already integrated
-        self.pending.setdefault(tick, {})[index] = (thrust, torque)
-        self.try_advance()
-
-    def valid_command(self, index: int, thrust: float, torque: np.ndarray) -> bool:
-        limit = np.asarray(self.vehicle.max_torque) * (1.0 + 1e-9)
-        problem = ''
-        if not (math.isfinite(thrust) and np.all(np.isfinite(torque))):
-            problem = f'non-finite command (thrust {thrust}, torque {torque.tolist()})'
-        elif not 0.0 <= thrust <= self.vehicle.max_thrust * (1.0 + 1e-9):
-            problem = f'thrust {thrust:g} N outside [0, {self.vehicle.max_thrust:g}]'
-        elif np.any(np.abs(torque) > limit):
-            problem = f'torque {torque.tolist()} N m beyond {list(self.vehicle.max_torque)}'
-        if problem:
+        why = self.fleet.refusal(thrust, torque)
+        if why:
             self.rejected[index] += 1
-            self.emit(Event.WARN, 'command_rejected', self.agents[index],
-                      problem + '; keeping the last valid command')
-            return False
-        return True
+            self.emit(sim_event(self.fleet.tick, 'WARN', 'command_rejected', self.agents[index],
+                                why + '; keeping the last valid command'))
+            thrust, torque = float(self.fleet.thrust[index]), self.fleet.torque[index].copy()
+        self.ledger.heard(index, tick)
+        if not self.lockstep:
+            self.fleet.command(index, thrust, torque)
+        elif self.gate.offer(tick, self.fleet.tick, index, (thrust, torque)):
+            self.try_advance()
 
     def on_pace(self) -> None:
-        if not self.lockstep:
-            self.advance_free_running()
+        if self.lockstep:
+            self.pacer.period_elapsed()
+            self.try_advance()
             return
-        # the timer keeps its own schedule; a late tick may catch up a few periods
-        self.credit = min(self.credit + 1, MAX_CATCH_UP)
-        self.try_advance()
+        fleet = self.fleet
+        self.ledger.advance(fleet.tick, fleet.flying)
+        for i in self.ledger.silent(fleet.tick, fleet.flying, self.timing.control_dt,
+                                    fleet.config.safety.command_timeout):
+            self.declare_lost(i, f'no command for {fleet.config.safety.command_timeout:g} s')
+        self.step()
 
-    # -- agent loss ----------------------------------------------------------------------
     def check_lost(self) -> None:
-        """Lockstep watchdog: declare lost every agent the current tick still waits for."""
-        if not self.started or self.done.done() \
-                or time.monotonic() - self.last_advance < self.command_timeout:
+        """Lockstep watchdog: every agent the current tick waited for too long is lost."""
+        if not self.started or self.done.done():
             return
-        have = self.pending.get(self.tick, {})
-        waiting = [i for i in range(len(self.agents)) if i not in have and self.loss_tick[i] < 0]
-        for i in waiting:
-            self.declare_lost(i, f'no command for tick {self.tick} within {self.command_timeout:g} s')
+        fleet = self.fleet
+        for i in self.gate.overdue(fleet.tick, fleet.flying, time.monotonic(),
+                                   fleet.config.safety.command_timeout, self.ledger.last >= 0,
+                                   FIRST_CONTACT):
+            self.declare_lost(i, f'no command for tick {fleet.tick} within '
+                                 f'{fleet.config.safety.command_timeout:g} s')
         self.try_advance()
 
     def declare_lost(self, index: int, why: str) -> None:
-        self.loss_tick[index] = self.tick
-        self.hold[index] = self.state[index, 0:3]
-        self.status[index] = VehicleStates.STATUS_FAILSAFE
-        self.emit(Event.ERROR, 'agent_lost', self.agents[index],
-                  f'{why}; tick {self.tick}: failsafe (hold {self.failsafe.hold_time:g} s at '
-                  f'{np.round(self.hold[index], 3).tolist()}, then land), neighbours drop the edge')
-
-    def fly_lost(self) -> None:
-        """Failsafe commands of the lost vehicles for the current tick."""
-        lost = self.loss_tick >= 0
-        if lost.any():
-            elapsed = (self.tick - self.loss_tick[lost]) * self.control_dt
-            self.thrust[lost], self.torque[lost] = failsafe_commands(
-                self.state[lost], self.hold[lost], elapsed, self.vehicle, self.failsafe)
+        self.fleet.declare_lost(index)
+        self.emit(sim_event(self.fleet.tick, 'ERROR', 'agent_lost', self.agents[index],
+                            f'{why}; tick {self.fleet.tick}: failsafe (hold '
+                            f'{self.fleet.config.failsafe.hold_time:g} s at '
+                            f'{np.round(self.fleet.hold[index], 3).tolist()}, then land)'))
 
     def try_advance(self) -> None:
-        """Advance while the current tick has every flying agent's command (and pacing
-        allows); with every agent lost it runs on by itself."""
-        while self.started and not self.done.done() and self.credit > 0:
-            commands = self.pending.get(self.tick, {})
-            if len(commands) < int((self.loss_tick < 0).sum()):
-                return
-            self.pending.pop(self.tick, None)
-            for i, (thrust, torque) in commands.items():
-                self.thrust[i], self.torque[i] = thrust, torque
+        """Advance while the current tick has every flying vehicle's command (and pacing
+        allows); with no vehicle flying it runs on by itself."""
+        fleet = self.fleet
+        while self.started and not self.done.done() and self.pacer.allows() \
+                and self.gate.complete(fleet.tick, fleet.flying):
+            for i, (thrust, torque) in self.gate.take(fleet.tick).items():
+                fleet.command(i, thrust, torque)
             if not self.step():
                 return
             now = time.monotonic()
-            self.tick_walls.append(now - self.last_advance)
-            self.last_advance = now
-            if self.pace_timer is not None:
-                self.credit -= 1
+            self.tick_walls.append(now)
+            self.gate.started(now)
+            self.pacer.spend()
 
     def step(self) -> bool:
-        """Integrate the current tick's commands (the lost vehicles' from the failsafe) and
-        broadcast the next tick; False, after finishing, when the run is over."""
-        self.fly_lost()
-        if self.tick >= self.final_tick:
-            self.finish()
+        """Integrate the current tick and publish the next; False once the run is over."""
+        fleet = self.fleet
+        if fleet.tick >= self.timing.ticks:
+            self.finish(OK)
             return False
-        self.state = self.multirotor.step(self.state, Wrench(self.thrust, self.torque),
-                                          self.control_dt, self.disturbances.wind_force())
-        self.tick += 1
-        self.readmit()
-        self.state[self.crashed] = self.wreck[self.crashed]
-        crashes = self.check_envelope()
+        crashes = fleet.step()
+        for i in np.nonzero(self.rejoining)[0]:
+            self.rejoining[i] = False
+            fleet.readmit(int(i))
+            self.ledger.readmitted(int(i), fleet.tick)
+            self.emit(sim_event(fleet.tick, 'INFO', 'agent_rejoined', self.agents[i],
+                                f'heard again; flies its vehicle from tick {fleet.tick} on'))
+        for crash in crashes:
+            self.emit(sim_event(fleet.tick, 'ERROR', 'vehicle_crashed', self.agents[crash.index],
+                                f'{crash.reason} at tick {fleet.tick}: stopped where it was'))
         self.publish_tick()
-        if crashes and self.safety.on_crash == 'abort':
-            self.emit(Event.ERROR, 'run_aborted', '', f'safety.on_crash is abort: '
-                      f'{", ".join(crashes)} crashed at tick {self.tick}')
-            self.finish(code=3)
+        if crashes and fleet.config.safety.on_crash == 'abort':
+            self.emit(sim_event(fleet.tick, 'ERROR', 'run_aborted', '', 'safety.on_crash is abort: '
+                                + ', '.join(self.agents[c.index] for c in crashes) + ' crashed'))
+            self.finish(RUN_ABORTED)
             return False
         return True
 
-    def readmit(self) -> None:
-        """Lost agents heard again fly their vehicles from this tick's broadcast on (OK
-        status: neighbours restore the edge; lockstep waits for them again)."""
-        for i in np.nonzero(self.rejoining)[0]:
-            self.rejoining[i] = False
-            self.emit(Event.INFO, 'agent_rejoined', self.agents[i],
-                      f'heard again; flies its vehicle from tick {self.tick} on (lost at tick '
-                      f'{self.loss_tick[i]})')
-            self.loss_tick[i] = -1
-            self.status[i] = VehicleStates.STATUS_OK
-            self.last_command_tick[i] = self.tick
-
-    def check_envelope(self) -> list[str]:
-        """Mark every vehicle that left the safe envelope crashed; returns their names."""
-        crashes = []
-        for i, why in enumerate(envelope_violations(self.state, self.safety)):
-            if why and not self.crashed[i]:
-                self.crashed[i] = True
-                self.wreck[i] = frozen(self.state[i])
-                self.state[i] = self.wreck[i]
-                self.status[i] = VehicleStates.STATUS_CRASHED
-                crashes.append(self.agents[i])
-                self.emit(Event.ERROR, 'vehicle_crashed', self.agents[i],
-                          f'{why} at tick {self.tick}: stopped where it was, its commands ignored, '
-                          f'neighbours drop the edge')
-        return crashes
-
-    def advance_free_running(self) -> None:
-        flying = self.loss_tick < 0
-        self.deadline_misses += (self.last_command_tick < self.tick) & flying
-        if self.command_timeout > 0.0:
-            silent = (self.tick - np.maximum(self.last_command_tick, 0)) * self.control_dt
-            for i in np.nonzero(flying & (silent > self.command_timeout))[0]:
-                self.declare_lost(int(i), f'no command for {self.command_timeout:g} s')
-        self.step()
-
+    # -- output ----------------------------------------------------------------------------
     def publish_tick(self) -> None:
-        ns = self.tick * self.period_ns
-        if self.tick % self.clock_period == 0:
-            self.clock_pub.publish(ClockMsg(clock=stamp(ns)))
-        # the broadcast is the measurement; odometry stays the ground truth
-        measured = self.disturbances.measure(self.state)
-        self.states_pub.publish(self.states_encoder.encode(measured, self.status, ns))
-        body_velocity = np.einsum('nji,nj->ni', quat_to_matrix(self.state[:, 6:10]), self.state[:, 3:6])
-        for i, encoder in enumerate(self.odom_encoders):
-            self.odom_pubs[i].publish(encoder.encode(self.state[i], ns, body_velocity[i]))
-        if self.marker_period and self.tick % self.marker_period == 0:
-            self.marker_pub.publish(vehicle_markers(self.agents, self.state[:, 0:3],
-                                                    self.display_edges, ns))
+        fleet = self.fleet
+        ns = self.timing.stamp(fleet.tick)
+        if fleet.tick % self.clock_period == 0:
+            self.clock_pub.publish(ClockMsg(clock=C.stamp(ns)))
+        for i in np.nonzero(fleet.status != self.sent_status)[0]:
+            self.sent_status[i] = fleet.status[i]
+            self.status_pubs[i].publish(C.vehicle_status(self.agents[i], Status(fleet.status[i]), ns))
+        self.states_pub.publish(self.states_encoder.encode(fleet.states, fleet.status, ns))
+        seen = fleet.sensed
+        body_velocity = world_to_body(seen[:, QUATERNION], seen[:, VELOCITY])
+        for i in np.nonzero(fleet.status != Status.CRASHED)[0]:
+            self.odom_pubs[i].publish(self.odom_encoders[i].encode(seen[i], ns, body_velocity[i]))
+        if self.marker_period and fleet.tick % self.marker_period == 0:
+            self.marker_pub.publish(C.vehicle_markers(self.agents, fleet.states[:, POSITION],
+                                                      self.edges, ns))
 
-    def finish(self, code: int = 0) -> None:
+    def finish(self, code: int) -> None:
         if self.pace_timer is not None:
             self.pace_timer.cancel()
         self.publish_health()
-        self.emit(Event.INFO, 'run_complete', '',
-                  f'{self.tick} ticks in {time.monotonic() - self.wall_start:.3f} s wall; '
-                  f'deadline misses {int(self.deadline_misses.sum())}, '
-                  f'rejected commands {int(self.rejected.sum())}, '
-                  f'lost agents {int((self.loss_tick >= 0).sum())}, '
-                  f'crashed vehicles {int(self.crashed.sum())}')
+        fleet = self.fleet
+        self.emit(sim_event(fleet.tick, 'INFO', 'run_complete', '',
+                            f'{fleet.tick} ticks in {time.monotonic() - self.wall_start:.3f} s wall; '
+                            f'deadline misses {int(self.ledger.misses.sum())}, '
+                            f'rejected commands {int(self.rejected.sum())}, '
+                            f'lost agents {int((fleet.loss_tick >= 0).sum())}, '
+                            f'crashed vehicles {int((fleet.status == Status.CRASHED).sum())}'))
         self.done.set_result(code)
 
-    # -- reporting -------------------------------------------------------------------------
-    def emit(self, level: int, kind: str, agent: str, detail: str) -> None:
-        self.event_pub.publish(event(level, self.get_fully_qualified_name(), kind, agent, detail,
-                                     self.tick * self.period_ns))
-        text = f'{kind}{" " + agent if agent else ""}: {detail}'
+    def emit(self, e: Event) -> None:
+        self.event_pub.publish(C.event(e, self.timing.control_period_ns))
+        text = f'{e.kind}{" " + e.agent if e.agent else ""}: {e.detail}'
         # rclpy refuses two severities from one call site: one call per severity
-        if level == Event.INFO:
+        if e.level == 0:
             self.get_logger().info(text)
         else:
             self.get_logger().warning(text)
 
-    def real_time_factor(self) -> float:
-        wall = time.monotonic() - self.wall_start
-        return self.tick * self.control_dt / wall if self.started and wall > 0 else 0.0
-
     def report_strangers(self) -> None:
-        """Report, once each, command topics of vehicles that are not in the scenario: the
-        simulator never subscribes to them, so their messages are ignored."""
+        """Report, once each, command topics of vehicles not in the scenario (never
+        subscribed, so ignored)."""
         for name, _ in self.get_topic_names_and_types():
             parts = name.strip('/').split('/')
             if len(parts) == 2 and parts[1] == topics.CMD and parts[0] not in self.agents \
                     and name not in self.strangers and self.count_publishers(name) > 0:
                 self.strangers.add(name)
-                self.emit(Event.WARN, 'unknown_agent', parts[0],
-                          f'{name} is published but {parts[0]} is not in the scenario: ignored')
+                self.emit(sim_event(self.fleet.tick, 'WARN', 'unknown_agent', parts[0],
+                                    f'{name} is published but {parts[0]} is not in the scenario: '
+                                    'ignored'))
 
     def publish_health(self) -> None:
         self.report_strangers()
-        ns = self.tick * self.period_ns
+        fleet = self.fleet
         msg = DiagnosticArray()
-        msg.header.stamp = stamp(ns)
-        summary = DiagnosticStatus(level=DiagnosticStatus.OK, name='sim', hardware_id='sim',
-                                   message='running' if self.started else 'waiting to start')
-        summary.values = [KeyValue(key='sim_time', value=f'{ns * 1e-9:.3f}'),
-                          KeyValue(key='tick', value=str(self.tick)),
-                          KeyValue(key='final_tick', value=str(self.final_tick)),
-                          KeyValue(key='real_time_factor', value=f'{self.real_time_factor():.3f}'),
-                          KeyValue(key='deadline_misses', value=str(int(self.deadline_misses.sum())))]
-        if self.tick_walls:
-            walls = np.array(self.tick_walls) * 1e3
-            summary.values += [KeyValue(key='tick_wall_p50_ms', value=f'{np.percentile(walls, 50):.4f}'),
-                               KeyValue(key='tick_wall_p99_ms', value=f'{np.percentile(walls, 99):.4f}')]
-        msg.status.append(summary)
-        tilt = np.degrees(np.abs(quat_to_euler(self.state[:, 6:10])[:, :2]).max(axis=1))
+        msg.header.stamp = C.stamp(self.timing.stamp(fleet.tick))
+        wall = time.monotonic() - self.wall_start
+        rtf = fleet.tick * self.timing.control_dt / wall if self.started and wall > 0 else 0.0
+        values = {'sim_time': f'{self.timing.time(fleet.tick):.3f}', 'tick': str(fleet.tick),
+                  'final_tick': str(self.timing.ticks), 'real_time_factor': f'{rtf:.3f}',
+                  'deadline_misses': str(int(self.ledger.misses.sum()))}
+        if len(self.tick_walls) > 1:
+            walls = np.diff(np.array(self.tick_walls)) * 1e3
+            values.update(tick_wall_p50_ms=f'{np.percentile(walls, 50):.4f}',
+                          tick_wall_p99_ms=f'{np.percentile(walls, 99):.4f}')
+        msg.status.append(_status('sim', DiagnosticStatus.OK,
+                                  'running' if self.started else 'waiting to start', values))
+        tilt = np.degrees(np.abs(quat_to_euler(fleet.states[:, QUATERNION])[:, :2]).max(axis=1))
         for i, agent in enumerate(self.agents):
-            lost = self.loss_tick[i] >= 0
-            status = DiagnosticStatus(level=DiagnosticStatus.ERROR if lost else DiagnosticStatus.OK,
-                                      name=agent, hardware_id=agent,
-                                      message=f'lost at tick {self.loss_tick[i]}: failsafe' if lost
-                                      else 'ok')
-            x, y, z = self.state[i, 0:3]
-            status.values = [KeyValue(key='position', value=f'{x:.6f} {y:.6f} {z:.6f}'),
-                             KeyValue(key='tilt_deg', value=f'{tilt[i]:.3f}'),
-                             KeyValue(key='last_command_tick', value=str(self.last_command_tick[i])),
-                             KeyValue(key='rejected_commands', value=str(self.rejected[i])),
-                             KeyValue(key='deadline_misses', value=str(self.deadline_misses[i]))]
-            msg.status.append(status)
+            x, y, z = fleet.states[i, POSITION]
+            status = Status(fleet.status[i])
+            msg.status.append(_status(agent, DiagnosticStatus.OK if status == Status.FLYING
+                                      else DiagnosticStatus.ERROR, status.name.lower(), {
+                'position': f'{x:.6f} {y:.6f} {z:.6f}', 'tilt_deg': f'{tilt[i]:.3f}',
+                'last_command_tick': str(self.ledger.last[i]),
+                'rejected_commands': str(self.rejected[i]),
+                'deadline_misses': str(self.ledger.misses[i])}))
         self.health_pub.publish(msg)
 
 
-def main(args: list[str] | None = None) -> int:
-    return run(SimNode, args)
+def _status(name: str, level: int, message: str, values: dict[str, str]) -> DiagnosticStatus:
+    return DiagnosticStatus(level=level, name=name, hardware_id=name, message=message,
+                            values=[KeyValue(key=k, value=v) for k, v in values.items()])
+
+
+def _display_edges(agents: list[str], texts: tuple[str, ...]) -> list[tuple[int, int]]:
+    """Undirected pairs of agent indices from ``sender>receiver`` texts."""
+    out: list[tuple[int, int]] = []
+    for text in texts:
+        sender, _, receiver = text.partition('>')
+        if sender not in agents or receiver not in agents:
+            raise ValueError(f'parameter display_edges: {text!r} is not sender>receiver of two agents')
+        pair = tuple(sorted((agents.index(sender), agents.index(receiver))))
+        if pair not in out:
+            out.append(pair)  # type: ignore[arg-type]
+    return out
+
+
+def main(args: list[str] | None = None) -> None:
+    run(SimNode, args)
 
 
 if __name__ == '__main__':
-    raise SystemExit(main())
+    main()

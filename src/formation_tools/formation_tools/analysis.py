@@ -14,9 +14,13 @@ import numpy as np
 
 from formation_core.formation import OffsetSchedule, ShapeChange, formation_errors
 from formation_core.control import consensus_variables, fixed_offset_chain
-from formation_core.rotation import quat_to_euler, quat_to_matrix
+from formation_core.rotation import quat_to_euler
 from formation_core.scenario import Scenario, ScenarioError, parse_scenario
-from formation_log.reader import LogError, LogSummary, deserialize_all, read_series, summarize
+from formation_core.dynamics import POSITION, QUATERNION
+from formation_core.fleet import Status
+from formation_log.reader import (LogError, LogSummary, deserialize_all, read_series, read_states,
+                                  summarize)
+from formation_ros.layouts import WRENCH_THRUST, WRENCH_TORQUE
 
 SETTLE_THRESHOLDS = (0.05, 0.01)
 """[m] formation-error levels whose settling times are reported"""
@@ -40,11 +44,15 @@ class RunData:
     """(T, N, 2) [m/s³] w_i = (d/dt + λ)³ (p_i - d_i), from the odometry"""
     offsets: np.ndarray
     """(T, N, 2) [m] the desired shape d_i(t) (the scenario's, then any logged shape change)"""
+    status: np.ndarray
+    """(T, N) fleet.Status of each vehicle (the simulator's ground truth)"""
     flying: np.ndarray
-    """(T, N) bool: the vehicle flies the formation (false while its agent is lost and
-    once it crashed)"""
+    """(T, N) bool: the vehicle flies the formation (not while its agent is lost, never
+    again once it crashed)"""
     losses: dict[str, float]
-    """agent -> simulation time at which it was first declared lost or crashed [s]"""
+    """agent -> simulation time at which its vehicle first flew the failsafe [s]"""
+    crashes: dict[str, float]
+    """agent -> simulation time at which its vehicle crashed [s]"""
 
 
 def scenario_of(path: Path, summary: LogSummary) -> Scenario:
@@ -59,21 +67,16 @@ def scenario_of(path: Path, summary: LogSummary) -> Scenario:
         raise LogError(str(exc)) from None
 
 
-def _aligned(series, topics_by_agent: list[str], stamps: np.ndarray, columns: slice,
-             gaps: bool = False):
-    """Values of each agent's topic at the given stamps (T, N, K), or None if a topic is
-    missing or lacks a stamp; with ``gaps`` a lacking stamp is NaN instead (commands of
-    an agent that was lost for a while)."""
+def _aligned(series, topics_by_agent: list[str], stamps: np.ndarray, columns: slice):
+    """Values of each agent's topic at the given stamps (T, N, K), NaN where an agent sent
+    nothing for a stamp (lost, crashed, not yet started); None if a topic is missing."""
     out = []
     for topic in topics_by_agent:
         s = series.get(topic)
         if s is None:
             return None
-        idx = np.searchsorted(s.stamps, stamps)
-        idx = np.clip(idx, 0, len(s.stamps) - 1)
+        idx = np.clip(np.searchsorted(s.stamps, stamps), 0, len(s.stamps) - 1)
         found = s.stamps[idx] == stamps
-        if not found.all() and not gaps:
-            return None
         values = s.values[idx, columns].astype(float)
         values[~found] = np.nan
         out.append(values)
@@ -84,22 +87,19 @@ def load_run(path: str | Path) -> RunData:
     path = Path(path)
     summary = summarize(path)
     scenario = scenario_of(path, summary)
-    series = read_series(path)
-    odom_topics = [f'/{a}/odom' for a in scenario.agents]
-    missing = [t for t in odom_topics if t not in series]
-    if missing:
-        raise LogError(f'{path}: no odometry on {", ".join(missing)}')
-    stamps = series[odom_topics[0]].stamps
-    for topic in odom_topics[1:]:
-        stamps = np.intersect1d(stamps, series[topic].stamps)
-    if len(stamps) < 2:
-        raise LogError(f'{path}: fewer than two odometry samples common to every agent')
-    pose = _aligned(series, odom_topics, stamps, slice(0, 7))
-    twist = _aligned(series, odom_topics, stamps, slice(43, 49))
-    cmd = _aligned(series, [f'/{a}/cmd' for a in scenario.agents], stamps, slice(0, 6), gaps=True)
-    states = np.empty(pose.shape[:2] + (13,))
-    states[..., 0:3], states[..., 6:10], states[..., 10:13] = pose[..., 0:3], pose[..., 3:7], twist[..., 3:6]
-    states[..., 3:6] = np.einsum('tnij,tnj->tni', quat_to_matrix(pose[..., 3:7]), twist[..., 0:3])
+    truth = read_states(path)
+    if truth is None:
+        raise LogError(f'{path}: no /formation/states in it (the simulator\'s ground truth, which '
+                       'the analysis measures)')
+    if sorted(truth.agents) != sorted(scenario.agents):
+        raise LogError(f'{path}: /formation/states has {", ".join(truth.agents)}, the scenario '
+                       f'{", ".join(scenario.agents)}')
+    if len(truth.stamps) < 2:
+        raise LogError(f'{path}: fewer than two ground-truth samples')
+    order = [truth.agents.index(a) for a in scenario.agents]
+    stamps, states, status = truth.stamps, truth.states[:, order], truth.status[:, order]
+    series = read_series(path, types=['geometry_msgs/msg/WrenchStamped', 'geometry_msgs/msg/PoseStamped'])
+    cmd = _aligned(series, [f'/{a}/cmd' for a in scenario.agents], stamps, slice(0, 6))
     flat = states.reshape(-1, 13)
     shape = shape_schedule(path, scenario)
     times = stamps * 1e-9
@@ -116,30 +116,45 @@ def load_run(path: str | Path) -> RunData:
     if ref is not None:
         idx = np.clip(np.searchsorted(ref.stamps, stamps, side='right') - 1, 0, len(ref.stamps) - 1)
         reference = ref.values[idx, 0:3]
-    return RunData(scenario=scenario, summary=summary, times=stamps * 1e-9,
-                   positions=pose[..., 0:3], quaternions=pose[..., 3:7],
-                   thrust=None if cmd is None else cmd[..., 2],
-                   torque=None if cmd is None else cmd[..., 3:6],
-                   reference=reference, consensus_w=w, offsets=offsets,
-                   **_flying(path, scenario, stamps * 1e-9))
+    return RunData(scenario=scenario, summary=summary, times=times,
+                   positions=states[..., POSITION], quaternions=states[..., QUATERNION],
+                   thrust=None if cmd is None else cmd[..., WRENCH_THRUST],
+                   torque=None if cmd is None else cmd[..., WRENCH_TORQUE],
+                   reference=reference, consensus_w=w, offsets=offsets, status=status,
+                   flying=status == Status.FLYING, **_declared(path, scenario))
 
 
-def _flying(path: Path, scenario: Scenario, times: np.ndarray) -> dict:
-    """Which vehicles fly the formation when, from the log's agent_lost, agent_rejoined
-    and vehicle_crashed events."""
-    losses: dict[str, float] = {}
-    flying = np.ones((len(times), scenario.n_agents), dtype=bool)
+def _declared(path: Path, scenario: Scenario) -> dict[str, dict[str, float]]:
+    """When the simulator declared each agent lost and each vehicle crashed (its events):
+    agent -> the first such time [s]."""
+    out: dict[str, dict[str, float]] = {'losses': {}, 'crashes': {}}
     for _, msg in deserialize_all(path, ['/formation/events']).get('/formation/events', []):
-        if msg.agent not in scenario.agents:
-            continue
-        at = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
-        column = scenario.index(msg.agent)
-        if msg.kind in ('agent_lost', 'vehicle_crashed'):
-            losses.setdefault(msg.agent, at)
-            flying[times > at + 1e-9, column] = False
-        elif msg.kind == 'agent_rejoined':
-            flying[times >= at - 1e-9, column] = True
-    return {'flying': flying, 'losses': losses}
+        key = {'agent_lost': 'losses', 'vehicle_crashed': 'crashes'}.get(msg.kind)
+        if key is not None and msg.agent in scenario.agents:
+            out[key].setdefault(msg.agent, msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9)
+    return out
+
+
+def engine_faults(path: str | Path, scenario: Scenario) -> dict[str, dict[str, int]]:
+    """The faults of a flown run as the in-process engine takes them (the ``losses`` and
+    ``silent_from`` of formation_core.engine.Engine), from its events: the tick at which
+    the simulator declared an agent lost, and the first tick for which that agent sent
+    no sample (the tick the leader left it out of the centroid as silent, or the tick
+    before its neighbours dropped its edges as silent). The first silence of each agent."""
+    losses: dict[str, int] = {}
+    leader: dict[str, int] = {}
+    neighbours: dict[str, int] = {}
+    for _, msg in deserialize_all(Path(path), ['/formation/events']).get('/formation/events', []):
+        tick = scenario.timing.tick_of(msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec)
+        if msg.kind == 'agent_lost':
+            losses.setdefault(msg.agent, tick)
+        elif msg.kind == 'member_dropped' and 'silent' in msg.detail:
+            leader.setdefault(msg.agent, tick)
+        elif msg.kind == 'edge_dropped' and ' silent ' in msg.detail:
+            sender = msg.detail.split(' -> ')[0]
+            neighbours[sender] = min(neighbours.get(sender, tick), tick)
+    silent = {a: leader[a] if a in leader else neighbours[a] - 1 for a in set(leader) | set(neighbours)}
+    return {'losses': losses, 'silent_from': silent}
 
 
 def shape_schedule(path: Path, scenario: Scenario) -> OffsetSchedule:
@@ -240,6 +255,7 @@ def compute_metrics(run: RunData, settle_from: float | None = None) -> dict:
         'altitude_error_final_m': float(altitude_err[-1]),
         'altitude_error_max_steady_m': float(altitude_err[late].max()) if late.any() else None,
         'lost_agents': {a: float(at) for a, at in sorted(run.losses.items())},
+        'crashed_agents': {a: float(at) for a, at in sorted(run.crashes.items())},
     }
     centroid = flying_centroid(run)
     if run.reference is not None:

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from formation_core.scenario import Scenario, ScenarioError, load_scenario
-from formation_log.reader import LogError, read_odometry
+from formation_log.reader import LogError, read_states
 
 EXIT_OK, EXIT_FAILED, EXIT_INVALID = 0, 1, 2
 
@@ -103,26 +103,31 @@ def cmd_analyze(args: argparse.Namespace) -> int:
 
 
 def compare_logs(path_a: Path, path_b: Path) -> dict[str, float | int | list[str]]:
-    """Max position difference [m] of the odometry two logs share (same topic, same stamp)."""
-    a, b = read_odometry(path_a), read_odometry(path_b)
-    common = sorted(set(a) & set(b))
+    """Max position difference [m] of the ground truth two logs share (same vehicle, same
+    stamp)."""
+    a, b = read_states(path_a), read_states(path_b)
+    for path, track in ((path_a, a), (path_b, b)):
+        if track is None:
+            raise LogError(f'{path}: no /formation/states (the ground truth runs are compared on)')
+    common = [agent for agent in a.agents if agent in b.agents]
     if not common:
-        raise LogError(f'{path_a} and {path_b} share no odometry topic')
-    worst, samples = 0.0, 0
-    for topic in common:
-        stamps, ia, ib = np.intersect1d(a[topic].stamps, b[topic].stamps, return_indices=True)
-        if len(stamps):
-            diff = np.linalg.norm(a[topic].positions[ia] - b[topic].positions[ib], axis=1)
-            worst = max(worst, float(diff.max()))
-        samples += len(stamps)
-    return {'max_position_difference_m': worst, 'samples': samples, 'topics': common,
-            'only_in_a': sorted(set(a) - set(b)), 'only_in_b': sorted(set(b) - set(a)),
-            'unmatched_samples': sum(len(a[t].stamps) + len(b[t].stamps) for t in common) - 2 * samples}
+        raise LogError(f'{path_a} and {path_b} share no vehicle')
+    stamps, ia, ib = np.intersect1d(a.stamps, b.stamps, return_indices=True)
+    ca = [a.agents.index(v) for v in common]
+    cb = [b.agents.index(v) for v in common]
+    worst = 0.0
+    if len(stamps):
+        diff = np.linalg.norm(a.states[ia][:, ca, :3] - b.states[ib][:, cb, :3], axis=2)
+        worst = float(diff.max())
+    return {'max_position_difference_m': worst, 'samples': int(len(stamps)) * len(common),
+            'topics': common, 'only_in_a': [v for v in a.agents if v not in b.agents],
+            'only_in_b': [v for v in b.agents if v not in a.agents],
+            'unmatched_samples': (len(a.stamps) + len(b.stamps) - 2 * len(stamps)) * len(common)}
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
     result = compare_logs(Path(args.run_a), Path(args.run_b))
-    print(f'compared {result["samples"]} odometry samples on {len(result["topics"])} topics')
+    print(f'compared {result["samples"]} vehicle states of {len(result["topics"])} vehicles')
     print(f'max position difference: {result["max_position_difference_m"]:.3e} m')
     for key in ('only_in_a', 'only_in_b'):
         if result[key]:

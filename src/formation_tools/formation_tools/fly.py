@@ -147,7 +147,7 @@ def lock_holders(path: Path) -> list[str]:
 
 def node_names(scenario: Scenario) -> list[str]:
     names = ['/recorder', '/sim'] + [f'/{a}/agent' for a in scenario.agents]
-    if scenario.leader is not None:
+    if scenario.leader is not None and scenario.reference is not None:
         names.insert(2, '/leader')
     return names
 
@@ -156,9 +156,24 @@ def recorded_topics(scenario: Scenario) -> list[str]:
     """Topics the recorder must have subscribed before the simulator may start."""
     out = [topics.CLOCK, topics.HEALTH, topics.EVENTS, topics.STATES, topics.MARKERS]
     for agent in scenario.agents:
-        out += [topics.vehicle_topic(agent, t) for t in (topics.ODOM, topics.CMD)]
-    if scenario.leader is not None:
+        out += [topics.vehicle_topic(agent, t) for t in (topics.ODOM, topics.CMD, topics.CONSENSUS,
+                                                          topics.STATUS)]
+    if scenario.leader is not None and scenario.reference is not None:
         out += [topics.REFERENCE, topics.vehicle_topic(scenario.leader, topics.CENTROID_INPUT)]
+    return out
+
+
+def expected_subscriptions(scenario: Scenario) -> list[tuple[str, str]]:
+    """(node, topic) of every subscription the data flow needs: each agent its own
+    odometry and its in-neighbours' samples, the leader every agent's samples."""
+    out = []
+    for agent in scenario.agents:
+        node = f'/{agent}/agent'
+        out.append((node, topics.vehicle_topic(agent, topics.ODOM)))
+        out += [(node, topics.vehicle_topic(n, topics.CONSENSUS))
+                for n in scenario.phases.in_neighbours(agent)]
+        if scenario.leader is not None and scenario.reference is not None:
+            out.append(('/leader', topics.vehicle_topic(agent, topics.CONSENSUS)))
     return out
 
 
@@ -174,7 +189,7 @@ def _children(scenario: Scenario, run_dir: Path, params_path: Path, meta_path: P
         '-p', f'chunk_size:={scenario.logging.chunk_size}'], logs / 'recorder.log')]
     kids.append(processes.Child('/sim', ['ros2', 'run', 'formation_sim', 'sim', '--ros-args',
                                          *common], logs / 'sim.log'))
-    if scenario.leader is not None:
+    if scenario.leader is not None and scenario.reference is not None:
         kids.append(processes.Child('/leader', ['ros2', 'run', 'formation_leader', 'leader',
                                                 '--ros-args', *common, *sim_time],
                                     logs / 'leader.log'))
@@ -216,9 +231,14 @@ class _Observer:
             if not any(s.node_name == 'recorder' for s in subs):
                 gaps.append(f'the recorder on {topic}')
         for agent in scenario.agents:
-            pubs = self.node.get_publishers_info_by_topic(topics.vehicle_topic(agent, topics.CMD))
-            if not any(p.node_namespace == f'/{agent}' for p in pubs):
-                gaps.append(f'the command publisher of {agent}')
+            for topic in (topics.CMD, topics.CONSENSUS):
+                pubs = self.node.get_publishers_info_by_topic(topics.vehicle_topic(agent, topic))
+                if not any(p.node_namespace == f'/{agent}' for p in pubs):
+                    gaps.append(f'the {topic} publisher of {agent}')
+        for node, topic in expected_subscriptions(scenario):
+            subs = self.node.get_subscriptions_info_by_topic(topic)
+            if not any(_qualified(s.node_namespace, s.node_name) == node for s in subs):
+                gaps.append(f'{node} subscribed to {topic}')
         return gaps
 
     def start_simulator(self, limit: float) -> bool:
@@ -234,6 +254,10 @@ class _Observer:
                 return False
             self.spin(0.05)
         return bool(future.result().success)
+
+def _qualified(namespace: str, name: str) -> str:
+    return namespace.rstrip('/') + '/' + name
+
 
 def _health_values(health) -> tuple[dict[str, str], dict[str, dict[str, str]]]:
     statuses = {s.name: {kv.key: kv.value for kv in s.values} for s in health.status}
@@ -327,7 +351,8 @@ def fly(scenario: Scenario, options: FlyOptions) -> int:
             if not observer.start_simulator(options.ready_timeout):
                 failure = 'the simulator did not accept ~/start'
         if not failure and not stop_request:
-            failure = _watch_flight(observer, scenario, children, options, stop_request, env)
+            failure = _watch_flight(observer, scenario, children, options, stop_request, env,
+                                    (lock.fd,))
     finally:
         sim = next(c for c in children if c.name == '/sim')
         others = [c for c in children if c.name not in ('/sim', '/recorder')]
@@ -375,7 +400,8 @@ def _wait_ready(observer: _Observer, scenario: Scenario, children: list[processe
 
 
 def _watch_flight(observer: _Observer, scenario: Scenario, children: list[processes.Child],
-                  options: FlyOptions, stop_request: list[str], env: dict[str, str]) -> str:
+                  options: FlyOptions, stop_request: list[str], env: dict[str, str],
+                  keep_fds: tuple[int, ...]) -> str:
     sim = next(c for c in children if c.name == '/sim')
     progress = _Progress(scenario)
     last_tick, last_change = -1, time.monotonic()
@@ -402,7 +428,7 @@ def _watch_flight(observer: _Observer, scenario: Scenario, children: list[proces
                 lives = sum(1 for c in children if c.name == child.name)
                 again = processes.Child(child.name, child.argv,
                                         child.log_path.with_name(f'{child.log_path.stem}.{lives}.log'))
-                children.append(processes.start(again, env, keep_fds=(lock.fd,)))
+                children.append(processes.start(again, env, keep_fds=keep_fds))
                 _say(f'formation fly: respawned {child.name} (log: {again.log_path})',
                       file=sys.stderr, flush=True)
         if time.monotonic() - last_change > options.stall_timeout:

@@ -1,62 +1,115 @@
-"""``formation simulate``: the in-process engine, logged like a distributed run."""
+"""``formation simulate``: the in-process engine, logged like a distributed run.
+
+The log holds the topics of a lockstep ``formation fly`` with the same contents: the
+true states, each vehicle's odometry, status, commands and consensus samples, the
+leader's messages, the markers and the events, so the analysis gives both the same
+verdict. Log times are wall-clock nanoseconds from the start of the simulation plus
+the simulation time, as a recording of a flight at infinite speed would have them.
+"""
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 
 import numpy as np
 
+from formation_core.dynamics import POSITION, QUATERNION, VELOCITY
 from formation_core.engine import Engine
+from formation_core.events import sim_event
+from formation_core.fleet import Status
+from formation_core.rotation import world_to_body
 from formation_core.scenario import Scenario
-from formation_core.tracking import centroid_reference
 from formation_log.writer import RunLogWriter
+from formation_ros import conversions as C
 from formation_ros import qos, topics
-from formation_ros.conversions import (centroid_message, odometry, reference_pose,
-                                       vehicle_states, wrench)
+from formation_ros.params import LOCKSTEP_CLOCK_PERIOD, MARKER_PERIOD_TICKS
 from formation_tools.run_metadata import run_metadata
 
-ODOMETRY_TYPE = 'nav_msgs/msg/Odometry'
-WRENCH_TYPE = 'geometry_msgs/msg/WrenchStamped'
-POSE_TYPE = 'geometry_msgs/msg/PoseStamped'
-STATES_TYPE = 'formation_interfaces/msg/VehicleStates'
-CENTROID_TYPE = 'formation_interfaces/msg/CentroidInput'
+TYPES = {
+    topics.ODOM: ('nav_msgs/msg/Odometry', qos.STATE),
+    topics.CMD: ('geometry_msgs/msg/WrenchStamped', qos.STATE),
+    topics.CONSENSUS: ('formation_interfaces/msg/ConsensusState', qos.STATE),
+    topics.STATUS: ('diagnostic_msgs/msg/DiagnosticArray', qos.LATCHED),
+    topics.STATES: ('formation_interfaces/msg/VehicleStates', qos.STATE),
+    topics.EVENTS: ('formation_interfaces/msg/Event', qos.EVENTS),
+    topics.MARKERS: ('visualization_msgs/msg/MarkerArray', qos.DISPLAY),
+    topics.CLOCK: ('rosgraph_msgs/msg/Clock', qos.CLOCK),
+    topics.REFERENCE: ('geometry_msgs/msg/PoseStamped', qos.LATCHED),
+    topics.CENTROID_INPUT: ('formation_interfaces/msg/CentroidInput', qos.STATE),
+}
 
 
 def simulate(scenario: Scenario, out_dir: Path) -> Path:
     """Run the scenario in process and write ``out_dir/run.mcap``; returns its path."""
+    from rosgraph_msgs.msg import Clock as ClockMsg
     out_dir.mkdir(parents=True, exist_ok=True)
     path = out_dir / 'run.mcap'
-    period = scenario.timing.control_period_ns
+    timing, agents = scenario.timing, list(scenario.agents)
+    period = timing.control_period_ns
+    epoch = time.time_ns()
+    leader_topic = None
     with RunLogWriter(path, scenario.logging.compression, scenario.logging.chunk_size) as log:
         log.add_metadata('formation', run_metadata(scenario, 'simulate'))
-        for agent in scenario.agents:
-            log.add_topic(topics.vehicle_topic(agent, topics.ODOM), ODOMETRY_TYPE, [qos.STATE])
-            log.add_topic(topics.vehicle_topic(agent, topics.CMD), WRENCH_TYPE, [qos.STATE])
-        log.add_topic(topics.STATES, STATES_TYPE, [qos.STATE])
-        status = np.zeros(scenario.n_agents, dtype=np.uint8)
-        leader_input = None
-        if scenario.leader is not None and scenario.reference is not None:
-            leader_input = topics.vehicle_topic(scenario.leader, topics.CENTROID_INPUT)
-            log.add_topic(topics.REFERENCE, POSE_TYPE, [qos.LATCHED])
-            log.add_topic(leader_input, CENTROID_TYPE, [qos.STATE])
-        mode = scenario.tracking.mode
-        dt = scenario.timing.control_dt
-        for record in Engine(scenario).run():
-            ns = record.tick * period
-            for i, agent in enumerate(scenario.agents):
-                log.write_message(topics.vehicle_topic(agent, topics.ODOM),
-                                  odometry(agent, record.states[i], ns), ns)
-                log.write_message(topics.vehicle_topic(agent, topics.CMD),
-                                  wrench(agent, record.thrust[i], record.torque[i], ns), ns)
-            log.write_message(topics.STATES, vehicle_states(list(scenario.agents), record.states,
-                                                            status, ns), ns)
-            if leader_input is not None:
-                log.write_message(topics.REFERENCE, reference_pose(record.reference[0], ns), ns)
-                # as the leader node sends it: consensus mode carries the next tick's w^d
-                sample = (scenario.reference.sample((record.tick + 1) * dt) if mode == 'consensus'
-                          else record.reference)
-                w_ref, w_ref_rate = centroid_reference(sample, scenario.gains.lam, mode)
-                log.write_message(leader_input, centroid_message(
-                    mode, record.centroid_input, record.shared.w.mean(axis=0), w_ref, w_ref_rate,
-                    scenario.gains.centroid_saturation, ns), ns)
+
+        def add(topic: str, kind: str) -> str:
+            type_name, profile = TYPES[kind]
+            log.add_topic(topic, type_name, [profile])
+            return topic
+
+        per_vehicle = {kind: [add(topics.vehicle_topic(a, kind), kind) for a in agents]
+                       for kind in (topics.ODOM, topics.CMD, topics.CONSENSUS, topics.STATUS)}
+        for kind in (topics.STATES, topics.EVENTS, topics.MARKERS, topics.CLOCK):
+            add(kind, kind)
+        engine = Engine(scenario)
+        if engine.observer is not None:
+            add(topics.REFERENCE, topics.REFERENCE)
+            leader_topic = add(topics.vehicle_topic(scenario.leader, topics.CENTROID_INPUT),
+                               topics.CENTROID_INPUT)
+        odom = [C.OdometryEncoder(a) for a in agents]
+        cmd = [C.WrenchEncoder(a) for a in agents]
+        consensus = C.ConsensusEncoder()
+        states = C.VehicleStatesEncoder(agents)
+        edges = sorted({tuple(sorted((scenario.index(e.sender), scenario.index(e.receiver))))
+                        for e in scenario.graph.edges})
+        status = np.full(scenario.n_agents, Status.FLYING, dtype=np.uint8)
+        events = [sim_event(0, 'INFO', 'run_started', '', f'{len(agents)} vehicles, simulate')]
+        last = 0
+        for record in engine.run():
+            k, ns = record.tick, timing.stamp(record.tick)
+            at = epoch + ns
+            last = k
+            for e in events + list(record.events):
+                log.write_message(topics.EVENTS, C.event(e, period), at)
+            events = []
+            if k % LOCKSTEP_CLOCK_PERIOD == 0:
+                log.write_message(topics.CLOCK, ClockMsg(clock=C.stamp(ns)), at)
+            for i in np.nonzero(record.status != status)[0]:
+                status[i] = record.status[i]
+                log.write_message(per_vehicle[topics.STATUS][i],
+                                  C.vehicle_status(agents[i], Status(status[i]), ns), at)
+            log.write(topics.STATES, states.encode(record.states, record.status, ns), at)
+            seen = record.sensed
+            body = world_to_body(seen[:, QUATERNION], seen[:, VELOCITY])
+            flying = record.status == Status.FLYING
+            for i in range(len(agents)):
+                if record.status[i] != Status.CRASHED:
+                    log.write(per_vehicle[topics.ODOM][i], odom[i].encode(seen[i], ns, body[i]), at)
+                if record.sent[i]:
+                    log.write(per_vehicle[topics.CONSENSUS][i],
+                              consensus.encode(record.sample(i, bool(flying[i])), ns), at)
+                if record.commanded[i]:
+                    log.write(per_vehicle[topics.CMD][i],
+                              cmd[i].encode(float(record.thrust[i]), record.torque[i], ns), at)
+            if k % MARKER_PERIOD_TICKS == 0:
+                log.write_message(topics.MARKERS, C.vehicle_markers(
+                    agents, record.states[:, POSITION], edges, ns), at)
+            if leader_topic is not None and record.centroid is not None:
+                log.write_message(leader_topic, C.centroid_message(scenario.tracking.mode,
+                                                                   record.centroid, ns), at)
+                log.write_message(topics.REFERENCE, C.reference_pose(record.centroid.reference[0], ns), at)
+        crashed = int((status == Status.CRASHED).sum())
+        done = sim_event(last, 'INFO', 'run_complete', '', f'{last} ticks; lost agents '
+                         f'{len(engine.losses)}, crashed vehicles {crashed}')
+        log.write_message(topics.EVENTS, C.event(done, period), epoch + timing.stamp(last))
     return path

@@ -1,0 +1,403 @@
+"""The formation controller: what every agent computes each tick, one implementation for
+the agent node (one receiver) and the in-process engine (every agent at once).
+
+Each agent i computes from its own state its consensus variables
+``c_i = (w_i, ψ_i, ψ̇_i)`` (:func:`formation_core.control.consensus_variables`) and its
+command, and sends its neighbours a :class:`Sample`: ``c_i``, the ``ū_i`` it commanded
+(the rate of its w over the coming period) and its horizontal position. It hears only
+its graph in-neighbours' samples, one per edge of the scenario (:class:`Edge`).
+
+Timing (docs/timing.md): the command of tick k uses the neighbours' samples of tick
+k-1, a one-period communication delay, and predicts them to ``t_k`` by their age:
+``ŵ_j = w_j + a T ū_j`` (a = k - m ticks for a sample of tick m). In the
+four-integrator model the neighbour holds ``ū_j`` over the period, so for a = 1 this
+is exactly ``w_j(t_k)``; with impaired links (held samples, a > 1) it keeps the law
+fed with the neighbour's motion instead of a frozen value. The consensus mode takes
+the neighbour's ``ẇ_j`` as its ``ū_j`` of the sample.
+
+An edge is used at tick k when the topology has it (non-zero weight in the phase at
+``t_k``) and it is *available*: a sample has arrived, its sender flies the formation
+(``flying``), the sender has not gone silent (:meth:`FormationController.silence`, or
+no sample for longer than the silence timeout), and, for a range-limited link, the
+sender is within range. An edge that becomes available again after a gap ramps its
+weight back in over ``RESTORE_RAMP`` (C⁴, no command jump).
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass, field, replace
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from formation_core.control import (ConsensusVariables, ControlGains, attitude_state, commands,
+                                    consensus_variables, disagreement, observe_disturbance)
+from formation_core.dynamics import POSITION, VehicleParams
+from formation_core.formation import OffsetSchedule, ShapeChange
+from formation_core.graph import phase_index
+from formation_core.links import Channel, LinkConfig, edge_seed
+from formation_core.smooth import RESTORE_RAMP, ramp_up
+from formation_core.tracking import Tracking, consensus_tracking_input
+
+if TYPE_CHECKING:
+    from formation_core.scenario import Scenario
+
+NO_TICK = -(2 ** 62)
+"""tick of "never": older than any real tick"""
+
+
+@dataclass(frozen=True)
+class Sample:
+    """What an agent sends the agents that listen to it, for one tick
+    (formation_interfaces/ConsensusState)."""
+
+    tick: int
+    w: tuple[float, float]
+    """w = (d/dt + λ)³ (p - d) per horizontal axis [m/s³]"""
+    rate: tuple[float, float]
+    """ẇ expected over the coming period [m/s⁴]: the command ū plus what the
+    four-integrator model missed over the last period (see :meth:`FormationController.command`)"""
+    yaw: float
+    """ψ [rad]"""
+    yaw_rate: float
+    """ψ̇ [rad/s]"""
+    position: tuple[float, float]
+    """horizontal position, world ENU [m]"""
+    flying: bool = True
+    """False: from this tick the sender does not fly the formation (its vehicle crashed or
+    flies the failsafe): drop the edge"""
+
+
+@dataclass(frozen=True)
+class LeaderInput:
+    """What the leader node sends the leader agent for one tick (formation_core.tracking)."""
+
+    u_cm: np.ndarray
+    """(2,) the paper modes' centroid term u_CM [m/s⁴]"""
+    w_reference: np.ndarray
+    """(2,) consensus mode: w^d at the tick it is applied at [m/s³]"""
+    w_reference_rate: np.ndarray
+    """(2,) consensus mode: ẇ^d [m/s⁴]"""
+
+
+@dataclass(frozen=True)
+class Edge:
+    """An in-edge: ``receiver`` (a row of the controller) uses ``sender``'s samples."""
+
+    sender: str
+    receiver: int
+    weights: tuple[float, ...]
+    """a_ij in each topology phase (0: no edge then)"""
+    link: LinkConfig = LinkConfig()
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """The agents a controller computes (``receivers``) and everything they know."""
+
+    receivers: tuple[str, ...]
+    edges: tuple[Edge, ...]
+    """every receiver's in-edges, receiver by receiver, each in first-appearance order"""
+    offsets: OffsetSchedule
+    """the receivers' own offsets d_i(t) (R rows)"""
+    leader: int | None
+    """the row that receives the leader node's input, if any"""
+    altitude: float
+    """z^d [m]"""
+    gains: ControlGains
+    vehicle: VehicleParams
+    tracking: Tracking = Tracking()
+    control_dt: float = 0.01
+    """T [s]"""
+    phase_starts: tuple[float, ...] = (0.0,)
+    """start [s] of each topology phase"""
+    silence_timeout: float = 1.0
+    """[s] a neighbour without a new sample for longer is silent (0: never)"""
+    seed: int = 0
+    """the scenario seed (impaired links' draws)"""
+    kernels: str = 'light'
+    """control.KERNELS: 'light' in the nodes, 'auto' in the engine"""
+
+
+@dataclass(frozen=True)
+class Output:
+    """The commands of one tick and the samples to send, for the R receivers."""
+
+    thrust: np.ndarray
+    """(R,) [N]"""
+    torque: np.ndarray
+    """(R, 3) [N·m]"""
+    w: np.ndarray
+    """(R, 2) [m/s³]"""
+    rate: np.ndarray
+    """(R, 2) [m/s⁴], ẇ expected over the coming period (the samples' ``rate``)"""
+    yaw: np.ndarray
+    yaw_rate: np.ndarray
+    position: np.ndarray
+    """(R, 2) [m]"""
+    age: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    """(R,) age in ticks of the oldest neighbour sample each command used (0: none used)"""
+    changes: tuple[tuple[str, str, bool, str], ...] = field(default=())
+    """edges that became unavailable or available again this tick:
+    (sender, receiver, available, why)"""
+
+    def sample(self, row: int, tick: int, flying: bool = True) -> Sample:
+        """Receiver ``row``'s sample of ``tick``."""
+        return Sample(tick, (float(self.w[row, 0]), float(self.w[row, 1])),
+                      (float(self.rate[row, 0]), float(self.rate[row, 1])), float(self.yaw[row]),
+                      float(self.yaw_rate[row]),
+                      (float(self.position[row, 0]), float(self.position[row, 1])), flying)
+
+
+class FormationController:
+    """``command(tick, states, leader)`` once per tick (ticks in order); samples come in
+    through :meth:`deliver` (or :meth:`deliver_all`) at any time before the tick that uses
+    them."""
+
+    def __init__(self, config: ControllerConfig) -> None:
+        self.config = config
+        r, e = len(config.receivers), len(config.edges)
+        for edge in config.edges:
+            if len(edge.weights) != len(config.phase_starts):
+                raise ValueError(f'{config.receivers[edge.receiver]}: edge from {edge.sender} has '
+                                 f'{len(edge.weights)} weights for {len(config.phase_starts)} phases')
+        if len(config.offsets.initial) != r:
+            raise ValueError(f'{r} receivers but {len(config.offsets.initial)} offsets')
+        self.senders = tuple(edge.sender for edge in config.edges)
+        self._receiver = np.array([edge.receiver for edge in config.edges], dtype=np.intp)
+        self._weights = np.array([edge.weights for edge in config.edges], dtype=float).reshape(
+            e, len(config.phase_starts))
+        self._range = np.array([np.inf if edge.link.range is None else edge.link.range
+                                for edge in config.edges])
+        self._channels: dict[int, Channel] = {
+            i: Channel(edge.link, config.control_dt,
+                       edge_seed(config.seed, edge.sender, config.receivers[edge.receiver]))
+            for i, edge in enumerate(config.edges) if edge.link.delays_samples}
+        self._ideal = np.array([i not in self._channels for i in range(e)], dtype=bool)
+        self._by_sender: dict[str, list[int]] = {}
+        for i, name in enumerate(self.senders):
+            self._by_sender.setdefault(name, []).append(i)
+        # the newest sample each edge holds (after its link), as arrays
+        self.held_tick = np.full(e, NO_TICK, dtype=np.int64)
+        self._w = np.zeros((e, 2))
+        self._rate = np.zeros((e, 2))
+        self._yaw = np.zeros(e)
+        self._yaw_rate = np.zeros(e)
+        self._position = np.zeros((e, 2))
+        self._flying = np.zeros(e, dtype=bool)
+        self.heard_tick = np.full(e, NO_TICK, dtype=np.int64)
+        """tick of the newest sample received on each edge (before its link)"""
+        self._heard_flying = np.ones(e, dtype=bool)
+        self._queued: list[deque[Sample]] = [deque() for _ in range(e)]
+        """samples received on ideal edges and not used yet: the command of tick k takes the
+        newest of tick < k, never a fresher one that arrived early"""
+        self._silent = np.zeros(e, dtype=bool)
+        self._available = np.zeros(e, dtype=bool)
+        self._ever = np.zeros(e, dtype=bool)
+        self._back = np.full(e, NO_TICK, dtype=np.int64)
+        """tick at which each edge became available again (its weight ramps from there)"""
+        self._own_previous: tuple[int, np.ndarray, np.ndarray] | None = None
+        self._estimate = np.zeros((r, 2))
+
+    # -- incoming samples ------------------------------------------------------------------
+    def edges_from(self, sender: str) -> list[int]:
+        """The edges on which ``sender``'s samples arrive."""
+        return self._by_sender.get(sender, [])
+
+    def deliver(self, sender: str, sample: Sample) -> None:
+        """A sample of ``sender`` arrived; a sender that is no in-neighbour is an error."""
+        edges = self._by_sender.get(sender)
+        if edges is None:
+            raise ValueError(f'{", ".join(self.config.receivers)}: data from {sender}, which is '
+                             'not an in-neighbour')
+        for i in edges:
+            if sample.tick <= self.heard_tick[i]:
+                continue  # a replay of what was heard already
+            self.heard_tick[i] = sample.tick
+            self._heard_flying[i] = sample.flying
+            self._silent[i] = False
+            channel = self._channels.get(i)
+            if channel is None:
+                self._queued[i].append(sample)
+            else:
+                channel.send(sample.tick, sample)
+
+    def deliver_all(self, tick: int, out: Output, sending: np.ndarray, flying: np.ndarray,
+                    rows: np.ndarray) -> None:
+        """The engine: every agent's sample of ``tick``. ``out`` holds the samples of all
+        agents (rows = agent index), ``sending (N,)`` which agents send one, ``flying (N,)``
+        whether each sample says the sender flies the formation, ``rows (E,)`` the agent
+        index of each edge's sender."""
+        got = sending[rows]
+        ideal = got & self._ideal
+        idx = np.nonzero(ideal)[0]
+        src = rows[idx]
+        self.held_tick[idx] = tick
+        self.heard_tick[idx] = tick
+        self._heard_flying[idx] = flying[src]
+        self._silent[idx] = False
+        self._w[idx], self._rate[idx] = out.w[src], out.rate[src]
+        self._yaw[idx], self._yaw_rate[idx] = out.yaw[src], out.yaw_rate[src]
+        self._position[idx], self._flying[idx] = out.position[src], flying[src]
+        for i in np.nonzero(got & ~self._ideal)[0]:
+            self.heard_tick[i] = tick
+            self._heard_flying[i] = flying[rows[i]]
+            self._silent[i] = False
+            self._channels[int(i)].send(tick, out.sample(int(rows[i]), tick, bool(flying[rows[i]])))
+
+    def _hold(self, i: int, sample: Sample) -> None:
+        if sample.tick <= self.held_tick[i]:
+            return
+        self.held_tick[i] = sample.tick
+        self._w[i], self._rate[i] = sample.w, sample.rate
+        self._yaw[i], self._yaw_rate[i] = sample.yaw, sample.yaw_rate
+        self._position[i], self._flying[i] = sample.position, sample.flying
+
+    # -- lockstep --------------------------------------------------------------------------
+    def awaited(self, tick: int) -> list[str]:
+        """Lockstep: the in-neighbours whose sample of ``tick - 1`` the command of ``tick``
+        needs and that have not sent it yet (a silent neighbour, or one that said it leaves
+        the formation, sends none: it is not waited for)."""
+        if tick < 1:
+            return []
+        missing = ~self._silent & (self.heard_tick < tick - 1) & self._heard_flying
+        return list(dict.fromkeys(self.senders[i] for i in np.nonzero(missing)[0]))
+
+    def heard(self, sender: str) -> bool:
+        """Whether any sample of ``sender`` has arrived (before that, a late one is still
+        being discovered, not silent)."""
+        return any(self.heard_tick[i] != NO_TICK for i in self._by_sender.get(sender, []))
+
+    def silence(self, sender: str) -> None:
+        """``sender`` went silent: its edges are unavailable until a newer sample arrives."""
+        for i in self._by_sender.get(sender, []):
+            self._silent[i] = True
+
+    # -- the law ---------------------------------------------------------------------------
+    def command(self, tick: int, states: np.ndarray, leader: LeaderInput | None = None) -> Output:
+        """Commands of ``tick`` for the receivers' states ``(R, 13)`` [measured]."""
+        cfg = self.config
+        dt, lam = cfg.control_dt, cfg.gains.lam
+        t = tick * dt
+        r = len(cfg.receivers)
+        for i, queue in enumerate(self._queued):
+            while queue and queue[0].tick < tick:
+                self._hold(i, queue.popleft())
+        for i, channel in self._channels.items():
+            got = channel.receive(tick)
+            if got is not None:
+                self._hold(i, got)
+        offset_chain, offset_rate = cfg.offsets.chain(t, lam)
+        att = attitude_state(states, cfg.kernels)
+        own = consensus_variables(states, offset_chain, lam, cfg.vehicle.gravity, att)
+        position = states[:, POSITION][:, :2]
+        changes = self._availability(tick, position)
+        weights = self._weights[:, phase_index(cfg.phase_starts, t)]
+        used = np.nonzero(self._available & (weights > 0.0))[0]
+        age = (tick - self.held_tick[used]) * dt
+        n_all = r + len(used)
+        w_all = np.vstack([own.w, self._w[used] + age[:, None] * self._rate[used]])
+        yaw_all = np.concatenate([own.yaw, self._yaw[used] + age * self._yaw_rate[used]])
+        yaw_rate_all = np.concatenate([own.yaw_rate, self._yaw_rate[used]])
+        senders = np.arange(r, n_all, dtype=np.intp)
+        receivers = self._receiver[used]
+        edge_weights = weights[used] * self._ramp(tick, used)
+        shared = ConsensusVariables(w=w_all, yaw=yaw_all, yaw_rate=yaw_rate_all)
+        w_term, yaw_term = disagreement(shared, shared, senders, receivers, edge_weights, n_all)
+        if cfg.tracking.mode == 'consensus':
+            pinned = np.zeros(n_all)
+            w_ref = w_ref_rate = np.zeros(2)
+            if cfg.leader is not None and leader is not None:
+                pinned[cfg.leader] = 1.0
+                w_ref, w_ref_rate = leader.w_reference, leader.w_reference_rate
+            rates = np.vstack([np.zeros((r, 2)), self._rate[used]])
+            u_bar = consensus_tracking_input(w_all, rates, senders, receivers, edge_weights, pinned,
+                                             w_ref, w_ref_rate, cfg.tracking.gamma)[:r]
+        else:
+            u_bar = -w_term[:r]
+            if cfg.leader is not None and leader is not None:
+                u_bar[cfg.leader] += leader.u_cm
+        before = self._own_previous if self._own_previous is not None \
+            and self._own_previous[0] == tick - 1 else None
+        if cfg.gains.observer_time > 0.0:
+            self._estimate = observe_disturbance(own.w, None if before is None else before[1],
+                                                 None if before is None else before[2],
+                                                 self._estimate, dt, cfg.gains.observer_time)
+            u_bar = u_bar - self._estimate
+        # what the four-integrator model missed over the last period (the ZOH lets the
+        # chain's lower derivatives drift within a period): the rate the receivers
+        # predict with is the command plus it
+        missed = np.zeros((r, 2)) if before is None else (own.w - before[1]) / dt - before[2]
+        self._own_previous = (tick, own.w, u_bar)
+        thrust, torque = commands(states, u_bar, offset_rate, yaw_term[:r],
+                                  np.full(r, cfg.altitude), cfg.gains, cfg.vehicle, att, cfg.kernels)
+        oldest = np.zeros(r, dtype=np.int64)
+        np.maximum.at(oldest, receivers, tick - self.held_tick[used])
+        return Output(thrust, torque, own.w, u_bar + missed, own.yaw, own.yaw_rate, position.copy(),
+                      oldest, changes)
+
+    def _availability(self, tick: int, position: np.ndarray) -> tuple:
+        """Update which edges are available at ``tick``; returns the changes."""
+        cfg = self.config
+        heard = self.held_tick != NO_TICK
+        stale = (cfg.silence_timeout > 0.0) & (
+            (tick - self.heard_tick) * cfg.control_dt > cfg.silence_timeout)
+        distance = np.hypot(*(self._position - position[self._receiver]).T)
+        in_range = distance <= self._range
+        now = heard & self._flying & ~self._silent & ~stale & in_range
+        changed = np.nonzero(now != self._available)[0]
+        out = []
+        for i in changed:
+            if now[i] and self._ever[i]:
+                self._back[i] = tick
+            if now[i] and not self._ever[i]:
+                self._ever[i] = True
+                continue  # first heard: nothing to report or restore
+            why = ('' if now[i] else 'leaves the formation' if not self._flying[i]
+                   else 'silent' if self._silent[i] or stale[i] else 'out of range')
+            out.append((self.senders[i], cfg.receivers[self._receiver[i]], bool(now[i]), why))
+        self._available = now
+        return tuple(out)
+
+    def _ramp(self, tick: int, used: np.ndarray) -> np.ndarray:
+        """Each used edge's weight factor: 1, or rising C⁴ while it ramps back in."""
+        back = self._back[used]
+        factor = np.ones(len(used))
+        ramping = np.nonzero(back != NO_TICK)[0]
+        for j in ramping:
+            elapsed = (tick - back[j]) * self.config.control_dt
+            if elapsed >= RESTORE_RAMP:
+                self._back[used[j]] = NO_TICK
+            else:
+                factor[j] = ramp_up(elapsed)
+        return factor
+
+    def change_shape(self, change: ShapeChange) -> None:
+        """Follow a formation change; ``change.offsets`` holds the receivers' rows."""
+        self.config = replace(self.config, offsets=self.config.offsets.then(change))
+
+
+def controller_config(scenario: 'Scenario', receivers: tuple[str, ...],
+                      kernels: str = 'light') -> ControllerConfig:
+    """The controller of ``receivers`` (one agent in its node, every agent in the engine)
+    in a scenario: each receiver's in-edges over every topology phase, in the order the
+    topology lists them, so that each receiver sums its neighbours in the same order
+    wherever it is computed."""
+    topology = scenario.phases
+    edges = []
+    for row, agent in enumerate(receivers):
+        table = topology.weights(agent)
+        for column, sender in enumerate(topology.in_neighbours(agent)):
+            edges.append(Edge(sender, row, tuple(phase[column] for phase in table),
+                              scenario.links.get((sender, agent), LinkConfig())))
+    rows = [scenario.index(a) for a in receivers]
+    leader = receivers.index(scenario.leader) if scenario.leader in receivers \
+        and scenario.reference is not None else None
+    return ControllerConfig(
+        receivers=tuple(receivers), edges=tuple(edges),
+        offsets=OffsetSchedule(scenario.offsets[rows]), leader=leader,
+        altitude=float(scenario.altitude), gains=scenario.gains, vehicle=scenario.vehicle,
+        tracking=scenario.tracking, control_dt=scenario.timing.control_dt,
+        phase_starts=topology.starts, silence_timeout=scenario.safety.neighbour_timeout,
+        seed=scenario.seed, kernels=kernels)

@@ -1,0 +1,52 @@
+"""What happened in a run, as the nodes report it on ``/formation/events``
+(formation_interfaces/Event) and the engine logs it: one wording for both."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+INFO, WARN, ERROR = 0, 1, 2
+"""Event levels (formation_interfaces/Event's constants)."""
+LEVELS = {'INFO': INFO, 'WARN': WARN, 'ERROR': ERROR}
+
+SIM = '/sim'
+LEADER = '/leader'
+
+
+def agent_node(agent: str) -> str:
+    """Fully qualified name of an agent's node."""
+    return f'/{agent}/agent'
+
+
+@dataclass(frozen=True)
+class Event:
+    tick: int
+    level: int
+    source: str
+    """node that reports it, e.g. /sim or /uav2/agent"""
+    kind: str
+    agent: str
+    """agent it concerns ('' when none)"""
+    detail: str
+
+
+def sim_event(tick: int, level: str, kind: str, agent: str, detail: str) -> Event:
+    return Event(tick, LEVELS[level], SIM, kind, agent, detail)
+
+
+def edge_event(tick: int, sender: str, receiver: str, available: bool, why: str) -> Event:
+    """An agent's edge from ``sender`` dropped (``why``) or back (ramping in)."""
+    if available:
+        return Event(tick, INFO, agent_node(receiver), 'edge_restored', receiver,
+                     f'{sender} -> {receiver}: heard again, ramping in (tick {tick})')
+    return Event(tick, WARN, agent_node(receiver), 'edge_dropped', receiver,
+                 f'{sender} -> {receiver}: {sender} {why} (tick {tick})')
+
+
+def agent_event(tick: int, source: str, agent: str, member: bool, why: str) -> Event:
+    """The leader leaves ``agent`` out of the centroid (``why``) or takes it back."""
+    if member:
+        return Event(tick, INFO, source, 'member_restored', agent,
+                     f'{agent} back in the centroid, ramping in (tick {tick})')
+    return Event(tick, WARN, source, 'member_dropped', agent,
+                 f'{agent} {why}: left out of the centroid (tick {tick})')

@@ -1,0 +1,200 @@
+"""The plant: N vehicles, their held commands, their status. One implementation, used by
+the in-process engine and by the simulator node, so the two cannot drift apart.
+
+Per control tick ``k`` (docs/timing.md):
+
+1. :attr:`Fleet.measured` is what the vehicles' estimators report at ``t_k`` (the true
+   state with the seeded sensor noise of this tick);
+2. commands come in (:meth:`Fleet.command`: accepted and held, or refused with the
+   reason); lost vehicles are flown by the failsafe instead (hold, then land);
+3. :meth:`Fleet.step` integrates ``s_k -> s_{k+1}`` with the held commands (zero-order
+   hold, RK4, the tick's wind), keeps crashed vehicles where they crashed, and marks
+   every vehicle that left the safe envelope crashed.
+
+Status of a vehicle: ``FLYING`` (its agent flies it), ``FAILSAFE`` (its agent was
+declared lost: the failsafe flies it, until the agent is readmitted), ``CRASHED`` (it
+left the envelope: frozen where it was, commands refused, for good).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from enum import IntEnum
+
+import numpy as np
+
+from formation_core.disturbance import DisturbanceModel, Disturbances
+from formation_core.dynamics import (ANGULAR_VELOCITY, POSITION, QUATERNION, STATE_SIZE, VELOCITY,
+                                     Multirotor, VehicleParams, Wrench)
+from formation_core.failsafe import FailsafeConfig, failsafe_commands
+from formation_core.rotation import body_to_world, euler_to_quat, world_to_body
+from formation_core.safety import SafetyConfig, envelope_violations, frozen
+from formation_core.timing import Timing
+
+
+class Status(IntEnum):
+    """A vehicle's status (the codes of formation_interfaces' messages)."""
+
+    FLYING = 0
+    FAILSAFE = 1
+    CRASHED = 2
+
+
+@dataclass(frozen=True)
+class PlantConfig:
+    """Everything the plant needs to know about a run."""
+
+    vehicle: VehicleParams = VehicleParams()
+    timing: Timing = Timing(30.0)
+    safety: SafetyConfig = SafetyConfig()
+    failsafe: FailsafeConfig = FailsafeConfig()
+    disturbances: Disturbances = Disturbances()
+    seed: int = 0
+
+
+@dataclass(frozen=True)
+class InitialState:
+    """One vehicle at t = 0."""
+
+    position: tuple[float, float, float]
+    """world ENU [m]"""
+    velocity: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    """world ENU [m/s]"""
+    euler: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    """ZYX (φ, θ, ψ) [rad]"""
+    angular_velocity: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    """body FLU [rad/s]"""
+
+
+def initial_states(initial: tuple[InitialState, ...] | list[InitialState]) -> np.ndarray:
+    """States ``(N, 13)`` of initial conditions."""
+    out = np.zeros((len(initial), STATE_SIZE))
+    for i, init in enumerate(initial):
+        out[i, POSITION] = init.position
+        out[i, VELOCITY] = init.velocity
+        out[i, QUATERNION] = euler_to_quat(np.asarray(init.euler, dtype=float))
+        out[i, ANGULAR_VELOCITY] = init.angular_velocity
+    return out
+
+
+def reported(states: np.ndarray) -> np.ndarray:
+    """States (N, 13) as an estimator reports them: the velocity goes through the body frame
+    (odometry's twist is body-frame), which rounds it; the agents read back these bits."""
+    out = states.copy()
+    out[:, VELOCITY] = body_to_world(states[:, QUATERNION],
+                                     world_to_body(states[:, QUATERNION], states[:, VELOCITY]))
+    return out
+
+
+@dataclass(frozen=True)
+class Crash:
+    """A vehicle that left the envelope in the last step."""
+
+    index: int
+    reason: str
+
+
+@dataclass
+class Fleet:
+    """The vehicles of a run; see the module docstring. ``initial``: states (N, 13)."""
+
+    config: PlantConfig
+    initial: np.ndarray = field(repr=False)
+
+    def __post_init__(self) -> None:
+        cfg = self.config
+        n = len(self.initial)
+        self.n = n
+        self.tick = 0
+        self.states = np.array(self.initial, dtype=float).reshape(n, STATE_SIZE)
+        """(N, 13) the true states s_k"""
+        self.thrust = np.full(n, cfg.vehicle.hover_thrust)
+        """(N,) [N] the held commands"""
+        self.torque = np.zeros((n, 3))
+        """(N, 3) [N·m]"""
+        self.status = np.full(n, Status.FLYING, dtype=np.uint8)
+        self.loss_tick = np.full(n, -1, dtype=np.int64)
+        """tick at which each vehicle went to failsafe, -1 while its agent flies it"""
+        self.crash_tick = np.full(n, -1, dtype=np.int64)
+        self.hold = np.zeros((n, 3))
+        """[m] where each lost vehicle holds"""
+        self._wreck = np.zeros((n, STATE_SIZE))
+        self._rotor = Multirotor(cfg.vehicle, cfg.timing.physics_dt)
+        self._disturbances = DisturbanceModel(cfg.disturbances, n, cfg.timing.control_dt, cfg.seed)
+        self._limit = np.asarray(cfg.vehicle.max_torque) * (1.0 + 1e-9)
+        self.sensed = self._disturbances.measure(self.states)
+        """(N, 13) the vehicles' estimates at this tick: true state + sensor noise"""
+        self.measured = reported(self.sensed)
+        """(N, 13) the same as the agents read it back from their odometry"""
+
+    # -- commands --------------------------------------------------------------------------
+    def refusal(self, thrust: float, torque: np.ndarray) -> str:
+        """Why a command may not be flown ('' if it may): non-finite or out of limits."""
+        v = self.config.vehicle
+        if not (math.isfinite(thrust) and np.all(np.isfinite(torque))):
+            return f'non-finite command (thrust {thrust}, torque {np.asarray(torque).tolist()})'
+        if not 0.0 <= thrust <= v.max_thrust * (1.0 + 1e-9):
+            return f'thrust {thrust:g} N outside [0, {v.max_thrust:g}]'
+        if np.any(np.abs(torque) > self._limit):
+            return f'torque {np.asarray(torque).tolist()} N m beyond {list(v.max_torque)}'
+        return ''
+
+    def command(self, index: int, thrust: float, torque: np.ndarray) -> str:
+        """Hold a vehicle's command for the coming step; returns '' if accepted, else why
+        it was refused (the vehicle keeps its last accepted command)."""
+        if self.status[index] == Status.CRASHED:
+            return f'the vehicle crashed at tick {self.crash_tick[index]}'
+        if self.status[index] == Status.FAILSAFE:
+            return f'the vehicle flies the failsafe since tick {self.loss_tick[index]}'
+        why = self.refusal(thrust, torque)
+        if not why:
+            self.thrust[index], self.torque[index] = thrust, torque
+        return why
+
+    # -- loss and readmission ------------------------------------------------------------
+    def declare_lost(self, index: int) -> None:
+        """From this tick the failsafe flies the vehicle (hold where it is, then land)."""
+        if self.status[index] != Status.FLYING:
+            return
+        self.status[index] = Status.FAILSAFE
+        self.loss_tick[index] = self.tick
+        self.hold[index] = self.states[index, POSITION]
+
+    def readmit(self, index: int) -> None:
+        """Its agent flies the vehicle again from this tick (a lost agent heard again)."""
+        if self.status[index] == Status.FAILSAFE:
+            self.status[index] = Status.FLYING
+            self.loss_tick[index] = -1
+
+    @property
+    def flying(self) -> np.ndarray:
+        """(N,) bool: the vehicles whose agents fly them."""
+        return self.status == Status.FLYING
+
+    # -- physics ---------------------------------------------------------------------------
+    def step(self) -> list[Crash]:
+        """Integrate one control period (``s_k -> s_{k+1}``); returns the new crashes."""
+        lost = self.status == Status.FAILSAFE
+        if lost.any():
+            elapsed = (self.tick - self.loss_tick[lost]) * self.config.timing.control_dt
+            self.thrust[lost], self.torque[lost] = failsafe_commands(
+                self.states[lost], self.hold[lost], elapsed, self.config.vehicle,
+                self.config.failsafe)
+        self.states = self._rotor.step(self.states, Wrench(self.thrust, self.torque),
+                                       self.config.timing.control_dt,
+                                       self._disturbances.wind_force())
+        self.tick += 1
+        crashed = self.status == Status.CRASHED
+        self.states[crashed] = self._wreck[crashed]
+        crashes = []
+        for i, why in enumerate(envelope_violations(self.states, self.config.safety)):
+            if why and not crashed[i]:
+                self.status[i] = Status.CRASHED
+                self.crash_tick[i] = self.tick
+                self._wreck[i] = frozen(self.states[i])
+                self.states[i] = self._wreck[i]
+                crashes.append(Crash(i, why))
+        self.sensed = self._disturbances.measure(self.states)
+        self.measured = reported(self.sensed)
+        return crashes

@@ -1,0 +1,71 @@
+"""The time grid of a run: control ticks in exact integer nanoseconds.
+
+Tick ``k`` is at ``t_k = k T`` with ``T = 1 / control_rate`` rounded to whole
+nanoseconds; every message carries its tick as ``header.stamp = t_k``, so a node
+recovers the tick of a stamp exactly (:func:`tick_of`). Everything that turns rates
+into periods or stamps into ticks comes from here.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+NS_PER_S = 1_000_000_000
+
+
+def period_ns(control_rate: float) -> int:
+    """The control period T [ns] of ``control_rate`` [Hz]."""
+    return int(round(NS_PER_S / control_rate))
+
+
+def tick_of(stamp_ns: int, period: int) -> int:
+    """The tick whose stamp is ``stamp_ns`` [ns] (rounded: stamps are exact multiples)."""
+    return int(round(stamp_ns / period))
+
+
+@dataclass(frozen=True)
+class Timing:
+    """Time grid of a run: control ticks and RK4 steps."""
+
+    duration: float
+    """[s]"""
+    control_rate: float = 100.0
+    """[Hz]"""
+    physics_rate: float = 1000.0
+    """[Hz], an integer multiple of control_rate"""
+
+    @property
+    def control_period_ns(self) -> int:
+        return period_ns(self.control_rate)
+
+    @property
+    def control_dt(self) -> float:
+        """T [s], exactly the tick spacing of the stamps."""
+        return self.control_period_ns * 1e-9
+
+    @property
+    def substeps(self) -> int:
+        """RK4 steps per control period."""
+        return int(round(self.physics_rate / self.control_rate))
+
+    @property
+    def physics_dt(self) -> float:
+        """[s] one RK4 step."""
+        return self.control_dt / self.substeps
+
+    @property
+    def ticks(self) -> int:
+        """Number of control ticks; the run ends at ``ticks * control_dt``."""
+        return int(round(self.duration * self.control_rate))
+
+    def stamp(self, tick: int) -> int:
+        """``t_k`` [ns] of ``tick``."""
+        return tick * self.control_period_ns
+
+    def time(self, tick: int) -> float:
+        """``t_k`` [s] of ``tick``."""
+        return tick * self.control_dt
+
+    def tick_of(self, stamp_ns: int) -> int:
+        """The tick of a stamp [ns]."""
+        return tick_of(stamp_ns, self.control_period_ns)

@@ -1,0 +1,78 @@
+"""What every node reports: events on ``/formation/events`` (and in its log) and its health
+on ``/formation/health``; one implementation for the simulator, the agents and the leader."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.node import Node
+
+from formation_core.events import INFO, LEVELS, Event
+from formation_interfaces.msg import Event as EventMsg
+from formation_ros import conversions as C
+from formation_ros import qos, topics
+
+
+class Reporter:
+    """A node's event and health publishers. ``tick`` gives the node's current tick (for
+    events raised outside a tick's computation)."""
+
+    def __init__(self, node: Node, period_ns: int, tick: Callable[[], int] = lambda: 0) -> None:
+        self.node = node
+        self.period_ns = period_ns
+        self.tick = tick
+        self.events = node.create_publisher(EventMsg, topics.EVENTS, qos.EVENTS)
+        self.health_pub = node.create_publisher(DiagnosticArray, topics.HEALTH, qos.EVENTS)
+
+    def emit(self, e: Event) -> None:
+        self.events.publish(C.event(e, self.period_ns))
+        text = f'{e.kind}{" " + e.agent if e.agent else ""}: {e.detail}'
+        # rclpy refuses two severities from one call site: one call per severity
+        if e.level == INFO:
+            self.node.get_logger().info(text)
+        else:
+            self.node.get_logger().warning(text)
+
+    def emit_now(self, level: str, kind: str, agent: str, detail: str) -> None:
+        """An event of this node at its current tick."""
+        self.emit(Event(self.tick(), LEVELS[level], self.node.get_fully_qualified_name(), kind,
+                        agent, detail))
+
+    def health(self, statuses: list[DiagnosticStatus], ns: int) -> None:
+        msg = DiagnosticArray()
+        msg.header.stamp = C.stamp(ns)
+        msg.status = statuses
+        self.health_pub.publish(msg)
+
+
+def diagnostic_status(name: str, hardware_id: str, values: dict[str, str], level: int = DiagnosticStatus.OK,
+           message: str = 'ok') -> DiagnosticStatus:
+    return DiagnosticStatus(level=level, name=name, hardware_id=hardware_id, message=message,
+                            values=[KeyValue(key=k, value=v) for k, v in values.items()])
+
+
+class AgeWindow:
+    """The age of the neighbour data an agent's commands used, between two health reports:
+    in ticks (how old the oldest sample a command used was) and in milliseconds of
+    simulation time (ticks × T)."""
+
+    def __init__(self, control_dt: float) -> None:
+        self.dt = control_dt
+        self.ages: list[int] = []
+
+    def add(self, ticks: int) -> None:
+        if ticks > 0:
+            self.ages.append(ticks)
+
+    def report(self) -> dict[str, str]:
+        """The window's figures (empty strings without samples); starts a new window."""
+        ages = np.array(self.ages, dtype=float)
+        self.ages = []
+        out = {'neighbour_age_samples': str(len(ages))}
+        for key, value in (('p50', lambda a: np.percentile(a, 50)), ('p99', lambda a: np.percentile(a, 99)),
+                           ('max', np.max)):
+            out[f'neighbour_age_{key}_ticks'] = f'{value(ages):.4g}' if len(ages) else ''
+            out[f'neighbour_age_{key}_ms'] = f'{value(ages) * self.dt * 1e3:.4g}' if len(ages) else ''
+        return out
