@@ -8,6 +8,7 @@ import pytest
 from formation_core.controller import FormationController, LeaderInput, controller_config
 from formation_core.engine import Engine
 from formation_core.scenario import load_scenario
+from formation_core.timing import LEADER_LAG
 
 from conftest import CONFIG
 
@@ -20,25 +21,27 @@ def _leader_input(record):
 @pytest.mark.parametrize('name', ['paper_cyclic.yaml', 'circle_tracking.yaml', 'figure8_ring6.yaml'])
 def test_one_agent_fed_only_its_neighbours_samples_computes_the_engines_commands_bit_for_bit(name):
     """Each agent's controller alone (as its node runs it), fed tick by tick with its own
-    measured state and only its in-neighbours' samples of the previous tick, gives exactly
+    measured state, only its in-neighbours' samples of the previous tick and (the leader)
+    the leader node's message of two ticks before, gives exactly
     the engine's commands: paper law, consensus tracking and across a topology switch
     (figure8_ring6 switches at 40 s; run to 40.5 s)."""
     scenario = load_scenario(CONFIG / name)
     ticks = 50 if name == 'paper_cyclic.yaml' else 4050
     alone = {a: FormationController(controller_config(scenario, (a,))) for a in scenario.agents}
-    previous = None
+    records = []
     for now in Engine(scenario).run(ticks=ticks):
+        previous = records[-1] if records else None
         for agent, controller in alone.items():
             i = scenario.index(agent)
             if previous is not None:
                 for sender in dict.fromkeys(controller.senders):
                     controller.deliver(sender, previous.sample(scenario.index(sender)))
-            leader = _leader_input(previous) if previous is not None and agent == scenario.leader \
-                else None
+            leader = _leader_input(records[now.tick - LEADER_LAG]) \
+                if now.tick >= LEADER_LAG and agent == scenario.leader else None
             out = controller.command(now.tick, now.measured[i:i + 1], leader)
             assert out.thrust[0] == now.thrust[i] and np.array_equal(out.torque[0], now.torque[i]), \
                 (agent, now.tick)
-        previous = now
+        records.append(now)
 
 
 def test_samples_of_an_agent_that_is_not_an_in_neighbour_are_refused():

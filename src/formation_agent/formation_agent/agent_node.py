@@ -9,8 +9,8 @@ publishes ``cmd`` (geometry_msgs/WrenchStamped) and its own ``consensus``
 ``/formation/health``.
 
 Lockstep: the command of tick k is computed once the odometry of tick k, every awaited
-neighbour's sample of tick k-1 and (leader agent) the leader's message of tick k-1 are
-in, in whatever order they arrive. A neighbour (or the leader node) that keeps it
+neighbour's sample of tick k-1 and (leader agent) the leader's message of tick k-2 are
+in, in whatever order they arrive (formation_core.timing). A neighbour (or the leader node) that keeps it
 waiting for ``silence_timeout`` is silent: its edge is dropped until it is heard again.
 Free-running: each odometry is answered at once with the newest samples at hand.
 """
@@ -32,7 +32,7 @@ from formation_core.events import agent_node, edge_event
 from formation_core.fleet import Status
 from formation_core.safety import FIRST_CONTACT
 from formation_core.formation import FormationError, ShapeChange
-from formation_core.timing import Timing
+from formation_core.timing import LEADER_LAG, Timing
 from formation_interfaces.msg import CentroidInput, ConsensusState, FormationChange
 from formation_ros import conversions as C
 from formation_ros import params as P
@@ -101,7 +101,7 @@ class AgentNode(Node):
 
     def on_sample(self, sender: str, data: bytes) -> None:
         self.controller.deliver(sender, C.parse_consensus(data, self.period))
-        if self.lockstep:
+        if self.lockstep and self.next_tick in self.odoms:  # else nothing waits for it
             self.try_compute()
 
     def on_centroid(self, msg: CentroidInput) -> None:
@@ -111,7 +111,7 @@ class AgentNode(Node):
             self.leader_silent = False
             self.reporter.emit_now('INFO', 'leader_heard', self.name, f'the leader node is heard again '
                                                                       f'(tick {tick})')
-        if self.lockstep and tick + 1 >= self.next_tick:
+        if self.lockstep and tick + LEADER_LAG >= self.next_tick:
             self.centroid[tick] = self.latest_centroid
             self.try_compute()
 
@@ -154,13 +154,13 @@ class AgentNode(Node):
         while self.next_tick in self.odoms and not self.controller.awaited(self.next_tick):
             k = self.next_tick
             leader = None
-            if self.is_leader and k > 0 and not self.leader_silent:
-                leader = self.centroid.get(k - 1)
+            if self.is_leader and k >= LEADER_LAG and not self.leader_silent:
+                leader = self.centroid.get(k - LEADER_LAG)
                 if leader is None:
                     return
             state, _ = self.odoms.pop(k)
             self.compute(k, state, leader)
-            self.centroid.pop(k - 1, None)
+            self.centroid.pop(k - LEADER_LAG, None)
             self.next_tick = k + 1
             self.computed_at = time.monotonic()
 
@@ -175,7 +175,8 @@ class AgentNode(Node):
         for sender in self.controller.awaited(k):
             if self.controller.heard(sender) or waited >= FIRST_CONTACT:
                 self.controller.silence(sender)
-        if self.is_leader and k > 0 and k - 1 not in self.centroid and not self.leader_silent \
+        if self.is_leader and k >= LEADER_LAG and k - LEADER_LAG not in self.centroid \
+                and not self.leader_silent \
                 and (self.latest_centroid is not None or waited >= FIRST_CONTACT):
             self.leader_silent = True
             self.reporter.emit_now('WARN', 'leader_silent', self.name,
@@ -185,14 +186,14 @@ class AgentNode(Node):
     # -- output ------------------------------------------------------------------------------
     def compute(self, tick: int, state: np.ndarray, leader: LeaderInput | None) -> None:
         out = self.controller.command(tick, state.reshape(1, -1), leader)
-        for sender, receiver, available, why in out.changes:
-            self.reporter.emit(edge_event(tick, sender, receiver, available, why))
-        # a vehicle in failsafe is not in the formation, but its commands go on: hearing
-        # them is how the simulator readmits a lost agent
-        flying = self.status == Status.FLYING or tick < self.status_tick
-        self.send(out.sample(0, tick, flying))
+        # the command first: the simulator waits for it (a vehicle in failsafe is not in
+        # the formation, but its commands go on: hearing them is how a lost agent rejoins)
         self.cmd_pub.publish(self.wrench_encoder.encode(float(out.thrust[0]), out.torque[0],
                                                         self.timing.stamp(tick)))
+        flying = self.status == Status.FLYING or tick < self.status_tick
+        self.send(out.sample(0, tick, flying))
+        for sender, receiver, available, why in out.changes:
+            self.reporter.emit(edge_event(tick, sender, receiver, available, why))
         self.ages.add(int(out.age[0]))
 
     def send(self, sample: Sample) -> None:

@@ -170,6 +170,7 @@ class FormationController:
             e, len(config.phase_starts))
         self._range = np.array([np.inf if edge.link.range is None else edge.link.range
                                 for edge in config.edges])
+        self._limited = bool(np.isfinite(self._range).any())
         self._channels: dict[int, Channel] = {
             i: Channel(edge.link, config.control_dt,
                        edge_seed(config.seed, edge.sender, config.receivers[edge.receiver]))
@@ -343,9 +344,10 @@ class FormationController:
         heard = self.held_tick != NO_TICK
         stale = (cfg.silence_timeout > 0.0) & (
             (tick - self.heard_tick) * cfg.control_dt > cfg.silence_timeout)
-        distance = np.hypot(*(self._position - position[self._receiver]).T)
-        in_range = distance <= self._range
-        now = heard & self._flying & ~self._silent & ~stale & in_range
+        now = heard & self._flying & ~self._silent & ~stale
+        if self._limited:
+            distance = np.hypot(*(self._position - position[self._receiver]).T)
+            now &= distance <= self._range
         changed = np.nonzero(now != self._available)[0]
         out = []
         for i in changed:
@@ -355,7 +357,7 @@ class FormationController:
                 self._ever[i] = True
                 continue  # first heard: nothing to report or restore
             why = ('' if now[i] else 'leaves the formation' if not self._flying[i]
-                   else 'silent' if self._silent[i] or stale[i] else 'out of range')
+                   else 'silent' if self._silent[i] or np.asarray(stale)[i] else 'out of range')
             out.append((self.senders[i], cfg.receivers[self._receiver[i]], bool(now[i]), why))
         self._available = now
         return tuple(out)

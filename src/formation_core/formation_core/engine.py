@@ -10,7 +10,7 @@ order of a tick, the order in which the lockstep nodes compute it:
 1. the vehicles report their (measured) states of tick k;
 2. every agent computes its command of tick k from its state and its in-neighbours'
    samples of tick k-1 (the leader agent also from the leader node's message of tick
-   k-1), and sends its sample of tick k;
+   k-2), and sends its sample of tick k;
 3. the leader node computes its message of tick k from the agents' samples of tick k;
 4. the plant integrates ``s_k -> s_{k+1}`` with the commands held.
 
@@ -35,6 +35,7 @@ from formation_core.fleet import Fleet, Status, initial_states
 from formation_core.formation import OffsetSchedule
 from formation_core.leader import CentroidObserver, CentroidOutput, observer_for
 from formation_core.scenario import Scenario, plant_config
+from formation_core.timing import LEADER_LAG
 
 
 @dataclass(frozen=True)
@@ -115,13 +116,15 @@ class Engine:
         self.sender_rows = np.array([scenario.index(s) for s in self.controller.senders],
                                     dtype=np.intp)
         self.observer: CentroidObserver | None = observer_for(scenario)
+        self.member_rows = np.array([] if self.observer is None else
+                                    [scenario.index(a) for a in self.observer.agents], dtype=np.intp)
 
     def run(self, ticks: int | None = None) -> Iterator[TickRecord]:
         """Yield the record of every tick ``k = 0 .. ticks`` (the last has no successor step)."""
         sc, fleet, controller, observer = self.scenario, self.fleet, self.controller, self.observer
         ticks = sc.timing.ticks if ticks is None else ticks
         leader_row = controller.config.leader
-        previous: CentroidOutput | None = None
+        messages: dict[int, CentroidOutput] = {}
         pending: list[Event] = []
         for k in range(ticks + 1):
             events, pending = pending, []
@@ -134,9 +137,10 @@ class Engine:
             for name in controller.awaited(k):
                 controller.silence(name)
             leader_input = None
-            if previous is not None and leader_row is not None:
-                leader_input = LeaderInput(previous.u_cm, previous.w_reference,
-                                           previous.w_reference_rate)
+            applied = messages.pop(k - LEADER_LAG, None)
+            if applied is not None and leader_row is not None:
+                leader_input = LeaderInput(applied.u_cm, applied.w_reference,
+                                           applied.w_reference_rate)
             measured = fleet.measured
             out = controller.command(k, measured, leader_input)
             for sender, receiver, available, why in out.changes:
@@ -153,7 +157,8 @@ class Engine:
             controller.deliver_all(k, out, sending, flying, self.sender_rows)
             centroid = None
             if observer is not None:
-                observer.deliver_all(k, out.w, out.rate, sending, flying)
+                rows = self.member_rows
+                observer.deliver_all(k, out.w[rows], out.rate[rows], sending[rows], flying[rows])
                 for name in observer.awaited(k):
                     observer.silence(name)
                 centroid, changes = observer.output(k)
@@ -177,7 +182,8 @@ class Engine:
                                  fleet.measured, fleet.status.copy(), out, none, none, None,
                                  tuple(pending))
                 return
-            previous = centroid
+            if centroid is not None:
+                messages[k] = centroid
 
 
 def simulate_positions(scenario: Scenario, ticks: int | None = None,

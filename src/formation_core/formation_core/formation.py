@@ -13,7 +13,7 @@ first one that does not close together with its residual.
 from __future__ import annotations
 
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -132,6 +132,7 @@ class OffsetSchedule:
 
     initial: np.ndarray
     changes: tuple[ShapeChange, ...] = ()
+    _held_chains: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def then(self, change: ShapeChange) -> 'OffsetSchedule':
         """This schedule followed by ``change``; FormationError if it overlaps or mismatches."""
@@ -165,10 +166,27 @@ class OffsetSchedule:
         return _held(before)
 
     def chain(self, t: float, lam: float) -> tuple[np.ndarray, np.ndarray | None]:
-        """``(d/dt + λ)³ d_i`` (N, 2) and its rate (None when the shape is not changing)."""
+        """``(d/dt + λ)³ d_i`` (N, 2) and its rate (None when the shape is not changing).
+        Between transitions the shape is constant: that value is computed once."""
+        segment = self._segment(t)
+        if segment is not None:
+            key = (segment, lam)
+            held = self._held_chains.get(key)
+            if held is None:
+                held = self._held_chains[key] = chain(self.stack(t), lam)[0]
+            return held, None
         stack = self.stack(t)
         value, rate = chain(stack, lam)
         return value, (rate if stack[1:].any() else None)
+
+    def _segment(self, t: float) -> int | None:
+        """The index of the constant shape in force at t (None during a transition)."""
+        for i, change in enumerate(self.changes):
+            if t <= change.start:
+                return i
+            if t < change.start + change.duration:
+                return None
+        return len(self.changes)
 
 
 def _held(offsets: np.ndarray) -> np.ndarray:

@@ -20,6 +20,7 @@ import numpy as np
 from formation_core.controller import NO_TICK, Sample
 from formation_core.reference import Reference
 from formation_core.smooth import RESTORE_RAMP, ramp_up
+from formation_core.timing import LEADER_LAG
 from formation_core.tracking import centroid_input, centroid_reference
 
 if TYPE_CHECKING:
@@ -96,6 +97,10 @@ class CentroidObserver:
         missing = ~self._silent & (self.heard_tick < tick) & self._heard_flying
         return [self.agents[i] for i in np.nonzero(missing)[0]]
 
+    def expected(self) -> int:
+        """How many agents a tick's output normally waits for (not silent, flying)."""
+        return int(np.count_nonzero(~self._silent & self._heard_flying))
+
     def heard(self, agent: str) -> bool:
         return bool(self.heard_tick[self._index[agent]] != NO_TICK)
 
@@ -140,8 +145,8 @@ class CentroidObserver:
         sample = self.reference.sample(tick * self.dt)
         if self.mode == 'consensus':
             # the pinning reference of the tick the leader agent applies this at
-            w_ref, w_ref_rate = centroid_reference(self.reference.sample((tick + 1) * self.dt),
-                                                   self.lam, self.mode)
+            w_ref, w_ref_rate = centroid_reference(
+                self.reference.sample((tick + LEADER_LAG) * self.dt), self.lam, self.mode)
             u_cm = np.zeros(2)
             saturated = False
         else:
@@ -152,11 +157,19 @@ class CentroidObserver:
                               len(members)), tuple(changes)
 
 
+def members(agents: tuple[str, ...], leader: str, mode: str) -> tuple[str, ...]:
+    """The agents the leader node listens to: every agent (the centroid of their w) in the
+    paper modes; in the consensus mode only the leader agent, whose samples pace it (that
+    law needs no centroid)."""
+    return (leader,) if mode == 'consensus' else agents
+
+
 def observer_for(scenario: 'Scenario') -> CentroidObserver | None:
     """The leader node's law of a scenario (None without a leader and a reference)."""
     if scenario.leader is None or scenario.reference is None:
         return None
     g = scenario.gains
-    return CentroidObserver(scenario.agents, scenario.tracking.mode, g.lam, g.centroid_k,
+    return CentroidObserver(members(scenario.agents, scenario.leader, scenario.tracking.mode),
+                            scenario.tracking.mode, g.lam, g.centroid_k,
                             g.centroid_saturation, scenario.reference, scenario.timing.control_dt,
                             scenario.safety.member_timeout)

@@ -39,8 +39,11 @@ class LockstepGate:
         return True
 
     def complete(self, current: int, awaited: np.ndarray) -> bool:
-        """True when tick ``current`` has a command from every vehicle ``awaited`` (N bools)."""
+        """True when tick ``current`` has a command from every vehicle ``awaited`` (N bools).
+        Called on every command: the count is compared first, the members only then."""
         have = self._pending.get(current, {})
+        if len(have) < int(np.count_nonzero(awaited)):
+            return False
         return all(i in have for i in np.nonzero(awaited)[0])
 
     def take(self, current: int) -> dict[int, object]:

@@ -12,6 +12,14 @@ from dataclasses import dataclass
 
 NS_PER_S = 1_000_000_000
 
+NEIGHBOUR_LAG = 1
+"""Ticks between an agent's sample and the command that uses it: the command of tick k
+uses its neighbours' samples of tick k - 1 (docs/timing.md)."""
+LEADER_LAG = 2
+"""Ticks between the leader node's message and the leader agent's command that uses it:
+the leader gathers every agent's sample of a tick before it can answer, so its message
+of tick k is applied at tick k + 2, which keeps it off the lockstep's critical path."""
+
 
 def period_ns(control_rate: float) -> int:
     """The control period T [ns] of ``control_rate`` [Hz]."""

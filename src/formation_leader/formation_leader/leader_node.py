@@ -2,14 +2,15 @@
 input, a thin shell around :class:`formation_core.leader.CentroidObserver`.
 
 Subscribes every agent's ``/<a>/consensus`` (the paper's centroid observer is global by
-design); publishes ``/<leader_agent>/centroid_input`` (formation_interfaces/CentroidInput:
+design; in the consensus mode, whose law needs no centroid, only the leader agent's);
+publishes ``/<leader_agent>/centroid_input`` (formation_interfaces/CentroidInput:
 the centroid term ``u_CM`` of (77) in the paper modes, the next tick's ``w^d, ẇ^d`` in the
 consensus mode), ``/formation/reference`` (geometry_msgs/PoseStamped, x^d(t_k)) and
 accepted shape changes on ``/formation/shape``.
 
 Lockstep: the message of tick k is computed once every awaited agent's sample of tick k
 is in (an agent that keeps it waiting for ``silence_timeout`` is left out until it is
-heard again); the leader agent applies it at tick k+1. Free-running: each new tick heard
+heard again); the leader agent applies it at tick k+2 (formation_core.timing.LEADER_LAG). Free-running: each new tick heard
 is answered at once with the newest samples, predicted to that tick.
 
 Mid-flight changes (services, refused with a reason when invalid; the flight goes on):
@@ -30,7 +31,7 @@ from rclpy.node import Node
 
 from formation_core.events import LEADER, agent_event
 from formation_core.formation import FormationError, OffsetSchedule, ShapeChange
-from formation_core.leader import CentroidObserver
+from formation_core.leader import CentroidObserver, members
 from formation_core.reference import BlendedReference
 from formation_core.safety import FIRST_CONTACT
 from formation_core.scenario import ScenarioError, parse_formation, parse_reference
@@ -72,7 +73,8 @@ class LeaderNode(Node):
         except (ScenarioError, yaml.YAMLError) as exc:
             raise ValueError(str(exc)) from None
         self.timing = Timing(1.0, p['control_rate'])
-        self.observer = CentroidObserver(self.agents, self.mode, p['gains.lambda'], p['gains.centroid_k'],
+        self.observer = CentroidObserver(members(self.agents, self.leader_agent, self.mode), self.mode,
+                                         p['gains.lambda'], p['gains.centroid_k'],
                                          p['gains.centroid_saturation'], reference,
                                          self.timing.control_dt, p['silence_timeout'])
         self.shape = OffsetSchedule(np.reshape(p['offsets'], (len(self.agents), 2)))
@@ -82,6 +84,8 @@ class LeaderNode(Node):
         self.first_heard: dict[int, float] = {}
         """tick -> wall time its first sample arrived (the wait for the others starts then)"""
         self.published_at = 0.0
+        self.count: dict[int, int] = {}
+        """tick -> samples heard of it (the output is looked at once they may be complete)"""
         self.changes = 0
 
         self.centroid_pub = self.create_publisher(
@@ -89,7 +93,7 @@ class LeaderNode(Node):
         self.reference_pub = self.create_publisher(PoseStamped, topics.REFERENCE, qos.LATCHED)
         self.shape_pub = self.create_publisher(FormationChange, topics.SHAPE, qos.EVENTS)
         self.reporter = Reporter(self, self.timing.control_period_ns, tick=lambda: self.next_tick)
-        for agent in self.agents:
+        for agent in self.observer.agents:
             self.create_subscription(ConsensusState, topics.vehicle_topic(agent, topics.CONSENSUS),
                                      partial(self.on_sample, agent), qos.STATE, raw=True)
         self.create_service(SetReference, '~/set_reference', self.on_set_reference)
@@ -108,10 +112,12 @@ class LeaderNode(Node):
         self.observer.deliver(agent, sample)
         self.newest_heard = max(self.newest_heard, sample.tick)
         self.first_heard.setdefault(sample.tick, time.monotonic())
-        if self.lockstep:
+        self.count[sample.tick] = self.count.get(sample.tick, 0) + 1
+        if not self.lockstep:
+            if sample.tick >= self.next_tick:
+                self.publish(sample.tick)
+        elif self.count.get(self.next_tick, 0) >= self.observer.expected():
             self.try_publish()
-        elif sample.tick >= self.next_tick:
-            self.publish(sample.tick)
 
     def try_publish(self) -> None:
         while self.next_tick <= self.newest_heard and not self.observer.awaited(self.next_tick):
@@ -135,8 +141,9 @@ class LeaderNode(Node):
         for agent, member, why in changes:
             self.reporter.emit(agent_event(tick, LEADER, agent, member, why))
         self.next_tick = tick + 1
-        for old in [t for t in self.first_heard if t < self.next_tick]:
-            del self.first_heard[old]
+        for table in (self.first_heard, self.count):
+            for old in [t for t in table if t < self.next_tick]:
+                del table[old]
         if out is None:
             return
         ns = self.timing.stamp(tick)

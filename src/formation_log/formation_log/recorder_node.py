@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import json
 import shutil
+import time
 from functools import partial
 from pathlib import Path
 
@@ -63,6 +64,7 @@ class RecorderNode(Node):
         self.chunk_size = p['chunk_size']
         self.metadata_file = p['metadata_file']
         self.writer: RunLogWriter | None = None
+        self.sim_time = bool(self.get_parameter('use_sim_time').value)
         self.received = 0
         self.recorded: dict[str, object] = {}
         self.unknown_types: set[str] = set()
@@ -118,7 +120,7 @@ class RecorderNode(Node):
         if self.writer is None:
             return
         try:
-            self.writer.write(topic, data, self.get_clock().now().nanoseconds)
+            self.writer.write(topic, data, self.receive_time())
         except OSError as exc:
             self.stop(f'writing {self.output} failed: {exc.strerror or exc}')
 
@@ -135,6 +137,11 @@ class RecorderNode(Node):
                                     '`formation recover` gets back its complete chunks')
         if not self.done.done():
             self.done.set_result(DISK_FULL)
+
+    def receive_time(self) -> int:
+        """[ns] log time of a message received now: wall time (rclpy's clock costs ~10 % of
+        the recorder's time per message), simulation time under use_sim_time."""
+        return self.get_clock().now().nanoseconds if self.sim_time else time.time_ns()
 
     def activity(self) -> int:
         """Messages handled so far (the run loop drains until this stops changing)."""

@@ -237,16 +237,17 @@ class SimNode(Node):
     def publish_tick(self) -> None:
         fleet = self.fleet
         ns = self.timing.stamp(fleet.tick)
-        if fleet.tick % self.clock_period == 0:
-            self.clock_pub.publish(ClockMsg(clock=C.stamp(ns)))
         for i in np.nonzero(fleet.status != self.sent_status)[0]:
             self.sent_status[i] = fleet.status[i]
             self.status_pubs[i].publish(C.vehicle_status(self.agents[i], Status(fleet.status[i]), ns))
-        self.states_pub.publish(self.states_encoder.encode(fleet.states, fleet.status, ns))
+        # the agents wait for their odometry: it goes first
         seen = fleet.sensed
         body_velocity = world_to_body(seen[:, QUATERNION], seen[:, VELOCITY])
         for i in np.nonzero(fleet.status != Status.CRASHED)[0]:
             self.odom_pubs[i].publish(self.odom_encoders[i].encode(seen[i], ns, body_velocity[i]))
+        self.states_pub.publish(self.states_encoder.encode(fleet.states, fleet.status, ns))
+        if fleet.tick % self.clock_period == 0:
+            self.clock_pub.publish(ClockMsg(clock=C.stamp(ns)))
         if self.marker_period and fleet.tick % self.marker_period == 0:
             self.marker_pub.publish(C.vehicle_markers(self.agents, fleet.states[:, POSITION],
                                                       self.edges, ns))

@@ -156,6 +156,35 @@ def cmd_params(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def cmd_graph(args: argparse.Namespace) -> int:
+    import os
+
+    from formation_tools.graph import read_links, report, target
+    scenario, domain = target(args.target)
+    domain = args.domain if args.domain is not None else domain
+    if domain is None:
+        env = os.environ.get('ROS_DOMAIN_ID')
+        if not env:
+            print('formation graph: no domain: give a run directory of a running flight, '
+                  '--domain N, or set ROS_DOMAIN_ID', file=sys.stderr)
+            return EXIT_INVALID
+        domain = int(env)
+    try:
+        links = read_links(scenario, domain, args.timeout)
+    except RuntimeError as exc:
+        print(f'formation graph: {exc}', file=sys.stderr)
+        return EXIT_FAILED
+    print(f'ROS_DOMAIN_ID={domain}: the live graph of {scenario.name}')
+    print(report(links))
+    bad = [link.node for link in links if not link.ok]
+    if bad:
+        print(f'formation graph: the running system differs from the scenario at {", ".join(bad)}',
+              file=sys.stderr)
+        return EXIT_FAILED
+    print('the running system has exactly the scenario\'s communication graph')
+    return EXIT_OK
+
+
 def cmd_recover(args: argparse.Namespace) -> int:
     from formation_log.recover import recover
     try:
@@ -213,6 +242,14 @@ def build_parser() -> argparse.ArgumentParser:
     an.add_argument('run', help='a rosbag2-layout MCAP file')
     an.add_argument('--out', help='output directory (default: beside the file)')
     an.set_defaults(func=cmd_analyze)
+
+    gr = sub.add_parser('graph', help="check a running flight's ROS graph against its scenario")
+    gr.add_argument('target', help='the run directory of a running formation fly, or a scenario file')
+    gr.add_argument('--domain', type=int, help='ROS_DOMAIN_ID of the flight (default: the run '
+                                               "directory's, else $ROS_DOMAIN_ID)")
+    gr.add_argument('--timeout', type=float, default=60.0,
+                    help='longest wait for the flight\'s nodes to be discovered [s] (default 60)')
+    gr.set_defaults(func=cmd_graph)
 
     prm = sub.add_parser('params', help='write the ROS parameters file of a scenario\'s nodes')
     prm.add_argument('scenario', help='scenario YAML file')

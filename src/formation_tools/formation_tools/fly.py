@@ -27,12 +27,14 @@ from rclpy.signals import SignalHandlerOptions
 from std_srvs.srv import Trigger
 
 from formation_core.formation import formation_errors
+from formation_core.leader import members
 from formation_core.scenario import Scenario
 from formation_interfaces.msg import Event
 from formation_log.recorder_node import disk_reserve
 from formation_ros import params as P
 from formation_ros import qos, shm, topics
 from formation_tools import processes
+from formation_tools.graph import DOMAIN_FILE
 from formation_tools.run_metadata import run_metadata
 
 DOMAIN_LOCKS = Path('/tmp/formation-domains')
@@ -172,8 +174,9 @@ def expected_subscriptions(scenario: Scenario) -> list[tuple[str, str]]:
         out.append((node, topics.vehicle_topic(agent, topics.ODOM)))
         out += [(node, topics.vehicle_topic(n, topics.CONSENSUS))
                 for n in scenario.phases.in_neighbours(agent)]
-        if scenario.leader is not None and scenario.reference is not None:
-            out.append(('/leader', topics.vehicle_topic(agent, topics.CONSENSUS)))
+    if scenario.leader is not None and scenario.reference is not None:
+        out += [('/leader', topics.vehicle_topic(agent, topics.CONSENSUS))
+                for agent in members(scenario.agents, scenario.leader, scenario.tracking.mode)]
     return out
 
 
@@ -316,6 +319,8 @@ def fly(scenario: Scenario, options: FlyOptions) -> int:
     (run_dir / 'scenario.yaml').write_text(scenario.source_text)
 
     lock = DomainLock(options.domain)
+    domain_file = run_dir / DOMAIN_FILE
+    domain_file.write_text(f'{lock.domain}\n')
     env = dict(os.environ)
     env.update({'ROS_DOMAIN_ID': str(lock.domain), 'PYTHONUNBUFFERED': '1',
                 'RCUTILS_COLORIZED_OUTPUT': '0',
@@ -361,6 +366,7 @@ def fly(scenario: Scenario, options: FlyOptions) -> int:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
         lock.release()
+        domain_file.unlink(missing_ok=True)
         shm.clean_dead()
 
     _say('nodes:')

@@ -1,0 +1,99 @@
+"""The controller's bookkeeping of its neighbours' samples (formation_core.controller):
+which sample a tick uses, when an edge drops, how it comes back."""
+
+import numpy as np
+
+from formation_core.controller import FormationController, Sample, controller_config
+from formation_core.engine import Engine
+from formation_core.scenario import load_scenario
+from formation_core.smooth import RESTORE_RAMP
+
+from conftest import CONFIG
+
+SCENARIO = load_scenario(CONFIG / 'paper_cyclic.yaml')   # uav1 hears uav3
+
+
+def _uav1():
+    return FormationController(controller_config(SCENARIO, ('uav1',)))
+
+
+def _sample(tick, w=(0.0, 0.0), rate=(0.0, 0.0), flying=True):
+    return Sample(tick, w, rate, 0.0, 0.0, (0.0, 0.0), flying)
+
+
+STATE = next(Engine(SCENARIO).run(ticks=0)).measured[0:1]
+
+
+def test_tick_k_uses_the_newest_sample_older_than_k_predicted_by_its_age():
+    ctl = _uav1()
+    ctl.deliver('uav3', _sample(4, w=(1.0, 0.0), rate=(10.0, 0.0)))
+    ctl.deliver('uav3', _sample(5, w=(9.0, 9.0)))         # arrived early: not for tick 5
+    alone = _uav1()
+    alone.deliver('uav3', _sample(4, w=(1.0 + 0.01 * 10.0, 0.0)))  # what tick 5 must see
+    a, b = ctl.command(5, STATE), alone.command(5, STATE)
+    assert np.array_equal(a.torque, b.torque) and a.age.tolist() == [1]
+    # predicted over its age: the same sample two ticks old counts twice the rate
+    late = _uav1()
+    late.deliver('uav3', _sample(3, w=(1.0 - 0.01 * 10.0, 0.0), rate=(10.0, 0.0)))
+    assert np.array_equal(late.command(5, STATE).torque, b.torque)
+
+
+def test_lockstep_awaits_the_previous_ticks_sample_of_every_neighbour_still_flying():
+    ctl = _uav1()
+    assert ctl.awaited(0) == []            # tick 0 uses no sample
+    assert ctl.awaited(1) == ['uav3']      # never heard yet: awaited
+    ctl.deliver('uav3', _sample(0))
+    assert ctl.awaited(1) == [] and ctl.awaited(2) == ['uav3']
+    ctl.silence('uav3')
+    assert ctl.awaited(2) == []            # silent: not waited for
+    ctl.deliver('uav3', _sample(1, flying=False))
+    assert ctl.awaited(5) == []            # it said it leaves the formation
+
+
+def _weights_over(ctl, ticks):
+    """uav1's neighbour term per tick, as the torque difference it makes against no neighbour."""
+    out = []
+    for k in ticks:
+        ctl.deliver('uav3', _sample(k - 1, w=(1.0, 0.0)))
+        out.append(ctl.command(k, STATE))
+    return out
+
+
+def test_an_edge_drops_when_its_neighbour_leaves_and_ramps_back_in_when_it_flies_again():
+    ctl = _uav1()
+    ctl.deliver('uav3', _sample(0, w=(1.0, 0.0)))
+    assert ctl.command(1, STATE).changes == ()  # first heard: nothing to report
+    ctl.deliver('uav3', _sample(1, flying=False))
+    dropped = ctl.command(2, STATE)
+    assert dropped.changes == (('uav3', 'uav1', False, 'leaves the formation'),)
+    assert dropped.age.tolist() == [0]  # no neighbour sample used
+    # back from tick 3: the edge's weight rises C4 from 0 over RESTORE_RAMP
+    ramp = int(RESTORE_RAMP / SCENARIO.timing.control_dt)
+    outs = _weights_over(ctl, range(3, 3 + ramp + 5))
+    assert outs[0].changes == (('uav3', 'uav1', True, ''),)
+    full = _weights_over(_uav1(), [1])[0]
+    none = _uav1().command(1, STATE)
+    span = full.torque[0] - none.torque[0]
+    share = [float(((o.torque[0] - none.torque[0]) @ span) / (span @ span)) for o in outs]
+    assert share[0] == 0.0 and abs(share[-1] - 1.0) < 1e-9
+    assert np.all(np.diff(share[:ramp]) >= -1e-12) and max(np.diff(share)) < 0.02
+
+
+def test_a_silent_neighbour_is_dropped_until_a_newer_sample_comes():
+    ctl = _uav1()
+    ctl.deliver('uav3', _sample(0))
+    ctl.command(1, STATE)
+    ctl.silence('uav3')
+    assert ctl.command(2, STATE).changes == (('uav3', 'uav1', False, 'silent'),)
+    ctl.deliver('uav3', _sample(0))          # a replay of what was heard: still silent
+    assert ctl.command(3, STATE).changes == ()
+    ctl.deliver('uav3', _sample(3))
+    assert ctl.command(4, STATE).changes == (('uav3', 'uav1', True, ''),)
+
+
+def test_without_a_new_sample_for_the_silence_timeout_a_neighbour_is_silent():
+    ctl = _uav1()
+    timeout_ticks = int(round(ctl.config.silence_timeout / ctl.config.control_dt))
+    ctl.deliver('uav3', _sample(0))
+    assert ctl.command(1 + timeout_ticks - 1, STATE).changes == ()
+    assert ctl.command(1 + timeout_ticks + 1, STATE).changes == (('uav3', 'uav1', False, 'silent'),)

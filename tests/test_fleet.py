@@ -1,0 +1,155 @@
+"""The plant (formation_core.fleet), the lockstep gate and pacing (formation_core.lockstep):
+fast, without processes."""
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from formation_core.disturbance import Disturbances, NoiseConfig
+from formation_core.dynamics import Multirotor, VehicleParams, Wrench, hover_state
+from formation_core.fleet import Fleet, PlantConfig, Status, reported
+from formation_core.lockstep import MAX_CATCH_UP, CommandLedger, LockstepGate, Pacer
+from formation_core.safety import SafetyConfig
+from formation_core.timing import Timing
+
+HOVER = VehicleParams().hover_thrust
+
+
+def _fleet(n=3, **config) -> Fleet:
+    return Fleet(PlantConfig(timing=Timing(10.0), **config),
+                 hover_state(np.array([[float(i), 0.0, 1.0] for i in range(n)])))
+
+
+def test_commands_are_held_or_refused_with_the_reason():
+    fleet = _fleet()
+    assert fleet.command(0, HOVER + 0.01, np.array([1e-4, 0.0, 0.0])) == ''
+    for thrust, torque, why in ((math.nan, np.zeros(3), 'non-finite command'),
+                                (1e9, np.zeros(3), 'thrust 1e+09 N outside'),
+                                (-1.0, np.zeros(3), 'thrust -1 N outside'),
+                                (HOVER, np.array([0.0, math.inf, 0.0]), 'non-finite'),
+                                (HOVER, np.array([50.0, 0.0, 0.0]), 'torque [50.0')):
+        assert fleet.command(0, thrust, torque).startswith(why)
+    # the vehicle keeps its last accepted command
+    assert fleet.thrust[0] == HOVER + 0.01 and fleet.torque[0, 0] == 1e-4
+
+
+def test_without_faults_the_plant_is_the_multirotor():
+    fleet = _fleet()
+    start = fleet.states.copy()
+    thrust, torque = np.full(3, HOVER * 1.01), np.array([[1e-5, 0, 0], [0, -1e-5, 0], [0, 0, 2e-6]])
+    for i in range(3):
+        fleet.command(i, thrust[i], torque[i])
+    assert fleet.step() == [] and fleet.tick == 1
+    expected = Multirotor(VehicleParams(), Timing(10.0).physics_dt).step(start, Wrench(thrust, torque),
+                                                                          Timing(10.0).control_dt)
+    assert np.array_equal(fleet.states, expected)
+    assert np.array_equal(fleet.measured, reported(fleet.states))  # no sensor noise
+
+
+def test_a_lost_vehicle_flies_the_failsafe_until_it_is_readmitted():
+    fleet = _fleet()
+    fleet.states[1, 3:6] = (0.3, -0.2, 0.0)  # moving when lost
+    fleet.declare_lost(1)
+    assert fleet.status[1] == Status.FAILSAFE and fleet.loss_tick[1] == 0
+    assert np.array_equal(fleet.hold[1], fleet.states[1, 0:3])
+    assert 'failsafe since tick 0' in fleet.command(1, HOVER, np.zeros(3))
+    for _ in range(150):  # 1.5 s: the failsafe's position loop brings it back to the hold point
+        fleet.step()
+    assert np.abs(fleet.states[1, 0:3] - fleet.hold[1]).max() < 0.05
+    fleet.readmit(1)
+    assert fleet.status[1] == Status.FLYING and fleet.command(1, HOVER, np.zeros(3)) == ''
+
+
+def test_a_vehicle_leaving_the_envelope_crashes_and_stays_where_it_crashed():
+    fleet = _fleet(safety=SafetyConfig(max_tilt=0.1))
+    fleet.command(2, HOVER, np.array([0.01, 0.0, 0.0]))  # full roll torque
+    crashes = []
+    while not crashes:
+        crashes = fleet.step()
+        assert fleet.tick < 100
+    assert [c.index for c in crashes] == [2] and 'tilt' in crashes[0].reason
+    assert fleet.status[2] == Status.CRASHED and fleet.crash_tick[2] == fleet.tick
+    wreck = fleet.states[2].copy()
+    assert np.all(wreck[3:6] == 0.0) and np.all(wreck[10:13] == 0.0)  # at rest
+    for _ in range(10):
+        assert fleet.step() == []  # counted once
+    assert np.array_equal(fleet.states[2], wreck)
+    assert 'crashed at tick' in fleet.command(2, HOVER, np.zeros(3))
+    assert fleet.flying.tolist() == [True, True, False]
+
+
+def test_sensor_noise_is_seeded_and_leaves_the_truth_alone():
+    noisy = Disturbances(NoiseConfig(position=0.01))
+    a, b = _fleet(disturbances=noisy, seed=4), _fleet(disturbances=noisy, seed=4)
+    other, calm = _fleet(disturbances=noisy, seed=5), _fleet()
+    for fleet in (a, b, other, calm):
+        fleet.step()
+    assert np.array_equal(a.measured, b.measured) and not np.array_equal(a.measured, other.measured)
+    assert np.array_equal(a.states, calm.states)  # the noise is in the report, not the physics
+    assert 0.0 < np.abs(a.measured[:, 0:3] - a.states[:, 0:3]).max() < 0.05
+
+
+def test_the_gate_completes_a_tick_once_every_awaited_command_is_in_whatever_the_order():
+    gate = LockstepGate(3)
+    awaited = np.array([True, True, False])  # vehicle 2 is not flying
+    assert gate.offer(1, 0, 0, 'early') and not gate.complete(0, awaited)
+    assert gate.offer(0, 0, 1, 'b') and not gate.complete(0, awaited)
+    assert gate.offer(0, 0, 0, 'a') and gate.complete(0, awaited)
+    assert gate.take(0) == {1: 'b', 0: 'a'}
+    assert not gate.offer(0, 1, 1, 'late')  # tick 0 is flown
+    assert gate.take(1) == {0: 'early'}
+
+
+def test_the_watchdog_names_who_kept_the_tick_waiting_and_gives_newcomers_time():
+    gate = LockstepGate(3)
+    awaited = np.ones(3, dtype=bool)
+    gate.started(100.0)
+    gate.offer(5, 5, 0, 'x')
+    assert gate.overdue(5, awaited, 101.9, 2.0) == []
+    assert gate.overdue(5, awaited, 102.1, 2.0) == [1, 2]
+    heard = np.array([True, True, False])  # vehicle 2 never sent a command: still discovering
+    assert gate.overdue(5, awaited, 102.1, 2.0, heard, first_contact=30.0) == [1]
+    assert gate.overdue(5, awaited, 130.1, 2.0, heard, first_contact=30.0) == [1, 2]
+    assert gate.overdue(5, awaited, 1e9, 0.0) == []  # timeout 0: never
+
+
+def test_pacing_banks_at_most_a_few_periods_and_an_unpaced_run_never_waits():
+    pacer = Pacer(paced=True)
+    assert not pacer.allows()
+    for _ in range(20):
+        pacer.period_elapsed()
+    assert pacer.credit == MAX_CATCH_UP
+    for _ in range(MAX_CATCH_UP):
+        assert pacer.allows()
+        pacer.spend()
+    assert not pacer.allows()
+    free = Pacer(paced=False)
+    for _ in range(10):
+        free.spend()
+    assert free.allows()
+
+
+def test_the_free_running_ledger_counts_deadline_misses_and_finds_silent_vehicles():
+    ledger = CommandLedger(2)
+    flying = np.array([True, True])
+    ledger.heard(0, 0)
+    ledger.advance(0, flying)                  # vehicle 1's command of tick 0 is not in
+    assert ledger.misses.tolist() == [0, 1]
+    ledger.heard(1, 0)
+    ledger.heard(0, 1)
+    ledger.advance(1, flying)
+    assert ledger.misses.tolist() == [0, 2]
+    assert list(ledger.silent(300, flying, 0.01, 2.0)) == [0, 1]
+    ledger.heard(0, 200)
+    assert list(ledger.silent(300, flying, 0.01, 2.0)) == [1]
+    assert list(ledger.silent(300, np.array([True, False]), 0.01, 2.0)) == []
+
+
+def test_config_errors_name_their_key():
+    from formation_core.errors import ConfigError
+    with pytest.raises(ConfigError, match='on_crash: must be one of continue, abort'):
+        replace(SafetyConfig(), on_crash='explode')
+    with pytest.raises(ConfigError, match='max_altitude: must be > min_altitude'):
+        SafetyConfig(min_altitude=5.0, max_altitude=1.0)

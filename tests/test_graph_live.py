@@ -1,0 +1,139 @@
+"""The running system's communication graph is the scenario's (issue: neighbour topics).
+
+Each scenario is flown for real (paced at real time, so the graph can be read while it
+flies); the test reads the live ROS graph itself through rclpy's graph API, and runs
+``formation graph`` on the run directory, which must agree and exit 0.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import time
+
+import pytest
+import yaml
+
+from formation_core.scenario import load_scenario
+
+from conftest import CONFIG
+from ros_helpers import fresh_domain, processes_mentioning, terminate, wait_for_run_start
+
+
+def _ring_with_chords(tmp_path):
+    """figure8_ring6 with its second phase (ring + chords 1-4, 2-5) as a fixed graph."""
+    data = yaml.safe_load((CONFIG / 'figure8_ring6.yaml').read_text())
+    data['graph'] = {'directed': False, 'edges': data['graph']['switches'][0]['edges']}
+    data['name'] = 'ring6_chords'
+    return data
+
+
+SCENARIOS = {
+    'directed_cycle': lambda tmp: yaml.safe_load((CONFIG / 'paper_cyclic.yaml').read_text()),
+    'ring6_with_chords': _ring_with_chords,
+    'switching_ring6': lambda tmp: yaml.safe_load((CONFIG / 'figure8_ring6.yaml').read_text()),
+}
+
+
+def _subscriptions(domain: int, nodes: list[str], limit: float = 90.0) -> dict[str, set[str]]:
+    """node -> the /<agent>/consensus topics it subscribes to, read with rclpy's graph API
+    once every node is discovered and the graph has not changed for 3 s."""
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        node = rclpy.create_node('_graph_test', context=context, start_parameter_services=False)
+        deadline, last, since = time.monotonic() + limit, None, time.monotonic()
+        while time.monotonic() < deadline:
+            present = {ns.rstrip('/') + '/' + n for n, ns in node.get_node_names_and_namespaces()}
+            snapshot = (sorted(present), sorted(node.get_topic_names_and_types()))
+            if snapshot != last:
+                last, since = snapshot, time.monotonic()
+            if set(nodes) <= present and time.monotonic() - since > 3.0:
+                break
+            time.sleep(0.1)
+        out: dict[str, set[str]] = {n: set() for n in nodes}
+        for topic, _ in node.get_topic_names_and_types():
+            for info in node.get_subscriptions_info_by_topic(topic):
+                who = info.node_namespace.rstrip('/') + '/' + info.node_name
+                if who in out:
+                    out[who].add(topic)
+        node.destroy_node()
+        return out
+    finally:
+        rclpy.try_shutdown(context=context)
+
+
+@pytest.mark.parametrize('name', list(SCENARIOS))
+def test_every_agent_subscribes_exactly_to_its_in_neighbours_samples(tmp_path, name):
+    data = SCENARIOS[name](tmp_path)
+    data['timing']['duration'] = 600.0
+    path = tmp_path / f'{name}.yaml'
+    path.write_text(yaml.safe_dump(data))
+    scenario = load_scenario(path)
+    domain = fresh_domain()
+    run_dir = tmp_path / 'run'
+    orchestrator = subprocess.Popen(['formation', 'fly', str(path), '--out', str(run_dir), '--rate',
+                                     '1.0', '--domain', str(domain), '--no-analysis'],
+                                    stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                    start_new_session=True)
+    try:
+        wait_for_run_start(run_dir)
+        agents = [f'/{a}/agent' for a in scenario.agents]
+        seen = _subscriptions(domain, agents + ['/leader'])
+        for agent in scenario.agents:
+            heard = {t.split('/')[1] for t in seen[f'/{agent}/agent'] if t.endswith('/consensus')}
+            assert heard == set(scenario.phases.in_neighbours(agent)), (agent, heard)
+            others = {t for t in seen[f'/{agent}/agent']
+                      if t.startswith('/uav') and not t.startswith(f'/{agent}/')
+                      and not t.endswith('/consensus')}
+            assert not others and '/formation/states' not in seen[f'/{agent}/agent'], others
+        leader_hears = {t.split('/')[1] for t in seen['/leader'] if t.endswith('/consensus')}
+        expected_leader = ({scenario.leader} if scenario.tracking.mode == 'consensus'
+                           else set(scenario.agents))
+        assert leader_hears == expected_leader
+        # formation graph reads the same and says so
+        check = subprocess.run(['formation', 'graph', str(run_dir)], capture_output=True, text=True,
+                               timeout=120)
+        assert check.returncode == 0, check.stdout + check.stderr
+        for agent in scenario.agents:
+            row = next(line for line in check.stdout.splitlines() if line.startswith(f'/{agent}/agent'))
+            assert row.rstrip().endswith('ok'), row
+        assert "exactly the scenario's communication graph" in check.stdout
+    finally:
+        os.killpg(orchestrator.pid, signal.SIGINT)
+        try:
+            orchestrator.communicate(timeout=60)
+        finally:
+            terminate(orchestrator)
+    assert processes_mentioning(str(run_dir)) == []
+
+
+def test_formation_graph_reports_a_difference_and_exits_1(tmp_path):
+    """The flight is the paper's cycle; checked against a chain, uav1's subscriptions differ."""
+    domain = fresh_domain()
+    data = yaml.safe_load((CONFIG / 'paper_cyclic.yaml').read_text())
+    data['timing']['duration'] = 600.0
+    path = tmp_path / 'cycle.yaml'
+    path.write_text(yaml.safe_dump(data))
+    run_dir = tmp_path / 'run'
+    orchestrator = subprocess.Popen(['formation', 'fly', str(path), '--out', str(run_dir), '--rate',
+                                     '1.0', '--domain', str(domain), '--no-analysis'],
+                                    stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                    start_new_session=True)
+    try:
+        wait_for_run_start(run_dir)
+        check = subprocess.run(['formation', 'graph', str(CONFIG / 'paper_chain.yaml'), '--domain',
+                                str(domain)], capture_output=True, text=True, timeout=120)
+        assert check.returncode == 1, check.stdout + check.stderr
+        assert 'differs from the scenario' in check.stderr
+        assert any(line.startswith('/uav1/agent') and 'DIFFERENT' in line
+                   for line in check.stdout.splitlines()), check.stdout
+    finally:
+        os.killpg(orchestrator.pid, signal.SIGINT)
+        try:
+            orchestrator.communicate(timeout=60)
+        finally:
+            terminate(orchestrator)
