@@ -49,11 +49,14 @@ def build(commit: str) -> Path:
     return tree
 
 
-def fly(tree: Path, scenario: Path, out: Path) -> float:
-    """Real-time factor of one lockstep flight with the workspace of ``tree``."""
+def fly(tree: Path, scenario: Path, out: Path, policy: str) -> float:
+    """Real-time factor of one lockstep flight with the workspace of ``tree``, every
+    process under the scheduling ``policy`` (``other`` or ``batch``, inherited from the
+    orchestrator: the same for both designs)."""
     setup = tree / 'ros2_ws' / 'install' / 'setup.bash'
-    command = (f'. {setup} && FORMATION_WS={tree / "ros2_ws"} {ROOT / ".venv" / "bin" / "python"} '
-               f'-m formation_tools.cli fly {scenario} --out {out} --ready-timeout 120')
+    command = (f'. {setup} && FORMATION_WS={tree / "ros2_ws"} chrt --{policy} 0 '
+               f'{ROOT / ".venv" / "bin" / "python"} -m formation_tools.cli fly {scenario} --out {out} '
+               '--ready-timeout 120')
     done = subprocess.run(['bash', '-c', command], capture_output=True, text=True, timeout=1800,
                           env={k: v for k, v in os.environ.items()
                                if k not in ('AMENT_PREFIX_PATH', 'COLCON_PREFIX_PATH', 'PYTHONPATH')})
@@ -68,6 +71,9 @@ def main() -> int:
     parser.add_argument('--agents', default='3,16,32')
     parser.add_argument('--repeat', type=int, default=3)
     parser.add_argument('--duration', type=float, default=10.0, help='simulated seconds per flight')
+    parser.add_argument('--policy', default='batch', choices=('batch', 'other'),
+                        help='scheduling policy of every process of both designs (default batch: '
+                             'what formation fly uses in lockstep)')
     args = parser.parse_args()
     baseline = build(args.baseline)
     designs = {'this': ROOT, args.baseline: baseline}
@@ -77,15 +83,15 @@ def main() -> int:
             results: dict[str, list[float]] = {name: [] for name in designs}
             for rep in range(args.repeat):
                 for name, tree in designs.items():
-                    rtf = fly(tree, scenario, Path(tmp) / f'{name}-{n}-{rep}')
+                    rtf = fly(tree, scenario, Path(tmp) / f'{name}-{n}-{rep}', args.policy)
                     results[name].append(rtf)
                     print(json.dumps({'figure': 'ab_run', 'design': name, 'agents': n, 'repeat': rep,
-                                      'value': rtf, 'unit': 'x'}), flush=True)
+                                      'policy': args.policy, 'value': rtf, 'unit': 'x'}), flush=True)
             for name, values in results.items():
                 emit('ab_real_time_factor', round(statistics.median(values), 3), 'x', agents=n,
-                     design=name, runs=[round(v, 3) for v in values])
+                     design=name, policy=args.policy, runs=[round(v, 3) for v in values])
             ratio = statistics.median(results['this']) / statistics.median(results[args.baseline])
-            emit('ab_ratio', round(ratio, 3), 'this / baseline', agents=n)
+            emit('ab_ratio', round(ratio, 3), 'this / baseline', agents=n, policy=args.policy)
     return 0
 
 

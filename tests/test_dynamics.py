@@ -107,3 +107,15 @@ def test_compiled_rk4_equals_the_numpy_reference():
     fast = Multirotor(PARAMS, 1e-3, compiled=True).step(state, wrench, 0.05, wind)
     slow = Multirotor(PARAMS, 1e-3, compiled=False).step(state, wrench, 0.05, wind)
     assert np.abs(fast - slow).max() < 1e-12
+
+
+def test_the_one_vehicle_body_to_world_gives_the_vectorised_bits():
+    """Agents decode their odometry with the scalar form, the engine with the vector one:
+    fly == simulate bit for bit needs the same bits."""
+    from formation_core.rotation import body_to_world, body_to_world_row, euler_to_quat, world_to_body
+    rng = np.random.default_rng(11)
+    q = euler_to_quat(rng.uniform(-1.5, 1.5, (500, 3)))
+    v = rng.normal(size=(500, 3))
+    rows = np.array([body_to_world_row(tuple(q[i]), tuple(v[i])) for i in range(500)])
+    assert np.array_equal(rows, body_to_world(q, v))
+    assert np.abs(body_to_world(q, world_to_body(q, v)) - v).max() < 1e-14  # a rotation

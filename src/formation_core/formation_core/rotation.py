@@ -152,3 +152,19 @@ def body_to_world(q: np.ndarray, v: np.ndarray) -> np.ndarray:
     r = quat_to_matrix(q)
     return np.stack([r[..., i, 0] * v[..., 0] + r[..., i, 1] * v[..., 1] + r[..., i, 2] * v[..., 2]
                      for i in range(3)], axis=-1)
+
+
+def body_to_world_row(q: tuple[float, float, float, float],
+                      v: tuple[float, float, float]) -> tuple[float, float, float]:
+    """:func:`body_to_world` of one vehicle in plain floats: the same operations in the same
+    order, so the same bits (a test holds them equal), at a tenth of numpy's cost for a
+    single row (every agent decodes its odometry with it each tick)."""
+    x, y, z, w = q
+    xx, yy, zz = x * x, y * y, z * z
+    xy, xz, yz = x * y, x * z, y * z
+    wx, wy, wz = w * x, w * y, w * z
+    r00, r01, r02 = 1 - 2 * (yy + zz), 2 * (xy - wz), 2 * (xz + wy)
+    r10, r11, r12 = 2 * (xy + wz), 1 - 2 * (xx + zz), 2 * (yz - wx)
+    r20, r21, r22 = 2 * (xz - wy), 2 * (yz + wx), 1 - 2 * (xx + yy)
+    a, b, c = v
+    return (r00 * a + r01 * b + r02 * c, r10 * a + r11 * b + r12 * c, r20 * a + r21 * b + r22 * c)

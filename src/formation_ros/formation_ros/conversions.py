@@ -26,7 +26,7 @@ from formation_core.dynamics import ANGULAR_VELOCITY, POSITION, QUATERNION, STAT
 from formation_core.events import Event as CoreEvent
 from formation_core.fleet import Status
 from formation_core.leader import CentroidOutput
-from formation_core.rotation import body_to_world, world_to_body
+from formation_core.rotation import body_to_world_row, world_to_body
 from formation_core.timing import NS_PER_S
 from formation_interfaces.msg import CentroidInput, ConsensusState, Event, VehicleStates
 from formation_ros import layouts as L
@@ -121,15 +121,18 @@ class OdometryEncoder:
         return bytes(out)
 
 
+assert (POSITION.start, VELOCITY.start, QUATERNION.start, ANGULAR_VELOCITY.start) == (0, 3, 6, 10)
+
+
 def parse_odometry(data: bytes) -> tuple[int, np.ndarray]:
-    """Stamp [ns] and state row (13,) (world velocity) of an Odometry's CDR bytes."""
+    """Stamp [ns] and state row (13,) (world velocity) of an Odometry's CDR bytes (built in
+    the state's column order, asserted above)."""
     ns = _stamp_of(data)
-    values = np.array(_ODOM_DOUBLES.unpack_from(data, _doubles_offset(data, L.ODOMETRY.strings)))
-    state = np.empty(STATE_SIZE)
-    state[POSITION] = values[L.ODOMETRY_POSITION]
-    state[QUATERNION] = values[L.ODOMETRY_ORIENTATION]
-    state[VELOCITY] = body_to_world(state[QUATERNION], values[L.ODOMETRY_LINEAR])
-    state[ANGULAR_VELOCITY] = values[L.ODOMETRY_ANGULAR]
+    values = _ODOM_DOUBLES.unpack_from(data, _doubles_offset(data, L.ODOMETRY.strings))
+    q = values[L.ODOMETRY_ORIENTATION]
+    state = np.array(values[L.ODOMETRY_POSITION]
+                     + (*body_to_world_row(q, values[L.ODOMETRY_LINEAR]), *q)
+                     + values[L.ODOMETRY_ANGULAR])
     return ns, state
 
 

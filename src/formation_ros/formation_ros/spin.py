@@ -94,6 +94,7 @@ def run(make_node: Callable[[], Node], args: list[str] | None = None) -> NoRetur
     stop = _Stop()
     stop.install()
     _follow_parent()
+    _scheduling()
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     try:
         node = make_node()
@@ -144,6 +145,19 @@ def _follow_parent() -> None:
     libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
     if os.getppid() != int(parent):  # it died before the request took effect
         exit_now(OK)
+
+
+SCHEDULING_ENV = 'FORMATION_SCHEDULING'
+"""``batch``: run the node as a batch task (formation fly sets it in lockstep)."""
+
+
+def _scheduling() -> None:
+    """SCHED_BATCH when asked: no wake-up preemption, so a node woken by a message does not
+    preempt the one that sent it. In lockstep nobody waits on wall-clock deadlines and
+    every node is woken several times a tick; measured +40 % real-time factor at 16 agents
+    (docs/performance.md). Free-running keeps the normal policy: there latency counts."""
+    if os.environ.get(SCHEDULING_ENV) == 'batch':
+        os.sched_setscheduler(0, os.SCHED_BATCH, os.sched_param(0))
 
 
 def _drain(executor: EventsExecutor, node: Node) -> None:

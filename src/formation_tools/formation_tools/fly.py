@@ -33,6 +33,7 @@ from formation_interfaces.msg import Event
 from formation_log.recorder_node import disk_reserve
 from formation_ros import params as P
 from formation_ros import qos, shm, topics
+from formation_ros.spin import SCHEDULING_ENV
 from formation_tools import processes
 from formation_tools.graph import DOMAIN_FILE
 from formation_tools.run_metadata import run_metadata
@@ -322,6 +323,8 @@ def fly(scenario: Scenario, options: FlyOptions) -> int:
     domain_file = run_dir / DOMAIN_FILE
     domain_file.write_text(f'{lock.domain}\n')
     env = dict(os.environ)
+    if lockstep:
+        env[SCHEDULING_ENV] = 'batch'
     env.update({'ROS_DOMAIN_ID': str(lock.domain), 'PYTHONUNBUFFERED': '1',
                 'RCUTILS_COLORIZED_OUTPUT': '0',
                 'ROS_AUTOMATIC_DISCOVERY_RANGE': options.discovery_range})

@@ -1,0 +1,71 @@
+"""Lockstep `formation fly` equals `formation simulate` on every shipped kind of scenario.
+
+These prove the plumbing (both sides run the same plant and controller: the equality
+says the distributed timing model is the engine's); the physics and the control are
+proven against laws and theory elsewhere.
+"""
+
+from __future__ import annotations
+
+import subprocess
+
+import pytest
+import yaml
+
+from conftest import CONFIG
+from ros_helpers import fresh_domain
+
+
+def _square_with_an_edge_removed_and_restored() -> dict:
+    """Four agents on an undirected square; the edge uav1-uav2 is off from 3 s to 6 s."""
+    ring = [['uav1', 'uav2'], ['uav2', 'uav3'], ['uav3', 'uav4'], ['uav4', 'uav1']]
+    return {
+        'name': 'square_edge_off', 'agents': ['uav1', 'uav2', 'uav3', 'uav4'], 'leader': 'uav1',
+        'graph': {'directed': False, 'edges': ring,
+                  'switches': [{'at': 3.0, 'edges': ring[1:]}, {'at': 6.0, 'edges': ring}]},
+        'formation': {'offsets': {'uav1': [0.5, 0.5], 'uav2': [-0.5, 0.5], 'uav3': [-0.5, -0.5],
+                                  'uav4': [0.5, -0.5]}},
+        'gains': {'lambda': 1.0, 'altitude': {'a1': 0.12, 'a2': 0.12},
+                  'centroid': {'k': 0.5, 'saturation': 1.0}},
+        'initial': {'uav1': {'position': [1.2, 0.4, 0.0]}, 'uav2': {'position': [-0.3, 1.1, 0.0]},
+                    'uav3': {'position': [-0.9, -0.2, 0.0]}, 'uav4': {'position': [0.2, -1.0, 0.0]}},
+        'reference': {'type': 'hover', 'position': [0.0, 0.0], 'altitude': 1.0},
+        'timing': {'duration': 8.0},
+    }
+
+
+def _shipped(name: str, duration: float, **changes) -> dict:
+    data = yaml.safe_load((CONFIG / f'{name}.yaml').read_text())
+    data['timing']['duration'] = duration
+    for key, value in changes.items():
+        data[key] = value
+    return data
+
+
+CASES = {
+    'paper_chain': lambda: _shipped('paper_chain', 6.0),
+    'circle_tracking_paper_feedforward': lambda: _shipped('circle_tracking', 6.0,
+                                                          tracking={'mode': 'paper_feedforward'}),
+    'circle_tracking_consensus': lambda: _shipped('circle_tracking', 6.0),
+    # six agents, consensus mode, across the topology switch at 40 s
+    'figure8_ring6_switching': lambda: _shipped('figure8_ring6', 41.0),
+    'edge_removed_and_restored': _square_with_an_edge_removed_and_restored,
+}
+
+
+@pytest.mark.parametrize('name', list(CASES))
+def test_lockstep_flight_equals_the_engine_bit_for_bit(tmp_path, name):
+    path = tmp_path / f'{name}.yaml'
+    path.write_text(yaml.safe_dump(CASES[name]()))
+    fly = subprocess.run(['formation', 'fly', str(path), '--out', str(tmp_path / 'fly'), '--domain',
+                          str(fresh_domain()), '--no-analysis'], capture_output=True, text=True,
+                         timeout=600)
+    assert fly.returncode == 0, fly.stdout + fly.stderr
+    sim = subprocess.run(['formation', 'simulate', str(path), '--out', str(tmp_path / 'sim'),
+                          '--no-analysis'], capture_output=True, text=True, timeout=600)
+    assert sim.returncode == 0, sim.stderr
+    same = subprocess.run(['formation', 'compare', str(tmp_path / 'fly' / 'run.mcap'),
+                           str(tmp_path / 'sim' / 'run.mcap'), '--tolerance', '0'],
+                          capture_output=True, text=True, timeout=120)
+    assert same.returncode == 0, same.stdout
+    assert 'max position difference: 0.000e+00 m' in same.stdout
