@@ -18,7 +18,7 @@ def _uav1():
 
 
 def _sample(tick, w=(0.0, 0.0), rate=(0.0, 0.0), flying=True):
-    return Sample(tick, w, rate, 0.0, 0.0, (0.0, 0.0), flying)
+    return Sample(tick, w, rate, 0.0, 0.0, (0.0, 0.0), flying=flying)
 
 
 STATE = next(Engine(SCENARIO).run(ticks=0)).measured[0:1]

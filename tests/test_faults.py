@@ -301,7 +301,7 @@ BAD = [(1e9, 0.0), (math.nan, 0.0), (0.3, math.inf), (-1.0, 0.0), (0.3, 50.0)]
 """(thrust [N], roll torque [N m]) pairs no vehicle may integrate"""
 rclpy.init()
 node = rclpy.create_node('intruder')
-# what the simulator's command subscription asks for (formation_ros.qos.STATE); a
+# what the simulator's command subscription asks for (formation_ros.qos.STREAM_IN); a
 # volatile publisher is never matched (the simulator logs the incompatible QoS)
 pub = node.create_publisher(WrenchStamped, sys.argv[1],
                             QoSProfile(depth=10, durability=DurabilityPolicy.TRANSIENT_LOCAL))
@@ -499,3 +499,29 @@ def test_a_member_heard_again_after_a_gap_ramps_back_in_smoothly():
     assert np.all(weights[ramp_ticks:] == 1.0)
     assert np.abs(np.diff(weights)).max() < 0.02  # no step: ~1/100 of the rise per tick at most
     assert ramp.weight('uav2', 400) == 1.0  # first heard: nothing to restore
+
+
+def test_consensus_tracking_holds_formation_and_centroid_on_impaired_links():
+    """circle_tracking (consensus mode) with 20 % drops, 50 ms delay and 20 ms jitter on every
+    edge: each sample is predicted over its age with the rate it carries, so formation and
+    centroid stay under 1 cm after 30 s (5 cm before samples carried their tick and rate)."""
+    data = yaml.safe_load((CONFIG / 'circle_tracking.yaml').read_text())
+    data['links'] = {'delay': 0.05, 'jitter': 0.02, 'drop': 0.2}
+    data['timing']['duration'] = 60.0
+    scenario = parse_scenario(yaml.safe_dump(data))
+    records = list(Engine(scenario).run())
+    times = np.array([r.time for r in records])
+    pos = np.stack([r.states[:, :3] for r in records])
+    late = times >= 30.0
+    formation = formation_errors(pos, scenario.offsets).max(axis=1)[late].max()
+    centroid = max(np.linalg.norm(r.states[:, :2].mean(axis=0) - r.reference[0, :2])
+                   for r, keep in zip(records, late) if keep)
+    assert formation < 0.01 and centroid < 0.01, (formation, centroid)
+
+
+def test_the_age_of_the_neighbour_data_a_command_used_is_the_links_delay_plus_one_period():
+    """A 50 ms link (no jitter, no drops) at 100 Hz: every sample is used 1 + 5 ticks after
+    its own tick, once the first one has arrived."""
+    scenario = _with_links({'delay': 0.05}, duration=2.0)
+    ages = [int(r.output.age.max()) for r in Engine(scenario).run()]
+    assert ages[:6] == [0] * 6 and set(ages[6:]) == {6}

@@ -36,9 +36,9 @@ def test_metrics_of_a_synthetic_run(tmp_path):
     path = tmp_path / 'run.mcap'
     with RunLogWriter(path) as log:
         log.add_metadata('formation', run_metadata(sc, 'synthetic'))
-        log.add_topic('/formation/states', 'formation_interfaces/msg/VehicleStates', [qos.STATE])
+        log.add_topic('/formation/states', 'formation_interfaces/msg/VehicleStates', [qos.STREAM])
         for agent in sc.agents:
-            log.add_topic(f'/{agent}/cmd', 'geometry_msgs/msg/WrenchStamped', [qos.STATE])
+            log.add_topic(f'/{agent}/cmd', 'geometry_msgs/msg/WrenchStamped', [qos.STREAM])
         log.add_topic('/formation/reference', 'geometry_msgs/msg/PoseStamped', [qos.LATCHED])
         for k, t in enumerate(times):
             ns = k * 10_000_000

@@ -60,24 +60,24 @@ class AgentNode(Node):
         self.centroid: dict[int, LeaderInput] = {}
         self.latest_centroid: LeaderInput | None = None
         self.leader_silent = False
-        self.status, self.status_tick = Status.FLYING, 0
+        self.status, self.status_tick, self.status_known = Status.FLYING, 0, False
         self.next_tick, self.joined, self.last_sent = 0, False, -1
         self.computed_at = 0.0
         self.shape_sequence = 0
         self.ages = AgeWindow(self.timing.control_dt)
 
-        self.consensus_pub = self.create_publisher(ConsensusState, topics.CONSENSUS, qos.STATE)
-        self.cmd_pub = self.create_publisher(WrenchStamped, topics.CMD, qos.STATE)
+        self.consensus_pub = self.create_publisher(ConsensusState, topics.CONSENSUS, qos.STREAM)
+        self.cmd_pub = self.create_publisher(WrenchStamped, topics.CMD, qos.STREAM)
         self.consensus_encoder = C.ConsensusEncoder()
         self.wrench_encoder = C.WrenchEncoder(self.name)
         self.reporter = Reporter(self, self.period, tick=lambda: self.next_tick)
-        self.create_subscription(Odometry, topics.ODOM, self.on_odometry, qos.STATE, raw=True)
-        self.create_subscription(DiagnosticArray, topics.STATUS, self.on_status, qos.LATCHED)
+        self.create_subscription(Odometry, topics.ODOM, self.on_odometry, qos.STREAM_IN, raw=True)
+        self.create_subscription(DiagnosticArray, topics.STATUS, self.on_status, qos.STATUS)
         for sender in dict.fromkeys(self.controller.senders):
             self.create_subscription(ConsensusState, topics.vehicle_topic(sender, topics.CONSENSUS),
-                                     partial(self.on_sample, sender), qos.STATE, raw=True)
+                                     partial(self.on_sample, sender), qos.STREAM_IN, raw=True)
         if self.is_leader:
-            self.create_subscription(CentroidInput, topics.CENTROID_INPUT, self.on_centroid, qos.STATE)
+            self.create_subscription(CentroidInput, topics.CENTROID_INPUT, self.on_centroid, qos.STREAM_IN)
         self.create_subscription(FormationChange, topics.SHAPE, self.on_shape, qos.EVENTS)
         wall = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(p['health_period'], self.publish_health, clock=wall)
@@ -89,7 +89,8 @@ class AgentNode(Node):
         ns, state = C.parse_odometry(data)
         tick = self.timing.tick_of(ns)
         if not self.lockstep:
-            self.compute(tick, state, self.latest_centroid if self.is_leader else None)
+            if tick == 0 or self.status_known:
+                self.compute(tick, state, self.latest_centroid if self.is_leader else None)
             return
         if not self.joined:
             # the first odometry heard: tick 0 at a normal start, the oldest replayed one
@@ -118,7 +119,9 @@ class AgentNode(Node):
     def on_status(self, msg: DiagnosticArray) -> None:
         """Its own vehicle's status (the simulator: the vehicle's autopilot)."""
         ns, status = C.parse_vehicle_status(msg)
-        self.status, self.status_tick = status, self.timing.tick_of(ns)
+        self.status, self.status_tick, self.status_known = status, self.timing.tick_of(ns), True
+        if self.lockstep:
+            self.try_compute()
         if status != Status.FLYING:
             # tell the neighbours at once: from this tick the vehicle is not in the formation
             tick = max(self.status_tick, self.last_sent + 1)
@@ -152,6 +155,8 @@ class AgentNode(Node):
             # up with the replay): lockstep never waits on us for a tick we cannot have.
             self.next_tick = min(self.odoms)
         while self.next_tick in self.odoms and not self.controller.awaited(self.next_tick):
+            if self.next_tick > 0 and not self.status_known:
+                return  # (re)started mid-flight: first learn whether the vehicle is ours
             k = self.next_tick
             leader = None
             if self.is_leader and k >= LEADER_LAG and not self.leader_silent:

@@ -44,6 +44,9 @@ if TYPE_CHECKING:
     from formation_core.scenario import Scenario
 
 NO_TICK = -(2 ** 62)
+RATE_CHANGE_TIME = 1.0
+PREDICTION_HORIZON = 0.25
+"""[s] time constant of the low-pass on the rate change an agent sends (see command)"""
 """tick of "never": older than any real tick"""
 
 
@@ -64,6 +67,9 @@ class Sample:
     """ψ̇ [rad/s]"""
     position: tuple[float, float]
     """horizontal position, world ENU [m]"""
+    rate_change: tuple[float, float] = (0.0, 0.0)
+    """how fast ``rate`` changes, from the sender's last two ticks [m/s⁵]: a sample older
+    than one period is extrapolated with it"""
     flying: bool = True
     """False: from this tick the sender does not fly the formation (its vehicle crashed or
     flies the failsafe): drop the edge"""
@@ -136,6 +142,8 @@ class Output:
     yaw_rate: np.ndarray
     position: np.ndarray
     """(R, 2) [m]"""
+    rate_change: np.ndarray
+    """(R, 2) [m/s⁵] the samples' ``rate_change``"""
     age: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     """(R,) age in ticks of the oldest neighbour sample each command used (0: none used)"""
     changes: tuple[tuple[str, str, bool, str], ...] = field(default=())
@@ -147,7 +155,8 @@ class Output:
         return Sample(tick, (float(self.w[row, 0]), float(self.w[row, 1])),
                       (float(self.rate[row, 0]), float(self.rate[row, 1])), float(self.yaw[row]),
                       float(self.yaw_rate[row]),
-                      (float(self.position[row, 0]), float(self.position[row, 1])), flying)
+                      (float(self.position[row, 0]), float(self.position[row, 1])),
+                      (float(self.rate_change[row, 0]), float(self.rate_change[row, 1])), flying)
 
 
 class FormationController:
@@ -183,6 +192,7 @@ class FormationController:
         self.held_tick = np.full(e, NO_TICK, dtype=np.int64)
         self._w = np.zeros((e, 2))
         self._rate = np.zeros((e, 2))
+        self._rate_change = np.zeros((e, 2))
         self._yaw = np.zeros(e)
         self._yaw_rate = np.zeros(e)
         self._position = np.zeros((e, 2))
@@ -198,8 +208,11 @@ class FormationController:
         self._ever = np.zeros(e, dtype=bool)
         self._back = np.full(e, NO_TICK, dtype=np.int64)
         """tick at which each edge became available again (its weight ramps from there)"""
-        self._own_previous: tuple[int, np.ndarray, np.ndarray] | None = None
+        self._own_previous: tuple[int, np.ndarray, np.ndarray, np.ndarray] | None = None
+        """(tick, own w, own ū, the rate sent) of the last command"""
         self._estimate = np.zeros((r, 2))
+        self._own_rate_change = np.zeros((r, 2))
+        """(R, 2) each receiver's low-passed rate change (what its samples carry)"""
 
     # -- incoming samples ------------------------------------------------------------------
     def edges_from(self, sender: str) -> list[int]:
@@ -239,6 +252,7 @@ class FormationController:
         self._heard_flying[idx] = flying[src]
         self._silent[idx] = False
         self._w[idx], self._rate[idx] = out.w[src], out.rate[src]
+        self._rate_change[idx] = out.rate_change[src]
         self._yaw[idx], self._yaw_rate[idx] = out.yaw[src], out.yaw_rate[src]
         self._position[idx], self._flying[idx] = out.position[src], flying[src]
         for i in np.nonzero(got & ~self._ideal)[0]:
@@ -251,7 +265,7 @@ class FormationController:
         if sample.tick <= self.held_tick[i]:
             return
         self.held_tick[i] = sample.tick
-        self._w[i], self._rate[i] = sample.w, sample.rate
+        self._w[i], self._rate[i], self._rate_change[i] = sample.w, sample.rate, sample.rate_change
         self._yaw[i], self._yaw_rate[i] = sample.yaw, sample.yaw_rate
         self._position[i], self._flying[i] = sample.position, sample.flying
 
@@ -296,9 +310,15 @@ class FormationController:
         changes = self._availability(tick, position)
         weights = self._weights[:, phase_index(cfg.phase_starts, t)]
         used = np.nonzero(self._available & (weights > 0.0))[0]
-        age = (tick - self.held_tick[used]) * dt
+        age = np.minimum((tick - self.held_tick[used]) * dt, PREDICTION_HORIZON)
+        # beyond the model's one period (impaired links, free-running) the rate itself
+        # has moved on: extrapolate it with the sender's rate change over the extra age
+        # (ages beyond PREDICTION_HORIZON are predicted over the horizon only)
+        extra = np.maximum(age - dt, 0.0)[:, None]
+        rate = self._rate[used] + extra * self._rate_change[used]
         n_all = r + len(used)
-        w_all = np.vstack([own.w, self._w[used] + age[:, None] * self._rate[used]])
+        w_all = np.vstack([own.w, self._w[used] + age[:, None] * self._rate[used]
+                           + 0.5 * extra ** 2 * self._rate_change[used]])
         yaw_all = np.concatenate([own.yaw, self._yaw[used] + age * self._yaw_rate[used]])
         yaw_rate_all = np.concatenate([own.yaw_rate, self._yaw_rate[used]])
         senders = np.arange(r, n_all, dtype=np.intp)
@@ -312,7 +332,7 @@ class FormationController:
             if cfg.leader is not None and leader is not None:
                 pinned[cfg.leader] = 1.0
                 w_ref, w_ref_rate = leader.w_reference, leader.w_reference_rate
-            rates = np.vstack([np.zeros((r, 2)), self._rate[used]])
+            rates = np.vstack([np.zeros((r, 2)), rate])
             u_bar = consensus_tracking_input(w_all, rates, senders, receivers, edge_weights, pinned,
                                              w_ref, w_ref_rate, cfg.tracking.gamma)[:r]
         else:
@@ -330,13 +350,21 @@ class FormationController:
         # chain's lower derivatives drift within a period): the rate the receivers
         # predict with is the command plus it
         missed = np.zeros((r, 2)) if before is None else (own.w - before[1]) / dt - before[2]
-        self._own_previous = (tick, own.w, u_bar)
+        expected = u_bar + missed
+        # the rate's rate of change, low-passed: raw differences of commands spike when the
+        # commands jump (the start, a neighbour coming back), and an extrapolation over a
+        # few periods would carry the spike into the neighbours' laws
+        if before is not None:
+            raw = (expected - before[3]) / dt
+            self._own_rate_change = self._own_rate_change + min(1.0, dt / RATE_CHANGE_TIME) * (
+                raw - self._own_rate_change)
+        self._own_previous = (tick, own.w, u_bar, expected)
         thrust, torque = commands(states, u_bar, offset_rate, yaw_term[:r],
                                   np.full(r, cfg.altitude), cfg.gains, cfg.vehicle, att, cfg.kernels)
         oldest = np.zeros(r, dtype=np.int64)
         np.maximum.at(oldest, receivers, tick - self.held_tick[used])
-        return Output(thrust, torque, own.w, u_bar + missed, own.yaw, own.yaw_rate, position.copy(),
-                      oldest, changes)
+        return Output(thrust, torque, own.w, expected, own.yaw, own.yaw_rate, position.copy(),
+                      self._own_rate_change.copy(), oldest, changes)
 
     def _availability(self, tick: int, position: np.ndarray) -> tuple:
         """Update which edges are available at ``tick``; returns the changes."""

@@ -8,10 +8,16 @@ std_msgs/Header header
 float64 w_x
 float64 w_y
 
-# The dw/dt the agent commanded for the coming control period [m/s^4]: receivers
-# predict w over the sample's age with it, and the consensus mode uses it as the rate.
-float64 u_x
-float64 u_y
+# The dw/dt the agent expects over the coming control period [m/s^4]: its command plus
+# what the four-integrator model missed over its last period. Receivers predict w over
+# the sample's age with it; the consensus mode uses it as the neighbour's rate.
+float64 rate_x
+float64 rate_y
+
+# How fast that rate changes [m/s^5], low-passed: a sample older than one period
+# (impaired links, free-running) is extrapolated with it.
+float64 rate_change_x
+float64 rate_change_y
 
 # Yaw psi [rad] and yaw rate [rad/s] (yaw consensus (57)).
 float64 yaw

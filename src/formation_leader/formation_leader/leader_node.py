@@ -89,13 +89,13 @@ class LeaderNode(Node):
         self.changes = 0
 
         self.centroid_pub = self.create_publisher(
-            CentroidInput, topics.vehicle_topic(self.leader_agent, topics.CENTROID_INPUT), qos.STATE)
-        self.reference_pub = self.create_publisher(PoseStamped, topics.REFERENCE, qos.LATCHED)
+            CentroidInput, topics.vehicle_topic(self.leader_agent, topics.CENTROID_INPUT), qos.STREAM)
+        self.reference_pub = self.create_publisher(PoseStamped, topics.REFERENCE, qos.STREAM)
         self.shape_pub = self.create_publisher(FormationChange, topics.SHAPE, qos.EVENTS)
         self.reporter = Reporter(self, self.timing.control_period_ns, tick=lambda: self.next_tick)
         for agent in self.observer.agents:
             self.create_subscription(ConsensusState, topics.vehicle_topic(agent, topics.CONSENSUS),
-                                     partial(self.on_sample, agent), qos.STATE, raw=True)
+                                     partial(self.on_sample, agent), qos.STREAM_IN, raw=True)
         self.create_service(SetReference, '~/set_reference', self.on_set_reference)
         self.create_service(SetFormation, '~/set_formation', self.on_set_formation)
         if self.lockstep and self.wait > 0.0:

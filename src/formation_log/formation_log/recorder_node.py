@@ -25,23 +25,24 @@ from functools import partial
 from pathlib import Path
 
 from rclpy.clock import Clock, ClockType
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.task import Future
 
-from formation_log.definitions import message_class
-from formation_log.writer import RunLogWriter
+from formation_log.definitions import full_definition, message_class
+from formation_log.writer import BackgroundWriter, RunLogWriter
 from formation_ros import params as P
-from formation_ros.exit_codes import DISK_FULL
+from formation_ros.exit_codes import DISK_FULL, OK, SAMPLES_LOST
 from formation_ros.spin import run
 
 
 def adapted_qos(offered: list[QoSProfile]) -> QoSProfile:
-    """The strongest subscription QoS every offering publisher is compatible with."""
+    """The strongest subscription QoS every offering publisher is compatible with, keeping
+    every sample it receives (KEEP_ALL: the recorder never drops one of its own)."""
     reliable = all(q.reliability == ReliabilityPolicy.RELIABLE for q in offered)
     durable = all(q.durability == DurabilityPolicy.TRANSIENT_LOCAL for q in offered)
-    depth = max([q.depth for q in offered] + [100])
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
+    return QoSProfile(history=HistoryPolicy.KEEP_ALL,
                       reliability=ReliabilityPolicy.RELIABLE if reliable
                       else ReliabilityPolicy.BEST_EFFORT,
                       durability=DurabilityPolicy.TRANSIENT_LOCAL if durable
@@ -63,7 +64,9 @@ class RecorderNode(Node):
         self.compression = p['compression']
         self.chunk_size = p['chunk_size']
         self.metadata_file = p['metadata_file']
-        self.writer: RunLogWriter | None = None
+        self.writer: BackgroundWriter | None = None
+        self.lost: dict[str, int] = {}
+        """topic -> samples DDS reports lost for our subscription (never received)"""
         self.sim_time = bool(self.get_parameter('use_sim_time').value)
         self.received = 0
         self.recorded: dict[str, object] = {}
@@ -77,10 +80,11 @@ class RecorderNode(Node):
     def open(self) -> None:
         """Open the output (file I/O is kept out of the constructor)."""
         self.output.parent.mkdir(parents=True, exist_ok=True)
-        self.writer = RunLogWriter(self.output, self.compression, self.chunk_size)
+        log = RunLogWriter(self.output, self.compression, self.chunk_size)
         if self.metadata_file:
             data = json.loads(Path(self.metadata_file).read_text(encoding='utf-8'))
-            self.writer.add_metadata('formation', {str(k): str(v) for k, v in data.items()})
+            log.add_metadata('formation', {str(k): str(v) for k, v in data.items()})
+        self.writer = BackgroundWriter(log)
         self.get_logger().info(f'recording to {self.output}')
         self.discover()
 
@@ -104,6 +108,7 @@ class RecorderNode(Node):
             type_name = types[0]
             try:
                 cls = message_class(type_name)
+                full_definition(type_name)  # a type without definition is refused here
                 self.writer.add_topic(topic, type_name, offered)
             except (ImportError, AttributeError, LookupError) as exc:
                 if type_name not in self.unknown_types:
@@ -112,8 +117,15 @@ class RecorderNode(Node):
                                               f'installed here ({exc})')
                 continue
             self.recorded[topic] = self.create_subscription(
-                cls, topic, partial(self.on_message, topic), adapted_qos(offered), raw=True)
+                cls, topic, partial(self.on_message, topic), adapted_qos(offered), raw=True,
+                event_callbacks=SubscriptionEventCallbacks(message_lost=partial(self.on_lost, topic)))
             self.get_logger().info(f'recording {topic} [{type_name}]')
+
+    def on_lost(self, topic: str, status) -> None:
+        """DDS says samples of ``topic`` will never reach us (their publisher dropped them)."""
+        self.lost[topic] = int(status.total_count)
+        self.get_logger().error(f'{topic}: {status.total_count_change} samples lost '
+                                f'({status.total_count} in all)')
 
     def on_message(self, topic: str, data: bytes) -> None:
         self.received += 1
@@ -126,17 +138,25 @@ class RecorderNode(Node):
 
     def stop(self, why: str) -> None:
         """Stop recording: finalize what was recorded (if the disk allows) and end the
-        process with exit code 4, which makes `formation fly` stop the flight."""
+        process with DISK_FULL, which makes `formation fly` stop the flight."""
         self.get_logger().error(f'recording stopped: {why}')
+        self._finalize()
+        if not self.done.done():
+            self.done.set_result(DISK_FULL)
+
+    def _finalize(self) -> None:
         writer, self.writer = self.writer, None
+        if writer is None:
+            return
+        if self.lost:
+            writer.add_metadata('formation_recording', {
+                'lost_samples': json.dumps(self.lost), 'lost_total': str(sum(self.lost.values()))})
         try:
             writer.close()
-            self.get_logger().error(f'closed {self.output}: {writer.message_count} messages kept')
+            self.get_logger().info(f'closed {self.output}: {writer.writer.message_count} messages')
         except OSError as exc:
             self.get_logger().error(f'{self.output} could not be finalized ({exc.strerror or exc}): '
                                     '`formation recover` gets back its complete chunks')
-        if not self.done.done():
-            self.done.set_result(DISK_FULL)
 
     def receive_time(self) -> int:
         """[ns] log time of a message received now: wall time (rclpy's clock costs ~10 % of
@@ -147,12 +167,13 @@ class RecorderNode(Node):
         """Messages handled so far (the run loop drains until this stops changing)."""
         return self.received
 
-    def close(self) -> None:
-        """Finalize the file (called once, at the end of the process)."""
-        if self.writer is not None:
-            self.writer.close()
-            self.get_logger().info(f'closed {self.output}: {self.writer.message_count} messages')
-            self.writer = None
+    def close(self) -> int:
+        """Finalize the file (called once, at the end of the process); SAMPLES_LOST if any
+        sample never reached the recorder (every loss is named in the log and the file)."""
+        self._finalize()
+        for topic, count in sorted(self.lost.items()):
+            self.get_logger().error(f'lost {count} samples of {topic}')
+        return SAMPLES_LOST if self.lost else OK
 
 
 def disk_reserve(chunk_size: int) -> int:

@@ -197,3 +197,59 @@ class RunLogWriter:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+class BackgroundWriter:
+    """A RunLogWriter fed through a queue and written from a thread of its own.
+
+    The recorder's executor thread only queues what it receives: chunk compression and disk
+    writes (zstd and file writes release the GIL) never keep it from draining its readers.
+    Every operation goes through the one queue, so the file sees them in order. A write
+    that fails (the disk) is kept and raised by the next call or by :meth:`close`, so
+    nothing fails silently.
+    """
+
+    _STOP = object()
+
+    def __init__(self, writer: RunLogWriter) -> None:
+        import queue
+        import threading
+        self.writer = writer
+        self._queue: queue.SimpleQueue = queue.SimpleQueue()
+        self.error: OSError | None = None
+        self._thread = threading.Thread(target=self._drain, name='mcap-writer', daemon=True)
+        self._thread.start()
+
+    def _drain(self) -> None:
+        while True:
+            item = self._queue.get()
+            if item is self._STOP:
+                return
+            if self.error is None:
+                method, args = item
+                try:
+                    method(*args)
+                except OSError as exc:
+                    self.error = exc
+
+    def _put(self, method, *args) -> None:
+        if self.error is not None:
+            raise self.error
+        self._queue.put((method, args))
+
+    def add_topic(self, topic: str, type_name: str, qos_profiles: Sequence[QoSProfile] = ()) -> None:
+        self._put(self.writer.add_topic, topic, type_name, tuple(qos_profiles))
+
+    def add_metadata(self, name: str, data: dict[str, str]) -> None:
+        self._put(self.writer.add_metadata, name, dict(data))
+
+    def write(self, topic: str, data: bytes, log_time_ns: int) -> None:
+        self._put(self.writer.write, topic, data, log_time_ns)
+
+    def close(self) -> None:
+        """Write everything queued, then finalize the file."""
+        self._queue.put(self._STOP)
+        self._thread.join()
+        if self.error is not None:
+            raise self.error
+        self.writer.close()

@@ -182,8 +182,9 @@ class ConsensusEncoder:
 
     def encode(self, sample: Sample, ns: int) -> bytes:
         out = self._template.stamped(ns)
-        _CONSENSUS.pack_into(out, self._template.doubles_at, *sample.w, *sample.rate, sample.yaw,
-                             sample.yaw_rate, *sample.position, sample.flying)
+        _CONSENSUS.pack_into(out, self._template.doubles_at, *sample.w, *sample.rate,
+                             *sample.rate_change, sample.yaw, sample.yaw_rate, *sample.position,
+                             sample.flying)
         return bytes(out)
 
 
@@ -191,8 +192,9 @@ def parse_consensus(data: bytes, period_ns: int) -> Sample:
     """The sample in a ConsensusState's CDR bytes (its tick from the stamp)."""
     ns = _stamp_of(data)
     v = _CONSENSUS.unpack_from(data, _doubles_offset(data, L.CONSENSUS.strings))
-    return Sample(int(round(ns / period_ns)), (v[0], v[1]), (v[2], v[3]), v[L.CONSENSUS_YAW],
-                  v[L.CONSENSUS_YAW_RATE], (v[6], v[7]), bool(v[8]))
+    return Sample(int(round(ns / period_ns)), v[L.CONSENSUS_W], v[L.CONSENSUS_RATE],
+                  v[L.CONSENSUS_YAW], v[L.CONSENSUS_YAW_RATE], v[L.CONSENSUS_POSITION],
+                  v[L.CONSENSUS_RATE_CHANGE], bool(v[L.CONSENSUS_FLYING]))
 
 
 # -- the leader's input ---------------------------------------------------------------------------

@@ -45,13 +45,16 @@ POSE = Layout(strings=1, doubles=7)
 CENTROID_INPUT = Layout(strings=1, doubles=8)
 """formation_interfaces/CentroidInput: u, w_centroid, w_reference, w_reference_rate (x, y each)"""
 
-CONSENSUS = Layout(strings=1, doubles=8)
-"""formation_interfaces/ConsensusState: w, rate, yaw, yaw_rate, x, y; then the bool flying"""
+CONSENSUS = Layout(strings=1, doubles=10)
+"""formation_interfaces/ConsensusState: w, rate, rate_change, yaw, yaw_rate, x, y; then
+the bool flying"""
 CONSENSUS_W = slice(0, 2)
 CONSENSUS_RATE = slice(2, 4)
-CONSENSUS_YAW = 4
-CONSENSUS_YAW_RATE = 5
-CONSENSUS_POSITION = slice(6, 8)
+CONSENSUS_RATE_CHANGE = slice(4, 6)
+CONSENSUS_YAW = 6
+CONSENSUS_YAW_RATE = 7
+CONSENSUS_POSITION = slice(8, 10)
+CONSENSUS_FLYING = 10
 
 FIXED = {
     'nav_msgs/msg/Odometry': ODOMETRY,

@@ -1,46 +1,63 @@
 """Every QoS profile of the system, one per kind of stream, chosen here and nowhere else.
 
-=================  ===========  ===============  =====  =====================================
-stream             reliability  durability       depth  why
-=================  ===========  ===============  =====  =====================================
-odometry, cmd,     reliable     transient local  STREAM lockstep waits for each tick's data:
-consensus,                                       _DEPTH a lost sample would stall or change
-centroid input,                                         the run; transient local hands a late
-state broadcast                                         subscriber (discovery is per pair of
-                                                        processes) what it missed
-clock              reliable     volatile         1      only the newest time matters
-reference, status  reliable     transient local  1      a late joiner gets the one in force
-events, health     reliable     transient local  100    a late recorder still gets the history
-tf, markers        reliable     volatile         10     display only
+=================  ===========  ===============  ======  ====================================
+stream             reliability  durability       depth   why
+=================  ===========  ===============  ======  ====================================
+odometry, cmd,     reliable     transient local  1000 /  lockstep waits for each tick's data:
+consensus,                                       10      a lost sample would stall or change
+centroid input,                                          the run; transient local hands a late
+state broadcast                                          subscriber (discovery is per pair of
+                                                         processes) what it missed
+reference          as the streams above (one sample a tick; the analysis reads each)
+clock, tf,         reliable     volatile         1000    readers want the newest; the recorder
+markers                                                  keeps every one, also after a stall
+status             reliable     transient local  10      on change: a late joiner gets them
+events, health     reliable     transient local  100     a late recorder still gets the history
 =================  ===========  ===============  =====  =====================================
 
 Best effort was measured at most 10-15 % faster (see docs/performance.md) and would
-break lockstep's guarantee, so every stream is reliable.
+break lockstep's guarantee, so every stream is reliable. Every publisher of the system
+keeps enough history that a recorder stalled for seconds loses nothing (the recorder
+counts and reports any sample DDS says it will never get).
 """
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-STREAM_DEPTH = 10
-"""Samples each stream keeps for readers that fall behind and for late joiners."""
+STREAM_HISTORY = 1000
+"""Samples a stream's publisher keeps. A reader whose process stalls (scheduling, a slow
+disk) longer than its shared-memory port holds (512 messages of all its topics) gets the
+rest re-sent from this history, or never: with 10 a 2 s stall of the recorder lost 1996 of
+2500 samples, with 3000 none (measured; docs/faults.md). 1000 ticks are 2-10 s of a flight."""
+STREAM_READ = 10
+"""Samples a node's stream subscription keeps: the nodes take every sample as it comes,
+and an agent (re)started mid-flight replays at most this many old ticks."""
 
-STATE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=STREAM_DEPTH,
-                   reliability=ReliabilityPolicy.RELIABLE,
-                   durability=DurabilityPolicy.TRANSIENT_LOCAL)
-"""Odometry, commands, consensus samples, centroid input, the state broadcast."""
+STREAM = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=STREAM_HISTORY,
+                    reliability=ReliabilityPolicy.RELIABLE,
+                    durability=DurabilityPolicy.TRANSIENT_LOCAL)
+"""Publishers of odometry, commands, consensus samples, centroid input, the state broadcast."""
 
-CLOCK = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+STREAM_IN = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=STREAM_READ,
+                       reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
+"""The nodes' subscriptions to those streams (depth is not part of QoS matching)."""
+
+CLOCK = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=STREAM_HISTORY,
                    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+"""/clock: a reader needs only the newest time, but the recorder keeps every one (deep
+history, so a stalled recorder gets them re-sent)."""
 
-LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                     reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
-"""The centroid reference, each vehicle's status."""
+STATUS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                    reliability=ReliabilityPolicy.RELIABLE,
+                    durability=DurabilityPolicy.TRANSIENT_LOCAL)
+"""Each vehicle's status, published on change: a late joiner gets the changes, the last
+one is in force."""
 
 EVENTS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
                     reliability=ReliabilityPolicy.RELIABLE,
                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
 """Events and health."""
 
-DISPLAY = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+DISPLAY = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=STREAM_HISTORY,
                      reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
-"""/tf and markers: what a viewer shows now."""
+"""/tf and markers: what a viewer shows now (deep history for the recorder, as /clock)."""

@@ -87,7 +87,8 @@ def run(make_node: Callable[[], Node], args: list[str] | None = None) -> NoRetur
 
     A node with a ``done`` future (see :class:`rclpy.task.Future`) spins until it
     completes; its result, if an int, is the exit code. A node may have ``close()``,
-    called before the flush (the recorder finalizes its file there). A node whose
+    called before the flush (the recorder finalizes its file there); an int it returns is
+    the exit code of a run that did not fail otherwise. A node whose
     parameters cannot work raises ValueError (or OSError, for its files) when made:
     logged, exit code BAD_PARAMETERS. Never returns.
     """
@@ -122,7 +123,9 @@ def run(make_node: Callable[[], Node], args: list[str] | None = None) -> NoRetur
         _drain(executor, node)
     close = getattr(node, 'close', None)
     if close is not None:
-        close()
+        closed = close()
+        if isinstance(closed, int) and code == OK:
+            code = closed
     timeout = Duration(seconds=ACK_TIMEOUT_STOPPED if stop.signals else ACK_TIMEOUT)
     for publisher in node.publishers:
         publisher.wait_for_all_acked(timeout)

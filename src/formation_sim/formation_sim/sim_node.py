@@ -83,19 +83,21 @@ class SimNode(Node):
         self.rejoining = np.zeros(n, dtype=bool)
         self.reported_lost: set[int] = set()
         self.strangers: set[str] = set()
-        self.sent_status = np.full(n, Status.FLYING, dtype=np.uint8)
+        self.sent_status = np.full(n, 255, dtype=np.uint8)
+        """the status each vehicle's /<a>/status last said (255: none yet: all go out at the
+        start, so an agent that joins later always finds its vehicle's status latched)"""
 
         self.clock_pub = self.create_publisher(ClockMsg, topics.CLOCK, qos.CLOCK)
         self.health_pub = self.create_publisher(DiagnosticArray, topics.HEALTH, qos.EVENTS)
         self.event_pub = self.create_publisher(EventMsg, topics.EVENTS, qos.EVENTS)
         self.marker_pub = self.create_publisher(MarkerArray, topics.MARKERS, qos.DISPLAY)
-        self.states_pub = self.create_publisher(VehicleStates, topics.STATES, qos.STATE)
+        self.states_pub = self.create_publisher(VehicleStates, topics.STATES, qos.STREAM)
         self.odom_pubs = [self.create_publisher(Odometry, topics.vehicle_topic(a, topics.ODOM),
-                                                qos.STATE) for a in self.agents]
+                                                qos.STREAM) for a in self.agents]
         self.status_pubs = [self.create_publisher(DiagnosticArray, topics.vehicle_topic(a, topics.STATUS),
-                                                  qos.LATCHED) for a in self.agents]
+                                                  qos.STATUS) for a in self.agents]
         self.cmd_subs = [self.create_subscription(WrenchStamped, topics.vehicle_topic(a, topics.CMD),
-                                                  partial(self.on_command, i), qos.STATE, raw=True)
+                                                  partial(self.on_command, i), qos.STREAM_IN, raw=True)
                          for i, a in enumerate(self.agents)]
         self.odom_encoders = [C.OdometryEncoder(a) for a in self.agents]
         self.states_encoder = C.VehicleStatesEncoder(self.agents)

@@ -282,6 +282,39 @@ def compute_metrics(run: RunData, settle_from: float | None = None) -> dict:
     return m
 
 
+def completeness(path: Path, run: RunData) -> dict[str, object]:
+    """What the log lacks: per topic, the samples of a tick it should hold but does not
+    (the ground truth every tick; the reference every tick of a run with a leader; each
+    vehicle's odometry while it has not crashed; each agent's command while its vehicle
+    flies, now and at the next tick), and what the recorder itself counted as lost."""
+    ticks = np.round(run.times / run.scenario.timing.control_dt).astype(np.int64)
+    full = np.arange(ticks[0], ticks[-1] + 1)
+    expected: dict[str, np.ndarray] = {'/formation/states': full}
+    if run.reference is not None:
+        expected['/formation/reference'] = full
+    status = run.status
+    for i, agent in enumerate(run.scenario.agents):
+        expected[f'/{agent}/odom'] = ticks[status[:, i] != Status.CRASHED]
+        flying = status[:, i] == Status.FLYING
+        expected[f'/{agent}/cmd'] = ticks[:-1][flying[:-1] & flying[1:]]
+    present = read_series(path, topics=list(expected))
+    missing = {}
+    for topic, wanted in expected.items():
+        if topic == '/formation/states':
+            have = ticks
+        elif topic in present:
+            have = np.round(present[topic].stamps / (run.scenario.timing.control_period_ns)).astype(np.int64)
+        else:
+            have = np.zeros(0, dtype=np.int64)
+        count = int(len(np.setdiff1d(wanted, have)))
+        if count:
+            missing[topic] = count
+    recording = run.summary.metadata.get('formation_recording', {})
+    lost = json.loads(recording['lost_samples']) if 'lost_samples' in recording else {}
+    return {'missing_samples': missing, 'missing_samples_total': sum(missing.values()),
+            'lost_samples': lost}
+
+
 def analyze(path: str | Path, out_dir: str | Path | None = None,
             figures: bool = True) -> tuple[dict, list[Path]]:
     """Metrics (also written to ``metrics.json``) and figures of a run."""
@@ -290,6 +323,7 @@ def analyze(path: str | Path, out_dir: str | Path | None = None,
     run = load_run(path)
     metrics = compute_metrics(run)
     metrics.update(health_metrics(path))
+    metrics.update(completeness(path, run))
     meta = run.summary.metadata.get('formation', {})
     metrics['mode'] = meta.get('mode', '')
     out.mkdir(parents=True, exist_ok=True)
@@ -323,6 +357,7 @@ def metrics_table(metrics: dict) -> str:
         ('real-time factor', metrics['real_time_factor'], 'x'),
         ('agents lost (failsafe) at', ', '.join(f'{a} {t:.2f} s' for a, t in
                                                 metrics['lost_agents'].items()) or 'none', ''),
+        ('samples missing from the log', metrics.get('missing_samples_total', 0), ''),
         ('wall time per tick p50 / p99',
          None if metrics['tick_wall_p50_ms'] is None else
          f'{metrics["tick_wall_p50_ms"]:.3f} / {metrics["tick_wall_p99_ms"]:.3f}', 'ms'),

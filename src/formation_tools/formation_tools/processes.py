@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO
 
+from formation_ros.exit_codes import NODE_CODES
 from formation_ros.spin import PARENT_ENV
 
 
@@ -140,4 +141,5 @@ def describe_exit(child: Child) -> str:
     if code < 0:
         return f'{child.name}: killed by {signal.Signals(-code).name}'
     how = f' (after {child.stop_signal})' if child.stop_signal else ''
-    return f'{child.name}: exited with code {code}{how}'
+    meaning = f' ({NODE_CODES[code]})' if code and code in NODE_CODES else ''
+    return f'{child.name}: exited with code {code}{meaning}{how}'

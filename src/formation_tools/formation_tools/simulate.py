@@ -27,16 +27,16 @@ from formation_ros.params import LOCKSTEP_CLOCK_PERIOD, MARKER_PERIOD_TICKS
 from formation_tools.run_metadata import run_metadata
 
 TYPES = {
-    topics.ODOM: ('nav_msgs/msg/Odometry', qos.STATE),
-    topics.CMD: ('geometry_msgs/msg/WrenchStamped', qos.STATE),
-    topics.CONSENSUS: ('formation_interfaces/msg/ConsensusState', qos.STATE),
-    topics.STATUS: ('diagnostic_msgs/msg/DiagnosticArray', qos.LATCHED),
-    topics.STATES: ('formation_interfaces/msg/VehicleStates', qos.STATE),
+    topics.ODOM: ('nav_msgs/msg/Odometry', qos.STREAM),
+    topics.CMD: ('geometry_msgs/msg/WrenchStamped', qos.STREAM),
+    topics.CONSENSUS: ('formation_interfaces/msg/ConsensusState', qos.STREAM),
+    topics.STATUS: ('diagnostic_msgs/msg/DiagnosticArray', qos.STATUS),
+    topics.STATES: ('formation_interfaces/msg/VehicleStates', qos.STREAM),
     topics.EVENTS: ('formation_interfaces/msg/Event', qos.EVENTS),
     topics.MARKERS: ('visualization_msgs/msg/MarkerArray', qos.DISPLAY),
     topics.CLOCK: ('rosgraph_msgs/msg/Clock', qos.CLOCK),
-    topics.REFERENCE: ('geometry_msgs/msg/PoseStamped', qos.LATCHED),
-    topics.CENTROID_INPUT: ('formation_interfaces/msg/CentroidInput', qos.STATE),
+    topics.REFERENCE: ('geometry_msgs/msg/PoseStamped', qos.STREAM),
+    topics.CENTROID_INPUT: ('formation_interfaces/msg/CentroidInput', qos.STREAM),
 }
 
 

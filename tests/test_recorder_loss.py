@@ -1,0 +1,111 @@
+"""The recorder loses nothing it could have received, and says so when samples were lost
+before they reached it (the publisher had dropped them)."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+from formation_log.reader import read_series, read_states, summarize
+
+from ros_helpers import (fresh_domain, pids_mentioning, ros_env, short_scenario, terminate,
+                         wait_for, wait_for_run_start)
+
+
+def test_a_recorder_stalled_for_seconds_mid_flight_still_records_every_tick(tmp_path):
+    """SIGSTOP the recorder for 0.8 s of a lockstep flight flying as fast as it can: several
+    times what its shared-memory port holds (512 messages) arrives meanwhile; the
+    publishers' history re-sends it, so every tick of every per-tick stream is in the log
+    and the recorder reports no loss. (Stalls beyond about 1 s trip Fast DDS's port health
+    check, after which some writers stop sending to the stalled reader: docs/faults.md.)"""
+    run_dir = tmp_path / 'run'
+    fly = subprocess.Popen(['formation', 'fly', str(short_scenario(tmp_path, 12.0)), '--out',
+                            str(run_dir), '--domain', str(fresh_domain()), '--no-analysis'],
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                           start_new_session=True)
+    try:
+        wait_for_run_start(run_dir)
+        recorder = pids_mentioning(str(run_dir), 'formation_log')
+        assert recorder
+        time.sleep(0.5)
+        for pid in recorder:
+            os.kill(pid, signal.SIGSTOP)
+        time.sleep(0.8)
+        for pid in recorder:
+            os.kill(pid, signal.SIGCONT)
+        out, err = fly.communicate(timeout=300)
+    finally:
+        terminate(fly)
+    assert fly.returncode == 0, out + err
+    log = run_dir / 'run.mcap'
+    ticks = np.arange(1201)
+    series = read_series(log)
+    for agent in ('uav1', 'uav2', 'uav3'):
+        for stream in ('odom', 'cmd', 'consensus'):
+            got = np.round(series[f'/{agent}/{stream}'].stamps / 1e7).astype(int)
+            assert np.array_equal(got, ticks), (agent, stream, len(got))
+    assert np.array_equal(np.round(read_states(log).stamps / 1e7).astype(int), ticks)
+    assert 'formation_recording' not in summarize(log).metadata  # nothing lost
+
+
+FLOOD = '''
+import sys, time, os, signal
+import rclpy
+from rclpy.qos import QoSProfile, ReliabilityPolicy, DurabilityPolicy, HistoryPolicy
+from geometry_msgs.msg import PoseStamped
+rclpy.init()
+node = rclpy.create_node('flood')
+pub = node.create_publisher(PoseStamped, '/flood', QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE))
+victim = int(sys.argv[1])
+while pub.get_subscription_count() < 1:
+    rclpy.spin_once(node, timeout_sec=0.1)
+time.sleep(1.0)
+msg = PoseStamped()
+for phase, count in (('run', 100), ('stopped', 2000), ('run', 100)):
+    if phase == 'stopped':
+        os.kill(victim, signal.SIGSTOP)
+    for i in range(count):
+        msg.header.stamp.nanosec = i
+        pub.publish(msg)
+        time.sleep(0.001)
+    if phase == 'stopped':
+        os.kill(victim, signal.SIGCONT)
+pub.wait_for_all_acked(rclpy.duration.Duration(seconds=5))
+os._exit(0)
+'''
+
+
+def test_samples_a_publisher_dropped_are_counted_per_topic_in_the_log_and_the_exit_code(tmp_path):
+    """A foreign publisher that keeps only 10 samples floods a hand-started recorder that is
+    stalled meanwhile: the recorder cannot get those samples back, so it names the topic and
+    how many it lost, stores that in the log, and exits SAMPLES_LOST (5)."""
+    domain = fresh_domain()
+    output = tmp_path / 'hand.mcap'
+    recorder = subprocess.Popen(['ros2', 'run', 'formation_log', 'recorder', '--ros-args', '-p',
+                                 f'output:={output}', '-p', 'discovery_period:=0.1'],
+                                env=ros_env(domain), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                text=True, start_new_session=True)
+    try:
+        wait_for(lambda: output.exists(), 60, 'the recorder to open its file')
+        flood = subprocess.run([sys.executable, '-c', FLOOD, str(recorder.pid)], env=ros_env(domain),
+                               capture_output=True, text=True, timeout=120)
+        assert flood.returncode == 0, flood.stderr
+        time.sleep(1.0)
+        os.killpg(recorder.pid, signal.SIGINT)
+        out, _ = recorder.communicate(timeout=60)
+    finally:
+        terminate(recorder)
+    assert recorder.returncode == 5, out
+    summary = summarize(output)
+    lost = json.loads(summary.metadata['formation_recording']['lost_samples'])
+    received = summary.topics['/flood'][1]
+    # every sample is either in the file or counted lost
+    assert lost['/flood'] > 0 and received + lost['/flood'] == 2200, (received, lost)
+    assert f'lost {lost["/flood"]} samples of /flood' in out
