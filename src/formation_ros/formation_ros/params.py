@@ -231,6 +231,19 @@ def triples(values: dict[str, Any], key: str, n: int) -> list[tuple[float, float
     return [tuple(flat[3 * i:3 * i + 3]) for i in range(n)]  # type: ignore[misc]
 
 
+def display_edges(agents: tuple[str, ...], texts: tuple[str, ...]) -> list[tuple[int, int]]:
+    """Undirected pairs of agent indices of the ``display_edges`` parameter (sender>receiver)."""
+    out: list[tuple[int, int]] = []
+    for text in texts:
+        sender, _, receiver = text.partition('>')
+        if sender not in agents or receiver not in agents:
+            raise ValueError(f'parameter display_edges: {text!r} is not sender>receiver of two agents')
+        a, b = sorted((agents.index(sender), agents.index(receiver)))
+        if (a, b) not in out:
+            out.append((a, b))
+    return out
+
+
 def vehicle_from(values: dict[str, Any]) -> VehicleParams:
     return VehicleParams(mass=values['vehicle.mass'], inertia=tuple(values['vehicle.inertia']),
                          gravity=values['vehicle.gravity'], max_thrust=values['vehicle.max_thrust'],

@@ -53,6 +53,35 @@ def diagnostic_status(name: str, hardware_id: str, values: dict[str, str], level
                             values=[KeyValue(key=k, value=v) for k, v in values.items()])
 
 
+def sim_health(sim, agents: list[str], wall: float, tick_walls: np.ndarray | None) -> list[DiagnosticStatus]:
+    """The simulator's health: the run (time, real-time factor, deadline misses, wall time
+    per tick) and each vehicle (position, tilt, last command, rejections, misses)."""
+    from formation_core.dynamics import POSITION, QUATERNION
+    from formation_core.fleet import Status
+    from formation_core.rotation import quat_to_euler
+    fleet, timing = sim.fleet, sim.fleet.config.timing
+    rtf = fleet.tick * timing.control_dt / wall if wall > 0 else 0.0
+    values = {'sim_time': f'{timing.time(fleet.tick):.3f}', 'tick': str(fleet.tick),
+              'final_tick': str(timing.ticks), 'real_time_factor': f'{rtf:.3f}',
+              'deadline_misses': str(int(sim.ledger.misses.sum()))}
+    if tick_walls is not None and len(tick_walls):
+        values.update(tick_wall_p50_ms=f'{np.percentile(tick_walls, 50):.4f}',
+                      tick_wall_p99_ms=f'{np.percentile(tick_walls, 99):.4f}')
+    out = [diagnostic_status('sim', 'sim', values, DiagnosticStatus.OK,
+                             'running' if sim.started else 'waiting to start')]
+    tilt = np.degrees(np.abs(quat_to_euler(fleet.states[:, QUATERNION])[:, :2]).max(axis=1))
+    for i, agent in enumerate(agents):
+        x, y, z = fleet.states[i, POSITION]
+        status = Status(fleet.status[i])
+        out.append(diagnostic_status(agent, agent, {
+            'position': f'{x:.6f} {y:.6f} {z:.6f}', 'tilt_deg': f'{tilt[i]:.3f}',
+            'last_command_tick': str(sim.ledger.last[i]), 'rejected_commands': str(sim.rejected[i]),
+            'deadline_misses': str(sim.ledger.misses[i])},
+            DiagnosticStatus.OK if status == Status.FLYING else DiagnosticStatus.ERROR,
+            status.name.lower()))
+    return out
+
+
 class AgeWindow:
     """The age of the neighbour data an agent's commands used, between two health reports:
     in ticks (how old the oldest sample a command used was) and in milliseconds of

@@ -1,0 +1,172 @@
+"""What the simulator node decides, without ROS: which commands it takes, when it advances,
+who it declares lost, and the events all that raises.
+
+The node (formation_sim.sim_node) only converts messages, calls these methods and
+publishes what they return; the plant itself is :class:`formation_core.fleet.Fleet`.
+
+* **Commands** (:meth:`Simulator.command`): a command for a vehicle that is not flying is
+  ignored (or, from a lost agent with ``rejoin``, readmits it from the next tick); an
+  invalid one is refused with its reason and the vehicle keeps its last valid command.
+* **Lockstep**: a tick is integrated once every flying vehicle's command for it is in
+  (:class:`~formation_core.lockstep.LockstepGate`), as pacing allows; the watchdog
+  declares lost whoever keeps it waiting for ``safety.command_timeout``.
+* **Free-running**: each pacing period integrates the current tick with the newest
+  commands, counting deadline misses and declaring lost the agents silent for the timeout.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from formation_core.events import Event, sim_event
+from formation_core.fleet import Fleet, PlantConfig, Status
+from formation_core.lockstep import CommandLedger, LockstepGate, Pacer
+from formation_core.safety import FIRST_CONTACT
+
+COMPLETE, ABORTED = 'complete', 'aborted'
+"""how a run ends: its last tick flown, or a crash with ``safety.on_crash: abort``"""
+
+
+@dataclass
+class Step:
+    """What one integration did: its events, and how the run ended if it did."""
+
+    events: list[Event] = field(default_factory=list)
+    finished: str | None = None
+
+
+class Simulator:
+    """The simulator's decisions around a :class:`Fleet` of ``agents``."""
+
+    def __init__(self, config: PlantConfig, initial: np.ndarray, agents: tuple[str, ...],
+                 lockstep: bool = True, paced: bool = False, rejoin: bool = True) -> None:
+        self.fleet = Fleet(config, initial)
+        self.agents = agents
+        self.lockstep, self.rejoin = lockstep, rejoin
+        n = len(agents)
+        self.gate = LockstepGate(n)
+        self.ledger = CommandLedger(n)
+        self.pacer = Pacer(paced)
+        self.rejected = np.zeros(n, dtype=np.int64)
+        self._rejoining = np.zeros(n, dtype=bool)
+        self._ignored: set[int] = set()
+        self.started = False
+        self.finished: str | None = None
+
+    @property
+    def tick(self) -> int:
+        return self.fleet.tick
+
+    @property
+    def timeout(self) -> float:
+        return self.fleet.config.safety.command_timeout
+
+    def start(self, now: float) -> list[Event]:
+        self.started = True
+        self.gate.started(now)
+        return [sim_event(0, 'INFO', 'run_started', '', f'{len(self.agents)} vehicles, '
+                          f'{"lockstep" if self.lockstep else "free-running"}')]
+
+    def command(self, index: int, tick: int, thrust: float, torque: np.ndarray) -> list[Event]:
+        """A command of vehicle ``index`` for ``tick`` arrived."""
+        fleet = self.fleet
+        status = fleet.status[index]
+        if status != Status.FLYING:
+            if status == Status.FAILSAFE and self.rejoin:
+                self._rejoining[index] = True  # flies again from the next tick on
+                return []
+            if index in self._ignored:
+                return []
+            self._ignored.add(index)
+            return [sim_event(fleet.tick, 'WARN', 'command_ignored', self.agents[index],
+                              f'command of tick {tick} ignored: the vehicle is '
+                              f'{Status(status).name.lower()}')]
+        events = []
+        why = fleet.refusal(thrust, torque)
+        if why:
+            self.rejected[index] += 1
+            events.append(sim_event(fleet.tick, 'WARN', 'command_rejected', self.agents[index],
+                                    why + '; keeping the last valid command'))
+            thrust, torque = float(fleet.thrust[index]), fleet.torque[index].copy()
+        self.ledger.heard(index, tick)
+        if not self.lockstep:
+            fleet.command(index, thrust, torque)
+        else:
+            self.gate.offer(tick, fleet.tick, index, (thrust, torque))
+        return events
+
+    def ready(self) -> bool:
+        """Lockstep: the current tick may be integrated now."""
+        return (self.started and self.finished is None and self.pacer.allows()
+                and self.gate.complete(self.fleet.tick, self.fleet.flying))
+
+    def advance(self, now: float) -> Step:
+        """Lockstep: integrate the current tick with the commands the gate holds."""
+        for i, (thrust, torque) in self.gate.take(self.fleet.tick).items():
+            self.fleet.command(i, thrust, torque)
+        result = self.step()
+        self.gate.started(now)
+        self.pacer.spend()
+        return result
+
+    def watchdog(self, now: float) -> list[Event]:
+        """Lockstep: declare lost every agent the current tick waited for too long (one never
+        heard yet only after FIRST_CONTACT: it is being discovered)."""
+        if not self.started or self.finished is not None:
+            return []
+        fleet = self.fleet
+        return [self.declare_lost(i, f'no command for tick {fleet.tick} within {self.timeout:g} s')
+                for i in self.gate.overdue(fleet.tick, fleet.flying, now, self.timeout,
+                                           self.ledger.last >= 0, FIRST_CONTACT)]
+
+    def pace(self) -> Step:
+        """Free-running: one period of wall time passed; integrate the current tick."""
+        fleet = self.fleet
+        self.ledger.advance(fleet.tick, fleet.flying)
+        lost = [self.declare_lost(i, f'no command for {self.timeout:g} s')
+                for i in self.ledger.silent(fleet.tick, fleet.flying,
+                                            fleet.config.timing.control_dt, self.timeout)]
+        result = self.step()
+        result.events[:0] = lost
+        return result
+
+    def declare_lost(self, index: int, why: str) -> Event:
+        fleet = self.fleet
+        fleet.declare_lost(index)
+        return sim_event(fleet.tick, 'ERROR', 'agent_lost', self.agents[index],
+                         f'{why}; tick {fleet.tick}: failsafe (hold {fleet.config.failsafe.hold_time:g} s '
+                         f'at {np.round(fleet.hold[index], 3).tolist()}, then land)')
+
+    def step(self) -> Step:
+        """Integrate the current tick (or end the run at its last tick)."""
+        fleet = self.fleet
+        if fleet.tick >= fleet.config.timing.ticks:
+            self.finished = COMPLETE
+            return Step([], COMPLETE)
+        out = Step()
+        crashes = fleet.step()
+        for i in np.nonzero(self._rejoining)[0]:
+            self._rejoining[i] = False
+            fleet.readmit(int(i))
+            self.ledger.readmitted(int(i), fleet.tick)
+            out.events.append(sim_event(fleet.tick, 'INFO', 'agent_rejoined', self.agents[i],
+                                        f'heard again; flies its vehicle from tick {fleet.tick} on'))
+        for crash in crashes:
+            out.events.append(sim_event(fleet.tick, 'ERROR', 'vehicle_crashed', self.agents[crash.index],
+                                        f'{crash.reason} at tick {fleet.tick}: stopped where it was'))
+        if crashes and fleet.config.safety.on_crash == 'abort':
+            out.events.append(sim_event(fleet.tick, 'ERROR', 'run_aborted', '',
+                                        'safety.on_crash is abort: '
+                                        + ', '.join(self.agents[c.index] for c in crashes) + ' crashed'))
+            self.finished = out.finished = ABORTED
+        return out
+
+    def summary(self, wall: float) -> Event:
+        fleet = self.fleet
+        return sim_event(fleet.tick, 'INFO', 'run_complete', '',
+                         f'{fleet.tick} ticks in {wall:.3f} s wall; deadline misses '
+                         f'{int(self.ledger.misses.sum())}, rejected commands {int(self.rejected.sum())}, '
+                         f'lost agents {int((fleet.loss_tick >= 0).sum())}, '
+                         f'crashed vehicles {int((fleet.status == Status.CRASHED).sum())}')

@@ -1,0 +1,86 @@
+"""The simulator's decisions (formation_core.simulator), without processes."""
+
+import numpy as np
+
+from formation_core.dynamics import VehicleParams, hover_state
+from formation_core.fleet import PlantConfig, Status
+from formation_core.safety import SafetyConfig
+from formation_core.simulator import ABORTED, COMPLETE, Simulator
+from formation_core.timing import Timing
+
+HOVER = VehicleParams().hover_thrust
+AGENTS = ('a', 'b')
+
+
+def _sim(duration=1.0, **kw) -> Simulator:
+    safety = kw.pop('safety', SafetyConfig())
+    sim = Simulator(PlantConfig(timing=Timing(duration), safety=safety),
+                    hover_state(np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 1.0]])), AGENTS, **kw)
+    sim.start(0.0)
+    return sim
+
+
+def test_lockstep_advances_once_both_commands_of_the_tick_are_in():
+    sim = _sim()
+    sim.command(0, 0, HOVER, np.zeros(3))
+    assert not sim.ready()
+    sim.command(1, 0, HOVER, np.zeros(3))
+    assert sim.ready()
+    assert sim.advance(0.01).events == [] and sim.tick == 1
+
+
+def test_an_agent_that_keeps_the_tick_waiting_is_declared_lost_and_lockstep_goes_on():
+    sim = _sim()
+    for tick in range(3):
+        sim.command(0, tick, HOVER, np.zeros(3))
+        sim.command(1, tick, HOVER, np.zeros(3))
+        sim.advance(float(tick))
+    sim.command(0, 3, HOVER, np.zeros(3))
+    assert sim.watchdog(3.5) == []                   # not yet: 2 s timeout
+    lost = sim.watchdog(5.1)
+    assert [(e.kind, e.agent, e.tick) for e in lost] == [('agent_lost', 'b', 3)]
+    assert sim.fleet.status[1] == Status.FAILSAFE and sim.ready()
+    sim.advance(5.1)
+    # heard again: readmitted from the next tick, awaited again
+    sim.command(1, 4, HOVER, np.zeros(3))
+    sim.command(0, 4, HOVER, np.zeros(3))
+    step = sim.advance(5.2)
+    assert [(e.kind, e.agent) for e in step.events] == [('agent_rejoined', 'b')]
+    assert sim.fleet.status[1] == Status.FLYING and not sim.ready()
+
+
+def test_without_rejoin_a_lost_agents_commands_are_ignored_and_reported_once():
+    sim = _sim(rejoin=False)
+    sim.fleet.declare_lost(1)
+    first = sim.command(1, 0, HOVER, np.zeros(3))
+    assert [e.kind for e in first] == ['command_ignored'] and sim.command(1, 1, HOVER, np.zeros(3)) == []
+
+
+def test_a_crash_with_on_crash_abort_ends_the_run_and_the_last_tick_completes_it():
+    sim = _sim(safety=SafetyConfig(max_tilt=0.1, on_crash='abort'))
+    step = None
+    for tick in range(100):
+        sim.command(0, tick, HOVER, np.array([0.01, 0.0, 0.0]))
+        sim.command(1, tick, HOVER, np.zeros(3))
+        step = sim.advance(float(tick))
+        if step.finished:
+            break
+    assert step.finished == ABORTED and [e.kind for e in step.events] == ['vehicle_crashed', 'run_aborted']
+    short = _sim(duration=0.02)
+    for tick in range(3):
+        short.command(0, tick, HOVER, np.zeros(3))
+        short.command(1, tick, HOVER, np.zeros(3))
+        step = short.advance(float(tick))
+    assert step.finished == COMPLETE and short.tick == 2
+
+
+def test_free_running_counts_deadline_misses_and_finds_silent_agents():
+    sim = _sim(duration=5.0, lockstep=False, paced=True)
+    sim.command(0, 0, HOVER, np.zeros(3))
+    sim.pace()
+    assert sim.ledger.misses.tolist() == [0, 1]
+    lost = []
+    for _ in range(250):
+        sim.command(0, sim.tick, HOVER, np.zeros(3))
+        lost += [e for e in sim.pace().events if e.kind == 'agent_lost']
+    assert [e.agent for e in lost] == ['b']
