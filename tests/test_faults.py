@@ -8,12 +8,21 @@ import signal
 import subprocess
 import sys
 import time
-
 from dataclasses import replace
 
 import numpy as np
 import pytest
 import yaml
+from conftest import CONFIG
+from ros_helpers import (
+    fresh_domain,
+    pids_mentioning,
+    processes_mentioning,
+    ros_env,
+    short_scenario,
+    terminate,
+    wait_for_run_start,
+)
 
 from formation_core.dynamics import Multirotor, VehicleParams, Wrench
 from formation_core.engine import Engine, simulate_positions
@@ -23,10 +32,6 @@ from formation_core.rotation import euler_to_quat
 from formation_core.scenario import ScenarioError, load_scenario, parse_scenario
 from formation_log.reader import deserialize_all
 from formation_tools.analysis import compute_metrics, engine_faults, load_run
-
-from conftest import CONFIG
-from ros_helpers import (fresh_domain, pids_mentioning, processes_mentioning, ros_env,
-                         short_scenario, terminate, wait_for_run_start)
 
 
 def test_failsafe_holds_in_place_then_lands_below():
@@ -169,7 +174,7 @@ def test_link_settings_are_validated_naming_the_key():
     with pytest.raises(ScenarioError) as info:
         _with_links({'drop': 1.0, 'delay': -0.1, 'edges': [{'from': 'uav1', 'to': 'uav3'}]})
     problems = info.value.problems
-    assert 'links.drop: must be < 1 (got 1.0)' in problems
+    assert 'links.drop: must be in [0, 1) (got 1)' in problems
     assert 'links.delay: must be >= 0 (got -0.1)' in problems
     assert 'links.edges[0]: uav1 -> uav3 is not an edge of the graph' in problems
 
@@ -515,7 +520,7 @@ def test_consensus_tracking_holds_formation_and_centroid_on_impaired_links():
     late = times >= 30.0
     formation = formation_errors(pos, scenario.offsets).max(axis=1)[late].max()
     centroid = max(np.linalg.norm(r.states[:, :2].mean(axis=0) - r.reference[0, :2])
-                   for r, keep in zip(records, late) if keep)
+                   for r, keep in zip(records, late, strict=True) if keep)
     assert formation < 0.01 and centroid < 0.01, (formation, centroid)
 
 

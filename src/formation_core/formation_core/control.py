@@ -34,8 +34,14 @@ import numpy as np
 from formation_core import control_kernels
 from formation_core.conventions import PITCH_TO_X_SIGN, ROLL_TO_Y_SIGN
 from formation_core.dynamics import ANGULAR_VELOCITY, POSITION, QUATERNION, VELOCITY, VehicleParams
-from formation_core.rotation import (euler_rate_matrix, euler_rate_matrix_derivative,
-                                     euler_rate_matrix_inverse, quat_to_euler, wrap_angle)
+from formation_core.errors import Requirements
+from formation_core.rotation import (
+    euler_rate_matrix,
+    euler_rate_matrix_derivative,
+    euler_rate_matrix_inverse,
+    quat_to_euler,
+    wrap_angle,
+)
 
 
 @dataclass(frozen=True)
@@ -57,6 +63,16 @@ class ControlGains:
     observer_time: float = 0.0
     """Time constant of each agent's disturbance observer [s]; 0: off (the paper's law).
     See :func:`observe_disturbance`."""
+
+    def __post_init__(self) -> None:
+        check = Requirements()
+        check(self.lam > 0.0, 'lambda', f'must be > 0 (got {self.lam:g})')
+        # A node holds only its own gains; the others are 0 there.
+        for key in ('altitude_a1', 'altitude_a2', 'yaw_damping', 'centroid_k',
+                    'centroid_saturation', 'observer_time'):
+            value = getattr(self, key)
+            check(value >= 0.0, key, f'must be >= 0 (got {value:g})')
+        check.done()
 
 
 @dataclass(frozen=True)

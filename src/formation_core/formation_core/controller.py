@@ -31,8 +31,15 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from formation_core.control import (ConsensusVariables, ControlGains, attitude_state, commands,
-                                    consensus_variables, disagreement, observe_disturbance)
+from formation_core.control import (
+    ConsensusVariables,
+    ControlGains,
+    attitude_state,
+    commands,
+    consensus_variables,
+    disagreement,
+    observe_disturbance,
+)
 from formation_core.dynamics import POSITION, VehicleParams
 from formation_core.formation import OffsetSchedule, ShapeChange
 from formation_core.graph import phase_index
@@ -408,7 +415,7 @@ class FormationController:
         self.config = replace(self.config, offsets=self.config.offsets.then(change))
 
 
-def controller_config(scenario: 'Scenario', receivers: tuple[str, ...],
+def controller_config(scenario: Scenario, receivers: tuple[str, ...],
                       kernels: str = 'light') -> ControllerConfig:
     """The controller of ``receivers`` (one agent in its node, every agent in the engine)
     in a scenario: each receiver's in-edges over every topology phase, in the order the

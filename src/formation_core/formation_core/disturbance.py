@@ -23,6 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from formation_core.errors import Requirements
 from formation_core.rotation import quat_multiply
 
 
@@ -36,6 +37,13 @@ class NoiseConfig:
     """σ of each axis of the rotation error [rad]"""
     angular_velocity: float = 0.0
     """σ [rad/s]"""
+
+    def __post_init__(self) -> None:
+        check = Requirements()
+        for key in ('position', 'velocity', 'attitude', 'angular_velocity'):
+            value = getattr(self, key)
+            check(value >= 0.0, key, f'must be >= 0 (got {value:g})')
+        check.done()
 
     @property
     def active(self) -> bool:
@@ -54,6 +62,14 @@ class WindConfig:
     drag: float = 0.01
     """[N·s/m] force per unit wind speed: an assumed linear drag for a 30 g quadrotor
     (order of magnitude of published Crazyflie identifications)"""
+
+    def __post_init__(self) -> None:
+        check = Requirements()
+        check(len(self.mean) == 3, 'mean', f'must be 3 values (got {list(self.mean)})')
+        check(self.gust_std >= 0.0, 'gust_std', f'must be >= 0 (got {self.gust_std:g})')
+        check(self.gust_time > 0.0, 'gust_time', f'must be > 0 (got {self.gust_time:g})')
+        check(self.drag >= 0.0, 'drag', f'must be >= 0 (got {self.drag:g})')
+        check.done()
 
     @property
     def active(self) -> bool:

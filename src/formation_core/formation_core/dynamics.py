@@ -27,6 +27,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from formation_core.conventions import GRAVITY
+from formation_core.errors import Requirements
 from formation_core.rotation import quat_body_z, quat_derivative
 
 STATE_SIZE = 13
@@ -59,6 +60,20 @@ class VehicleParams:
     """Upper bound of the collective thrust [N]; the lower bound is 0."""
     max_torque: tuple[float, float, float] = (1.0e-2, 1.0e-2, 3.0e-3)
     """Bound of |ℓ|, |m|, |n| [N·m] accepted by the simulator."""
+
+    def __post_init__(self) -> None:
+        check = Requirements()
+        check(self.mass > 0.0, 'mass', f'must be > 0 (got {self.mass:g})')
+        for key in ('inertia', 'max_torque'):
+            values = getattr(self, key)
+            check(len(values) == 3, key, f'must be 3 values (got {list(values)})')
+            for i, value in enumerate(values):
+                check(value > 0.0, f'{key}[{i}]', f'must be > 0 (got {value:g})')
+        check(self.gravity > 0.0, 'gravity', f'must be > 0 (got {self.gravity:g})')
+        check(self.max_thrust > self.mass * self.gravity, 'max_thrust',
+              f'must exceed the weight m g = {self.mass * self.gravity:.4g} N or the vehicle '
+              f'cannot hover (got {self.max_thrust:g})')
+        check.done()
 
     @property
     def inertia_matrix(self) -> np.ndarray:

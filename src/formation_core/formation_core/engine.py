@@ -22,13 +22,12 @@ tick, the agent died before computing it). Crashes follow from the physics.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass
-from typing import Iterator
 
 import numpy as np
 
-from formation_core.controller import (FormationController, LeaderInput, Output, Sample,
-                                       controller_config)
+from formation_core.controller import FormationController, LeaderInput, Output, Sample, controller_config
 from formation_core.events import Event, agent_event, edge_event, sim_event
 from formation_core.failsafe import FailsafeConfig
 from formation_core.fleet import Fleet, Status, initial_states

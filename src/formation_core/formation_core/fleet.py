@@ -25,8 +25,17 @@ from enum import IntEnum
 import numpy as np
 
 from formation_core.disturbance import DisturbanceModel, Disturbances
-from formation_core.dynamics import (ANGULAR_VELOCITY, POSITION, QUATERNION, STATE_SIZE, VELOCITY,
-                                     Multirotor, VehicleParams, Wrench)
+from formation_core.dynamics import (
+    ANGULAR_VELOCITY,
+    POSITION,
+    QUATERNION,
+    STATE_SIZE,
+    VELOCITY,
+    Multirotor,
+    VehicleParams,
+    Wrench,
+)
+from formation_core.errors import require
 from formation_core.failsafe import FailsafeConfig, failsafe_commands
 from formation_core.rotation import body_to_world, euler_to_quat, world_to_body
 from formation_core.safety import SafetyConfig, envelope_violations, frozen
@@ -65,6 +74,12 @@ class InitialState:
     """ZYX (φ, θ, ψ) [rad]"""
     angular_velocity: tuple[float, float, float] = (0.0, 0.0, 0.0)
     """body FLU [rad/s]"""
+
+    def __post_init__(self) -> None:
+        # ZYX Euler angles are singular at pitch ±π/2; a vehicle starting upside down or on
+        # its side is not a formation flight.
+        require(max(abs(self.euler[0]), abs(self.euler[1])) < math.pi / 2, 'euler',
+                f'roll and pitch must be within ±π/2 (got {list(self.euler)})')
 
 
 def initial_states(initial: tuple[InitialState, ...] | list[InitialState]) -> np.ndarray:

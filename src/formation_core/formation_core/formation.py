@@ -89,8 +89,10 @@ def _cycle_through(a: str, b: str, parent: dict[str, str | None]) -> list[str]:
     """The closed walk a -> ... -> b -> a made of tree paths and the edge (a, b)."""
     def path_to_root(node: str) -> list[str]:
         path = [node]
-        while parent[path[-1]] is not None:
-            path.append(parent[path[-1]])
+        up = parent[node]
+        while up is not None:
+            path.append(up)
+            up = parent[up]
         return path
 
     up_a, up_b = path_to_root(a), path_to_root(b)
@@ -134,7 +136,7 @@ class OffsetSchedule:
     changes: tuple[ShapeChange, ...] = ()
     _held_chains: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
-    def then(self, change: ShapeChange) -> 'OffsetSchedule':
+    def then(self, change: ShapeChange) -> OffsetSchedule:
         """This schedule followed by ``change``; FormationError if it overlaps or mismatches."""
         end = self.changes[-1].start + self.changes[-1].duration if self.changes else -np.inf
         if change.start < end:
@@ -145,7 +147,7 @@ class OffsetSchedule:
                                  f'expected {np.shape(self.initial)}')
         return OffsetSchedule(self.initial, self.changes + (change,))
 
-    def select(self, rows: list[int]) -> 'OffsetSchedule':
+    def select(self, rows: list[int]) -> OffsetSchedule:
         """The schedule of the agents ``rows`` only (what one agent needs)."""
         return OffsetSchedule(self.initial[rows], tuple(
             ShapeChange(c.start, c.duration, c.offsets[rows]) for c in self.changes))

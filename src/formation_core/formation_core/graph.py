@@ -88,7 +88,7 @@ class Graph:
         weights = np.array([e.weight for e in self.edges], dtype=float)
         return senders, receivers, weights
 
-    def without(self, lost: set[str]) -> 'Graph':
+    def without(self, lost: set[str]) -> Graph:
         """The graph with every edge touching an agent in ``lost`` removed."""
         return Graph(self.agents, tuple(e for e in self.edges
                                         if e.sender not in lost and e.receiver not in lost))
@@ -137,7 +137,7 @@ class Topology:
     graphs: tuple[Graph, ...]
 
     @staticmethod
-    def fixed(graph: Graph) -> 'Topology':
+    def fixed(graph: Graph) -> Topology:
         return Topology((0.0,), (graph,))
 
     @property

@@ -2,10 +2,11 @@
 
 The leader node is the paper's centroid observer: it hears every agent's
 :class:`~formation_core.controller.Sample` of tick k, averages their w into ``w_CM``
-and computes what the leader agent applies at tick k+1 (:mod:`formation_core.tracking`):
-``u_CM = N k sat(w^d - w_CM)`` in the paper modes, the next tick's ``w^d, ẇ^d`` in the
-consensus mode. An agent whose vehicle no longer flies the formation (its sample says so,
-or it went silent) is left out of the centroid by the same rule the agents apply to
+and computes what the leader agent applies at tick k + LEADER_LAG = k + 2
+(:mod:`formation_core.timing`, :mod:`formation_core.tracking`): ``u_CM = N k sat(w^d -
+w_CM)`` in the paper modes, ``w^d, ẇ^d`` of the tick it is applied at in the consensus
+mode. An agent whose vehicle no longer flies the formation (its sample says so, or it
+went silent) is left out of the centroid by the same rule the agents apply to
 their neighbours, and ramps back in (C⁴ weight) when it returns.
 """
 
@@ -110,11 +111,11 @@ class CentroidObserver:
     def output(self, tick: int) -> tuple[CentroidOutput | None, tuple[tuple[str, bool, str], ...]]:
         """The message of ``tick`` (None when no agent flies the formation) and the
         membership changes: (agent, member, why)."""
-        for i, queue in enumerate(self._queued):
+        for row, queue in enumerate(self._queued):
             while queue and queue[0].tick <= tick:
                 sample = queue.popleft()
-                self._held_tick[i] = sample.tick
-                self._w[i], self._rate[i], self._flying[i] = sample.w, sample.rate, sample.flying
+                self._held_tick[row] = sample.tick
+                self._w[row], self._rate[row], self._flying[row] = sample.w, sample.rate, sample.flying
         stale = (self.silence_timeout > 0.0) & ((tick - self.heard_tick) * self.dt > self.silence_timeout)
         now = (self._held_tick != NO_TICK) & self._flying & ~self._silent & ~stale
         changes = []
@@ -142,7 +143,7 @@ class CentroidObserver:
         w = self._w[members] + age[:, None] * self._rate[members]
         count = float(weights.sum())  # N of (77), fractional while an agent ramps back in
         w_cm = (weights[:, None] * w).sum(axis=0) / count
-        sample = self.reference.sample(tick * self.dt)
+        x_d = self.reference.sample(tick * self.dt)
         if self.mode == 'consensus':
             # the pinning reference of the tick the leader agent applies this at
             w_ref, w_ref_rate = centroid_reference(
@@ -150,10 +151,10 @@ class CentroidObserver:
             u_cm = np.zeros(2)
             saturated = False
         else:
-            w_ref, w_ref_rate = centroid_reference(sample, self.lam, self.mode)
+            w_ref, w_ref_rate = centroid_reference(x_d, self.lam, self.mode)
             u_cm = centroid_input(self.mode, w_cm, w_ref, w_ref_rate, count, self.k, self.saturation)
             saturated = bool(np.any(np.abs(w_ref - w_cm) > self.saturation))
-        return CentroidOutput(tick, u_cm, w_cm, w_ref, w_ref_rate, saturated, sample,
+        return CentroidOutput(tick, u_cm, w_cm, w_ref, w_ref_rate, saturated, x_d,
                               len(members)), tuple(changes)
 
 
@@ -164,7 +165,7 @@ def members(agents: tuple[str, ...], leader: str, mode: str) -> tuple[str, ...]:
     return (leader,) if mode == 'consensus' else agents
 
 
-def observer_for(scenario: 'Scenario') -> CentroidObserver | None:
+def observer_for(scenario: Scenario) -> CentroidObserver | None:
     """The leader node's law of a scenario (None without a leader and a reference)."""
     if scenario.leader is None or scenario.reference is None:
         return None

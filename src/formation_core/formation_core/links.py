@@ -22,7 +22,7 @@ from typing import Generic, TypeVar
 
 import numpy as np
 
-from formation_core.errors import require
+from formation_core.errors import Requirements
 
 T = TypeVar('T')
 
@@ -41,11 +41,13 @@ class LinkConfig:
     """[m] the edge exists only within this horizontal distance; None: any distance"""
 
     def __post_init__(self) -> None:
-        require(self.delay >= 0.0, 'delay', f'must be >= 0 (got {self.delay:g})')
-        require(self.jitter >= 0.0, 'jitter', f'must be >= 0 (got {self.jitter:g})')
-        require(0.0 <= self.drop < 1.0, 'drop', f'must be in [0, 1) (got {self.drop:g})')
-        require(self.range is None or self.range > 0.0, 'range',
-                f'must be > 0 or null (got {self.range})')
+        check = Requirements()
+        check(self.delay >= 0.0, 'delay', f'must be >= 0 (got {self.delay:g})')
+        check(self.jitter >= 0.0, 'jitter', f'must be >= 0 (got {self.jitter:g})')
+        check(0.0 <= self.drop < 1.0, 'drop', f'must be in [0, 1) (got {self.drop:g})')
+        check(self.range is None or self.range > 0.0, 'range',
+              f'must be > 0 or null (got {self.range})')
+        check.done()
 
     @property
     def impaired(self) -> bool:

@@ -15,23 +15,27 @@ is tested without processes.
 from __future__ import annotations
 
 from collections.abc import Iterable
+from typing import Generic, TypeVar
 
 import numpy as np
+
+C = TypeVar('C')
+"""a command as the simulator holds it"""
 
 MAX_CATCH_UP = 5
 """Most ticks a paced run may run back to back after falling behind."""
 
 
-class LockstepGate:
+class LockstepGate(Generic[C]):
     """Commands per tick; the current tick is complete when every awaited vehicle's is in."""
 
     def __init__(self, n_vehicles: int) -> None:
         self.n = n_vehicles
-        self._pending: dict[int, dict[int, object]] = {}
+        self._pending: dict[int, dict[int, C]] = {}
         self._since = 0.0
         """wall time [s] at which the current tick started waiting"""
 
-    def offer(self, tick: int, current: int, index: int, command: object) -> bool:
+    def offer(self, tick: int, current: int, index: int, command: C) -> bool:
         """Keep vehicle ``index``'s command for ``tick``; False for a tick already flown."""
         if tick < current:
             return False
@@ -46,7 +50,7 @@ class LockstepGate:
             return False
         return all(i in have for i in np.nonzero(awaited)[0])
 
-    def take(self, current: int) -> dict[int, object]:
+    def take(self, current: int) -> dict[int, C]:
         """The commands of tick ``current`` (vehicle -> command), removed from the gate."""
         return self._pending.pop(current, {})
 

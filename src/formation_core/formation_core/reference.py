@@ -7,9 +7,17 @@ Every reference returns, at time t [s], an array ``(5, 3)``: rows are the positi
 from __future__ import annotations
 
 from dataclasses import dataclass
+
 import numpy as np
 
+from formation_core.errors import Requirements
 from formation_core.smooth import DERIVATIVES, blend, smoothstep
+
+
+def _check_altitude(altitude: float) -> Requirements:
+    check = Requirements()
+    check(altitude > 0.0, 'altitude', f'must be > 0 (got {altitude:g})')
+    return check
 
 
 @dataclass(frozen=True)
@@ -18,6 +26,9 @@ class HoverReference:
 
     position: tuple[float, float]
     altitude: float
+
+    def __post_init__(self) -> None:
+        _check_altitude(self.altitude).done()
 
     def sample(self, t: float) -> np.ndarray:
         out = np.zeros((DERIVATIVES, 3))
@@ -41,6 +52,11 @@ class CircleReference:
     speed: float
     altitude: float
     phase: float = 0.0
+
+    def __post_init__(self) -> None:
+        check = _check_altitude(self.altitude)
+        check(self.radius > 0.0, 'radius', f'must be > 0 (got {self.radius:g})')
+        check.done()
 
     def sample(self, t: float) -> np.ndarray:
         rate = self.speed / self.radius
@@ -71,6 +87,18 @@ class WaypointReference:
 
     points: tuple[tuple[float, float, float], ...]
     durations: tuple[float, ...]
+
+    def __post_init__(self) -> None:
+        check = Requirements()
+        check(len(self.points) >= 2, 'points',
+              f'must be at least 2 [x, y, z] points (got {len(self.points)})')
+        check(len(self.durations) == len(self.points) - 1, 'durations',
+              f'must be {len(self.points) - 1} segment durations (got {len(self.durations)})')
+        for i, point in enumerate(self.points):
+            check(point[2] > 0.0, f'points[{i}][2]', f'altitude must be > 0 (got {point[2]:g})')
+        for i, duration in enumerate(self.durations):
+            check(duration > 0.0, f'durations[{i}]', f'must be > 0 (got {duration:g})')
+        check.done()
 
     def sample(self, t: float) -> np.ndarray:
         out = np.zeros((DERIVATIVES, 3))
@@ -108,6 +136,13 @@ class LissajousReference:
     altitude: float
     phase: tuple[float, float] = (0.0, 0.0)
 
+    def __post_init__(self) -> None:
+        check = _check_altitude(self.altitude)
+        for key in ('amplitude', 'frequency'):
+            values = getattr(self, key)
+            check(min(values) >= 0.0, key, f'must be >= 0 (got {list(values)})')
+        check.done()
+
     def sample(self, t: float) -> np.ndarray:
         out = np.zeros((DERIVATIVES, 3))
         for axis in range(2):
@@ -129,8 +164,8 @@ class LissajousReference:
 class BlendedReference:
     """A switch from ``old`` to ``new`` over ``[start, start + duration]`` [s], C⁴ (smooth.blend)."""
 
-    old: 'Reference'
-    new: 'Reference'
+    old: Reference
+    new: Reference
     start: float
     duration: float
 
@@ -140,4 +175,11 @@ class BlendedReference:
         return blend(self.old.sample(t), self.new.sample(t), t, self.start, self.duration)
 
 
-Reference = HoverReference | CircleReference | WaypointReference | LissajousReference | BlendedReference
+FileReference = HoverReference | CircleReference | WaypointReference | LissajousReference
+"""a reference a scenario file describes (``to_mapping`` writes it back)"""
+Reference = FileReference | BlendedReference
+
+REFERENCE_TYPES: dict[str, type[FileReference]] = {
+    'hover': HoverReference, 'circle': CircleReference, 'waypoints': WaypointReference,
+    'lissajous': LissajousReference}
+"""``type`` of a reference mapping -> its class (the other keys are the class's fields)"""

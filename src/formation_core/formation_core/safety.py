@@ -9,13 +9,12 @@ commands are ignored. ``on_crash`` says whether the run goes on or is aborted.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
-from formation_core.errors import require
+from formation_core.errors import Requirements
 from formation_core.rotation import quat_to_euler
 
 ON_CRASH = ('continue', 'abort')
@@ -40,13 +39,15 @@ class SafetyConfig:
     waiting on a tick; free-running: simulation time); 0: never"""
 
     def __post_init__(self) -> None:
-        require(0.0 < self.max_tilt <= math.pi, 'max_tilt', f'must be in (0, π] (got {self.max_tilt:g})')
-        require(self.max_altitude > self.min_altitude, 'max_altitude',
-                f'must be > min_altitude {self.min_altitude:g} (got {self.max_altitude:g})')
-        require(self.on_crash in ON_CRASH, 'on_crash',
-                f'must be one of {", ".join(ON_CRASH)} (got {self.on_crash!r})')
-        require(self.command_timeout >= 0.0, 'command_timeout',
-                f'must be >= 0 (got {self.command_timeout:g})')
+        check = Requirements()
+        check(0.0 < self.max_tilt <= math.pi, 'max_tilt', f'must be in (0, π] (got {self.max_tilt:g})')
+        check(self.max_altitude > self.min_altitude, 'max_altitude',
+              f'must be > min_altitude {self.min_altitude:g} (got {self.max_altitude:g})')
+        check(self.on_crash in ON_CRASH, 'on_crash',
+              f'must be one of {", ".join(ON_CRASH)} (got {self.on_crash!r})')
+        check(self.command_timeout >= 0.0, 'command_timeout',
+              f'must be >= 0 (got {self.command_timeout:g})')
+        check.done()
 
     @property
     def neighbour_timeout(self) -> float:

@@ -46,7 +46,7 @@ class Simulator:
         self.agents = agents
         self.lockstep, self.rejoin = lockstep, rejoin
         n = len(agents)
-        self.gate = LockstepGate(n)
+        self.gate: LockstepGate[tuple[float, np.ndarray]] = LockstepGate(n)
         self.ledger = CommandLedger(n)
         self.pacer = Pacer(paced)
         self.rejected = np.zeros(n, dtype=np.int64)

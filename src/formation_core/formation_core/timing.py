@@ -10,7 +10,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from formation_core.errors import Requirements
+
 NS_PER_S = 1_000_000_000
+MAX_CONTROL_RATE = 10_000.0
+"""[Hz]"""
+MAX_PHYSICS_RATE = 1e6
+"""[Hz]"""
 
 NEIGHBOUR_LAG = 1
 """Ticks between an agent's sample and the command that uses it: the command of tick k
@@ -41,6 +47,23 @@ class Timing:
     """[Hz]"""
     physics_rate: float = 1000.0
     """[Hz], an integer multiple of control_rate"""
+
+    def __post_init__(self) -> None:
+        check = Requirements()
+        check(self.duration > 0.0, 'duration', f'must be > 0 (got {self.duration:g})')
+        rates = check(0.0 < self.control_rate <= MAX_CONTROL_RATE, 'control_rate',
+                      f'must be in (0, {MAX_CONTROL_RATE:g}] Hz (got {self.control_rate:g})')
+        rates &= check(0.0 < self.physics_rate <= MAX_PHYSICS_RATE, 'physics_rate',
+                       f'must be in (0, {MAX_PHYSICS_RATE:g}] Hz (got {self.physics_rate:g})')
+        if rates:
+            ratio = self.physics_rate / self.control_rate
+            check(ratio > 1.0 - 1e-9 and abs(ratio - round(ratio)) <= 1e-9, 'physics_rate',
+                  f'must be a whole multiple of control_rate {self.control_rate:g} Hz '
+                  f'(got {self.physics_rate:g})')
+            check(abs(NS_PER_S / self.control_rate - round(NS_PER_S / self.control_rate)) <= 1e-6,
+                  'control_rate', f'must give a whole number of nanoseconds per tick '
+                                  f'(got {self.control_rate:g})')
+        check.done()
 
     @property
     def control_period_ns(self) -> int:

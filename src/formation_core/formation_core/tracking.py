@@ -35,7 +35,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from formation_core.errors import require
+from formation_core.errors import Requirements
 from formation_core.smooth import chain
 
 MODES = ('paper', 'paper_feedforward', 'consensus')
@@ -51,8 +51,10 @@ class Tracking:
     """consensus mode: γ, the rate at which every w_i converges to w^d [1/s]"""
 
     def __post_init__(self) -> None:
-        require(self.mode in MODES, 'mode', f'must be one of {", ".join(MODES)} (got {self.mode!r})')
-        require(self.gamma > 0.0, 'gamma', f'must be > 0 (got {self.gamma:g})')
+        check = Requirements()
+        check(self.mode in MODES, 'mode', f'must be one of {", ".join(MODES)} (got {self.mode!r})')
+        check(self.gamma > 0.0, 'gamma', f'must be > 0 (got {self.gamma:g})')
+        check.done()
 
 
 def centroid_reference(sample: np.ndarray, lam: float, mode: str) -> tuple[np.ndarray, np.ndarray]:

@@ -13,8 +13,11 @@ prefixes the culprit with ``parameter``.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Callable, TypeVar
+from functools import partial
+from itertools import pairwise
+from typing import Any, TypeVar
 
 import numpy as np
 import yaml
@@ -73,10 +76,12 @@ class Spec:
     def descriptor(self) -> ParameterDescriptor:
         desc = ParameterDescriptor(name=self.name, type=self.type, description=self.description,
                                    read_only=True)
-        if self.low is not None and self.type == ParameterType.PARAMETER_DOUBLE:
+        if self.low is None or self.high is None:
+            return desc
+        if self.type == ParameterType.PARAMETER_DOUBLE:
             desc.floating_point_range = [FloatingPointRange(from_value=float(self.low),
                                                             to_value=float(self.high), step=0.0)]
-        elif self.low is not None and self.type == ParameterType.PARAMETER_INTEGER:
+        elif self.type == ParameterType.PARAMETER_INTEGER:
             desc.integer_range = [IntegerRange(from_value=int(self.low), to_value=int(self.high),
                                                step=1)]
         return desc
@@ -211,11 +216,13 @@ T = TypeVar('T')
 
 
 def checked(make: Callable[[], T], prefix: str = '') -> T:
-    """``make()``; a ConfigError comes out as ``parameter <prefix><key>: <message>``."""
+    """``make()``; a ConfigError comes out as ``parameter <prefix><key>: <message>`` for
+    each broken rule."""
     try:
         return make()
     except ConfigError as exc:
-        raise ValueError(f'parameter {prefix}{exc.key}: {exc.message}') from None
+        raise ValueError('; '.join(f'parameter {prefix}{key}: {message}'
+                                   for key, message in exc.problems)) from None
 
 
 def names(values: dict[str, Any], key: str) -> tuple[str, ...]:
@@ -228,7 +235,7 @@ def triples(values: dict[str, Any], key: str, n: int) -> list[tuple[float, float
     flat = list(values[key])
     if len(flat) != 3 * n:
         raise ValueError(f'parameter {key}: needs 3 values per agent ({3 * n}), got {len(flat)}')
-    return [tuple(flat[3 * i:3 * i + 3]) for i in range(n)]  # type: ignore[misc]
+    return [(flat[3 * i], flat[3 * i + 1], flat[3 * i + 2]) for i in range(n)]
 
 
 def display_edges(agents: tuple[str, ...], texts: tuple[str, ...]) -> list[tuple[int, int]]:
@@ -294,7 +301,7 @@ def agent_from(values: dict[str, Any], name: str) -> ControllerConfig:
     if len(later) != k * len(times):
         raise ValueError(f'parameter switch_weights: needs {k} values per switch '
                          f'({k * len(times)}), got {len(values["switch_weights"])}')
-    if any(b <= a for a, b in zip(times, times[1:])):
+    if any(b <= a for a, b in pairwise(times)):
         raise ValueError(f'parameter switch_times: must increase (got {times})')
     phases = [weights] + [later[i * k:(i + 1) * k] for i in range(len(times))]
     links = _links(values, k)
@@ -318,12 +325,12 @@ def _links(values: dict[str, Any], k: int) -> list[LinkConfig]:
     columns = [list(values[f'links.{key}']) for key in keys]
     if all(len(c) <= 1 and not any(c) for c in columns):
         return [LinkConfig()] * k
-    for key, column in zip(keys, columns):
+    for key, column in zip(keys, columns, strict=True):
         if len(column) != k:
             raise ValueError(f'parameter links.{key}: needs one value per neighbour ({k}), '
                              f'got {len(column)}')
-    return [checked(lambda d=d, j=j, p=p, r=r: LinkConfig(d, j, p, r or None), 'links.')
-            for d, j, p, r in zip(*columns)]
+    return [checked(partial(LinkConfig, d, j, p, r or None), 'links.')
+            for d, j, p, r in zip(*columns, strict=True)]
 
 
 def _vehicle_values(v: VehicleParams) -> dict[str, Any]:
@@ -363,7 +370,7 @@ def scenario_params(scenario: Scenario, lockstep: bool = True, rate: float = 0.0
     silence = {'silence_timeout': scenario.safety.neighbour_timeout}
     for agent in scenario.agents:
         cfg = controller_config(scenario, (agent,))
-        phases = list(zip(*(e.weights for e in cfg.edges))) if cfg.edges else [()]
+        phases = list(zip(*(e.weights for e in cfg.edges), strict=True)) if cfg.edges else [()]
         out[f'/{agent}/agent'] = {
             **vehicle, **timing, **tracking, **silence, 'seed': scenario.seed, 'agent': agent,
             'neighbours': [e.sender for e in cfg.edges] or [''],

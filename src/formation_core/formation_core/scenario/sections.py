@@ -1,0 +1,212 @@
+"""The sections of a scenario file other than the graph and the reference.
+
+Each ``read_*`` reads one section with a :class:`Checker`: the section's keys and types
+here, its values' bounds in the core dataclass it makes (one home for each rule and each
+default; the dataclass reports the first value out of bounds). A section with problems
+returns the dataclass's default so that the rest of the file is still checked.
+"""
+
+from __future__ import annotations
+
+from dataclasses import MISSING, fields
+from typing import Any
+
+import numpy as np
+
+from formation_core.control import ControlGains
+from formation_core.disturbance import Disturbances, NoiseConfig, WindConfig
+from formation_core.dynamics import VehicleParams
+from formation_core.fleet import InitialState
+from formation_core.formation import FormationError, RelativeOffset, centred, offsets_from_relative
+from formation_core.graph import Topology
+from formation_core.links import LinkConfig
+from formation_core.safety import SafetyConfig
+from formation_core.scenario.checker import Checker, show
+from formation_core.scenario.model import LoggingConfig
+from formation_core.timing import Timing
+from formation_core.tracking import Tracking
+
+
+def keys(cls: type) -> tuple[str, ...]:
+    """The YAML keys of a section read with :meth:`Checker.fields`: the field names."""
+    return tuple(f.name for f in fields(cls))
+
+
+def read_flat(check: Checker, node: Any, path: str, cls: type, extra: tuple[str, ...] = ()) -> Any:
+    """A section whose keys are the fields of ``cls``; ``cls()`` if it has problems."""
+    required = tuple(f.name for f in fields(cls)
+                     if f.default is MISSING and f.default_factory is MISSING)
+    section = check.mapping(node, path, required, tuple(k for k in keys(cls) if k not in required)
+                            + extra)
+    if section is None:
+        return None
+    return check.fields(section, path, cls)
+
+
+def read_tracking(check: Checker, node: Any) -> Tracking:
+    """``tracking``: the tracking law (formation_core.tracking)."""
+    return read_flat(check, node, 'tracking', Tracking) or Tracking()
+
+
+def read_safety(check: Checker, node: Any) -> SafetyConfig:
+    """``safety``: the flight envelope and the command timeout."""
+    return read_flat(check, node, 'safety', SafetyConfig) or SafetyConfig()
+
+
+def read_vehicle(check: Checker, node: Any) -> VehicleParams:
+    """``vehicle``: the quadrotor's physical parameters."""
+    return read_flat(check, node, 'vehicle', VehicleParams) or VehicleParams()
+
+
+def read_logging(check: Checker, node: Any) -> LoggingConfig:
+    """``logging``: how the run's MCAP file is written."""
+    return read_flat(check, node, 'logging', LoggingConfig) or LoggingConfig()
+
+
+def read_timing(check: Checker, node: Any) -> Timing:
+    """``timing``: duration [s], control and physics rates [Hz]."""
+    return read_flat(check, node, 'timing', Timing) or Timing(1.0)
+
+
+def read_disturbances(check: Checker, node: Any) -> Disturbances:
+    """``disturbances``: sensor noise and wind."""
+    section = check.mapping(node, 'disturbances', (), ('noise', 'wind'))
+    if section is None:
+        return Disturbances()
+    noise = read_flat(check, section['noise'], 'disturbances.noise', NoiseConfig) \
+        if 'noise' in section else None
+    wind = read_flat(check, section['wind'], 'disturbances.wind', WindConfig) \
+        if 'wind' in section else None
+    return Disturbances(noise or NoiseConfig(), wind or WindConfig())
+
+
+def read_links(check: Checker, node: Any, topology: Topology) -> dict[tuple[str, str], LinkConfig]:
+    """``links``: the impairment of every edge of every phase; {} when all are ideal."""
+    link_keys = keys(LinkConfig)
+    table = check.mapping(node, 'links', (), link_keys + ('edges',))
+    if table is None:
+        return {}
+    base = check.fields(table, 'links', LinkConfig) or LinkConfig()
+    pairs = {(e.sender, e.receiver) for g in topology.graphs for e in g.edges}
+    out = {pair: base for pair in pairs}
+    overrides = table.get('edges', [])
+    if not isinstance(overrides, list):
+        check.fail('links.edges', f'must be a list of {{from, to, ...}} (got {show(overrides)})')
+        return out
+    for i, item in enumerate(overrides):
+        path = f'links.edges[{i}]'
+        entry = check.mapping(item, path, ('from', 'to'), link_keys)
+        if entry is None or 'from' not in entry or 'to' not in entry:
+            continue
+        pair = (entry['from'], entry['to'])
+        if pair not in pairs:
+            check.fail(path, f'{pair[0]} -> {pair[1]} is not an edge of the graph')
+            continue
+        out[pair] = check.fields(entry, path, LinkConfig, base) or base
+    return out if any(link.impaired for link in out.values()) else {}
+
+
+GAIN_KEYS = {'lambda': 'lam', 'yaw_damping': 'yaw_damping',
+             'disturbance_observer': 'observer_time'}
+"""scenario key -> ControlGains field of the flat gains"""
+
+
+def read_gains(check: Checker, node: Any) -> ControlGains:
+    """``gains``: λ, the altitude law's a1 and a2, the yaw damping (default λ), the
+    centroid term's k and saturation, the disturbance observer's time constant (0: off)."""
+    fallback = ControlGains(1.0, 1.0, 1.0, 1.0, 1.0, 1.0)
+    gains = check.mapping(node, 'gains', ('lambda', 'altitude'),
+                          ('yaw_damping', 'centroid', 'disturbance_observer'))
+    if gains is None:
+        return fallback
+    before = check.count
+    lam = check.number(gains.get('lambda'), 'gains.lambda', 1.0, gt=0.0) if 'lambda' in gains \
+        else 1.0
+    a1 = a2 = 1.0
+    if 'altitude' in gains:
+        altitude = check.mapping(gains['altitude'], 'gains.altitude', ('a1', 'a2'))
+        if altitude is not None:
+            a1 = check.number(altitude.get('a1'), 'gains.altitude.a1', gt=0.0) if 'a1' in altitude else 1.0
+            a2 = check.number(altitude.get('a2'), 'gains.altitude.a2', gt=0.0) if 'a2' in altitude else 1.0
+    yaw = check.number(gains['yaw_damping'], 'gains.yaw_damping', gt=0.0) \
+        if 'yaw_damping' in gains else lam
+    k = saturation = 1.0
+    if 'centroid' in gains:
+        centroid = check.mapping(gains['centroid'], 'gains.centroid', ('k', 'saturation'))
+        if centroid is not None:
+            k = check.number(centroid.get('k'), 'gains.centroid.k', gt=0.0) if 'k' in centroid else 1.0
+            saturation = check.number(centroid.get('saturation'), 'gains.centroid.saturation',
+                                      gt=0.0) if 'saturation' in centroid else 1.0
+    observer = check.number(gains.get('disturbance_observer', 0.0), 'gains.disturbance_observer',
+                            ge=0.0)
+    if check.count > before:
+        return fallback
+    made = check.config('gains', lambda: ControlGains(lam, a1, a2, yaw, k, saturation, observer))
+    return made or fallback
+
+
+def read_initial(check: Checker, node: Any, agents: tuple[str, ...]) -> tuple[InitialState, ...]:
+    """``initial``: every agent's state at t = 0."""
+    table = check.mapping(node, 'initial', agents)
+    if table is None:
+        return ()
+    states: list[InitialState] = []
+    for agent in agents:
+        if agent not in table:
+            continue
+        state = read_flat(check, table[agent], f'initial.{agent}', InitialState)
+        if state is not None:
+            states.append(state)
+    return tuple(states)
+
+
+def read_formation(check: Checker, node: Any, agents: tuple[str, ...]) -> np.ndarray:
+    """``formation``: the centred offsets (N, 2) [m], per agent or from relative offsets."""
+    zeros = np.zeros((len(agents), 2))
+    if not isinstance(node, dict):
+        check.fail('formation', f'must be a mapping with offsets or relative (got {show(node)})')
+        return zeros
+    check.mapping(node, 'formation', (), ('offsets', 'relative'))
+    if ('offsets' in node) == ('relative' in node):
+        check.fail('formation', 'give exactly one of offsets (per agent) or relative (per pair)')
+        return zeros
+    if 'offsets' in node:
+        table = check.mapping(node['offsets'], 'formation.offsets', agents)
+        if table is None:
+            return zeros
+        before = check.count
+        rows = [check.vector(table[a], f'formation.offsets.{a}', 2) for a in agents if a in table]
+        if check.count > before or len(rows) != len(agents):
+            return zeros
+        return centred(np.array(rows))
+    relations = _relations(check, node['relative'], agents)
+    if relations is None or not agents:
+        return zeros
+    try:
+        return offsets_from_relative(agents, relations)
+    except FormationError as exc:
+        check.fail('formation.relative', str(exc))
+        return zeros
+
+
+def _relations(check: Checker, node: Any,
+               agents: tuple[str, ...]) -> tuple[RelativeOffset, ...] | None:
+    if not isinstance(node, list) or not node:
+        check.fail('formation.relative', f'must be a non-empty list of {{a, b, offset}} '
+                                         f'(got {show(node)})')
+        return None
+    before = check.count
+    out: list[RelativeOffset] = []
+    for i, item in enumerate(node):
+        path = f'formation.relative[{i}]'
+        relation = check.mapping(item, path, ('a', 'b', 'offset'))
+        if relation is None or any(k not in relation for k in ('a', 'b', 'offset')):
+            continue
+        a = check.agent(relation['a'], f'{path}.a', agents)
+        b = check.agent(relation['b'], f'{path}.b', agents)
+        offset = check.vector(relation['offset'], f'{path}.offset', 2)
+        if a is not None and a == b:
+            check.fail(path, f'a relation of {a} with itself')
+        elif a is not None and b is not None:
+            out.append(RelativeOffset(a, b, (offset[0], offset[1])))
+    return tuple(out) if check.count == before else None
