@@ -3,7 +3,7 @@ SHELL := /bin/bash
 RUN_DIR ?= runs/$(shell date +%Y%m%d-%H%M%S)
 SCENARIO ?= config/paper_cyclic.yaml
 
-.PHONY: bootstrap fly test bench clean
+.PHONY: bootstrap fly lint test bench clean
 
 bootstrap:
 	@bash scripts/bootstrap.sh
@@ -11,7 +11,13 @@ bootstrap:
 fly: bootstrap
 	@.venv/bin/formation fly $(SCENARIO) --out $(RUN_DIR)
 
-test: bootstrap
+PACKAGES := formation_core formation_ros formation_log formation_tools formation_sim formation_agent formation_leader
+
+lint: bootstrap
+	@bash scripts/in_workspace.sh ruff check src tests bench scripts
+	@bash scripts/in_workspace.sh mypy $(addprefix -p ,$(PACKAGES))
+
+test: lint
 	@bash scripts/in_workspace.sh python -m pytest tests -q $(PYTEST_ARGS)
 
 bench: bootstrap

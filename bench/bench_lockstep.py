@@ -22,7 +22,6 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import emit, process_cpu_seconds  # noqa: E402
 from scenarios import write_ring  # noqa: E402
 
-
 ROLES = (('formation_sim/', 'sim'), ('formation_agent/', 'agents'), ('formation_leader/', 'leader'),
          ('formation_log/', 'recorder'))
 
@@ -111,7 +110,8 @@ def fly(n: int, duration: float, workdir: Path, realtime: bool = False) -> dict:
         for pid, cpu in cpu_last.items():
             used = (cpu - cpu_start[pid]) / ticks * 1e6
             cpu_per_tick[role_of[pid]] = cpu_per_tick.get(role_of[pid], 0.0) + used
-    return {'cpu_per_tick': cpu_per_tick,'rtf': metrics['real_time_factor'], 'p50': metrics['tick_wall_p50_ms'],
+    return {'cpu_per_tick': cpu_per_tick, 'rtf': metrics['real_time_factor'],
+            'p50': metrics['tick_wall_p50_ms'],
             'p99': metrics['tick_wall_p99_ms'], 'ready': ready,
             'rss': max(samples) if samples else None, 'misses': metrics['deadline_misses'],
             'age_p50': metrics['neighbour_age_p50_ms'], 'age_p99': metrics['neighbour_age_p99_ms']}

@@ -4,13 +4,12 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from conftest import CONFIG
 
 from formation_core.controller import FormationController, LeaderInput, controller_config
 from formation_core.engine import Engine
 from formation_core.scenario import load_scenario
 from formation_core.timing import LEADER_LAG
-
-from conftest import CONFIG
 
 
 def _leader_input(record):

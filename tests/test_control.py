@@ -7,13 +7,24 @@ import numpy as np
 import pytest
 import yaml
 
-from formation_core.control import (ControlGains, attitude_state, commands, consensus_variables,
-                                    fixed_offset_chain, linearizing_torque)
+from formation_core.control import (
+    ControlGains,
+    attitude_state,
+    commands,
+    consensus_variables,
+    fixed_offset_chain,
+    linearizing_torque,
+)
 from formation_core.dynamics import VehicleParams, hover_state, state_derivative
 from formation_core.engine import Engine
-from formation_core.rotation import (euler_rate_matrix, euler_rate_matrix_derivative,
-                                     euler_rate_matrix_inverse, euler_to_quat, quat_to_euler)
 from formation_core.fleet import initial_states
+from formation_core.rotation import (
+    euler_rate_matrix,
+    euler_rate_matrix_derivative,
+    euler_rate_matrix_inverse,
+    euler_to_quat,
+    quat_to_euler,
+)
 from formation_core.scenario import parse_scenario
 
 PARAMS = VehicleParams()
@@ -68,7 +79,7 @@ def _chain_closed_loop(laplacian: np.ndarray, lam: float) -> np.ndarray:
         shared = consensus_variables(state, np.zeros((n, 2)), lam, g)
         w = shared.w
         w_term = np.zeros((n, 2))
-        for s, r in zip(senders, receivers):
+        for s, r in zip(senders, receivers, strict=True):
             w_term[r] += adj[r, s] * (w[r] - w[s])
         _, torque = commands(state, -w_term, None, np.zeros(n), np.zeros(n),
                              ControlGains(lam, 0.12, 0.12, 1.0, 0.5, 1.0),

@@ -2,13 +2,12 @@
 which sample a tick uses, when an edge drops, how it comes back."""
 
 import numpy as np
+from conftest import CONFIG
 
 from formation_core.controller import FormationController, Sample, controller_config
 from formation_core.engine import Engine
 from formation_core.scenario import load_scenario
 from formation_core.smooth import RESTORE_RAMP
-
-from conftest import CONFIG
 
 SCENARIO = load_scenario(CONFIG / 'paper_cyclic.yaml')   # uav1 hears uav3
 

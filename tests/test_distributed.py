@@ -8,16 +8,20 @@ import signal
 import subprocess
 import time
 
-import numpy as np
 import pytest
+from conftest import CONFIG
+from ros_helpers import (
+    fresh_domain,
+    processes_mentioning,
+    ros_env,
+    short_scenario,
+    terminate,
+    wait_for_run_start,
+)
 
 from formation_core.formation import formation_errors
 from formation_core.scenario import load_scenario
 from formation_log.reader import read_states
-
-from conftest import CONFIG, ROOT
-from ros_helpers import (fresh_domain, processes_mentioning, ros_env, short_scenario, terminate,
-                         wait_for_run_start)
 
 
 def fly(scenario, out, *extra, timeout=240):

@@ -5,8 +5,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from formation_core.conventions import PITCH_TO_X_SIGN, ROLL_TO_Y_SIGN
-from formation_core.dynamics import (Multirotor, VehicleParams, Wrench, hover_state, rk4_step,
-                                     state_derivative)
+from formation_core.dynamics import Multirotor, VehicleParams, Wrench, hover_state, rk4_step, state_derivative
 from formation_core.rotation import euler_to_quat, quat_to_euler, quat_to_matrix
 
 PARAMS = VehicleParams()

@@ -11,7 +11,6 @@ import subprocess
 
 import pytest
 import yaml
-
 from conftest import CONFIG
 from ros_helpers import fresh_domain
 

@@ -14,11 +14,10 @@ import time
 
 import pytest
 import yaml
-
-from formation_core.scenario import load_scenario
-
 from conftest import CONFIG
 from ros_helpers import fresh_domain, processes_mentioning, terminate, wait_for_run_start
+
+from formation_core.scenario import load_scenario
 
 
 def _ring_with_chords(tmp_path):

@@ -10,7 +10,6 @@ import subprocess
 import time
 
 import pytest
-
 from ros_helpers import fresh_domain, short_scenario, terminate, wait_for
 
 NEAR, FAR = ('10.77.0.1', '10.77.0.2')

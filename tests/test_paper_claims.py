@@ -5,14 +5,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import CONFIG
 from rosbags.highlevel import AnyReader
 
 from formation_core.formation import formation_errors
 from formation_core.rotation import quat_to_euler
 from formation_core.scenario import load_scenario
 from formation_log.reader import read_states
-
-from conftest import CONFIG
 
 
 @pytest.mark.parametrize('name', ['paper_cyclic', 'paper_chain'])

@@ -11,10 +11,17 @@ import sys
 import time
 
 import numpy as np
-from formation_log.reader import read_series, read_states, summarize
+from ros_helpers import (
+    fresh_domain,
+    pids_mentioning,
+    ros_env,
+    short_scenario,
+    terminate,
+    wait_for,
+    wait_for_run_start,
+)
 
-from ros_helpers import (fresh_domain, pids_mentioning, ros_env, short_scenario, terminate,
-                         wait_for, wait_for_run_start)
+from formation_log.reader import read_series, read_states, summarize
 
 
 def test_a_recorder_stalled_for_seconds_mid_flight_still_records_every_tick(tmp_path):

@@ -5,10 +5,9 @@ import subprocess
 
 import pytest
 import yaml
+from conftest import CONFIG
 
 from formation_core.scenario import ScenarioError, load_scenario, parse_scenario
-
-from conftest import CONFIG
 
 
 def mutate(data, path, value):

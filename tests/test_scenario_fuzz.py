@@ -7,12 +7,11 @@ import math
 import re
 
 import yaml
+from conftest import CONFIG
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from formation_core.scenario import Scenario, ScenarioError, parse_scenario
-
-from conftest import CONFIG
 
 SCENARIOS = {name: yaml.safe_load((CONFIG / f'{name}.yaml').read_text())
              for name in ('paper_cyclic', 'paper_chain', 'circle_tracking', 'figure8_ring6')}

@@ -6,17 +6,21 @@ from dataclasses import replace
 import numpy as np
 import pytest
 import yaml
+from conftest import CONFIG
 
 from formation_core.engine import Engine
 from formation_core.formation import FormationError, OffsetSchedule, ShapeChange, formation_errors
-from formation_core.reference import (BlendedReference, CircleReference, HoverReference,
-                                      LissajousReference, WaypointReference)
+from formation_core.reference import (
+    BlendedReference,
+    CircleReference,
+    HoverReference,
+    LissajousReference,
+    WaypointReference,
+)
 from formation_core.rotation import quat_to_euler
 from formation_core.scenario import ScenarioError, load_scenario, parse_scenario
 from formation_core.smooth import blend
 from formation_core.tracking import Tracking
-
-from conftest import CONFIG
 
 STEADY_FROM = 30.0
 """[s] issue 5 measures after the start transient, from t = 30 s"""

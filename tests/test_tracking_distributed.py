@@ -9,6 +9,7 @@ from dataclasses import replace
 
 import numpy as np
 import yaml
+from ros_helpers import fresh_domain, ros_env, short_scenario, terminate, wait_for_run_start
 
 from formation_core.engine import Engine
 from formation_core.formation import OffsetSchedule, ShapeChange
@@ -16,8 +17,6 @@ from formation_core.reference import BlendedReference
 from formation_core.scenario import load_scenario, parse_reference
 from formation_log.reader import deserialize_all
 from formation_tools.analysis import compute_metrics, load_run, shape_schedule
-
-from ros_helpers import fresh_domain, ros_env, short_scenario, terminate, wait_for_run_start
 
 WIDER = {'uav1': [0.8, 0.0], 'uav2': [-0.4, 0.6928203230275509], 'uav3': [-0.4, -0.6928203230275509]}
 CHANGE_AT, CHANGE_FOR = 35.0, 5.0

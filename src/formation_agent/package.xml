@@ -3,7 +3,7 @@
 <package format="3">
   <name>formation_agent</name>
   <version>0.1.0</version>
-  <description>Agent node: one per quadrotor, computes the consensus formation control from its own odometry and the data of its graph neighbours.</description>
+  <description>Agent node: one per quadrotor, computes its consensus formation control from its own odometry and its in-neighbours' consensus topics.</description>
   <maintainer email="dev@formation-robotics.org">formation developers</maintainer>
   <license>Apache-2.0</license>
   <exec_depend>rclpy</exec_depend>
@@ -12,6 +12,8 @@
   <exec_depend>formation_interfaces</exec_depend>
   <exec_depend>nav_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
   <test_depend>python3-pytest</test_depend>
   <export>
     <build_type>ament_python</build_type>

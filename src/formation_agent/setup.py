@@ -14,7 +14,8 @@ setup(
     zip_safe=True,
     maintainer='formation developers',
     maintainer_email='dev@formation-robotics.org',
-    description='Agent node: one per quadrotor, computes the consensus formation control from its own odometry and the data of its graph neighbours.',
+    description=('Agent node: one per quadrotor, computes its consensus formation control from its '
+                 "own odometry and its in-neighbours' consensus topics."),
     license='Apache-2.0',
     entry_points={
         'console_scripts': [

@@ -14,7 +14,8 @@ setup(
     zip_safe=True,
     maintainer='formation developers',
     maintainer_email='dev@formation-robotics.org',
-    description='Leader node: generates the centroid reference and injects the centroid term u_CM into the leader agent.',
+    description=('Leader node: the centroid observer; injects the centroid term u_CM into the '
+                 'leader agent.'),
     license='Apache-2.0',
     entry_points={
         'console_scripts': [

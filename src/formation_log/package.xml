@@ -9,6 +9,11 @@
   <exec_depend>rclpy</exec_depend>
   <exec_depend>formation_ros</exec_depend>
   <exec_depend>python3-mcap</exec_depend>
+  <exec_depend>formation_core</exec_depend>
+  <exec_depend>python3-lz4</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-zstandard</exec_depend>
   <test_depend>python3-pytest</test_depend>
   <export>
     <build_type>ament_python</build_type>

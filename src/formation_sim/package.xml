@@ -3,7 +3,7 @@
 <package format="3">
   <name>formation_sim</name>
   <version>0.1.0</version>
-  <description>Simulator node: integrates the nonlinear 6-DOF dynamics of every vehicle and publishes /clock and odometry.</description>
+  <description>Simulator node: flies the plant (nonlinear 6-DOF dynamics) of every vehicle; publishes /clock and odometry.</description>
   <maintainer email="dev@formation-robotics.org">formation developers</maintainer>
   <license>Apache-2.0</license>
   <exec_depend>rclpy</exec_depend>
@@ -16,6 +16,7 @@
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>visualization_msgs</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
   <test_depend>python3-pytest</test_depend>
   <export>
     <build_type>ament_python</build_type>

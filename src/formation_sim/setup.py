@@ -14,7 +14,8 @@ setup(
     zip_safe=True,
     maintainer='formation developers',
     maintainer_email='dev@formation-robotics.org',
-    description='Simulator node: integrates the nonlinear 6-DOF dynamics of every vehicle and publishes /clock and odometry.',
+    description=('Simulator node: flies the plant (nonlinear 6-DOF dynamics) of every vehicle; '
+                 'publishes /clock and odometry.'),
     license='Apache-2.0',
     entry_points={
         'console_scripts': [

@@ -3,7 +3,7 @@
 <package format="3">
   <name>formation_tools</name>
   <version>0.1.0</version>
-  <description>The formation command: scenario checks, in-process engine, orchestration, analysis, and a ros2 CLI subset.</description>
+  <description>The formation command (check, simulate, fly, analyze, graph, ...) and a ros2 CLI subset.</description>
   <maintainer email="dev@formation-robotics.org">formation developers</maintainer>
   <license>Apache-2.0</license>
   <exec_depend>rclpy</exec_depend>
@@ -13,6 +13,14 @@
   <exec_depend>formation_sim</exec_depend>
   <exec_depend>formation_agent</exec_depend>
   <exec_depend>formation_leader</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>formation_interfaces</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
   <test_depend>python3-pytest</test_depend>
   <export>
     <build_type>ament_python</build_type>

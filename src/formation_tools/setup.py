@@ -14,7 +14,8 @@ setup(
     zip_safe=True,
     maintainer='formation developers',
     maintainer_email='dev@formation-robotics.org',
-    description='The formation command: scenario checks, in-process engine, orchestration, analysis, and a ros2 CLI subset.',
+    description=('The formation command (check, simulate, fly, analyze, graph, ...) and a ros2 CLI '
+                 'subset.'),
     license='Apache-2.0',
     entry_points={
         'console_scripts': [

@@ -1,1 +1,2 @@
-"""Agent node: one per quadrotor, computes the consensus formation control from its own odometry and the data of its graph neighbours."""
+"""Agent node: one per quadrotor, computes its consensus formation control from its own
+odometry and its in-neighbours' consensus topics."""

@@ -1,6 +1,6 @@
 # What the leader node sends the leader agent each tick (formation_core.tracking).
-# header.stamp: the tick whose state broadcast it was computed from; the leader agent
-# applies it at the next tick.
+# header.stamp: the tick k of the agents' consensus samples it was computed from; the
+# leader agent applies it at tick k + 2 (formation_core.timing.LEADER_LAG).
 uint8 MODE_PAPER=0
 uint8 MODE_PAPER_FEEDFORWARD=1
 uint8 MODE_CONSENSUS=2
@@ -14,8 +14,8 @@ float64 u_y
 float64 w_centroid_x
 float64 w_centroid_y
 
-# Reference w^d [m/s^3]: of the stamped tick in the paper modes; of the next tick (the
-# one it is applied at) in MODE_CONSENSUS, where the leader agent is pinned to it.
+# Reference w^d [m/s^3]: of the stamped tick in the paper modes; of the tick it is
+# applied at (stamp + 2 ticks) in MODE_CONSENSUS, where the leader agent is pinned to it.
 float64 w_reference_x
 float64 w_reference_y
 

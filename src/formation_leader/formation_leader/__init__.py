@@ -1,1 +1,1 @@
-"""Leader node: generates the centroid reference and injects the centroid term u_CM into the leader agent."""
+"""Leader node: the centroid observer; injects the centroid term u_CM into the leader agent."""

@@ -11,8 +11,9 @@ process loses at most the open chunk (see :mod:`formation_log.recover`).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, BinaryIO, cast
 
 import yaml
 from mcap.well_known import MessageEncoding, SchemaEncoding
@@ -79,7 +80,7 @@ class RunLogWriter:
                  ros_distro: str = 'jazzy') -> None:
         self.path = Path(path)
         self._file = _FlushingFile(self.path)
-        self._writer = Writer(self._file, chunk_size=chunk_size,
+        self._writer = Writer(cast(BinaryIO, self._file), chunk_size=chunk_size,
                               compression=_COMPRESSION[compression])
         self._writer.start(profile='ros2', library=LIBRARY)
         self._schemas: dict[str, int] = {}
@@ -192,7 +193,7 @@ class RunLogWriter:
             yaml.safe_dump({'rosbag2_bagfile_information': yaml.safe_load(meta)}, sort_keys=False),
             encoding='utf-8')
 
-    def __enter__(self) -> 'RunLogWriter':
+    def __enter__(self) -> RunLogWriter:
         return self
 
     def __exit__(self, *exc: object) -> None:

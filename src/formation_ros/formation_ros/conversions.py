@@ -291,7 +291,7 @@ class VehicleStatesEncoder:
     def encode(self, states: np.ndarray, status: np.ndarray, ns: int) -> bytes:
         out = self._template.stamped(ns)
         buffer = np.frombuffer(out, dtype=np.uint8)
-        for at, columns in zip(self._starts, L.STATE_ARRAYS):
+        for at, columns in zip(self._starts, L.STATE_ARRAYS, strict=True):
             block = np.ascontiguousarray(states[:, columns], dtype='<f8').view(np.uint8).ravel()
             buffer[at:at + len(block)] = block
         buffer[self._status_at:self._status_at + self._n] = np.asarray(status, dtype=np.uint8)

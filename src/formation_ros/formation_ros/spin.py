@@ -30,12 +30,13 @@ import os
 import signal
 import sys
 import time
-from typing import Callable, NoReturn
+from collections.abc import Callable
+from typing import NoReturn
 
 import rclpy
 import rclpy.logging
 from rclpy.duration import Duration
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import Executor, ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
@@ -163,7 +164,7 @@ def _scheduling() -> None:
         os.sched_setscheduler(0, os.SCHED_BATCH, os.sched_param(0))
 
 
-def _drain(executor: EventsExecutor, node: Node) -> None:
+def _drain(executor: Executor, node: Node) -> None:
     """Handle what is still queued (the recorder's last messages), bounded: until a
     slice passes without the node's ``activity`` count changing."""
     activity = getattr(node, 'activity', None)

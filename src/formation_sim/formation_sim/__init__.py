@@ -1,1 +1,2 @@
-"""Simulator node: integrates the nonlinear 6-DOF dynamics of every vehicle and publishes /clock and odometry."""
+"""Simulator node: flies the plant (nonlinear 6-DOF dynamics) of every vehicle; publishes
+/clock and odometry."""

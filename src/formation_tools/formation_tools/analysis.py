@@ -12,14 +12,13 @@ from pathlib import Path
 
 import numpy as np
 
-from formation_core.formation import OffsetSchedule, ShapeChange, formation_errors
 from formation_core.control import consensus_variables, fixed_offset_chain
-from formation_core.rotation import quat_to_euler
-from formation_core.scenario import Scenario, ScenarioError, parse_scenario
 from formation_core.dynamics import POSITION, QUATERNION
 from formation_core.fleet import Status
-from formation_log.reader import (LogError, LogSummary, deserialize_all, read_series, read_states,
-                                  summarize)
+from formation_core.formation import OffsetSchedule, ShapeChange, formation_errors
+from formation_core.rotation import quat_to_euler
+from formation_core.scenario import Scenario, ScenarioError, parse_scenario
+from formation_log.reader import LogError, LogSummary, deserialize_all, read_series, read_states, summarize
 from formation_ros.layouts import WRENCH_THRUST, WRENCH_TORQUE
 
 SETTLE_THRESHOLDS = (0.05, 0.01)
@@ -270,7 +269,7 @@ def compute_metrics(run: RunData, settle_from: float | None = None) -> dict:
     spread = np.ptp(run.consensus_w, axis=1).max(axis=1)
     m.update({'consensus_disagreement_initial': float(spread[0]),
               'consensus_disagreement_final': float(spread[-1])})
-    if run.thrust is not None:
+    if run.thrust is not None and run.torque is not None:
         dt = np.diff(t).mean()
         hover = sc.vehicle.hover_thrust
         # commands missing while an agent was lost are NaN: left out

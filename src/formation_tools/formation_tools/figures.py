@@ -10,8 +10,8 @@ matplotlib.use('Agg')
 import matplotlib.pyplot as plt  # noqa: E402  (after selecting the headless backend)
 import numpy as np  # noqa: E402
 
-from formation_tools.analysis import flying_centroid, formation_error_series  # noqa: E402
 from formation_core.rotation import quat_to_euler  # noqa: E402
+from formation_tools.analysis import flying_centroid, formation_error_series  # noqa: E402
 
 DPI = 150
 
@@ -47,7 +47,7 @@ def trajectories_3d(run, out: Path) -> Path:
     snapshots = _snapshot_times(run.times)
     for k in snapshots:
         for a, b in _edges(run):
-            ax.plot(*zip(pos[k, a], pos[k, b]), color='0.35', lw=0.9, ls='--')
+            ax.plot(*zip(pos[k, a], pos[k, b], strict=True), color='0.35', lw=0.9, ls='--')
     for k in (snapshots[0], snapshots[-1]):
         ax.text(*pos[k].mean(axis=0), f' t = {run.times[k]:.0f} s', fontsize=8, color='0.2')
     ax.scatter([], [], color='0.3', marker='o', label='start')
@@ -75,7 +75,7 @@ def top_view(run, out: Path) -> Path:
         ax.plot(*pos[-1, i, :2], '^', color=colours[i], ms=7)
     for k in _snapshot_times(run.times):
         for a, b in _edges(run):
-            ax.plot(*zip(pos[k, a, :2], pos[k, b, :2]), color='0.35', lw=0.9, ls='--')
+            ax.plot(*zip(pos[k, a, :2], pos[k, b, :2], strict=True), color='0.35', lw=0.9, ls='--')
     centroid = flying_centroid(run)
     ax.plot(centroid[:, 0], centroid[:, 1], color='k', lw=1.0, label='centroid')
     if run.reference is not None:

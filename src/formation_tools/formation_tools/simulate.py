@@ -62,7 +62,7 @@ def simulate(scenario: Scenario, out_dir: Path) -> Path:
         for kind in (topics.STATES, topics.EVENTS, topics.MARKERS, topics.CLOCK):
             add(kind, kind)
         engine = Engine(scenario)
-        if engine.observer is not None:
+        if engine.observer is not None and scenario.leader is not None:
             add(topics.REFERENCE, topics.REFERENCE)
             leader_topic = add(topics.vehicle_topic(scenario.leader, topics.CENTROID_INPUT),
                                topics.CENTROID_INPUT)
@@ -70,8 +70,8 @@ def simulate(scenario: Scenario, out_dir: Path) -> Path:
         cmd = [C.WrenchEncoder(a) for a in agents]
         consensus = C.ConsensusEncoder()
         states = C.VehicleStatesEncoder(agents)
-        edges = sorted({tuple(sorted((scenario.index(e.sender), scenario.index(e.receiver))))
-                        for e in scenario.graph.edges})
+        pairs = ((scenario.index(e.sender), scenario.index(e.receiver)) for e in scenario.graph.edges)
+        edges = sorted({(min(pair), max(pair)) for pair in pairs})
         status = np.full(scenario.n_agents, Status.FLYING, dtype=np.uint8)
         events = [sim_event(0, 'INFO', 'run_started', '', f'{len(agents)} vehicles, simulate')]
         last = 0
@@ -84,10 +84,10 @@ def simulate(scenario: Scenario, out_dir: Path) -> Path:
             events = []
             if k % LOCKSTEP_CLOCK_PERIOD == 0:
                 log.write_message(topics.CLOCK, ClockMsg(clock=C.stamp(ns)), at)
-            for i in np.nonzero(record.status != status)[0]:
-                status[i] = record.status[i]
-                log.write_message(per_vehicle[topics.STATUS][i],
-                                  C.vehicle_status(agents[i], Status(status[i]), ns), at)
+            for changed in np.nonzero(record.status != status)[0]:
+                status[changed] = record.status[changed]
+                log.write_message(per_vehicle[topics.STATUS][changed],
+                                  C.vehicle_status(agents[changed], Status(status[changed]), ns), at)
             log.write(topics.STATES, states.encode(record.states, record.status, ns), at)
             seen = record.sensed
             body = world_to_body(seen[:, QUATERNION], seen[:, VELOCITY])
