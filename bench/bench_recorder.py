@@ -14,7 +14,6 @@ import signal
 import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -30,8 +29,8 @@ from formation_ros.conversions import odometry, wrench
 n, seconds = int(sys.argv[1]), float(sys.argv[2])
 rclpy.init()
 node = rclpy.create_node('load')
-odom = [node.create_publisher(Odometry, f'/uav{i + 1}/odom', qos.STATE) for i in range(n)]
-cmd = [node.create_publisher(WrenchStamped, f'/uav{i + 1}/cmd', qos.STATE) for i in range(n)]
+odom = [node.create_publisher(Odometry, f'/uav{i + 1}/odom', qos.STREAM) for i in range(n)]
+cmd = [node.create_publisher(WrenchStamped, f'/uav{i + 1}/cmd', qos.STREAM) for i in range(n)]
 state = np.zeros(13); state[9] = 1.0
 deadline = time.monotonic() + 30.0
 while time.monotonic() < deadline and not all(p.get_subscription_count() for p in odom + cmd):
@@ -40,7 +39,8 @@ sent = 0; start = time.monotonic(); k = 0
 while time.monotonic() - start < seconds:
     ns = k * 10_000_000
     for i in range(n):
-        odom[i].publish(odometry(f'uav{i + 1}', state, ns)); cmd[i].publish(wrench(f'uav{i + 1}', 0.3, state[10:13], ns))
+        odom[i].publish(odometry(f'uav{i + 1}', state, ns))
+        cmd[i].publish(wrench(f'uav{i + 1}', 0.3, state[10:13], ns))
         sent += 2
     k += 1
     pause = start + k * 0.01 - time.monotonic()

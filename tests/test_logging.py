@@ -6,20 +6,18 @@ import json
 import os
 import signal
 import subprocess
-import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 import yaml
+from conftest import FIXTURES
 from mcap.reader import make_reader
+from ros_helpers import fresh_domain, processes_mentioning, ros_env, short_scenario, terminate, wait_for
 from rosbags.highlevel import AnyReader
 
 from formation_log.definitions import full_definition, msg_text, prefixes
 from formation_log.reader import read_odometry, summarize
-
-from conftest import CONFIG, FIXTURES
-from ros_helpers import fresh_domain, processes_mentioning, ros_env, short_scenario, terminate, wait_for
 
 
 @pytest.fixture(scope='module')
@@ -147,6 +145,25 @@ def test_recorder_leaves_a_readable_file_on_every_exit(tmp_path, sig):
     assert len(recovered) > 50
     lost = int(rec.stdout.split('lost the last ')[1].split()[0])
     assert lost < 4096 * 4  # at most about one (small) chunk
+
+
+def test_recover_refuses_what_it_cannot_recover_and_writes_nothing(tmp_path, flown):
+    text = tmp_path / 'notes.mcap'
+    text.write_text('not a log at all\n')
+    out = subprocess.run(['formation', 'recover', str(text)], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 2 and 'not an MCAP file' in out.stderr and 'Traceback' not in out.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ['notes.mcap']
+    # a finalized log, named by its run directory: complete, nothing written beside it
+    before = sorted(p.name for p in flown.iterdir())
+    out = subprocess.run(['formation', 'recover', str(flown)], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0 and 'is complete' in out.stdout and 'nothing to recover' in out.stdout
+    assert sorted(p.name for p in flown.iterdir()) == before
+    # only the file's head survived: nothing complete in it
+    cut = tmp_path / 'cut.mcap'
+    cut.write_bytes((flown / 'run.mcap').read_bytes()[:200])
+    out = subprocess.run(['formation', 'recover', str(cut)], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 2 and 'nothing written' in out.stderr
+    assert not (tmp_path / 'cut.recovered.mcap').exists()
 
 
 @pytest.mark.parametrize('fixture', sorted(p.name for p in FIXTURES.glob('*.mcap')))

@@ -5,15 +5,14 @@ import json
 import numpy as np
 import pytest
 import yaml
+from conftest import CONFIG
 
+from formation_core.scenario import parse_scenario
 from formation_log.writer import RunLogWriter
 from formation_ros import qos
 from formation_ros.conversions import reference_pose, vehicle_states, wrench
 from formation_tools.analysis import analyze, settling_time
 from formation_tools.run_metadata import run_metadata
-from formation_core.scenario import parse_scenario
-
-from conftest import CONFIG
 
 
 def _two_agent_scenario():
@@ -39,8 +38,8 @@ def test_metrics_of_a_synthetic_run(tmp_path):
         log.add_topic('/formation/states', 'formation_interfaces/msg/VehicleStates', [qos.STREAM])
         for agent in sc.agents:
             log.add_topic(f'/{agent}/cmd', 'geometry_msgs/msg/WrenchStamped', [qos.STREAM])
-        log.add_topic('/formation/reference', 'geometry_msgs/msg/PoseStamped', [qos.LATCHED])
-        for k, t in enumerate(times):
+        log.add_topic('/formation/reference', 'geometry_msgs/msg/PoseStamped', [qos.STREAM])
+        for k in range(len(times)):
             ns = k * 10_000_000
             sa = np.zeros(13)
             sa[0:3] = (1.0 - error[k], 0.0, 1.2)

@@ -12,8 +12,9 @@ import importlib
 import json
 import os
 import re
-from functools import lru_cache
+from functools import cache
 from pathlib import Path
+from typing import Any
 
 PRIMITIVES = frozenset((
     'bool', 'byte', 'char', 'float32', 'float64', 'int8', 'uint8', 'int16', 'uint16',
@@ -41,20 +42,47 @@ def split_type(type_name: str) -> tuple[str, str]:
     raise DefinitionError(f'not a message type name: {type_name!r} (expected pkg/msg/Type)')
 
 
-def _interface_file(package: str, name: str, suffix: str) -> Path:
+def _interface_file(package: str, name: str, suffix: str, kind: str = 'msg') -> Path:
     for prefix in prefixes():
-        candidate = prefix / 'share' / package / 'msg' / f'{name}{suffix}'
+        candidate = prefix / 'share' / package / kind / f'{name}{suffix}'
         if candidate.is_file():
             return candidate
-    raise DefinitionError(f'{package}/msg/{name}{suffix} not found under AMENT_PREFIX_PATH '
+    raise DefinitionError(f'{package}/{kind}/{name}{suffix} not found under AMENT_PREFIX_PATH '
                           '(is the workspace sourced?)')
 
 
-@lru_cache(maxsize=None)
+@cache
 def msg_text(type_name: str) -> str:
     """The ``.msg`` text of a type."""
     package, name = split_type(type_name)
     return _interface_file(package, name, '.msg').read_text(encoding='utf-8')
+
+
+INTERFACE_KINDS = ('msg', 'srv', 'action')
+
+
+def interface_text(identifier: str) -> str:
+    """The installed ``.msg``, ``.srv`` or ``.action`` text of ``pkg/kind/Name``."""
+    parts = identifier.split('/')
+    if len(parts) != 3 or parts[1] not in INTERFACE_KINDS:
+        raise DefinitionError(f"Invalid name '{identifier}'. Expected three parts separated by '/'")
+    package, kind, name = parts
+    try:
+        return _interface_file(package, name, f'.{kind}', kind).read_text(encoding='utf-8')
+    except DefinitionError:
+        raise DefinitionError(f'Unknown interface: {identifier}') from None
+
+
+def field_type(line: str, package: str) -> str | None:
+    """The non-primitive type ``pkg/Type`` of the field a ``.msg`` line declares (None for
+    comments, constants, primitives and separators); ``package`` resolves bare names."""
+    match = _FIELD.match(line.split('#', 1)[0])
+    if not match or match.group(1) in PRIMITIVES or '=' in line.split('#', 1)[0]:
+        return None
+    found = match.group(1)
+    if found == 'Header':
+        return 'std_msgs/Header'
+    return found if '/' in found else f'{package}/{found}'
 
 
 def dependencies(type_name: str) -> list[str]:
@@ -62,21 +90,13 @@ def dependencies(type_name: str) -> list[str]:
     package, _ = split_type(type_name)
     found: list[str] = []
     for line in msg_text(type_name).splitlines():
-        line = line.split('#', 1)[0]
-        match = _FIELD.match(line)
-        if not match or match.group(1) in PRIMITIVES:
-            continue  # not a field (comment, constant) or a primitive field
-        field_type = match.group(1)
-        if field_type == 'Header':
-            field_type = 'std_msgs/Header'
-        elif '/' not in field_type:
-            field_type = f'{package}/{field_type}'
-        if field_type not in found:
-            found.append(field_type)
+        dep = field_type(line, package)
+        if dep is not None and dep not in found:
+            found.append(dep)
     return found
 
 
-@lru_cache(maxsize=None)
+@cache
 def full_definition(type_name: str) -> str:
     """The rosbag2 ``ros2msg`` schema text of ``pkg/msg/Type``."""
     order: list[str] = []
@@ -94,7 +114,7 @@ def full_definition(type_name: str) -> str:
     return '\n'.join(parts)
 
 
-@lru_cache(maxsize=None)
+@cache
 def type_hash(type_name: str) -> str:
     """``RIHS01_<hex>`` of ``pkg/msg/Type`` from its installed ``.json``."""
     package, name = split_type(type_name)
@@ -106,7 +126,7 @@ def type_hash(type_name: str) -> str:
     raise DefinitionError(f'no type hash for {full} in its .json')
 
 
-def message_class(type_name: str) -> type:
+def message_class(type_name: str) -> Any:
     """The Python class of ``pkg/msg/Type`` (ImportError/AttributeError if not installed)."""
     package, kind, name = type_name.split('/')
     return getattr(importlib.import_module(f'{package}.{kind}'), name)

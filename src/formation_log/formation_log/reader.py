@@ -9,9 +9,9 @@ Other types are left to :func:`deserialize_all`.
 from __future__ import annotations
 
 import struct
-from dataclasses import dataclass
+from collections.abc import Iterable
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterable
 
 import lz4.frame
 import numpy as np
@@ -32,6 +32,25 @@ LAYOUTS: dict[str, tuple[int, int]] = {name: (layout.strings, layout.doubles)
 
 class LogError(ValueError):
     """A log that cannot be read, or that holds nothing formation-related."""
+
+
+RUN_LOG = 'run.mcap'
+"""the log's name in a run directory (``formation fly`` and ``formation simulate`` write it)"""
+
+
+def log_path(path: str | Path) -> Path:
+    """The log a user means by ``path``: the file itself, or a run directory's run.mcap
+    (or its only .mcap file). LogError when a directory holds none or several."""
+    path = Path(path)
+    if not path.is_dir():
+        return path
+    if (path / RUN_LOG).is_file():
+        return path / RUN_LOG
+    logs = sorted(path.glob('*.mcap'))
+    if len(logs) == 1:
+        return logs[0]
+    found = ', '.join(p.name for p in logs) if logs else 'none'
+    raise LogError(f'{path}: a directory without {RUN_LOG}; .mcap files in it: {found}')
 
 
 @dataclass(frozen=True)
@@ -68,6 +87,13 @@ class LogSummary:
     library: str
     topics: dict[str, tuple[str, int]]
     metadata: dict[str, dict[str, str]]
+    start: int = 0
+    """[ns] log time of the first message (0 in a log without messages)"""
+    end: int = 0
+    """[ns] log time of the last message"""
+    messages: int = 0
+    encodings: dict[str, str] = field(default_factory=dict)
+    """topic -> message encoding (rosbag2's serialization format, ``cdr``)"""
 
 
 MAGIC = b'\x89MCAP0\r\n'
@@ -108,7 +134,11 @@ def summarize(path: str | Path) -> LogSummary:
         topics = {ch.topic: (summary.schemas[ch.schema_id].name if ch.schema_id in summary.schemas
                              else '', counts.get(cid, 0)) for cid, ch in summary.channels.items()}
         metadata = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
-    return LogSummary(header.profile, header.library, topics, metadata)
+        stats = summary.statistics
+        encodings = {ch.topic: ch.message_encoding for ch in summary.channels.values()}
+    return LogSummary(header.profile, header.library, topics, metadata,
+                      stats.message_start_time if stats else 0, stats.message_end_time if stats else 0,
+                      stats.message_count if stats else 0, encodings)
 
 
 _CHUNK_HEAD = struct.Struct('<QQQI')        # start, end, uncompressed size, crc
@@ -288,7 +318,7 @@ def read_states(path: str | Path) -> StateTrack | None:
                 sec = buffer[data + 4 + np.arange(4)].copy().view('<i4')[:, 0].astype(np.int64)
                 nsec = buffer[data + 8 + np.arange(4)].copy().view('<u4')[:, 0].astype(np.int64)
                 states = np.empty((len(rows), n, STATE_SIZE))
-                for at, columns in zip(starts, layouts.STATE_ARRAYS):
+                for at, columns in zip(starts, layouts.STATE_ARRAYS, strict=True):
                     width = columns.stop - columns.start
                     block = buffer[data + at + np.arange(8 * n * width)].copy().view('<f8')
                     states[:, :, columns] = block.reshape(len(rows), n, width)

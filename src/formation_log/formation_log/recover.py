@@ -3,18 +3,30 @@
 An MCAP file cut off before ``finish()`` (the recorder was SIGKILLed, the disk filled)
 has no summary or footer, and standard readers refuse it. Its complete chunks are
 still there: this reads the records in order until the first incomplete one and writes
-them to a new, finalized file in the same rosbag2 layout.
+them to a new, finalized file in the same rosbag2 layout. A file that is not MCAP, or
+holds no complete record, gives no output file; a complete file needs no recovery
+(:class:`AlreadyComplete`).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import BinaryIO, cast
 
 from mcap.records import Channel, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 
+from formation_log.reader import MAGIC, LogError, log_path, summarize
 from formation_log.writer import RunLogWriter
+
+
+class AlreadyComplete(ValueError):
+    """The file was finalized: every reader reads it as it is."""
+
+    def __init__(self, path: Path, messages: int) -> None:
+        self.path, self.messages = path, messages
+        super().__init__(f'{path} is complete ({messages} messages): nothing to recover')
 
 
 @dataclass(frozen=True)
@@ -49,12 +61,25 @@ class _CountingFile:
 
 
 def recover(source: str | Path, output: str | Path | None = None) -> Recovery:
-    """Copy every complete record of ``source`` into ``output`` (default ``<name>.recovered.mcap``)."""
-    source = Path(source)
+    """Copy every complete record of ``source`` (a file or a run directory) into ``output``
+    (default ``<name>.recovered.mcap``). ValueError, and no output, when there is nothing
+    to recover; :class:`AlreadyComplete` for a finalized file."""
+    source = log_path(source)
     output = Path(output) if output else source.with_suffix('.recovered.mcap')
     if output.resolve() == source.resolve():
         raise ValueError('the recovered file must not overwrite its source')
     total = source.stat().st_size
+    with open(source, 'rb') as head:
+        start = head.read(len(MAGIC))
+    if start != MAGIC:
+        raise ValueError(f'{source}: not an MCAP file (it starts with {start[:8]!r}, not the MCAP '
+                         'magic); nothing written')
+    try:
+        summary = summarize(source)
+    except LogError:
+        pass  # unfinished or damaged: recover it
+    else:
+        raise AlreadyComplete(source, sum(count for _, count in summary.topics.values()))
     stream = _CountingFile(source)
     schemas: dict[int, Schema] = {}
     channels: dict[int, Channel] = {}
@@ -65,7 +90,7 @@ def recover(source: str | Path, output: str | Path | None = None) -> Recovery:
     reason = 'end of file'
     writer = RunLogWriter(output)
     try:
-        records = StreamReader(stream).records
+        records = StreamReader(cast(BinaryIO, stream)).records
         while True:
             try:
                 record = next(records)
@@ -95,4 +120,7 @@ def recover(source: str | Path, output: str | Path | None = None) -> Recovery:
     finally:
         stream.close()
         writer.close()
+    if count == 0:
+        output.unlink(missing_ok=True)
+        raise ValueError(f'{source}: no complete message in it ({reason}); nothing written')
     return Recovery(source, output, count, len(registered), last_good, total, last_time, reason)
