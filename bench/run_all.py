@@ -13,12 +13,14 @@ Figures (one name each; see docs/performance.md):
   realtime_real_time_factor     formation fly --realtime, N agents: achieved pace [x]
   realtime_neighbour_age_p50/_p99  age of the broadcast when an agent used it [ms]
   realtime_deadline_misses      vehicle-ticks stepped without that tick's command
+  ros2_cli_*                    a ros2 call with a cold / warm daemon or none [s]
   tracking_*                    bench_tracking.py (not in make bench: 6 flights of 90 s);
                                 docs/tracking.md
 """
 
 from __future__ import annotations
 
+import argparse
 import json
 import subprocess
 import sys
@@ -33,11 +35,16 @@ BENCHES = [
     ['bench_engine.py'],
     ['bench_load.py'],
     ['bench_recorder.py', '--agents', '16', '--seconds', '20'],
+    ['bench_ros2_cli.py'],
 ]
 
 
 def main(argv: list[str]) -> int:
-    smoke = '--smoke' in argv
+    parser = argparse.ArgumentParser(description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument('--smoke', action='store_true',
+                        help='tiny sizes of every benchmark (checks the harness, figures mean nothing)')
+    smoke = parser.parse_args(argv).smoke
     header = machine_header()
     print('# ' + json.dumps(header))
     rows, failed = [], []
@@ -67,6 +74,7 @@ SMOKE_ARGS = {
     'bench_engine.py': ['--agents', '10,100', '--ticks', '5'],
     'bench_load.py': ['--agents', '3', '--duration', '2'],
     'bench_recorder.py': ['--agents', '2', '--seconds', '1'],
+    'bench_ros2_cli.py': ['--repeats', '1'],
 }
 
 if __name__ == '__main__':

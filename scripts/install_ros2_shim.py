@@ -35,12 +35,12 @@ def main() -> int:
         print(f'[bootstrap] a real ros2cli exists ({real}): not installing the ros2 subset')
         return 0
     shim.write_text(f'''#!/usr/bin/env bash
-{MARKER}: ros2 run / topic / node / param (see docs/ros2-cli.md)
+{MARKER}: run, topic, node, param, service, interface, bag, daemon (see docs/ros2-cli.md)
 if [ -z "${{COLCON_PREFIX_PATH:-}}" ]; then
   set +u
   . "{workspace}/install/setup.bash"
 fi
-exec "{venv}/bin/python" -m formation_tools.ros2cli "$@"
+exec "{venv}/bin/python" -m formation_tools.ros2 "$@"
 ''')
     shim.chmod(0o755)
     print(f'[bootstrap] installed the ros2 CLI subset as {shim}')

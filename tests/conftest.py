@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
@@ -20,3 +21,14 @@ def cyclic_text() -> str:
 @pytest.fixture
 def cyclic_data(cyclic_text: str) -> dict:
     return yaml.safe_load(cyclic_text)
+
+
+@pytest.fixture(scope='session', autouse=True)
+def ros2_daemons(tmp_path_factory):
+    """The ros2 subset's discovery daemons of this session live in its own directory and
+    are all stopped at its end (none outlives `make test`)."""
+    os.environ['FORMATION_ROS2_DAEMON_DIR'] = str(tmp_path_factory.mktemp('ros2-daemons'))
+    os.environ['FORMATION_ROS2_DAEMON_IDLE'] = '300'
+    yield
+    from formation_tools.ros2.daemon import stop_all
+    stop_all()

@@ -30,8 +30,8 @@ from rclpy.node import Node
 from formation_core.controller import FormationController, LeaderInput, Sample
 from formation_core.events import agent_node, edge_event
 from formation_core.fleet import Status
-from formation_core.safety import FIRST_CONTACT
 from formation_core.formation import FormationError, ShapeChange
+from formation_core.safety import FIRST_CONTACT
 from formation_core.timing import LEADER_LAG, Timing
 from formation_interfaces.msg import CentroidInput, ConsensusState, FormationChange
 from formation_ros import conversions as C
@@ -66,19 +66,19 @@ class AgentNode(Node):
         self.shape_sequence = 0
         self.ages = AgeWindow(self.timing.control_dt)
 
-        self.consensus_pub = self.create_publisher(ConsensusState, topics.CONSENSUS, qos.STREAM)
-        self.cmd_pub = self.create_publisher(WrenchStamped, topics.CMD, qos.STREAM)
+        self.consensus_pub = qos.publisher(self, ConsensusState, topics.CONSENSUS, qos.STREAM)
+        self.cmd_pub = qos.publisher(self, WrenchStamped, topics.CMD, qos.STREAM)
         self.consensus_encoder = C.ConsensusEncoder()
         self.wrench_encoder = C.WrenchEncoder(self.name)
         self.reporter = Reporter(self, self.period, tick=lambda: self.next_tick)
-        self.create_subscription(Odometry, topics.ODOM, self.on_odometry, qos.STREAM_IN, raw=True)
-        self.create_subscription(DiagnosticArray, topics.STATUS, self.on_status, qos.STATUS)
+        qos.subscription(self, Odometry, topics.ODOM, self.on_odometry, qos.STREAM_IN, raw=True)
+        qos.subscription(self, DiagnosticArray, topics.STATUS, self.on_status, qos.STATUS)
         for sender in dict.fromkeys(self.controller.senders):
-            self.create_subscription(ConsensusState, topics.vehicle_topic(sender, topics.CONSENSUS),
+            qos.subscription(self, ConsensusState, topics.vehicle_topic(sender, topics.CONSENSUS),
                                      partial(self.on_sample, sender), qos.STREAM_IN, raw=True)
         if self.is_leader:
-            self.create_subscription(CentroidInput, topics.CENTROID_INPUT, self.on_centroid, qos.STREAM_IN)
-        self.create_subscription(FormationChange, topics.SHAPE, self.on_shape, qos.EVENTS)
+            qos.subscription(self, CentroidInput, topics.CENTROID_INPUT, self.on_centroid, qos.STREAM_IN)
+        qos.subscription(self, FormationChange, topics.SHAPE, self.on_shape, qos.EVENTS)
         wall = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(p['health_period'], self.publish_health, clock=wall)
         if self.lockstep and self.wait > 0.0:
@@ -206,8 +206,8 @@ class AgentNode(Node):
         self.last_sent = max(self.last_sent, sample.tick)
 
     def publish_health(self) -> None:
-        self.reporter.health([diagnostic_status(agent_node(self.name).strip('/'), self.name, self.ages.report())],
-                             self.timing.stamp(max(self.next_tick - 1, 0)))
+        status = diagnostic_status(agent_node(self.name).strip('/'), self.name, self.ages.report())
+        self.reporter.health([status], self.timing.stamp(max(self.next_tick - 1, 0)))
 
 
 def main(args: list[str] | None = None) -> None:

@@ -10,8 +10,9 @@ accepted shape changes on ``/formation/shape``.
 
 Lockstep: the message of tick k is computed once every awaited agent's sample of tick k
 is in (an agent that keeps it waiting for ``silence_timeout`` is left out until it is
-heard again); the leader agent applies it at tick k+2 (formation_core.timing.LEADER_LAG). Free-running: each new tick heard
-is answered at once with the newest samples, predicted to that tick.
+heard again); the leader agent applies it at tick k + 2 (formation_core.timing.LEADER_LAG).
+Free-running: each new tick heard is answered at once with the newest samples, predicted
+to that tick.
 
 Mid-flight changes (services, refused with a reason when invalid; the flight goes on):
 ``~/set_reference`` blends to a new reference, ``~/set_formation`` announces a new shape
@@ -88,13 +89,13 @@ class LeaderNode(Node):
         """tick -> samples heard of it (the output is looked at once they may be complete)"""
         self.changes = 0
 
-        self.centroid_pub = self.create_publisher(
+        self.centroid_pub = qos.publisher(self,
             CentroidInput, topics.vehicle_topic(self.leader_agent, topics.CENTROID_INPUT), qos.STREAM)
-        self.reference_pub = self.create_publisher(PoseStamped, topics.REFERENCE, qos.STREAM)
-        self.shape_pub = self.create_publisher(FormationChange, topics.SHAPE, qos.EVENTS)
+        self.reference_pub = qos.publisher(self, PoseStamped, topics.REFERENCE, qos.STREAM)
+        self.shape_pub = qos.publisher(self, FormationChange, topics.SHAPE, qos.EVENTS)
         self.reporter = Reporter(self, self.timing.control_period_ns, tick=lambda: self.next_tick)
         for agent in self.observer.agents:
-            self.create_subscription(ConsensusState, topics.vehicle_topic(agent, topics.CONSENSUS),
+            qos.subscription(self, ConsensusState, topics.vehicle_topic(agent, topics.CONSENSUS),
                                      partial(self.on_sample, agent), qos.STREAM_IN, raw=True)
         self.create_service(SetReference, '~/set_reference', self.on_set_reference)
         self.create_service(SetFormation, '~/set_formation', self.on_set_formation)

@@ -33,6 +33,7 @@ from rclpy.task import Future
 from formation_log.definitions import full_definition, message_class
 from formation_log.writer import BackgroundWriter, RunLogWriter
 from formation_ros import params as P
+from formation_ros import qos
 from formation_ros.exit_codes import DISK_FULL, OK, SAMPLES_LOST
 from formation_ros.spin import run
 
@@ -116,8 +117,8 @@ class RecorderNode(Node):
                     self.get_logger().warning(f'not recording {topic}: type {type_name} is not '
                                               f'installed here ({exc})')
                 continue
-            self.recorded[topic] = self.create_subscription(
-                cls, topic, partial(self.on_message, topic), adapted_qos(offered), raw=True,
+            self.recorded[topic] = qos.subscription(
+                self, cls, topic, partial(self.on_message, topic), adapted_qos(offered), raw=True,
                 event_callbacks=SubscriptionEventCallbacks(message_lost=partial(self.on_lost, topic)))
             self.get_logger().info(f'recording {topic} [{type_name}]')
 

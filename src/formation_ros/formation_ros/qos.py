@@ -21,7 +21,14 @@ keeps enough history that a recorder stalled for seconds loses nothing (the reco
 counts and reports any sample DDS says it will never get).
 """
 
+from collections.abc import Callable
+from typing import Any
+
+from rclpy.node import Node
+from rclpy.publisher import Publisher
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos_overriding_options import QoSOverridingOptions
+from rclpy.subscription import Subscription
 
 STREAM_HISTORY = 1000
 """Samples a stream's publisher keeps. A reader whose process stalls (scheduling, a slow
@@ -61,3 +68,23 @@ EVENTS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
 DISPLAY = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=STREAM_HISTORY,
                      reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 """/tf and markers: what a viewer shows now (deep history for the recorder, as /clock)."""
+
+
+DECLARED = QoSOverridingOptions.with_default_policies()
+"""Every endpoint of the system declares its history, depth and reliability as read-only
+``qos_overrides.<topic>.<publisher|subscription>.<policy>`` parameters (rclpy's QoS
+overrides): rmw cannot report a remote endpoint's history, so ``ros2 topic info -v``
+reads them there, and a launch may override them with ``-p``."""
+
+
+def publisher(node: Node, msg_type: Any, topic: str, profile: QoSProfile) -> Publisher:
+    """``node.create_publisher`` with its QoS declared as parameters (DECLARED)."""
+    return node.create_publisher(msg_type, topic, profile, qos_overriding_options=DECLARED)
+
+
+def subscription(node: Node, msg_type: Any, topic: str, callback: Callable[[Any], None],
+                 profile: QoSProfile, raw: bool = False, **options: Any) -> Subscription:
+    """``node.create_subscription`` with its QoS declared as parameters (DECLARED);
+    ``options`` go to rclpy (``event_callbacks``)."""
+    return node.create_subscription(msg_type, topic, callback, profile, raw=raw,
+                                    qos_overriding_options=DECLARED, **options)

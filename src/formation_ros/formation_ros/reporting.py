@@ -23,8 +23,8 @@ class Reporter:
         self.node = node
         self.period_ns = period_ns
         self.tick = tick
-        self.events = node.create_publisher(EventMsg, topics.EVENTS, qos.EVENTS)
-        self.health_pub = node.create_publisher(DiagnosticArray, topics.HEALTH, qos.EVENTS)
+        self.events = qos.publisher(node, EventMsg, topics.EVENTS, qos.EVENTS)
+        self.health_pub = qos.publisher(node, DiagnosticArray, topics.HEALTH, qos.EVENTS)
 
     def emit(self, e: Event) -> None:
         self.events.publish(C.event(e, self.period_ns))

@@ -60,7 +60,8 @@ class SimNode(Node):
             raise ValueError('parameter agents: no vehicles to simulate')
         initial = [InitialState(*rows) for rows in zip(
             *(P.triples(p, key, n) for key in ('initial_position', 'initial_velocity',
-                                               'initial_euler', 'initial_angular_velocity')))]
+                                               'initial_euler', 'initial_angular_velocity')),
+            strict=True)]
         self.lockstep: bool = p['lockstep']
         rate = p['rate'] if p['rate'] > 0.0 or self.lockstep else 1.0
         self.sim = Simulator(P.plant_from(p), initial_states(initial), self.agents, self.lockstep,
@@ -78,14 +79,14 @@ class SimNode(Node):
         an agent that joins later always finds its vehicle's status latched)"""
 
         self.reporter = Reporter(self, self.timing.control_period_ns, tick=lambda: self.fleet.tick)
-        self.clock_pub = self.create_publisher(ClockMsg, topics.CLOCK, qos.CLOCK)
-        self.marker_pub = self.create_publisher(MarkerArray, topics.MARKERS, qos.DISPLAY)
-        self.states_pub = self.create_publisher(VehicleStates, topics.STATES, qos.STREAM)
-        self.odom_pubs = [self.create_publisher(Odometry, topics.vehicle_topic(a, topics.ODOM),
+        self.clock_pub = qos.publisher(self, ClockMsg, topics.CLOCK, qos.CLOCK)
+        self.marker_pub = qos.publisher(self, MarkerArray, topics.MARKERS, qos.DISPLAY)
+        self.states_pub = qos.publisher(self, VehicleStates, topics.STATES, qos.STREAM)
+        self.odom_pubs = [qos.publisher(self, Odometry, topics.vehicle_topic(a, topics.ODOM),
                                                 qos.STREAM) for a in self.agents]
-        self.status_pubs = [self.create_publisher(DiagnosticArray, topics.vehicle_topic(a, topics.STATUS),
+        self.status_pubs = [qos.publisher(self, DiagnosticArray, topics.vehicle_topic(a, topics.STATUS),
                                                   qos.STATUS) for a in self.agents]
-        self.cmd_subs = [self.create_subscription(WrenchStamped, topics.vehicle_topic(a, topics.CMD),
+        self.cmd_subs = [qos.subscription(self, WrenchStamped, topics.vehicle_topic(a, topics.CMD),
                                                   partial(self.on_command, i), qos.STREAM_IN, raw=True)
                          for i, a in enumerate(self.agents)]
         self.odom_encoders = [C.OdometryEncoder(a) for a in self.agents]

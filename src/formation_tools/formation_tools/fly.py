@@ -385,6 +385,9 @@ def fly(scenario: Scenario, options: FlyOptions) -> int:
     if bad:
         _say('formation fly: failed nodes: ' + ', '.join(c.name for c in bad)
               + f' (logs in {run_dir / "logs"})', file=sys.stderr)
+        for child in bad:
+            for line in processes.last_errors(child.log_path):
+                _say(f'  {child.name}: {line}', file=sys.stderr)
         return 1
     return 0
 

@@ -41,6 +41,15 @@ class Child:
         return self.process.poll() if self.process else None
 
 
+def last_errors(log_path: Path, count: int = 5) -> list[str]:
+    """The last ``count`` ERROR or FATAL lines of a node's log (what a failure summary shows)."""
+    try:
+        lines = log_path.read_text(errors='replace').splitlines()
+    except OSError:
+        return []
+    return [line for line in lines if line.startswith(('[ERROR]', '[FATAL]'))][-count:]
+
+
 def start(child: Child, env: dict[str, str], keep_fds: tuple[int, ...] = ()) -> Child:
     """Start ``child`` in a new session (own process group), output to its log;
     ``keep_fds`` stay open in it (the run's domain lock). Its PARENT_ENV makes a node ask
@@ -68,9 +77,9 @@ def node_of(argv: list[str]) -> str:
 
 
 
-def _signal_group(child: Child, sig: int) -> None:
+def _signal_group(process: subprocess.Popen, sig: int) -> None:
     try:
-        os.killpg(child.process.pid, sig)
+        os.killpg(process.pid, sig)
     except (ProcessLookupError, PermissionError):
         pass
 
@@ -90,25 +99,25 @@ def stop(children: list[Child], grace: float = 3.0, term_grace: float = 1.5) -> 
 
     Returns once every child is reaped and its process group is gone.
     """
-    live = [c for c in children if c.process is not None]
+    live = [(c, c.process) for c in children if c.process is not None]
     for sig, wait in ((signal.SIGINT, grace), (signal.SIGTERM, term_grace), (signal.SIGKILL, 5.0)):
-        pending = [c for c in live if c.process.poll() is None or _group_alive(c.process.pid)]
+        pending = [(c, p) for c, p in live if p.poll() is None or _group_alive(p.pid)]
         if not pending:
             break
-        for child in pending:
-            if child.process.poll() is None:
+        for child, process in pending:
+            if process.poll() is None:
                 if sig == signal.SIGKILL:
                     dump_stacks(child)
                 child.stop_signal = signal.Signals(sig).name
-            _signal_group(child, sig)
+            _signal_group(process, sig)
         deadline = time.monotonic() + wait
-        for child in pending:
+        for _child, process in pending:
             remaining = max(0.0, deadline - time.monotonic())
             try:
-                child.process.wait(timeout=remaining)
+                process.wait(timeout=remaining)
             except subprocess.TimeoutExpired:
                 pass
-    for child in live:
+    for child in children:
         if child.log is not None and not child.log.closed:
             child.log.close()
 

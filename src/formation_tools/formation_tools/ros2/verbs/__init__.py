@@ -1,0 +1,1 @@
+"""One module per verb group; each has ``register(subparsers)``."""

@@ -1,0 +1,249 @@
+"""``ros2 topic list|info|echo|hz|pub``."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from typing import Any
+
+import yaml
+
+from formation_tools.ros2 import api
+from formation_tools.ros2.api import Ros2Error
+
+
+def add_daemon_option(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument('--no-daemon', action='store_true',
+                        help='Do not spawn nor use an already running daemon')
+
+
+def topic_list(args: argparse.Namespace) -> int:
+    with api.graph(args.no_daemon) as view:
+        topics = sorted(view.topics())
+    topics = [(n, t) for n, t in topics if args.include_hidden_topics or api.visible(n)]
+    if args.count_topics:
+        print(len(topics))
+        return 0
+    for name, types in topics:
+        print(f'{name} [{", ".join(types)}]' if args.show_types else name)
+    return 0
+
+
+def topic_info(args: argparse.Namespace) -> int:
+    with api.graph(args.no_daemon) as view:
+        types = dict(view.topics()).get(args.topic_name)
+        if not types:
+            raise Ros2Error(f"Unknown topic '{args.topic_name}'")
+        pubs, subs = view.endpoints(args.topic_name)
+        line_end = '\n\n' if args.verbose else '\n'
+        print(f'Type: {types[0] if len(types) == 1 else types}', end=line_end)
+        for label, endpoints in (('Publisher', pubs), ('Subscription', subs)):
+            print(f'{label} count: {len(endpoints)}', end=line_end)
+            if not args.verbose:
+                continue
+            for endpoint in endpoints:
+                history, depth = (None, None)
+                if endpoint.history == 'UNKNOWN':
+                    history, depth = api.declared_qos(view, endpoint, args.topic_name)
+                print(endpoint.text(history, depth), end=line_end)
+    return 0
+
+
+def _subscription_qos(pubs: list[api.Endpoint]) -> Any:
+    """ros2cli's choice: reliable / transient local when every publisher offers it."""
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    reliable = bool(pubs) and all(p.reliability == 'RELIABLE' for p in pubs)
+    durable = bool(pubs) and all(p.durability == 'TRANSIENT_LOCAL' for p in pubs)
+    return QoSProfile(depth=10,
+                      reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL if durable else DurabilityPolicy.VOLATILE)
+
+
+def topic_echo(args: argparse.Namespace) -> int:
+    from formation_log.definitions import message_class
+    with api.Session() as session:
+        topic_type = session.wait_for_topic(args.topic_name)
+        if topic_type is None:
+            raise Ros2Error(f'Could not determine the type for the passed topic {args.topic_name!r}')
+        cls = message_class(topic_type)
+        if args.field:
+            probe = api.to_plain(cls())
+            for part in args.field.split('.'):
+                if not isinstance(probe, dict) or part not in probe:
+                    raise Ros2Error(f"Invalid field '{args.field}': '{topic_type}' has no field '{part}'")
+                probe = probe[part]
+        pubs = [api.Endpoint.of(i) for i in session.node.get_publishers_info_by_topic(args.topic_name)]
+        received: list[Any] = []
+
+        def on_message(msg: Any) -> None:
+            if args.once and received:
+                return
+            received.append(msg)
+            try:
+                sys.stdout.write(api.echo_text(msg, args.field) + '---\n')
+                sys.stdout.flush()
+            except BrokenPipeError as exc:  # raised in the verb's loop, not in rclpy's
+                session.fail(exc)
+
+        session.node.create_subscription(cls, args.topic_name, on_message, _subscription_qos(pubs))
+        deadline = None if args.timeout is None else time.monotonic() + args.timeout
+        while not (args.once and received):
+            if deadline is not None and time.monotonic() > deadline:
+                raise Ros2Error(f'No message received on {args.topic_name} within {args.timeout:g} s')
+            session.spin(0.1)
+    return 0
+
+
+def topic_hz(args: argparse.Namespace) -> int:
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+    from formation_log.definitions import message_class
+    with api.Session() as session:
+        topic_type = session.wait_for_topic(args.topic_name)
+        if topic_type is None:
+            raise Ros2Error(f"Unknown topic '{args.topic_name}'")
+        arrivals: list[float] = []
+        session.node.create_subscription(
+            message_class(topic_type), args.topic_name, lambda _msg: arrivals.append(time.monotonic()),
+            QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT))
+        next_report = time.monotonic() + 1.0
+        reports = 0
+        while args.count is None or reports < args.count:
+            session.spin(0.05)
+            if time.monotonic() < next_report:
+                continue
+            next_report += 1.0
+            window = arrivals[-args.window:]
+            if len(window) < 2:
+                continue
+            gaps = [b - a for a, b in zip(window, window[1:], strict=False)]
+            mean = sum(gaps) / len(gaps)
+            std = math.sqrt(sum((g - mean) ** 2 for g in gaps) / len(gaps))
+            print(f'average rate: {1.0 / mean:.3f}\n\tmin: {min(gaps):.3f}s max: {max(gaps):.3f}s '
+                  f'std dev: {std:.5f}s window: {len(window)}', flush=True)
+            reports += 1
+    return 0
+
+
+def _publisher_qos(args: argparse.Namespace) -> Any:
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    return QoSProfile(depth=args.qos_depth,
+                      reliability=ReliabilityPolicy[args.qos_reliability.upper()],
+                      durability=DurabilityPolicy[args.qos_durability.upper()])
+
+
+def topic_pub(args: argparse.Namespace) -> int:
+    from formation_log.definitions import message_class
+    try:
+        cls = message_class(args.message_type)
+    except (ImportError, AttributeError, ValueError):
+        raise Ros2Error('The passed message type is invalid') from None
+    values = yaml.safe_load(args.values) if args.values else {}
+    if not isinstance(values, dict):
+        raise Ros2Error('The passed value needs to be a dictionary in YAML format')
+    times = 1 if args.once else args.times
+    wait = args.wait_matching_subscriptions
+    if wait is None:
+        wait = 1 if times else 0
+    with api.Session() as session:
+        publisher = session.node.create_publisher(cls, args.topic_name, _publisher_qos(args))
+        deadline = time.monotonic() + args.max_wait_time_secs
+        if publisher.get_subscription_count() < wait:
+            print(f'Waiting for at least {wait} matching subscription(s)...', flush=True)
+        while publisher.get_subscription_count() < wait:
+            if time.monotonic() > deadline:
+                raise Ros2Error(f'Timed out waiting for subscribers: Expected {wait} subcribers but '
+                                f'only got {publisher.get_subscription_count()} subscribers')
+            session.spin(0.1)
+        print('publisher: beginning loop', flush=True)
+        count = 0
+        period = 1.0 / args.rate
+        next_at = time.monotonic()
+        while not times or count < times:
+            msg = cls()
+            try:
+                api.fill(msg, values, now=session.node.get_clock().now().to_msg())
+            except (ValueError, TypeError, AssertionError) as exc:
+                raise Ros2Error(f'Failed to populate field: {exc}') from None
+            count += 1
+            if args.print and count % args.print == 0:
+                print(f'publishing #{count}: {msg!r}\n', flush=True)
+            publisher.publish(msg)
+            next_at += period
+            while not times or count < times:
+                remaining = next_at - time.monotonic()
+                if remaining <= 0:
+                    break
+                session.spin(min(remaining, 0.1))
+        # let the last message reach the wire (its readers acknowledge it)
+        publisher.wait_for_all_acked(_duration(args.keep_alive))
+    return 0
+
+
+def _duration(seconds: float) -> Any:
+    from rclpy.duration import Duration
+    return Duration(nanoseconds=int(seconds * 1e9))
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    topic = sub.add_parser('topic', help='Various topic related sub-commands')
+    verbs = topic.add_subparsers(dest='verb', metavar='Commands', required=True)
+
+    lst = verbs.add_parser('list', help='Output a list of available topics')
+    lst.add_argument('-t', '--show-types', action='store_true', help='Additionally show the topic type')
+    lst.add_argument('-c', '--count-topics', action='store_true',
+                     help='Only display the number of topics discovered')
+    lst.add_argument('--include-hidden-topics', action='store_true', help='Consider hidden topics as well')
+    add_daemon_option(lst)
+    lst.set_defaults(func=topic_list)
+
+    info = verbs.add_parser('info', help='Print information about a topic')
+    info.add_argument('topic_name', help="Name of the ROS topic to get info (e.g. '/chatter')")
+    info.add_argument('-v', '--verbose', action='store_true',
+                      help='Prints detailed information like the node name, node namespace, topic '
+                           'type, GUID and QoS Profile of the publishers and subscribers')
+    add_daemon_option(info)
+    info.set_defaults(func=topic_info)
+
+    echo = verbs.add_parser('echo', help='Output messages from a topic')
+    echo.add_argument('topic_name', help="Name of the ROS topic to listen to (e.g. '/chatter')")
+    echo.add_argument('message_type', nargs='?', help='Type of the ROS message (ignored: discovered)')
+    echo.add_argument('--once', action='store_true', help='Print the first message received and then exit')
+    echo.add_argument('--field', help='Echo a selected field of a message (e.g. pose.pose.position)')
+    echo.add_argument('--timeout', type=float, help='Give up after this many seconds [s]')
+    echo.set_defaults(func=topic_echo)
+
+    hz = verbs.add_parser('hz', help='Print the average receiving rate to screen')
+    hz.add_argument('topic_name', help="Name of the ROS topic to listen to (e.g. '/chatter')")
+    hz.add_argument('--window', '-w', type=int, default=10000, help='window size, in # of messages')
+    hz.add_argument('--count', type=int, help='stop after this many reports')
+    hz.set_defaults(func=topic_hz)
+
+    pub = verbs.add_parser('pub', help='Publish a message to a topic')
+    pub.add_argument('topic_name', help="Name of the ROS topic to publish to (e.g. '/chatter')")
+    pub.add_argument('message_type', help="Type of the ROS message (e.g. 'std_msgs/msg/String')")
+    pub.add_argument('values', nargs='?', default='{}',
+                     help='Values to fill the message with in YAML format (e.g. "data: Hello World")')
+    pub.add_argument('-r', '--rate', metavar='N', type=float, default=1.0,
+                     help='Publishing rate in Hz (default: 1)')
+    pub.add_argument('-p', '--print', metavar='N', type=int, default=1,
+                     help='Only print every N-th published message (default: 1)')
+    once = pub.add_mutually_exclusive_group()
+    once.add_argument('-1', '--once', action='store_true', help='Publish one message and exit')
+    once.add_argument('-t', '--times', type=int, default=0,
+                      help='Publish this number of times and then exit')
+    pub.add_argument('-w', '--wait-matching-subscriptions', type=int, default=None,
+                     help='Wait until finding the specified number of matching subscriptions '
+                          '(default: 1 with --once or --times, else 0)')
+    pub.add_argument('--max-wait-time-secs', type=float, default=api.GRAPH_LIMIT,
+                     help=f'Longest wait for those subscriptions [s] (default {api.GRAPH_LIMIT:g})')
+    pub.add_argument('--keep-alive', metavar='N', type=float, default=0.1,
+                     help='Keep publishing node alive for N seconds after the last msg (default: 0.1)')
+    pub.add_argument('--qos-depth', type=int, default=1, help='Queue size (default: 1)')
+    pub.add_argument('--qos-reliability', choices=('reliable', 'best_effort'), default='reliable',
+                     help='Reliability (default: reliable)')
+    pub.add_argument('--qos-durability', choices=('volatile', 'transient_local'), default='volatile',
+                     help='Durability (default: volatile)')
+    pub.set_defaults(func=topic_pub)

@@ -1,0 +1,267 @@
+"""The ros2 subset against the shapes of real ros2cli and rosbag2 output: offline verbs on
+installed interfaces and real rosbag2 files, live verbs on a real flight."""
+
+from __future__ import annotations
+
+import os
+import re
+import signal
+import subprocess
+import time
+
+import pytest
+import yaml
+from conftest import FIXTURES
+from mcap.reader import make_reader
+from ros_helpers import fresh_domain, ros_env, short_scenario, terminate, wait_for_run_start
+
+from formation_tools.ros2.verbs.bag import seconds_text
+
+
+def ros2(*args: str, env: dict | None = None, limit: float = 60.0) -> subprocess.CompletedProcess:
+    return subprocess.run(['ros2', *args], env=env, capture_output=True, text=True, timeout=limit)
+
+
+# -- offline ---------------------------------------------------------------------------------
+POSE_STAMPED = """\
+# A Pose with reference coordinate frame and timestamp
+
+std_msgs/Header header
+\tbuiltin_interfaces/Time stamp
+\t\tint32 sec
+\t\tuint32 nanosec
+\tstring frame_id
+Pose pose
+\tPoint position
+\t\tfloat64 x
+\t\tfloat64 y
+\t\tfloat64 z
+\tQuaternion orientation
+\t\tfloat64 x 0
+\t\tfloat64 y 0
+\t\tfloat64 z 0
+\t\tfloat64 w 1
+"""
+
+
+def test_interface_show_expands_nested_types_as_ros2interface():
+    out = ros2('interface', 'show', 'geometry_msgs/msg/PoseStamped')
+    assert out.returncode == 0 and out.stdout == POSE_STAMPED, out.stdout + out.stderr
+    bare = ros2('interface', 'show', 'geometry_msgs/msg/PoseStamped', '--no-comments').stdout
+    assert bare == '\n'.join(POSE_STAMPED.splitlines()[2:]) + '\n'
+    everything = ros2('interface', 'show', 'geometry_msgs/msg/PoseStamped', '--all-comments').stdout
+    assert '\t# Two-integer timestamp that is expressed as seconds and nanoseconds.' in everything
+    srv = ros2('interface', 'show', 'std_srvs/srv/SetBool', '--no-comments').stdout
+    assert srv == 'bool data\n---\nbool success\nstring message\n'
+    missing = ros2('interface', 'show', 'std_msgs/msg/Nope')
+    assert missing.returncode == 1 and 'Traceback' not in missing.stderr and 'Nope' in missing.stderr
+
+
+def _rosbag2_metadata(path) -> dict:
+    """The last rosbag2 metadata record (rosbag2 writes one more at each split and close)."""
+    with open(path, 'rb') as stream:
+        found = [yaml.safe_load(record.metadata['serialized_metadata'])
+                 for record in make_reader(stream).iter_metadata() if record.name == 'rosbag2']
+    assert found, f'{path} has no rosbag2 metadata'
+    return found[-1]
+
+
+def test_bag_info_of_a_real_rosbag2_file_agrees_with_rosbag2s_own_metadata():
+    path = FIXTURES / 'only_topics.mcap'
+    truth = _rosbag2_metadata(path)  # written by real rosbag2 when it closed the file
+    out = ros2('bag', 'info', str(path))
+    assert out.returncode == 0, out.stderr
+    lines = out.stdout.split('\n')
+    assert lines[0] == ''
+    labels = [line[:19] for line in lines[1:10]]
+    assert labels == [f'{x:<19}' for x in ('Files:', 'Bag size:', 'Storage id:', 'ROS Distro:',
+                                            'Duration:', 'Start:', 'End:', 'Messages:',
+                                            'Topic information:')]
+    fields = {line[:19].strip().rstrip(':'): line[19:] for line in lines[1:10]}
+    assert fields['Files'] == 'only_topics.mcap' and fields['Storage id'] == 'mcap'
+    assert fields['ROS Distro'] == truth['ros_distro']
+    assert fields['Messages'] == str(truth['message_count'])
+    assert fields['Duration'] == seconds_text(truth['duration']['nanoseconds']) + 's'
+    start = truth['starting_time']['nanoseconds_since_epoch']
+    assert fields['Start'].endswith(f'({seconds_text(start)})')
+    assert re.fullmatch(r'[A-Z][a-z]{2} [ \d]\d \d{4} \d\d:\d\d:\d\d\.\d{9} \(\d+\.\d{9}\)', fields['Start'])
+    counts = {t['topic_metadata']['name']: t['message_count'] for t in truth['topics_with_message_count']}
+    topic_lines = [lines[9][19:]] + [line[19:] for line in lines[10:] if line.startswith(' ' * 19)]
+    shown = {}
+    for line in topic_lines:
+        match = re.fullmatch(r'Topic: (\S+) \| Type: (\S+) \| Count: (\d+) \| Serialization Format: cdr',
+                             line)
+        assert match, line
+        shown[match.group(1)] = int(match.group(3))
+    assert shown == counts
+    assert 'Service:           0' in lines
+
+
+def test_bag_info_takes_a_run_directory_and_refuses_a_non_log(tmp_path):
+    run = tmp_path / 'run'
+    run.mkdir()
+    (run / 'run.mcap').write_bytes((FIXTURES / 'talker.mcap').read_bytes())
+    by_dir, by_file = ros2('bag', 'info', str(run)), ros2('bag', 'info', str(run / 'run.mcap'))
+    assert by_dir.returncode == 0 and by_dir.stdout == by_file.stdout
+    (tmp_path / 'notes.mcap').write_text('nothing\n')
+    bad = ros2('bag', 'info', str(tmp_path / 'notes.mcap'))
+    assert bad.returncode == 1 and 'not a readable MCAP file' in bad.stderr and 'Traceback' not in bad.stderr
+
+
+# -- live ------------------------------------------------------------------------------------
+@pytest.fixture(scope='module')
+def live(tmp_path_factory):
+    """A free-running flight at real time, long enough for every live test; the ros2 env."""
+    tmp = tmp_path_factory.mktemp('ros2cli')
+    domain = fresh_domain()
+    run_dir = tmp / 'fly'
+    orchestrator = subprocess.Popen(
+        ['formation', 'fly', str(short_scenario(tmp, 600.0)), '--out', str(run_dir), '--rate', '1.0',
+         '--domain', str(domain), '--no-analysis'],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        wait_for_run_start(run_dir)
+        yield ros_env(domain)
+    finally:
+        os.killpg(orchestrator.pid, signal.SIGINT)
+        try:
+            orchestrator.communicate(timeout=60)
+        finally:
+            terminate(orchestrator)
+
+
+NODES = ['/leader', '/recorder', '/sim', '/uav1/agent', '/uav2/agent', '/uav3/agent']
+
+
+def test_node_list_and_info_are_shaped_like_ros2node(live):
+    listed = ros2('node', 'list', env=live)
+    assert listed.returncode == 0 and listed.stdout.splitlines() == NODES, listed.stdout + listed.stderr
+    assert ros2('node', 'list', '-c', env=live).stdout == f'{len(NODES)}\n'
+    assert ros2('daemon', 'status', env=live).stdout == 'The daemon is running\n'
+    hidden = ros2('node', 'list', '-a', env=live).stdout.splitlines()
+    assert any(n.startswith('/_ros2cli_daemon_') for n in hidden)
+    info = ros2('node', 'info', '/uav2/agent', env=live)
+    assert info.returncode == 0, info.stderr
+    lines = info.stdout.split('\n')
+    assert lines[0] == '/uav2/agent'
+    sections = [line for line in lines if line.startswith('  ') and not line.startswith('    ')]
+    assert sections == ['  Subscribers:', '  Publishers:', '  Service Servers:', '  Service Clients:',
+                        '  Action Servers:', '  Action Clients:']
+    subscribers = lines[lines.index('  Subscribers:') + 1:lines.index('  Publishers:')]
+    # paper_cyclic: uav2 hears uav1 only
+    assert '    /uav1/consensus: formation_interfaces/msg/ConsensusState' in subscribers
+    assert not any('/uav3/consensus' in line for line in subscribers)
+    assert all(re.fullmatch(r'    /\S+: \S+/\S+/\S+', line) for line in subscribers)
+    missing = ros2('node', 'info', '/nobody', env=live)
+    assert missing.returncode == 1 and missing.stderr == "Unable to find node '/nobody'\n"
+
+
+ENDPOINT_LINES = ['Node name:', 'Node namespace:', 'Topic type:', 'Topic type hash:', 'Endpoint type:',
+                  'GID:', 'QoS profile:', '  Reliability:', '  History (Depth):', '  Durability:',
+                  '  Lifespan:', '  Deadline:', '  Liveliness:', '  Liveliness lease duration:']
+
+
+def test_topic_info_verbose_is_shaped_like_ros2topic_and_shows_every_depth(live):
+    out = ros2('topic', 'info', '/uav2/consensus', '-v', env=live)
+    assert out.returncode == 0, out.stderr
+    blocks = out.stdout.split('\n\n')
+    assert blocks[0] == 'Type: formation_interfaces/msg/ConsensusState'
+    assert blocks[1] == 'Publisher count: 1'
+    publisher = blocks[2].split('\n')
+    assert [line.split(' ')[0] if not line.startswith('  ') else line.split(':')[0] + ':'
+            for line in publisher] == [x.split(' ')[0] if not x.startswith('  ') else x
+                                       for x in ENDPOINT_LINES]
+    assert 'Node name: agent' in publisher and 'Node namespace: /uav2' in publisher
+    assert '  History (Depth): KEEP_LAST (1000)' in publisher
+    assert blocks[3] == 'Subscription count: 3'  # uav3's agent, the leader, the recorder
+    subscribers = blocks[4:7]
+    names = sorted(next(line for line in b.split('\n') if line.startswith('Node name:')) for b in subscribers)
+    assert names == ['Node name: agent', 'Node name: leader', 'Node name: recorder']
+    depths = sorted(next(line for line in b.split('\n') if 'History' in line) for b in subscribers)
+    assert depths == ['  History (Depth): KEEP_ALL', '  History (Depth): KEEP_LAST (10)',
+                      '  History (Depth): KEEP_LAST (10)']
+    assert blocks[7:] == ['']
+    short = ros2('topic', 'info', '/uav2/consensus', env=live).stdout
+    assert short == 'Type: formation_interfaces/msg/ConsensusState\nPublisher count: 1\nSubscription count: 3\n'
+
+
+def test_param_verbs_are_shaped_like_ros2param(live):
+    every = ros2('param', 'list', env=live)
+    assert every.returncode == 0, every.stderr
+    headers = [line for line in every.stdout.splitlines() if not line.startswith('  ')]
+    # ros2param sorts nodes by name, then namespace
+    assert headers == ['/uav1/agent:', '/uav2/agent:', '/uav3/agent:', '/leader:', '/recorder:', '/sim:']
+    one = ros2('param', 'list', '/uav2/agent', env=live).stdout.splitlines()
+    assert '  neighbours' in one and all(line.startswith('  ') for line in one)
+    assert '  qos_overrides./uav2/cmd.publisher.depth' in one
+    got = ros2('param', 'get', '/uav2/agent', 'neighbours', env=live).stdout
+    assert got == "String values are: ['uav1']\n"
+    assert ros2('param', 'get', '/uav2/agent', 'neighbours', '--hide-type', env=live).stdout == "['uav1']\n"
+    dump = ros2('param', 'dump', '/uav2/agent', env=live)
+    tree = yaml.safe_load(dump.stdout)['/uav2/agent']['ros__parameters']
+    assert tree['neighbours'] == ['uav1'] and isinstance(tree['gains'], dict) and 'lambda' in tree['gains']
+    assert tree['qos_overrides']['/uav2/cmd']['publisher'] == {'depth': 1000, 'history': 'keep_last',
+                                                               'reliability': 'reliable'}
+    assert ros2('param', 'get', '/nobody', 'x', env=live).stderr == 'Node not found\n'
+
+
+def test_service_verbs_are_shaped_like_ros2service(live):
+    listed = ros2('service', 'list', '-t', env=live).stdout.splitlines()
+    assert listed == sorted(listed)
+    assert '/leader/set_reference [formation_interfaces/srv/SetReference]' in listed
+    assert all(re.fullmatch(r'/\S+ \[\S+/srv/\S+\]', line) for line in listed)
+    assert ros2('service', 'list', '-c', env=live).stdout == f'{len(listed)}\n'
+    call = ros2('service', 'call', '/uav1/agent/get_parameters', 'rcl_interfaces/srv/GetParameters',
+                '{names: [agent]}', env=live)
+    assert call.returncode == 0, call.stderr
+    request, response = call.stdout.split('\n\n')[:2]
+    assert request == "requester: making request: rcl_interfaces.srv.GetParameters_Request(names=['agent'])"
+    assert response.startswith('response:\nrcl_interfaces.srv.GetParameters_Response(values=[')
+    assert "string_value='uav1'" in response
+
+
+def test_topic_pub_reaches_topic_echo(live):
+    echo = subprocess.Popen(['ros2', 'topic', 'echo', '/scratch', '--once'], env=live, text=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    try:
+        pub = ros2('topic', 'pub', '/scratch', 'std_msgs/msg/String', '{data: hello}', '--times', '1',
+                   '-w', '1', env=live)
+        out, err = echo.communicate(timeout=60)
+    finally:
+        terminate(echo)
+    assert pub.returncode == 0, pub.stderr
+    printed = pub.stdout.removeprefix('Waiting for at least 1 matching subscription(s)...\n')
+    assert printed == "publisher: beginning loop\npublishing #1: std_msgs.msg.String(data='hello')\n\n"
+    assert echo.returncode == 0 and out == 'data: hello\n---\n', out + err
+
+
+@pytest.mark.parametrize('verb', [['topic', 'echo', '/uav1/odom'], ['topic', 'hz', '/uav1/odom'],
+                                  ['topic', 'pub', '/scratch', 'std_msgs/msg/String', '{data: x}']])
+def test_ctrl_c_ends_a_verb_quietly_with_status_2(live, verb):
+    proc = subprocess.Popen(['ros2', *verb], env=live, text=True, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, start_new_session=True)
+    try:
+        # interrupt once the verb is doing its work: its first output line
+        assert proc.stdout is not None
+        first = proc.stdout.readline()
+        assert first, proc.stderr.read() if proc.stderr else ''
+        os.killpg(proc.pid, signal.SIGINT)
+        _, err = proc.communicate(timeout=30)
+    finally:
+        terminate(proc)
+    assert proc.returncode == 2 and err == '', err
+
+
+def test_daemon_verbs_say_what_ros2cli_says(tmp_path):
+    env = ros_env(fresh_domain())
+    env['FORMATION_ROS2_DAEMON_DIR'] = str(tmp_path)
+    assert ros2('daemon', 'status', env=env).stdout == 'The daemon is not running\n'
+    assert ros2('daemon', 'start', env=env).stdout == 'The daemon has been started\n'
+    assert ros2('daemon', 'start', env=env).stdout == 'The daemon is already running\n'
+    assert ros2('node', 'list', env=env).stdout == ''  # an empty domain
+    assert ros2('daemon', 'stop', env=env).stdout == 'The daemon has been stopped\n'
+    deadline = time.monotonic() + 30
+    while list(tmp_path.glob('*/daemon-*.sock')) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert ros2('daemon', 'status', env=env).stdout == 'The daemon is not running\n'
+    assert ros2('daemon', 'stop', env=env).stdout == 'The daemon is not running\n'
