@@ -11,12 +11,9 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
-
 from formation_core.scenario import Scenario, ScenarioError, load_scenario
-from formation_log.reader import LogError, read_states
-
-EXIT_OK, EXIT_FAILED, EXIT_INVALID = 0, 1, 2
+from formation_log.reader import RUN_LOG, LogError, log_path
+from formation_ros import exit_codes as X
 
 
 def _load(path: str) -> Scenario:
@@ -24,26 +21,15 @@ def _load(path: str) -> Scenario:
 
 
 def cmd_check(args: argparse.Namespace) -> int:
+    from formation_tools.check import check
     scenario = _load(args.scenario)
-    props = scenario.graph.properties()
+    lines, warnings = check(scenario)
     print(f'{args.scenario}: valid scenario {scenario.name!r}')
-    print(f'  agents ({scenario.n_agents}): {", ".join(scenario.agents)}'
-          f'; leader: {scenario.leader or "none"}')
-    print(f'  edges ({len(scenario.graph.edges)}): '
-          + ', '.join(f'{e.sender}->{e.receiver}' + (f' ({e.weight:g})' if e.weight != 1 else '')
-                      for e in scenario.graph.edges))
-    print(f'  strongly connected: {"yes" if props.strongly_connected else "no"}'
-          f'; spanning tree: {"yes" if props.has_spanning_tree else "no"}'
-          f'; balanced: {"yes" if props.balanced else "no"}')
-    eig = ', '.join(f'{e.real:.4g}' + (f'{e.imag:+.4g}j' if abs(e.imag) > 1e-12 else '')
-                    for e in props.eigenvalues)
-    print(f'  Laplacian eigenvalues: {eig}')
-    print(f'  algebraic connectivity: {props.algebraic_connectivity:.4g}')
-    print('  formation offsets [m]: ' + ', '.join(
-        f'{a} ({d[0]:+.3f}, {d[1]:+.3f})' for a, d in zip(scenario.agents, scenario.offsets)))
-    t = scenario.timing
-    print(f'  timing: {t.duration:g} s, control {t.control_rate:g} Hz, physics {t.physics_rate:g} Hz')
-    return EXIT_OK
+    for line in lines:
+        print(f'  {line}')
+    for warning in warnings:
+        print(f'warning: {warning}', file=sys.stderr)
+    return X.OK
 
 
 def report(mcap: Path, out: Path | None = None) -> int:
@@ -55,7 +41,7 @@ def report(mcap: Path, out: Path | None = None) -> int:
     print(metrics_table(metrics))
     if figures:
         print(f'figures: {", ".join(p.name for p in figures)} in {where}')
-    return EXIT_OK
+    return X.OK
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
@@ -64,7 +50,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     out = Path(args.out)
     path = simulate(scenario, out)
     print(f'formation simulate: {scenario.name}: wrote {path}')
-    return report(path) if not args.no_analysis else EXIT_OK
+    return report(path) if not args.no_analysis else X.OK
 
 
 def cmd_fly(args: argparse.Namespace) -> int:
@@ -72,10 +58,10 @@ def cmd_fly(args: argparse.Namespace) -> int:
     scenario = _load(args.scenario)
     if args.rate is not None and args.rate < 0:
         print('formation fly: --rate must be >= 0', file=sys.stderr)
-        return EXIT_INVALID
+        return X.BAD_PARAMETERS
     if args.domain is not None and not 0 <= args.domain <= 232:
         print(f'formation fly: --domain must be 0..232 (got {args.domain})', file=sys.stderr)
-        return EXIT_INVALID
+        return X.BAD_PARAMETERS
     out = Path(args.out) if args.out else Path('runs') / time.strftime('%Y%m%d-%H%M%S')
     options = FlyOptions(out_dir=out, rate=args.rate or 0.0, realtime=args.realtime,
                          domain=args.domain, ready_timeout=args.ready_timeout,
@@ -84,61 +70,41 @@ def cmd_fly(args: argparse.Namespace) -> int:
         code = fly(scenario, options)
     except FlyError as exc:
         print(f'formation fly: {exc}', file=sys.stderr)
-        return EXIT_FAILED
-    mcap = out / 'run.mcap'
+        return X.FAILED
+    mcap = out / RUN_LOG
     # a run that lost a node still flew to the end (on-node-exit continue): analyse it too
-    if mcap.is_file() and code in (EXIT_OK, EXIT_FAILED) and not args.no_analysis:
+    if mcap.is_file() and code in (X.OK, X.FAILED) and not args.no_analysis:
         try:
             report(mcap)
         except LogError as exc:
             print(f'formation fly: the log could not be analysed: {exc}', file=sys.stderr)
-            return EXIT_FAILED
+            return X.FAILED
     if mcap.is_file():
         print(f'results: {out.resolve()}')
     return code
 
 
 def cmd_analyze(args: argparse.Namespace) -> int:
-    return report(Path(args.run), Path(args.out) if args.out else None)
-
-
-def compare_logs(path_a: Path, path_b: Path) -> dict[str, float | int | list[str]]:
-    """Max position difference [m] of the ground truth two logs share (same vehicle, same
-    stamp)."""
-    a, b = read_states(path_a), read_states(path_b)
-    for path, track in ((path_a, a), (path_b, b)):
-        if track is None:
-            raise LogError(f'{path}: no /formation/states (the ground truth runs are compared on)')
-    common = [agent for agent in a.agents if agent in b.agents]
-    if not common:
-        raise LogError(f'{path_a} and {path_b} share no vehicle')
-    stamps, ia, ib = np.intersect1d(a.stamps, b.stamps, return_indices=True)
-    ca = [a.agents.index(v) for v in common]
-    cb = [b.agents.index(v) for v in common]
-    worst = 0.0
-    if len(stamps):
-        diff = np.linalg.norm(a.states[ia][:, ca, :3] - b.states[ib][:, cb, :3], axis=2)
-        worst = float(diff.max())
-    return {'max_position_difference_m': worst, 'samples': int(len(stamps)) * len(common),
-            'topics': common, 'only_in_a': [v for v in a.agents if v not in b.agents],
-            'only_in_b': [v for v in b.agents if v not in a.agents],
-            'unmatched_samples': (len(a.stamps) + len(b.stamps) - 2 * len(stamps)) * len(common)}
+    return report(log_path(args.run), Path(args.out) if args.out else None)
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
-    result = compare_logs(Path(args.run_a), Path(args.run_b))
-    print(f'compared {result["samples"]} vehicle states of {len(result["topics"])} vehicles')
-    print(f'max position difference: {result["max_position_difference_m"]:.3e} m')
-    for key in ('only_in_a', 'only_in_b'):
-        if result[key]:
-            print(f'{key.replace("_", " ")}: {", ".join(result[key])}')
-    if result['unmatched_samples']:
-        print(f'samples with no counterpart: {result["unmatched_samples"]}')
-    if args.tolerance is not None and (result['max_position_difference_m'] > args.tolerance
-                                       or result['unmatched_samples']):
+    from formation_tools.compare import compare_logs
+    result = compare_logs(args.run_a, args.run_b)
+    print(f'compared {result.samples} vehicle states of {len(result.agents)} vehicles')
+    print(f'max position difference: {result.max_position_difference:.3e} m')
+    if result.unmatched_samples:
+        print(f'samples with no counterpart: {result.unmatched_samples}')
+    problems = result.problems()
+    for problem in problems:
+        print(f'formation compare: not comparable: {problem}', file=sys.stderr)
+    if problems:
+        return X.FAILED
+    if args.tolerance is not None and (result.max_position_difference > args.tolerance
+                                       or result.unmatched_samples):
         print(f'DIFFERENT: beyond the tolerance {args.tolerance:g} m or not the same samples')
-        return EXIT_FAILED
-    return EXIT_OK
+        return X.FAILED
+    return X.OK
 
 
 def cmd_params(args: argparse.Namespace) -> int:
@@ -153,7 +119,7 @@ def cmd_params(args: argparse.Namespace) -> int:
               '-p use_sim_time:=true)')
     else:
         sys.stdout.write(text)
-    return EXIT_OK
+    return X.OK
 
 
 def cmd_graph(args: argparse.Namespace) -> int:
@@ -167,38 +133,41 @@ def cmd_graph(args: argparse.Namespace) -> int:
         if not env:
             print('formation graph: no domain: give a run directory of a running flight, '
                   '--domain N, or set ROS_DOMAIN_ID', file=sys.stderr)
-            return EXIT_INVALID
+            return X.BAD_PARAMETERS
         domain = int(env)
     try:
         links = read_links(scenario, domain, args.timeout)
     except RuntimeError as exc:
         print(f'formation graph: {exc}', file=sys.stderr)
-        return EXIT_FAILED
+        return X.FAILED
     print(f'ROS_DOMAIN_ID={domain}: the live graph of {scenario.name}')
     print(report(links))
     bad = [link.node for link in links if not link.ok]
     if bad:
         print(f'formation graph: the running system differs from the scenario at {", ".join(bad)}',
               file=sys.stderr)
-        return EXIT_FAILED
+        return X.FAILED
     print('the running system has exactly the scenario\'s communication graph')
-    return EXIT_OK
+    return X.OK
 
 
 def cmd_recover(args: argparse.Namespace) -> int:
-    from formation_log.recover import recover
+    from formation_log.recover import AlreadyComplete, recover
     try:
         result = recover(args.run, args.out)
+    except AlreadyComplete as exc:
+        print(f'formation recover: {exc}')
+        return X.OK
     except ValueError as exc:
         print(f'formation recover: {exc}', file=sys.stderr)
-        return EXIT_INVALID
+        return X.BAD_PARAMETERS
     print(f'formation recover: {result.messages} messages on {result.topics} topics '
           f'written to {result.output}')
     print(f'  read {result.bytes_read} of {result.bytes_total} bytes; '
           f'lost the last {result.bytes_lost} bytes ({result.stopped_because})')
     if result.last_log_time_ns is not None:
         print(f'  last message recovered at log time {result.last_log_time_ns * 1e-9:.3f} s')
-    return EXIT_OK if result.messages else EXIT_FAILED
+    return X.OK
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -234,12 +203,12 @@ def build_parser() -> argparse.ArgumentParser:
     fl.set_defaults(func=cmd_fly)
 
     rec = sub.add_parser('recover', help='finalize what an unfinished (killed) MCAP file holds')
-    rec.add_argument('run', help='the unfinished MCAP file')
+    rec.add_argument('run', help='the unfinished MCAP file, or its run directory')
     rec.add_argument('--out', help='recovered file (default: <name>.recovered.mcap)')
     rec.set_defaults(func=cmd_recover)
 
     an = sub.add_parser('analyze', help='metrics.json, figures and a table of a run.mcap')
-    an.add_argument('run', help='a rosbag2-layout MCAP file')
+    an.add_argument('run', help='a run directory or a rosbag2-layout MCAP file')
     an.add_argument('--out', help='output directory (default: beside the file)')
     an.set_defaults(func=cmd_analyze)
 
@@ -259,8 +228,8 @@ def build_parser() -> argparse.ArgumentParser:
     prm.set_defaults(func=cmd_params)
 
     cmp_ = sub.add_parser('compare', help='max trajectory difference of two logs')
-    cmp_.add_argument('run_a', help='first run.mcap')
-    cmp_.add_argument('run_b', help='second run.mcap')
+    cmp_.add_argument('run_a', help='first run (a run directory or its run.mcap)')
+    cmp_.add_argument('run_b', help='second run (a run directory or its run.mcap)')
     cmp_.add_argument('--tolerance', type=float, help='exit 1 when the difference exceeds it [m]')
     cmp_.set_defaults(func=cmd_compare)
     return parser
@@ -273,17 +242,17 @@ def main(argv: list[str] | None = None) -> int:
         return args.func(args)
     except ScenarioError as exc:
         print(exc, file=sys.stderr)
-        return EXIT_INVALID
+        return X.BAD_PARAMETERS
     except LogError as exc:
         print(f'formation {args.command}: {exc}', file=sys.stderr)
-        return EXIT_INVALID
+        return X.BAD_PARAMETERS
     except OSError as exc:
         print(f'formation {args.command}: {exc.strerror or exc}: {exc.filename or ""}',
               file=sys.stderr)
-        return EXIT_FAILED
+        return X.FAILED
     except KeyboardInterrupt:
         print(f'formation {args.command}: interrupted', file=sys.stderr)
-        return 130
+        return X.INTERRUPTED
 
 
 def entry() -> None:

@@ -1,0 +1,172 @@
+"""The closed loop as the control rate samples it: can these gains be flown at this rate?
+
+The laws are designed in continuous time; the nodes apply each command over one control
+period T (zero-order hold). Near hover every horizontal axis of agent i is the chain
+``e⁽⁴⁾ = v`` (``e = p − d_i``, ``ë = g β``, ``e⁽³⁾ = g β̇``, :mod:`formation_core.control`)
+with ``v = −Σ_j a_ij (w_i − w_j) − 3λ e⁽³⁾ − 3λ² ë − λ³ ė`` and
+``w = (d/dt + λ)³ e``. Sampled, the chain is ``x_{k+1} = A x_k + B v_k`` (A, B: the chain's
+exact ZOH discretisation), and in the Laplacian's eigen-coordinates each eigenvalue μ
+gives one 4 × 4 loop ``A + B K(μ)``. Altitude (20) and yaw (57) are sampled the same way.
+
+Model choices (docs/timing.md): a neighbour's sample is one period old but predicted to
+the present with its rate, exact in this model, so the coupling is taken as current; the
+centroid term (77) is bounded by its saturation and left out; torque limits and the
+small-angle model are not in the loop, which is why :func:`sampled_loop` also runs the
+sampled linear loop from the scenario's initial states and reports the tilt and torque it
+asks for: far beyond ``max_tilt`` or the torque limit, the real vehicle does not follow
+the linear loop (λ = 50 at 100 Hz is stable here, but from the paper's initial states it
+asks for 183° of tilt and 42 times the torque limit, and every vehicle crashes in 0.06 s).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from formation_core.conventions import GRAVITY
+
+AGREEMENT = 1e-9
+"""|z − 1| below which an eigenvalue is the agreement mode (a common offset is free)"""
+GERSHGORIN_SAMPLES = 24
+"""points per Gershgorin circle standing in for an uncomputed spectrum"""
+TRANSIENT_LIMIT = 3000
+"""most ticks of the initial transient simulated for the peak tilt and torque"""
+
+
+def _zoh_chain(order: int, period: float) -> tuple[np.ndarray, np.ndarray]:
+    """Exact ZOH discretisation of an ``order``-integrator chain: (A, B)."""
+    a = np.zeros((order, order))
+    b = np.zeros(order)
+    for row in range(order):
+        for col in range(row, order):
+            a[row, col] = period ** (col - row) / math.factorial(col - row)
+        b[row] = period ** (order - row) / math.factorial(order - row)
+    return a, b
+
+
+def chain_gain(lam: float, mu: complex) -> np.ndarray:
+    """K(μ) on ``(e, ė, ë, e⁽³⁾)``: ``v = K x`` for one Laplacian eigenvalue μ."""
+    return -np.array([mu * lam ** 3, lam ** 3 + 3 * mu * lam ** 2, 3 * lam ** 2 + 3 * mu * lam,
+                      3 * lam + mu], dtype=complex)
+
+
+def _radius(a: np.ndarray, b: np.ndarray, k: np.ndarray, free_modes: int) -> float:
+    """Largest |z| of ``A + B K`` once ``free_modes`` eigenvalues at 1 are set aside."""
+    z = np.linalg.eigvals(a + np.outer(b, k))
+    order = np.argsort(np.abs(z - 1.0))
+    kept = [z[i] for n, i in enumerate(order) if not (n < free_modes and abs(z[i] - 1.0) < AGREEMENT)]
+    return float(max(abs(v) for v in kept)) if kept else 0.0
+
+
+def horizontal_radius(lam: float, mus: np.ndarray, period: float) -> tuple[float, complex]:
+    """(largest |z| over the Laplacian eigenvalues ``mus``, the μ where it is)."""
+    a, b = _zoh_chain(4, period)
+    worst, where = 0.0, complex(0.0)
+    for mu in mus:
+        r = _radius(a, b, chain_gain(lam, complex(mu)), 1 if abs(mu) < AGREEMENT else 0)
+        if r > worst:
+            worst, where = r, complex(mu)
+    return worst, where
+
+
+def altitude_radius(a1: float, a2: float, mass: float, period: float) -> float:
+    """Largest |z| of the sampled altitude law (20): ``z̈ = −(a1 ż + a2 (z − z^d)) / m``."""
+    a, b = _zoh_chain(2, period)
+    return _radius(a, b, -np.array([a2, a1]) / mass, 1 if a2 == 0 else 0)
+
+
+def yaw_radius(damping: float, mus: np.ndarray, period: float) -> float:
+    """Largest |z| of the sampled yaw consensus (57) over the Laplacian eigenvalues."""
+    a, b = _zoh_chain(2, period)
+    return max(_radius(a, b, -np.array([mu, mu + damping], dtype=complex),
+                       1 if abs(mu) < AGREEMENT else 0) for mu in mus)
+
+
+def gershgorin_points(in_degrees: np.ndarray) -> np.ndarray:
+    """Points on the circles ``|μ − d| = d`` of the in-degrees: where a Laplacian's
+    eigenvalues lie, for graphs too large to compute them."""
+    degrees = np.unique(np.round(in_degrees, 12))
+    phases = np.exp(2j * np.pi * np.arange(GERSHGORIN_SAMPLES) / GERSHGORIN_SAMPLES)
+    return np.concatenate([[0.0]] + [d + d * phases for d in degrees if d > 0])
+
+
+@dataclass(frozen=True)
+class SampledLoop:
+    """What :func:`sampled_loop` found; ``radius`` ≥ 1 means the sampled loop diverges."""
+
+    horizontal: float
+    """largest |z| of the horizontal consensus loop (the agreement mode set aside)"""
+    worst_eigenvalue: complex
+    """the Laplacian eigenvalue μ where ``horizontal`` is"""
+    altitude: float
+    yaw: float
+    spectrum_exact: bool
+    """False: μ sampled on the Gershgorin circles (the spectrum was not computed)"""
+    peak_tilt: float
+    """[rad] largest |roll| or |pitch| the sampled linear loop asks for from the initial states"""
+    peak_torque_ratio: float
+    """largest torque it asks for, as a multiple of the vehicle's limit"""
+
+    @property
+    def radius(self) -> float:
+        return max(self.horizontal, self.altitude, self.yaw)
+
+
+def _peak_transient(scenario, period: float) -> tuple[float, float]:
+    """(peak tilt [rad], peak torque / limit) of the sampled linear horizontal loop from
+    the scenario's initial states, on its first graph, over the initial transient."""
+    lam = scenario.gains.lam
+    graph = scenario.phases.graphs[0]
+    senders, receivers, weights = graph.edge_arrays()
+    n = scenario.n_agents
+    a, b = _zoh_chain(4, period)
+    vehicle = scenario.vehicle
+    ticks = int(min(TRANSIENT_LIMIT, max(2.0, 10.0 / lam) / period, scenario.timing.duration / period + 1))
+    tilt, torque = 0.0, 0.0
+    # axis x: ẍ = g θ (pitch, inertia[1]); axis y: ÿ = −g φ (roll, inertia[0])
+    for axis, attitude_index in ((0, 1), (1, 0)):
+        sign = 1.0 if axis == 0 else -1.0
+        x = np.zeros((n, 4))
+        for i, state in enumerate(scenario.initial):
+            x[i, 0] = state.position[axis] - scenario.offsets[i][axis]
+            x[i, 1] = state.velocity[axis]
+            x[i, 2] = sign * GRAVITY * state.euler[attitude_index]
+            x[i, 3] = sign * GRAVITY * state.angular_velocity[attitude_index]
+        limit = vehicle.max_torque[attitude_index] / vehicle.inertia[attitude_index]
+        for _ in range(ticks):
+            w = x[:, 3] + 3 * lam * x[:, 2] + 3 * lam ** 2 * x[:, 1] + lam ** 3 * x[:, 0]
+            coupling = np.bincount(receivers, weights * (w[receivers] - w[senders]), n) if n else w
+            v = -coupling - 3 * lam * x[:, 3] - 3 * lam ** 2 * x[:, 2] - lam ** 3 * x[:, 1]
+            tilt = max(tilt, float(np.max(np.abs(x[:, 2]))) / GRAVITY)
+            torque = max(torque, float(np.max(np.abs(v))) / GRAVITY / limit)
+            x = x @ a.T + np.outer(v, b)
+            if not np.all(np.isfinite(x)) or tilt > 1e6:
+                return math.inf, math.inf
+    return tilt, torque
+
+
+def sampled_loop(scenario) -> SampledLoop:
+    """The sampled closed loop of a scenario (every graph of its schedule) at its control
+    rate; see the module docstring for the model."""
+    period = scenario.timing.control_dt
+    gains = scenario.gains
+    mus_all: list[np.ndarray] = []
+    exact = True
+    for graph in scenario.phases.graphs:
+        props = graph.properties()
+        if props.eigenvalues or not graph.agents:
+            mus_all.append(np.array(props.eigenvalues, dtype=complex))
+        else:
+            exact = False
+            _, receivers, weights = graph.edge_arrays()
+            mus_all.append(gershgorin_points(np.bincount(receivers, weights, len(graph.agents))))
+    mus = np.unique(np.round(np.concatenate(mus_all), 9)) if mus_all else np.zeros(1)
+    horizontal, worst = horizontal_radius(gains.lam, mus, period)
+    tilt, torque = _peak_transient(scenario, period)
+    return SampledLoop(horizontal=horizontal, worst_eigenvalue=worst,
+                       altitude=altitude_radius(gains.altitude_a1, gains.altitude_a2,
+                                                scenario.vehicle.mass, period),
+                       yaw=yaw_radius(gains.yaw_damping, mus, period), spectrum_exact=exact,
+                       peak_tilt=tilt, peak_torque_ratio=torque)
