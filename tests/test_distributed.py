@@ -88,46 +88,73 @@ def test_fly_rejects_an_invalid_scenario_before_starting_anything(tmp_path):
     assert not (tmp_path / 'run').exists()
 
 
-def test_nodes_started_by_hand_with_a_params_file_join_and_fly(tmp_path):
-    """The params file of a scenario starts each node by hand; the late agent joins the
-    running graph (the simulator waits for it) and the flight completes as in process."""
+def _hand_start_commands() -> list[list[str]]:
+    """The ``ros2 run`` lines of docs/hand-start.md, as argument lists."""
+    text = (CONFIG.parent / 'docs' / 'hand-start.md').read_text()
+    return [line.split() for line in text.splitlines() if line.startswith('ros2 run ')]
+
+
+def test_nodes_started_by_hand_from_the_docs_fly_and_analyse_like_formation_fly(tmp_path):
+    """Every node started by hand with the commands of docs/hand-start.md; the last agent
+    only once the others are in the graph: the simulator waits for it (observed: no
+    run_started before), the flight equals the engine and its log analyses."""
     scenario = short_scenario(tmp_path, 3.0)
-    params = tmp_path / 'params.yaml'
-    assert subprocess.run(['formation', 'params', str(scenario), '--out', str(params)],
-                          capture_output=True, timeout=60).returncode == 0
+    run_dir = tmp_path / 'run'
+    run_dir.mkdir()
+    params = run_dir / 'params.yaml'
+    made = subprocess.run(['formation', 'params', str(scenario), '--out', str(params)],
+                          capture_output=True, text=True, timeout=60)
+    assert made.returncode == 0, made.stderr
+    commands = [[str(params) if word == 'run/params.yaml' else word for word in cmd]
+                for cmd in _hand_start_commands()]
+    assert [c[2:4] for c in commands] == [['formation_log', 'recorder'], ['formation_sim', 'sim'],
+                                          ['formation_leader', 'leader']] + [['formation_agent', 'agent']] * 3
     env = ros_env(fresh_domain())
-    base = ['--ros-args', '--params-file', str(params)]
-    sim_time = ['-p', 'use_sim_time:=true']
-    procs = []
+    logs = {}
+
+    def start(cmd: list[str]) -> subprocess.Popen:
+        name = cmd[3] if cmd[3] != 'agent' else cmd[cmd.index('-r') + 1].split('/')[-1]
+        logs[name] = tmp_path / f'{name}.log'
+        return subprocess.Popen(cmd, env=env, start_new_session=True, stdout=open(logs[name], 'w'),
+                                stderr=subprocess.STDOUT)
+
+    procs = [start(cmd) for cmd in commands[:-1]]
     try:
-        sim = subprocess.Popen(['ros2', 'run', 'formation_sim', 'sim', *base], env=env,
-                               stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                               start_new_session=True)
-        procs.append(sim)
-        for cmd in (['formation_leader', 'leader', *base, *sim_time],
-                    ['formation_agent', 'agent', *base, '-r', '__ns:=/uav1', *sim_time],
-                    ['formation_agent', 'agent', *base, '-r', '__ns:=/uav2', *sim_time]):
-            procs.append(subprocess.Popen(['ros2', 'run', *cmd], env=env, start_new_session=True,
-                                          stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
-        time.sleep(0.0)
-        assert sim.poll() is None
-        late = subprocess.Popen(['ros2', 'run', 'formation_agent', 'agent', *base, '-r',
-                                 '__ns:=/uav3', *sim_time], env=env, start_new_session=True,
-                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        procs.append(late)
-        out, _ = sim.communicate(timeout=120)
-        assert sim.returncode == 0, out
-        assert 'run_started: 3 vehicles, lockstep' in out
-        assert 'run_complete: 300 ticks' in out
+        expected = {'/recorder', '/sim', '/leader', '/uav1/agent', '/uav2/agent'}
+        deadline = time.monotonic() + 60
+        while True:
+            listed = subprocess.run(['ros2', 'node', 'list'], env=env, capture_output=True, text=True,
+                                    timeout=60).stdout.split()
+            if expected <= set(listed) or time.monotonic() > deadline:
+                break
+        assert expected <= set(listed), listed
+        assert 'run_started' not in logs['sim'].read_text()  # uav3's command is missing
+        procs.append(start(commands[-1]))
+        procs[1].wait(timeout=120)
+        assert procs[1].returncode == 0, logs['sim'].read_text()[-2000:]
+        sim_log = logs['sim'].read_text()
+        assert 'run_started: 3 vehicles, lockstep' in sim_log and 'run_complete: 300 ticks' in sim_log
     finally:
         for p in procs:
             if p.poll() is None:
                 os.killpg(p.pid, signal.SIGINT)
         for p in procs:
             try:
-                p.wait(timeout=10)
+                p.wait(timeout=30)
             except subprocess.TimeoutExpired:
                 terminate(p)
+    assert procs[0].returncode == 0, logs['recorder'].read_text()[-2000:]
+    analysed = subprocess.run(['formation', 'analyze', str(run_dir)], capture_output=True, text=True,
+                              timeout=240)
+    assert analysed.returncode == 0, analysed.stderr
+    metrics = json.loads((run_dir / 'metrics.json').read_text())
+    assert metrics['scenario'] == 'paper_cyclic'
+    engine = subprocess.run(['formation', 'simulate', str(scenario), '--out', str(tmp_path / 'sim'),
+                             '--no-analysis'], capture_output=True, text=True, timeout=240)
+    assert engine.returncode == 0, engine.stderr
+    same = subprocess.run(['formation', 'compare', str(run_dir), str(tmp_path / 'sim'), '--tolerance', '0'],
+                          capture_output=True, text=True, timeout=240)
+    assert same.returncode == 0, same.stdout + same.stderr
 
 
 def test_ros2_cli_works_from_a_second_shell_and_ctrl_c_leaves_nothing(tmp_path):

@@ -26,6 +26,7 @@ from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from rclpy.publisher import Publisher
 
 from formation_core.controller import FormationController, LeaderInput, Sample
 from formation_core.events import agent_node, edge_event
@@ -37,6 +38,7 @@ from formation_interfaces.msg import CentroidInput, ConsensusState, FormationCha
 from formation_ros import conversions as C
 from formation_ros import params as P
 from formation_ros import qos, topics
+from formation_ros.readiness import WhenMatched
 from formation_ros.reporting import AgeWindow, Reporter, diagnostic_status
 from formation_ros.spin import run
 
@@ -67,18 +69,21 @@ class AgentNode(Node):
         self.ages = AgeWindow(self.timing.control_dt)
 
         self.consensus_pub = qos.publisher(self, ConsensusState, topics.CONSENSUS, qos.STREAM)
-        self.cmd_pub = qos.publisher(self, WrenchStamped, topics.CMD, qos.STREAM)
+        self.cmd_pub: Publisher | None = None  # once the inputs are matched (readiness)
         self.consensus_encoder = C.ConsensusEncoder()
         self.wrench_encoder = C.WrenchEncoder(self.name)
         self.reporter = Reporter(self, self.period, tick=lambda: self.next_tick)
-        qos.subscription(self, Odometry, topics.ODOM, self.on_odometry, qos.STREAM_IN, raw=True)
-        qos.subscription(self, DiagnosticArray, topics.STATUS, self.on_status, qos.STATUS)
+        inputs = [qos.subscription(self, Odometry, topics.ODOM, self.on_odometry, qos.STREAM_IN, raw=True),
+                  qos.subscription(self, DiagnosticArray, topics.STATUS, self.on_status, qos.STATUS)]
         for sender in dict.fromkeys(self.controller.senders):
-            qos.subscription(self, ConsensusState, topics.vehicle_topic(sender, topics.CONSENSUS),
-                                     partial(self.on_sample, sender), qos.STREAM_IN, raw=True)
+            topic = topics.vehicle_topic(sender, topics.CONSENSUS)
+            inputs.append(qos.subscription(self, ConsensusState, topic, partial(self.on_sample, sender),
+                                           qos.STREAM_IN, raw=True))
         if self.is_leader:
-            qos.subscription(self, CentroidInput, topics.CENTROID_INPUT, self.on_centroid, qos.STREAM_IN)
+            inputs.append(qos.subscription(self, CentroidInput, topics.CENTROID_INPUT, self.on_centroid,
+                                           qos.STREAM_IN))
         qos.subscription(self, FormationChange, topics.SHAPE, self.on_shape, qos.EVENTS)
+        self.readiness = WhenMatched(self, inputs, self.open_commands)
         wall = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(p['health_period'], self.publish_health, clock=wall)
         if self.lockstep and self.wait > 0.0:
@@ -189,7 +194,12 @@ class AgentNode(Node):
         self.try_compute()
 
     # -- output ------------------------------------------------------------------------------
+    def open_commands(self) -> None:
+        self.cmd_pub = qos.publisher(self, WrenchStamped, topics.CMD, qos.STREAM)
+
     def compute(self, tick: int, state: np.ndarray, leader: LeaderInput | None) -> None:
+        self.readiness.begun()  # odometry came: the run is under way (a restarted agent)
+        assert self.cmd_pub is not None
         out = self.controller.command(tick, state.reshape(1, -1), leader)
         # the command first: the simulator waits for it (a vehicle in failsafe is not in
         # the formation, but its commands go on: hearing them is how a lost agent rejoins)

@@ -29,6 +29,7 @@ import yaml
 from geometry_msgs.msg import PoseStamped
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from rclpy.publisher import Publisher
 
 from formation_core.events import LEADER, agent_event
 from formation_core.formation import FormationError, OffsetSchedule, ShapeChange
@@ -43,6 +44,7 @@ from formation_interfaces.srv import SetFormation, SetReference
 from formation_ros import conversions as C
 from formation_ros import params as P
 from formation_ros import qos, topics
+from formation_ros.readiness import WhenMatched
 from formation_ros.reporting import Reporter
 from formation_ros.spin import run
 
@@ -89,14 +91,14 @@ class LeaderNode(Node):
         """tick -> samples heard of it (the output is looked at once they may be complete)"""
         self.changes = 0
 
-        self.centroid_pub = qos.publisher(self,
-            CentroidInput, topics.vehicle_topic(self.leader_agent, topics.CENTROID_INPUT), qos.STREAM)
+        self.centroid_pub: Publisher | None = None  # once the inputs are matched (readiness)
         self.reference_pub = qos.publisher(self, PoseStamped, topics.REFERENCE, qos.STREAM)
         self.shape_pub = qos.publisher(self, FormationChange, topics.SHAPE, qos.EVENTS)
         self.reporter = Reporter(self, self.timing.control_period_ns, tick=lambda: self.next_tick)
-        for agent in self.observer.agents:
-            qos.subscription(self, ConsensusState, topics.vehicle_topic(agent, topics.CONSENSUS),
-                                     partial(self.on_sample, agent), qos.STREAM_IN, raw=True)
+        inputs = [qos.subscription(self, ConsensusState, topics.vehicle_topic(agent, topics.CONSENSUS),
+                                   partial(self.on_sample, agent), qos.STREAM_IN, raw=True)
+                  for agent in self.observer.agents]
+        self.readiness = WhenMatched(self, inputs, self.open_centroid_input)
         self.create_service(SetReference, '~/set_reference', self.on_set_reference)
         self.create_service(SetFormation, '~/set_formation', self.on_set_formation)
         if self.lockstep and self.wait > 0.0:
@@ -107,6 +109,10 @@ class LeaderNode(Node):
     def now(self) -> float:
         """Simulation time of the newest tick answered [s]."""
         return self.timing.time(max(self.next_tick - 1, 0))
+
+    def open_centroid_input(self) -> None:
+        self.centroid_pub = qos.publisher(
+            self, CentroidInput, topics.vehicle_topic(self.leader_agent, topics.CENTROID_INPUT), qos.STREAM)
 
     def on_sample(self, agent: str, data: bytes) -> None:
         sample = C.parse_consensus(data, self.timing.control_period_ns)
@@ -148,6 +154,8 @@ class LeaderNode(Node):
         if out is None:
             return
         ns = self.timing.stamp(tick)
+        self.readiness.begun()  # samples came: the run is under way
+        assert self.centroid_pub is not None
         self.centroid_pub.publish(C.centroid_message(self.mode, out, ns))
         self.reference_pub.publish(C.reference_pose(out.reference[0], ns))
 

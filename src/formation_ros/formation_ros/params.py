@@ -345,8 +345,10 @@ delivery, so lockstep publishes it at a tenth of the control rate."""
 
 
 def scenario_params(scenario: Scenario, lockstep: bool = True, rate: float = 0.0,
-                    autostart: bool = False) -> dict[str, dict[str, Any]]:
-    """Parameters of every node of a run, keyed by fully qualified node name."""
+                    autostart: bool = False, log: str | None = None,
+                    metadata: str | None = None) -> dict[str, dict[str, Any]]:
+    """Parameters of every node of a run, keyed by fully qualified node name; the
+    recorder's with ``log`` (its output file) and ``metadata`` (the run metadata JSON)."""
     vehicle = _vehicle_values(scenario.vehicle)
     timing = {'control_rate': scenario.timing.control_rate, 'lockstep': lockstep}
     init = scenario.initial
@@ -395,6 +397,10 @@ def scenario_params(scenario: Scenario, lockstep: bool = True, rate: float = 0.0
                           'gains.lambda': g.lam, 'gains.centroid_k': g.centroid_k,
                           'gains.centroid_saturation': g.centroid_saturation,
                           'reference': _flow_yaml(scenario.reference.to_mapping())}
+    if log is not None:
+        out['/recorder'] = {'output': log, 'metadata_file': metadata or '',
+                            'compression': scenario.logging.compression,
+                            'chunk_size': scenario.logging.chunk_size}
     return out
 
 

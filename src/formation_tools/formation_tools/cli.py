@@ -108,17 +108,24 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
 
 def cmd_params(args: argparse.Namespace) -> int:
+    import json
+
     from formation_ros.params import params_file_text, scenario_params
+    from formation_tools.run_metadata import run_metadata
     scenario = _load(args.scenario)
-    text = params_file_text(scenario_params(scenario, lockstep=not args.realtime,
-                                            rate=args.rate, autostart=True))
-    if args.out:
-        Path(args.out).write_text(text)
-        print(f'wrote {args.out}: start the nodes with  ros2 run PKG EXE --ros-args '
-              f'--params-file {args.out} (agents: -r __ns:=/<agent>; all but the sim: '
-              '-p use_sim_time:=true)')
-    else:
-        sys.stdout.write(text)
+    mode = 'fly free-running' if args.realtime else 'fly lockstep'
+    if not args.out:
+        sys.stdout.write(params_file_text(scenario_params(scenario, lockstep=not args.realtime,
+                                                          rate=args.rate, autostart=True)))
+        return X.OK
+    out = Path(args.out).resolve()
+    log = Path(args.log).resolve() if args.log else out.with_name(RUN_LOG)
+    meta = out.with_name(out.stem + '.metadata.json')
+    meta.write_text(json.dumps(run_metadata(scenario, f'{mode} (started by hand)'), indent=1))
+    out.write_text(params_file_text(scenario_params(scenario, lockstep=not args.realtime, rate=args.rate,
+                                                    autostart=True, log=str(log), metadata=str(meta))))
+    print(f'wrote {out} (and {meta.name}, the run metadata the recorder stores in {log.name}); '
+          'start each node with  ros2 run PKG EXE --ros-args --params-file FILE  (docs/hand-start.md)')
     return X.OK
 
 
@@ -222,7 +229,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     prm = sub.add_parser('params', help='write the ROS parameters file of a scenario\'s nodes')
     prm.add_argument('scenario', help='scenario YAML file')
-    prm.add_argument('--out', help='file to write (default: standard output)')
+    prm.add_argument('--out', help='file to write, with its run metadata beside it (default: standard '
+                     'output, without the recorder)')
+    prm.add_argument('--log', help='the recorder\'s output (default: run.mcap beside --out)')
     prm.add_argument('--rate', type=float, default=0.0, help='simulator real-time factor (0: unpaced)')
     prm.add_argument('--realtime', action='store_true', help='free-running instead of lockstep')
     prm.set_defaults(func=cmd_params)

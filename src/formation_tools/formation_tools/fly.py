@@ -30,6 +30,7 @@ from formation_core.formation import formation_errors
 from formation_core.leader import members
 from formation_core.scenario import Scenario
 from formation_interfaces.msg import Event
+from formation_log.reader import RUN_LOG
 from formation_log.recorder_node import disk_reserve
 from formation_ros import params as P
 from formation_ros import qos, shm, topics
@@ -186,11 +187,8 @@ def _children(scenario: Scenario, run_dir: Path, params_path: Path, meta_path: P
     logs = run_dir / 'logs'
     sim_time = ['-p', f'use_sim_time:={"true" if use_sim_time else "false"}']
     common = ['--params-file', str(params_path)]
-    kids = [processes.Child('/recorder', [
-        'ros2', 'run', 'formation_log', 'recorder', '--ros-args', '-p',
-        f'output:={run_dir / "run.mcap"}', '-p', f'metadata_file:={meta_path}',
-        '-p', f'compression:={scenario.logging.compression}',
-        '-p', f'chunk_size:={scenario.logging.chunk_size}'], logs / 'recorder.log')]
+    kids = [processes.Child('/recorder', ['ros2', 'run', 'formation_log', 'recorder', '--ros-args',
+                                          *common], logs / 'recorder.log')]
     kids.append(processes.Child('/sim', ['ros2', 'run', 'formation_sim', 'sim', '--ros-args',
                                          *common], logs / 'sim.log'))
     if scenario.leader is not None and scenario.reference is not None:
@@ -312,11 +310,12 @@ def fly(scenario: Scenario, options: FlyOptions) -> int:
     lockstep = not options.realtime
     rate = options.rate if options.rate > 0 else (1.0 if options.realtime else 0.0)
     params_path = run_dir / 'params.yaml'
-    params_path.write_text(P.params_file_text(P.scenario_params(scenario, lockstep=lockstep,
-                                                                rate=rate, autostart=False)))
     meta_path = run_dir / 'metadata.json'
     meta_path.write_text(json.dumps(run_metadata(scenario, 'fly lockstep' if lockstep
                                                  else 'fly free-running'), indent=1))
+    params_path.write_text(P.params_file_text(P.scenario_params(
+        scenario, lockstep=lockstep, rate=rate, autostart=False, log=str(run_dir / RUN_LOG),
+        metadata=str(meta_path))))
     (run_dir / 'scenario.yaml').write_text(scenario.source_text)
 
     lock = DomainLock(options.domain)
