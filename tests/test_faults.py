@@ -3,6 +3,7 @@ process in a lockstep flight (docs/faults.md)."""
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -282,6 +283,14 @@ def test_a_vehicle_leaving_the_envelope_is_marked_crashed_and_the_others_fly_on(
     events = deserialize_all(tmp_path / 'fly' / 'run.mcap', ['/formation/events'])['/formation/events']
     crashed = [m for _, m in events if m.kind == 'vehicle_crashed']
     assert [m.agent for m in crashed] == ['uav1'] and 'tilt' in crashed[0].detail
+    # the verdict says so: exit code, metrics, table; nothing after the crash counts as settled
+    analysed = subprocess.run(['formation', 'analyze', str(tmp_path / 'fly')], capture_output=True,
+                              text=True, timeout=240)
+    assert analysed.returncode == 6, analysed.stdout + analysed.stderr
+    assert 'vehicles crashed: uav1 at' in analysed.stderr and 'CRASHED' in analysed.stdout
+    metrics = json.loads((tmp_path / 'fly' / 'metrics.json').read_text())
+    assert metrics['verdict'] == 'crashed' and list(metrics['crashed_agents']) == ['uav1']
+    assert metrics['settling_time_1cm_s'] is None and metrics['settling_time_5cm_s'] is None
 
 
 def test_on_crash_abort_stops_the_run_and_says_why(tmp_path):

@@ -1,6 +1,7 @@
 """Metrics of a known synthetic run equal hand-computed values."""
 
 import json
+import subprocess
 
 import numpy as np
 import pytest
@@ -75,3 +76,21 @@ def test_settling_time_definition():
     assert settling_time(t, np.array([1.0, 0.5, 0.01, 0.2, 0.001]), 0.1) == 4.0
     assert settling_time(t, np.array([0.01] * 5), 0.1) == 0.0
     assert settling_time(t, np.array([0.5] * 5), 0.1) is None
+
+
+def test_a_run_where_every_vehicle_crashes_reports_no_formation_and_exits_6(tmp_path):
+    """λ = 50 at 100 Hz: every vehicle crashes within 0.1 s. No tick after that has a
+    formation to measure (None, not 0 m), nothing is settled, and the verdict is the exit code."""
+    data = yaml.safe_load((CONFIG / 'paper_cyclic.yaml').read_text())
+    data['gains']['lambda'] = 50.0
+    data['timing']['duration'] = 2.0
+    path = tmp_path / 'fast.yaml'
+    path.write_text(yaml.safe_dump(data))
+    out = subprocess.run(['formation', 'simulate', str(path), '--out', str(tmp_path / 'sim')],
+                         capture_output=True, text=True, timeout=240)
+    assert out.returncode == 6, out.stdout + out.stderr
+    metrics = json.loads((tmp_path / 'sim' / 'metrics.json').read_text())
+    assert metrics['verdict'] == 'crashed' and sorted(metrics['crashed_agents']) == ['uav1', 'uav2', 'uav3']
+    assert max(metrics['crashed_agents'].values()) < 0.1
+    assert metrics['formation_error_final_m'] is None
+    assert all(metrics[f'settling_time_{c}cm_s'] is None for c in (1, 5))

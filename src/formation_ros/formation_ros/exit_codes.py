@@ -17,6 +17,9 @@ DISK_FULL = 4
 """the recorder stopped: the disk would not hold more (the file is finalized)"""
 SAMPLES_LOST = 5
 """the recorder finished but some samples never reached it (counted per topic in the log)"""
+VEHICLE_CRASHED = 6
+"""``formation analyze`` (and ``fly`` / ``simulate``, which analyse their run): the run's log
+holds a vehicle crash (its metrics say ``verdict: crashed``)"""
 INTERRUPTED = 130
 """the ``formation`` command was stopped by a signal (128 + SIGINT, as a shell reports it)"""
 

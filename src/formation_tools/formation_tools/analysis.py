@@ -220,7 +220,27 @@ def formation_error_series(run: RunData) -> tuple[np.ndarray, np.ndarray]:
     pair_ok = run.flying[:, i] & run.flying[:, j]
     pair_err = np.where(pair_ok, formation_errors(run.positions, run.offsets), 0.0)
     pairs = np.maximum(pair_ok.sum(axis=1), 1)
-    return pair_err.max(axis=1), np.sqrt((pair_err ** 2).sum(axis=1) / pairs)
+    # no pair flying (every vehicle crashed or in failsafe): there is no formation to measure
+    none = ~pair_ok.any(axis=1)
+    return (np.where(none, np.nan, pair_err.max(axis=1)),
+            np.where(none, np.nan, np.sqrt((pair_err ** 2).sum(axis=1) / pairs)))
+
+
+def crashed_by(run: RunData) -> np.ndarray:
+    """(T,) bool: some vehicle has crashed by then (the formation can no longer settle)."""
+    first = min(run.crashes.values(), default=np.inf)
+    return run.times >= first - 1e-9
+
+
+def _defined(values: np.ndarray, reduce) -> float | None:
+    """``reduce`` of the defined (not NaN) values; None when there are none."""
+    kept = values[~np.isnan(values)]
+    return float(reduce(kept)) if len(kept) else None
+
+
+def _number(value: float) -> float | None:
+    """A metric value for metrics.json: None where it is undefined (NaN)."""
+    return None if not np.isfinite(value) else float(value)
 
 
 def flying_centroid(run: RunData) -> np.ndarray:
@@ -233,7 +253,9 @@ def compute_metrics(run: RunData, settle_from: float | None = None) -> dict:
     """Every metric of ``docs/metrics.md`` (values in SI units, None where not logged)."""
     sc, t = run.scenario, run.times
     err_max, err_rms = formation_error_series(run)
-    settle = {f'settling_time_{int(round(level * 100))}cm_s': settling_time(t, err_max, level)
+    # after a crash nothing counts as settled, and neither does a tick without a formation
+    unsettled = np.where(crashed_by(run) | np.isnan(err_max), np.inf, err_max)
+    settle = {f'settling_time_{int(round(level * 100))}cm_s': settling_time(t, unsettled, level)
               for level in SETTLE_THRESHOLDS}
     start = settle_from if settle_from is not None else (settle['settling_time_1cm_s'] or t[-1])
     late = t >= start
@@ -243,13 +265,14 @@ def compute_metrics(run: RunData, settle_from: float | None = None) -> dict:
     m = {
         'scenario': sc.name, 'agents': sc.n_agents, 'duration_s': float(t[-1] - t[0]),
         'samples': int(len(t)),
-        'formation_error_initial_m': float(err_max[0]),
-        'formation_error_final_m': float(err_max[-1]),
-        'formation_error_rms_final_m': float(err_rms[-1]),
+        'verdict': 'crashed' if run.crashes else 'completed',
+        'formation_error_initial_m': _number(err_max[0]),
+        'formation_error_final_m': _number(err_max[-1]),
+        'formation_error_rms_final_m': _number(err_rms[-1]),
         **settle,
         'steady_state_from_s': float(start),
-        'formation_error_max_steady_m': float(err_max[late].max()) if late.any() else None,
-        'formation_error_rms_steady_m': float(np.sqrt((err_rms[late] ** 2).mean())) if late.any() else None,
+        'formation_error_max_steady_m': _defined(err_max[late], np.max),
+        'formation_error_rms_steady_m': _defined(err_rms[late], lambda v: np.sqrt((v ** 2).mean())),
         'max_tilt_deg': float(tilt.max()),
         'altitude_error_final_m': float(altitude_err[-1]),
         'altitude_error_max_steady_m': float(altitude_err[late].max()) if late.any() else None,
@@ -337,6 +360,9 @@ def analyze(path: str | Path, out_dir: str | Path | None = None,
 def metrics_table(metrics: dict) -> str:
     """A short terminal table of the headline metrics."""
     rows = [
+        ('verdict', 'CRASHED' if metrics['verdict'] == 'crashed' else metrics['verdict'], ''),
+        ('vehicles crashed at', ', '.join(f'{a} {t:.2f} s' for a, t in
+                                          metrics['crashed_agents'].items()) or 'none', ''),
         ('formation error, initial', metrics['formation_error_initial_m'], 'm'),
         ('formation error, final (max pair)', metrics['formation_error_final_m'], 'm'),
         ('settling time to 5 cm', metrics['settling_time_5cm_s'], 's'),

@@ -1,7 +1,8 @@
 """``formation``: check, simulate and fly scenarios, and study their logs.
 
 Exit codes: 0 success, 1 a run or tool failed, 2 bad input (invalid scenario, bad
-arguments, unreadable log). No traceback reaches the user for bad input.
+arguments, unreadable log), 6 the analysed run holds a vehicle crash (``analyze``, and
+``fly`` / ``simulate`` unless ``--no-analysis``). No traceback reaches the user for bad input.
 """
 
 from __future__ import annotations
@@ -41,6 +42,10 @@ def report(mcap: Path, out: Path | None = None) -> int:
     print(metrics_table(metrics))
     if figures:
         print(f'figures: {", ".join(p.name for p in figures)} in {where}')
+    if metrics['crashed_agents']:
+        print('formation: vehicles crashed: ' + ', '.join(
+            f'{a} at {t:.2f} s' for a, t in metrics['crashed_agents'].items()), file=sys.stderr)
+        return X.VEHICLE_CRASHED
     return X.OK
 
 
@@ -75,7 +80,8 @@ def cmd_fly(args: argparse.Namespace) -> int:
     # a run that lost a node still flew to the end (on-node-exit continue): analyse it too
     if mcap.is_file() and code in (X.OK, X.FAILED) and not args.no_analysis:
         try:
-            report(mcap)
+            verdict = report(mcap)
+            code = verdict if code == X.OK else code
         except LogError as exc:
             print(f'formation fly: the log could not be analysed: {exc}', file=sys.stderr)
             return X.FAILED

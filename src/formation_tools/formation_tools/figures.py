@@ -107,9 +107,14 @@ def formation_error(run, metrics: dict, out: Path) -> Path:
     settle = metrics.get('settling_time_1cm_s')
     if settle is not None:
         ax.axvline(settle, color='g', lw=0.9, label=f'settled to 1 cm at {settle:.2f} s')
+    for agent, at in metrics.get('crashed_agents', {}).items():
+        ax.axvline(at, color='r', lw=1.2, label=f'{agent} crashed at {at:.2f} s')
     ax.set_xlabel('time [s]')
     ax.set_ylabel('formation error |(p_i - p_j) - (d_i - d_j)| [m]')
-    ax.set_title(f'{run.scenario.name}: formation error')
+    crashed = metrics.get('crashed_agents', {})
+    ax.set_title(f'{run.scenario.name}: formation error'
+                 + (f' (CRASHED: {len(crashed)} of {run.scenario.n_agents} vehicles)' if crashed else ''),
+                 color='r' if crashed else 'k')
     ax.grid(alpha=0.3, which='both')
     ax.legend(fontsize=8)
     path = out / 'formation_error.png'
