@@ -1,0 +1,108 @@
+"""How a run ends when its terminal goes away, when a domain is still held by a node of an
+earlier run, and what a SIGKILLed process leaves in /dev/shm."""
+
+from __future__ import annotations
+
+import fcntl
+import os
+import signal
+import subprocess
+import sys
+import time
+
+from ros_helpers import (
+    fresh_domain,
+    processes_mentioning,
+    ros_env,
+    short_scenario,
+    terminate,
+    wait_for_run_start,
+)
+
+from formation_log.reader import read_states
+from formation_ros import shm
+from formation_tools.fly import DOMAIN_LOCKS
+
+
+def test_sighup_stops_the_flight_like_ctrl_c_and_releases_everything(tmp_path):
+    """A closed terminal or a dropped SSH session sends SIGHUP to the orchestrator: every
+    child gone, the log finalized, the domain free again."""
+    run_dir = tmp_path / 'fly'
+    domain = fresh_domain()
+    orchestrator = subprocess.Popen(['formation', 'fly', str(short_scenario(tmp_path, 600.0)), '--out',
+                                     str(run_dir), '--rate', '1.0', '--no-analysis', '--domain', str(domain)],
+                                    stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                    start_new_session=True)
+    try:
+        wait_for_run_start(run_dir)
+        os.kill(orchestrator.pid, signal.SIGHUP)
+        _, err = orchestrator.communicate(timeout=60)
+    finally:
+        terminate(orchestrator)
+    assert orchestrator.returncode == 130, err
+    assert 'stopped by SIGHUP' in err
+    assert processes_mentioning(str(run_dir)) == []
+    assert len(read_states(run_dir / 'run.mcap').stamps) >= 1  # finalized: the summary reads
+    with open(DOMAIN_LOCKS / f'{domain}.lock', 'a') as lock:  # nobody holds the domain any more
+        fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+
+
+HOLDER = '''
+import fcntl, sys
+handle = open(sys.argv[1], 'a')
+fcntl.flock(handle, fcntl.LOCK_EX)
+print('holding', flush=True)
+sys.stdin.read()
+'''
+
+
+def test_a_domain_still_held_by_a_node_of_an_earlier_run_is_refused_naming_it(tmp_path):
+    domain = fresh_domain()
+    DOMAIN_LOCKS.mkdir(parents=True, exist_ok=True)
+    holder = subprocess.Popen([sys.executable, '-c', HOLDER, str(DOMAIN_LOCKS / f'{domain}.lock')],
+                              stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout is not None and holder.stdout.readline() == 'holding\n'
+        out = subprocess.run(['formation', 'fly', str(short_scenario(tmp_path, 2.0)), '--out',
+                              str(tmp_path / 'fly'), '--domain', str(domain)],
+                             capture_output=True, text=True, timeout=60)
+    finally:
+        holder.kill()
+        holder.wait(timeout=10)
+    assert out.returncode == 1, out.stdout + out.stderr
+    assert f'--domain {domain}: another formation run on this machine uses it' in out.stderr
+    assert f'pid {holder.pid}' in out.stderr
+    assert not (tmp_path / 'fly' / 'logs').exists()  # no node was started
+
+
+PARTICIPANT = '''
+import rclpy
+rclpy.init()
+node = rclpy.create_node('doomed')
+print('up', flush=True)
+while True:
+    rclpy.spin_once(node, timeout_sec=1.0)
+'''
+
+
+def test_the_shared_memory_a_sigkilled_participant_leaves_is_cleaned(tmp_path):
+    before = set(os.listdir(shm.SHM_DIR))
+    doomed = subprocess.Popen([sys.executable, '-c', PARTICIPANT], env=ros_env(fresh_domain()), stdout=subprocess.PIPE,
+                              text=True, start_new_session=True)
+    try:
+        assert doomed.stdout is not None and doomed.stdout.readline() == 'up\n'
+        deadline = time.monotonic() + 30
+        while not (set(os.listdir(shm.SHM_DIR)) - before) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        left = set(os.listdir(shm.SHM_DIR)) - before
+        assert any(shm.SEGMENT_LOCK.match(n) for n in left), left
+        # alive: its locks are held, nothing of it may be removed
+        assert not set(shm.clean_dead(min_age=0.0).files) & left
+    finally:
+        os.killpg(doomed.pid, signal.SIGKILL)
+        doomed.wait(timeout=10)
+    assert left <= set(os.listdir(shm.SHM_DIR))  # SIGKILL: no teardown, all still there
+    cleaned = shm.clean_dead(min_age=0.0)
+    mine = {n for n in left if n.startswith(('fastrtps_', 'sem.fastrtps_'))}
+    assert mine and not mine & set(os.listdir(shm.SHM_DIR)), sorted(mine & set(os.listdir(shm.SHM_DIR)))
+    assert mine <= set(cleaned.files)
