@@ -81,7 +81,20 @@ if [ ! -f "$stamp" ] || [ -n "$changed" ]; then
     cd "$ws"
     # shellcheck disable=SC1091
     . "$venv/local_setup.bash"
-    "$venv/bin/colcon" build \
+    # standard interfaces formation vendors (src/vendor/) are built only where no other
+    # prefix provides them: a real ROS 2 install is never shadowed
+    skip=()
+    for vendored in "$root"/src/vendor/*/; do
+      name="$(basename "$vendored")"
+      IFS=: read -r -a prefixes <<< "${AMENT_PREFIX_PATH:-}"
+      for prefix in "${prefixes[@]}"; do
+        case "$prefix" in "$ws"/*) continue;; esac
+        if [ -e "$prefix/share/ament_index/resource_index/packages/$name" ]; then
+          skip+=("$name"); break
+        fi
+      done
+    done
+    "$venv/bin/colcon" build ${skip[@]:+--packages-skip "${skip[@]}"} \
       > "$logdir/colcon.log" 2>&1
   ) || fail "colcon build failed (full log: $logdir/colcon.log and ros2_ws/log/latest_build)" \
           "$logdir/colcon.log"

@@ -11,13 +11,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from conftest import FIXTURES
+from conftest import CONFIG, FIXTURES
 from mcap.reader import make_reader
 from ros_helpers import fresh_domain, processes_mentioning, ros_env, short_scenario, terminate, wait_for
 from rosbags.highlevel import AnyReader
 
+from formation_core.scenario import load_scenario
 from formation_log.definitions import full_definition, msg_text, prefixes
-from formation_log.reader import read_odometry, summarize
+from formation_log.reader import read_odometry, read_states, summarize
+from formation_tools.foxglove import layout as layout_of
 
 
 @pytest.fixture(scope='module')
@@ -185,3 +187,66 @@ def test_odometry_reader_matches_rosbags_on_a_real_rosbag2_style_log(flown):
     ws = np.array([m.twist.twist.angular.z for m in theirs])
     assert np.array_equal(xs, ours.positions[:, 0]) and np.array_equal(ws, ours.angular_velocity[:, 2])
     assert processes_mentioning(str(flown)) == []
+
+
+JAZZY_TFMESSAGE_HASH = 'RIHS01_e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22d5abe85d020f087'
+"""tf2_msgs/msg/TFMessage's type hash as ROS 2 Jazzy's own tf2_msgs generates it"""
+
+
+def test_tf_of_every_vehicle_is_recorded_with_jazzys_type_and_reads_back_independently(flown):
+    """The simulator's /tf (world -> <agent>/base_link, every 10th tick), decoded by rosbags
+    from the file's own schema, holds every vehicle where /formation/states has it."""
+    states = read_states(flown / 'run.mcap')
+    assert states is not None
+    by_stamp = {int(ns): states.states[k] for k, ns in enumerate(states.stamps)}
+    with AnyReader([flown / 'run.mcap']) as reader:
+        conns = [c for c in reader.connections if c.topic == '/tf']
+        assert [c.msgtype for c in conns] == ['tf2_msgs/msg/TFMessage']
+        messages = [reader.deserialize(raw, conns[0].msgtype) for _, _, raw in reader.messages(conns)]
+    assert len(messages) == 51
+    for msg in messages:
+        assert [t.child_frame_id for t in msg.transforms] == ['uav1/base_link', 'uav2/base_link',
+                                                               'uav3/base_link']
+        for i, t in enumerate(msg.transforms):
+            ns = t.header.stamp.sec * 1_000_000_000 + t.header.stamp.nanosec
+            assert t.header.frame_id == 'world'
+            x, y, z = by_stamp[ns][i, :3]
+            assert (t.transform.translation.x, t.transform.translation.y,
+                    t.transform.translation.z) == (x, y, z)
+            q = t.transform.rotation
+            assert (q.x, q.y, q.z, q.w) == tuple(by_stamp[ns][i, 6:10])
+    with open(flown / 'run.mcap', 'rb') as stream:
+        summary = make_reader(stream).get_summary()
+    tf = next(c for c in summary.channels.values() if c.topic == '/tf')
+    assert tf.metadata['topic_type_hash'] == JAZZY_TFMESSAGE_HASH
+    built = json.loads(next(Path(p) for p in os.environ['AMENT_PREFIX_PATH'].split(':')
+                            if (Path(p) / 'share/tf2_msgs/msg/TFMessage.json').is_file())
+                       .joinpath('share/tf2_msgs/msg/TFMessage.json').read_text())
+    assert built['type_hashes'][0]['hash_string'] == JAZZY_TFMESSAGE_HASH
+
+
+def test_every_run_carries_a_foxglove_layout_naming_its_vehicles(tmp_path, flown):
+    data = yaml.safe_load((CONFIG / 'paper_cyclic.yaml').read_text())
+    data['agents'] = [f'uav{i}' for i in range(1, 6)]
+    data['graph']['edges'] = [[f'uav{i}', f'uav{i % 5 + 1}'] for i in range(1, 6)]
+    data['formation'] = {'offsets': {f'uav{i}': [float(i), 0.0] for i in range(1, 6)}}
+    data['initial'] = {f'uav{i}': {'position': [float(i), 1.0, 0.0]} for i in range(1, 6)}
+    data['leader'] = 'uav1'
+    data['timing']['duration'] = 0.5
+    path = tmp_path / 'pentagon.yaml'
+    path.write_text(yaml.safe_dump(data))
+    out = subprocess.run(['formation', 'simulate', str(path), '--out', str(tmp_path / 'sim'), '--no-analysis'],
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    for run_dir, agents in ((tmp_path / 'sim', data['agents']), (flown, ['uav1', 'uav2', 'uav3'])):
+        layout = json.loads((run_dir / 'foxglove_layout.json').read_text())
+        panels = layout['configById']
+        assert panels['3D!formation']['followTf'] == 'world'
+        for plot in ('Plot!x', 'Plot!y', 'Plot!thrust'):
+            assert [p['label'] for p in panels[plot]['paths']] == agents
+        assert panels['Plot!x']['paths'][-1]['value'] == f'/{agents[-1]}/odom.pose.pose.position.x'
+    # the shipped layout is the paper scenario's, as the generator writes it
+    paper = load_scenario(CONFIG / 'paper_cyclic.yaml')
+    assert json.loads((CONFIG / 'foxglove' / 'formation.json').read_text()) == layout_of(paper)
+    # the in-process run logs /tf like the flight
+    assert summarize(tmp_path / 'sim' / 'run.mcap').topics['/tf'] == ('tf2_msgs/msg/TFMessage', 6)

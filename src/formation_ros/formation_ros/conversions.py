@@ -30,6 +30,7 @@ from formation_core.rotation import body_to_world_row, world_to_body
 from formation_core.timing import NS_PER_S
 from formation_interfaces.msg import CentroidInput, ConsensusState, Event, VehicleStates
 from formation_ros import layouts as L
+from tf2_msgs.msg import TFMessage
 
 
 def stamp(ns: int) -> Time:
@@ -340,3 +341,8 @@ def transform(agent: str, state: np.ndarray, ns: int) -> TransformStamped:
     t.x, t.y, t.z = (float(v) for v in state[POSITION])
     r.x, r.y, r.z, r.w = (float(v) for v in state[QUATERNION])
     return msg
+
+
+def tf_message(agents: list[str], states: np.ndarray, ns: int) -> TFMessage:
+    """/tf of every vehicle: world -> ``<agent>/base_link`` from the states (N, 13)."""
+    return TFMessage(transforms=[transform(agent, states[i], ns) for i, agent in enumerate(agents)])

@@ -145,7 +145,7 @@ SIM = VEHICLE + (CONTROL_RATE, LOCKSTEP, SEED) + (
     Spec('wind.gust_time', _WIND.gust_time, 'gusts: correlation time [s]', 1e-6, BIG),
     Spec('wind.drag', _WIND.drag, 'force per unit wind speed [N s/m]', 0.0, BIG),
     Spec('clock_period_ticks', 1, 'ticks between /clock messages', 1, 1_000_000),
-    Spec('marker_period_ticks', MARKER_PERIOD_TICKS, 'ticks between /formation/markers (0: none)',
+    Spec('marker_period_ticks', MARKER_PERIOD_TICKS, 'ticks between /formation/markers and /tf (0: none)',
          0, 1_000_000),
     _names('display_edges', 'graph edges to draw, as sender>receiver (display only)'),
 )

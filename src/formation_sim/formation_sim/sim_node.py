@@ -46,6 +46,7 @@ from formation_ros import qos, topics
 from formation_ros.exit_codes import OK, RUN_ABORTED
 from formation_ros.reporting import Reporter, sim_health
 from formation_ros.spin import run
+from tf2_msgs.msg import TFMessage
 
 
 class SimNode(Node):
@@ -81,6 +82,7 @@ class SimNode(Node):
         self.reporter = Reporter(self, self.timing.control_period_ns, tick=lambda: self.fleet.tick)
         self.clock_pub = qos.publisher(self, ClockMsg, topics.CLOCK, qos.CLOCK)
         self.marker_pub = qos.publisher(self, MarkerArray, topics.MARKERS, qos.DISPLAY)
+        self.tf_pub = qos.publisher(self, TFMessage, topics.TF, qos.DISPLAY)
         self.states_pub = qos.publisher(self, VehicleStates, topics.STATES, qos.STREAM)
         self.odom_pubs = [qos.publisher(self, Odometry, topics.vehicle_topic(a, topics.ODOM),
                                                 qos.STREAM) for a in self.agents]
@@ -173,6 +175,7 @@ class SimNode(Node):
         if self.marker_period and fleet.tick % self.marker_period == 0:
             self.marker_pub.publish(C.vehicle_markers(list(self.agents), fleet.states[:, POSITION],
                                                       self.edges, ns))
+            self.tf_pub.publish(C.tf_message(list(self.agents), fleet.states, ns))
 
     def finish(self, code: int) -> None:
         if self.pace_timer is not None:

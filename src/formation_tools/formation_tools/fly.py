@@ -36,6 +36,7 @@ from formation_ros import params as P
 from formation_ros import qos, shm, topics
 from formation_ros.spin import SCHEDULING_ENV
 from formation_tools import processes
+from formation_tools.foxglove import write_layout
 from formation_tools.graph import DOMAIN_FILE
 from formation_tools.run_metadata import run_metadata
 
@@ -158,7 +159,7 @@ def node_names(scenario: Scenario) -> list[str]:
 
 def recorded_topics(scenario: Scenario) -> list[str]:
     """Topics the recorder must have subscribed before the simulator may start."""
-    out = [topics.CLOCK, topics.HEALTH, topics.EVENTS, topics.STATES, topics.MARKERS]
+    out = [topics.CLOCK, topics.HEALTH, topics.EVENTS, topics.STATES, topics.MARKERS, topics.TF]
     for agent in scenario.agents:
         out += [topics.vehicle_topic(agent, t) for t in (topics.ODOM, topics.CMD, topics.CONSENSUS,
                                                           topics.STATUS)]
@@ -317,6 +318,7 @@ def fly(scenario: Scenario, options: FlyOptions) -> int:
         scenario, lockstep=lockstep, rate=rate, autostart=False, log=str(run_dir / RUN_LOG),
         metadata=str(meta_path))))
     (run_dir / 'scenario.yaml').write_text(scenario.source_text)
+    write_layout(scenario, run_dir)
 
     lock = DomainLock(options.domain)
     domain_file = run_dir / DOMAIN_FILE

@@ -24,6 +24,7 @@ from formation_log.writer import RunLogWriter
 from formation_ros import conversions as C
 from formation_ros import qos, topics
 from formation_ros.params import LOCKSTEP_CLOCK_PERIOD, MARKER_PERIOD_TICKS
+from formation_tools.foxglove import write_layout
 from formation_tools.run_metadata import run_metadata
 
 TYPES = {
@@ -34,6 +35,7 @@ TYPES = {
     topics.STATES: ('formation_interfaces/msg/VehicleStates', qos.STREAM),
     topics.EVENTS: ('formation_interfaces/msg/Event', qos.EVENTS),
     topics.MARKERS: ('visualization_msgs/msg/MarkerArray', qos.DISPLAY),
+    topics.TF: ('tf2_msgs/msg/TFMessage', qos.DISPLAY),
     topics.CLOCK: ('rosgraph_msgs/msg/Clock', qos.CLOCK),
     topics.REFERENCE: ('geometry_msgs/msg/PoseStamped', qos.STREAM),
     topics.CENTROID_INPUT: ('formation_interfaces/msg/CentroidInput', qos.STREAM),
@@ -44,6 +46,7 @@ def simulate(scenario: Scenario, out_dir: Path) -> Path:
     """Run the scenario in process and write ``out_dir/run.mcap``; returns its path."""
     from rosgraph_msgs.msg import Clock as ClockMsg
     out_dir.mkdir(parents=True, exist_ok=True)
+    write_layout(scenario, out_dir)
     path = out_dir / 'run.mcap'
     timing, agents = scenario.timing, list(scenario.agents)
     period = timing.control_period_ns
@@ -59,7 +62,7 @@ def simulate(scenario: Scenario, out_dir: Path) -> Path:
 
         per_vehicle = {kind: [add(topics.vehicle_topic(a, kind), kind) for a in agents]
                        for kind in (topics.ODOM, topics.CMD, topics.CONSENSUS, topics.STATUS)}
-        for kind in (topics.STATES, topics.EVENTS, topics.MARKERS, topics.CLOCK):
+        for kind in (topics.STATES, topics.EVENTS, topics.MARKERS, topics.TF, topics.CLOCK):
             add(kind, kind)
         engine = Engine(scenario)
         if engine.observer is not None and scenario.leader is not None:
@@ -104,6 +107,7 @@ def simulate(scenario: Scenario, out_dir: Path) -> Path:
             if k % MARKER_PERIOD_TICKS == 0:
                 log.write_message(topics.MARKERS, C.vehicle_markers(
                     agents, record.states[:, POSITION], edges, ns), at)
+                log.write_message(topics.TF, C.tf_message(agents, record.states, ns), at)
             if leader_topic is not None and record.centroid is not None:
                 log.write_message(leader_topic, C.centroid_message(scenario.tracking.mode,
                                                                    record.centroid, ns), at)
