@@ -95,3 +95,24 @@ def test_check_warns_that_lambda_50_crashes_at_100_hz_and_the_engine_agrees(tmp_
     calm = subprocess.run(['formation', 'check', str(CONFIG / 'paper_cyclic.yaml')], capture_output=True,
                           text=True, timeout=60)
     assert calm.returncode == 0 and calm.stderr == '' and 'largest |z| 0.99' in calm.stdout
+
+
+def test_check_of_a_500_agent_scenario_stays_readable(tmp_path):
+    """Lists are cut to a dozen entries, the spectrum says it was not computed (no empty
+    list, no nan), and the sampled loop is still judged (Gershgorin circles)."""
+    n = 500
+    agents = [f'uav{i}' for i in range(1, n + 1)]
+    data = yaml.safe_load((CONFIG / 'paper_cyclic.yaml').read_text())
+    data['agents'] = agents
+    data['graph'] = {'directed': False, 'edges': [[agents[i], agents[(i + 1) % n]] for i in range(n)]}
+    data['formation'] = {'offsets': {a: [float(i), 0.0] for i, a in enumerate(agents)}}
+    data['initial'] = {a: {'position': [float(i), 0.5, 0.0]} for i, a in enumerate(agents)}
+    path = tmp_path / 'ring500.yaml'
+    path.write_text(yaml.safe_dump(data))
+    out = subprocess.run(['formation', 'check', str(path)], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    lines = out.stdout.splitlines()
+    assert len(lines) <= 12 and max(len(line) for line in lines) < 400, lines
+    assert 'agents (500): uav1, uav2' in out.stdout and 'uav500 (489 not shown)' in out.stdout
+    assert 'not computed above 400 agents' in out.stdout and 'nan' not in out.stdout
+    assert 'largest |z| 0.99' in out.stdout and '(stable;' in out.stdout

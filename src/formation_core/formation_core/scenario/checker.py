@@ -31,11 +31,21 @@ class Checker:
 
     def __init__(self) -> None:
         self.problems: list[str] = []
+        self._seen: set[str] = set()
+        self._sets: dict[int, tuple[tuple[str, ...], frozenset[str]]] = {}
+
+    def _members(self, names: tuple[str, ...]) -> frozenset[str]:
+        """``names`` as a set, kept per tuple: membership in O(1) at any scenario size."""
+        cached = self._sets.get(id(names))
+        if cached is None or cached[0] is not names:
+            cached = self._sets[id(names)] = (names, frozenset(names))
+        return cached[1]
 
     def fail(self, path: str, message: str) -> None:
         """Record a problem (once: a check that runs twice reports it once)."""
         problem = f'{path}: {message}'
-        if problem not in self.problems:
+        if problem not in self._seen:
+            self._seen.add(problem)
             self.problems.append(problem)
 
     def mapping(self, node: Any, path: str, required: tuple[str, ...] = (),
@@ -44,8 +54,9 @@ class Checker:
         if not isinstance(node, dict):
             self.fail(path, f'must be a mapping (got {show(node)})')
             return None
+        allowed = self._members(required) | self._members(optional)
         for key in node:
-            if key not in required and key not in optional:
+            if key not in allowed:
                 self.fail(f'{path}.{key}', f'unknown key (allowed here: {", ".join(required + optional)})')
         for key in required:
             if key not in node:
@@ -101,7 +112,7 @@ class Checker:
         name = self.string(node, path)
         if not name:
             return None
-        if name not in agents:
+        if name not in self._members(agents):
             self.fail(path, f'unknown agent {name!r} (agents: {", ".join(agents)})')
             return None
         return name

@@ -24,14 +24,16 @@ def read_agents(check: Checker, node: Any) -> tuple[str, ...]:
         check.fail('agents', f'must be a non-empty list of agent names (got {show(node)})')
         return ()
     names: list[str] = []
+    seen: set[str] = set()
     for i, item in enumerate(node):
         if not isinstance(item, str) or not AGENT_NAME.match(item):
             check.fail(f'agents[{i}]', 'must be a name of letters, digits and _ starting with a '
                                        f'letter, usable as a ROS namespace (got {show(item)})')
-        elif item in names:
+        elif item in seen:
             check.fail(f'agents[{i}]', f'duplicate agent {item!r}')
         else:
             names.append(item)
+            seen.add(item)
     return tuple(names)
 
 
