@@ -86,3 +86,17 @@ def terminate(process: subprocess.Popen) -> None:
         except ProcessLookupError:
             pass
         process.wait(timeout=10)
+
+
+def wait_for_sim_time(env: dict[str, str], seconds: float, limit: float = 180.0) -> None:
+    """Until the run on ``env``'s domain publishes a /clock of at least ``seconds``
+    (observed with ``ros2 topic echo``, each call bounded)."""
+    deadline = time.monotonic() + limit
+    while True:
+        out = subprocess.run(['ros2', 'topic', 'echo', '/clock', '--once', '--field', 'clock.sec',
+                              '--timeout', '10'], env=env, capture_output=True, text=True, timeout=60)
+        if out.returncode == 0 and int(out.stdout.split()[0]) >= seconds:
+            return
+        if time.monotonic() > deadline:
+            raise AssertionError(f'timed out after {limit:g} s waiting for simulation time {seconds:g} s '
+                                 f'(last: {out.stdout.strip()!r} {out.stderr.strip()[-200:]!r})')

@@ -8,7 +8,6 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from dataclasses import replace
 
 import numpy as np
@@ -23,6 +22,7 @@ from ros_helpers import (
     short_scenario,
     terminate,
     wait_for_run_start,
+    wait_for_sim_time,
 )
 
 from formation_core.dynamics import Multirotor, VehicleParams, Wrench
@@ -75,17 +75,18 @@ def test_losing_an_agent_leaves_the_rest_in_formation(lost):
     assert np.all(records[-1].states[kept, 2] > 0.99)
 
 
-def _fly_and_kill(tmp_path, scenario_path, *options: str, after: float, victim: str = 'uav3'):
-    """Fly with ``options``, SIGKILL ``victim``'s agent ``after`` s (wall) into the run;
-    returns (exit code, stdout, stderr, run directory)."""
+def _fly_and_kill(tmp_path, scenario_path, *options: str, at: float, victim: str = 'uav3'):
+    """Fly with ``options``, SIGKILL ``victim``'s agent once the run's simulation time
+    reached ``at`` [s]; returns (exit code, stdout, stderr, run directory)."""
     run_dir = tmp_path / 'fly'
+    domain = fresh_domain()
     orchestrator = subprocess.Popen(['formation', 'fly', str(scenario_path), '--out', str(run_dir),
-                                     '--domain', str(fresh_domain()), *options],
+                                     '--domain', str(domain), *options],
                                     stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                                     start_new_session=True)
     try:
         wait_for_run_start(run_dir)
-        time.sleep(after)  # let it fly for a while first
+        wait_for_sim_time(ros_env(domain), at)  # let it fly for a while first
         pids = pids_mentioning(str(run_dir.parent), 'formation_agent', f'__ns:=/{victim}')
         assert pids, f'no {victim} agent process'
         for pid in pids:
@@ -98,7 +99,7 @@ def _fly_and_kill(tmp_path, scenario_path, *options: str, after: float, victim: 
 
 def test_a_sigkilled_agent_is_declared_lost_and_the_lockstep_run_goes_on(tmp_path):
     code, out, err, run_dir = _fly_and_kill(tmp_path, short_scenario(tmp_path, 30.0), '--rate', '2.0',
-                                            after=3.0)
+                                            at=6.0)
     # the flight went on to the end; the dead node is named and the exit code says so
     assert code == 1, out + err
     assert 'node exited during the flight: /uav3/agent: killed by SIGKILL' in err
@@ -408,7 +409,7 @@ def test_two_runs_at_once_never_cross(tmp_path):
 
 def test_a_sigkilled_agent_in_free_running_mode_is_declared_lost(tmp_path):
     code, out, err, run_dir = _fly_and_kill(tmp_path, short_scenario(tmp_path, 20.0), '--realtime',
-                                            '--no-analysis', after=5.0)
+                                            '--no-analysis', at=5.0)
     assert code == 1 and 'killed by SIGKILL' in err, out + err
     events = [m for _, m in deserialize_all(run_dir / 'run.mcap', ['/formation/events'])['/formation/events']]
     lost = [e for e in events if e.kind == 'agent_lost']
@@ -432,7 +433,7 @@ def test_a_respawned_agent_rejoins_and_its_neighbour_restores_the_edge_smoothly(
     scenario_path = tmp_path / 'respawn.yaml'
     scenario_path.write_text(yaml.safe_dump(data))
     _, out, err, run_dir = _fly_and_kill(tmp_path, scenario_path, '--rate', '2.0', '--respawn',
-                                         after=4.0)
+                                         at=8.0)
     assert 'respawned /uav3/agent' in err, out + err
     assert processes_mentioning(str(run_dir)) == []
     log = run_dir / 'run.mcap'

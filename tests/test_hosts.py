@@ -77,7 +77,17 @@ def test_a_flight_across_two_hosts_survives_a_cut_link_like_agent_loss(tmp_path,
         # the simulator starts only once every agent's command publisher is seen: across
         # the veth for uav2 and uav3
         wait_for(lambda: 'run_started' in sim_log.read_text(), 120, 'the run to start across hosts')
-        time.sleep(8.0)  # fly across the hosts for a while (paced at real time)
+        # fly across the hosts for a while: until simulation time 6 s, observed in the near host
+        out = None
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline:
+            out = subprocess.run(['ip', 'netns', 'exec', near, 'ros2', 'topic', 'echo', '/clock', '--once',
+                                  '--field', 'clock.sec', '--timeout', '10'], env=env(FAR),
+                                 capture_output=True, text=True, timeout=60)
+            if out.returncode == 0 and int(out.stdout.split()[0]) >= 6:
+                break
+        else:
+            raise AssertionError(f'the flight across hosts never reached 6 s: {out}')
         _ip('-n', near, 'link', 'set', near_dev, 'down')
         procs[0].wait(timeout=120)
     finally:
