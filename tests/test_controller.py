@@ -2,6 +2,7 @@
 which sample a tick uses, when an edge drops, how it comes back."""
 
 import numpy as np
+import pytest
 from conftest import CONFIG
 
 from formation_core.controller import FormationController, Sample, controller_config
@@ -96,3 +97,20 @@ def test_without_a_new_sample_for_the_silence_timeout_a_neighbour_is_silent():
     ctl.deliver('uav3', _sample(0))
     assert ctl.command(1 + timeout_ticks - 1, STATE).changes == ()
     assert ctl.command(1 + timeout_ticks + 1, STATE).changes == (('uav3', 'uav1', False, 'silent'),)
+
+
+def test_retuned_altitude_gains_change_the_thrust_as_law_20_says():
+    """F = (m g − a1 ż − a2 (z − z^d)) / (cos φ cos θ): from the next command on, raising
+    a2 by Δ changes F by −Δ (z − z^d) / (cos φ cos θ) (STATE: on the ground, at rest)."""
+    from dataclasses import replace
+
+    from formation_core.rotation import quat_to_euler
+    ctl = _uav1()
+    before = ctl.command(1, STATE).thrust[0]
+    ctl.retune(replace(ctl.config.gains, altitude_a2=ctl.config.gains.altitude_a2 + 0.05))
+    after = ctl.command(2, STATE).thrust[0]
+    roll, pitch, _ = quat_to_euler(STATE[:, 6:10])[0]
+    expected = -0.05 * (STATE[0, 2] - SCENARIO.altitude) / (np.cos(roll) * np.cos(pitch))
+    limit = SCENARIO.vehicle.max_thrust
+    assert 0 < before < limit and 0 < after < limit
+    assert after - before == pytest.approx(expected, rel=1e-9)

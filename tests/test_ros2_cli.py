@@ -265,3 +265,15 @@ def test_daemon_verbs_say_what_ros2cli_says(tmp_path):
         time.sleep(0.1)
     assert ros2('daemon', 'status', env=env).stdout == 'The daemon is not running\n'
     assert ros2('daemon', 'stop', env=env).stdout == 'The daemon is not running\n'
+
+
+def test_an_agents_own_gains_are_tunable_in_flight_and_lambda_is_not(live):
+    tuned = ros2('param', 'set', '/uav2/agent', 'gains.yaw_damping', '2.5', env=live)
+    assert tuned.returncode == 0 and tuned.stdout == 'Set parameter successful\n', tuned.stderr
+    assert ros2('param', 'get', '/uav2/agent', 'gains.yaw_damping', env=live).stdout == \
+        'Double value is: 2.5\n'
+    bad = ros2('param', 'set', '/uav2/agent', 'gains.yaw_damping', '-1.0', env=live)
+    assert bad.returncode == 1 and bad.stderr.startswith('Setting parameter failed')
+    shared = ros2('param', 'set', '/uav2/agent', 'gains.lambda', '2.0', env=live)
+    assert shared.returncode == 1 and 'read-only' in shared.stderr, shared.stderr
+    assert ros2('param', 'get', '/uav2/agent', 'gains.lambda', env=live).stdout == 'Double value is: 1.0\n'

@@ -18,17 +18,21 @@ Free-running: each odometry is answered at once with the newest samples at hand.
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 from functools import partial
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.publisher import Publisher
 
 from formation_core.controller import FormationController, LeaderInput, Sample
+from formation_core.errors import ConfigError
 from formation_core.events import agent_node, edge_event
 from formation_core.fleet import Status
 from formation_core.formation import FormationError, ShapeChange
@@ -84,6 +88,7 @@ class AgentNode(Node):
                                            qos.STREAM_IN))
         qos.subscription(self, FormationChange, topics.SHAPE, self.on_shape, qos.EVENTS)
         self.readiness = WhenMatched(self, inputs, self.open_commands)
+        self.add_on_set_parameters_callback(self.on_set_parameters)
         wall = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(p['health_period'], self.publish_health, clock=wall)
         if self.lockstep and self.wait > 0.0:
@@ -131,6 +136,21 @@ class AgentNode(Node):
             # tell the neighbours at once: from this tick the vehicle is not in the formation
             tick = max(self.status_tick, self.last_sent + 1)
             self.send(Sample(tick, (0.0, 0.0), (0.0, 0.0), 0.0, 0.0, (0.0, 0.0), flying=False))
+
+    def on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        """Live tuning (``ros2 param set``) of the gains in P.LIVE_GAINS: checked by
+        ControlGains itself, used from the next tick, reported as a ``gains_changed`` event."""
+        changes = {P.LIVE_GAINS[p.name]: p.value for p in params if p.name in P.LIVE_GAINS}
+        if not changes:
+            return SetParametersResult(successful=True)
+        try:
+            gains = replace(self.controller.config.gains, **changes)
+        except ConfigError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        self.controller.retune(gains)
+        self.reporter.emit_now('INFO', 'gains_changed', self.name, ', '.join(
+            f'gains.{k} = {v:g}' for k, v in changes.items()) + f' from tick {self.next_tick}')
+        return SetParametersResult(successful=True)
 
     def on_shape(self, msg: FormationChange) -> None:
         """Follow a shape change: its own new offset from ``msg.start``."""

@@ -296,6 +296,10 @@ class FormationController:
         for i in self._by_sender.get(sender, []):
             self._silent[i] = True
 
+    def retune(self, gains: ControlGains) -> None:
+        """Use ``gains`` from the next command on (a live tuning of an agent's own loops)."""
+        self.config = replace(self.config, gains=gains)
+
     # -- the law ---------------------------------------------------------------------------
     def command(self, tick: int, states: np.ndarray, leader: LeaderInput | None = None) -> Output:
         """Commands of ``tick`` for the receivers' states ``(R, 13)`` [measured]."""

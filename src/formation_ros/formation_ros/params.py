@@ -57,6 +57,8 @@ class Spec:
     high: float | None = None
     strings: bool = False
     """a string array (its default may be [''])"""
+    tunable: bool = False
+    """settable on a running node (``ros2 param set``); every other parameter is read-only"""
 
     @property
     def type(self) -> int:
@@ -75,7 +77,7 @@ class Spec:
 
     def descriptor(self) -> ParameterDescriptor:
         desc = ParameterDescriptor(name=self.name, type=self.type, description=self.description,
-                                   read_only=True)
+                                   read_only=not self.tunable)
         if self.low is None or self.high is None:
             return desc
         if self.type == ParameterType.PARAMETER_DOUBLE:
@@ -159,9 +161,9 @@ AGENT = VEHICLE + (CONTROL_RATE, LOCKSTEP, SEED, SILENCE) + (
     Spec('is_leader', False, 'receives the leader node\'s input'),
     Spec('altitude', 1.0, 'desired altitude z^d [m]', -BIG, BIG),
     Spec('gains.lambda', 1.0, 'lambda of (30)-(47) [1/s]', 1e-6, BIG),
-    Spec('gains.altitude_a1', 0.12, 'a1 of (20) [N s/m]', 0.0, BIG),
-    Spec('gains.altitude_a2', 0.12, 'a2 of (20) [N/m]', 0.0, BIG),
-    Spec('gains.yaw_damping', 1.0, 'lambda of (57) [1/s]', 0.0, BIG),
+    Spec('gains.altitude_a1', 0.12, 'a1 of (20) [N s/m]; tunable in flight', 0.0, BIG, tunable=True),
+    Spec('gains.altitude_a2', 0.12, 'a2 of (20) [N/m]; tunable in flight', 0.0, BIG, tunable=True),
+    Spec('gains.yaw_damping', 1.0, 'lambda of (57) [1/s]; tunable in flight', 0.0, BIG, tunable=True),
     Spec('gains.disturbance_observer', 0.0, 'time constant of the disturbance observer [s]; 0: off',
          0.0, BIG),
     TRACKING_MODE,
@@ -431,3 +433,10 @@ class _PlainDumper(yaml.SafeDumper):
 
     def ignore_aliases(self, data: Any) -> bool:
         return True
+
+
+LIVE_GAINS = {'gains.altitude_a1': 'altitude_a1', 'gains.altitude_a2': 'altitude_a2',
+              'gains.yaw_damping': 'yaw_damping'}
+"""An agent's parameters that retune its running controller -> the ControlGains field. Only
+the agent's own loops: λ defines the consensus variable its neighbours share, so it is
+read-only (changing it on one agent would change what its samples mean)."""
