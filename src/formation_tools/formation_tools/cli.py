@@ -8,6 +8,7 @@ arguments, unreadable log), 6 the analysed run holds a vehicle crash (``analyze`
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
@@ -135,6 +136,29 @@ def cmd_params(args: argparse.Namespace) -> int:
     return X.OK
 
 
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from formation_tools.progress import Progress
+    from formation_tools.sweep import StudyError, load_study, plot_study, run_study
+    try:
+        study = load_study(args.study)
+    except StudyError as exc:
+        print(exc, file=sys.stderr)
+        return X.BAD_PARAMETERS
+    if args.workers < 1:
+        print('formation sweep: --workers must be >= 1', file=sys.stderr)
+        return X.BAD_PARAMETERS
+    out = Path(args.out) if args.out else Path('studies') / study.name
+    where = f'the Dask cluster at {args.scheduler}' if args.scheduler else f'{args.workers} local workers'
+    print(f'formation sweep: {study.name}: {len(study.cases)} cases on {where} -> {out}')
+    with Progress(f'{study.name}', len(study.cases)) as bar:
+        table = run_study(study, out, args.workers, args.scheduler, progress=bar.update)
+    print(f'results: {table}')
+    if not args.no_plots:
+        for path in plot_study(study, table, out):
+            print(f'figure: {path}')
+    return X.OK
+
+
 def cmd_graph(args: argparse.Namespace) -> int:
     import os
 
@@ -224,6 +248,16 @@ def build_parser() -> argparse.ArgumentParser:
     an.add_argument('run', help='a run directory or a rosbag2-layout MCAP file')
     an.add_argument('--out', help='output directory (default: beside the file)')
     an.set_defaults(func=cmd_analyze)
+
+    sw = sub.add_parser('sweep', help='run a parameter study on the engine (docs/studies.md)')
+    sw.add_argument('study', help='study YAML file (config/studies/)')
+    sw.add_argument('--out', help='results directory (default: studies/<name>); reruns resume there')
+    sw.add_argument('--workers', type=int, default=os.cpu_count() or 1,
+                    help='local worker processes (default: one per core)')
+    sw.add_argument('--scheduler', help='address of a Dask scheduler (tcp://host:8786): run the '
+                                        'cases on its cluster instead of locally')
+    sw.add_argument('--no-plots', action='store_true', help='only the table')
+    sw.set_defaults(func=cmd_sweep)
 
     gr = sub.add_parser('graph', help="check a running flight's ROS graph against its scenario")
     gr.add_argument('target', help='the run directory of a running formation fly, or a scenario file')

@@ -1,0 +1,379 @@
+"""``formation sweep STUDY.yaml``: parameter studies on the in-process engine.
+
+A study names a base scenario and what to vary (key paths of the scenario file, as its
+error messages print them: ``gains.lambda``, ``links.delay``, ``initial.uav1.position[0]``):
+
+.. code-block:: yaml
+
+    name: gain_map
+    scenario: ../paper_cyclic.yaml        # relative to the study file
+    set: {timing.duration: 20.0}          # the same for every case (optional)
+    grid:                                 # every combination (optional)
+      gains.lambda: [0.5, 1.0, 2.0]
+      gains.centroid.k: [0.25, 0.5]
+    monte_carlo:                          # seeded random draws (optional)
+      draws: 20
+      seed: 7
+      keys: {links.drop: {uniform: [0.0, 0.3]}, disturbances.noise.position: {normal: [0.0, 0.01]}}
+    seeds: [0, 1, 2]                      # the scenario's seed of each case (optional)
+
+The cases are the grid's combinations times the draws (each draw with each grid point)
+times the seeds. Every case's scenario is validated before any runs, with the scenario's
+own key-path errors. Each finished case is one row of ``DIR/results.csv`` (its varied
+values and the figures of its metrics.json), appended as it finishes, so an interrupted
+study keeps its rows and a second run does only the missing cases. Cases run on a local
+process pool, or on a Dask cluster (``scheduler``: ``dask.distributed``'s address).
+"""
+
+from __future__ import annotations
+
+import copy
+import csv
+import hashlib
+import itertools
+import json
+import re
+import tempfile
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from formation_core.scenario import ScenarioError, parse_scenario
+from formation_core.scenario.load import read_yaml
+
+RESULTS = 'results.csv'
+STUDY_KEYS = ('name', 'description', 'scenario', 'set', 'grid', 'monte_carlo', 'seeds', 'metrics')
+DISTRIBUTIONS = ('uniform', 'normal', 'choice')
+DEFAULT_METRICS = ('settling_time_1cm_s', 'formation_error_final_m', 'formation_error_max_steady_m',
+                   'centroid_error_max_steady_m', 'max_tilt_deg')
+"""what the plots show unless the study's ``metrics`` says otherwise"""
+_PART = re.compile(r'^([A-Za-z_]\w*)((?:\[\d+\])*)$')
+
+
+class StudyError(ValueError):
+    """A study file with problems; ``problems`` lists every one with its key path."""
+
+    def __init__(self, source: str, problems: list[str]) -> None:
+        super().__init__(f'{source}: invalid study\n' + '\n'.join(f'  {p}' for p in problems))
+        self.problems = problems
+
+
+@dataclass(frozen=True)
+class Case:
+    """One run of a study: ``values`` (key path -> value) applied to the base scenario."""
+
+    id: str
+    """stable over reruns (a digest of the values): what resuming compares"""
+    values: dict[str, Any]
+    text: str
+    """the case's scenario YAML"""
+
+
+@dataclass(frozen=True)
+class Study:
+    name: str
+    base: dict[str, Any]
+    varied: tuple[str, ...]
+    """the key paths that differ between cases (the plots' x axes), seed last"""
+    cases: tuple[Case, ...]
+    metrics: tuple[str, ...]
+
+
+# -- key paths ---------------------------------------------------------------------------------
+def _steps(path: str) -> list[str | int]:
+    steps: list[str | int] = []
+    for part in path.split('.'):
+        match = _PART.match(part)
+        if not match:
+            raise KeyError(f'{path}: not a key path (parts are names, optionally with [index])')
+        steps.append(match.group(1))
+        steps += [int(i) for i in re.findall(r'\[(\d+)\]', match.group(2))]
+    return steps
+
+
+def set_path(document: dict[str, Any], path: str, value: Any) -> None:
+    """Set ``path`` (``a.b[2].c``) in a YAML document, creating missing mappings."""
+    steps = _steps(path)
+    node: Any = document
+    for step, following in zip(steps, steps[1:], strict=False):
+        if isinstance(step, int):
+            if not isinstance(node, list) or step >= len(node):
+                raise KeyError(f'{path}: no item [{step}] here')
+            node = node[step]
+            continue
+        if not isinstance(node, dict):
+            raise KeyError(f'{path}: {step} is not inside a mapping')
+        if step not in node or node[step] is None:
+            node[step] = [] if isinstance(following, int) else {}
+        node = node[step]
+    last = steps[-1]
+    if isinstance(last, int):
+        if not isinstance(node, list) or last >= len(node):
+            raise KeyError(f'{path}: no item [{last}] here')
+    elif not isinstance(node, dict):
+        raise KeyError(f'{path}: not inside a mapping')
+    node[last] = value
+
+
+# -- the study file ----------------------------------------------------------------------------
+def _draw(rng: np.random.Generator, spec: Any) -> Any:
+    (kind, args), = spec.items()
+    if kind == 'uniform':
+        return float(rng.uniform(float(args[0]), float(args[1])))
+    if kind == 'normal':
+        return float(rng.normal(float(args[0]), float(args[1])))
+    return args[int(rng.integers(len(args)))]
+
+
+def _distribution_problem(path: str, spec: Any) -> str | None:
+    if not isinstance(spec, dict) or len(spec) != 1 or next(iter(spec)) not in DISTRIBUTIONS:
+        return f'{path}: must be one of {{uniform: [low, high]}}, {{normal: [mean, std]}}, {{choice: [...]}}'
+    kind, args = next(iter(spec.items()))
+    if not isinstance(args, list) or not args or (kind != 'choice' and (
+            len(args) != 2 or not all(isinstance(a, (int, float)) for a in args))):
+        return f'{path}.{kind}: must be a list of two numbers' if kind != 'choice' else \
+            f'{path}.choice: must be a non-empty list'
+    if kind == 'uniform' and args[0] > args[1]:
+        return f'{path}.uniform: low must be <= high (got {args})'
+    return None
+
+
+def load_study(path: str | Path) -> Study:
+    """Read a study and validate every case; StudyError names each problem."""
+    path = Path(path)
+    source = str(path)
+    try:
+        text = path.read_text(encoding='utf-8')
+    except (OSError, UnicodeDecodeError) as exc:
+        raise StudyError(source, [f'(file): cannot be read: {exc}']) from None
+    try:
+        data = read_yaml(text, source, 'study')
+    except ScenarioError as exc:
+        raise StudyError(source, exc.problems) from None
+    if not isinstance(data, dict):
+        raise StudyError(source, ['(file): must be a mapping'])
+    problems = [f'{key}: unknown key (allowed here: {", ".join(STUDY_KEYS)})' for key in data
+                if key not in STUDY_KEYS]
+    base_path = data.get('scenario')
+    base: Any = None
+    if not isinstance(base_path, str):
+        problems.append('scenario: required: the base scenario file (relative to the study)')
+    else:
+        scenario_file = (path.parent / base_path).resolve()
+        try:
+            base = read_yaml(scenario_file.read_text(encoding='utf-8'), str(scenario_file))
+        except OSError as exc:
+            problems.append(f'scenario: cannot read {scenario_file}: {exc.strerror or exc}')
+        except ScenarioError as exc:
+            problems += [f'scenario: {p}' for p in exc.problems]
+    fixed = data.get('set') or {}
+    grid = data.get('grid') or {}
+    mc = data.get('monte_carlo')
+    seeds = data.get('seeds')
+    for key, node in (('set', fixed), ('grid', grid)):
+        if not isinstance(node, dict):
+            problems.append(f'{key}: must be a mapping of key paths (got {node!r})')
+    if isinstance(grid, dict):
+        for key, values in grid.items():
+            if not isinstance(values, list) or not values:
+                problems.append(f'grid.{key}: must be a non-empty list of values')
+    draws: list[dict[str, Any]] = [{}]
+    if mc is not None:
+        if not isinstance(mc, dict) or set(mc) - {'draws', 'seed', 'keys'} or 'keys' not in mc:
+            problems.append('monte_carlo: must be {draws: N, seed: S, keys: {path: distribution}}')
+        else:
+            count, seed, keys = mc.get('draws', 1), mc.get('seed', 0), mc['keys']
+            if not isinstance(count, int) or count < 1:
+                problems.append(f'monte_carlo.draws: must be an integer >= 1 (got {count!r})')
+            if not isinstance(seed, int) or seed < 0:
+                problems.append(f'monte_carlo.seed: must be an integer >= 0 (got {seed!r})')
+            if not isinstance(keys, dict) or not keys:
+                problems.append('monte_carlo.keys: must be a non-empty mapping of key paths')
+            else:
+                problems += [p for k, spec in keys.items()
+                             if (p := _distribution_problem(f'monte_carlo.keys.{k}', spec))]
+            if not problems:
+                rng = np.random.default_rng(seed)
+                draws = [{k: _draw(rng, spec) for k, spec in keys.items()} for _ in range(count)]
+    if seeds is not None and (not isinstance(seeds, list) or not seeds
+                              or not all(isinstance(s, int) and s >= 0 for s in seeds)):
+        problems.append(f'seeds: must be a non-empty list of integers >= 0 (got {seeds!r})')
+    metrics = data.get('metrics', list(DEFAULT_METRICS))
+    if not isinstance(metrics, list) or not all(isinstance(m, str) for m in metrics):
+        problems.append('metrics: must be a list of metrics.json names')
+    if problems:
+        raise StudyError(source, problems)
+    combos = [dict(zip(grid, combo, strict=True)) for combo in itertools.product(*grid.values())]
+    cases: list[Case] = []
+    for combo in combos:
+        for draw in draws:
+            for seed in (seeds or [None]):
+                values = {**combo, **draw}
+                if seed is not None:
+                    values['seed'] = seed
+                document = copy.deepcopy(base)
+                try:
+                    for key, value in {**fixed, **values}.items():
+                        set_path(document, key, value)
+                except KeyError as exc:
+                    problems.append(str(exc.args[0]))
+                    continue
+                case_text = yaml.safe_dump(document, sort_keys=False)
+                label = ', '.join(f'{k}={v!r}' for k, v in values.items()) or 'the base scenario'
+                try:
+                    parse_scenario(case_text, source=f'{source} ({label})')
+                except ScenarioError as exc:
+                    problems += [f'case {label}: {p}' for p in exc.problems]
+                    continue
+                digest = hashlib.sha256(json.dumps(values, sort_keys=True, default=str).encode())
+                cases.append(Case(digest.hexdigest()[:12], values, case_text))
+    if problems:
+        raise StudyError(source, list(dict.fromkeys(problems)))
+    varied = tuple(grid) + tuple(draws[0]) + (('seed',) if seeds else ())
+    return Study(str(data.get('name') or path.stem), base, varied, tuple(cases), tuple(metrics))
+
+
+# -- running -----------------------------------------------------------------------------------
+def run_case(case: Case) -> dict[str, Any]:
+    """Fly one case on the engine (formation simulate into a temporary log) and return its
+    row: the case id, its values, and every scalar of its metrics."""
+    from formation_tools.analysis import compute_metrics, load_run
+    from formation_tools.simulate import simulate
+    scenario = parse_scenario(case.text)
+    with tempfile.TemporaryDirectory(prefix='formation-sweep-') as tmp:
+        metrics = compute_metrics(load_run(simulate(scenario, Path(tmp))))
+    row: dict[str, Any] = {'case': case.id, **case.values}
+    for key, value in metrics.items():
+        if isinstance(value, dict):
+            row[f'{key}_count'] = len(value)
+        elif value is None or isinstance(value, (int, float, str)):
+            row[key] = value
+    return row
+
+
+def done_cases(out: Path) -> set[str]:
+    """Ids of the cases ``out/results.csv`` already holds."""
+    table = out / RESULTS
+    if not table.is_file():
+        return set()
+    with open(table, newline='') as stream:
+        return {row['case'] for row in csv.DictReader(stream) if row.get('case')}
+
+
+def _columns(study: Study) -> list[str]:
+    return ['case', *study.varied]
+
+
+def _append(out: Path, row: dict[str, Any], header: list[str]) -> list[str]:
+    """Append one row (writing the header with the first); the header in force."""
+    table = out / RESULTS
+    if table.is_file() and table.stat().st_size:
+        with open(table, newline='') as stream:
+            header = next(csv.reader(stream))
+    else:
+        header = header + [k for k in row if k not in header]
+        with open(table, 'w', newline='') as stream:
+            csv.writer(stream).writerow(header)
+    with open(table, 'a', newline='') as stream:
+        csv.DictWriter(stream, header, extrasaction='ignore').writerow(row)
+        stream.flush()
+    return header
+
+
+def _local(cases: list[Case], workers: int) -> Iterator[dict[str, Any]]:
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        futures = [pool.submit(run_case, c) for c in cases]
+        for future in as_completed(futures):
+            yield future.result()
+
+
+def _dask(cases: list[Case], scheduler: str) -> Iterator[dict[str, Any]]:
+    from distributed import Client, as_completed
+    with Client(scheduler) as client:
+        for future in as_completed(client.map(run_case, cases, pure=False)):
+            yield future.result()
+
+
+def run_study(study: Study, out: Path, workers: int = 1, scheduler: str | None = None,
+              progress: Callable[[int, int], Any] | None = None) -> Path:
+    """Run every case not in ``out/results.csv`` yet; the table's path. ``progress(done,
+    total)`` is called as cases finish."""
+    out.mkdir(parents=True, exist_ok=True)
+    finished = done_cases(out)
+    todo = [c for c in study.cases if c.id not in finished]
+    total, count = len(study.cases), len(study.cases) - len(todo)
+    if progress:
+        progress(count, total)
+    header = _columns(study)
+    if todo:
+        rows = _dask(todo, scheduler) if scheduler else _local(todo, max(1, workers))
+        for row in rows:
+            header = _append(out, row, header)
+            count += 1
+            if progress:
+                progress(count, total)
+    return out / RESULTS
+
+
+def read_table(path: Path) -> list[dict[str, Any]]:
+    """The rows of a results table, numbers as floats, sorted by case id."""
+    def value(text: str) -> Any:
+        if text == '':
+            return None
+        try:
+            return float(text)
+        except ValueError:
+            return text
+    with open(path, newline='') as stream:
+        rows = [{k: value(v) for k, v in row.items()} for row in csv.DictReader(stream)]
+    return sorted(rows, key=lambda r: str(r['case']))
+
+
+def plot_study(study: Study, table: Path, out: Path) -> list[Path]:
+    """One figure per varied key: each metric against it, the median over everything else
+    (the other keys and the seeds) with its min-max spread."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    rows = read_table(table)
+    written = []
+    for key in study.varied:
+        if key == 'seed':
+            continue
+        xs = sorted({r[key] for r in rows if isinstance(r.get(key), float)})
+        if len(xs) < 2:
+            continue
+        fig, axes = plt.subplots(len(study.metrics), 1, figsize=(6.5, 2.2 * len(study.metrics)),
+                                 sharex=True, squeeze=False)
+        for ax, metric in zip(axes[:, 0], study.metrics, strict=True):
+            groups = [[r[metric] for r in rows if r.get(key) == x and isinstance(r.get(metric), float)]
+                      for x in xs]
+            kept = [(x, g) for x, g in zip(xs, groups, strict=True) if g]
+            if kept:
+                gx = [x for x, _ in kept]
+                ax.plot(gx, [float(np.median(g)) for _, g in kept], 'o-', lw=1.4, label='median')
+                ax.fill_between(gx, [min(g) for _, g in kept], [max(g) for _, g in kept], alpha=0.25,
+                                label='min-max over the rest')
+            missing = sum(1 for g in groups if not g)
+            if metric.endswith('_m') and kept and min(min(g) for _, g in kept) > 0:
+                ax.set_yscale('log')  # errors span decades
+            ax.set_ylabel(metric, fontsize=8)
+            ax.grid(alpha=0.3)
+            if missing:
+                ax.set_title(f'{missing} value(s) without this metric (never settled / crashed)',
+                             fontsize=7, loc='right')
+        if axes[0, 0].get_legend_handles_labels()[0]:
+            axes[0, 0].legend(fontsize=7)
+        axes[-1, 0].set_xlabel(key)
+        fig.suptitle(f'{study.name}: metrics against {key} ({len(rows)} runs)', fontsize=10)
+        fig.tight_layout()
+        path = out / f'{study.name}_{key.replace(".", "_").replace("[", "_").replace("]", "")}.png'
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        written.append(path)
+    return written

@@ -1,0 +1,73 @@
+"""formation sweep: the same table on a local pool and on a Dask cluster, the scenario's
+key-path errors for a bad study, and an interrupted study that resumes."""
+
+from __future__ import annotations
+
+import subprocess
+
+import pytest
+import yaml
+from conftest import CONFIG
+
+from formation_tools.sweep import done_cases, load_study, read_table, run_study
+
+
+def _study(tmp_path, **extra) -> str:
+    data = {'name': 'tiny', 'scenario': str(CONFIG / 'paper_cyclic.yaml'),
+            'set': {'timing.duration': 2.0}, 'grid': {'gains.lambda': [1.0, 2.0]}, 'seeds': [0, 3],
+            **extra}
+    path = tmp_path / 'tiny.yaml'
+    path.write_text(yaml.safe_dump(data))
+    return str(path)
+
+
+def test_a_study_gives_the_same_table_on_a_local_pool_and_on_a_dask_cluster(tmp_path):
+    from distributed import LocalCluster
+    study = load_study(_study(tmp_path, monte_carlo={'draws': 2, 'seed': 5,
+                                                     'keys': {'links.drop': {'uniform': [0.0, 0.3]}}}))
+    assert len(study.cases) == 2 * 2 * 2 and study.varied == ('gains.lambda', 'links.drop', 'seed')
+    local = read_table(run_study(study, tmp_path / 'local', workers=2))
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        remote = read_table(run_study(study, tmp_path / 'dask', scheduler=cluster.scheduler_address))
+    assert len(local) == 8 and local == remote
+    # the physics, not just the plumbing: a faster pole settles sooner on the same links
+    by = {(r['gains.lambda'], r['links.drop'], r['seed']): r for r in local}
+    for (lam, drop, seed), row in by.items():
+        if lam == 1.0:
+            assert by[(2.0, drop, seed)]['formation_error_final_m'] < row['formation_error_final_m']
+
+
+def test_a_bad_study_gets_the_scenarios_key_path_errors_and_runs_nothing(tmp_path):
+    path = _study(tmp_path, grid={'gains.lambda': [1.0, -1.0], 'gains.lamda': [2.0]},
+                  monte_carlo={'draws': 1, 'keys': {'links.delay': {'gauss': [0, 1]}}}, colour='red')
+    out = subprocess.run(['formation', 'sweep', path, '--out', str(tmp_path / 'out')],
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 2, out.stdout + out.stderr
+    assert 'colour: unknown key (allowed here: name, description, scenario' in out.stderr
+    assert 'monte_carlo.keys.links.delay: must be one of {uniform: [low, high]}' in out.stderr
+    fixed = _study(tmp_path, grid={'gains.lambda': [1.0, -1.0], 'gains.lamda': [2.0]})
+    out = subprocess.run(['formation', 'sweep', fixed, '--out', str(tmp_path / 'out')],
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 2 and 'Traceback' not in out.stderr
+    assert "seed=0: gains.lambda: must be > 0 (got -1" in out.stderr
+    assert 'gains.lamda: unknown key (allowed here:' in out.stderr
+    assert not (tmp_path / 'out').exists()
+
+
+def test_an_interrupted_study_keeps_every_finished_row_and_resumes(tmp_path):
+    study = load_study(_study(tmp_path))
+    out = tmp_path / 'out'
+
+    def stop_after_two(done: int, _total: int) -> None:
+        if done == 2:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        run_study(study, out, workers=1, progress=stop_after_two)
+    first = read_table(out / 'results.csv')
+    assert len(first) == 2 and len(done_cases(out)) == 2
+    ran: list[int] = []
+    table = read_table(run_study(study, out, workers=1, progress=lambda done, _t: ran.append(done)))
+    assert ran[0] == 2 and ran[-1] == 4  # only the two missing cases ran
+    assert len(table) == 4 and all(row in table for row in first)
+    assert {r['case'] for r in table} == {c.id for c in study.cases}
