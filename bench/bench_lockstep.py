@@ -59,9 +59,10 @@ def agent_rss_mb(run_dir: Path) -> float | None:
     return None
 
 
-def fly(n: int, duration: float, workdir: Path, realtime: bool = False) -> dict:
+def fly(n: int, duration: float, workdir: Path, realtime: bool = False, extra: tuple[str, ...] = (),
+        tag: str = '') -> dict:
     scenario = write_ring(workdir / f'ring{n}.yaml', n, duration)
-    run_dir = workdir / f'run{n}{"rt" if realtime else ""}'
+    run_dir = workdir / f'run{n}{"rt" if realtime else ""}{tag}'
     samples: list[float] = []
     done = threading.Event()
     cpu_start: dict[int, float] = {}
@@ -95,7 +96,7 @@ def fly(n: int, duration: float, workdir: Path, realtime: bool = False) -> dict:
     sampler = threading.Thread(target=sample, daemon=True)
     sampler.start()
     out = subprocess.run(['formation', 'fly', str(scenario), '--out', str(run_dir), '--ready-timeout',
-                          '120'] + (['--realtime'] if realtime else []),
+                          '120', *extra] + (['--realtime'] if realtime else []),
                          capture_output=True, text=True, timeout=duration * 40 + 300)
     done.set()
     sampler.join()
@@ -123,6 +124,10 @@ def main() -> int:
     parser.add_argument('--duration', type=float, default=10.0, help='simulated seconds per run')
     parser.add_argument('--realtime-agents', default='16',
                         help='agent counts flown free-running at real time (--realtime); "" for none')
+    parser.add_argument('--live-agents', default='16',
+                        help='agent counts flown lockstep with and without --live, alternately '
+                             '(the live view\'s cost); "" for none')
+    parser.add_argument('--repeats', type=int, default=2, help='A/B pairs per --live-agents count')
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         for n in (int(v) for v in args.agents.split(',')):
@@ -141,6 +146,15 @@ def main() -> int:
             emit('realtime_neighbour_age_p50', round(r['age_p50'], 3), 'ms', agents=n)
             emit('realtime_neighbour_age_p99', round(r['age_p99'], 3), 'ms', agents=n)
             emit('realtime_deadline_misses', r['misses'], 'ticks', agents=n)
+        for n in (int(v) for v in args.live_agents.split(',') if v):
+            rtf: dict[str, list[float]] = {'without_live': [], 'with_live': []}
+            for k in range(args.repeats):  # interleaved: both see the same machine
+                rtf['without_live'].append(fly(n, args.duration, Path(tmp), tag=f'a{k}')['rtf'])
+                rtf['with_live'].append(fly(n, args.duration, Path(tmp), extra=('--live', '--port', '18700'),
+                                            tag=f'b{k}')['rtf'])
+            for name, values in rtf.items():
+                emit(f'lockstep_real_time_factor_{name}', round(sorted(values)[len(values) // 2], 3), 'x',
+                     agents=n)
     return 0
 
 

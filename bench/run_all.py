@@ -11,8 +11,9 @@ Figures (one name each; see docs/performance.md):
   recorder_drops                offered minus recorded (must be 0)
   recorder_cpu                  the recorder's CPU [% of one core]
   realtime_real_time_factor     formation fly --realtime, N agents: achieved pace [x]
-  realtime_neighbour_age_p50/_p99  age of the broadcast when an agent used it [ms]
+  realtime_neighbour_age_p50/_p99  age of neighbour data when an agent used it [ms]
   realtime_deadline_misses      vehicle-ticks stepped without that tick's command
+  lockstep_real_time_factor_with_live / _without_live  the live view's cost, A/B [x]
   ros2_cli_*                    a ros2 call with a cold / warm daemon or none [s]
   tracking_*                    bench_tracking.py (not in make bench: 6 flights of 90 s);
                                 docs/tracking.md
@@ -70,7 +71,8 @@ def main(argv: list[str]) -> int:
 
 
 SMOKE_ARGS = {
-    'bench_lockstep.py': ['--agents', '2', '--duration', '1', '--realtime-agents', '2'],
+    'bench_lockstep.py': ['--agents', '2', '--duration', '1', '--realtime-agents', '2', '--live-agents', '2',
+                          '--repeats', '1'],
     'bench_engine.py': ['--agents', '10,100', '--ticks', '5'],
     'bench_load.py': ['--agents', '3', '--duration', '2'],
     'bench_recorder.py': ['--agents', '2', '--seconds', '1'],

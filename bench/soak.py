@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import os
 import re
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -65,6 +66,8 @@ def main() -> int:
     parser.add_argument('--seconds', type=float, default=2.0, help='simulated seconds per flight')
     parser.add_argument('--large', default='16,32', help='agent counts flown every --every flights')
     parser.add_argument('--every', type=int, default=10)
+    parser.add_argument('--keep', default='/tmp/formation-soak-failures',
+                        help='where the run directories of failed flights are kept')
     args = parser.parse_args()
     large = [int(n) for n in args.large.split(',') if n]
     failures: list[str] = []
@@ -85,8 +88,11 @@ def main() -> int:
                 flown += 1
                 mode = 'free-running' if realtime else 'lockstep'
                 if not ok:
+                    kept = Path(args.keep) / f'{time.strftime("%Y%m%d-%H%M%S")}-flight{flown}'
+                    kept.parent.mkdir(parents=True, exist_ok=True)
+                    shutil.copytree(out, kept, dirs_exist_ok=True)
                     failures.append(f'flight {flown} ({agents} agents, {mode}): {why} (logs kept in '
-                                    f'{out}, removed with the temporary directory)')
+                                    f'{kept})')
                     print(failures[-1], flush=True)
                 print(f'flight {flown}: {agents} agents, {mode}, {"ok" if ok else "FAILED"}, '
                       f'{wall:.1f} s', file=sys.stderr, flush=True)

@@ -13,7 +13,9 @@ import pytest
 SRC = Path(__file__).resolve().parents[1] / 'src'
 PYTHON_KEYS = {'numpy': 'python3-numpy', 'scipy': 'python3-scipy', 'yaml': 'python3-yaml',
                'matplotlib': 'python3-matplotlib', 'numba': 'python3-numba',
-               'lz4': 'python3-lz4', 'zstandard': 'python3-zstandard', 'mcap': 'python3-mcap'}
+               'lz4': 'python3-lz4', 'zstandard': 'python3-zstandard', 'mcap': 'python3-mcap',
+               'foxglove': 'python3-foxglove-sdk-pip', 'distributed': 'python3-distributed',
+               'tqdm': 'python3-tqdm'}
 """import name -> rosdep key; a ROS package is imported under its own name"""
 DEPEND_TAGS = ('depend', 'exec_depend', 'build_export_depend')
 PACKAGES = sorted(p.parent for p in SRC.glob('*/package.xml') if (p.parent / 'setup.py').exists())

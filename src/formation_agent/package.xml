@@ -7,6 +7,7 @@
   <maintainer email="dev@formation-robotics.org">formation developers</maintainer>
   <license>Apache-2.0</license>
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>formation_core</exec_depend>
   <exec_depend>formation_ros</exec_depend>
   <exec_depend>formation_interfaces</exec_depend>

@@ -6,7 +6,11 @@
   <description>The formation command (check, simulate, fly, analyze, graph, ...) and a ros2 CLI subset.</description>
   <maintainer email="dev@formation-robotics.org">formation developers</maintainer>
   <license>Apache-2.0</license>
+  <exec_depend>python3-foxglove-sdk-pip</exec_depend>
+  <exec_depend>python3-distributed</exec_depend>
+  <exec_depend>python3-tqdm</exec_depend>
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>formation_core</exec_depend>
   <exec_depend>formation_ros</exec_depend>
   <exec_depend>formation_log</exec_depend>

@@ -195,6 +195,17 @@ LEADER = (CONTROL_RATE, LOCKSTEP, SILENCE) + (
          'centroid reference as a scenario-file mapping (YAML): hover, circle, waypoints, lissajous'),
 )
 
+LIVE_PORT = 8765
+"""the Foxglove WebSocket port of the live view (the Foxglove app's default)"""
+LIVE = (
+    _names('agents', 'names of the vehicles, in the order of /formation/states'),
+    Spec('offsets', [0.0], 'formation offsets d_i of every agent, 2 values each [m]'),
+    Spec('display_edges', [''], "graph edges to draw, 'sender>receiver'", strings=True),
+    Spec('display_rate', 10.0, 'displayed ticks per second of simulation time [Hz]', 0.1, 1000.0),
+    Spec('host', '127.0.0.1', 'address the WebSocket server listens on (0.0.0.0: every interface)'),
+    Spec('port', LIVE_PORT, 'TCP port of the WebSocket server', 1, 65535),
+)
+
 RECORDER = (
     Spec('output', 'run.mcap', 'MCAP file to write'),
     Spec('topics', ['all'], 'topics to record, or [all]', strings=True),
@@ -399,6 +410,9 @@ def scenario_params(scenario: Scenario, lockstep: bool = True, rate: float = 0.0
                           'gains.lambda': g.lam, 'gains.centroid_k': g.centroid_k,
                           'gains.centroid_saturation': g.centroid_saturation,
                           'reference': _flow_yaml(scenario.reference.to_mapping())}
+    out['/live'] = {'agents': list(scenario.agents),
+                    'offsets': [float(v) for v in scenario.offsets.ravel()],
+                    'display_edges': out['/sim']['display_edges']}
     if log is not None:
         out['/recorder'] = {'output': log, 'metadata_file': metadata or '',
                             'compression': scenario.logging.compression,

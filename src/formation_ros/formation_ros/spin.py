@@ -48,9 +48,10 @@ SPIN_SLICE = 0.2
 """[s] longest wait of one spin_once: the stop flag is looked at this often when idle"""
 ACK_TIMEOUT = 10.0
 """[s] longest wait, at a normal end, for subscribers (the recorder) to acknowledge the
-last samples"""
-ACK_TIMEOUT_STOPPED = 2.0
-"""[s] the same wait after a stop signal"""
+last samples of every publisher (one deadline for all)"""
+ACK_TIMEOUT_STOPPED = 1.0
+"""[s] the same wait after a stop signal: with the drain, well inside the orchestrator's
+SIGINT grace (formation_tools.processes.stop, 3 s)"""
 DRAIN_LIMIT = 2.0
 """[s] longest time spent handling what is still queued after a stop signal"""
 WATCHDOG = 20.0
@@ -127,9 +128,16 @@ def run(make_node: Callable[[], Node], args: list[str] | None = None) -> NoRetur
         closed = close()
         if isinstance(closed, int) and code == OK:
             code = closed
-    timeout = Duration(seconds=ACK_TIMEOUT_STOPPED if stop.signals else ACK_TIMEOUT)
+    # One deadline for all publishers: a subscriber whose process already ended (the
+    # simulator, a neighbour, stopped at the same time) never acknowledges, and its
+    # endpoint lingers until its lease expires; a wait per publisher added up past the
+    # orchestrator's SIGINT grace (1 flight in 7 ended with SIGTERM, bench/soak.py).
+    deadline = time.monotonic() + (ACK_TIMEOUT_STOPPED if stop.signals else ACK_TIMEOUT)
     for publisher in node.publishers:
-        publisher.wait_for_all_acked(timeout)
+        remaining = deadline - time.monotonic()
+        if remaining <= 0.0:
+            break
+        publisher.wait_for_all_acked(Duration(nanoseconds=int(remaining * 1e9)))
     exit_now(code)
 
 

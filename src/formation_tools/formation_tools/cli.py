@@ -16,6 +16,7 @@ from pathlib import Path
 from formation_core.scenario import Scenario, ScenarioError, load_scenario
 from formation_log.reader import RUN_LOG, LogError, log_path
 from formation_ros import exit_codes as X
+from formation_ros.params import LIVE_PORT
 
 
 def _load(path: str) -> Scenario:
@@ -71,7 +72,8 @@ def cmd_fly(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else Path('runs') / time.strftime('%Y%m%d-%H%M%S')
     options = FlyOptions(out_dir=out, rate=args.rate or 0.0, realtime=args.realtime,
                          domain=args.domain, ready_timeout=args.ready_timeout,
-                         on_node_exit=args.on_node_exit, respawn=args.respawn)
+                         on_node_exit=args.on_node_exit, respawn=args.respawn,
+                         live_port=(args.port or LIVE_PORT) if args.live else None)
     try:
         code = fly(scenario, options)
     except FlyError as exc:
@@ -235,6 +237,10 @@ def build_parser() -> argparse.ArgumentParser:
     fl.add_argument('--on-node-exit', choices=('continue', 'abort'), default='continue',
                     help='an agent or the leader exiting mid-flight: continue (its vehicle flies '
                          'the failsafe, docs/faults.md) or abort the run (default: continue)')
+    fl.add_argument('--live', action='store_true',
+                    help='serve the flight live to the Foxglove app (WebSocket, docs/live.md)')
+    fl.add_argument('--port', type=int, default=None,
+                    help='the live view\'s port (default 8765)')
     fl.add_argument('--respawn', action='store_true',
                     help='restart an agent process that exits mid-flight; it rejoins the formation')
     fl.set_defaults(func=cmd_fly)

@@ -77,6 +77,8 @@ class FlyOptions:
     its vehicle's failsafe, the rest go on) or 'abort' (stop the run)"""
     respawn: bool = False
     """with 'continue': start an agent that exited again; it rejoins when it is heard"""
+    live_port: int | None = None
+    """serve the flight to the Foxglove app on this port (the live node); None: no live view"""
 
 
 class DomainLock:
@@ -184,7 +186,7 @@ def expected_subscriptions(scenario: Scenario) -> list[tuple[str, str]]:
 
 
 def _children(scenario: Scenario, run_dir: Path, params_path: Path, meta_path: Path,
-              use_sim_time: bool) -> list[processes.Child]:
+              use_sim_time: bool, live_port: int | None = None) -> list[processes.Child]:
     logs = run_dir / 'logs'
     sim_time = ['-p', f'use_sim_time:={"true" if use_sim_time else "false"}']
     common = ['--params-file', str(params_path)]
@@ -200,6 +202,9 @@ def _children(scenario: Scenario, run_dir: Path, params_path: Path, meta_path: P
         kids.append(processes.Child(f'/{agent}/agent', [
             'ros2', 'run', 'formation_agent', 'agent', '--ros-args', '-r', f'__ns:=/{agent}',
             *common, *sim_time], logs / f'{agent}.log'))
+    if live_port is not None:
+        kids.append(processes.Child('/live', ['ros2', 'run', 'formation_tools', 'live', '--ros-args',
+                                              *common, '-p', f'port:={live_port}'], logs / 'live.log'))
     return kids
 
 
@@ -346,7 +351,8 @@ def fly(scenario: Scenario, options: FlyOptions) -> int:
     # SIGHUP too: a closed terminal or a dropped SSH session stops the flight like Ctrl-C
     previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)}
     shm.clean_dead()
-    children = _children(scenario, run_dir, params_path, meta_path, use_sim_time=True)
+    children = _children(scenario, run_dir, params_path, meta_path, use_sim_time=True,
+                         live_port=options.live_port)
     failure = ''
     try:
         for child in children:

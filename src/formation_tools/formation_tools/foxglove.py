@@ -1,5 +1,6 @@
 """The Foxglove layout of a scenario: a 3D scene of every vehicle (markers, /tf frames, the
-reference) and plots of positions, tilt and thrust, written beside each run's log.
+reference; live: /live/scene) and plots of positions and thrust (live: the errors), written
+beside each run's log; one layout for the MCAP and the live view.
 
 Plots name topics per vehicle, so the layout is generated for the scenario's agents; above
 PLOTTED vehicles the plots show the first PLOTTED (the 3D scene always shows all of them).
@@ -14,6 +15,8 @@ from typing import Any
 from formation_core.scenario import Scenario
 from formation_ros import topics
 
+LIVE_SCENE, LIVE_METRICS = '/live/scene', '/live/metrics'
+"""the live view's channels (formation_tools.live_node)"""
 LAYOUT_FILE = 'foxglove_layout.json'
 """the layout's name in a run directory"""
 PLOTTED = 12
@@ -39,7 +42,7 @@ def layout(scenario: Scenario) -> dict[str, Any]:
         'cameraState': {'distance': 2.5 * extent, 'perspective': True, 'phi': 55, 'thetaOffset': 45,
                         'targetOffset': [0, 0, 0.5], 'target': [0, 0, 0], 'fovy': 45, 'near': 0.01,
                         'far': 1000},
-        'topics': {topics.MARKERS: {'visible': True},
+        'topics': {topics.MARKERS: {'visible': True}, LIVE_SCENE: {'visible': True},
                    topics.REFERENCE: {'visible': True, 'type': 'arrow', 'axisScale': 0.3}},
         'layers': {'grid': {'layerId': 'foxglove.Grid', 'visible': True, 'frameId': 'world',
                             'size': 2 * round(extent), 'divisions': 2 * round(extent), 'lineWidth': 1}},
@@ -50,15 +53,21 @@ def layout(scenario: Scenario) -> dict[str, Any]:
             'Plot!x': _plot('x of every vehicle [m]', scenario, topics.ODOM, 'pose.pose.position.x'),
             'Plot!y': _plot('y of every vehicle [m]', scenario, topics.ODOM, 'pose.pose.position.y'),
             'Plot!thrust': _plot('collective thrust [N]', scenario, topics.CMD, 'wrench.force.z'),
+            'Plot!live': {'title': 'live: formation and centroid error [m] (formation fly --live)',
+                          'paths': [{'value': f'{LIVE_METRICS}.{key}', 'enabled': True,
+                                     'timestampMethod': 'receiveTime', 'label': key}
+                                    for key in ('formation_error', 'centroid_error')],
+                          'showLegend': True, 'legendDisplay': 'floating', 'xAxisVal': 'timestamp'},
             'RawMessages!events': {'topicPath': topics.EVENTS, 'expansion': 'all'},
         },
         'globalVariables': {}, 'userNodes': {}, 'playbackConfig': {'speed': 1},
         'layout': {'direction': 'row', 'first': '3D!formation', 'splitPercentage': 60,
                    'second': {'direction': 'column', 'splitPercentage': 33, 'first': 'Plot!x',
                               'second': {'direction': 'column', 'splitPercentage': 50, 'first': 'Plot!y',
-                                         'second': {'direction': 'column', 'splitPercentage': 60,
+                                         'second': {'direction': 'column', 'splitPercentage': 50,
                                                     'first': 'Plot!thrust',
-                                                    'second': 'RawMessages!events'}}}},
+                                                    'second': {'direction': 'row', 'first': 'Plot!live',
+                                                               'second': 'RawMessages!events'}}}}},
     }
 
 
