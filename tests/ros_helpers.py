@@ -100,3 +100,15 @@ def wait_for_sim_time(env: dict[str, str], seconds: float, limit: float = 180.0)
         if time.monotonic() > deadline:
             raise AssertionError(f'timed out after {limit:g} s waiting for simulation time {seconds:g} s '
                                  f'(last: {out.stdout.strip()!r} {out.stderr.strip()[-200:]!r})')
+
+
+def interrupt_all(procs: list[subprocess.Popen], limit: float = 30.0) -> None:
+    """SIGINT to the process group of each still running, then wait (SIGKILL past ``limit``)."""
+    for p in procs:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGINT)
+    for p in procs:
+        try:
+            p.wait(timeout=limit)
+        except subprocess.TimeoutExpired:
+            terminate(p)

@@ -12,6 +12,7 @@ import pytest
 from conftest import CONFIG
 from ros_helpers import (
     fresh_domain,
+    interrupt_all,
     processes_mentioning,
     ros_env,
     short_scenario,
@@ -135,14 +136,7 @@ def test_nodes_started_by_hand_from_the_docs_fly_and_analyse_like_formation_fly(
         sim_log = logs['sim'].read_text()
         assert 'run_started: 3 vehicles, lockstep' in sim_log and 'run_complete: 300 ticks' in sim_log
     finally:
-        for p in procs:
-            if p.poll() is None:
-                os.killpg(p.pid, signal.SIGINT)
-        for p in procs:
-            try:
-                p.wait(timeout=30)
-            except subprocess.TimeoutExpired:
-                terminate(p)
+        interrupt_all(procs)
     assert procs[0].returncode == 0, logs['recorder'].read_text()[-2000:]
     analysed = subprocess.run(['formation', 'analyze', str(run_dir)], capture_output=True, text=True,
                               timeout=240)

@@ -35,6 +35,21 @@ def test_commands_are_held_or_refused_with_the_reason():
     assert fleet.thrust[0] == HOVER + 0.01 and fleet.torque[0, 0] == 1e-4
 
 
+def test_the_engines_vectorised_commands_follow_the_same_rules_word_for_word():
+    cases = [(HOVER + 0.01, (1e-4, 0.0, 0.0)), (math.nan, (0.0, 0.0, 0.0)), (1e9, (0.0, 0.0, 0.0)),
+             (-1.0, (0.0, 0.0, 0.0)), (HOVER, (0.0, math.inf, 0.0)), (HOVER, (50.0, 0.0, 0.0)),
+             (HOVER, (0.0, 0.0, 0.0))]
+    thrust = np.array([c[0] for c in cases])
+    torque = np.array([c[1] for c in cases])
+    one, many = _fleet(len(cases)), _fleet(len(cases))
+    for fleet in (one, many):
+        fleet.declare_lost(6)  # a vehicle in failsafe refuses even a good command
+    expected = {i: why for i in range(len(cases)) if (why := one.command(i, thrust[i], torque[i]))}
+    assert many.command_all(np.arange(len(cases)), thrust, torque) == expected
+    assert sorted(expected) == [1, 2, 3, 4, 5, 6]
+    assert np.array_equal(one.thrust, many.thrust) and np.array_equal(one.torque, many.torque)
+
+
 def test_without_faults_the_plant_is_the_multirotor():
     fleet = _fleet()
     start = fleet.states.copy()

@@ -145,8 +145,7 @@ class Engine:
             for sender, receiver, available, why in out.changes:
                 if computing[sc.index(receiver)]:
                     events.append(edge_event(k, sender, receiver, available, why))
-            for i in np.nonzero(computing)[0]:
-                fleet.command(int(i), float(out.thrust[i]), out.torque[i])
+            fleet.command_all(np.nonzero(computing)[0], out.thrust, out.torque)
             # an agent whose vehicle is not flying says so in its sample, once it knows: a
             # crash from the crash tick (then it sends no more: a crashed vehicle reports no
             # odometry), a failsafe declared while the tick waited from the next tick

@@ -167,6 +167,19 @@ class Fleet:
             self.thrust[index], self.torque[index] = thrust, torque
         return why
 
+    def command_all(self, rows: np.ndarray, thrust: np.ndarray, torque: np.ndarray) -> dict[int, str]:
+        """:meth:`command` for the vehicles ``rows`` at once (the engine's tick), with
+        ``thrust (N,)`` [N] and ``torque (N, 3)`` [N m] indexed by vehicle: the same rules,
+        vectorised; returns why each refused row was refused (usually none)."""
+        rows = np.asarray(rows, dtype=np.intp)
+        t, q = thrust[rows], torque[rows]
+        ok = ((self.status[rows] == Status.FLYING) & np.isfinite(t) & np.isfinite(q).all(axis=1)
+              & (t >= 0.0) & (t <= self.config.vehicle.max_thrust * (1.0 + 1e-9))
+              & (np.abs(q) <= self._limit).all(axis=1))
+        self.thrust[rows[ok]], self.torque[rows[ok]] = t[ok], q[ok]
+        # the refused few through the one-vehicle path: its reasons, word for word
+        return {int(i): self.command(int(i), float(thrust[i]), torque[i]) for i in rows[~ok]}
+
     # -- loss and readmission ------------------------------------------------------------
     def declare_lost(self, index: int) -> None:
         """From this tick the failsafe flies the vehicle (hold where it is, then land)."""

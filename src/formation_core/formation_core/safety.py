@@ -67,22 +67,23 @@ class SafetyConfig:
 
 def envelope_violations(states: np.ndarray, config: SafetyConfig) -> list[str]:
     """Per vehicle of ``states (N, 13)``: why it is outside the envelope, '' if inside."""
-    out = []
     finite = np.isfinite(states).all(axis=1)
     tilt = np.zeros(len(states))
     if finite.any():
         euler = quat_to_euler(states[finite, 6:10])
         tilt[finite] = np.abs(euler[:, :2]).max(axis=1)
-    for i, state in enumerate(states):
+    altitude = states[:, 2]
+    outside = ~finite | (tilt > config.max_tilt) | ~((altitude >= config.min_altitude)
+                                                     & (altitude <= config.max_altitude))
+    out = [''] * len(states)
+    for i in np.nonzero(outside)[0]:  # words only for the few outside
         if not finite[i]:
-            out.append('state is not finite')
+            out[i] = 'state is not finite'
         elif tilt[i] > config.max_tilt:
-            out.append(f'tilt {np.degrees(tilt[i]):.1f}° beyond {np.degrees(config.max_tilt):.1f}°')
-        elif not config.min_altitude <= state[2] <= config.max_altitude:
-            out.append(f'altitude {state[2]:.3f} m outside [{config.min_altitude:g}, '
-                       f'{config.max_altitude:g}] m')
+            out[i] = f'tilt {np.degrees(tilt[i]):.1f}° beyond {np.degrees(config.max_tilt):.1f}°'
         else:
-            out.append('')
+            out[i] = (f'altitude {altitude[i]:.3f} m outside [{config.min_altitude:g}, '
+                      f'{config.max_altitude:g}] m')
     return out
 
 
