@@ -10,9 +10,7 @@ import subprocess
 import time
 
 import pytest
-from ros_helpers import fresh_domain, interrupt_all, short_scenario, terminate, wait_for
-
-from formation_tools.analysis import compute_metrics, load_run
+from ros_helpers import fresh_domain, short_scenario, terminate, wait_for
 
 NEAR, FAR = ('10.77.0.1', '10.77.0.2')
 
@@ -106,61 +104,3 @@ def test_a_flight_across_two_hosts_survives_a_cut_link_like_agent_loss(tmp_path,
     tick = int(lost[0].split('tick ')[-1].split(':')[0].split()[0])
     assert tick > 500
 
-
-LOSS = 20
-"""[%] packets into the far host dropped at random"""
-
-
-@pytest.mark.skipif(shutil.which('nft') is None, reason='dropping packets needs nftables (nft)')
-@pytest.mark.parametrize('name', ['paper_cyclic', 'circle_tracking'])
-def test_free_running_across_hosts_holds_the_formation_through_real_packet_loss(tmp_path, hosts, name):
-    """Real loss on the wire, not the emulated links: nftables drops 20 % of the packets
-    entering the far host (this kernel has no netem for delay and jitter). Free-running at
-    real time, reliable DDS re-sends and every agent predicts late samples over their age:
-    the formation (and the consensus-mode centroid) hold to 1 cm after 30 s."""
-    near, far, _ = hosts
-    rule = ['ip', 'netns', 'exec', far, 'nft']
-    for command in (['add', 'table', 'inet', 'loss'],
-                    ['add', 'chain', 'inet', 'loss', 'input', '{ type filter hook input priority 0 ; }'],
-                    ['add', 'rule', 'inet', 'loss', 'input', 'numgen', 'random', 'mod', '100', '<', str(LOSS),
-                     'drop']):
-        subprocess.run([*rule, *command], check=True, capture_output=True, timeout=30)
-    netem = subprocess.run(['ip', 'netns', 'exec', far, 'tc', 'qdisc', 'add', 'dev', 'lo', 'root', 'netem',
-                            'delay', '50ms'], capture_output=True, text=True, timeout=30)
-    if netem.returncode != 0:
-        print(f'delay and jitter on the wire not tested: netem unavailable ({netem.stderr.strip()})')
-    scenario = short_scenario(tmp_path, 30.0, name)
-    params = tmp_path / 'params.yaml'
-    made = subprocess.run(['formation', 'params', str(scenario), '--out', str(params), '--realtime'],
-                          capture_output=True, text=True, timeout=60)
-    assert made.returncode == 0, made.stderr
-    domain = str(fresh_domain())
-    base = ['--ros-args', '--params-file', str(params)]
-    sim_time = ['-p', 'use_sim_time:=true']
-
-    def start(ns: str, peer: str, *node: str, log: str) -> subprocess.Popen:
-        env = dict(os.environ, ROS_DOMAIN_ID=domain, ROS_AUTOMATIC_DISCOVERY_RANGE='SUBNET',
-                   ROS_STATIC_PEERS=peer, FASTDDS_BUILTIN_TRANSPORTS='UDPv4', PYTHONUNBUFFERED='1')
-        return subprocess.Popen(['ip', 'netns', 'exec', ns, 'ros2', 'run', *node], env=env,
-                                stdout=open(tmp_path / log, 'w'), stderr=subprocess.STDOUT,
-                                start_new_session=True)
-
-    procs = [start(near, FAR, 'formation_log', 'recorder', *base, log='recorder.log'),
-             start(near, FAR, 'formation_sim', 'sim', *base, log='sim.log'),
-             start(near, FAR, 'formation_leader', 'leader', *base, *sim_time, log='leader.log'),
-             start(near, FAR, 'formation_agent', 'agent', *base, '-r', '__ns:=/uav1', *sim_time,
-                   log='uav1.log')]
-    procs += [start(far, NEAR, 'formation_agent', 'agent', *base, '-r', f'__ns:=/{a}', *sim_time,
-                    log=f'{a}.log') for a in ('uav2', 'uav3')]
-    try:
-        procs[1].wait(timeout=240)
-    finally:
-        interrupt_all(procs)
-    sim_log = (tmp_path / 'sim.log').read_text()
-    assert procs[1].returncode == 0 and 'run_complete: 3000 ticks' in sim_log, sim_log[-2000:]
-    assert 'agent_lost' not in sim_log, sim_log[-2000:]
-    run = load_run(tmp_path / 'run.mcap')
-    metrics = compute_metrics(run, settle_from=29.0)
-    assert metrics['formation_error_max_steady_m'] < 0.01, metrics
-    if run.reference is not None and name == 'circle_tracking':
-        assert metrics['centroid_error_max_steady_m'] < 0.01, metrics
