@@ -111,12 +111,12 @@ def test_bag_info_takes_a_run_directory_and_refuses_a_non_log(tmp_path):
 # -- live ------------------------------------------------------------------------------------
 @pytest.fixture(scope='module')
 def live(tmp_path_factory):
-    """A free-running flight at real time, long enough for every live test; the ros2 env."""
+    """A free-running flight (real time), long enough for every live test; the ros2 env."""
     tmp = tmp_path_factory.mktemp('ros2cli')
     domain = fresh_domain()
     run_dir = tmp / 'fly'
     orchestrator = subprocess.Popen(
-        ['formation', 'fly', str(short_scenario(tmp, 600.0)), '--out', str(run_dir), '--rate', '1.0',
+        ['formation', 'fly', str(short_scenario(tmp, 600.0)), '--out', str(run_dir), '--realtime',
          '--domain', str(domain), '--no-analysis'],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
     try:

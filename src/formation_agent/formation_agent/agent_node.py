@@ -143,6 +143,10 @@ class AgentNode(Node):
         changes = {P.LIVE_GAINS[p.name]: p.value for p in params if p.name in P.LIVE_GAINS}
         if not changes:
             return SetParametersResult(successful=True)
+        if self.lockstep:
+            return SetParametersResult(successful=False, reason=(
+                'a lockstep run is deterministic and equals formation simulate: tune a '
+                'free-running flight (formation fly --realtime)'))
         try:
             gains = replace(self.controller.config.gains, **changes)
         except ConfigError as exc:
