@@ -221,16 +221,21 @@ def test_service_verbs_are_shaped_like_ros2service(live):
 
 
 def test_topic_pub_reaches_topic_echo(live):
-    echo = subprocess.Popen(['ros2', 'topic', 'echo', '/scratch', '--once'], env=live, text=True,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    """echo subscribes first (its type given); pub waits for two subscriptions, echo's and
+    the recorder's (which subscribes once the publisher exists), so neither misses it."""
+    echo = subprocess.Popen(['ros2', 'topic', 'echo', '/scratch', 'std_msgs/msg/String', '--once'], env=live,
+                            text=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     try:
+        for _ in range(100):  # bounded: until the graph shows echo's subscription
+            if 'Subscription count: 1' in ros2('topic', 'info', '/scratch', env=live).stdout:
+                break
         pub = ros2('topic', 'pub', '/scratch', 'std_msgs/msg/String', '{data: hello}', '--times', '1',
-                   '-w', '1', env=live)
+                   '-w', '2', env=live)
         out, err = echo.communicate(timeout=60)
     finally:
         terminate(echo)
     assert pub.returncode == 0, pub.stderr
-    printed = pub.stdout.removeprefix('Waiting for at least 1 matching subscription(s)...\n')
+    printed = pub.stdout.removeprefix('Waiting for at least 2 matching subscription(s)...\n')
     assert printed == "publisher: beginning loop\npublishing #1: std_msgs.msg.String(data='hello')\n\n"
     assert echo.returncode == 0 and out == 'data: hello\n---\n', out + err
 

@@ -51,6 +51,17 @@ def visible(name: str) -> bool:
     return not any(part.startswith('_') for part in name.split('/') if part)
 
 
+def print_names_and_types(items: list[tuple[str, list[str]]], show_types: bool, count_only: bool,
+                          include_hidden: bool) -> None:
+    """``ros2 topic list`` / ``service list``: sorted names (``name [types]``), or their count."""
+    shown = sorted((n, t) for n, t in items if include_hidden or visible(n))
+    if count_only:
+        print(len(shown))
+        return
+    for name, types in shown:
+        print(f'{name} [{", ".join(types)}]' if show_types else name)
+
+
 def split_full_name(full: str) -> tuple[str, str]:
     """``/ns/name`` -> (name, ``/ns``)."""
     namespace, _, name = full.rpartition('/')

@@ -13,13 +13,8 @@ from formation_tools.ros2.verbs.topic import add_daemon_option
 
 def service_list(args: argparse.Namespace) -> int:
     with api.graph(args.no_daemon) as view:
-        services = sorted(view.services())
-    services = [(n, t) for n, t in services if args.include_hidden_services or api.visible(n)]
-    if args.count_services:
-        print(len(services))
-        return 0
-    for name, types in services:
-        print(f'{name} [{", ".join(types)}]' if args.show_types else name)
+        services = view.services()
+    api.print_names_and_types(services, args.show_types, args.count_services, args.include_hidden_services)
     return 0
 
 

@@ -21,13 +21,8 @@ def add_daemon_option(parser: argparse.ArgumentParser) -> None:
 
 def topic_list(args: argparse.Namespace) -> int:
     with api.graph(args.no_daemon) as view:
-        topics = sorted(view.topics())
-    topics = [(n, t) for n, t in topics if args.include_hidden_topics or api.visible(n)]
-    if args.count_topics:
-        print(len(topics))
-        return 0
-    for name, types in topics:
-        print(f'{name} [{", ".join(types)}]' if args.show_types else name)
+        topics = view.topics()
+    api.print_names_and_types(topics, args.show_types, args.count_topics, args.include_hidden_topics)
     return 0
 
 
@@ -64,7 +59,8 @@ def _subscription_qos(pubs: list[api.Endpoint]) -> Any:
 def topic_echo(args: argparse.Namespace) -> int:
     from formation_log.definitions import message_class
     with api.Session() as session:
-        topic_type = session.wait_for_topic(args.topic_name)
+        # a given type subscribes at once, before any publisher exists (as ros2cli)
+        topic_type = args.message_type or session.wait_for_topic(args.topic_name)
         if topic_type is None:
             raise Ros2Error(f'Could not determine the type for the passed topic {args.topic_name!r}')
         cls = message_class(topic_type)
@@ -209,7 +205,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     echo = verbs.add_parser('echo', help='Output messages from a topic')
     echo.add_argument('topic_name', help="Name of the ROS topic to listen to (e.g. '/chatter')")
-    echo.add_argument('message_type', nargs='?', help='Type of the ROS message (ignored: discovered)')
+    echo.add_argument('message_type', nargs='?',
+                      help='Type of the ROS message (default: discovered from the publishers)')
     echo.add_argument('--once', action='store_true', help='Print the first message received and then exit')
     echo.add_argument('--field', help='Echo a selected field of a message (e.g. pose.pose.position)')
     echo.add_argument('--timeout', type=float, help='Give up after this many seconds [s]')
