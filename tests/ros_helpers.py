@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import os
+import re
 import signal
 import subprocess
+import threading
 import time
 from pathlib import Path
 
@@ -88,20 +90,6 @@ def terminate(process: subprocess.Popen) -> None:
         process.wait(timeout=10)
 
 
-def wait_for_sim_time(env: dict[str, str], seconds: float, limit: float = 180.0) -> None:
-    """Until the run on ``env``'s domain publishes a /clock of at least ``seconds``
-    (observed with ``ros2 topic echo``, each call bounded)."""
-    deadline = time.monotonic() + limit
-    while True:
-        out = subprocess.run(['ros2', 'topic', 'echo', '/clock', '--once', '--field', 'clock.sec',
-                              '--timeout', '10'], env=env, capture_output=True, text=True, timeout=60)
-        if out.returncode == 0 and int(out.stdout.split()[0]) >= seconds:
-            return
-        if time.monotonic() > deadline:
-            raise AssertionError(f'timed out after {limit:g} s waiting for simulation time {seconds:g} s '
-                                 f'(last: {out.stdout.strip()!r} {out.stderr.strip()[-200:]!r})')
-
-
 def interrupt_all(procs: list[subprocess.Popen], limit: float = 30.0) -> None:
     """SIGINT to the process group of each still running, then wait (SIGKILL past ``limit``)."""
     for p in procs:
@@ -112,3 +100,47 @@ def interrupt_all(procs: list[subprocess.Popen], limit: float = 30.0) -> None:
             p.wait(timeout=limit)
         except subprocess.TimeoutExpired:
             terminate(p)
+
+
+class ProgressReader:
+    """Reads a ``formation fly`` child's stdout in a thread (all of it, kept)."""
+
+    PATTERN = re.compile(r'^t =\s+([0-9.]+) /')
+
+    def __init__(self, process: subprocess.Popen) -> None:
+        self.lines: list[str] = []
+        self.latest = -1.0
+        self.changed = threading.Condition()
+        self.thread = threading.Thread(target=self._read, args=(process,), daemon=True)
+        self.thread.start()
+
+    def _read(self, process: subprocess.Popen) -> None:
+        assert process.stdout is not None
+        for line in process.stdout:
+            with self.changed:
+                self.lines.append(line)
+                match = self.PATTERN.match(line.strip())
+                if match:
+                    self.latest = float(match.group(1))
+                self.changed.notify_all()
+        with self.changed:
+            self.latest = float('inf')  # the output ended
+            self.changed.notify_all()
+
+    def text(self) -> str:
+        self.thread.join(timeout=30)
+        return ''.join(self.lines)
+
+
+def wait_for_progress(process: subprocess.Popen, seconds: float, limit: float = 240.0) -> ProgressReader:
+    """Until ``formation fly``'s progress line (``t = ... / ... s``) shows simulation time
+    ``seconds`` or more; the reader keeps everything the process prints."""
+    reader = ProgressReader(process)
+    deadline = time.monotonic() + limit
+    with reader.changed:
+        while reader.latest < seconds:
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                raise AssertionError(f'the flight never showed simulation time {seconds:g} s')
+            reader.changed.wait(remaining)
+    return reader

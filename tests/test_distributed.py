@@ -215,7 +215,8 @@ def test_fly_writes_params_metadata_and_scenario(paper_flight):
     root, run, _ = paper_flight
     meta = json.loads((root / 'fly' / 'metadata.json').read_text())
     assert meta['scenario_name'] == 'paper_cyclic' and meta['mode'] == 'fly lockstep'
-    assert (root / 'fly' / 'params.yaml').read_text().count('ros__parameters') == 5
+    # sim, leader, three agents, the live view and the recorder
+    assert (root / 'fly' / 'params.yaml').read_text().count('ros__parameters') == 7
 
 
 def test_free_running_mode_never_runs_ahead_of_the_wall_clock_and_reports_deadline_misses(tmp_path):

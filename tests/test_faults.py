@@ -21,8 +21,8 @@ from ros_helpers import (
     ros_env,
     short_scenario,
     terminate,
+    wait_for_progress,
     wait_for_run_start,
-    wait_for_sim_time,
 )
 
 from formation_core.dynamics import Multirotor, VehicleParams, Wrench
@@ -79,19 +79,23 @@ def _fly_and_kill(tmp_path, scenario_path, *options: str, at: float, victim: str
     """Fly with ``options``, SIGKILL ``victim``'s agent once the run's simulation time
     reached ``at`` [s]; returns (exit code, stdout, stderr, run directory)."""
     run_dir = tmp_path / 'fly'
-    domain = fresh_domain()
     orchestrator = subprocess.Popen(['formation', 'fly', str(scenario_path), '--out', str(run_dir),
-                                     '--domain', str(domain), *options],
+                                     '--domain', str(fresh_domain()), *options],
                                     stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                                     start_new_session=True)
     try:
         wait_for_run_start(run_dir)
-        wait_for_sim_time(ros_env(domain), at)  # let it fly for a while first
+        # let it fly for a while first: until the orchestrator's progress line shows ``at``
+        # (observed there, not with a ros2 CLI participant, which dies without DDS teardown
+        # in the middle of the flight being tested)
+        progress = wait_for_progress(orchestrator, at)
         pids = pids_mentioning(str(run_dir.parent), 'formation_agent', f'__ns:=/{victim}')
         assert pids, f'no {victim} agent process'
         for pid in pids:
             os.kill(pid, signal.SIGKILL)
-        out, err = orchestrator.communicate(timeout=240)
+        orchestrator.wait(timeout=240)
+        out = progress.text()
+        err = orchestrator.stderr.read() if orchestrator.stderr else ''
     finally:
         terminate(orchestrator)
     return orchestrator.returncode, out, err, run_dir
@@ -317,9 +321,12 @@ BAD = [(1e9, 0.0), (math.nan, 0.0), (0.3, math.inf), (-1.0, 0.0), (0.3, 50.0)]
 rclpy.init()
 node = rclpy.create_node('intruder')
 # what the simulator's command subscription asks for (formation_ros.qos.STREAM_IN); a
-# volatile publisher is never matched (the simulator logs the incompatible QoS)
+# volatile publisher is never matched (the simulator logs the incompatible QoS). As deep a
+# history as the system's own streams (formation_ros.qos.STREAM_HISTORY): with 10, under
+# load the intruder's writer overwrote a sample the recorder had not acknowledged yet, and
+# the recorder rightly reported it lost (twice in CI: /uav2/cmd, 1 sample)
 pub = node.create_publisher(WrenchStamped, sys.argv[1],
-                            QoSProfile(depth=10, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+                            QoSProfile(depth=1000, durability=DurabilityPolicy.TRANSIENT_LOCAL))
 end = time.monotonic() + float(sys.argv[2])
 for thrust, roll in itertools.cycle(BAD):
     if time.monotonic() > end:
@@ -409,13 +416,13 @@ def test_two_runs_at_once_never_cross(tmp_path):
 
 def test_a_sigkilled_agent_in_free_running_mode_is_declared_lost(tmp_path):
     code, out, err, run_dir = _fly_and_kill(tmp_path, short_scenario(tmp_path, 20.0), '--realtime',
-                                            '--no-analysis', at=5.0)
+                                            '--no-analysis', at=4.0)
     assert code == 1 and 'killed by SIGKILL' in err, out + err
     events = [m for _, m in deserialize_all(run_dir / 'run.mcap', ['/formation/events'])['/formation/events']]
     lost = [e for e in events if e.kind == 'agent_lost']
     assert [e.agent for e in lost] == ['uav3'] and 'no command for 2 s' in lost[0].detail
     at = lost[0].header.stamp.sec + lost[0].header.stamp.nanosec * 1e-9
-    assert 5.0 < at < 12.0  # killed about 5 s in, declared 2 s of simulated time later
+    assert 4.0 < at < 12.0  # killed 4-5 s in (a progress line), declared 2 s of simulated time later
     assert any(e.kind == 'edge_dropped' and e.agent == 'uav1' for e in events)
     run = load_run(run_dir / 'run.mcap')
     assert abs(run.positions[-1, run.scenario.index('uav3'), 2]) < 0.05  # landed

@@ -142,7 +142,9 @@ class CentroidObserver:
         age = (tick - self._held_tick[members]) * self.dt
         w = self._w[members] + age[:, None] * self._rate[members]
         count = float(weights.sum())  # N of (77), fractional while an agent ramps back in
-        w_cm = (weights[:, None] * w).sum(axis=0) / count
+        # every member just readmitted (weights all 0): their plain mean, and u_CM = 0 (N = 0);
+        # 0 / 0 here once sent NaN to the leader agent, and through it to its neighbours
+        w_cm = (weights[:, None] * w).sum(axis=0) / count if count > 0.0 else w.mean(axis=0)
         x_d = self.reference.sample(tick * self.dt)
         if self.mode == 'consensus':
             # the pinning reference of the tick the leader agent applies this at
