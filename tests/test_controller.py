@@ -114,3 +114,23 @@ def test_retuned_altitude_gains_change_the_thrust_as_law_20_says():
     limit = SCENARIO.vehicle.max_thrust
     assert 0 < before < limit and 0 < after < limit
     assert after - before == pytest.approx(expected, rel=1e-9)
+
+
+def test_the_leader_sends_no_nan_when_every_member_comes_back_at_once():
+    """Every member leaves (its vehicle not flying), then all return the same tick: each
+    ramps in from weight 0, so N of (77) is 0 for that tick. w_CM is then their plain mean
+    and u_CM is 0, never 0 / 0 (which once reached the leader agent as NaN torque)."""
+    from formation_core.leader import observer_for
+
+    def sample(tick, flying):
+        return Sample(tick, (1.0, -2.0), (0.0, 0.0), 0.0, 0.0, (0.0, 0.0), flying=flying)
+
+    observer = observer_for(SCENARIO)
+    assert observer is not None
+    for tick, flying in ((0, True), (1, False), (2, True)):
+        for agent in observer.agents:
+            observer.deliver(agent, sample(tick, flying))
+        out, _ = observer.output(tick)
+    assert out is not None and out.members == len(observer.agents)
+    assert np.all(np.isfinite(out.w_centroid)) and np.allclose(out.w_centroid, (1.0, -2.0))
+    assert np.array_equal(out.u_cm, np.zeros(2))
