@@ -250,3 +250,20 @@ def test_every_run_carries_a_foxglove_layout_naming_its_vehicles(tmp_path, flown
     assert json.loads((CONFIG / 'foxglove' / 'formation.json').read_text()) == layout_of(paper)
     # the in-process run logs /tf like the flight
     assert summarize(tmp_path / 'sim' / 'run.mcap').topics['/tf'] == ('tf2_msgs/msg/TFMessage', 6)
+
+
+def test_recover_and_analyze_report_their_progress(tmp_path, flown):
+    """What their progress bars show (on a terminal): recover the bytes read, up to what
+    it recovered; analyze its four steps."""
+    from formation_log.recover import recover
+    from formation_tools.analysis import ANALYSIS_STEPS, analyze
+    data = (flown / 'run.mcap').read_bytes()
+    cut = tmp_path / 'cut.mcap'
+    cut.write_bytes(data[:len(data) * 3 // 4])
+    seen: list[tuple[int, int]] = []
+    result = recover(cut, progress=lambda done, total: seen.append((done, total)))
+    assert seen and seen[-1] == (result.bytes_read, len(data) * 3 // 4)
+    assert [d for d, _ in seen] == sorted(d for d, _ in seen)
+    steps: list[int] = []
+    analyze(flown / 'run.mcap', tmp_path / 'an', figures=False, progress=lambda done, _t: steps.append(done))
+    assert steps == list(range(1, ANALYSIS_STEPS + 1))

@@ -10,9 +10,10 @@ holds no complete record, gives no output file; a complete file needs no recover
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import BinaryIO, cast
+from typing import Any, BinaryIO, cast
 
 from mcap.records import Channel, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
@@ -60,10 +61,16 @@ class _CountingFile:
         self._file.close()
 
 
-def recover(source: str | Path, output: str | Path | None = None) -> Recovery:
+PROGRESS_EVERY = 1 << 20
+"""[bytes] read between two calls of recover's ``progress``"""
+
+
+def recover(source: str | Path, output: str | Path | None = None,
+            progress: Callable[[int, int], Any] | None = None) -> Recovery:
     """Copy every complete record of ``source`` (a file or a run directory) into ``output``
     (default ``<name>.recovered.mcap``). ValueError, and no output, when there is nothing
-    to recover; :class:`AlreadyComplete` for a finalized file."""
+    to recover; :class:`AlreadyComplete` for a finalized file. ``progress(bytes read,
+    bytes in all)`` is called as the file is read (every PROGRESS_EVERY bytes, and at the end)."""
     source = log_path(source)
     output = Path(output) if output else source.with_suffix('.recovered.mcap')
     if output.resolve() == source.resolve():
@@ -88,6 +95,7 @@ def recover(source: str | Path, output: str | Path | None = None) -> Recovery:
     last_time = None
     count = 0
     reason = 'end of file'
+    reported = 0
     writer = RunLogWriter(output)
     try:
         records = StreamReader(cast(BinaryIO, stream)).records
@@ -117,6 +125,11 @@ def recover(source: str | Path, output: str | Path | None = None) -> Recovery:
             elif isinstance(record, Metadata) and record.name != 'rosbag2':
                 writer.add_metadata(record.name, dict(record.metadata))
             last_good = stream.position
+            if progress is not None and last_good - reported >= PROGRESS_EVERY:
+                reported = last_good
+                progress(last_good, total)
+        if progress is not None:
+            progress(last_good, total)
     finally:
         stream.close()
         writer.close()

@@ -7,8 +7,10 @@ studied without its scenario file. Every metric is defined in ``docs/metrics.md`
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -337,15 +339,26 @@ def completeness(path: Path, run: RunData) -> dict[str, object]:
             'lost_samples': lost}
 
 
-def analyze(path: str | Path, out_dir: str | Path | None = None,
-            figures: bool = True) -> tuple[dict, list[Path]]:
-    """Metrics (also written to ``metrics.json``) and figures of a run."""
+ANALYSIS_STEPS = 4
+"""what ``analyze`` reports to its ``progress``: load, metrics, completeness, figures"""
+
+
+def analyze(path: str | Path, out_dir: str | Path | None = None, figures: bool = True,
+            progress: Callable[[int, int], Any] | None = None) -> tuple[dict, list[Path]]:
+    """Metrics (also written to ``metrics.json``) and figures of a run; ``progress(steps
+    done, ANALYSIS_STEPS)`` after each step."""
+    def step(done: int) -> None:
+        if progress is not None:
+            progress(done, ANALYSIS_STEPS)
     path = Path(path)
     out = Path(out_dir) if out_dir is not None else path.parent
     run = load_run(path)
+    step(1)
     metrics = compute_metrics(run)
     metrics.update(health_metrics(path))
+    step(2)
     metrics.update(completeness(path, run))
+    step(3)
     meta = run.summary.metadata.get('formation', {})
     metrics['mode'] = meta.get('mode', '')
     out.mkdir(parents=True, exist_ok=True)
@@ -354,6 +367,7 @@ def analyze(path: str | Path, out_dir: str | Path | None = None,
     if figures:
         from formation_tools.figures import make_figures
         made = make_figures(run, metrics, out)
+    step(4)
     return metrics, made
 
 

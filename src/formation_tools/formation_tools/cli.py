@@ -37,8 +37,10 @@ def cmd_check(args: argparse.Namespace) -> int:
 
 def report(mcap: Path, out: Path | None = None) -> int:
     """Analyse a run's log: metrics.json, figures and the terminal table."""
-    from formation_tools.analysis import analyze, metrics_table
-    metrics, figures = analyze(mcap, out)
+    from formation_tools.analysis import ANALYSIS_STEPS, analyze, metrics_table
+    from formation_tools.progress import Progress
+    with Progress('analyze', ANALYSIS_STEPS, unit='step') as bar:
+        metrics, figures = analyze(mcap, out, progress=bar.update)
     where = (out or mcap.parent).resolve()
     print(f'metrics ({where / "metrics.json"}):')
     print(metrics_table(metrics))
@@ -192,8 +194,10 @@ def cmd_graph(args: argparse.Namespace) -> int:
 
 def cmd_recover(args: argparse.Namespace) -> int:
     from formation_log.recover import AlreadyComplete, recover
+    from formation_tools.progress import Progress
     try:
-        result = recover(args.run, args.out)
+        with Progress('recover', 0, unit='B') as bar:
+            result = recover(args.run, args.out, progress=bar.update)
     except AlreadyComplete as exc:
         print(f'formation recover: {exc}')
         return X.OK

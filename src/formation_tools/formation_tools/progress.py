@@ -8,7 +8,7 @@ from typing import Any
 
 class Progress:
     """``with Progress('what', total) as bar: bar.update(done, total)``; quiet unless
-    stderr is a terminal."""
+    stderr is a terminal. A total of 0 is learnt from the first update."""
 
     def __init__(self, what: str, total: int, unit: str = 'run') -> None:
         self.what, self.total, self.unit = what, total, unit
@@ -17,8 +17,8 @@ class Progress:
     def __enter__(self) -> Progress:
         if sys.stderr.isatty():
             from tqdm import tqdm
-            self.bar = tqdm(total=self.total, desc=self.what, unit=self.unit, file=sys.stderr,
-                            dynamic_ncols=True)
+            self.bar = tqdm(total=self.total or None, desc=self.what, unit=self.unit, file=sys.stderr,
+                            dynamic_ncols=True, unit_scale=self.unit == 'B')
         return self
 
     def update(self, done: int, total: int | None = None) -> None:
