@@ -10,7 +10,18 @@ import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / 'config'
-FIXTURES = ROOT.parent / 'shared' / 'fixtures' / 'rosbag2'
+FIXTURE_PLACES = (ROOT.parent / 'shared' / 'fixtures' / 'rosbag2',
+                  Path('/work/shared/fixtures/rosbag2'))
+"""MCAP files written by real rosbag2: beside the checkout, or where this machine keeps them
+(a clone elsewhere, e.g. under /tmp, has no ../shared)"""
+FIXTURES = next((p for p in FIXTURE_PLACES if p.is_dir()), FIXTURE_PLACES[0])
+
+
+@pytest.fixture(autouse=True)
+def _rosbag2_fixtures_present(request):
+    """A test that reads the rosbag2 fixtures fails loudly when none can be found."""
+    if 'FIXTURES' in getattr(request.module, '__dict__', {}) and not FIXTURES.is_dir():
+        pytest.fail(f'the rosbag2 fixtures are in none of {[str(p) for p in FIXTURE_PLACES]}')
 
 
 @pytest.fixture
