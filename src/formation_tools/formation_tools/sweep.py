@@ -268,19 +268,23 @@ def _columns(study: Study) -> list[str]:
     return ['case', *study.varied]
 
 
-def _append(out: Path, row: dict[str, Any], header: list[str]) -> list[str]:
-    """Append one row (writing the header with the first); the header in force."""
-    table = out / RESULTS
-    if table.is_file() and table.stat().st_size:
-        with open(table, newline='') as stream:
-            header = next(csv.reader(stream))
-    else:
-        header = header + [k for k in row if k not in header]
+def _header(table: Path) -> list[str] | None:
+    """The columns of an existing results table (None: no table yet)."""
+    if not table.is_file() or not table.stat().st_size:
+        return None
+    with open(table, newline='') as stream:
+        return next(csv.reader(stream))
+
+
+def _append(table: Path, row: dict[str, Any], header: list[str] | None, first: list[str]) -> list[str]:
+    """Append one row; with the table's first row, write its header (``first`` and the
+    row's own columns). Returns the header in force."""
+    if header is None:
+        header = first + [k for k in row if k not in first]
         with open(table, 'w', newline='') as stream:
             csv.writer(stream).writerow(header)
     with open(table, 'a', newline='') as stream:
         csv.DictWriter(stream, header, extrasaction='ignore').writerow(row)
-        stream.flush()
     return header
 
 
@@ -309,15 +313,16 @@ def run_study(study: Study, out: Path, workers: int = 1, scheduler: str | None =
     total, count = len(study.cases), len(study.cases) - len(todo)
     if progress:
         progress(count, total)
-    header = _columns(study)
+    table = out / RESULTS
+    header = _header(table)  # read once: a resumed study keeps its columns
     if todo:
         rows = _dask(todo, scheduler) if scheduler else _local(todo, max(1, workers))
         for row in rows:
-            header = _append(out, row, header)
+            header = _append(table, row, header, _columns(study))
             count += 1
             if progress:
                 progress(count, total)
-    return out / RESULTS
+    return table
 
 
 def read_table(path: Path) -> list[dict[str, Any]]:
