@@ -144,15 +144,72 @@ def test_leaderless_consensus_meets_at_mean_w0_over_lambda_cubed(cyclic_data):
     assert np.abs(final - predicted).max() < 2e-3, (final, predicted)
 
 
-def test_yaw_consensus_agrees(cyclic_data):
-    data = dict(cyclic_data)
-    data['initial']['uav1']['euler'] = [0.0, 0.0, 0.6]
-    data['initial']['uav2']['euler'] = [0.0, 0.0, -0.4]
-    data['timing'] = {'duration': 25.0}
-    scenario = parse_scenario(yaml.safe_dump(data))
-    *_, last = Engine(scenario).run()
-    yaw = attitude_state(last.states).euler[:, 2]
-    assert np.ptp(yaw) < 1e-4
+def _yaw_meeting_point(data: dict, yaws: tuple[float, ...]) -> np.ndarray:
+    """Final yaws [rad] of a 30 s engine run started at rest at ``yaws``."""
+    data = dict(data, initial={a: dict(data['initial'][a], euler=[0.0, 0.0, y])
+                               for a, y in zip(data['agents'], yaws, strict=True)})
+    data['timing'] = {'duration': 30.0}
+    *_, last = Engine(parse_scenario(yaml.safe_dump(data))).run()
+    return attitude_state(last.states).euler[:, 2]
+
+
+YAWS = (0.6, -0.4, 0.1)
+
+
+def test_yaw_consensus_meets_at_the_average_on_a_balanced_graph(cyclic_data):
+    """(57) summed over a balanced graph (the directed cycle: in-degree = out-degree) gives
+    Σψ̈ = -λ_ψ Σψ̇, so from rest the mean yaw is conserved: the vehicles meet at the mean
+    of their initial yaws (0.1 rad here; a law driving yaw to 0, or to the leader's, fails)."""
+    yaw = _yaw_meeting_point(cyclic_data, YAWS)
+    assert np.abs(yaw - np.mean(YAWS)).max() < 1e-4, yaw
+
+
+def test_yaw_consensus_meets_at_the_roots_yaw_on_a_directed_chain(cyclic_data):
+    """On uav1 -> uav2 -> uav3 the left null vector of the Laplacian is e_1: uav1 hears no
+    one, and the others meet at its yaw (0.6 rad), not at the average. Leaderless: the
+    centroid term (77) needs a balanced graph."""
+    data = dict(cyclic_data, leader=None,
+                graph={'directed': True, 'edges': [['uav1', 'uav2'], ['uav2', 'uav3']]})
+    data.pop('reference')
+    yaw = _yaw_meeting_point(data, YAWS)
+    assert np.abs(yaw - YAWS[0]).max() < 1e-4, yaw
+
+
+def _altitude_step(data: dict, a1: float, a2: float, start: float = 0.8) -> tuple[np.ndarray, np.ndarray]:
+    """A 6 s engine run of the paper's vehicles already in formation at ``start`` [m] under
+    the altitude gains (a1 [N s/m], a2 [N/m]): times (T,) [s] and altitudes (T, N) [m]."""
+    offsets = parse_scenario(yaml.safe_dump(data)).offsets
+    data = dict(data, gains=dict(data['gains'], altitude={'a1': a1, 'a2': a2}),
+                initial={a: {'position': [float(x), float(y), start]}
+                         for a, (x, y) in zip(data['agents'], offsets, strict=True)},
+                timing={'duration': 6.0})
+    records = list(Engine(parse_scenario(yaml.safe_dump(data))).run())
+    return np.array([r.time for r in records]), np.array([r.states[:, 2] for r in records])
+
+
+@pytest.mark.parametrize('a1, a2', [(0.12, 0.12), (0.06, 0.3)])
+def test_the_altitude_law_gives_the_second_order_response_of_its_gains(cyclic_data, a1, a2):
+    """(20) makes ``m z̈ = -a1 ż - a2 (z - z^d)`` near hover: poles of m s² + a1 s + a2.
+    The paper's gains (m = 0.03 kg) give a double pole at -2 (no overshoot); a1 = 0.06,
+    a2 = 0.3 give -1 ± 3j: overshoot exp(-πζ/√(1-ζ²)) = 35 % at t = π/ω_d. The 0.2 m step
+    flown by the nonlinear engine (100 Hz, ZOH) follows the continuous response within
+    2.5 % of the step."""
+    times, z = _altitude_step(cyclic_data, a1, a2)
+    mass, step = PARAMS.mass, 0.2
+    wn, zeta = np.sqrt(a2 / mass), a1 / (2.0 * np.sqrt(a2 * mass))
+    if zeta < 1.0:
+        wd = wn * np.sqrt(1.0 - zeta ** 2)
+        expected = 1.0 - step * np.exp(-zeta * wn * times) * (np.cos(wd * times)
+                                                               + zeta * wn / wd * np.sin(wd * times))
+    else:
+        expected = 1.0 - step * (1.0 + wn * times) * np.exp(-wn * times)
+    assert np.abs(z - expected[:, None]).max() < 0.025 * step
+    overshoot = (z.max(axis=0) - 1.0) / step
+    if zeta < 1.0:
+        assert np.abs(overshoot - np.exp(-np.pi * zeta / np.sqrt(1.0 - zeta ** 2))).max() < 0.015
+        assert np.abs(times[z.argmax(axis=0)] - np.pi / wd).max() <= 0.02
+    else:
+        assert overshoot.max() < 1e-3
 
 
 @pytest.mark.parametrize('kernels', ['loops', 'compiled'])

@@ -118,3 +118,54 @@ def test_the_one_vehicle_body_to_world_gives_the_vectorised_bits():
     rows = np.array([body_to_world_row(tuple(q[i]), tuple(v[i])) for i in range(500)])
     assert np.array_equal(rows, body_to_world(q, v))
     assert np.abs(body_to_world(q, world_to_body(q, v)) - v).max() < 1e-14  # a rotation
+
+
+GROUND = 0.0
+
+
+@pytest.mark.parametrize('compiled', [False, True])
+def test_a_vehicle_falling_onto_the_ground_stops_on_it_and_stays(compiled):
+    """Dropped from 1 m with the motors off: free fall (z = 1 - g t²/2) until the ground,
+    then at rest on it, never below; the horizontal drift goes on (frictionless contact)."""
+    state = hover_state(np.array([[0.0, 0.0, 1.0]]))
+    state[0, 3] = 0.2
+    rotor = Multirotor(PARAMS, 1e-3, compiled=compiled, ground=GROUND)
+    off = Wrench(np.zeros(1), np.zeros((1, 3)))
+    t_impact = np.sqrt(2.0 / PARAMS.gravity)
+    track, t = [], 0.0
+    for _ in range(100):
+        state = rotor.step(state, off, 0.01)
+        t += 0.01
+        track.append((t, *state[0, [0, 2, 5]]))
+    times, x, z, vz = np.array(track).T
+    falling = times < t_impact - 0.01
+    assert np.abs(z[falling] - (1.0 - 0.5 * PARAMS.gravity * times[falling] ** 2)).max() < 1e-9
+    assert z.min() == GROUND and np.all(z[times > t_impact + 0.01] == GROUND)
+    assert np.all(vz[times > t_impact + 0.01] == 0.0)
+    assert np.abs(x - 0.2 * times).max() < 1e-12
+
+
+@pytest.mark.parametrize('compiled', [False, True])
+def test_a_vehicle_on_the_ground_stays_there_until_its_thrust_lifts_it(compiled):
+    """The paper's uav3 starts on the ground at -0.5 m/s: it stays at z = 0 under hover
+    thrust (no penetration), and from rest 1.2 m g lifts it as z = 0.1 g t²."""
+    state = hover_state(np.array([[0.0, 0.0, 0.0]]))
+    state[0, 3:6] = (0.2, 0.3, -0.5)
+    rotor = Multirotor(PARAMS, 1e-3, compiled=compiled, ground=GROUND)
+    hover = Wrench(np.full(1, PARAMS.hover_thrust), np.zeros((1, 3)))
+    state = rotor.step(state, hover, 1.0)
+    assert state[0, 2] == GROUND and state[0, 5] == 0.0
+    assert np.abs(state[0, 0:2] - (0.2, 0.3)).max() < 1e-12  # horizontal motion as published
+    under = Wrench(np.full(1, 0.5 * PARAMS.hover_thrust), np.zeros((1, 3)))
+    assert rotor.step(state, under, 1.0)[0, 2] == GROUND
+    t = 1.0
+    lifted = rotor.step(state, Wrench(np.full(1, 1.2 * PARAMS.hover_thrust), np.zeros((1, 3))), t)
+    assert abs(lifted[0, 2] - 0.1 * PARAMS.gravity * t * t) < 1e-9
+
+
+def test_without_a_ground_the_vehicle_falls_through_zero():
+    """The plane is the plant's, not the rigid body's: without it z goes negative (this is
+    what the ground tests above would see were the contact missing)."""
+    state = hover_state(np.array([[0.0, 0.0, 0.0]]))
+    after = Multirotor(PARAMS, 1e-3).step(state, Wrench(np.zeros(1), np.zeros((1, 3))), 0.1)
+    assert after[0, 2] < -0.04

@@ -168,3 +168,18 @@ def test_config_errors_name_their_key():
         replace(SafetyConfig(), on_crash='explode')
     with pytest.raises(ConfigError, match='max_altitude: must be > min_altitude'):
         SafetyConfig(min_altitude=5.0, max_altitude=1.0)
+
+
+def test_the_plant_has_the_ground_plane_and_refuses_a_start_below_it():
+    from formation_core.conventions import GROUND_ALTITUDE
+    from formation_core.errors import ConfigError
+    from formation_core.fleet import InitialState, initial_states
+    fleet = Fleet(PlantConfig(timing=Timing(10.0)),
+                  initial_states([InitialState((0.0, 0.0, 0.0), velocity=(0.2, 0.3, -0.5))]))
+    for _ in range(100):
+        fleet.command(0, HOVER, np.zeros(3))
+        fleet.step()
+        assert fleet.states[0, 2] >= GROUND_ALTITUDE
+    assert fleet.states[0, 2] == GROUND_ALTITUDE and fleet.status[0] == Status.FLYING
+    with pytest.raises(ConfigError, match='below the ground'):
+        InitialState((0.0, 0.0, -0.1))

@@ -43,6 +43,12 @@ def _call_reference(env, reference: str, duration: float, start: float) -> str:
                     f'{{reference: "{reference}", blend_duration: {duration}, start: {start}}}')
 
 
+def _start(reply: str) -> float:
+    """The start time [s] the leader's reply reports: the one asked for, or its next tick
+    when the request came later than that."""
+    return float(reply.split('start=')[1].split(')')[0].split(',')[0])
+
+
 def test_circle_tracking_distributed_with_mid_flight_shape_and_reference_changes(tmp_path):
     scenario_path = short_scenario(tmp_path, 60.0, 'circle_tracking')
     domain = fresh_domain()
@@ -58,16 +64,17 @@ def test_circle_tracking_distributed_with_mid_flight_shape_and_reference_changes
         assert 'accepted=False' in refused and 'formation.offsets.uav2: missing required key' in refused
         shape = '{offsets: {' + ', '.join(f'{a}: {v}' for a, v in WIDER.items()) + '}}'
         accepted = _call(env, shape, CHANGE_FOR, CHANGE_AT)
-        assert 'accepted=True' in accepted and f'start={CHANGE_AT}' in accepted, accepted
+        assert 'accepted=True' in accepted, accepted
+        change_at = _start(accepted)
         higher = NEW_REFERENCE.replace('altitude: 1.0', 'altitude: 2.0')
         refused = _call_reference(env, higher, BLEND_FOR, BLEND_AT)
         assert 'accepted=False' in refused and 'reference.altitude: must stay 1 m' in refused
         accepted = _call_reference(env, NEW_REFERENCE, BLEND_FOR, BLEND_AT)
         assert 'accepted=True' in accepted, accepted
-        # paced at twice real time the requests come long before 42 s; were one late, the
-        # leader would start at its next tick and say so
-        blend_at = float(accepted.split('start=')[1].split(')')[0])
-        assert blend_at >= BLEND_AT
+        # what follows holds whenever the requests landed: the leader starts a late one at
+        # its next tick and says when; the test takes the start it reports
+        blend_at = _start(accepted)
+        assert change_at >= CHANGE_AT and blend_at >= BLEND_AT
         out, err = orchestrator.communicate(timeout=240)
     finally:
         terminate(orchestrator)
@@ -86,7 +93,7 @@ def test_circle_tracking_distributed_with_mid_flight_shape_and_reference_changes
 
     # visible in the log: the change, and both the refusal and the acceptance as events
     changes = deserialize_all(log, ['/formation/shape'])['/formation/shape']
-    assert len(changes) == 1 and changes[0][1].start == CHANGE_AT
+    assert len(changes) == 1 and changes[0][1].start == change_at
     kinds = [m.kind for _, m in deserialize_all(log, ['/formation/events'])['/formation/events']]
     assert 'formation_refused' in kinds and 'formation_changed' in kinds
     assert 'reference_refused' in kinds and 'reference_changed' in kinds
@@ -103,10 +110,10 @@ def test_circle_tracking_distributed_with_mid_flight_shape_and_reference_changes
 
     # no command jump: the logged torque steps during the change are a tiny fraction of
     # those of the same change made within one tick
-    abrupt = OffsetSchedule(scenario.offsets).then(ShapeChange(CHANGE_AT, 0.01, schedule.changes[0].offsets))
+    abrupt = OffsetSchedule(scenario.offsets).then(ShapeChange(change_at, 0.01, schedule.changes[0].offsets))
     abrupt_torque = np.stack([r.torque for r in Engine(replace(scenario, reference=blended),
                                                        abrupt).run()])
-    window = (run.times[1:] >= CHANGE_AT - 1.0) & (run.times[1:] <= CHANGE_AT + CHANGE_FOR + 1.0)
+    window = (run.times[1:] >= change_at - 1.0) & (run.times[1:] <= change_at + CHANGE_FOR + 1.0)
     logged_step = np.abs(np.diff(run.torque, axis=0)).max(axis=(1, 2))[window].max()
     abrupt_step = np.abs(np.diff(abrupt_torque, axis=0)).max(axis=(1, 2))[window].max()
     assert logged_step < 0.01 * abrupt_step

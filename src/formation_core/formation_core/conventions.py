@@ -37,6 +37,10 @@ PITCH_TO_X_SIGN: float = +1.0
 ROLL_TO_Y_SIGN: float = -1.0
 """Sign of ∂ÿ/∂φ at hover, ψ = 0 (tilt vector component α_y = -φ)."""
 
+GROUND_ALTITUDE: float = 0.0
+"""Altitude of the ground plane [m]: the vehicles start on it, land on it and cannot pass it
+(:func:`formation_core.dynamics.ground_contact`)."""
+
 QUATERNION_ORDER: str = 'xyzw'
 WORLD_FRAME: str = 'world'
 

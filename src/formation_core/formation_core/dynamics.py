@@ -18,10 +18,20 @@ Input of one vehicle: collective thrust ``F`` [N] along body +z and body torques
 Attitude is integrated as a quaternion (not as the paper's Euler angles) so tumbling
 motions have no gimbal lock; the quaternion is re-normalised after each step.
 Integration is classic fixed-step RK4 with the input held constant over the step.
+
+Ground (:func:`ground_contact`, optional): a plane ``z = ground`` [m] the vehicles cannot
+pass. A step that would end below it ends on it with no downward velocity (a perfectly
+inelastic normal contact, no bounce), so a vehicle on the ground stays there until its
+thrust lifts it. The contact is frictionless: horizontal motion and attitude follow the
+rigid body. A quadrotor standing on the ground at hover thrust carries no normal load,
+so Coulomb friction would vanish there too; and the paper's initial conditions, which
+put moving vehicles at z = 0 (uav3 starts at -0.5 m/s vertically), keep their
+horizontal velocities as published.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -147,6 +157,16 @@ def rk4_step(state: np.ndarray, thrust: np.ndarray, torque: np.ndarray, dt: floa
     return new
 
 
+def ground_contact(states: np.ndarray, ground: float) -> None:
+    """Apply the ground plane ``z = ground`` [m] after an integration step, in place on
+    ``states (N, 13)``: a vehicle below it is put on it and loses its downward velocity
+    [m/s] (see the module docstring)."""
+    below = states[:, 2] < ground
+    if below.any():
+        states[below, 2] = ground
+        states[below, 5] = np.maximum(states[below, 5], 0.0)
+
+
 class Multirotor:
     """N quadrotors integrated together: ``step(state, wrench, dt)`` like rotorpy's contract.
 
@@ -154,14 +174,18 @@ class Multirotor:
     (a control period) in whole RK4 steps with the wrench held (zero-order hold).
     With ``compiled`` (the default when numba is installed) the loop runs as machine
     code (:mod:`formation_core.fast_dynamics`), otherwise as numpy (:func:`rk4_step`).
+    ``ground`` [m] is the altitude of the ground plane (:func:`ground_contact`), applied
+    after every RK4 step; None: free space (the rigid body alone, as the physics tests
+    check it).
     """
 
     def __init__(self, params: VehicleParams, physics_dt: float,
-                 compiled: bool | None = None) -> None:
+                 compiled: bool | None = None, ground: float | None = None) -> None:
         if physics_dt <= 0.0:
             raise ValueError(f'physics_dt must be > 0 (got {physics_dt})')
         self.params = params
         self.physics_dt = physics_dt
+        self.ground = ground
         self._compiled = None
         if compiled is None or compiled:
             try:
@@ -187,8 +211,11 @@ class Multirotor:
                                   np.ascontiguousarray(wrench.thrust, dtype=float),
                                   np.ascontiguousarray(wrench.torque, dtype=float),
                                   self.physics_dt, substeps, self.params.mass, self._inertia,
-                                  self.params.gravity, force)
+                                  self.params.gravity, force,
+                                  -math.inf if self.ground is None else self.ground)
         for _ in range(substeps):
             state = rk4_step(state, wrench.thrust, wrench.torque, self.physics_dt,
                              self.params, external_force)
+            if self.ground is not None:
+                ground_contact(state, self.ground)
         return state

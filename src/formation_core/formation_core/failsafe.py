@@ -5,9 +5,8 @@ that vehicle itself with this controller, from the state it had then:
 
 1. **hold** for ``hold_time`` [s] at the position where it was lost;
 2. **land**: descend at ``descent_rate`` [m/s] straight down to ``ground`` [m], then
-   stay there. The simulator has no ground-contact model, so "landed" is holding the
-   ground point with the same controller (motors at the thrust that carries the
-   weight), not a switched-off vehicle falling through the floor.
+   stay there, the same controller holding the landing point (where that is the ground
+   plane, the plant's contact stops the descent's undershoot on the ground).
 
 Position loop: a world-frame PD on position gives the desired horizontal acceleration,
 turned into roll/pitch targets with the signs of :mod:`formation_core.conventions` and
@@ -23,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from formation_core.control import attitude_state, linearizing_torque
-from formation_core.conventions import PITCH_TO_X_SIGN, ROLL_TO_Y_SIGN
+from formation_core.conventions import GROUND_ALTITUDE, PITCH_TO_X_SIGN, ROLL_TO_Y_SIGN
 from formation_core.dynamics import VehicleParams
 
 
@@ -33,8 +32,8 @@ class FailsafeConfig:
     """[s] hovering in place before the descent"""
     descent_rate: float = 0.3
     """[m/s]"""
-    ground: float = 0.0
-    """[m] altitude of the landing point"""
+    ground: float = GROUND_ALTITUDE
+    """[m] altitude of the landing point (by default the ground plane)"""
     max_tilt: float = 0.3
     """[rad] bound of the roll and pitch targets"""
 

@@ -33,8 +33,9 @@ def _derivative(s, thrust, torque, mass, jx, jy, jz, gravity, fx, fy, fz, out):
 
 
 @njit(cache=True, fastmath=False)
-def rk4_steps(states, thrust, torque, dt, substeps, mass, inertia, gravity, force):
-    """Advance states (N, 13) by ``substeps`` RK4 steps of ``dt`` [s]; returns a new array."""
+def rk4_steps(states, thrust, torque, dt, substeps, mass, inertia, gravity, force, ground):
+    """Advance states (N, 13) by ``substeps`` RK4 steps of ``dt`` [s]; returns a new array.
+    ``ground`` [m]: the ground plane of :func:`dynamics.ground_contact` (-inf: none)."""
     n = states.shape[0]
     out = states.copy()
     k1 = np.empty(13)
@@ -62,4 +63,7 @@ def rk4_steps(states, thrust, torque, dt, substeps, mass, inertia, gravity, forc
             norm = np.sqrt(s[6] * s[6] + s[7] * s[7] + s[8] * s[8] + s[9] * s[9])
             for j in range(6, 10):
                 s[j] = s[j] / norm
+            if s[2] < ground:
+                s[2] = ground
+                s[5] = max(s[5], 0.0)
     return out

@@ -8,7 +8,7 @@ Per control tick ``k`` (docs/timing.md):
 2. commands come in (:meth:`Fleet.command`: accepted and held, or refused with the
    reason); lost vehicles are flown by the failsafe instead (hold, then land);
 3. :meth:`Fleet.step` integrates ``s_k -> s_{k+1}`` with the held commands (zero-order
-   hold, RK4, the tick's wind), keeps crashed vehicles where they crashed, and marks
+   hold, RK4, the tick's wind, the ground plane), keeps crashed vehicles where they crashed, and marks
    every vehicle that left the safe envelope crashed.
 
 Status of a vehicle: ``FLYING`` (its agent flies it), ``FAILSAFE`` (its agent was
@@ -24,6 +24,7 @@ from enum import IntEnum
 
 import numpy as np
 
+from formation_core.conventions import GROUND_ALTITUDE
 from formation_core.disturbance import DisturbanceModel, Disturbances
 from formation_core.dynamics import (
     ANGULAR_VELOCITY,
@@ -60,6 +61,8 @@ class PlantConfig:
     failsafe: FailsafeConfig = FailsafeConfig()
     disturbances: Disturbances = Disturbances()
     seed: int = 0
+    ground: float | None = GROUND_ALTITUDE
+    """[m] the ground plane the vehicles cannot pass (None: free space)"""
 
 
 @dataclass(frozen=True)
@@ -80,6 +83,8 @@ class InitialState:
         # its side is not a formation flight.
         require(max(abs(self.euler[0]), abs(self.euler[1])) < math.pi / 2, 'euler',
                 f'roll and pitch must be within ±π/2 (got {list(self.euler)})')
+        require(self.position[2] >= GROUND_ALTITUDE, 'position',
+                f'z = {self.position[2]:g} m is below the ground (z = {GROUND_ALTITUDE:g} m)')
 
 
 def initial_states(initial: tuple[InitialState, ...] | list[InitialState]) -> np.ndarray:
@@ -135,7 +140,7 @@ class Fleet:
         self.hold = np.zeros((n, 3))
         """[m] where each lost vehicle holds"""
         self._wreck = np.zeros((n, STATE_SIZE))
-        self._rotor = Multirotor(cfg.vehicle, cfg.timing.physics_dt)
+        self._rotor = Multirotor(cfg.vehicle, cfg.timing.physics_dt, ground=cfg.ground)
         self._disturbances = DisturbanceModel(cfg.disturbances, n, cfg.timing.control_dt, cfg.seed)
         self._limit = np.asarray(cfg.vehicle.max_torque) * (1.0 + 1e-9)
         self.sensed = self._disturbances.measure(self.states)
