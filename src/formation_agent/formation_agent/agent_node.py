@@ -96,6 +96,7 @@ class AgentNode(Node):
 
     # -- inputs ------------------------------------------------------------------------------
     def on_odometry(self, data: bytes) -> None:
+        """Odometry of tick k: answered at once (free-running) or once k's inputs are in."""
         ns, state = C.parse_odometry(data)
         tick = self.timing.tick_of(ns)
         if not self.lockstep:
@@ -111,11 +112,13 @@ class AgentNode(Node):
             self.try_compute()
 
     def on_sample(self, sender: str, data: bytes) -> None:
+        """An in-neighbour's sample: to the controller; it may complete a lockstep tick."""
         self.controller.deliver(sender, C.parse_consensus(data, self.period))
         if self.lockstep and self.next_tick in self.odoms:  # else nothing waits for it
             self.try_compute()
 
     def on_centroid(self, msg: CentroidInput) -> None:
+        """The leader node's input (leader agent only); it may complete a lockstep tick."""
         tick = self.timing.tick_of(C.stamp_ns(msg.header.stamp))
         self.latest_centroid = C.leader_input(msg)
         if self.leader_silent:
@@ -219,9 +222,11 @@ class AgentNode(Node):
 
     # -- output ------------------------------------------------------------------------------
     def open_commands(self) -> None:
+        """Offer the command topic (once the inputs are matched, formation_ros.readiness)."""
         self.cmd_pub = qos.publisher(self, WrenchStamped, topics.CMD, qos.STREAM)
 
     def compute(self, tick: int, state: np.ndarray, leader: LeaderInput | None) -> None:
+        """Publish the command of ``tick`` from the state (13,), then this agent's sample."""
         self.readiness.begun()  # odometry came: the run is under way (a restarted agent)
         assert self.cmd_pub is not None
         out = self.controller.command(tick, state.reshape(1, -1), leader)
@@ -236,15 +241,18 @@ class AgentNode(Node):
         self.ages.add(int(out.age[0]))
 
     def send(self, sample: Sample) -> None:
+        """Publish this agent's consensus sample, stamped with its tick."""
         self.consensus_pub.publish(self.consensus_encoder.encode(sample, self.timing.stamp(sample.tick)))
         self.last_sent = max(self.last_sent, sample.tick)
 
     def publish_health(self) -> None:
+        """The diagnostics of this agent: the age of the neighbour data its commands used."""
         status = diagnostic_status(agent_node(self.name).strip('/'), self.name, self.ages.report())
         self.reporter.health([status], self.timing.stamp(max(self.next_tick - 1, 0)))
 
 
 def main(args: list[str] | None = None) -> None:
+    """Console script ``agent``: spin one AgentNode until the run ends."""
     run(AgentNode, args)
 
 

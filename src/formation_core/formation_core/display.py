@@ -42,6 +42,7 @@ class Decimator:
         self.next_ns = 0
 
     def due(self, stamp: int) -> bool:
+        """Whether the tick stamped ``stamp`` [ns] is shown: the first at or after each display period."""
         if stamp < self.next_ns:
             return False
         self.next_ns = (stamp // self.period_ns + 1) * self.period_ns

@@ -47,6 +47,7 @@ class NoiseConfig:
 
     @property
     def active(self) -> bool:
+        """Whether any of the noise standard deviations is non-zero."""
         return any(v > 0.0 for v in (self.position, self.velocity, self.attitude,
                                      self.angular_velocity))
 
@@ -73,6 +74,7 @@ class WindConfig:
 
     @property
     def active(self) -> bool:
+        """Whether there is a mean wind or gusts."""
         return self.gust_std > 0.0 or any(v != 0.0 for v in self.mean)
 
 
@@ -83,6 +85,7 @@ class Disturbances:
 
     @property
     def active(self) -> bool:
+        """Whether any sensor noise or wind is configured."""
         return self.noise.active or self.wind.active
 
 

@@ -36,10 +36,12 @@ class Requirements:
         self.broken: list[tuple[str, str]] = []
 
     def __call__(self, ok: bool, key: str, message: str) -> bool:
+        """Record ``message`` against ``key`` unless ``ok``; returns ``ok``."""
         if not ok:
             self.broken.append((key, message))
         return ok
 
     def done(self) -> None:
+        """Raise one ConfigError listing every broken requirement, if any."""
         if self.broken:
             raise ConfigError(self.broken[0][0], self.broken[0][1], self.broken)

@@ -31,6 +31,7 @@ class Event:
 
 
 def sim_event(tick: int, level: str, kind: str, agent: str, detail: str) -> Event:
+    """An event of the simulator at ``tick`` (``level`` one of LEVELS' names)."""
     return Event(tick, LEVELS[level], SIM, kind, agent, detail)
 
 

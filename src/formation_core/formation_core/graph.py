@@ -53,6 +53,7 @@ class Graph:
         return {a: i for i, a in enumerate(self.agents)}
 
     def index(self, agent: str) -> int:
+        """Row of ``agent`` in the graph's matrices."""
         return self._positions[agent]
 
     @property
@@ -138,10 +139,12 @@ class Topology:
 
     @staticmethod
     def fixed(graph: Graph) -> Topology:
+        """A topology of one graph for the whole run."""
         return Topology((0.0,), (graph,))
 
     @property
     def switching(self) -> bool:
+        """Whether the graph changes during the run (more than one phase)."""
         return len(self.graphs) > 1
 
     def phase(self, t: float) -> int:
@@ -149,6 +152,7 @@ class Topology:
         return phase_index(self.starts, t)
 
     def graph_at(self, t: float) -> Graph:
+        """The graph in force at time ``t`` [s]."""
         return self.graphs[self.phase(t)]
 
     def in_neighbours(self, agent: str) -> tuple[str, ...]:

@@ -74,6 +74,8 @@ class CentroidObserver:
         """samples not used yet: the message of tick k takes the newest of tick <= k"""
 
     def deliver(self, agent: str, sample: Sample) -> None:
+        """Take an agent's sample (older or repeated ticks are ignored); ValueError for an agent not in the
+        formation."""
         i = self._index.get(agent)
         if i is None:
             raise ValueError(f'leader: data from {agent}, which is not in the formation')
@@ -103,9 +105,11 @@ class CentroidObserver:
         return int(np.count_nonzero(~self._silent & self._heard_flying))
 
     def heard(self, agent: str) -> bool:
+        """Whether any sample of ``agent`` has arrived yet."""
         return bool(self.heard_tick[self._index[agent]] != NO_TICK)
 
     def silence(self, agent: str) -> None:
+        """Count ``agent`` silent from now: it leaves w_CM until its samples come again."""
         self._silent[self._index[agent]] = True
 
     def output(self, tick: int) -> tuple[CentroidOutput | None, tuple[tuple[str, bool, str], ...]]:

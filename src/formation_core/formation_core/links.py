@@ -51,6 +51,7 @@ class LinkConfig:
 
     @property
     def impaired(self) -> bool:
+        """Whether the links do anything but deliver every sample at once (delay, jitter, drops or range)."""
         return self.delays_samples or self.range is not None
 
     @property

@@ -86,9 +86,11 @@ class Pacer:
             self.credit = min(self.credit + 1, MAX_CATCH_UP)
 
     def allows(self) -> bool:
+        """Whether a tick may be stepped now (a credit is banked)."""
         return self.credit > 0
 
     def spend(self) -> None:
+        """One tick was stepped: use up a credit (paced runs only)."""
         if self.paced:
             self.credit -= 1
 
@@ -102,6 +104,7 @@ class CommandLedger:
         self.misses = np.zeros(n_vehicles, dtype=np.int64)
 
     def heard(self, index: int, tick: int) -> None:
+        """A command of vehicle ``index`` for ``tick`` arrived."""
         self.last[index] = max(self.last[index], tick)
 
     def advance(self, current: int, flying: np.ndarray) -> None:
@@ -118,4 +121,5 @@ class CommandLedger:
         return [int(i) for i in np.nonzero(flying & (quiet > timeout))[0]]
 
     def readmitted(self, index: int, current: int) -> None:
+        """Vehicle ``index`` flies again from tick ``current``: its deadlines start over there."""
         self.last[index] = current

@@ -31,6 +31,7 @@ class HoverReference:
         _check_altitude(self.altitude).done()
 
     def sample(self, t: float) -> np.ndarray:
+        """Rows (DERIVATIVES, 3) at ``t`` [s]: the fixed point [m], every derivative zero."""
         out = np.zeros((DERIVATIVES, 3))
         out[0] = (self.position[0], self.position[1], self.altitude)
         return out
@@ -59,6 +60,7 @@ class CircleReference:
         check.done()
 
     def sample(self, t: float) -> np.ndarray:
+        """Position [m] and its derivatives [m/s^k] at ``t`` [s], rows (DERIVATIVES, 3), on the circle."""
         rate = self.speed / self.radius
         angle = self.phase + rate * t
         out = np.zeros((DERIVATIVES, 3))
@@ -72,6 +74,7 @@ class CircleReference:
         return out
 
     def to_mapping(self) -> dict:
+        """The scenario-file mapping of this reference (``reference:`` key)."""
         return {'type': 'circle', 'center': list(self.center), 'radius': self.radius,
                 'speed': self.speed, 'altitude': self.altitude, 'phase': self.phase}
 
@@ -101,6 +104,8 @@ class WaypointReference:
         check.done()
 
     def sample(self, t: float) -> np.ndarray:
+        """Position [m] and its derivatives [m/s^k] at ``t`` [s], rows (DERIVATIVES, 3), along the smooth
+        legs between the points."""
         out = np.zeros((DERIVATIVES, 3))
         pts = np.asarray(self.points, dtype=float)
         start = 0.0
@@ -118,6 +123,7 @@ class WaypointReference:
         return out
 
     def to_mapping(self) -> dict:
+        """The scenario-file mapping of this reference (``reference:`` key)."""
         return {'type': 'waypoints', 'points': [list(p) for p in self.points],
                 'durations': list(self.durations)}
 
@@ -144,6 +150,8 @@ class LissajousReference:
         check.done()
 
     def sample(self, t: float) -> np.ndarray:
+        """Position [m] and its derivatives [m/s^k] at ``t`` [s], rows (DERIVATIVES, 3), on the Lissajous
+        curve."""
         out = np.zeros((DERIVATIVES, 3))
         for axis in range(2):
             rate = self.frequency[axis]
@@ -156,6 +164,7 @@ class LissajousReference:
         return out
 
     def to_mapping(self) -> dict:
+        """The scenario-file mapping of this reference (``reference:`` key)."""
         return {'type': 'lissajous', 'center': list(self.center), 'amplitude': list(self.amplitude),
                 'frequency': list(self.frequency), 'altitude': self.altitude, 'phase': list(self.phase)}
 
@@ -170,6 +179,8 @@ class BlendedReference:
     duration: float
 
     def sample(self, t: float) -> np.ndarray:
+        """Rows (DERIVATIVES, 3) at ``t`` [s]: the old reference blended into the new one over the blend
+        window."""
         if t >= self.start + self.duration:
             return self.new.sample(t)
         return blend(self.old.sample(t), self.new.sample(t), t, self.start, self.duration)

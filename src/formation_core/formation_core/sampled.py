@@ -111,6 +111,8 @@ class SampledLoop:
 
     @property
     def radius(self) -> float:
+        """Spectral radius of the whole sampled loop: the largest of its horizontal, altitude and yaw
+        parts."""
         return max(self.horizontal, self.altitude, self.yaw)
 
 

@@ -57,13 +57,16 @@ class Simulator:
 
     @property
     def tick(self) -> int:
+        """The tick the plant is at (s_k is the state at its start)."""
         return self.fleet.tick
 
     @property
     def timeout(self) -> float:
+        """[s] an agent silent this long is declared lost (0: never)."""
         return self.fleet.config.safety.command_timeout
 
     def start(self, now: float) -> list[Event]:
+        """Start the run at wall time ``now`` [s] (monotonic); the run_started event."""
         self.started = True
         self.gate.started(now)
         return [sim_event(0, 'INFO', 'run_started', '', f'{len(self.agents)} vehicles, '
@@ -133,6 +136,7 @@ class Simulator:
         return result
 
     def declare_lost(self, index: int, why: str) -> Event:
+        """Vehicle ``index``'s agent is lost (``why``): the failsafe flies it; the agent_lost event."""
         fleet = self.fleet
         fleet.declare_lost(index)
         return sim_event(fleet.tick, 'ERROR', 'agent_lost', self.agents[index],
@@ -164,6 +168,7 @@ class Simulator:
         return out
 
     def summary(self, wall: float) -> Event:
+        """The run_complete event: ticks flown in ``wall`` [s], misses, refusals, losses and crashes."""
         fleet = self.fleet
         return sim_event(fleet.tick, 'INFO', 'run_complete', '',
                          f'{fleet.tick} ticks in {wall:.3f} s wall; deadline misses '

@@ -67,6 +67,7 @@ class Timing:
 
     @property
     def control_period_ns(self) -> int:
+        """The control period T [ns], the step of every stamp."""
         return period_ns(self.control_rate)
 
     @property

@@ -111,10 +111,12 @@ class LeaderNode(Node):
         return self.timing.time(max(self.next_tick - 1, 0))
 
     def open_centroid_input(self) -> None:
+        """Offer the leader agent's centroid_input topic (once the inputs are matched)."""
         self.centroid_pub = qos.publisher(
             self, CentroidInput, topics.vehicle_topic(self.leader_agent, topics.CENTROID_INPUT), qos.STREAM)
 
     def on_sample(self, agent: str, data: bytes) -> None:
+        """An agent's consensus sample: to the centroid observer; it may complete a tick."""
         sample = C.parse_consensus(data, self.timing.control_period_ns)
         self.observer.deliver(agent, sample)
         self.newest_heard = max(self.newest_heard, sample.tick)
@@ -127,6 +129,7 @@ class LeaderNode(Node):
             self.try_publish()
 
     def try_publish(self) -> None:
+        """Publish every tick whose samples are all in (or whose missing senders count silent)."""
         while self.next_tick <= self.newest_heard and not self.observer.awaited(self.next_tick):
             self.publish(self.next_tick)
             self.published_at = time.monotonic()
@@ -144,6 +147,7 @@ class LeaderNode(Node):
         self.try_publish()
 
     def publish(self, tick: int) -> None:
+        """Publish the centroid input of ``tick`` and the membership events it brings."""
         out, changes = self.observer.output(tick)
         for agent, member, why in changes:
             self.reporter.emit(agent_event(tick, LEADER, agent, member, why))
@@ -162,6 +166,8 @@ class LeaderNode(Node):
     # -- mid-flight changes --------------------------------------------------------------------
     def on_set_reference(self, request: SetReference.Request,
                          response: SetReference.Response) -> SetReference.Response:
+        """Service set_reference: blend into a new reference from its start (at the earliest the next
+        tick), or refuse it."""
         reference = self.observer.reference
         try:
             new = parse_reference(yaml.safe_load(request.reference), 'request')
@@ -182,6 +188,8 @@ class LeaderNode(Node):
 
     def on_set_formation(self, request: SetFormation.Request,
                          response: SetFormation.Response) -> SetFormation.Response:
+        """Service set_formation: schedule a shape change (never before the next ticks), or refuse it
+        saying why."""
         start = max(request.start, self.now + FORMATION_LEAD)
         try:
             offsets = parse_formation(yaml.safe_load(request.formation), tuple(self.agents), 'request')
@@ -202,6 +210,7 @@ class LeaderNode(Node):
         return response
 
     def refuse(self, response, kind: str, reason: str):
+        """Refuse a service request with ``reason``, logged as event ``kind``."""
         response.accepted, response.reason = False, reason
         self.reporter.emit_now('WARN', kind, '', reason)
         return response
@@ -214,6 +223,7 @@ def _duration(value: float, name: str) -> float:
 
 
 def main(args: list[str] | None = None) -> None:
+    """Console script ``leader``: spin one LeaderNode until the run ends."""
     run(LeaderNode, args)
 
 

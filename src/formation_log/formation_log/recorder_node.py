@@ -90,9 +90,11 @@ class RecorderNode(Node):
         self.discover()
 
     def wanted(self, topic: str) -> bool:
+        """Whether ``topic`` is recorded (listed, or every topic is)."""
         return topic in self.allow or self.record_all
 
     def discover(self) -> None:
+        """Discovery timer: stop on a nearly full disk, else subscribe to every new wanted topic."""
         if self.writer is None:
             return
         free = shutil.disk_usage(self.output.parent).free
@@ -129,6 +131,7 @@ class RecorderNode(Node):
                                 f'({status.total_count} in all)')
 
     def on_message(self, topic: str, data: bytes) -> None:
+        """A serialized message of ``topic``: queued for the file with its receive time."""
         self.received += 1
         if self.writer is None:
             return
@@ -183,12 +186,14 @@ def disk_reserve(chunk_size: int) -> int:
 
 
 def make_recorder() -> RecorderNode:
+    """A RecorderNode with its log file open."""
     node = RecorderNode()
     node.open()
     return node
 
 
 def main(args: list[str] | None = None) -> int:
+    """Console script ``recorder``: record until stopped; non-zero when a message was lost."""
     return run(make_recorder, args)
 
 

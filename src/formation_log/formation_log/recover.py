@@ -44,6 +44,7 @@ class Recovery:
 
     @property
     def bytes_lost(self) -> int:
+        """Bytes of the damaged file after the last whole chunk, not recovered."""
         return self.bytes_total - self.bytes_read
 
 

@@ -94,12 +94,15 @@ class RunLogWriter:
 
     @property
     def message_count(self) -> int:
+        """Messages written so far, every topic."""
         return sum(t['message_count'] for t in self._topics.values())
 
     def topic_count(self, topic: str) -> int:
+        """Messages written so far on ``topic`` (0 if it has no channel)."""
         return self._topics[topic]['message_count'] if topic in self._topics else 0
 
     def has_topic(self, topic: str) -> bool:
+        """Whether a channel for ``topic`` exists."""
         return topic in self._channels
 
     def add_topic(self, topic: str, type_name: str,
@@ -151,9 +154,11 @@ class RunLogWriter:
         self.write(topic, serialize_message(msg), log_time_ns, publish_time_ns)
 
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
+        """A metadata record ``name`` of string pairs (read by formation analyze and bag info)."""
         self._writer.add_metadata(name=name, data=data)
 
     def add_attachment(self, name: str, data: bytes, media_type: str, time_ns: int = 0) -> None:
+        """Attach a file (bytes of ``media_type``) to the log, e.g. the scenario."""
         self._writer.add_attachment(create_time=time_ns, log_time=time_ns, name=name,
                                     media_type=media_type, data=data)
 
@@ -239,12 +244,15 @@ class BackgroundWriter:
         self._queue.put((method, args))
 
     def add_topic(self, topic: str, type_name: str, qos_profiles: Sequence[QoSProfile] = ()) -> None:
+        """Queue :meth:`RunLogWriter.add_topic`."""
         self._put(self.writer.add_topic, topic, type_name, tuple(qos_profiles))
 
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
+        """Queue :meth:`RunLogWriter.add_metadata`."""
         self._put(self.writer.add_metadata, name, dict(data))
 
     def write(self, topic: str, data: bytes, log_time_ns: int) -> None:
+        """Queue :meth:`RunLogWriter.write` of one message received at ``log_time_ns`` [ns]."""
         self._put(self.writer.write, topic, data, log_time_ns)
 
     def close(self) -> None:

@@ -39,6 +39,7 @@ def stamp(ns: int) -> Time:
 
 
 def stamp_ns(time_msg: Time) -> int:
+    """A builtin_interfaces/Time as integer nanoseconds."""
     return int(time_msg.sec) * NS_PER_S + int(time_msg.nanosec)
 
 
@@ -158,6 +159,7 @@ class WrenchEncoder:
         self._template = _Template(wrench(agent, 0.0, np.zeros(3), 0), L.WRENCH)
 
     def encode(self, thrust: float, torque: np.ndarray, ns: int) -> bytes:
+        """CDR bytes of a command: thrust [N] along body z, torque (3,) [N m], stamped ``ns`` [ns]."""
         out = self._template.stamped(ns)
         _WRENCH.pack_into(out, self._template.doubles_at, 0.0, 0.0, float(thrust), *torque)
         return bytes(out)
@@ -182,6 +184,7 @@ class ConsensusEncoder:
         self._template = _Template(msg, L.CONSENSUS)
 
     def encode(self, sample: Sample, ns: int) -> bytes:
+        """CDR bytes of ``sample`` stamped ``ns`` [ns]."""
         out = self._template.stamped(ns)
         _CONSENSUS.pack_into(out, self._template.doubles_at, *sample.w, *sample.rate,
                              *sample.rate_change, sample.yaw, sample.yaw_rate, *sample.position,
@@ -219,6 +222,7 @@ def centroid_message(mode: str, out: CentroidOutput, ns: int) -> CentroidInput:
 
 
 def leader_input(msg: CentroidInput) -> LeaderInput:
+    """The core's LeaderInput of a CentroidInput message: u_CM [m/s^3], the reference's w and its rate."""
     return LeaderInput(np.array((msg.u_x, msg.u_y)), np.array((msg.w_reference_x, msg.w_reference_y)),
                        np.array((msg.w_reference_rate_x, msg.w_reference_rate_y)))
 
@@ -235,6 +239,7 @@ def reference_pose(position: np.ndarray, ns: int) -> PoseStamped:
 
 # -- events and vehicle status ----------------------------------------------------------------
 def event(e: CoreEvent, period_ns: int) -> Event:
+    """The Event message of a core event, stamped with its tick (``period_ns`` [ns] per tick)."""
     msg = Event()
     msg.header.stamp = stamp(e.tick * period_ns)
     msg.header.frame_id = WORLD_FRAME
@@ -258,6 +263,7 @@ def vehicle_status(agent: str, status: Status, ns: int, detail: str = '') -> Dia
 
 
 def parse_vehicle_status(msg: DiagnosticArray) -> tuple[int, Status]:
+    """(stamp [ns], status) of a vehicle's status message."""
     values = {kv.key: kv.value for kv in msg.status[0].values}
     return stamp_ns(msg.header.stamp), Status(int(values['status']))
 
@@ -290,6 +296,7 @@ class VehicleStatesEncoder:
         _, self._starts, self._status_at = L.states_offsets(bytes(self._template.data))
 
     def encode(self, states: np.ndarray, status: np.ndarray, ns: int) -> bytes:
+        """CDR bytes of every vehicle's state (N, 13) and status (N,) stamped ``ns`` [ns]."""
         out = self._template.stamped(ns)
         buffer = np.frombuffer(out, dtype=np.uint8)
         for at, columns in zip(self._starts, L.STATE_ARRAYS, strict=True):

@@ -62,6 +62,7 @@ class Spec:
 
     @property
     def type(self) -> int:
+        """The ParameterType of the default's Python type."""
         d = self.default
         if isinstance(d, bool):
             return ParameterType.PARAMETER_BOOL
@@ -76,6 +77,7 @@ class Spec:
         return ParameterType.PARAMETER_DOUBLE_ARRAY
 
     def descriptor(self) -> ParameterDescriptor:
+        """The ParameterDescriptor: description, read-only unless tunable, and the range."""
         desc = ParameterDescriptor(name=self.name, type=self.type, description=self.description,
                                    read_only=not self.tunable)
         if self.low is None or self.high is None:
@@ -265,6 +267,7 @@ def display_edges(agents: tuple[str, ...], texts: tuple[str, ...]) -> list[tuple
 
 
 def vehicle_from(values: dict[str, Any]) -> VehicleParams:
+    """VehicleParams of the ``vehicle.*`` parameter values."""
     return VehicleParams(mass=values['vehicle.mass'], inertia=tuple(values['vehicle.inertia']),
                          gravity=values['vehicle.gravity'], max_thrust=values['vehicle.max_thrust'],
                          max_torque=tuple(values['vehicle.max_torque']))

@@ -36,9 +36,11 @@ class WhenMatched:
         self.timer = node.create_timer(POLL, self.poll, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     def missing(self) -> list[str]:
+        """The input topics with no publisher yet."""
         return [s.topic_name for s in self.inputs if s.get_publisher_count() == 0]
 
     def poll(self) -> None:
+        """Timer: go once every input is matched; say once which are missing if that takes long."""
         missing = self.missing()
         if not missing:
             self.begun()

@@ -27,6 +27,7 @@ class Reporter:
         self.health_pub = qos.publisher(node, DiagnosticArray, topics.HEALTH, qos.EVENTS)
 
     def emit(self, e: Event) -> None:
+        """Publish a core event on /formation/events and log it at its level."""
         self.events.publish(C.event(e, self.period_ns))
         text = f'{e.kind}{" " + e.agent if e.agent else ""}: {e.detail}'
         # rclpy refuses two severities from one call site: one call per severity
@@ -41,6 +42,7 @@ class Reporter:
                         agent, detail))
 
     def health(self, statuses: list[DiagnosticStatus], ns: int) -> None:
+        """Publish diagnostics ``statuses`` stamped ``ns`` [ns]."""
         msg = DiagnosticArray()
         msg.header.stamp = C.stamp(ns)
         msg.status = statuses
@@ -49,6 +51,7 @@ class Reporter:
 
 def diagnostic_status(name: str, hardware_id: str, values: dict[str, str], level: int = DiagnosticStatus.OK,
            message: str = 'ok') -> DiagnosticStatus:
+    """A DiagnosticStatus with ``values`` as key-value pairs."""
     return DiagnosticStatus(level=level, name=name, hardware_id=hardware_id, message=message,
                             values=[KeyValue(key=k, value=v) for k, v in values.items()])
 
@@ -92,6 +95,7 @@ class AgeWindow:
         self.ages: list[int] = []
 
     def add(self, ticks: int) -> None:
+        """A command used neighbour data ``ticks`` old (0: it used none, not counted)."""
         if ticks > 0:
             self.ages.append(ticks)
 

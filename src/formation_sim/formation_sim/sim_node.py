@@ -106,15 +106,18 @@ class SimNode(Node):
             self.pace_timer.cancel()
 
     def check_autostart(self) -> None:
+        """Start the run once every agent's command topic has a publisher."""
         if all(sub.get_publisher_count() > 0 for sub in self.cmd_subs):
             self.start()
 
     def on_start(self, _request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        """Service start: start the run now, unless it already runs."""
         response.success = self.start()
         response.message = 'started' if response.success else 'already running'
         return response
 
     def start(self) -> bool:
+        """Start the run (False if it already runs): publish tick 0 and start pacing."""
         if self.sim.started:
             return False
         if self.start_timer is not None:
@@ -127,11 +130,13 @@ class SimNode(Node):
         return True
 
     def on_command(self, index: int, data: bytes) -> None:
+        """An agent's command: to the plant (held or refused); a lockstep tick may become ready."""
         ns, thrust, torque = C.parse_wrench(data)
         self.emit(self.sim.command(index, self.timing.tick_of(ns), thrust, torque))
         self.try_advance()
 
     def on_pace(self) -> None:
+        """Pacing timer: a lockstep credit, or one free-running step."""
         if self.lockstep:
             self.sim.pacer.period_elapsed()
             self.try_advance()
@@ -139,10 +144,12 @@ class SimNode(Node):
             self.after(self.sim.pace())
 
     def check_lost(self) -> None:
+        """Watchdog timer: declare silent agents lost, then step what has become ready."""
         self.emit(self.sim.watchdog(time.monotonic()))
         self.try_advance()
 
     def try_advance(self) -> None:
+        """Step every tick that is ready (lockstep: all commands in and a credit), publishing each."""
         while self.sim.ready():
             now = time.monotonic()
             if not self.after(self.sim.advance(now)):
@@ -159,6 +166,8 @@ class SimNode(Node):
         return True
 
     def publish_tick(self) -> None:
+        """Publish s_k: status changes, each vehicle's odometry (first: the agents wait for it), the ground
+        truth, the clock, markers and /tf."""
         fleet = self.fleet
         ns = self.timing.stamp(fleet.tick)
         for i in np.nonzero(fleet.status != self.sent_status)[0]:
@@ -178,6 +187,7 @@ class SimNode(Node):
             self.tf_pub.publish(C.tf_message(list(self.agents), fleet.states, ns))
 
     def finish(self, code: int) -> None:
+        """End the run with exit code ``code``: final health and the run_complete event."""
         if self.pace_timer is not None:
             self.pace_timer.cancel()
         self.publish_health()
@@ -185,6 +195,7 @@ class SimNode(Node):
         self.done.set_result(code)
 
     def emit(self, events: list[Event]) -> None:
+        """Log and publish the events."""
         for e in events:
             self.reporter.emit(e)
 
@@ -201,6 +212,7 @@ class SimNode(Node):
                                      'ignored')])
 
     def publish_health(self) -> None:
+        """The diagnostics of the simulator and of every vehicle."""
         self.report_strangers()
         wall = time.monotonic() - self.wall_start if self.sim.started else 0.0
         walls = np.diff(np.array(self.tick_walls)) * 1e3 if len(self.tick_walls) > 1 else None
@@ -209,6 +221,7 @@ class SimNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
+    """Console script ``sim``: spin one SimNode until the run ends."""
     run(SimNode, args)
 
 

@@ -57,6 +57,7 @@ class RunData:
 
 
 def scenario_of(path: Path, summary: LogSummary) -> Scenario:
+    """The scenario stored in a log's ``formation`` metadata; LogError naming what the file holds instead."""
     record = summary.metadata.get('formation')
     if record is None or 'scenario_yaml' not in record:
         found = ', '.join(f'{t} [{ty}]' for t, (ty, _) in sorted(summary.topics.items())) or 'no topics'
@@ -85,6 +86,8 @@ def _aligned(series, topics_by_agent: list[str], stamps: np.ndarray, columns: sl
 
 
 def load_run(path: str | Path) -> RunData:
+    """A run log (MCAP) read for analysis: the scenario it carries, the ground truth, commands, reference
+    and events."""
     path = Path(path)
     summary = summarize(path)
     scenario = scenario_of(path, summary)

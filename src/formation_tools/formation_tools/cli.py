@@ -24,6 +24,7 @@ def _load(path: str) -> Scenario:
 
 
 def cmd_check(args: argparse.Namespace) -> int:
+    """``formation check SCENARIO``: validate it and print its graph's properties and warnings."""
     from formation_tools.check import check
     scenario = _load(args.scenario)
     lines, warnings = check(scenario)
@@ -54,6 +55,7 @@ def report(mcap: Path, out: Path | None = None) -> int:
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
+    """``formation simulate SCENARIO``: the in-process engine run, logged like a flight."""
     from formation_tools.simulate import simulate
     scenario = _load(args.scenario)
     out = Path(args.out)
@@ -63,6 +65,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def cmd_fly(args: argparse.Namespace) -> int:
+    """``formation fly SCENARIO``: the distributed run, one process per node; its exit code."""
     from formation_tools.fly import FlyError, FlyOptions, fly
     scenario = _load(args.scenario)
     if args.rate is not None and args.rate < 0:
@@ -96,10 +99,12 @@ def cmd_fly(args: argparse.Namespace) -> int:
 
 
 def cmd_analyze(args: argparse.Namespace) -> int:
+    """``formation analyze RUN``: metrics and figures of a logged run; its exit code."""
     return report(log_path(args.run), Path(args.out) if args.out else None)
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
+    """``formation compare A B``: how far apart the ground truth of two runs is."""
     from formation_tools.compare import compare_logs
     result = compare_logs(args.run_a, args.run_b)
     print(f'compared {result.samples} vehicle states of {len(result.agents)} vehicles')
@@ -119,6 +124,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
 
 def cmd_params(args: argparse.Namespace) -> int:
+    """``formation params SCENARIO``: every node's parameters of the scenario (a params file)."""
     import json
 
     from formation_ros.params import params_file_text, scenario_params
@@ -141,6 +147,7 @@ def cmd_params(args: argparse.Namespace) -> int:
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
+    """``formation sweep STUDY``: run a parameter study (locally or on dask) and plot it."""
     from formation_tools.progress import Progress
     from formation_tools.sweep import StudyError, load_study, plot_study, run_study
     try:
@@ -164,6 +171,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def cmd_graph(args: argparse.Namespace) -> int:
+    """``formation graph TARGET``: a live flight's subscriptions against the scenario's in-neighbours."""
     import os
 
     from formation_tools.graph import read_links, report, target
@@ -193,6 +201,7 @@ def cmd_graph(args: argparse.Namespace) -> int:
 
 
 def cmd_recover(args: argparse.Namespace) -> int:
+    """``formation recover RUN``: a readable copy of a log its writer never finalized."""
     from formation_log.recover import AlreadyComplete, recover
     from formation_tools.progress import Progress
     try:
@@ -214,6 +223,7 @@ def cmd_recover(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The ``formation`` argument parser, one sub-command per verb."""
     parser = argparse.ArgumentParser(prog='formation', description=__doc__.split('\n')[0])
     sub = parser.add_subparsers(dest='command', required=True, metavar='COMMAND')
 
@@ -295,6 +305,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Console script ``formation``: run one sub-command; bad input exits with a message, never a
+    traceback."""
     parser = build_parser()
     args = parser.parse_args(argv)
     try:

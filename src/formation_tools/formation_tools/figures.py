@@ -36,6 +36,7 @@ def _colours(n: int):
 
 
 def trajectories_3d(run, out: Path) -> Path:
+    """trajectories_3d.png: the paths in 3D [m]; its path."""
     sc, pos = run.scenario, run.positions
     colours = _colours(sc.n_agents)
     fig = plt.figure(figsize=(7.5, 6.5))
@@ -66,6 +67,7 @@ def trajectories_3d(run, out: Path) -> Path:
 
 
 def top_view(run, out: Path) -> Path:
+    """top_view.png: the paths seen from above, start and end shapes; its path."""
     sc, pos = run.scenario, run.positions
     colours = _colours(sc.n_agents)
     fig, ax = plt.subplots(figsize=(6.5, 6.0))
@@ -97,6 +99,7 @@ def top_view(run, out: Path) -> Path:
 
 
 def formation_error(run, metrics: dict, out: Path) -> Path:
+    """formation_error.png: max and RMS formation error over pairs [m], log scale; its path."""
     err_max, err_rms = formation_error_series(run)
     fig, ax = plt.subplots(figsize=(7.5, 4.0))
     floor = 1e-12
@@ -125,6 +128,7 @@ def formation_error(run, metrics: dict, out: Path) -> Path:
 
 
 def states(run, out: Path) -> Path:
+    """states.png: every vehicle's position [m] and Euler angles [deg] over time; its path."""
     sc = run.scenario
     colours = _colours(sc.n_agents)
     euler = np.degrees(quat_to_euler(run.quaternions))
@@ -152,6 +156,7 @@ def states(run, out: Path) -> Path:
 
 
 def centroid(run, out: Path) -> Path:
+    """centroid.png: the flying vehicles' centroid [m] against the reference, per axis; its path."""
     c = flying_centroid(run)
     fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(7.5, 5.5), sharex=True)
     for axis, name in ((0, 'x'), (1, 'y')):

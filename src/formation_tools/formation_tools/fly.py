@@ -122,9 +122,11 @@ class DomainLock:
 
     @property
     def fd(self) -> int:
+        """The lock file descriptor (kept open by the children so the domain stays locked while they live)."""
         return self._handle.fileno()
 
     def release(self) -> None:
+        """Close this process's hold on the lock (the children's copies hold it until they exit)."""
         self._handle.close()
 
 
@@ -153,6 +155,8 @@ def lock_holders(path: Path) -> list[str]:
 
 
 def node_names(scenario: Scenario) -> list[str]:
+    """Full names of the nodes a flight of ``scenario`` starts (the recorder and live view aside from
+    agents)."""
     names = ['/recorder', '/sim'] + [f'/{a}/agent' for a in scenario.agents]
     if scenario.leader is not None and scenario.reference is not None:
         names.insert(2, '/leader')

@@ -43,6 +43,7 @@ class NodeLinks:
 
     @property
     def ok(self) -> bool:
+        """Whether the agent hears exactly its in-neighbours, nothing foreign, and publishes its sample."""
         return set(self.hears) == set(self.expected) and not self.foreign and self.publishes
 
 

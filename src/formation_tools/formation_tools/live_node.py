@@ -89,12 +89,15 @@ class LiveNode(Node):
                                f'({p["display_rate"]:g} Hz of simulation time)')
 
     def on_reference(self, msg: PoseStamped) -> None:
+        """The centroid reference x^d [m] (horizontal)."""
         self.reference = np.array([msg.pose.position.x, msg.pose.position.y])
 
     def on_command(self, agent: str, msg: WrenchStamped) -> None:
+        """An agent's command: its thrust [N], shown beside its vehicle."""
         self.thrust[agent] = float(msg.wrench.force.z)
 
     def on_states(self, msg: VehicleStates) -> None:
+        """The ground truth: at the display rate, the scene and the live metrics to Foxglove."""
         ns = msg.header.stamp.sec * NS_PER_S + msg.header.stamp.nanosec
         if not self.decimator.due(ns) or tuple(msg.agents) != self.agents:
             return
@@ -139,10 +142,12 @@ class LiveNode(Node):
                                                  id='formation', spheres=spheres, texts=texts, lines=lines)])
 
     def close(self) -> None:
+        """Stop the Foxglove WebSocket server."""
         self.server.stop()
 
 
 def main(args: list[str] | None = None) -> None:
+    """Console script ``live``: the live view of a flight until it ends."""
     run(LiveNode, args)
 
 

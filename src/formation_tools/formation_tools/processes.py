@@ -35,9 +35,11 @@ class Child:
 
     @property
     def pid(self) -> int:
+        """The process id (-1 before it starts)."""
         return self.process.pid if self.process else -1
 
     def poll(self) -> int | None:
+        """Its exit code, or None while it runs (or before it starts)."""
         return self.process.poll() if self.process else None
 
 
@@ -144,6 +146,7 @@ def dump_stacks(child: Child) -> None:
 
 
 def describe_exit(child: Child) -> str:
+    """How a child ended, in words: exit code, or the signal that killed it."""
     code = child.poll()
     if code is None:
         return f'{child.name}: still running'

@@ -65,6 +65,8 @@ class Checker:
 
     def number(self, node: Any, path: str, default: float = 0.0, *, gt: float | None = None,
                ge: float | None = None, lt: float | None = None, le: float | None = None) -> float:
+        """``node`` as a finite float within the given bounds, else record the problem at ``path`` and
+        return ``default``."""
         if isinstance(node, bool) or not isinstance(node, (int, float)):
             self.fail(path, f'must be a number (got {show(node)})')
             return default
@@ -80,6 +82,8 @@ class Checker:
         return value
 
     def integer(self, node: Any, path: str, default: int = 0, *, ge: int | None = None) -> int:
+        """``node`` as an int (>= ``ge`` if given), else record the problem at ``path`` and return
+        ``default``."""
         if isinstance(node, bool) or not isinstance(node, int):
             self.fail(path, f'must be an integer (got {show(node)})')
             return default
@@ -90,18 +94,24 @@ class Checker:
 
     def vector(self, node: Any, path: str, length: int, default: float = 0.0,
                **bounds: float) -> tuple[float, ...]:
+        """``node`` as ``length`` numbers (each checked like :meth:`number`), else record the problem and
+        return defaults."""
         if not isinstance(node, (list, tuple)) or len(node) != length:
             self.fail(path, f'must be a list of {length} numbers (got {show(node)})')
             return (default,) * length
         return tuple(self.number(v, f'{path}[{i}]', default, **bounds) for i, v in enumerate(node))
 
     def string(self, node: Any, path: str, default: str = '') -> str:
+        """``node`` if it is a non-empty string, else record the problem at ``path`` and return
+        ``default``."""
         if not isinstance(node, str) or not node:
             self.fail(path, f'must be a non-empty string (got {show(node)})')
             return default
         return node
 
     def choice(self, node: Any, path: str, options: tuple[str, ...], default: str) -> str:
+        """``node`` if it is one of ``options``, else record the problem at ``path`` and return
+        ``default``."""
         if node not in options:
             self.fail(path, f'must be one of {", ".join(options)} (got {show(node)})')
             return default

@@ -207,9 +207,11 @@ class Graph(Protocol):
         ...
 
     def topics(self) -> list[tuple[str, list[str]]]:
+        """(name, types) of every topic."""
         ...
 
     def services(self) -> list[tuple[str, list[str]]]:
+        """(name, types) of every service."""
         ...
 
     def endpoints(self, topic: str) -> tuple[list[Endpoint], list[Endpoint]]:
@@ -217,6 +219,7 @@ class Graph(Protocol):
         ...
 
     def node_interfaces(self, node: str) -> NodeInterfaces:
+        """The publishers, subscriptions, services and actions of the node ``node`` (full name)."""
         ...
 
     def call(self, service: str, service_type: str, request: dict) -> dict:
@@ -271,6 +274,7 @@ class Session:
             raise self.failure
 
     def others(self) -> list[tuple[str, str]]:
+        """(name, namespace) of every node but this session's own."""
         return [(n, ns) for n, ns in self.node.get_node_names_and_namespaces()
                 if n != self.node.get_name()]
 
@@ -289,6 +293,7 @@ class Session:
                    + node.get_subscriptions_info_by_topic(name))
 
     def signature(self) -> tuple:
+        """What the graph looks like now (topics and nodes), to see when discovery stops changing it."""
         return (sorted(self.node.get_topic_names_and_types()), sorted(self.others()))
 
     def settle(self) -> None:
@@ -313,6 +318,8 @@ class Session:
         return None
 
     def call(self, service: str, service_type: str, request: dict) -> dict:
+        """Call ``service`` with ``request`` (plain data); the response as plain data and text. Every wait
+        bounded by CALL_LIMIT."""
         from formation_log.definitions import message_class
         srv = message_class(service_type)
         message = srv.Request()
@@ -344,15 +351,19 @@ class DirectGraph:
         session.settle()
 
     def nodes(self) -> list[tuple[str, str]]:
+        """:meth:`Graph.nodes` (this process's node included, as ros2cli lists its own)."""
         return self.session.node.get_node_names_and_namespaces()  # itself too, as ros2cli
 
     def topics(self) -> list[tuple[str, list[str]]]:
+        """:meth:`Graph.topics`."""
         return [(n, list(t)) for n, t in self.session.node.get_topic_names_and_types()]
 
     def services(self) -> list[tuple[str, list[str]]]:
+        """:meth:`Graph.services`."""
         return [(n, list(t)) for n, t in self.session.node.get_service_names_and_types()]
 
     def endpoints(self, topic: str) -> tuple[list[Endpoint], list[Endpoint]]:
+        """:meth:`Graph.endpoints` (this process's own subscription left out)."""
         node = self.session.node
         own = node.get_name()
         return ([Endpoint.of(i) for i in node.get_publishers_info_by_topic(topic)],
@@ -360,9 +371,11 @@ class DirectGraph:
                  if i.node_name != own])
 
     def node_interfaces(self, node: str) -> NodeInterfaces:
+        """:meth:`Graph.node_interfaces`."""
         return interfaces_of(self.session.node, node)
 
     def call(self, service: str, service_type: str, request: dict) -> dict:
+        """:meth:`Graph.call`."""
         return self.session.call(service, service_type, request)
 
 
@@ -417,6 +430,7 @@ def parameter_value(value: dict) -> Any:
 
 
 def list_parameters(view: Graph, node: str, prefixes: list[str] | None = None) -> list[str]:
+    """Sorted names of a node's parameters (under ``prefixes`` if given)."""
     response = view.call(f'{node}/list_parameters', 'rcl_interfaces/srv/ListParameters',
                          {'prefixes': prefixes or [], 'depth': 0})
     return sorted(response['plain']['result']['names'])

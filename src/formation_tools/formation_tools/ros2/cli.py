@@ -20,6 +20,7 @@ VERB_GROUPS = (bag, daemon, interface, node, param, run, service, topic)
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The ``ros2`` argument parser with every verb group of the subset."""
     parser = argparse.ArgumentParser(
         prog='ros2', description="ros2 is an extensible command-line tool for ROS 2 "
         "(formation's subset: docs/ros2-cli.md).")

@@ -53,6 +53,7 @@ ENVIRONMENT = ('ROS_DOMAIN_ID', 'RMW_IMPLEMENTATION', 'ROS_LOCALHOST_ONLY',
 
 
 def daemon_dir() -> Path:
+    """The directory of this user's daemon sockets (made private if new)."""
     base = os.environ.get(DIR_ENV) or os.environ.get('XDG_RUNTIME_DIR') or '/tmp'
     path = Path(base) / f'formation-ros2-{os.getuid()}'
     path.mkdir(mode=0o700, parents=True, exist_ok=True)
@@ -153,23 +154,29 @@ class DaemonGraph:
         return _ask(self.path, {'method': method, **params})
 
     def nodes(self) -> list[tuple[str, str]]:
+        """:meth:`Graph.nodes`, from the daemon."""
         return [(str(name), str(namespace)) for name, namespace in self._ask('nodes')]
 
     def topics(self) -> list[tuple[str, list[str]]]:
+        """:meth:`Graph.topics`, from the daemon."""
         return [(n, t) for n, t in self._ask('topics')]
 
     def services(self) -> list[tuple[str, list[str]]]:
+        """:meth:`Graph.services`, from the daemon."""
         return [(n, t) for n, t in self._ask('services')]
 
     def endpoints(self, topic: str) -> tuple[list[Endpoint], list[Endpoint]]:
+        """:meth:`Graph.endpoints`, from the daemon."""
         pubs, subs = self._ask('endpoints', topic=topic)
         return [Endpoint(**e) for e in pubs], [Endpoint(**e) for e in subs]
 
     def node_interfaces(self, node: str) -> NodeInterfaces:
+        """:meth:`Graph.node_interfaces`, from the daemon."""
         return NodeInterfaces(**{k: [(n, t) for n, t in v]
                                  for k, v in self._ask('node_interfaces', node=node).items()})
 
     def call(self, service: str, service_type: str, request: dict) -> dict:
+        """:meth:`Graph.call`, made by the daemon."""
         return self._ask('call', service=service, service_type=service_type, request=request)
 
 
@@ -257,6 +264,7 @@ def serve(path: Path) -> None:
 
 
 def main() -> None:
+    """The daemon process: serve the graph on the socket given as the one argument."""
     if len(sys.argv) != 2:
         sys.exit('usage: python -m formation_tools.ros2.daemon SOCKET')
     serve(Path(sys.argv[1]))

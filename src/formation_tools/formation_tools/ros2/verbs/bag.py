@@ -69,6 +69,7 @@ def info_text(path: Path) -> str:
 
 
 def bag_info(args: argparse.Namespace) -> int:
+    """``ros2 bag info RUN``: a log's summary shaped like rosbag2's."""
     from formation_log.reader import LogError
     try:
         print(info_text(Path(args.bag_path)))
@@ -78,6 +79,7 @@ def bag_info(args: argparse.Namespace) -> int:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    """Add this verb group and its verbs to the ``ros2`` parser."""
     group = sub.add_parser('bag', help='Various rosbag related sub-commands')
     verbs = group.add_subparsers(dest='verb', metavar='Commands', required=True)
     info = verbs.add_parser('info', help='Print information about a bag to the screen')

@@ -46,6 +46,7 @@ def interface_lines(identifier: str, comments: bool, nested_comments: bool,
 
 
 def interface_show(args: argparse.Namespace) -> int:
+    """``ros2 interface show TYPE``: a message or service definition, nested types expanded."""
     from formation_log.definitions import DefinitionError
     identifier = args.type
     if identifier == '-':
@@ -59,6 +60,7 @@ def interface_show(args: argparse.Namespace) -> int:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    """Add this verb group and its verbs to the ``ros2`` parser."""
     group = sub.add_parser('interface', help='Show information about ROS interfaces')
     verbs = group.add_subparsers(dest='verb', metavar='Commands', required=True)
     show = verbs.add_parser('show', help='Output the interface definition')

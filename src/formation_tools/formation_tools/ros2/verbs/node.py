@@ -6,10 +6,11 @@ import argparse
 
 from formation_tools.ros2 import api
 from formation_tools.ros2.api import Ros2Error
-from formation_tools.ros2.verbs.topic import add_daemon_option
+from formation_tools.ros2.verbs import add_daemon_option
 
 
 def node_list(args: argparse.Namespace) -> int:
+    """``ros2 node list``: every node's full name, sorted."""
     with api.graph(args.no_daemon) as view:
         names = api.node_names(view, include_hidden=args.all)
     if args.count_nodes:
@@ -27,6 +28,7 @@ def _print_names_and_types(items: list[tuple[str, list[str]]], include_hidden: b
 
 
 def node_info(args: argparse.Namespace) -> int:
+    """``ros2 node info NODE``: its subscribers, publishers, services and actions."""
     with api.graph(args.no_daemon) as view:
         names = api.node_names(view, include_hidden=args.include_hidden)
         if args.node_name not in names:
@@ -43,6 +45,7 @@ def node_info(args: argparse.Namespace) -> int:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    """Add this verb group and its verbs to the ``ros2`` parser."""
     group = sub.add_parser('node', help='Various node related sub-commands')
     verbs = group.add_subparsers(dest='verb', metavar='Commands', required=True)
     lst = verbs.add_parser('list', help='Output a list of available nodes')

@@ -12,7 +12,7 @@ import yaml
 
 from formation_tools.ros2 import api
 from formation_tools.ros2.api import Ros2Error
-from formation_tools.ros2.verbs.topic import add_daemon_option
+from formation_tools.ros2.verbs import add_daemon_option
 
 LABELS = {1: 'Boolean value is:', 2: 'Integer value is:', 3: 'Double value is:',
           4: 'String value is:', 5: 'Byte values are:', 6: 'Boolean values are:',
@@ -31,6 +31,7 @@ def _sort_key(full: str) -> tuple[str, str]:
 
 
 def param_list(args: argparse.Namespace) -> int:
+    """``ros2 param list [NODE]``: parameter names of one node, or of every node."""
     pattern = re.compile(args.filter) if args.filter else None
     with api.graph(args.no_daemon) as view:
         nodes = api.node_names(view, include_hidden=args.include_hidden_nodes)
@@ -58,6 +59,7 @@ def param_list(args: argparse.Namespace) -> int:
 
 
 def param_get(args: argparse.Namespace) -> int:
+    """``ros2 param get NODE NAME``: one parameter's type and value."""
     with api.graph(args.no_daemon) as view:
         node = api.require_node(view, args.node_name)
         values = api.get_parameters(view, node, [args.parameter_name])
@@ -94,6 +96,7 @@ def parameter_message(text: str) -> dict[str, Any]:
 
 
 def param_set(args: argparse.Namespace) -> int:
+    """``ros2 param set NODE NAME VALUE``: the node's answer (set, or refused with its reason)."""
     with api.graph(args.no_daemon) as view:
         node = api.require_node(view, args.node_name)
         response = view.call(f'{node}/set_parameters', 'rcl_interfaces/srv/SetParameters',
@@ -121,6 +124,7 @@ def nested(names: list[str], values: list[Any]) -> dict[str, Any]:
 
 
 def param_dump(args: argparse.Namespace) -> int:
+    """``ros2 param dump NODE``: its parameters as a params file."""
     with api.graph(args.no_daemon) as view:
         node = api.require_node(view, args.node_name)
         names = api.list_parameters(view, node)
@@ -137,6 +141,7 @@ def _node_argument(parser: argparse.ArgumentParser, optional: bool = False) -> N
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    """Add this verb group and its verbs to the ``ros2`` parser."""
     group = sub.add_parser('param', help='Various param related sub-commands')
     verbs = group.add_subparsers(dest='verb', metavar='Commands', required=True)
     lst = verbs.add_parser('list', help='Output a list of available parameters')

@@ -35,12 +35,14 @@ def executable_path(package: str, executable: str) -> Path:
 
 
 def run(args: argparse.Namespace) -> int:
+    """``ros2 run PACKAGE EXECUTABLE [ARGS]``: become that executable (exec)."""
     found = executable_path(args.package_name, args.executable_name)
     # exec: the node takes this process (and its process group and signals) over
     os.execv(str(found), [str(found), *args.argv])
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    """Add this verb group and its verbs to the ``ros2`` parser."""
     parser = sub.add_parser('run', help='Run a package specific executable')
     parser.add_argument('package_name', help='Name of the ROS package')
     parser.add_argument('executable_name', help='Name of the executable')

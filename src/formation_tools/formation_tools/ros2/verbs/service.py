@@ -8,10 +8,11 @@ import yaml
 
 from formation_tools.ros2 import api
 from formation_tools.ros2.api import Ros2Error
-from formation_tools.ros2.verbs.topic import add_daemon_option
+from formation_tools.ros2.verbs import add_daemon_option
 
 
 def service_list(args: argparse.Namespace) -> int:
+    """``ros2 service list``: every service (with ``-t``, its types)."""
     with api.graph(args.no_daemon) as view:
         services = view.services()
     api.print_names_and_types(services, args.show_types, args.count_services, args.include_hidden_services)
@@ -19,6 +20,7 @@ def service_list(args: argparse.Namespace) -> int:
 
 
 def service_call(args: argparse.Namespace) -> int:
+    """``ros2 service call SERVICE TYPE [VALUES]``: the request and the response."""
     from formation_log.definitions import message_class
     try:
         srv = message_class(args.service_type)
@@ -43,6 +45,7 @@ def service_call(args: argparse.Namespace) -> int:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    """Add this verb group and its verbs to the ``ros2`` parser."""
     group = sub.add_parser('service', help='Various service related sub-commands')
     verbs = group.add_subparsers(dest='verb', metavar='Commands', required=True)
     lst = verbs.add_parser('list', help='Output a list of available services')

@@ -12,14 +12,11 @@ import yaml
 
 from formation_tools.ros2 import api
 from formation_tools.ros2.api import Ros2Error
-
-
-def add_daemon_option(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument('--no-daemon', action='store_true',
-                        help='Do not spawn nor use an already running daemon')
+from formation_tools.ros2.verbs import add_daemon_option
 
 
 def topic_list(args: argparse.Namespace) -> int:
+    """``ros2 topic list``: every topic (with ``-t``, its types)."""
     with api.graph(args.no_daemon) as view:
         topics = view.topics()
     api.print_names_and_types(topics, args.show_types, args.count_topics, args.include_hidden_topics)
@@ -27,6 +24,7 @@ def topic_list(args: argparse.Namespace) -> int:
 
 
 def topic_info(args: argparse.Namespace) -> int:
+    """``ros2 topic info TOPIC [-v]``: its type, publishers and subscriptions (with QoS when verbose)."""
     with api.graph(args.no_daemon) as view:
         types = dict(view.topics()).get(args.topic_name)
         if not types:
@@ -57,6 +55,8 @@ def _subscription_qos(pubs: list[api.Endpoint]) -> Any:
 
 
 def topic_echo(args: argparse.Namespace) -> int:
+    """``ros2 topic echo TOPIC``: each message (or ``--field``) as YAML, until Ctrl-C,
+    ``--once`` or ``--timeout``."""
     from formation_log.definitions import message_class
     with api.Session() as session:
         # a given type subscribes at once, before any publisher exists (as ros2cli)
@@ -93,6 +93,8 @@ def topic_echo(args: argparse.Namespace) -> int:
 
 
 def topic_hz(args: argparse.Namespace) -> int:
+    """``ros2 topic hz TOPIC``: the average rate and the spread of intervals, until Ctrl-C
+    or ``--count`` reports."""
     from rclpy.qos import QoSProfile, ReliabilityPolicy
 
     from formation_log.definitions import message_class
@@ -131,6 +133,7 @@ def _publisher_qos(args: argparse.Namespace) -> Any:
 
 
 def topic_pub(args: argparse.Namespace) -> int:
+    """``ros2 topic pub TOPIC TYPE VALUES``: publish at ``--rate`` (or ``--once``)."""
     from formation_log.definitions import message_class
     try:
         cls = message_class(args.message_type)
@@ -184,6 +187,7 @@ def _duration(seconds: float) -> Any:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    """Add this verb group and its verbs to the ``ros2`` parser."""
     topic = sub.add_parser('topic', help='Various topic related sub-commands')
     verbs = topic.add_subparsers(dest='verb', metavar='Commands', required=True)
 
