@@ -149,16 +149,23 @@ class Fleet:
         """(N, 13) the same as the agents read it back from their odometry"""
 
     # -- commands --------------------------------------------------------------------------
+    def acceptable(self, thrust: np.ndarray, torque: np.ndarray) -> np.ndarray:
+        """(M,) bool: which commands, thrust ``(M,)`` [N] and torque ``(M, 3)`` [N m], may be
+        flown: finite and within the vehicle's limits. The one rule; :meth:`refusal` words it."""
+        return (np.isfinite(thrust) & np.isfinite(torque).all(axis=1) & (thrust >= 0.0)
+                & (thrust <= self.config.vehicle.max_thrust * (1.0 + 1e-9))
+                & (np.abs(torque) <= self._limit).all(axis=1))
+
     def refusal(self, thrust: float, torque: np.ndarray) -> str:
-        """Why a command may not be flown ('' if it may): non-finite or out of limits."""
+        """Why :meth:`acceptable` refuses a command, in words ('' if it accepts it)."""
         v = self.config.vehicle
+        if self.acceptable(np.array([thrust]), np.atleast_2d(torque))[0]:
+            return ''
         if not (math.isfinite(thrust) and np.all(np.isfinite(torque))):
             return f'non-finite command (thrust {thrust}, torque {np.asarray(torque).tolist()})'
         if not 0.0 <= thrust <= v.max_thrust * (1.0 + 1e-9):
             return f'thrust {thrust:g} N outside [0, {v.max_thrust:g}]'
-        if np.any(np.abs(torque) > self._limit):
-            return f'torque {np.asarray(torque).tolist()} N m beyond {list(v.max_torque)}'
-        return ''
+        return f'torque {np.asarray(torque).tolist()} N m beyond {list(v.max_torque)}'
 
     def command(self, index: int, thrust: float, torque: np.ndarray) -> str:
         """Hold a vehicle's command for the coming step; returns '' if accepted, else why
@@ -174,13 +181,11 @@ class Fleet:
 
     def command_all(self, rows: np.ndarray, thrust: np.ndarray, torque: np.ndarray) -> dict[int, str]:
         """:meth:`command` for the vehicles ``rows`` at once (the engine's tick), with
-        ``thrust (N,)`` [N] and ``torque (N, 3)`` [N m] indexed by vehicle: the same rules,
-        vectorised; returns why each refused row was refused (usually none)."""
+        ``thrust (N,)`` [N] and ``torque (N, 3)`` [N m] indexed by vehicle; returns why each
+        refused row was refused (usually none)."""
         rows = np.asarray(rows, dtype=np.intp)
         t, q = thrust[rows], torque[rows]
-        ok = ((self.status[rows] == Status.FLYING) & np.isfinite(t) & np.isfinite(q).all(axis=1)
-              & (t >= 0.0) & (t <= self.config.vehicle.max_thrust * (1.0 + 1e-9))
-              & (np.abs(q) <= self._limit).all(axis=1))
+        ok = (self.status[rows] == Status.FLYING) & self.acceptable(t, q)
         self.thrust[rows[ok]], self.torque[rows[ok]] = t[ok], q[ok]
         # the refused few through the one-vehicle path: its reasons, word for word
         return {int(i): self.command(int(i), float(thrust[i]), torque[i]) for i in rows[~ok]}
