@@ -7,6 +7,7 @@ Figures (one name each; see docs/performance.md):
   agent_process_rss             memory of one agent process [MB]
   engine_vehicle_steps_per_second  formation simulate's loop, N vehicles [1/s]
   analysis_load_rate            all odometry of a 16-agent run into numpy [msg/s]
+  analysis_wall / _peak_rss     formation analyze (metrics + figures) of 500 agents x 30 s [s, MB]
   recorder_messages_per_second  16 vehicles x (odom + cmd) x 100 Hz offered to the recorder
   recorder_drops                offered minus recorded (must be 0)
   recorder_cpu                  the recorder's CPU [% of one core]
@@ -74,7 +75,8 @@ SMOKE_ARGS = {
     'bench_lockstep.py': ['--agents', '2', '--duration', '1', '--realtime-agents', '2', '--live-agents', '2',
                           '--repeats', '1'],
     'bench_engine.py': ['--agents', '10,100', '--ticks', '5'],
-    'bench_load.py': ['--agents', '3', '--duration', '2'],
+    'bench_load.py': ['--agents', '3', '--duration', '2', '--analysis-agents', '12',
+                      '--analysis-duration', '2'],
     'bench_recorder.py': ['--agents', '2', '--seconds', '1'],
     'bench_ros2_cli.py': ['--repeats', '1'],
 }

@@ -267,3 +267,69 @@ def test_recover_and_analyze_report_their_progress(tmp_path, flown):
     steps: list[int] = []
     analyze(flown / 'run.mcap', tmp_path / 'an', figures=False, progress=lambda done, _t: steps.append(done))
     assert steps == list(range(1, ANALYSIS_STEPS + 1))
+
+
+@pytest.mark.parametrize('chunk_size', [4096, 1 << 20])
+def test_the_one_pass_reader_equals_rosbags_on_every_topic(tmp_path, chunk_size):
+    """formation_log.reader (one walk over the chunks, arrays filled in place) against
+    rosbags on a six-vehicle simulated run logged in ~4 KB chunks (hundreds, each holding
+    at most a message per topic) and in 1 MB chunks (many messages per topic each): every
+    fixed-layout topic's stamps and values, the ground truth, the decoded events; and the
+    compiled record walk equals the Python one on every chunk."""
+    from formation_log import reader as R
+    from formation_log.scan import message_offsets
+    from formation_ros import layouts
+    data = yaml.safe_load((CONFIG / 'figure8_ring6.yaml').read_text())
+    data['timing']['duration'] = 2.0
+    data['logging'] = {'compression': 'zstd', 'chunk_size': chunk_size}
+    path = tmp_path / 'ring6.yaml'
+    path.write_text(yaml.safe_dump(data))
+    out = subprocess.run(['formation', 'simulate', str(path), '--out', str(tmp_path / 'sim'), '--no-analysis'],
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    log = tmp_path / 'sim' / 'run.mcap'
+    ours = R.read_log(log, series_types=R.LAYOUTS, states=True, raw_topics=['/formation/events'])
+    with AnyReader([log]) as reader:
+        theirs: dict[str, list] = {}
+        for conn, _, raw in reader.messages():
+            theirs.setdefault(conn.topic, []).append(reader.deserialize(raw, conn.msgtype))
+
+    def stamp(m):
+        return m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec
+    assert len(ours.series) >= 13  # 6 odometry, 6 commands, the reference
+    for topic, series in ours.series.items():
+        msgs = theirs[topic]
+        assert np.array_equal(series.stamps, [stamp(m) for m in msgs]), topic
+        if series.type_name == R.ODOMETRY_TYPE:
+            expected = [(m.pose.pose.position.x, m.pose.pose.orientation.w, m.twist.twist.angular.z) for m in msgs]
+            got = series.values[:, [layouts.ODOMETRY_POSITION.start, layouts.ODOMETRY_ORIENTATION.start + 3,
+                                    layouts.ODOMETRY_ANGULAR.start + 2]]
+        elif series.type_name == R.WRENCH_TYPE:
+            expected = [(m.wrench.force.z, m.wrench.torque.x, m.wrench.torque.z) for m in msgs]
+            got = series.values[:, [2, 3, 5]]
+        elif series.type_name == R.POSE_TYPE:
+            expected = [(m.pose.position.x, m.pose.position.y, m.pose.position.z) for m in msgs]
+            got = series.values[:, 0:3]
+        elif series.type_name == 'formation_interfaces/msg/CentroidInput':
+            expected = [(m.u_x, m.u_y, m.w_reference_rate_y) for m in msgs]
+            got = series.values[:, [0, 1, 7]]
+        else:
+            assert series.type_name == 'formation_interfaces/msg/ConsensusState', topic
+            expected = [(m.w_x, m.rate_change_y, m.y) for m in msgs]
+            got = series.values[:, [0, 5, 9]]
+        assert np.array_equal(got, np.array(expected)), topic
+    truth = theirs['/formation/states']
+    assert ours.states.agents == tuple(truth[0].agents)
+    assert np.array_equal(ours.states.stamps, [stamp(m) for m in truth])
+    assert np.array_equal(ours.states.states[:, :, 0:3], np.array([np.reshape(m.position, (-1, 3)) for m in truth]))
+    assert np.array_equal(ours.states.status, np.array([m.status for m in truth]))
+    events = R.decode(ours, ['/formation/events'])['/formation/events']
+    assert [m.kind for _, m in events] == [m.kind for m in theirs['/formation/events']]
+    with open(log, 'rb') as stream:
+        index = R._read_index(log, stream)
+        assert len(index.chunks) > 300 if chunk_size == 4096 else len(index.chunks) < 5
+        every = np.zeros(max(index.channels) + 1, dtype=np.int64)
+        for records in R._chunks(stream, index):
+            buffer = np.frombuffer(records, dtype=np.uint8)
+            assert np.array_equal(message_offsets(buffer, every, compiled=True),
+                                  message_offsets(buffer, every, compiled=False))

@@ -94,3 +94,31 @@ def test_a_run_where_every_vehicle_crashes_reports_no_formation_and_exits_6(tmp_
     assert max(metrics['crashed_agents'].values()) < 0.1
     assert metrics['formation_error_final_m'] is None
     assert all(metrics[f'settling_time_{c}cm_s'] is None for c in (1, 5))
+
+
+@pytest.mark.parametrize('n', [2, 3, 12, 64, 65, 300])
+def test_formation_error_statistics_equal_the_largest_and_rms_of_every_pair(n):
+    """formation_error_stats (variance identity and hull diameter, no pairs formed) against
+    formation_errors' explicit N (N - 1) / 2 pairs, with vehicles leaving the formation
+    and the degenerate shapes the hull cannot take (one point, one line)."""
+    from formation_core.formation import formation_error_stats, formation_errors
+    rng = np.random.default_rng(n)
+    samples = 40
+    pos, off = rng.normal(size=(samples, n, 3)), rng.normal(size=(samples, n, 2))
+    flying = rng.random((samples, n)) > 0.3
+    flying[0], flying[1], flying[2] = True, False, np.arange(n) < 2  # all, none, one pair
+    flying[3], flying[4] = True, True
+    pos[3], off[3] = pos[3, :1], 0.0  # every vehicle at one point: error 0
+    pos[4, :, 0] = np.linspace(0.0, 1.0, n)
+    pos[4, :, 1], off[4] = 2.0 * pos[4, :, 0], 0.0  # on one line: error sqrt(5)
+    largest, rms = formation_error_stats(pos, off, flying)
+    pairs = formation_errors(pos, off)
+    i, j = np.triu_indices(n, k=1)
+    both = flying[:, i] & flying[:, j]
+    for t in range(samples):
+        if not both[t].any():
+            assert np.isnan(largest[t]) and np.isnan(rms[t])
+            continue
+        e = pairs[t, both[t]]
+        assert abs(largest[t] - e.max()) < 1e-12 and abs(rms[t] - np.sqrt((e ** 2).mean())) < 1e-12, t
+    assert largest[3] == 0.0 and abs(largest[4] - np.sqrt(5.0) * np.ptp(pos[4, flying[4], 0])) < 1e-12

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from formation_core.formation import formation_errors
+from formation_core.formation import formation_error_stats
 from formation_core.timing import NS_PER_S
 
 
@@ -56,7 +56,7 @@ def frame(stamp: int, positions: np.ndarray, flying: np.ndarray, offsets: np.nda
     keep = np.nonzero(flying)[0]
     error = None
     if len(keep) >= 2:
-        error = float(formation_errors(positions[None, keep], offsets[keep]).max())
+        error = float(formation_error_stats(positions[None, keep], offsets[keep])[0][0])
     centroid = None
     if reference is not None and len(keep):
         centroid = float(np.linalg.norm(positions[keep, :2].mean(axis=0) - reference[:2]))

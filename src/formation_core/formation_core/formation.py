@@ -114,6 +114,56 @@ def formation_errors(positions: np.ndarray, offsets: np.ndarray) -> np.ndarray:
     return np.linalg.norm(rel[:, i, :] - rel[:, j, :], axis=-1)
 
 
+BRUTE_FORCE_AGENTS = 64
+"""up to this many vehicles the largest pair error is taken over every pair; beyond, over
+the pairs of the convex hull's corners (where the farthest pair always is)"""
+
+
+def _diameter(points: np.ndarray) -> float:
+    """Largest distance [m] between two of ``points (M, 2)``, M >= 2."""
+    if len(points) > BRUTE_FORCE_AGENTS:
+        from scipy.spatial import ConvexHull, QhullError
+        try:
+            points = points[ConvexHull(points).vertices]
+        except QhullError:  # every point on one line (or one point): the hull is flat
+            direction = points[np.argmax(np.linalg.norm(points - points[0], axis=1))] - points[0]
+            if not np.any(direction):
+                return 0.0
+            along = points @ direction
+            points = points[[np.argmin(along), np.argmax(along)]]
+    i, j = np.triu_indices(len(points), k=1)
+    return float(np.linalg.norm(points[i] - points[j], axis=1).max())
+
+
+def formation_error_stats(positions: np.ndarray, offsets: np.ndarray,
+                          flying: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Max and RMS over pairs ``i < j`` of :func:`formation_errors`, ``(T,)`` each [m],
+    without forming the ``N (N - 1) / 2`` pairs: with ``e_i = p_i - d_i`` (horizontal),
+    ``Σ_{i<j} |e_i - e_j|² = M Σ_i |e_i - ē|²`` over the ``M`` vehicles counted, and the
+    largest pair is the diameter of the points ``e_i``. ``flying (T, N)`` bool narrows
+    each sample to the vehicles flying (NaN where fewer than two are)."""
+    pos = np.asarray(positions, dtype=float)[..., :2]
+    offsets = np.asarray(offsets, dtype=float)
+    rel = pos - (offsets[None, :, :] if offsets.ndim == 2 else offsets)
+    count = len(rel)
+    mask = np.ones(rel.shape[:2], dtype=bool) if flying is None else np.asarray(flying, dtype=bool)
+    m = mask.sum(axis=1)
+    weights = mask / np.maximum(m, 1)[:, None]
+    mean = np.einsum('tn,tnk->tk', weights, rel)
+    spread = np.where(mask, ((rel - mean[:, None, :]) ** 2).sum(axis=2), 0.0).sum(axis=1)
+    rms = np.sqrt(2.0 * spread / np.maximum(m - 1, 1))
+    largest = np.full(count, np.nan)
+    if rel.shape[1] <= BRUTE_FORCE_AGENTS:
+        i, j = np.triu_indices(rel.shape[1], k=1)
+        pair = np.linalg.norm(rel[:, i] - rel[:, j], axis=-1)
+        largest = np.where(mask[:, i] & mask[:, j], pair, -np.inf).max(axis=1, initial=-np.inf)
+    else:
+        for t in np.flatnonzero(m >= 2):
+            largest[t] = _diameter(rel[t, mask[t]])
+    none = m < 2
+    return np.where(none, np.nan, largest), np.where(none, np.nan, rms)
+
+
 @dataclass(frozen=True)
 class ShapeChange:
     """A switch to ``offsets (N, 2)`` [m] over ``[start, start + duration]`` [s] (smooth.blend)."""

@@ -8,6 +8,7 @@ Other types are left to :func:`deserialize_all`.
 
 from __future__ import annotations
 
+import io
 import struct
 from collections.abc import Iterable
 from dataclasses import dataclass, field
@@ -16,12 +17,17 @@ from pathlib import Path
 import lz4.frame
 import numpy as np
 import zstandard
-from mcap.reader import make_reader
+from mcap.data_stream import ReadDataStream
+from mcap.records import Channel, Header, Metadata, MetadataIndex, Schema, Statistics
 
 from formation_core.dynamics import STATE_SIZE
+from formation_log import scan
+from formation_log.scan import message_offsets
 from formation_ros import layouts
 
 ODOMETRY_TYPE = 'nav_msgs/msg/Odometry'
+WRENCH_TYPE = 'geometry_msgs/msg/WrenchStamped'
+POSE_TYPE = 'geometry_msgs/msg/PoseStamped'
 STATES_TYPE = 'formation_interfaces/msg/VehicleStates'
 STATES_TOPIC = '/formation/states'
 
@@ -97,55 +103,115 @@ class LogSummary:
 
 
 MAGIC = b'\x89MCAP0\r\n'
+_RECORD = struct.Struct('<BQ')                 # opcode, length
+_CHUNK_HEAD = struct.Struct('<QQQI')        # start, end, uncompressed size, crc
+_FOOTER = struct.Struct('<BQQQI')             # opcode, length, summary start, summary offsets start, crc
+_CHUNK_INDEX_HEAD = struct.Struct('<QQQQI')   # start, end, chunk offset, chunk length, map length
+_U32 = struct.Struct('<I')
+_OP_HEADER, _OP_SCHEMA, _OP_CHANNEL, _OP_CHUNK_INDEX = 0x01, 0x03, 0x04, 0x08
+_OP_STATISTICS, _OP_METADATA_INDEX = 0x0B, 0x0D
 
 
-def _open_summary(path: Path, stream):
+@dataclass
+class _Index:
+    """What a log's header and summary say, read without the per-chunk message-index maps
+    (a chunk index lists every channel in its chunk: with a thousand topics, parsing those
+    maps was most of the time it took to open a log)."""
+
+    profile: str = ''
+    library: str = ''
+    schemas: dict[int, str] = field(default_factory=dict)
+    """schema id -> type name"""
+    channels: dict[int, Channel] = field(default_factory=dict)
+    statistics: Statistics | None = None
+    chunks: list[tuple[int, int]] = field(default_factory=list)
+    """(file offset, record length) of each chunk, in file order"""
+    metadata: list[tuple[int, int]] = field(default_factory=list)
+    """(file offset, record length) of each metadata record"""
+
+    def type_of(self, channel: int) -> str:
+        """The message type name of ``channel`` ('' when its schema is unknown)."""
+        return self.schemas.get(self.channels[channel].schema_id, '')
+
+
+def _read_index(path: Path, stream) -> _Index:
+    """The :class:`_Index` of an open log; LogError for a file that is not a finished MCAP."""
     size = stream.seek(0, 2)
     stream.seek(0)
     head = stream.read(len(MAGIC))
     stream.seek(max(0, size - len(MAGIC)))
     tail = stream.read(len(MAGIC))
-    stream.seek(0)
     if head == MAGIC and tail != MAGIC:
         raise LogError(f'{path}: unfinished MCAP file (no footer: its writer was killed or ran '
                        f'out of disk); `formation recover {path}` gets back what it holds')
     try:
-        reader = make_reader(stream)
-        header = reader.get_header()
-        summary = reader.get_summary()
-    except Exception as exc:  # any failure of the reader means: not a readable MCAP file
+        if head != MAGIC:
+            raise ValueError('no MCAP magic at the start')
+        index = _Index()
+        stream.seek(len(MAGIC))
+        opcode, length = _RECORD.unpack(stream.read(_RECORD.size))
+        if opcode == _OP_HEADER:
+            header = Header.read(ReadDataStream(io.BytesIO(stream.read(length))))
+            index.profile, index.library = header.profile, header.library
+        stream.seek(size - len(MAGIC) - _FOOTER.size)
+        _, _, summary_start, offsets_start, _ = _FOOTER.unpack(stream.read(_FOOTER.size))
+        if summary_start == 0:
+            raise LogError(f'{path}: the file has no summary (it was not closed; '
+                           f'`formation recover {path}` gets back what it holds)')
+        stream.seek(summary_start)
+        section = stream.read((offsets_start or size - len(MAGIC) - _FOOTER.size) - summary_start)
+        pos = 0
+        while pos < len(section):
+            opcode, length = _RECORD.unpack_from(section, pos)
+            body = section[pos + 9:pos + 9 + length]
+            pos += 9 + length
+            if opcode == _OP_CHUNK_INDEX:
+                _, _, offset, chunk_length, _ = _CHUNK_INDEX_HEAD.unpack_from(body, 0)
+                index.chunks.append((offset, chunk_length))
+            elif opcode == _OP_SCHEMA:
+                schema = Schema.read(ReadDataStream(io.BytesIO(body)))
+                index.schemas[schema.id] = schema.name
+            elif opcode == _OP_CHANNEL:
+                channel = Channel.read(ReadDataStream(io.BytesIO(body)))
+                index.channels[channel.id] = channel
+            elif opcode == _OP_STATISTICS:
+                index.statistics = Statistics.read(ReadDataStream(io.BytesIO(body)))
+            elif opcode == _OP_METADATA_INDEX:
+                entry = MetadataIndex.read(ReadDataStream(io.BytesIO(body)))
+                index.metadata.append((entry.offset, entry.length))
+        index.chunks.sort()
+        return index
+    except LogError:
+        raise
+    except Exception as exc:  # any failure to parse means: not a readable MCAP file
         raise LogError(f'{path}: not a readable MCAP file ({type(exc).__name__}: {exc})') from None
-    if summary is None:
-        raise LogError(f'{path}: the file has no summary (it was not closed; '
-                       f'`formation recover {path}` gets back what it holds)')
-    return reader, header, summary
+
+
+def _open(path: Path):
+    try:
+        return open(path, 'rb')
+    except OSError as exc:
+        raise LogError(f'{path}: cannot be read ({exc.strerror})') from None
 
 
 def summarize(path: str | Path) -> LogSummary:
     """Profile, topics with types and counts, and metadata records of a log."""
     path = Path(path)
-    try:
-        stream = open(path, 'rb')
-    except OSError as exc:
-        raise LogError(f'{path}: cannot be read ({exc.strerror})') from None
-    with stream:
-        reader, header, summary = _open_summary(path, stream)
-        counts = summary.statistics.channel_message_counts if summary.statistics else {}
-        topics = {ch.topic: (summary.schemas[ch.schema_id].name if ch.schema_id in summary.schemas
-                             else '', counts.get(cid, 0)) for cid, ch in summary.channels.items()}
-        metadata = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
-        stats = summary.statistics
-        encodings = {ch.topic: ch.message_encoding for ch in summary.channels.values()}
-    return LogSummary(header.profile, header.library, topics, metadata,
+    with _open(path) as stream:
+        index = _read_index(path, stream)
+        metadata = {}
+        for offset, _ in index.metadata:
+            stream.seek(offset)
+            _, length = _RECORD.unpack(stream.read(_RECORD.size))
+            record = Metadata.read(ReadDataStream(io.BytesIO(stream.read(length))))
+            metadata[record.name] = dict(record.metadata)
+    stats = index.statistics
+    counts = stats.channel_message_counts if stats else {}
+    topics = {ch.topic: (index.type_of(cid), counts.get(cid, 0)) for cid, ch in index.channels.items()}
+    encodings = {ch.topic: ch.message_encoding for ch in index.channels.values()}
+    return LogSummary(index.profile, index.library, topics, metadata,
                       stats.message_start_time if stats else 0, stats.message_end_time if stats else 0,
                       stats.message_count if stats else 0, encodings)
-
-
-_CHUNK_HEAD = struct.Struct('<QQQI')        # start, end, uncompressed size, crc
-_RECORD = struct.Struct('<BQ')                 # opcode, length
-_MESSAGE = struct.Struct('<HIQQ')              # channel, sequence, log time, publish time
-_OP_MESSAGE = 0x05
-_U32 = struct.Struct('<I')
 
 
 def _decompress(compression: str, data: bytes, size: int) -> bytes:
@@ -158,11 +224,11 @@ def _decompress(compression: str, data: bytes, size: int) -> bytes:
     raise LogError(f'unknown chunk compression {compression!r}')
 
 
-def _chunks(stream, summary):
+def _chunks(stream, index: _Index):
     """The decompressed record bytes of every chunk, in file order."""
-    for index in sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset):
-        stream.seek(index.chunk_start_offset)
-        opcode, length = _RECORD.unpack(stream.read(_RECORD.size))
+    for offset, _ in index.chunks:
+        stream.seek(offset)
+        _, length = _RECORD.unpack(stream.read(_RECORD.size))
         body = stream.read(length)
         _, _, size, _ = _CHUNK_HEAD.unpack_from(body, 0)
         (name_len,) = _U32.unpack_from(body, _CHUNK_HEAD.size)
@@ -174,31 +240,183 @@ def _chunks(stream, summary):
         yield _decompress(compression, body[at:at + records_len], size)
 
 
-def _scan(records: bytes, wanted: dict[int, tuple[int, int]], found: dict[int, list]) -> None:
-    """Offsets of the doubles of each wanted message of one chunk.
+def _stamps(buffer: np.ndarray, data: np.ndarray) -> np.ndarray:
+    """Header stamps [ns] of the messages whose CDR data starts at ``data (M,)``."""
+    sec = buffer[data[:, None] + 4 + np.arange(4)].copy().view('<i4')[:, 0].astype(np.int64)
+    nsec = buffer[data[:, None] + 8 + np.arange(4)].copy().view('<u4')[:, 0].astype(np.int64)
+    return sec * 1_000_000_000 + nsec
 
-    ``wanted`` maps channel id -> (strings, doubles); ``found`` collects per channel
-    (data offset, doubles offset, log time) rows. Little-endian CDR only: a big-endian
-    message raises LogError (the slow path is not worth having for it).
+
+@dataclass
+class LogContents:
+    """What one pass over a log gathered (:func:`read_log`)."""
+
+    series: dict[str, Series]
+    states: StateTrack | None
+    raw: dict[str, list[tuple[int, bytes]]]
+    """topic -> (log time [ns], CDR bytes) of each message, in file order"""
+    types: dict[str, str]
+    """topic -> message type of every topic in the log"""
+
+
+class _Slots:
+    """Where each channel's messages go in arrays allocated once for the whole log: a
+    channel's rows are ``[start[c], start[c] + count[c])``, filled in file order."""
+
+    def __init__(self, counts: np.ndarray, channels: np.ndarray) -> None:
+        self.count = np.zeros(len(counts), dtype=np.int64)
+        self.count[channels] = counts[channels]
+        self.start = np.cumsum(self.count) - self.count
+        self.filled = np.zeros(len(counts), dtype=np.int64)
+        self.size = int(self.count.sum())
+
+    def place(self, channel: np.ndarray) -> np.ndarray:
+        """Destination rows of messages of ``channel (M,)`` (one chunk's, in file order)."""
+        order = np.argsort(channel, kind='stable')
+        ids, first, runs = np.unique(channel[order], return_index=True, return_counts=True)
+        rank = np.empty(len(channel), dtype=np.int64)
+        rank[order] = np.arange(len(channel)) - np.repeat(first, runs)
+        dest = self.start[channel] + self.filled[channel] + rank
+        self.filled[ids] += runs
+        if np.any(self.filled[ids] > self.count[ids]):
+            raise LogError('more messages than its statistics record says')
+        return dest
+
+
+def _message_counts(stream, index: _Index, strings: np.ndarray) -> np.ndarray:
+    """Messages per channel id: the statistics record's, or counted (a log without one)."""
+    counts = np.zeros(len(strings), dtype=np.int64)
+    if index.statistics is not None:
+        for cid, count in index.statistics.channel_message_counts.items():
+            if cid < len(counts):
+                counts[cid] = count
+        return counts
+    for records in _chunks(stream, index):
+        rows = message_offsets(np.frombuffer(records, dtype=np.uint8), strings)
+        counts += np.bincount(rows[:, scan.CHANNEL], minlength=len(counts))[:len(counts)]
+    return counts
+
+
+def read_log(path: str | Path, *, series_types: Iterable[str] = (),
+             series_topics: Iterable[str] | None = None, stamps_only: Iterable[str] = (),
+             states: bool = False, raw_topics: Iterable[str] = ()) -> LogContents:
+    """One pass over a log's chunks (each decompressed once) gathering at the same time:
+
+    * ``series``: the fixed-layout topics of ``series_types`` (narrowed to ``series_topics``
+      if given) as numpy, ordered by header stamp; topics listed in ``stamps_only`` get
+      their stamps and receive times only (values of shape (T, 0));
+    * ``states``: the ground truth ``/formation/states``;
+    * ``raw``: the CDR bytes of every message of ``raw_topics`` (for :func:`deserialize_all`).
+
+    Each array is allocated once at its final size (from the log's statistics), so the
+    memory a read needs is what it returns plus one chunk.
     """
-    end = len(records)
-    pos = 0
-    unpack_record, unpack_message, unpack_u32 = _RECORD.unpack_from, _MESSAGE.unpack_from, _U32.unpack_from
-    while pos < end:
-        opcode, length = unpack_record(records, pos)
-        body = pos + 9
-        if opcode == _OP_MESSAGE:
-            channel, _, log_time, _ = unpack_message(records, body)
-            layout = wanted.get(channel)
-            if layout is not None:
-                data = body + 22
-                if records[data + 1] != 1:
-                    raise LogError('big-endian CDR message: not supported by the fast reader')
-                offset = 8
-                for _ in range(layout[0]):
-                    offset = (offset + 4 + unpack_u32(records, data + 4 + offset)[0] + 3) & ~3
-                found[channel].append((data, data + 4 + ((offset + 7) & ~7), log_time))
-        pos = body + length
+    path = Path(path)
+    with _open(path) as stream:
+        index = _read_index(path, stream)
+        types = {ch.topic: index.type_of(cid) for cid, ch in index.channels.items()}
+        wanted_types, topic_filter = set(series_types), None if series_topics is None else set(series_topics)
+        bare, raw_wanted = set(stamps_only), set(raw_topics)
+        strings = np.full(max(index.channels, default=0) + 1, -1, dtype=np.int64)
+        role = np.zeros(len(strings), dtype=np.int64)  # bit 1 series, 2 states, 4 raw
+        doubles = np.zeros(len(strings), dtype=np.int64)  # per series channel: doubles gathered
+        for cid, ch in index.channels.items():
+            name = types[ch.topic]
+            if name in LAYOUTS and name in wanted_types and (topic_filter is None
+                                                             or ch.topic in topic_filter):
+                strings[cid], role[cid] = LAYOUTS[name][0], 1
+                doubles[cid] = 0 if ch.topic in bare else LAYOUTS[name][1]
+            if states and ch.topic == STATES_TOPIC and name == STATES_TYPE:
+                strings[cid], role[cid] = max(strings[cid], 0), role[cid] | 2
+            if ch.topic in raw_wanted:
+                strings[cid], role[cid] = max(strings[cid], 0), role[cid] | 4
+        raw: dict[str, list[tuple[int, bytes]]] = {}
+        series: dict[str, Series] = {}
+        truth_track = None
+        if not (strings >= 0).any():
+            return LogContents(series, truth_track, raw, types)
+        try:
+            counts = _message_counts(stream, index, strings)
+            # one set of arrays per width of the values (every channel of one type shares it)
+            groups = {}
+            for width in np.unique(doubles[(role & 1) != 0]):
+                members = np.flatnonzero(((role & 1) != 0) & (doubles == width))
+                slots = _Slots(counts, members)
+                groups[int(width)] = (members, slots, np.empty(slots.size, dtype=np.int64),
+                                      np.empty((slots.size, int(width))),
+                                      np.empty(slots.size, dtype=np.int64))
+            truth_channel = np.flatnonzero((role & 2) != 0)
+            truth_slots = _Slots(counts, truth_channel)
+            truth: list[np.ndarray] | None = None
+            truth_agents: tuple[str, ...] = ()
+            for records in _chunks(stream, index):
+                buffer = np.frombuffer(records, dtype=np.uint8)
+                rows = message_offsets(buffer, strings)
+                if not len(rows):
+                    continue
+                kinds = role[rows[:, scan.CHANNEL]]
+                typed = rows[(kinds & 1) != 0]
+                if len(typed):
+                    if (buffer[typed[:, scan.DATA] + 1] != 1).any():
+                        raise LogError('big-endian CDR message: not supported by the fast reader')
+                    width_of = doubles[typed[:, scan.CHANNEL]]
+                    for width, (_, slots, stamps, values, logs) in groups.items():
+                        group = typed[width_of == width]
+                        if not len(group):
+                            continue
+                        dest = slots.place(group[:, scan.CHANNEL])
+                        stamps[dest] = _stamps(buffer, group[:, scan.DATA])
+                        values[dest] = (buffer[group[:, scan.DOUBLES, None] + np.arange(8 * width)]
+                                        .copy().view('<f8').reshape(len(group), width))
+                        logs[dest] = group[:, scan.LOG_TIME]
+                found = rows[(kinds & 2) != 0]
+                if len(found):
+                    data = found[:, scan.DATA]
+                    if truth is None:
+                        head = memoryview(records)[int(data[0]):]
+                        truth_agents, starts, status_at = layouts.states_offsets(head)
+                        n = len(truth_agents)
+                        truth = [np.empty(truth_slots.size, dtype=np.int64),
+                                 np.empty((truth_slots.size, n, STATE_SIZE)),
+                                 np.empty((truth_slots.size, n), dtype=np.uint8),
+                                 np.empty(truth_slots.size, dtype=np.int64)]
+                    t_stamps, t_states, t_status, t_logs = truth
+                    n = len(truth_agents)
+                    dest = truth_slots.place(found[:, scan.CHANNEL])
+                    t_stamps[dest] = _stamps(buffer, data)
+                    for at, part in zip(starts, layouts.STATE_ARRAYS, strict=True):
+                        span = part.stop - part.start
+                        block = buffer[data[:, None] + at + np.arange(8 * n * span)]
+                        t_states[dest, :, part] = block.copy().view('<f8').reshape(len(found), n, span)
+                    t_status[dest] = buffer[data[:, None] + status_at + np.arange(n)]
+                    t_logs[dest] = found[:, scan.LOG_TIME]
+                for channel, at, length, _, log_time in rows[(kinds & 4) != 0].tolist():
+                    raw.setdefault(index.channels[channel].topic, []).append(
+                        (log_time, bytes(records[at:at + length])))
+        except LogError:
+            raise
+        except Exception as exc:  # a damaged chunk or record
+            raise LogError(f'{path}: damaged ({type(exc).__name__}: {exc}); '
+                           f'try `formation recover {path}`') from None
+    for members, slots, stamps, values, logs in groups.values():
+        for member in members.tolist():
+            lo, hi = int(slots.start[member]), int(slots.start[member] + slots.filled[member])
+            if hi == lo:
+                continue
+            arrays = [stamps[lo:hi], values[lo:hi], logs[lo:hi]]  # views: no copy
+            if np.any(np.diff(arrays[0]) < 0):  # ordered by stamp unless written otherwise
+                order = np.argsort(arrays[0], kind='stable')
+                arrays = [a[order] for a in arrays]
+            topic = index.channels[member].topic
+            series[topic] = Series(types[topic], *arrays)
+    if truth is not None:
+        count = int(truth_slots.filled.sum())
+        parts = [a[:count] for a in truth]
+        if np.any(np.diff(parts[0]) < 0):
+            order = np.argsort(parts[0], kind='stable')
+            parts = [a[order] for a in parts]
+        truth_track = StateTrack(truth_agents, *parts)
+    return LogContents(series, truth_track, raw, types)
 
 
 def read_series(path: str | Path, topics: Iterable[str] | None = None,
@@ -208,56 +426,7 @@ def read_series(path: str | Path, topics: Iterable[str] | None = None,
     ``topics`` and ``types`` narrow the selection; topics of other types are skipped.
     Chunks are walked directly and the doubles gathered with numpy (no per-field Python).
     """
-    path = Path(path)
-    wanted_types = set(types) if types is not None else set(LAYOUTS)
-    topic_filter = set(topics) if topics is not None else None
-    try:
-        stream = open(path, 'rb')
-    except OSError as exc:
-        raise LogError(f'{path}: cannot be read ({exc.strerror})') from None
-    out: dict[str, Series] = {}
-    with stream:
-        _, _, summary = _open_summary(path, stream)
-        channel_type = {cid: summary.schemas[ch.schema_id].name
-                        for cid, ch in summary.channels.items() if ch.schema_id in summary.schemas}
-        wanted = {cid: LAYOUTS[name] for cid, name in channel_type.items()
-                  if name in LAYOUTS and name in wanted_types
-                  and (topic_filter is None or summary.channels[cid].topic in topic_filter)}
-        if not wanted:
-            return {}
-        parts: dict[int, list[tuple[np.ndarray, np.ndarray, np.ndarray]]] = {c: [] for c in wanted}
-        try:
-            for records in _chunks(stream, summary):
-                found: dict[int, list] = {c: [] for c in wanted}
-                _scan(records, wanted, found)
-                buffer = np.frombuffer(records, dtype=np.uint8)
-                for channel, rows in found.items():
-                    if not rows:
-                        continue
-                    at = np.array(rows, dtype=np.int64)
-                    n_doubles = wanted[channel][1]
-                    stamp_idx = at[:, 0:1] + 4 + np.arange(8)
-                    stamp_bytes = buffer[stamp_idx].copy()
-                    sec = stamp_bytes[:, 0:4].view('<i4')[:, 0].astype(np.int64)
-                    nsec = stamp_bytes[:, 4:8].view('<u4')[:, 0].astype(np.int64)
-                    value_idx = at[:, 1:2] + np.arange(8 * n_doubles)
-                    values = buffer[value_idx].copy().view('<f8').reshape(len(rows), n_doubles)
-                    parts[channel].append((sec * 1_000_000_000 + nsec, values, at[:, 2]))
-        except LogError:
-            raise
-        except Exception as exc:  # a damaged chunk or record
-            raise LogError(f'{path}: damaged ({type(exc).__name__}: {exc}); '
-                           f'try `formation recover {path}`') from None
-    for channel, chunks in parts.items():
-        if not chunks:
-            continue
-        stamps = np.concatenate([c[0] for c in chunks])
-        values = np.concatenate([c[1] for c in chunks])
-        logs = np.concatenate([c[2] for c in chunks])
-        order = np.argsort(stamps, kind='stable')
-        out[summary.channels[channel].topic] = Series(channel_type[channel], stamps[order],
-                                                      values[order], logs[order])
-    return out
+    return read_log(path, series_types=LAYOUTS if types is None else types, series_topics=topics).series
 
 
 def read_odometry(path: str | Path) -> dict[str, OdometryTrack]:
@@ -287,76 +456,29 @@ def read_states(path: str | Path) -> StateTrack | None:
     """Every ``/formation/states`` message of a log, ordered by stamp (None if it has none).
 
     The agents are the same in every message of a run, so every message has the same
-    layout: the chunks are walked once and each array gathered with numpy.
+    layout: each chunk's arrays are gathered with numpy.
     """
-    path = Path(path)
-    try:
-        stream = open(path, 'rb')
-    except OSError as exc:
-        raise LogError(f'{path}: cannot be read ({exc.strerror})') from None
-    with stream:
-        _, _, summary = _open_summary(path, stream)
-        channel = next((cid for cid, ch in summary.channels.items() if ch.topic == STATES_TOPIC
-                        and summary.schemas[ch.schema_id].name == STATES_TYPE), None)
-        if channel is None:
-            return None
-        agents: tuple[str, ...] | None = None
-        parts = []
-        try:
-            for records in _chunks(stream, summary):
-                found: dict[int, list] = {channel: []}
-                _scan(records, {channel: (0, 0)}, found)
-                if not found[channel]:
-                    continue
-                rows = np.array(found[channel], dtype=np.int64)
-                data = rows[:, 0:1]
-                if agents is None:
-                    first = int(data[0, 0])
-                    agents, starts, status_at = layouts.states_offsets(memoryview(records)[first:])
-                buffer = np.frombuffer(records, dtype=np.uint8)
-                n = len(agents)
-                sec = buffer[data + 4 + np.arange(4)].copy().view('<i4')[:, 0].astype(np.int64)
-                nsec = buffer[data + 8 + np.arange(4)].copy().view('<u4')[:, 0].astype(np.int64)
-                states = np.empty((len(rows), n, STATE_SIZE))
-                for at, columns in zip(starts, layouts.STATE_ARRAYS, strict=True):
-                    width = columns.stop - columns.start
-                    block = buffer[data + at + np.arange(8 * n * width)].copy().view('<f8')
-                    states[:, :, columns] = block.reshape(len(rows), n, width)
-                status = buffer[data + status_at + np.arange(n)].copy()
-                parts.append((sec * 1_000_000_000 + nsec, states, status, rows[:, 2]))
-        except LogError:
-            raise
-        except Exception as exc:  # a damaged chunk or record
-            raise LogError(f'{path}: damaged ({type(exc).__name__}: {exc}); '
-                           f'try `formation recover {path}`') from None
-    if agents is None:
-        return None
-    stamps = np.concatenate([p[0] for p in parts])
-    order = np.argsort(stamps, kind='stable')
-    return StateTrack(agents, stamps[order], np.concatenate([p[1] for p in parts])[order],
-                      np.concatenate([p[2] for p in parts])[order],
-                      np.concatenate([p[3] for p in parts])[order])
+    return read_log(path, states=True).states
+
+
+def decode(contents: LogContents, topics: Iterable[str]) -> dict[str, list]:
+    """The raw messages of ``topics`` in ``contents`` decoded with rclpy: topic -> (log
+    time [ns], message) in file order."""
+    from rclpy.serialization import deserialize_message
+
+    from formation_log.definitions import message_class
+    out: dict[str, list] = {}
+    for topic in topics:
+        if topic in contents.raw:
+            cls = message_class(contents.types[topic])
+            out[topic] = [(t, deserialize_message(data, cls)) for t, data in contents.raw[topic]]
+    return out
 
 
 def deserialize_all(path: str | Path, topics: Iterable[str]) -> dict[str, list]:
     """Messages of the given topics decoded with rclpy (for types of variable layout)."""
-    from rclpy.serialization import deserialize_message
-
-    from formation_log.definitions import message_class
-    path = Path(path)
-    wanted = set(topics)
-    out: dict[str, list] = {}
-    with open(path, 'rb') as stream:
-        reader, _, summary = _open_summary(path, stream)
-        classes = {cid: message_class(summary.schemas[ch.schema_id].name)
-                   for cid, ch in summary.channels.items() if ch.topic in wanted}
-        present = [summary.channels[c].topic for c in classes]
-        if not present:
-            return {}
-        for _, channel, message in reader.iter_messages(topics=present):
-            out.setdefault(channel.topic, []).append(
-                (message.log_time, deserialize_message(message.data, classes[channel.id])))
-    return out
+    topics = list(topics)
+    return decode(read_log(path, raw_topics=topics), topics)
 
 
 def read_metadata(path: str | Path) -> dict[str, dict[str, str]]:

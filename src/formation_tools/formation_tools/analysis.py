@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -17,10 +17,21 @@ import numpy as np
 from formation_core.control import consensus_variables, fixed_offset_chain
 from formation_core.dynamics import POSITION, QUATERNION
 from formation_core.fleet import Status
-from formation_core.formation import OffsetSchedule, ShapeChange, formation_errors
+from formation_core.formation import OffsetSchedule, ShapeChange, formation_error_stats
 from formation_core.rotation import quat_to_euler
 from formation_core.scenario import Scenario, ScenarioError, parse_scenario
-from formation_log.reader import LogError, LogSummary, deserialize_all, read_series, read_states, summarize
+from formation_log.reader import (
+    ODOMETRY_TYPE,
+    POSE_TYPE,
+    WRENCH_TYPE,
+    LogError,
+    LogSummary,
+    decode,
+    deserialize_all,
+    read_log,
+    read_series,
+    summarize,
+)
 from formation_ros.layouts import WRENCH_THRUST, WRENCH_TORQUE
 
 SETTLE_THRESHOLDS = (0.05, 0.01)
@@ -54,6 +65,12 @@ class RunData:
     """agent -> simulation time at which its vehicle first flew the failsafe [s]"""
     crashes: dict[str, float]
     """agent -> simulation time at which its vehicle crashed [s]"""
+    stamps: dict[str, np.ndarray] = field(default_factory=dict, repr=False)
+    """topic -> header stamps (T_topic,) [ns] of each vehicle's odometry and command and of
+    the reference, as logged (what :func:`completeness` checks)"""
+    messages: dict[str, list] = field(default_factory=dict, repr=False)
+    """topic -> (log time [ns], message) of /formation/events, /formation/shape and
+    /formation/health, decoded"""
 
 
 def scenario_of(path: Path, summary: LogSummary) -> Scenario:
@@ -85,13 +102,20 @@ def _aligned(series, topics_by_agent: list[str], stamps: np.ndarray, columns: sl
     return np.stack(out, axis=1)
 
 
+DECODED_TOPICS = ('/formation/events', '/formation/shape', '/formation/health')
+"""the variable-layout topics the analysis decodes (with rclpy)"""
+
+
 def load_run(path: str | Path) -> RunData:
-    """A run log (MCAP) read for analysis: the scenario it carries, the ground truth, commands, reference
-    and events."""
+    """A run log (MCAP) read for analysis in one pass over its chunks: the scenario it
+    carries, the ground truth, commands, reference, events, shape changes and health."""
     path = Path(path)
     summary = summarize(path)
     scenario = scenario_of(path, summary)
-    truth = read_states(path)
+    odometry = [f'/{a}/odom' for a in scenario.agents]
+    contents = read_log(path, series_types=[WRENCH_TYPE, POSE_TYPE, ODOMETRY_TYPE], stamps_only=odometry,
+                        states=True, raw_topics=DECODED_TOPICS)
+    truth = contents.states
     if truth is None:
         raise LogError(f'{path}: no /formation/states in it (the simulator\'s ground truth, which '
                        'the analysis measures)')
@@ -100,21 +124,22 @@ def load_run(path: str | Path) -> RunData:
                        f'{", ".join(scenario.agents)}')
     if len(truth.stamps) < 2:
         raise LogError(f'{path}: fewer than two ground-truth samples')
+    messages = decode(contents, DECODED_TOPICS)
+    series = contents.series
+    del contents  # the raw messages: decoded
     order = [truth.agents.index(a) for a in scenario.agents]
-    stamps, states, status = truth.stamps, truth.states[:, order], truth.status[:, order]
-    series = read_series(path, types=['geometry_msgs/msg/WrenchStamped', 'geometry_msgs/msg/PoseStamped'])
+    stamps, states, status = truth.stamps, truth.states, truth.status
+    if order != list(range(len(order))):
+        states, status = states[:, order], status[:, order]
+    del truth
     cmd = _aligned(series, [f'/{a}/cmd' for a in scenario.agents], stamps, slice(0, 6))
-    flat = states.reshape(-1, 13)
-    shape = shape_schedule(path, scenario)
+    shape = shape_schedule(path, scenario, messages)
     times = stamps * 1e-9
     if shape.changes:
         offsets = np.stack([shape.offsets_at(t) for t in times])
-        chains = np.concatenate([shape.chain(t, scenario.gains.lam)[0] for t in times])
     else:
         offsets = np.broadcast_to(scenario.offsets, (len(times),) + scenario.offsets.shape)
-        chains = np.tile(fixed_offset_chain(scenario.offsets, scenario.gains.lam), (len(times), 1))
-    w = consensus_variables(flat, chains, scenario.gains.lam,
-                            scenario.vehicle.gravity).w.reshape(len(stamps), scenario.n_agents, 2)
+    w = _consensus_w(states, shape, times, scenario)
     reference = None
     ref = series.get('/formation/reference')
     if ref is not None:
@@ -125,14 +150,37 @@ def load_run(path: str | Path) -> RunData:
                    thrust=None if cmd is None else cmd[..., WRENCH_THRUST],
                    torque=None if cmd is None else cmd[..., WRENCH_TORQUE],
                    reference=reference, consensus_w=w, offsets=offsets, status=status,
-                   flying=status == Status.FLYING, **_declared(path, scenario))
+                   flying=status == Status.FLYING, **_declared(messages, scenario),
+                   stamps={topic: s.stamps for topic, s in series.items()}, messages=messages)
 
 
-def _declared(path: Path, scenario: Scenario) -> dict[str, dict[str, float]]:
+CONSENSUS_BLOCK = 2000
+"""samples whose consensus variables are computed at once (bounds the temporaries)"""
+
+
+def _consensus_w(states: np.ndarray, shape: OffsetSchedule, times: np.ndarray,
+                 scenario: Scenario) -> np.ndarray:
+    """w (T, N, 2) [m/s³] of the logged states (T, N, 13), in blocks of samples."""
+    lam, n = scenario.gains.lam, scenario.n_agents
+    fixed = None if shape.changes else fixed_offset_chain(scenario.offsets, lam)
+    out = np.empty((len(times), n, 2))
+    step = max(1, CONSENSUS_BLOCK // max(n, 1))
+    for lo in range(0, len(times), step):
+        hi = min(lo + step, len(times))
+        if fixed is None:
+            chains = np.concatenate([shape.chain(t, lam)[0] for t in times[lo:hi]])
+        else:
+            chains = np.tile(fixed, (hi - lo, 1))
+        out[lo:hi] = consensus_variables(states[lo:hi].reshape(-1, 13), chains, lam,
+                                         scenario.vehicle.gravity).w.reshape(hi - lo, n, 2)
+    return out
+
+
+def _declared(messages: dict[str, list], scenario: Scenario) -> dict[str, dict[str, float]]:
     """When the simulator declared each agent lost and each vehicle crashed (its events):
     agent -> the first such time [s]."""
     out: dict[str, dict[str, float]] = {'losses': {}, 'crashes': {}}
-    for _, msg in deserialize_all(path, ['/formation/events']).get('/formation/events', []):
+    for _, msg in messages.get('/formation/events', []):
         key = {'agent_lost': 'losses', 'vehicle_crashed': 'crashes'}.get(msg.kind)
         if key is not None and msg.agent in scenario.agents:
             out[key].setdefault(msg.agent, msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9)
@@ -161,11 +209,14 @@ def engine_faults(path: str | Path, scenario: Scenario) -> dict[str, dict[str, i
     return {'losses': losses, 'silent_from': silent}
 
 
-def shape_schedule(path: Path, scenario: Scenario) -> OffsetSchedule:
-    """The scenario's shape followed by every change logged on /formation/shape."""
+def shape_schedule(path: Path, scenario: Scenario, messages: dict[str, list] | None = None) -> OffsetSchedule:
+    """The scenario's shape followed by every change logged on /formation/shape (read from
+    ``path`` unless ``messages`` holds the decoded topic already)."""
     shape = OffsetSchedule(scenario.offsets)
     index = {a: i for i, a in enumerate(scenario.agents)}
-    for _, msg in deserialize_all(path, ['/formation/shape']).get('/formation/shape', []):
+    if messages is None:
+        messages = deserialize_all(path, ['/formation/shape'])
+    for _, msg in messages.get('/formation/shape', []):
         offsets = np.reshape(msg.offsets, (-1, 2))
         if sorted(msg.agents) != sorted(scenario.agents) or len(offsets) != len(msg.agents):
             raise LogError(f'{path}: shape change {msg.sequence} does not list every agent')
@@ -186,15 +237,18 @@ def settling_time(times: np.ndarray, error: np.ndarray, level: float) -> float |
     return float(times[above[-1] + 1])
 
 
-def health_metrics(path: Path) -> dict[str, float | int | None]:
-    """Deadline misses, real-time factor and neighbour-data age from /formation/health."""
-    messages = deserialize_all(path, ['/formation/health']).get('/formation/health', [])
+def health_metrics(path: Path, messages: dict[str, list] | None = None) -> dict[str, float | int | None]:
+    """Deadline misses, real-time factor and neighbour-data age from /formation/health
+    (read from ``path`` unless ``messages`` holds the decoded topic already)."""
+    if messages is None:
+        messages = deserialize_all(path, ['/formation/health'])
+    health = messages.get('/formation/health', [])
     out: dict[str, float | int | None] = {'deadline_misses': None, 'real_time_factor': None,
                                           'neighbour_age_p50_ms': None, 'neighbour_age_p99_ms': None,
                                           'neighbour_age_max_ticks': None,
                                           'tick_wall_p50_ms': None, 'tick_wall_p99_ms': None}
     p50s, p99s, max_ticks = [], [], []
-    for _, msg in messages:
+    for _, msg in health:
         for status in msg.status:
             values = {kv.key: kv.value for kv in status.values}
             if status.name == 'sim':
@@ -218,17 +272,9 @@ def health_metrics(path: Path) -> dict[str, float | int | None]:
 
 def formation_error_series(run: RunData) -> tuple[np.ndarray, np.ndarray]:
     """Max and RMS over pairs of the formation error (T,) [m]; vehicles in failsafe (agent
-    lost) have left the formation, so only pairs of flying vehicles count."""
-    i, j = np.triu_indices(run.scenario.n_agents, k=1)
-    if len(i) == 0:
-        return np.zeros(len(run.times)), np.zeros(len(run.times))
-    pair_ok = run.flying[:, i] & run.flying[:, j]
-    pair_err = np.where(pair_ok, formation_errors(run.positions, run.offsets), 0.0)
-    pairs = np.maximum(pair_ok.sum(axis=1), 1)
-    # no pair flying (every vehicle crashed or in failsafe): there is no formation to measure
-    none = ~pair_ok.any(axis=1)
-    return (np.where(none, np.nan, pair_err.max(axis=1)),
-            np.where(none, np.nan, np.sqrt((pair_err ** 2).sum(axis=1) / pairs)))
+    lost) have left the formation, so only pairs of flying vehicles count (NaN where no
+    pair flies)."""
+    return formation_error_stats(run.positions, run.offsets, run.flying)
 
 
 def crashed_by(run: RunData) -> np.ndarray:
@@ -324,13 +370,13 @@ def completeness(path: Path, run: RunData) -> dict[str, object]:
         expected[f'/{agent}/odom'] = ticks[status[:, i] != Status.CRASHED]
         flying = status[:, i] == Status.FLYING
         expected[f'/{agent}/cmd'] = ticks[:-1][flying[:-1] & flying[1:]]
-    present = read_series(path, topics=list(expected))
+    present = run.stamps or {t: s.stamps for t, s in read_series(path, topics=list(expected)).items()}
     missing = {}
     for topic, wanted in expected.items():
         if topic == '/formation/states':
             have = ticks
         elif topic in present:
-            have = np.round(present[topic].stamps / (run.scenario.timing.control_period_ns)).astype(np.int64)
+            have = np.round(present[topic] / (run.scenario.timing.control_period_ns)).astype(np.int64)
         else:
             have = np.zeros(0, dtype=np.int64)
         count = int(len(np.setdiff1d(wanted, have)))
@@ -358,7 +404,7 @@ def analyze(path: str | Path, out_dir: str | Path | None = None, figures: bool =
     run = load_run(path)
     step(1)
     metrics = compute_metrics(run)
-    metrics.update(health_metrics(path))
+    metrics.update(health_metrics(path, run.messages))
     step(2)
     metrics.update(completeness(path, run))
     step(3)

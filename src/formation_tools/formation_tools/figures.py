@@ -14,6 +14,61 @@ from formation_core.rotation import quat_to_euler  # noqa: E402
 from formation_tools.analysis import flying_centroid, formation_error_series  # noqa: E402
 
 DPI = 150
+LEGEND_AGENTS = 10
+"""up to this many vehicles each has its own legend entry; beyond, one entry says how many
+(colour runs with the vehicle's index) and the lines are drawn as one collection"""
+MAX_POINTS = 2000
+"""samples drawn per line at most (plots of long runs are decimated to this)"""
+
+
+def _every(count: int) -> np.ndarray:
+    """Indices of at most MAX_POINTS samples of ``count``, evenly spread, the last one kept."""
+    if count <= MAX_POINTS:
+        return np.arange(count)
+    return np.unique(np.r_[np.linspace(0, count - 1, MAX_POINTS).astype(int), count - 1])
+
+
+def _binned_max(values: np.ndarray) -> np.ndarray:
+    """``values (T,)`` at the samples of :func:`_every`, each the largest of its bin (a
+    decimated error curve keeps its peaks)."""
+    keep = _every(len(values))
+    if len(keep) == len(values):
+        return values
+    return np.array([np.nanmax(values[a:b + 1]) if np.isfinite(values[a:b + 1]).any() else np.nan
+                     for a, b in zip(np.r_[0, keep[:-1] + 1], keep, strict=True)])
+
+
+def _vehicle_lines(ax, x: np.ndarray, y: np.ndarray, agents: tuple[str, ...], colours, lw: float,
+                   z: np.ndarray | None = None) -> None:
+    """One line per vehicle of ``x, y (, z) (T, N)``: plotted and labelled each when few,
+    one (3D) line collection and one legend entry when many."""
+    keep = _every(len(x))
+    x, y = x[keep], y[keep]
+    if len(agents) <= LEGEND_AGENTS:
+        for i, agent in enumerate(agents):
+            ax.plot(x[:, i], y[:, i], *(() if z is None else (z[keep, i],)), color=colours[i], lw=lw,
+                    label=agent)
+        return
+    columns = [x.T, y.T] + ([] if z is None else [z[keep].T])
+    segments = np.stack(columns, axis=-1)
+    if z is None:
+        from matplotlib.collections import LineCollection
+        ax.add_collection(LineCollection(list(segments), colors=colours, linewidths=0.5 * lw))
+        ax.autoscale_view()
+    else:
+        from mpl_toolkits.mplot3d.art3d import Line3DCollection  # type: ignore[import-untyped]
+        ax.add_collection3d(Line3DCollection(segments, colors=colours, linewidths=0.5 * lw))
+        for axis, data in zip('xyz', columns, strict=True):
+            getattr(ax, f'set_{axis}lim')(np.nanmin(data), np.nanmax(data))
+    ax.plot([], [], color=colours[len(agents) // 2], lw=lw,
+            label=f'{len(agents)} vehicles (colour: {agents[0]} … {agents[-1]})')
+
+
+def _edge_segments(run, k: int, dims: int) -> np.ndarray:
+    """(E, 2, dims) segments of the graph's edges at sample ``k``."""
+    pairs = np.array(_edges(run), dtype=int).reshape(-1, 2)
+    pos = run.positions[k, :, :dims]
+    return np.stack([pos[pairs[:, 0]], pos[pairs[:, 1]]], axis=1)
 
 
 def _snapshot_times(times: np.ndarray, count: int = 4) -> list[int]:
@@ -41,14 +96,14 @@ def trajectories_3d(run, out: Path) -> Path:
     colours = _colours(sc.n_agents)
     fig = plt.figure(figsize=(7.5, 6.5))
     ax = fig.add_subplot(projection='3d')
-    for i, agent in enumerate(sc.agents):
-        ax.plot(pos[:, i, 0], pos[:, i, 1], pos[:, i, 2], color=colours[i], lw=1.4, label=agent)
-        ax.scatter(*pos[0, i], color=colours[i], marker='o', s=30)
-        ax.scatter(*pos[-1, i], color=colours[i], marker='^', s=45)
+    _vehicle_lines(ax, pos[..., 0], pos[..., 1], sc.agents, colours, 1.4, z=pos[..., 2])
+    ax.scatter(*pos[0].T, c=colours, marker='o', s=30 if sc.n_agents <= LEGEND_AGENTS else 6)
+    ax.scatter(*pos[-1].T, c=colours, marker='^', s=45 if sc.n_agents <= LEGEND_AGENTS else 8)
     snapshots = _snapshot_times(run.times)
+    from mpl_toolkits.mplot3d.art3d import Line3DCollection
     for k in snapshots:
-        for a, b in _edges(run):
-            ax.plot(*zip(pos[k, a], pos[k, b], strict=True), color='0.35', lw=0.9, ls='--')
+        ax.add_collection3d(Line3DCollection(_edge_segments(run, k, 3), colors='0.35', linewidths=0.9,
+                                             linestyles='--'))
     for k in (snapshots[0], snapshots[-1]):
         ax.text(*pos[k].mean(axis=0), f' t = {run.times[k]:.0f} s', fontsize=8, color='0.2')
     ax.scatter([], [], color='0.3', marker='o', label='start')
@@ -71,17 +126,19 @@ def top_view(run, out: Path) -> Path:
     sc, pos = run.scenario, run.positions
     colours = _colours(sc.n_agents)
     fig, ax = plt.subplots(figsize=(6.5, 6.0))
-    for i, agent in enumerate(sc.agents):
-        ax.plot(pos[:, i, 0], pos[:, i, 1], color=colours[i], lw=1.4, label=agent)
-        ax.plot(*pos[0, i, :2], 'o', color=colours[i], ms=6)
-        ax.plot(*pos[-1, i, :2], '^', color=colours[i], ms=7)
+    _vehicle_lines(ax, pos[..., 0], pos[..., 1], sc.agents, colours, 1.4)
+    few = sc.n_agents <= LEGEND_AGENTS
+    ax.scatter(pos[0, :, 0], pos[0, :, 1], c=colours, marker='o', s=36 if few else 6)
+    ax.scatter(pos[-1, :, 0], pos[-1, :, 1], c=colours, marker='^', s=49 if few else 8)
+    from matplotlib.collections import LineCollection
     for k in _snapshot_times(run.times):
-        for a, b in _edges(run):
-            ax.plot(*zip(pos[k, a, :2], pos[k, b, :2], strict=True), color='0.35', lw=0.9, ls='--')
-    centroid = flying_centroid(run)
+        ax.add_collection(LineCollection(list(_edge_segments(run, k, 2)), colors='0.35', linewidths=0.9,
+                                         linestyles='--'))
+    keep = _every(len(run.times))
+    centroid = flying_centroid(run)[keep]
     ax.plot(centroid[:, 0], centroid[:, 1], color='k', lw=1.0, label='centroid')
     if run.reference is not None:
-        ax.plot(run.reference[:, 0], run.reference[:, 1], color='r', lw=1.0, ls=':',
+        ax.plot(run.reference[keep, 0], run.reference[keep, 1], color='r', lw=1.0, ls=':',
                 label='centroid reference')
     ax.plot([], [], 'o', color='0.3', label='start')
     ax.plot([], [], '^', color='0.3', label='end')
@@ -90,7 +147,7 @@ def top_view(run, out: Path) -> Path:
     ax.set_ylabel('y (north) [m]')
     ax.set_title(f'{sc.name}: top view')
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, loc='best')
+    ax.legend(fontsize=8, loc='best' if sc.n_agents <= LEGEND_AGENTS else 'upper left')
     path = out / 'top_view.png'
     fig.tight_layout()
     fig.savefig(path, dpi=DPI)
@@ -103,8 +160,9 @@ def formation_error(run, metrics: dict, out: Path) -> Path:
     err_max, err_rms = formation_error_series(run)
     fig, ax = plt.subplots(figsize=(7.5, 4.0))
     floor = 1e-12
-    ax.semilogy(run.times, np.maximum(err_max, floor), lw=1.5, label='max over pairs')
-    ax.semilogy(run.times, np.maximum(err_rms, floor), lw=1.2, label='RMS over pairs')
+    times = run.times[_every(len(run.times))]
+    ax.semilogy(times, np.maximum(_binned_max(err_max), floor), lw=1.5, label='max over pairs')
+    ax.semilogy(times, np.maximum(_binned_max(err_rms), floor), lw=1.2, label='RMS over pairs')
     for level, style in ((0.05, ':'), (0.01, '--')):
         ax.axhline(level, color='0.4', ls=style, lw=0.9, label=f'{level * 100:g} cm')
     settle = metrics.get('settling_time_1cm_s')
@@ -134,11 +192,10 @@ def states(run, out: Path) -> Path:
     euler = np.degrees(quat_to_euler(run.quaternions))
     fig, axes = plt.subplots(3, 2, figsize=(10, 7.5), sharex=True)
     labels = (('x [m]', 'y [m]', 'z [m]'), ('roll φ [deg]', 'pitch θ [deg]', 'yaw ψ [deg]'))
+    times = np.broadcast_to(run.times[:, None], run.positions.shape[:2])
     for row in range(3):
-        for i, agent in enumerate(sc.agents):
-            axes[row, 0].plot(run.times, run.positions[:, i, row], color=colours[i], lw=1.2,
-                              label=agent)
-            axes[row, 1].plot(run.times, euler[:, i, row], color=colours[i], lw=1.2, label=agent)
+        _vehicle_lines(axes[row, 0], times, run.positions[..., row], sc.agents, colours, 1.2)
+        _vehicle_lines(axes[row, 1], times, euler[..., row], sc.agents, colours, 1.2)
         axes[row, 0].set_ylabel(labels[0][row])
         axes[row, 1].set_ylabel(labels[1][row])
         for col in range(2):
@@ -157,17 +214,19 @@ def states(run, out: Path) -> Path:
 
 def centroid(run, out: Path) -> Path:
     """centroid.png: the flying vehicles' centroid [m] against the reference, per axis; its path."""
-    c = flying_centroid(run)
+    keep = _every(len(run.times))
+    c, times = flying_centroid(run)[keep], run.times[keep]
+    reference = None if run.reference is None else run.reference[keep]
     fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(7.5, 5.5), sharex=True)
     for axis, name in ((0, 'x'), (1, 'y')):
-        ax1.plot(run.times, c[:, axis], lw=1.3, label=f'centroid {name}')
-        if run.reference is not None:
-            ax1.plot(run.times, run.reference[:, axis], ls='--', lw=1.0, label=f'reference {name}')
+        ax1.plot(times, c[:, axis], lw=1.3, label=f'centroid {name}')
+        if reference is not None:
+            ax1.plot(times, reference[:, axis], ls='--', lw=1.0, label=f'reference {name}')
     ax1.set_ylabel('position [m]')
     ax1.legend(fontsize=8)
     ax1.grid(alpha=0.3)
-    if run.reference is not None:
-        ax2.semilogy(run.times, np.maximum(np.linalg.norm(c - run.reference[:, :2], axis=1), 1e-12),
+    if reference is not None:
+        ax2.semilogy(times, np.maximum(np.linalg.norm(c - reference[:, :2], axis=1), 1e-12),
                      color='C3', lw=1.2)
         ax2.set_ylabel('centroid error [m]')
     else:
