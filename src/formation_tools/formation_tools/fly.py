@@ -26,7 +26,7 @@ from rclpy.experimental import EventsExecutor
 from rclpy.signals import SignalHandlerOptions
 from std_srvs.srv import Trigger
 
-from formation_core.formation import formation_errors
+from formation_core.formation import formation_error_stats
 from formation_core.leader import members
 from formation_core.scenario import Scenario
 from formation_interfaces.msg import Event
@@ -35,7 +35,7 @@ from formation_log.recorder_node import disk_reserve
 from formation_ros import params as P
 from formation_ros import qos, shm, topics
 from formation_ros.spin import SCHEDULING_ENV
-from formation_tools import processes
+from formation_tools import discovery, processes
 from formation_tools.foxglove import write_layout
 from formation_tools.graph import DOMAIN_FILE
 from formation_tools.run_metadata import run_metadata
@@ -291,7 +291,7 @@ class _Progress:
                             for a in self.scenario.agents])
         except (KeyError, ValueError):
             return
-        err = float(formation_errors(pos[None], self.scenario.offsets).max())
+        err = float(formation_error_stats(pos[None], self.scenario.offsets)[0][0])
         line = (f't = {float(sim.get("sim_time", 0)):7.2f} / {self.scenario.timing.duration:g} s   '
                 f'real-time factor {float(sim.get("real_time_factor", 0)):5.2f}x   '
                 f'formation error {err:.3e} m')
@@ -338,13 +338,20 @@ def fly(scenario: Scenario, options: FlyOptions) -> int:
     env.update({'ROS_DOMAIN_ID': str(lock.domain), 'PYTHONUNBUFFERED': '1',
                 'RCUTILS_COLORIZED_OUTPUT': '0',
                 'ROS_AUTOMATIC_DISCOVERY_RANGE': options.discovery_range})
-    os.environ.update({k: env[k] for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE')})
+    # every node, the live view and this process's own observer
+    profile, warning = discovery.configure(len(node_names(scenario)) + 2, options.discovery_range,
+                                           run_dir, env)
+    os.environ.update({k: env[k] for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE')
+                       + ((discovery.PROFILE_ENV,) if profile else ())})
+    if warning:
+        _say(f'formation fly: warning: {warning}')
     _say(f'formation fly: {scenario.name}, {scenario.n_agents} agents, '
           f'{"lockstep" if lockstep else "free-running"}, '
           f'{"as fast as possible" if rate == 0 else f"{rate:g}x real time"}')
     _say(f'ROS_DOMAIN_ID={lock.domain}')
     _say(f'join from another shell:  export ROS_DOMAIN_ID={lock.domain} '
-          f'ROS_AUTOMATIC_DISCOVERY_RANGE={options.discovery_range}; '
+          f'ROS_AUTOMATIC_DISCOVERY_RANGE={options.discovery_range}'
+          + (f' {discovery.PROFILE_ENV}={profile}' if profile else '') + '; '
           f'source {Path(os.environ.get("FORMATION_WS", "ros2_ws")) / "install" / "setup.bash"}')
 
     stop_request: list[str] = []
