@@ -1,17 +1,14 @@
 """``ros2 run formation_agent agent --ros-args -r __ns:=/<agent>``: one quadrotor's
 controller, a thin shell around :class:`formation_core.controller.FormationController`.
 
-Subscribes its own vehicle's ``odom`` and ``status``, the ``/<j>/consensus`` topic of
-each of its graph in-neighbours j (nothing else that carries another vehicle's data), the
-leader node's ``centroid_input`` (the leader agent only) and ``/formation/shape``;
-publishes ``cmd`` (geometry_msgs/WrenchStamped) and its own ``consensus``
-(formation_interfaces/ConsensusState), plus events and its neighbour-data age on
-``/formation/health``.
+Hears its vehicle's ``odom`` and ``status``, the ``/<j>/consensus`` of each graph
+in-neighbour j (nothing else with another vehicle's data), ``centroid_input`` (the leader
+agent only) and ``/formation/shape``; publishes ``cmd`` (geometry_msgs/WrenchStamped), its
+``consensus`` (formation_interfaces/ConsensusState), events and ``/formation/health``.
 
-Lockstep: the command of tick k is computed once the odometry of tick k, every awaited
-neighbour's sample of tick k-1 and (leader agent) the leader's message of tick k-2 are
-in, in whatever order they arrive (formation_core.timing). A neighbour (or the leader node) that keeps it
-waiting for ``silence_timeout`` is silent: its edge is dropped until it is heard again.
+Lockstep: tick k is computed once its odometry, every awaited neighbour's sample of k-1 and
+(leader agent) the leader's message of k-2 are in, in any order (formation_core.timing); a
+peer keeping it waiting ``silence_timeout`` is silent: its edge is dropped until heard again.
 Free-running: each odometry is answered at once with the newest samples at hand.
 """
 
