@@ -12,7 +12,8 @@ import pytest
 
 SRC = Path(__file__).resolve().parents[1] / 'src'
 PYTHON_KEYS = {'numpy': 'python3-numpy', 'scipy': 'python3-scipy', 'yaml': 'python3-yaml',
-               'matplotlib': 'python3-matplotlib', 'numba': 'python3-numba',
+               'matplotlib': 'python3-matplotlib', 'mpl_toolkits': 'python3-matplotlib',
+               'numba': 'python3-numba',
                'lz4': 'python3-lz4', 'zstandard': 'python3-zstandard', 'mcap': 'python3-mcap',
                'foxglove': 'python3-foxglove-sdk-pip', 'distributed': 'python3-distributed',
                'tqdm': 'python3-tqdm'}

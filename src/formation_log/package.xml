@@ -9,6 +9,7 @@
   <exec_depend>rclpy</exec_depend>
   <exec_depend>formation_ros</exec_depend>
   <exec_depend>python3-mcap</exec_depend>
+  <exec_depend>python3-numba</exec_depend>
   <exec_depend>formation_core</exec_depend>
   <exec_depend>python3-lz4</exec_depend>
   <exec_depend>python3-numpy</exec_depend>

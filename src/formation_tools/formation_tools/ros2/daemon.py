@@ -14,6 +14,7 @@ once it listens, which is how the client that started it knows (no polling).
 
 from __future__ import annotations
 
+import contextlib
 import fcntl
 import hashlib
 import json
@@ -24,6 +25,7 @@ import socket
 import subprocess
 import sys
 import time
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -67,11 +69,31 @@ def socket_path() -> Path:
     return daemon_dir() / f'daemon-{os.environ.get("ROS_DOMAIN_ID", "0")}-{digest}.sock'
 
 
+SUN_PATH_MAX = 108
+"""bytes of an AF_UNIX socket address on Linux, its terminating NUL included"""
+
+
+@contextlib.contextmanager
+def unix_address(path: Path) -> Iterator[str]:
+    """The address to bind or connect the socket file ``path`` by: the path itself, or,
+    when it is longer than an AF_UNIX address may be (a deep temporary directory), the same
+    file reached through an open descriptor of its directory."""
+    text = str(path)
+    if len(os.fsencode(text)) < SUN_PATH_MAX:
+        yield text
+        return
+    directory = os.open(path.parent, os.O_RDONLY | os.O_DIRECTORY)
+    try:
+        yield f'/proc/self/fd/{directory}/{path.name}'
+    finally:
+        os.close(directory)
+
+
 # -- client ----------------------------------------------------------------------------------
 def _ask(path: Path, request: dict, limit: float = ANSWER_LIMIT) -> Any:
-    with socket.socket(socket.AF_UNIX, socket.SOCK_STREAM) as conn:
+    with socket.socket(socket.AF_UNIX, socket.SOCK_STREAM) as conn, unix_address(path) as address:
         conn.settimeout(limit)
-        conn.connect(str(path))
+        conn.connect(address)
         conn.sendall(json.dumps(request).encode() + b'\n')
         data = b''
         while not data.endswith(b'\n'):
@@ -225,7 +247,8 @@ def serve(path: Path) -> None:
     for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
         signal.signal(sig, lambda number, _frame: stop_signal.append(number))
     listener = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
-    listener.bind(str(path))
+    with unix_address(path) as address:
+        listener.bind(address)
     listener.listen(16)
     domain = os.environ.get('ROS_DOMAIN_ID', '0')
     with Session(f'_ros2cli_daemon_{domain}_{os.getpid()}', catch_sigint=False) as session:
