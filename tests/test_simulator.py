@@ -26,7 +26,7 @@ def test_lockstep_advances_once_both_commands_of_the_tick_are_in():
     assert not sim.ready()
     sim.command(1, 0, HOVER, np.zeros(3))
     assert sim.ready()
-    assert sim.advance(0.01).events == [] and sim.tick == 1
+    assert sim.advance().events == [] and sim.tick == 1
 
 
 def test_an_agent_that_keeps_the_tick_waiting_is_declared_lost_and_lockstep_goes_on():
@@ -34,19 +34,34 @@ def test_an_agent_that_keeps_the_tick_waiting_is_declared_lost_and_lockstep_goes
     for tick in range(3):
         sim.command(0, tick, HOVER, np.zeros(3))
         sim.command(1, tick, HOVER, np.zeros(3))
-        sim.advance(float(tick))
+        sim.advance()
+        sim.published(float(tick))
     sim.command(0, 3, HOVER, np.zeros(3))
     assert sim.watchdog(3.5) == []                   # not yet: 2 s timeout
     lost = sim.watchdog(5.1)
     assert [(e.kind, e.agent, e.tick) for e in lost] == [('agent_lost', 'b', 3)]
     assert sim.fleet.status[1] == Status.FAILSAFE and sim.ready()
-    sim.advance(5.1)
+    sim.advance()
+    sim.published(5.1)
     # heard again: readmitted from the next tick, awaited again
     sim.command(1, 4, HOVER, np.zeros(3))
     sim.command(0, 4, HOVER, np.zeros(3))
-    step = sim.advance(5.2)
+    step = sim.advance()
     assert [(e.kind, e.agent) for e in step.events] == [('agent_rejoined', 'b')]
     assert sim.fleet.status[1] == Status.FLYING and not sim.ready()
+
+
+def test_the_wait_for_a_tick_starts_when_its_data_is_out_not_before_a_long_step():
+    """A step that takes longer than the timeout (the first one compiles the plant's kernels
+    on a fresh checkout) does not count against the agents: their time starts at
+    ``published``. Timed from before the step, every agent was declared lost at tick 1."""
+    sim = _sim()
+    sim.command(0, 0, HOVER, np.zeros(3))
+    sim.command(1, 0, HOVER, np.zeros(3))
+    sim.advance()                                     # began at t = 0 s, and took 3 s
+    sim.published(3.0)
+    assert sim.watchdog(4.9) == []
+    assert [e.agent for e in sim.watchdog(5.1)] == ['a', 'b']
 
 
 def test_without_rejoin_a_lost_agents_commands_are_ignored_and_reported_once():
@@ -62,7 +77,7 @@ def test_a_crash_with_on_crash_abort_ends_the_run_and_the_last_tick_completes_it
     for tick in range(100):
         sim.command(0, tick, HOVER, np.array([0.01, 0.0, 0.0]))
         sim.command(1, tick, HOVER, np.zeros(3))
-        step = sim.advance(float(tick))
+        step = sim.advance()
         if step.finished:
             break
     assert step.finished == ABORTED and [e.kind for e in step.events] == ['vehicle_crashed', 'run_aborted']
@@ -70,7 +85,7 @@ def test_a_crash_with_on_crash_abort_ends_the_run_and_the_last_tick_completes_it
     for tick in range(3):
         short.command(0, tick, HOVER, np.zeros(3))
         short.command(1, tick, HOVER, np.zeros(3))
-        step = short.advance(float(tick))
+        step = short.advance()
     assert step.finished == COMPLETE and short.tick == 2
 
 

@@ -105,14 +105,21 @@ class Simulator:
         return (self.started and self.finished is None and self.pacer.allows()
                 and self.gate.complete(self.fleet.tick, self.fleet.flying))
 
-    def advance(self, now: float) -> Step:
-        """Lockstep: integrate the current tick with the commands the gate holds."""
+    def advance(self) -> Step:
+        """Lockstep: integrate the current tick with the commands the gate holds; the wait
+        for the next tick's commands starts once its data is out (:meth:`published`)."""
         for i, (thrust, torque) in self.gate.take(self.fleet.tick).items():
             self.fleet.command(i, thrust, torque)
         result = self.step()
-        self.gate.started(now)
         self.pacer.spend()
         return result
+
+    def published(self, now: float) -> None:
+        """Lockstep: the current tick's odometry went out at wall time ``now`` [s]: from here
+        its commands are waited for. A long step (the first one may compile the plant's
+        kernels; the host may stall) never counts against the agents: timed from before
+        the step, a 2 s compile of a fresh checkout declared every agent lost at tick 1."""
+        self.gate.started(now)
 
     def watchdog(self, now: float) -> list[Event]:
         """Lockstep: declare lost every agent the current tick waited for too long (one never

@@ -8,7 +8,8 @@ reports, sensor noise included; none once the vehicle crashed) and ``/<agent>/st
 true state, for the log and the views), ``/clock``, ``/formation/markers``,
 ``/formation/health`` and ``/formation/events``. Subscribes ``/<agent>/cmd``
 (geometry_msgs/WrenchStamped: force.z = collective thrust [N], torque = body torques
-[N·m]); serves ``~/start``.
+[N·m]); serves ``~/start`` (refused, saying why, until every agent is matched to its
+odometry and status publishers: formation_ros.readiness).
 
 Lockstep (``lockstep: true``): tick k's odometry is published, then the simulator
 advances to k+1 once every flying vehicle's command stamped t_k is in, paced to ``rate``
@@ -35,7 +36,7 @@ from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
 from formation_core.dynamics import POSITION, QUATERNION, VELOCITY
-from formation_core.events import Event, sim_event
+from formation_core.events import Event, agent_node, sim_event
 from formation_core.fleet import InitialState, Status, initial_states
 from formation_core.rotation import world_to_body
 from formation_core.simulator import ABORTED, Simulator, Step
@@ -44,6 +45,7 @@ from formation_ros import conversions as C
 from formation_ros import params as P
 from formation_ros import qos, topics
 from formation_ros.exit_codes import OK, RUN_ABORTED
+from formation_ros.readiness import NOT_READY, unheard
 from formation_ros.reporting import Reporter, sim_health
 from formation_ros.spin import run
 from tf2_msgs.msg import TFMessage
@@ -105,15 +107,26 @@ class SimNode(Node):
             self.pace_timer = self.create_timer(self.timing.control_dt / rate, self.on_pace, clock=wall)
             self.pace_timer.cancel()
 
+    def unheard(self) -> list[str]:
+        """The agents its odometry and status publishers are not matched to yet, in words
+        (tick 0 must reach every agent: formation_ros.readiness)."""
+        return [gap for pubs in (self.odom_pubs, self.status_pubs)
+                for pub, agent in zip(pubs, self.agents, strict=True)
+                for gap in unheard(self, pub, [agent_node(agent)])]
+
     def check_autostart(self) -> None:
-        """Start the run once every agent's command topic has a publisher."""
-        if all(sub.get_publisher_count() > 0 for sub in self.cmd_subs):
+        """Start the run once every agent's command topic has a publisher and every agent
+        hears this node."""
+        if all(sub.get_publisher_count() > 0 for sub in self.cmd_subs) and not self.unheard():
             self.start()
 
     def on_start(self, _request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
-        """Service start: start the run now, unless it already runs."""
-        response.success = self.start()
-        response.message = 'started' if response.success else 'already running'
+        """Service start: start the run now, unless it already runs or an agent does not
+        hear this node yet (then the message says which; ask again)."""
+        waiting = [] if self.sim.started else self.unheard()
+        response.success = not waiting and self.start()
+        response.message = (NOT_READY + ', '.join(waiting) if waiting
+                            else 'started' if response.success else 'already running')
         return response
 
     def start(self) -> bool:
@@ -152,7 +165,7 @@ class SimNode(Node):
         """Step every tick that is ready (lockstep: all commands in and a credit), publishing each."""
         while self.sim.ready():
             now = time.monotonic()
-            if not self.after(self.sim.advance(now)):
+            if not self.after(self.sim.advance()):
                 return
             self.tick_walls.append(now)
 
@@ -185,6 +198,7 @@ class SimNode(Node):
             self.marker_pub.publish(C.vehicle_markers(list(self.agents), fleet.states[:, POSITION],
                                                       self.edges, ns))
             self.tf_pub.publish(C.tf_message(list(self.agents), fleet.states, ns))
+        self.sim.published(time.monotonic())
 
     def finish(self, code: int) -> None:
         """End the run with exit code ``code``: final health and the run_complete event."""
