@@ -8,6 +8,7 @@ import pytest
 import yaml
 from conftest import CONFIG
 
+from formation_core.fleet import Status
 from formation_core.scenario import parse_scenario
 from formation_log.writer import RunLogWriter
 from formation_ros import qos
@@ -94,6 +95,39 @@ def test_a_run_where_every_vehicle_crashes_reports_no_formation_and_exits_6(tmp_
     assert max(metrics['crashed_agents'].values()) < 0.1
     assert metrics['formation_error_final_m'] is None
     assert all(metrics[f'settling_time_{c}cm_s'] is None for c in (1, 5))
+
+
+def _hover_log(path, sc, failsafe_from: dict[str, int], ticks: int = 300):
+    """Two vehicles hovering at their offsets; each named one in failsafe from its tick on."""
+    with RunLogWriter(path) as log:
+        log.add_metadata('formation', run_metadata(sc, 'synthetic'))
+        log.add_topic('/formation/states', 'formation_interfaces/msg/VehicleStates', [qos.STREAM])
+        for k in range(ticks):
+            ns = k * 10_000_000
+            states = np.zeros((2, 13))
+            states[:, 0:3] = ((0.5, 0.0, 1.0), (-0.5, 0.0, 1.0))
+            states[:, 9] = 1.0
+            status = np.array([Status.FAILSAFE if k >= failsafe_from.get(a, ticks) else Status.FLYING
+                               for a in sc.agents], dtype=np.uint8)
+            log.write_message('/formation/states', vehicle_states(list(sc.agents), states, status, ns), ns)
+
+
+@pytest.mark.parametrize('lost, verdict, code', [({}, 'completed', 0), ({'b': 1}, 'no_formation', 7),
+                                                 ({'a': 1, 'b': 1}, 'no_formation', 7),
+                                                 ({'b': 100}, 'no_formation', 7)])
+def test_a_run_that_ends_without_a_formation_says_so_and_exits_7(tmp_path, lost, verdict, code):
+    """Every agent lost at tick 1 (a start that went wrong) is not a completed flight; nor is a
+    pair of which one is lost: fewer than two vehicles fly the formation at the end."""
+    sc = _two_agent_scenario()
+    path = tmp_path / 'run.mcap'
+    _hover_log(path, sc, lost)
+    out = subprocess.run(['formation', 'analyze', str(path)], capture_output=True,
+                         text=True, timeout=240)
+    assert out.returncode == code, out.stdout + out.stderr
+    metrics = json.loads((tmp_path / 'metrics.json').read_text())
+    assert metrics['verdict'] == verdict
+    if code:
+        assert 'no formation at the end' in out.stderr and 'NO_FORMATION' in out.stdout
 
 
 @pytest.mark.parametrize('n', [2, 3, 12, 64, 65, 300])

@@ -20,6 +20,9 @@ SAMPLES_LOST = 5
 VEHICLE_CRASHED = 6
 """``formation analyze`` (and ``fly`` / ``simulate``, which analyse their run): the run's log
 holds a vehicle crash (its metrics say ``verdict: crashed``)"""
+NO_FORMATION = 7
+"""as VEHICLE_CRASHED, when no vehicle crashed but fewer than two flew the formation at the end
+(the others lost to failsafe; metrics: ``verdict: no_formation``)"""
 INTERRUPTED = 130
 """the ``formation`` command was stopped by a signal (128 + SIGINT, as a shell reports it)"""
 

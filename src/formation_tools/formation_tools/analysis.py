@@ -300,6 +300,17 @@ def flying_centroid(run: RunData) -> np.ndarray:
     return np.einsum('tn,tnk->tk', weights, run.positions[..., :2])
 
 
+def verdict(run: RunData) -> str:
+    """``crashed`` if a vehicle crashed; else ``no_formation`` if fewer than two vehicles
+    (of two or more) fly the formation at the end (every other one lost to failsafe: a run
+    whose agents were all lost at tick 1 is not a completed flight); else ``completed``."""
+    if run.crashes:
+        return 'crashed'
+    if run.scenario.n_agents >= 2 and int(run.flying[-1].sum()) < 2:
+        return 'no_formation'
+    return 'completed'
+
+
 def compute_metrics(run: RunData, settle_from: float | None = None) -> dict:
     """Every metric of ``docs/metrics.md`` (values in SI units, None where not logged)."""
     sc, t = run.scenario, run.times
@@ -316,7 +327,7 @@ def compute_metrics(run: RunData, settle_from: float | None = None) -> dict:
     m = {
         'scenario': sc.name, 'agents': sc.n_agents, 'duration_s': float(t[-1] - t[0]),
         'samples': int(len(t)),
-        'verdict': 'crashed' if run.crashes else 'completed',
+        'verdict': verdict(run),
         'formation_error_initial_m': _number(err_max[0]),
         'formation_error_final_m': _number(err_max[-1]),
         'formation_error_rms_final_m': _number(err_rms[-1]),
@@ -423,7 +434,7 @@ def analyze(path: str | Path, out_dir: str | Path | None = None, figures: bool =
 def metrics_table(metrics: dict) -> str:
     """A short terminal table of the headline metrics."""
     rows = [
-        ('verdict', 'CRASHED' if metrics['verdict'] == 'crashed' else metrics['verdict'], ''),
+        ('verdict', metrics['verdict'].upper() if metrics['verdict'] != 'completed' else 'completed', ''),
         ('vehicles crashed at', ', '.join(f'{a} {t:.2f} s' for a, t in
                                           metrics['crashed_agents'].items()) or 'none', ''),
         ('formation error, initial', metrics['formation_error_initial_m'], 'm'),

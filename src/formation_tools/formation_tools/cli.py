@@ -1,7 +1,8 @@
 """``formation``: check, simulate and fly scenarios, and study their logs.
 
 Exit codes: 0 success, 1 a run or tool failed, 2 bad input (invalid scenario, bad
-arguments, unreadable log), 6 the analysed run holds a vehicle crash (``analyze``, and
+arguments, unreadable log), 6 the analysed run holds a vehicle crash, 7 it ended without
+a formation (fewer than two vehicles flying it: the rest lost) (6 and 7: ``analyze``, and
 ``fly`` / ``simulate`` unless ``--no-analysis``). No traceback reaches the user for bad input.
 """
 
@@ -51,6 +52,11 @@ def report(mcap: Path, out: Path | None = None) -> int:
         print('formation: vehicles crashed: ' + ', '.join(
             f'{a} at {t:.2f} s' for a, t in metrics['crashed_agents'].items()), file=sys.stderr)
         return X.VEHICLE_CRASHED
+    if metrics['verdict'] == 'no_formation':
+        lost = metrics['lost_agents']
+        print('formation: no formation at the end: lost ' + (', '.join(
+            f'{a} at {t:.2f} s' for a, t in lost.items()) or 'nothing'), file=sys.stderr)
+        return X.NO_FORMATION
     return X.OK
 
 
@@ -71,6 +77,9 @@ def cmd_fly(args: argparse.Namespace) -> int:
     if args.rate is not None and args.rate < 0:
         print('formation fly: --rate must be >= 0', file=sys.stderr)
         return X.BAD_PARAMETERS
+    if args.heartbeat is not None and not 0.001 <= args.heartbeat <= 10.0:
+        print(f'formation fly: --heartbeat must be 0.001..10 s (got {args.heartbeat:g})', file=sys.stderr)
+        return X.BAD_PARAMETERS
     if args.domain is not None and not 0 <= args.domain <= 232:
         print(f'formation fly: --domain must be 0..232 (got {args.domain})', file=sys.stderr)
         return X.BAD_PARAMETERS
@@ -78,7 +87,8 @@ def cmd_fly(args: argparse.Namespace) -> int:
     options = FlyOptions(out_dir=out, rate=args.rate or 0.0, realtime=args.realtime,
                          domain=args.domain, ready_timeout=args.ready_timeout,
                          on_node_exit=args.on_node_exit, respawn=args.respawn,
-                         live_port=(args.port or LIVE_PORT) if args.live else None)
+                         live_port=(args.port or LIVE_PORT) if args.live else None,
+                         heartbeat=args.heartbeat)
     try:
         code = fly(scenario, options)
     except FlyError as exc:
@@ -255,6 +265,10 @@ def build_parser() -> argparse.ArgumentParser:
                     help='serve the flight live to the Foxglove app (WebSocket, docs/live.md)')
     fl.add_argument('--port', type=int, default=None,
                     help='the live view\'s port (default 8765)')
+    fl.add_argument('--heartbeat', type=float, metavar='SECONDS',
+                    help='heartbeat period of every reliable writer: a lost sample is re-sent '
+                         'within it (Fast DDS default 3 s; 0.02 held 20 %% packet loss, '
+                         'docs/faults.md; costs CPU on a loss-free host)')
     fl.add_argument('--respawn', action='store_true',
                     help='restart an agent process that exits mid-flight; it rejoins the formation')
     fl.set_defaults(func=cmd_fly)
