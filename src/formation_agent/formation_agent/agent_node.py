@@ -84,7 +84,8 @@ class AgentNode(Node):
             inputs.append(qos.subscription(self, CentroidInput, topics.CENTROID_INPUT, self.on_centroid,
                                            qos.STREAM_IN))
         qos.subscription(self, FormationChange, topics.SHAPE, self.on_shape, qos.EVENTS)
-        self.readiness = WhenMatched(self, inputs, self.open_commands)
+        self.readiness = WhenMatched(self, inputs, self.open_commands,
+                                     outputs=[(self.consensus_pub, P.names(p, 'listeners'))])
         self.add_on_set_parameters_callback(self.on_set_parameters)
         wall = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(p['health_period'], self.publish_health, clock=wall)
@@ -219,7 +220,7 @@ class AgentNode(Node):
 
     # -- output ------------------------------------------------------------------------------
     def open_commands(self) -> None:
-        """Offer the command topic (once the inputs are matched, formation_ros.readiness)."""
+        """Offer the command topic (once inputs and listeners are matched, formation_ros.readiness)."""
         self.cmd_pub = qos.publisher(self, WrenchStamped, topics.CMD, qos.STREAM)
 
     def compute(self, tick: int, state: np.ndarray, leader: LeaderInput | None) -> None:

@@ -31,7 +31,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.publisher import Publisher
 
-from formation_core.events import LEADER, agent_event
+from formation_core.events import LEADER, agent_event, agent_node
 from formation_core.formation import FormationError, OffsetSchedule, ShapeChange
 from formation_core.leader import CentroidObserver, members
 from formation_core.reference import BlendedReference
@@ -92,7 +92,8 @@ class LeaderNode(Node):
         self.changes = 0
 
         self.centroid_pub: Publisher | None = None  # once the inputs are matched (readiness)
-        self.reference_pub = qos.publisher(self, PoseStamped, topics.REFERENCE, qos.STREAM)
+        self.reference_pub: Publisher | None = None  # once the leader agent hears centroid_pub
+        self.offered: WhenMatched | None = None
         self.shape_pub = qos.publisher(self, FormationChange, topics.SHAPE, qos.EVENTS)
         self.reporter = Reporter(self, self.timing.control_period_ns, tick=lambda: self.next_tick)
         inputs = [qos.subscription(self, ConsensusState, topics.vehicle_topic(agent, topics.CONSENSUS),
@@ -111,9 +112,17 @@ class LeaderNode(Node):
         return self.timing.time(max(self.next_tick - 1, 0))
 
     def open_centroid_input(self) -> None:
-        """Offer the leader agent's centroid_input topic (once the inputs are matched)."""
+        """Offer the leader agent's centroid_input topic (once the inputs are matched); the
+        reference topic follows once the leader agent is matched to it: the orchestrator
+        starts the run only when it sees that one."""
         self.centroid_pub = qos.publisher(
             self, CentroidInput, topics.vehicle_topic(self.leader_agent, topics.CENTROID_INPUT), qos.STREAM)
+        self.offered = WhenMatched(self, [], self.open_reference,
+                                   outputs=[(self.centroid_pub, [agent_node(self.leader_agent)])])
+
+    def open_reference(self) -> None:
+        """Offer /formation/reference: this node is ready."""
+        self.reference_pub = qos.publisher(self, PoseStamped, topics.REFERENCE, qos.STREAM)
 
     def on_sample(self, agent: str, data: bytes) -> None:
         """An agent's consensus sample: to the centroid observer; it may complete a tick."""
@@ -159,7 +168,9 @@ class LeaderNode(Node):
             return
         ns = self.timing.stamp(tick)
         self.readiness.begun()  # samples came: the run is under way
-        assert self.centroid_pub is not None
+        assert self.offered is not None
+        self.offered.begun()
+        assert self.centroid_pub is not None and self.reference_pub is not None
         self.centroid_pub.publish(C.centroid_message(self.mode, out, ns))
         self.reference_pub.publish(C.reference_pose(out.reference[0], ns))
 

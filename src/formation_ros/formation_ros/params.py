@@ -29,9 +29,12 @@ from formation_core.controller import ControllerConfig, Edge, controller_config
 from formation_core.disturbance import Disturbances, NoiseConfig, WindConfig
 from formation_core.dynamics import VehicleParams
 from formation_core.errors import ConfigError
+from formation_core.events import LEADER as LEADER_NODE
+from formation_core.events import agent_node
 from formation_core.failsafe import FailsafeConfig
 from formation_core.fleet import PlantConfig
 from formation_core.formation import OffsetSchedule
+from formation_core.leader import members
 from formation_core.links import LinkConfig
 from formation_core.safety import SafetyConfig
 from formation_core.scenario import LoggingConfig, Scenario
@@ -158,6 +161,9 @@ AGENT = VEHICLE + (CONTROL_RATE, LOCKSTEP, SEED, SILENCE) + (
     Spec('agent', '', "this agent's name (its namespace)"),
     _names('neighbours', "in-neighbours: agents whose samples this agent uses (in any phase of "
                          "the topology); [''] for none"),
+    _names('listeners', 'full names of the nodes that read this agent\'s consensus topic (its '
+                        'out-neighbours, the leader node): its command topic is offered only once '
+                        'each is matched (formation_ros.readiness); [\'\'] to wait for none'),
     Spec('neighbour_weights', [1.0], 'edge weight a_ij of each neighbour from t = 0 (0: no edge)'),
     Spec('offset', [0.0, 0.0], 'formation offset d_i, world frame [m]'),
     Spec('is_leader', False, 'receives the leader node\'s input'),
@@ -386,12 +392,14 @@ def scenario_params(scenario: Scenario, lockstep: bool = True, rate: float = 0.0
     g = scenario.gains
     tracking = {'tracking.mode': scenario.tracking.mode}
     silence = {'silence_timeout': scenario.safety.neighbour_timeout}
+    listeners = consensus_listeners(scenario)
     for agent in scenario.agents:
         cfg = controller_config(scenario, (agent,))
         phases = list(zip(*(e.weights for e in cfg.edges), strict=True)) if cfg.edges else [()]
         out[f'/{agent}/agent'] = {
             **vehicle, **timing, **tracking, **silence, 'seed': scenario.seed, 'agent': agent,
             'neighbours': [e.sender for e in cfg.edges] or [''],
+            'listeners': listeners[agent] or [''],
             'neighbour_weights': list(phases[0]) or [0.0],
             'offset': [float(v) for v in cfg.offsets.initial[0]],
             'is_leader': cfg.leader is not None, 'altitude': cfg.altitude,
@@ -420,6 +428,19 @@ def scenario_params(scenario: Scenario, lockstep: bool = True, rate: float = 0.0
         out['/recorder'] = {'output': log, 'metadata_file': metadata or '',
                             'compression': scenario.logging.compression,
                             'chunk_size': scenario.logging.chunk_size}
+    return out
+
+
+def consensus_listeners(scenario: Scenario) -> dict[str, list[str]]:
+    """agent -> full names of the nodes subscribed to its consensus topic: the agents that
+    have it as an in-neighbour in some phase, and the leader node where it observes it."""
+    out: dict[str, list[str]] = {a: [] for a in scenario.agents}
+    for receiver in scenario.agents:
+        for sender in scenario.phases.in_neighbours(receiver):
+            out[sender].append(agent_node(receiver))
+    if scenario.leader is not None and scenario.reference is not None:
+        for agent in members(scenario.agents, scenario.leader, scenario.tracking.mode):
+            out[agent].append(LEADER_NODE)
     return out
 
 
