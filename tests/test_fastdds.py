@@ -1,13 +1,16 @@
-"""Discovery of more processes than rmw_fastrtps' LOCALHOST range (32) on one host."""
+"""The flight's Fast DDS profile: discovery of more processes than rmw_fastrtps' LOCALHOST
+range (32) on one host, and a user's own profile kept."""
 
 from __future__ import annotations
 
 import subprocess
 import sys
+from xml.etree import ElementTree
 
+import pytest
 from ros_helpers import fresh_domain, ros_env, terminate
 
-from formation_tools import discovery
+from formation_tools import fastdds
 
 PEERS = 40
 """processes on one domain: 8 of them get participant ids beyond the LOCALHOST range"""
@@ -32,10 +35,10 @@ def test_40_processes_on_one_host_discover_each_other_under_localhost_with_the_f
     range of 32 the processes that got participant ids 32-39 never see each other (the
     32-agent flights of bench/soak.py that were never ready: 3 of 4)."""
     env = ros_env(fresh_domain())
-    assert discovery.needs_profile(PEERS, 'LOCALHOST') and not discovery.needs_profile(10, 'LOCALHOST')
-    assert not discovery.needs_profile(PEERS, 'SUBNET')
-    profile, warning = discovery.configure(PEERS, 'LOCALHOST', tmp_path, env)
-    assert profile is not None and warning == '' and env[discovery.PROFILE_ENV] == str(profile)
+    assert fastdds.needs_peers(PEERS, 'LOCALHOST') and not fastdds.needs_peers(10, 'LOCALHOST')
+    assert not fastdds.needs_peers(PEERS, 'SUBNET')
+    profile, warning = fastdds.configure(PEERS, 'LOCALHOST', tmp_path, env)
+    assert profile is not None and warning == '' and env[fastdds.PROFILE_ENV] == str(profile)
     members = [subprocess.Popen([sys.executable, '-c', MEMBER, str(i), str(PEERS)], env=env,
                                 stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
                for i in range(PEERS)]
@@ -50,8 +53,33 @@ def test_40_processes_on_one_host_discover_each_other_under_localhost_with_the_f
 
 
 def test_a_users_own_fast_dds_profile_is_kept_with_a_warning(tmp_path, monkeypatch):
-    monkeypatch.setenv(discovery.PROFILE_ENV, '/etc/my_profile.xml')
+    monkeypatch.setenv(fastdds.PROFILE_ENV, '/etc/my_profile.xml')
     env: dict[str, str] = {}
-    profile, warning = discovery.configure(PEERS, 'LOCALHOST', tmp_path, env)
-    assert profile is None and env == {} and not (tmp_path / discovery.PROFILE_FILE).exists()
-    assert 'stays in force' in warning and f'above {PEERS}' in warning
+    profile, warning = fastdds.configure(PEERS, 'LOCALHOST', tmp_path, env)
+    assert profile is None and env == {} and not (tmp_path / fastdds.PROFILE_FILE).exists()
+    assert 'stays in force' in warning and f'above {PEERS}' in warning and 'heartbeat' not in warning
+    assert fastdds.configure(5, 'LOCALHOST', tmp_path, env) == (None, '')   # asks for nothing
+    profile, warning = fastdds.configure(5, 'LOCALHOST', tmp_path, env, heartbeat=0.02)
+    assert profile is None and env == {} and '20 ms heartbeat' in warning and 'maxInitial' not in warning
+
+
+def test_the_profile_holds_what_the_flight_asks_for_and_nothing_else(tmp_path, monkeypatch):
+    """A heartbeat period where --heartbeat asks (Fast DDS parses it from this XML), the
+    many-peers participant only where LOCALHOST discovery needs it, no file for neither."""
+    for name in fastdds.USER_PROFILE_ENVS:
+        monkeypatch.delenv(name, raising=False)
+    assert fastdds.configure(5, 'LOCALHOST', tmp_path, {}) == (None, '')
+    ns = {'p': 'http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles'}
+    for participants, heartbeat in ((5, 0.02), (PEERS, None), (PEERS, 1.5)):
+        env: dict[str, str] = {}
+        profile, _ = fastdds.configure(participants, 'LOCALHOST', tmp_path, env, heartbeat)
+        assert env[fastdds.PROFILE_ENV] == str(profile)
+        root = ElementTree.parse(profile).getroot()
+        period = root.find('p:data_writer/p:times/p:heartbeatPeriod', ns)
+        if heartbeat is None:
+            assert period is None
+        else:
+            assert int(period.find('p:sec', ns).text) + int(period.find('p:nanosec', ns).text) * 1e-9 \
+                == pytest.approx(heartbeat)
+        ranges = [int(e.text) for e in root.iter(f'{{{ns["p"]}}}maxInitialPeersRange')]
+        assert ranges == ([fastdds.peers_range(PEERS)] if participants == PEERS else [])

@@ -1,14 +1,30 @@
-"""Discovery of many processes on one host: a Fast DDS profile for flights of more than ~30.
+"""The Fast DDS profile of a flight: discovery of more than ~30 processes on one host, and
+(``formation fly --heartbeat``) quick re-sends of lost samples.
 
-With ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` (what ``formation fly`` uses) rmw_fastrtps
-turns multicast off and announces each participant to the unicast discovery ports of
-participant ids 0..31 on 127.0.0.1 only (``maxInitialPeersRange = 32``). A participant
-whose id is 32 or more is heard by the first 32 (they answer it), but two such
-participants never hear each other: in a 32-agent flight (36 participants) the agents
-that started last never matched their neighbours (bench/soak.py: 3 of 4 such flights
-not ready after 120 s). A profile with a UDPv4 transport of a larger range makes every
-participant announce itself to enough ports; rmw adds its own shared-memory and UDP
-transports after it, so data still goes through shared memory.
+Re-sends. Every stream of the system is reliable, and a reliable Fast DDS writer re-sends
+a lost sample only when the reader answers the writer's heartbeat, sent every 3 s by
+default: on a lossy wire one lost packet stalls a lockstep tick for up to 3 s, longer
+than the simulator's 2 s command timeout (measured: 20 % packet loss between two network
+namespaces lost and crashed vehicles with the defaults and held the paper scenario with a
+20 ms heartbeat; docs/faults.md). ``--heartbeat SECONDS`` gives every data writer that
+period and no NACK response delay, every data reader no heartbeat response delay. It is
+not the default: readers acknowledge only when a heartbeat asks, so a writer with a new
+sample every tick always has one unacknowledged and heartbeats at that period for good;
+on one host that cost CPU for nothing (``bench/bench_heartbeat.py``: 3 agents, 100 ms:
+2.26 against 1.32 ms of CPU per tick).
+
+Discovery. With ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` (what ``formation fly`` uses)
+rmw_fastrtps turns multicast off and announces each participant to the unicast discovery
+ports of participant ids 0..31 on 127.0.0.1 only (``maxInitialPeersRange = 32``). A
+participant whose id is 32 or more is heard by the first 32 (they answer it), but two such
+participants never hear each other: in a 32-agent flight (36 participants) the agents that
+started last never matched their neighbours (bench/soak.py: 3 of 4 such flights not ready
+after 120 s). For such flights the profile adds a UDPv4 transport of a larger range; rmw
+adds its own shared-memory and UDP transports after it, so data still goes through shared
+memory.
+
+The QoS policies ROS sets (history, depth, reliability, durability, ...) still come from
+each endpoint's ROS profile: rmw_fastrtps applies them over the XML defaults.
 """
 
 from __future__ import annotations
@@ -16,6 +32,9 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+LOSSY_HEARTBEAT = 0.02
+"""[s] the heartbeat period measured to hold the paper scenario under 20 % packet loss
+(what docs/faults.md and ``--heartbeat`` suggest; Fast DDS's own: 3 s)"""
 LOCALHOST_PEERS = 32
 """participant ids rmw_fastrtps_cpp announces to under LOCALHOST (its maxInitialPeersRange)"""
 SPARE_PEERS = 32
@@ -33,20 +52,22 @@ def peers_range(participants: int) -> int:
     return participants + SPARE_PEERS
 
 
-def needs_profile(participants: int, discovery_range: str) -> bool:
-    """Whether a flight of ``participants`` processes needs the profile to discover itself
-    (and be discovered by a few more joining later)."""
+def needs_peers(participants: int, discovery_range: str) -> bool:
+    """Whether a flight of ``participants`` processes needs the larger discovery range (to
+    discover itself, and be discovered by a few more joining later)."""
     return discovery_range == 'LOCALHOST' and participants + SPARE_PEERS // 4 > LOCALHOST_PEERS
 
 
-def profile_xml(peers: int) -> str:
-    """The Fast DDS XML profile: the default participant gets a UDPv4 transport announcing
-    to ``peers`` participant ids."""
-    return f'''<?xml version="1.0" encoding="UTF-8" ?>
-<!-- written by formation fly: discovery of more than {LOCALHOST_PEERS} processes on one host
-     under ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST (formation_tools/discovery.py) -->
-<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
-  <transport_descriptors>
+def _duration(seconds: float) -> str:
+    whole = int(seconds)
+    return f'<sec>{whole}</sec><nanosec>{round((seconds - whole) * 1e9)}</nanosec>'
+
+
+def profile_xml(peers: int | None, heartbeat: float | None = None) -> str:
+    """The Fast DDS XML profile: given ``heartbeat`` [s], that period for every writer with
+    no response delays (else Fast DDS's own); given ``peers``, a participant whose UDPv4
+    transport announces to that many participant ids."""
+    participant = '' if peers is None else f'''  <transport_descriptors>
     <transport_descriptor>
       <transport_id>formation_udp_many_peers</transport_id>
       <type>UDPv4</type>
@@ -61,24 +82,44 @@ def profile_xml(peers: int) -> str:
       <useBuiltinTransports>false</useBuiltinTransports>
     </rtps>
   </participant>
-</profiles>
+'''
+    endpoints = '''  <data_writer profile_name="formation_writer" is_default_profile="true">
+    <times>
+      <heartbeatPeriod>{period}</heartbeatPeriod>
+      <nackResponseDelay>{zero}</nackResponseDelay>
+    </times>
+  </data_writer>
+  <data_reader profile_name="formation_reader" is_default_profile="true">
+    <times>
+      <heartbeatResponseDelay>{zero}</heartbeatResponseDelay>
+    </times>
+  </data_reader>
+'''.format(period=_duration(heartbeat or 0.0), zero=_duration(0.0)) if heartbeat else ''
+    what = [f'reliable streams re-send a lost sample within {heartbeat * 1e3:g} ms'] if heartbeat else []
+    what += [] if peers is None else [f'discovery of {peers} participant ids on one host']
+    return f'''<?xml version="1.0" encoding="UTF-8" ?>
+<!-- written by formation (formation_tools/fastdds.py): {"; ".join(what) or "Fast DDS defaults"} -->
+<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+{participant}{endpoints}</profiles>
 '''
 
 
-def configure(participants: int, discovery_range: str, run_dir: Path,
-              env: dict[str, str]) -> tuple[Path | None, str]:
-    """Write the profile into ``run_dir`` and point ``env`` at it when a flight needs it;
-    returns (its path or None, a warning when the user's own Fast DDS configuration stays
-    in place although the flight needs more than it may give)."""
-    if not needs_profile(participants, discovery_range):
+def configure(participants: int, discovery_range: str, run_dir: Path, env: dict[str, str],
+              heartbeat: float | None = None) -> tuple[Path | None, str]:
+    """Write the profile into ``run_dir`` and point ``env`` at it when the flight needs one
+    (more peers, or a ``heartbeat`` [s]); returns (its path or None, a warning when the
+    user's own Fast DDS configuration stays in force although the flight asks for more)."""
+    peers = peers_range(participants) if needs_peers(participants, discovery_range) else None
+    if peers is None and heartbeat is None:
         return None, ''
     own = [name for name in USER_PROFILE_ENVS if os.environ.get(name)]
     if own:
-        return None, (f'{participants} processes on one host with ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST: '
-                      f'your {", ".join(own)} stays in force; unless it raises the UDPv4 '
-                      f'maxInitialPeersRange above {participants}, processes beyond the '
-                      f'{LOCALHOST_PEERS}th will not discover each other')
+        wants = [f'raises the UDPv4 maxInitialPeersRange above {participants} (else processes '
+                 f'beyond the {LOCALHOST_PEERS}th on this host will not discover each other under '
+                 f'ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST)'] if peers else []
+        wants += [f'sets the {heartbeat * 1e3:g} ms heartbeat asked for'] if heartbeat else []
+        return None, f'your {", ".join(own)} stays in force: see that it ' + ' and '.join(wants)
     path = run_dir / PROFILE_FILE
-    path.write_text(profile_xml(peers_range(participants)))
+    path.write_text(profile_xml(peers, heartbeat))
     env[PROFILE_ENV] = str(path)
     return path, ''

@@ -34,8 +34,9 @@ from formation_log.reader import RUN_LOG
 from formation_log.recorder_node import disk_reserve
 from formation_ros import params as P
 from formation_ros import qos, shm, topics
+from formation_ros.readiness import NOT_READY
 from formation_ros.spin import SCHEDULING_ENV
-from formation_tools import discovery, processes
+from formation_tools import fastdds, processes
 from formation_tools.foxglove import write_layout
 from formation_tools.graph import DOMAIN_FILE
 from formation_tools.run_metadata import run_metadata
@@ -79,6 +80,9 @@ class FlyOptions:
     """with 'continue': start an agent that exited again; it rejoins when it is heard"""
     live_port: int | None = None
     """serve the flight to the Foxglove app on this port (the live node); None: no live view"""
+    heartbeat: float | None = None
+    """[s] reliable writers' heartbeat period (quick re-sends on a lossy wire,
+    formation_tools.fastdds); None: Fast DDS's own 3 s"""
 
 
 class DomainLock:
@@ -247,6 +251,10 @@ class _Observer:
                 pubs = self.node.get_publishers_info_by_topic(topics.vehicle_topic(agent, topic))
                 if not any(p.node_namespace == f'/{agent}' for p in pubs):
                     gaps.append(f'the {topic} publisher of {agent}')
+        if scenario.leader is not None and scenario.reference is not None and not any(
+                p.node_name == 'leader' for p in self.node.get_publishers_info_by_topic(topics.REFERENCE)):
+            # offered once the leader agent is matched to its centroid input (readiness)
+            gaps.append(f'the {topics.REFERENCE} publisher of the leader node')
         for node, topic in expected_subscriptions(scenario):
             subs = self.node.get_subscriptions_info_by_topic(topic)
             if not any(_qualified(s.node_namespace, s.node_name) == node for s in subs):
@@ -260,12 +268,18 @@ class _Observer:
             if time.monotonic() > deadline:
                 return False
             self.spin(0.05)
-        future = client.call_async(Trigger.Request())
-        while not future.done():
+        while True:  # the simulator refuses while an agent does not hear it yet: ask again
+            future = client.call_async(Trigger.Request())
+            while not future.done():
+                if time.monotonic() > deadline:
+                    return False
+                self.spin(0.05)
+            result = future.result()
+            if result.success or not result.message.startswith(NOT_READY):
+                return bool(result.success)
             if time.monotonic() > deadline:
                 return False
             self.spin(0.05)
-        return bool(future.result().success)
 
 def _qualified(namespace: str, name: str) -> str:
     return namespace.rstrip('/') + '/' + name
@@ -339,10 +353,12 @@ def fly(scenario: Scenario, options: FlyOptions) -> int:
                 'RCUTILS_COLORIZED_OUTPUT': '0',
                 'ROS_AUTOMATIC_DISCOVERY_RANGE': options.discovery_range})
     # every node, the live view and this process's own observer
-    profile, warning = discovery.configure(len(node_names(scenario)) + 2, options.discovery_range,
-                                           run_dir, env)
-    os.environ.update({k: env[k] for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE')
-                       + ((discovery.PROFILE_ENV,) if profile else ())})
+    profile, warning = fastdds.configure(len(node_names(scenario)) + 2, options.discovery_range,
+                                         run_dir, env, options.heartbeat)
+    # this process's own observer joins the flight's domain with its profile (until the end)
+    shared = ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE') + ((fastdds.PROFILE_ENV,) if profile else ())
+    outer = {k: os.environ.get(k) for k in shared}
+    os.environ.update({k: env[k] for k in shared})
     if warning:
         _say(f'formation fly: warning: {warning}')
     _say(f'formation fly: {scenario.name}, {scenario.n_agents} agents, '
@@ -351,7 +367,7 @@ def fly(scenario: Scenario, options: FlyOptions) -> int:
     _say(f'ROS_DOMAIN_ID={lock.domain}')
     _say(f'join from another shell:  export ROS_DOMAIN_ID={lock.domain} '
           f'ROS_AUTOMATIC_DISCOVERY_RANGE={options.discovery_range}'
-          + (f' {discovery.PROFILE_ENV}={profile}' if profile else '') + '; '
+          + (f' {fastdds.PROFILE_ENV}={profile}' if profile else '') + '; '
           f'source {Path(os.environ.get("FORMATION_WS", "ros2_ws")) / "install" / "setup.bash"}')
 
     stop_request: list[str] = []
@@ -388,6 +404,11 @@ def fly(scenario: Scenario, options: FlyOptions) -> int:
             signal.signal(sig, handler)
         lock.release()
         domain_file.unlink(missing_ok=True)
+        for key, value in outer.items():
+            if value is None:
+                os.environ.pop(key, None)
+            else:
+                os.environ[key] = value
         shm.clean_dead()
 
     _say('nodes:')
