@@ -130,10 +130,16 @@ def test_nodes_started_by_hand_from_the_docs_fly_and_analyse_like_formation_fly(
                 break
         assert expected <= set(listed), listed
         assert 'run_started' not in logs['sim'].read_text()  # uav3's command is missing
-        # a lockstep run stays deterministic: no live tuning, and it says why
-        tuned = subprocess.run(['ros2', 'param', 'set', '/uav1/agent', 'gains.yaw_damping', '2.0'], env=env,
-                               capture_output=True, text=True, timeout=60)
-        assert tuned.returncode == 1 and 'lockstep run is deterministic' in tuned.stderr, tuned.stderr
+        # a lockstep run stays deterministic: no live tuning, and it says what to do instead
+        for node, name in (('/uav1/agent', 'gains.yaw_damping'), ('/leader', 'gains.centroid_k')):
+            tuned = subprocess.run(['ros2', 'param', 'set', node, name, '2.0'], env=env,
+                                   capture_output=True, text=True, timeout=60)
+            assert tuned.returncode == 1 and 'lockstep run is deterministic' in tuned.stderr \
+                and '/leader/set_gains' in tuned.stderr, tuned.stderr
+        refused = subprocess.run(['ros2', 'service', 'call', '/leader/set_gains',
+                                  'formation_interfaces/srv/SetGains', '{gains: "{lambda: 2.0}", start: 5.0}'],
+                                 env=env, capture_output=True, text=True, timeout=60)
+        assert 'accepted=False' in refused.stdout and 'gains.lambda: λ defines' in refused.stdout, refused
         procs.append(start(commands[-1]))
         procs[1].wait(timeout=120)
         assert procs[1].returncode == 0, logs['sim'].read_text()[-2000:]

@@ -8,12 +8,13 @@ import re
 import signal
 import subprocess
 import time
+from pathlib import Path
 
 import pytest
 import yaml
 from conftest import FIXTURES
 from mcap.reader import make_reader
-from ros_helpers import fresh_domain, ros_env, short_scenario, terminate, wait_for_run_start
+from ros_helpers import fresh_domain, ros_env, short_scenario, terminate, wait_for, wait_for_run_start
 
 from formation_tools.ros2.verbs.bag import seconds_text
 
@@ -121,7 +122,7 @@ def live(tmp_path_factory):
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
     try:
         wait_for_run_start(run_dir)
-        yield ros_env(domain)
+        yield {**ros_env(domain), 'FORMATION_TEST_RUN_DIR': str(run_dir)}
     finally:
         os.killpg(orchestrator.pid, signal.SIGINT)
         try:
@@ -282,3 +283,14 @@ def test_an_agents_own_gains_are_tunable_in_flight_and_lambda_is_not(live):
     shared = ros2('param', 'set', '/uav2/agent', 'gains.lambda', '2.0', env=live)
     assert shared.returncode == 1 and 'read-only' in shared.stderr, shared.stderr
     assert ros2('param', 'get', '/uav2/agent', 'gains.lambda', env=live).stdout == 'Double value is: 1.0\n'
+
+
+def test_the_leaders_centroid_term_is_tunable_in_a_free_running_flight(live):
+    tuned = ros2('param', 'set', '/leader', 'gains.centroid_k', '0.8', env=live)
+    assert tuned.returncode == 0 and tuned.stdout == 'Set parameter successful\n', tuned.stderr
+    assert ros2('param', 'get', '/leader', 'gains.centroid_k', env=live).stdout == 'Double value is: 0.8\n'
+    leader_log = Path(live['FORMATION_TEST_RUN_DIR']) / 'logs' / 'leader.log'
+    wait_for(lambda: 'gains_changed: gains.centroid_k = 0.8 from tick' in leader_log.read_text(), 30,
+             'the gains_changed event')
+    bad = ros2('param', 'set', '/leader', 'gains.centroid_saturation', '-1.0', env=live)
+    assert bad.returncode == 1 and bad.stderr.startswith('Setting parameter failed')

@@ -46,7 +46,7 @@ def _call_reference(env, reference: str, duration: float, start: float) -> str:
 def _start(reply: str) -> float:
     """The start time [s] the leader's reply reports: the one asked for, or its next tick
     when the request came later than that."""
-    return float(reply.split('start=')[1].split(')')[0].split(',')[0])
+    return float(reply.split('response:')[1].split('start=')[1].split(')')[0].split(',')[0])
 
 
 def test_circle_tracking_distributed_with_mid_flight_shape_and_reference_changes(tmp_path):

@@ -11,8 +11,10 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/ConsensusState.msg"
   "msg/Event.msg"
   "msg/FormationChange.msg"
+  "msg/GainsChange.msg"
   "msg/VehicleStates.msg"
   "srv/SetFormation.srv"
+  "srv/SetGains.srv"
   "srv/SetReference.srv"
   DEPENDENCIES std_msgs geometry_msgs
 )

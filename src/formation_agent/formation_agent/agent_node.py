@@ -3,8 +3,9 @@ controller, a thin shell around :class:`formation_core.controller.FormationContr
 
 Hears its vehicle's ``odom`` and ``status``, the ``/<j>/consensus`` of each graph
 in-neighbour j (nothing else with another vehicle's data), ``centroid_input`` (the leader
-agent only) and ``/formation/shape``; publishes ``cmd`` (geometry_msgs/WrenchStamped), its
-``consensus`` (formation_interfaces/ConsensusState), events and ``/formation/health``.
+agent only), ``/formation/shape`` and ``/formation/gains``; publishes ``cmd``
+(geometry_msgs/WrenchStamped), its ``consensus`` (formation_interfaces/ConsensusState),
+events and ``/formation/health``.
 
 Lockstep: tick k is computed once its odometry, every awaited neighbour's sample of k-1 and
 (leader agent) the leader's message of k-2 are in, in any order (formation_core.timing); a
@@ -15,7 +16,6 @@ Free-running: each odometry is answered at once with the newest samples at hand.
 from __future__ import annotations
 
 import time
-from dataclasses import replace
 from functools import partial
 
 import numpy as np
@@ -29,13 +29,13 @@ from rclpy.parameter import Parameter
 from rclpy.publisher import Publisher
 
 from formation_core.controller import FormationController, LeaderInput, Sample
-from formation_core.errors import ConfigError
 from formation_core.events import agent_node, edge_event
 from formation_core.fleet import Status
 from formation_core.formation import FormationError, ShapeChange
 from formation_core.safety import FIRST_CONTACT
 from formation_core.timing import LEADER_LAG, Timing
-from formation_interfaces.msg import CentroidInput, ConsensusState, FormationChange
+from formation_core.tuning import AGENT_GAINS, GainSchedule
+from formation_interfaces.msg import CentroidInput, ConsensusState, FormationChange, GainsChange
 from formation_ros import conversions as C
 from formation_ros import params as P
 from formation_ros import qos, topics
@@ -66,7 +66,8 @@ class AgentNode(Node):
         self.status, self.status_tick, self.status_known = Status.FLYING, 0, False
         self.next_tick, self.joined, self.last_sent = 0, False, -1
         self.computed_at = 0.0
-        self.shape_sequence = 0
+        self.shape_sequence = self.gains_sequence = 0
+        self.tuning = GainSchedule(self.timing.control_dt)
         self.ages = AgeWindow(self.timing.control_dt)
 
         self.consensus_pub = qos.publisher(self, ConsensusState, topics.CONSENSUS, qos.STREAM)
@@ -84,6 +85,7 @@ class AgentNode(Node):
             inputs.append(qos.subscription(self, CentroidInput, topics.CENTROID_INPUT, self.on_centroid,
                                            qos.STREAM_IN))
         qos.subscription(self, FormationChange, topics.SHAPE, self.on_shape, qos.EVENTS)
+        qos.subscription(self, GainsChange, topics.GAINS, self.on_gains, qos.EVENTS)
         self.readiness = WhenMatched(self, inputs, self.open_commands,
                                      outputs=[(self.consensus_pub, P.names(p, 'listeners'))])
         self.add_on_set_parameters_callback(self.on_set_parameters)
@@ -139,23 +141,19 @@ class AgentNode(Node):
             self.send(Sample(tick, (0.0, 0.0), (0.0, 0.0), 0.0, 0.0, (0.0, 0.0), flying=False))
 
     def on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
-        """Live tuning (``ros2 param set``) of the gains in P.LIVE_GAINS: checked by
-        ControlGains itself, used from the next tick, reported as a ``gains_changed`` event."""
-        changes = {P.LIVE_GAINS[p.name]: p.value for p in params if p.name in P.LIVE_GAINS}
-        if not changes:
-            return SetParametersResult(successful=True)
-        if self.lockstep:
-            return SetParametersResult(successful=False, reason=(
-                'a lockstep run is deterministic and equals formation simulate: tune a '
-                'free-running flight (formation fly --realtime)'))
-        try:
-            gains = replace(self.controller.config.gains, **changes)
-        except ConfigError as exc:
-            return SetParametersResult(successful=False, reason=str(exc))
-        self.controller.retune(gains)
-        self.reporter.emit_now('INFO', 'gains_changed', self.name, ', '.join(
-            f'gains.{k} = {v:g}' for k, v in changes.items()) + f' from tick {self.next_tick}')
-        return SetParametersResult(successful=True)
+        """Live tuning (``ros2 param set``) of its own loops (P.LIVE_GAINS), free-running only:
+        checked as the scenario checker checks them, applied from the next tick; a lockstep
+        flight takes changes with a start time (the leader's ~/set_gains)."""
+        result, change = P.live_tuning(params, P.LIVE_GAINS, self.lockstep, self.timing.time(self.next_tick))
+        if change is not None:
+            self.tuning.add(change)
+        return result
+
+    def on_gains(self, msg: GainsChange) -> None:
+        """A gain change announced by the leader node, applied from its start tick."""
+        if msg.sequence > self.gains_sequence:  # else a transient-local replay
+            self.gains_sequence = msg.sequence
+            self.tuning.add(C.gain_change(msg))
 
     def on_shape(self, msg: FormationChange) -> None:
         """Follow a shape change: its own new offset from ``msg.start``."""
@@ -227,6 +225,10 @@ class AgentNode(Node):
         """Publish the command of ``tick`` from the state (13,), then this agent's sample."""
         self.readiness.begun()  # odometry came: the run is under way (a restarted agent)
         assert self.cmd_pub is not None
+        for change in self.tuning.due(tick):
+            self.controller.retune(change.applied(self.controller.config.gains, AGENT_GAINS))
+            self.reporter.emit_now('INFO', 'gains_changed', self.name,
+                                   f'{change.describe()} from tick {tick}')
         out = self.controller.command(tick, state.reshape(1, -1), leader)
         # the command first: the simulator waits for it (a vehicle in failsafe is not in
         # the formation, but its commands go on: hearing them is how a lost agent rejoins)

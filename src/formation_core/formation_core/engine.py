@@ -17,12 +17,14 @@ order of a tick, the order in which the lockstep nodes compute it:
 Faults are inputs, as they happen to a flight: ``losses`` gives the tick at which the
 simulator declared an agent lost (its vehicle flies the failsafe from then), and
 ``silent_from`` the first tick for which that agent sent no sample (default: its loss
-tick, the agent died before computing it). Crashes follow from the physics.
+tick, the agent died before computing it). Crashes follow from the physics. So are gain
+changes: ``gain_changes`` (formation_core.tuning) apply from their first tick, before that
+tick's commands and centroid message, as the nodes apply ``/formation/gains``.
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -35,6 +37,7 @@ from formation_core.formation import OffsetSchedule
 from formation_core.leader import CentroidObserver, CentroidOutput, observer_for
 from formation_core.scenario import Scenario, plant_config
 from formation_core.timing import LEADER_LAG
+from formation_core.tuning import AGENT_GAINS, GainChange, GainSchedule
 
 
 @dataclass(frozen=True)
@@ -96,8 +99,12 @@ class Engine:
 
     def __init__(self, scenario: Scenario, shape: OffsetSchedule | None = None,
                  losses: dict[str, int] | None = None, silent_from: dict[str, int] | None = None,
-                 failsafe: FailsafeConfig = FailsafeConfig()) -> None:
+                 failsafe: FailsafeConfig = FailsafeConfig(),
+                 gain_changes: Sequence[GainChange] = ()) -> None:
         self.scenario = scenario
+        self.tuning = GainSchedule(scenario.timing.control_dt)
+        for change in gain_changes:
+            self.tuning.add(change)
         never = np.iinfo(np.int64).max
         self.losses = dict(losses or {})
         self.loss_tick = np.full(scenario.n_agents, never, dtype=np.int64)
@@ -135,6 +142,10 @@ class Engine:
             computing = alive & ((fleet.status == Status.FLYING) | (fleet.status == Status.FAILSAFE))
             for name in controller.awaited(k):
                 controller.silence(name)
+            for change in self.tuning.due(k):  # as every agent and the leader node apply it
+                controller.retune(change.applied(controller.config.gains, AGENT_GAINS))
+                if observer is not None:
+                    observer.retune(*change.centroid(observer.k, observer.saturation))
             leader_input = None
             applied = messages.pop(k - LEADER_LAG, None)
             if applied is not None and leader_row is not None:

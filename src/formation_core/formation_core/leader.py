@@ -73,6 +73,10 @@ class CentroidObserver:
         self._queued: list[deque[Sample]] = [deque() for _ in agents]
         """samples not used yet: the message of tick k takes the newest of tick <= k"""
 
+    def retune(self, k: float, saturation: float) -> None:
+        """Use k [1/s] and the saturation bound [m/s³] of (77) from the next output on."""
+        self.k, self.saturation = k, saturation
+
     def deliver(self, agent: str, sample: Sample) -> None:
         """Take an agent's sample (older or repeated ticks are ignored); ValueError for an agent not in the
         formation."""

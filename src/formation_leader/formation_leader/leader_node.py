@@ -16,7 +16,11 @@ to that tick.
 
 Mid-flight changes (services, refused with a reason when invalid; the flight goes on):
 ``~/set_reference`` blends to a new reference, ``~/set_formation`` announces a new shape
-on ``/formation/shape`` that every agent blends to from a common start time.
+on ``/formation/shape`` that every agent blends to from a common start time, and
+``~/set_gains`` announces new gains on ``/formation/gains`` that every agent and this node
+apply from a common start tick (formation_core.tuning; deterministic, so also in
+lockstep). Free-running, ``ros2 param set`` of ``gains.centroid_k`` / ``_saturation``
+applies from the next tick.
 """
 
 from __future__ import annotations
@@ -24,35 +28,32 @@ from __future__ import annotations
 import time
 from functools import partial
 
-import numpy as np
-import yaml
 from geometry_msgs.msg import PoseStamped
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.publisher import Publisher
 
 from formation_core.events import LEADER, agent_event, agent_node
-from formation_core.formation import FormationError, OffsetSchedule, ShapeChange
-from formation_core.leader import CentroidObserver, members
-from formation_core.reference import BlendedReference
+from formation_core.requests import (
+    ANNOUNCE_LEAD,
+    RequestRefused,
+    formation_request,
+    gains_request,
+    reference_request,
+)
 from formation_core.safety import FIRST_CONTACT
-from formation_core.scenario import ScenarioError, parse_formation, parse_reference
 from formation_core.timing import Timing
-from formation_core.tracking import Tracking
-from formation_interfaces.msg import CentroidInput, ConsensusState, FormationChange
-from formation_interfaces.srv import SetFormation, SetReference
+from formation_core.tuning import GainSchedule
+from formation_interfaces.msg import CentroidInput, ConsensusState, FormationChange, GainsChange
+from formation_interfaces.srv import SetFormation, SetGains, SetReference
 from formation_ros import conversions as C
 from formation_ros import params as P
 from formation_ros import qos, topics
 from formation_ros.readiness import WhenMatched
 from formation_ros.reporting import Reporter
 from formation_ros.spin import run
-
-FORMATION_LEAD = 0.5
-"""[s] of simulation time between accepting a shape change and its start, so that every
-agent holds the announcement before the first tick that uses it"""
-MAX_TRANSITION = 600.0
-"""[s] longest transition a request may ask for"""
 
 
 class LeaderNode(Node):
@@ -61,26 +62,9 @@ class LeaderNode(Node):
     def __init__(self) -> None:
         super().__init__('leader')
         p = P.declare(self, P.LEADER)
-        self.agents = P.names(p, 'agents')
-        if not self.agents:
-            raise ValueError('parameter agents: empty')
-        self.leader_agent = p['leader_agent'] or self.agents[0]
-        if self.leader_agent not in self.agents:
-            raise ValueError(f'parameter leader_agent: {self.leader_agent!r} is not one of the agents')
-        if len(p['offsets']) != 2 * len(self.agents):
-            raise ValueError(f'parameter offsets: needs 2 values per agent ({2 * len(self.agents)}), '
-                             f'got {len(p["offsets"])}')
-        self.mode = P.checked(lambda: Tracking(p['tracking.mode']), 'tracking.').mode
-        try:
-            reference = parse_reference(yaml.safe_load(p['reference']), 'parameter reference')
-        except (ScenarioError, yaml.YAMLError) as exc:
-            raise ValueError(str(exc)) from None
+        self.agents, self.leader_agent, self.observer, self.shape = P.leader_from(p)
+        self.mode = self.observer.mode
         self.timing = Timing(1.0, p['control_rate'])
-        self.observer = CentroidObserver(members(self.agents, self.leader_agent, self.mode), self.mode,
-                                         p['gains.lambda'], p['gains.centroid_k'],
-                                         p['gains.centroid_saturation'], reference,
-                                         self.timing.control_dt, p['silence_timeout'])
-        self.shape = OffsetSchedule(np.reshape(p['offsets'], (len(self.agents), 2)))
         self.lockstep: bool = p['lockstep']
         self.wait = p['silence_timeout']
         self.next_tick, self.newest_heard = 0, -1
@@ -95,6 +79,8 @@ class LeaderNode(Node):
         self.reference_pub: Publisher | None = None  # once the leader agent hears centroid_pub
         self.offered: WhenMatched | None = None
         self.shape_pub = qos.publisher(self, FormationChange, topics.SHAPE, qos.EVENTS)
+        self.gains_pub = qos.publisher(self, GainsChange, topics.GAINS, qos.EVENTS)
+        self.tuning, self.gain_changes = GainSchedule(self.timing.control_dt), 0
         self.reporter = Reporter(self, self.timing.control_period_ns, tick=lambda: self.next_tick)
         inputs = [qos.subscription(self, ConsensusState, topics.vehicle_topic(agent, topics.CONSENSUS),
                                    partial(self.on_sample, agent), qos.STREAM_IN, raw=True)
@@ -102,9 +88,16 @@ class LeaderNode(Node):
         self.readiness = WhenMatched(self, inputs, self.open_centroid_input)
         self.create_service(SetReference, '~/set_reference', self.on_set_reference)
         self.create_service(SetFormation, '~/set_formation', self.on_set_formation)
+        self.create_service(SetGains, '~/set_gains', self.on_set_gains)
+        self.add_on_set_parameters_callback(self.on_set_parameters)
         if self.lockstep and self.wait > 0.0:
             self.create_timer(min(0.05, self.wait / 4), self.check_silent,
                               clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    @property
+    def stamp_now(self) -> int:
+        """Stamp [ns] of :attr:`now`."""
+        return self.timing.stamp(max(self.next_tick - 1, 0))
 
     @property
     def now(self) -> float:
@@ -157,6 +150,8 @@ class LeaderNode(Node):
 
     def publish(self, tick: int) -> None:
         """Publish the centroid input of ``tick`` and the membership events it brings."""
+        for change in self.tuning.due(tick):
+            self.observer.retune(*change.centroid(self.observer.k, self.observer.saturation))
         out, changes = self.observer.output(tick)
         for agent, member, why in changes:
             self.reporter.emit(agent_event(tick, LEADER, agent, member, why))
@@ -174,63 +169,71 @@ class LeaderNode(Node):
         self.centroid_pub.publish(C.centroid_message(self.mode, out, ns))
         self.reference_pub.publish(C.reference_pose(out.reference[0], ns))
 
-    # -- mid-flight changes --------------------------------------------------------------------
+    # -- mid-flight changes (checked by formation_core.requests) ------------------------------
     def on_set_reference(self, request: SetReference.Request,
                          response: SetReference.Response) -> SetReference.Response:
         """Service set_reference: blend into a new reference from its start (at the earliest the next
         tick), or refuse it."""
-        reference = self.observer.reference
+        start = max(request.start, self.timing.time(self.next_tick))  # the first tick not answered
         try:
-            new = parse_reference(yaml.safe_load(request.reference), 'request')
-            duration = _duration(request.blend_duration, 'blend_duration')
-            altitude = reference.sample(self.now)[0, 2]
-            if abs(new.sample(self.now)[0, 2] - altitude) > 1e-9:
-                raise ValueError(f'reference.altitude: must stay {altitude:g} m (the agents hold '
-                                 'their altitude set-point for the whole run)')
-        except (ScenarioError, ValueError, yaml.YAMLError) as exc:
+            blend = reference_request(self.observer.reference, request.reference, request.blend_duration,
+                                      start, self.now)
+        except RequestRefused as exc:
             return self.refuse(response, 'reference_refused', str(exc))
-        # no earlier than the first tick this node has not answered yet
-        start = max(request.start, self.timing.time(self.next_tick))
-        self.observer.reference = BlendedReference(reference, new, start, duration)
+        self.observer.reference = blend
         response.accepted, response.start = True, start
         self.reporter.emit_now('INFO', 'reference_changed', '', f'new reference from t = {start:g} s '
-                               f'over {duration:g} s: {request.reference.strip()}')
+                               f'over {blend.duration:g} s: {request.reference.strip()}')
         return response
 
     def on_set_formation(self, request: SetFormation.Request,
                          response: SetFormation.Response) -> SetFormation.Response:
         """Service set_formation: schedule a shape change (never before the next ticks), or refuse it
         saying why."""
-        start = max(request.start, self.now + FORMATION_LEAD)
+        start = max(request.start, self.now + ANNOUNCE_LEAD)
         try:
-            offsets = parse_formation(yaml.safe_load(request.formation), tuple(self.agents), 'request')
-            duration = _duration(request.duration, 'duration')
-            self.shape = self.shape.then(ShapeChange(start, duration, offsets))
-        except (ScenarioError, FormationError, ValueError, yaml.YAMLError) as exc:
+            self.shape, change = formation_request(self.shape, request.formation, request.duration, start,
+                                                   tuple(self.agents))
+        except RequestRefused as exc:
             return self.refuse(response, 'formation_refused', str(exc))
         self.changes += 1
-        msg = FormationChange(sequence=self.changes, agents=list(self.agents),
-                              offsets=[float(v) for v in offsets.ravel()], start=start,
-                              duration=duration)
-        msg.header.stamp = C.stamp(int(round(self.now * 1e9)))
-        msg.header.frame_id = 'world'
-        self.shape_pub.publish(msg)
+        self.shape_pub.publish(C.formation_message(self.changes, self.agents, change, self.stamp_now))
         response.accepted, response.start = True, start
         self.reporter.emit_now('INFO', 'formation_changed', '', f'shape change {self.changes} from '
-                               f't = {start:g} s over {duration:g} s')
+                               f't = {start:g} s over {change.duration:g} s')
         return response
+
+    def on_set_gains(self, request: SetGains.Request, response: SetGains.Response) -> SetGains.Response:
+        """Service set_gains: announce new gains for every agent and this node from a common
+        start (never before the agents can hear of it), or refuse them saying why."""
+        try:
+            change = gains_request(request.gains, max(request.start, self.now + ANNOUNCE_LEAD))
+        except RequestRefused as exc:
+            return self.refuse(response, 'gains_refused', str(exc))
+        self.tuning.add(change)
+        self.gain_changes += 1
+        self.gains_pub.publish(C.gains_message(self.gain_changes, change, self.stamp_now))
+        response.accepted, response.start = True, change.start
+        self.reporter.emit_now('INFO', 'gains_changed', '', f'gain change {self.gain_changes}: '
+                               f'{change.describe()} from t = {change.start:g} s')
+        return response
+
+    def on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        """Live tuning (``ros2 param set``) of the centroid term's k and saturation, free-running
+        only (applied from the next tick); lockstep takes a change with a start: ~/set_gains."""
+        result, change = P.live_tuning(params, P.LEADER_LIVE_GAINS, self.lockstep,
+                                       self.timing.time(self.next_tick))
+        if change is not None:
+            self.tuning.add(change)
+            self.reporter.emit_now('INFO', 'gains_changed', '',
+                                   f'{change.describe()} from tick {self.next_tick}')
+        return result
 
     def refuse(self, response, kind: str, reason: str):
         """Refuse a service request with ``reason``, logged as event ``kind``."""
         response.accepted, response.reason = False, reason
         self.reporter.emit_now('WARN', kind, '', reason)
         return response
-
-
-def _duration(value: float, name: str) -> float:
-    if not (0.0 < value <= MAX_TRANSITION):
-        raise ValueError(f'{name}: must be in (0, {MAX_TRANSITION:g}] s (got {value:g})')
-    return float(value)
 
 
 def main(args: list[str] | None = None) -> None:

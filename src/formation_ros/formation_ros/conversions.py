@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import struct
 from array import array
+from collections.abc import Sequence
 
 import numpy as np
 from builtin_interfaces.msg import Time
@@ -25,10 +26,19 @@ from formation_core.conventions import WORLD_FRAME, body_frame
 from formation_core.dynamics import ANGULAR_VELOCITY, POSITION, QUATERNION, STATE_SIZE, VELOCITY
 from formation_core.events import Event as CoreEvent
 from formation_core.fleet import Status
+from formation_core.formation import ShapeChange
 from formation_core.leader import CentroidOutput
 from formation_core.rotation import body_to_world_row, world_to_body
 from formation_core.timing import NS_PER_S
-from formation_interfaces.msg import CentroidInput, ConsensusState, Event, VehicleStates
+from formation_core.tuning import GainChange
+from formation_interfaces.msg import (
+    CentroidInput,
+    ConsensusState,
+    Event,
+    FormationChange,
+    GainsChange,
+    VehicleStates,
+)
 from formation_ros import layouts as L
 from tf2_msgs.msg import TFMessage
 
@@ -225,6 +235,30 @@ def leader_input(msg: CentroidInput) -> LeaderInput:
     """The core's LeaderInput of a CentroidInput message: u_CM [m/s^3], the reference's w and its rate."""
     return LeaderInput(np.array((msg.u_x, msg.u_y)), np.array((msg.w_reference_x, msg.w_reference_y)),
                        np.array((msg.w_reference_rate_x, msg.w_reference_rate_y)))
+
+
+def formation_message(sequence: int, agents: Sequence[str], change: ShapeChange, ns: int) -> FormationChange:
+    """The announcement of an accepted shape change (stamped when it was accepted, ns)."""
+    msg = FormationChange(sequence=sequence, agents=list(agents),
+                          offsets=[float(v) for v in change.offsets.ravel()], start=change.start,
+                          duration=change.duration)
+    msg.header.stamp = stamp(ns)
+    msg.header.frame_id = WORLD_FRAME
+    return msg
+
+
+def gains_message(sequence: int, change: GainChange, ns: int) -> GainsChange:
+    """The announcement of an accepted gain change (stamped when it was accepted, ns)."""
+    msg = GainsChange(sequence=sequence, start=change.start, names=[k for k, _ in change.values],
+                      values=[float(v) for _, v in change.values])
+    msg.header.stamp = stamp(ns)
+    msg.header.frame_id = WORLD_FRAME
+    return msg
+
+
+def gain_change(msg: GainsChange) -> GainChange:
+    """The core's GainChange of an announcement."""
+    return GainChange(msg.start, tuple(zip(msg.names, (float(v) for v in msg.values), strict=True)))
 
 
 def reference_pose(position: np.ndarray, ns: int) -> PoseStamped:

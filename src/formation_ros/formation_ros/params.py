@@ -21,8 +21,15 @@ from typing import Any, TypeVar
 
 import numpy as np
 import yaml
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    ParameterType,
+    SetParametersResult,
+)
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 
 from formation_core.control import ControlGains
 from formation_core.controller import ControllerConfig, Edge, controller_config
@@ -34,12 +41,13 @@ from formation_core.events import agent_node
 from formation_core.failsafe import FailsafeConfig
 from formation_core.fleet import PlantConfig
 from formation_core.formation import OffsetSchedule
-from formation_core.leader import members
+from formation_core.leader import CentroidObserver, members
 from formation_core.links import LinkConfig
 from formation_core.safety import SafetyConfig
-from formation_core.scenario import LoggingConfig, Scenario
+from formation_core.scenario import LoggingConfig, Scenario, ScenarioError, parse_gain_change, parse_reference
 from formation_core.timing import Timing
 from formation_core.tracking import Tracking
+from formation_core.tuning import LOCKSTEP_TUNING, GainChange
 
 BIG = 1e9
 MARKER_PERIOD_TICKS = 10
@@ -196,8 +204,9 @@ LEADER = (CONTROL_RATE, LOCKSTEP, SILENCE) + (
     Spec('offsets', [0.0], 'formation offsets d_i of every agent, 2 values each [m] (shape changes '
                            'are checked against them)'),
     Spec('gains.lambda', 1.0, 'lambda of (30)-(47) [1/s]', 1e-6, BIG),
-    Spec('gains.centroid_k', 0.5, 'k of (77) [1/s]', 0.0, BIG),
-    Spec('gains.centroid_saturation', 1.0, 'bound of sat() in (77) [m/s^3]', 0.0, BIG),
+    Spec('gains.centroid_k', 0.5, 'k of (77) [1/s]; tunable in flight', 0.0, BIG, tunable=True),
+    Spec('gains.centroid_saturation', 1.0, 'bound of sat() in (77) [m/s^3]; tunable in flight', 0.0, BIG,
+         tunable=True),
     TRACKING_MODE,
     Spec('reference', '{type: hover, position: [0.0, 0.0], altitude: 1.0}',
          'centroid reference as a scenario-file mapping (YAML): hover, circle, waypoints, lissajous'),
@@ -341,6 +350,28 @@ def agent_from(values: dict[str, Any], name: str) -> ControllerConfig:
         seed=values['seed'])
 
 
+def leader_from(values: dict[str, Any]) -> tuple[tuple[str, ...], str, CentroidObserver, OffsetSchedule]:
+    """The leader node's agents, leader agent, centroid observer and shape from its parameters."""
+    agents = names(values, 'agents')
+    if not agents:
+        raise ValueError('parameter agents: empty')
+    leader = values['leader_agent'] or agents[0]
+    if leader not in agents:
+        raise ValueError(f'parameter leader_agent: {leader!r} is not one of the agents')
+    if len(values['offsets']) != 2 * len(agents):
+        raise ValueError(f'parameter offsets: needs 2 values per agent ({2 * len(agents)}), '
+                         f'got {len(values["offsets"])}')
+    mode = checked(lambda: Tracking(values['tracking.mode']), 'tracking.').mode
+    try:
+        reference = parse_reference(yaml.safe_load(values['reference']), 'parameter reference')
+    except (ScenarioError, yaml.YAMLError) as exc:
+        raise ValueError(str(exc)) from None
+    observer = CentroidObserver(members(agents, leader, mode), mode, values['gains.lambda'],
+                                values['gains.centroid_k'], values['gains.centroid_saturation'], reference,
+                                Timing(1.0, values['control_rate']).control_dt, values['silence_timeout'])
+    return agents, leader, observer, OffsetSchedule(np.reshape(values['offsets'], (len(agents), 2)))
+
+
 def _links(values: dict[str, Any], k: int) -> list[LinkConfig]:
     """Each neighbour's link impairment from the ``links.*`` parameters."""
     keys = ('delay', 'jitter', 'drop', 'range')
@@ -473,8 +504,38 @@ class _PlainDumper(yaml.SafeDumper):
         return True
 
 
-LIVE_GAINS = {'gains.altitude_a1': 'altitude_a1', 'gains.altitude_a2': 'altitude_a2',
+LIVE_GAINS = {'gains.altitude_a1': 'altitude.a1', 'gains.altitude_a2': 'altitude.a2',
               'gains.yaw_damping': 'yaw_damping'}
-"""An agent's parameters that retune its running controller -> the ControlGains field. Only
-the agent's own loops: λ defines the consensus variable its neighbours share, so it is
-read-only (changing it on one agent would change what its samples mean)."""
+"""An agent's parameters that retune its running controller -> their key under a scenario's
+``gains``. Only the agent's own loops: λ defines the consensus variable its neighbours
+share, so it is read-only (changing it on one agent would change what its samples mean)."""
+LEADER_LIVE_GAINS = {'gains.centroid_k': 'centroid.k', 'gains.centroid_saturation': 'centroid.saturation'}
+"""The leader node's parameters that retune its centroid term (77) -> their key under ``gains``."""
+
+
+def live_tuning(params: list[Parameter], live: dict[str, str], lockstep: bool,
+                start: float) -> tuple[SetParametersResult, GainChange | None]:
+    """The answer to a ``ros2 param set`` that may name gains of ``live``, and the change from
+    ``start`` [s] to schedule (None when it names none, or is refused: in lockstep, saying
+    what to do instead; or as the scenario checker words the problem)."""
+    if lockstep and any(p.name in live for p in params):
+        return SetParametersResult(successful=False, reason=LOCKSTEP_TUNING), None
+    try:
+        return SetParametersResult(successful=True), live_change(params, live, start)
+    except ScenarioError as exc:
+        return SetParametersResult(successful=False, reason=str(exc)), None
+
+
+def live_change(params: list[Parameter], live: dict[str, str], start: float) -> GainChange | None:
+    """The gain change from ``start`` [s] that a ``ros2 param set`` asks for (None if it names
+    none of ``live``), checked as the scenario checker checks ``gains`` (ScenarioError)."""
+    tree: dict[str, Any] = {}
+    for p in params:
+        if p.name in live:
+            head, _, tail = live[p.name].partition('.')
+            if tail:
+                tree.setdefault(head, {})[tail] = p.value
+            else:
+                tree[head] = p.value
+    return GainChange(start, tuple(parse_gain_change(tree, 'parameters').items())) if tree else None
+

@@ -13,6 +13,8 @@ STATES = '/formation/states'
 the analysis and the views (no agent listens to it)"""
 SHAPE = '/formation/shape'
 """formation_interfaces/FormationChange: shape changes accepted by the leader node"""
+GAINS = '/formation/gains'
+"""formation_interfaces/GainsChange: gain changes accepted by the leader node (~/set_gains)"""
 
 ODOM = 'odom'
 """nav_msgs/Odometry: the vehicle's own state as its estimator gives it (simulator -> agent)"""

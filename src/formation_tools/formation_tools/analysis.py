@@ -20,6 +20,7 @@ from formation_core.fleet import Status
 from formation_core.formation import OffsetSchedule, ShapeChange, formation_error_stats
 from formation_core.rotation import quat_to_euler
 from formation_core.scenario import Scenario, ScenarioError, parse_scenario
+from formation_core.tuning import GainChange
 from formation_log.reader import (
     ODOMETRY_TYPE,
     POSE_TYPE,
@@ -33,6 +34,7 @@ from formation_log.reader import (
     summarize,
 )
 from formation_ros.layouts import WRENCH_THRUST, WRENCH_TORQUE
+from formation_ros.topics import GAINS
 
 SETTLE_THRESHOLDS = (0.05, 0.01)
 """[m] formation-error levels whose settling times are reported"""
@@ -225,6 +227,15 @@ def shape_schedule(path: Path, scenario: Scenario, messages: dict[str, list] | N
             order[index[agent]] = offsets[row]
         shape = shape.then(ShapeChange(msg.start, msg.duration, order))
     return shape
+
+
+def gain_changes(path: Path, messages: dict[str, list] | None = None) -> list[GainChange]:
+    """Every gain change logged on /formation/gains (the leader's ~/set_gains), in order: what
+    the engine needs to replay a tuned lockstep flight."""
+    if messages is None:
+        messages = deserialize_all(path, [GAINS])
+    return [GainChange(msg.start, tuple(zip(msg.names, (float(v) for v in msg.values), strict=True)))
+            for _, msg in messages.get(GAINS, [])]
 
 
 def settling_time(times: np.ndarray, error: np.ndarray, level: float) -> float | None:

@@ -9,9 +9,9 @@ problems), ``graph`` (agents, leader, graph schedule), ``sections`` (the other s
 ``reference`` (the centroid trajectory).
 """
 
-from formation_core.scenario.load import load_scenario, parse_formation, parse_scenario
+from formation_core.scenario.load import load_scenario, parse_formation, parse_gain_change, parse_scenario
 from formation_core.scenario.model import LoggingConfig, Scenario, ScenarioError, plant_config
 from formation_core.scenario.reference import parse_reference
 
 __all__ = ['LoggingConfig', 'Scenario', 'ScenarioError', 'load_scenario', 'parse_formation',
-           'parse_reference', 'parse_scenario', 'plant_config']
+           'parse_gain_change', 'parse_reference', 'parse_scenario', 'plant_config']

@@ -17,6 +17,7 @@ from formation_core.scenario.reference import read_reference
 from formation_core.scenario.sections import (
     read_disturbances,
     read_formation,
+    read_gain_change,
     read_gains,
     read_initial,
     read_links,
@@ -102,6 +103,16 @@ def parse_scenario(text: str, source: str = '<scenario>', default_name: str = 's
                     initial=initial, reference=reference, timing=timing, logging=logging,
                     tracking=tracking, topology=topology if topology.switching else None,
                     links=links, disturbances=disturbances, safety=safety, source_text=text)
+
+
+def parse_gain_change(node: Any, source: str = '<gains>') -> dict[str, float]:
+    """ControlGains field -> new value of a mapping as under a scenario's ``gains`` key (only
+    the gains a flight may change: ``sections.LIVE_GAIN_PATHS``)."""
+    check = Checker()
+    change = read_gain_change(check, node)
+    if check.problems:
+        raise ScenarioError(source, check.problems)
+    return change
 
 
 def parse_formation(node: Any, agents: tuple[str, ...], source: str = '<formation>') -> np.ndarray:

@@ -145,6 +145,42 @@ def read_gains(check: Checker, node: Any) -> ControlGains:
     return made or fallback
 
 
+LIVE_GAIN_PATHS = {'altitude.a1': 'altitude_a1', 'altitude.a2': 'altitude_a2',
+                   'yaw_damping': 'yaw_damping', 'centroid.k': 'centroid_k',
+                   'centroid.saturation': 'centroid_saturation'}
+"""the gains a flight may change (key path under ``gains`` -> ControlGains field): each
+agent's own loops and the leader node's centroid term"""
+FIXED_IN_FLIGHT = {'lambda': 'λ defines the consensus variable every agent shares: it is fixed '
+                             'for the flight',
+                   'disturbance_observer': 'the observer\'s state starts with the flight: it is '
+                                           'fixed for the flight'}
+
+
+def read_gain_change(check: Checker, node: Any, path: str = 'gains') -> dict[str, float]:
+    """A change of gains in flight, a mapping as under a scenario's ``gains`` with only the
+    keys of LIVE_GAIN_PATHS (checked as :func:`read_gains` checks them); ControlGains field ->
+    new value."""
+    gains = check.mapping(node, path, (), ('altitude', 'yaw_damping', 'centroid') + tuple(FIXED_IN_FLIGHT))
+    if gains is None:
+        return {}
+    for key, why in FIXED_IN_FLIGHT.items():
+        if key in gains:
+            check.fail(f'{path}.{key}', why)
+    out: dict[str, float] = {}
+    for key, keys in (('altitude', ('a1', 'a2')), ('centroid', ('k', 'saturation'))):
+        if key in gains:
+            group = check.mapping(gains[key], f'{path}.{key}', (), keys) or {}
+            for sub in keys:
+                if sub in group:
+                    out[LIVE_GAIN_PATHS[f'{key}.{sub}']] = check.number(group[sub], f'{path}.{key}.{sub}',
+                                                                        gt=0.0)
+    if 'yaw_damping' in gains:
+        out['yaw_damping'] = check.number(gains['yaw_damping'], f'{path}.yaw_damping', gt=0.0)
+    if not out and not check.problems:
+        check.fail(path, 'names no gain to change (' + ', '.join(LIVE_GAIN_PATHS) + ')')
+    return out
+
+
 def read_initial(check: Checker, node: Any, agents: tuple[str, ...]) -> tuple[InitialState, ...]:
     """``initial``: every agent's state at t = 0."""
     table = check.mapping(node, 'initial', agents)

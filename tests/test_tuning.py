@@ -1,0 +1,116 @@
+"""Gains changed in flight: checked as the scenario checker checks them, applied from a
+common tick by every agent, the leader node and the engine, refused in lockstep without
+a start time."""
+
+from __future__ import annotations
+
+import subprocess
+
+import numpy as np
+import pytest
+import yaml
+from ros_helpers import fresh_domain, ros_env, short_scenario, terminate, wait_for_run_start
+
+from formation_core.engine import Engine
+from formation_core.scenario import ScenarioError, load_scenario, parse_gain_change
+from formation_core.tuning import GainChange, GainSchedule
+from formation_log.reader import deserialize_all
+from formation_tools.analysis import gain_changes, load_run
+
+TUNED = '{altitude: {a1: 0.3, a2: 0.5}, yaw_damping: 2.0, centroid: {k: 1.2, saturation: 0.5}}'
+TUNE_AT = 3.0
+"""[s] early enough that the change moves the vehicles (1 mm in the engine), late enough that
+the request lands before it at half real time"""
+
+
+@pytest.mark.parametrize('text, problem', [
+    ('{lambda: 2.0}', 'gains.lambda: λ defines the consensus variable'),
+    ('{disturbance_observer: 0.5}', 'gains.disturbance_observer: the observer'),
+    ('{altitude: {a1: -1}}', 'gains.altitude.a1: must be > 0 (got -1)'),
+    ('{centroid: {k: fast}}', "gains.centroid.k: must be a number (got 'fast')"),
+    ('{altitude: {a3: 1}}', 'gains.altitude.a3: unknown key'),
+    ('{}', 'gains: names no gain to change'),
+])
+def test_a_gain_change_is_checked_as_the_scenario_checker_checks_gains(text, problem):
+    with pytest.raises(ScenarioError, match=problem.replace('(', r'\(').replace(')', r'\)')):
+        parse_gain_change(yaml.safe_load(text))
+    assert parse_gain_change(yaml.safe_load(TUNED)) == {
+        'altitude_a1': 0.3, 'altitude_a2': 0.5, 'yaw_damping': 2.0, 'centroid_k': 1.2,
+        'centroid_saturation': 0.5}
+
+
+def test_the_schedule_hands_out_a_change_at_its_first_tick_and_once():
+    schedule = GainSchedule(0.01)
+    late, soon = GainChange(0.125, (('yaw_damping', 2.0),)), GainChange(0.1, (('centroid_k', 1.0),))
+    schedule.add(late)
+    schedule.add(soon)
+    assert late.first_tick(0.01) == 13 and soon.first_tick(0.01) == 10
+    assert schedule.due(9) == [] and schedule.due(10) == [soon] and schedule.due(12) == []
+    assert schedule.due(20) == [late] and schedule.due(30) == []
+
+
+def test_the_engine_applies_a_change_from_its_first_tick_and_not_before():
+    scenario = load_scenario(short_scenario_path())
+    change = GainChange(2.0, tuple(parse_gain_change(yaml.safe_load(TUNED)).items()))
+    plain = np.stack([r.states for r in Engine(scenario).run(400)])
+    tuned = np.stack([r.states for r in Engine(scenario, gain_changes=[change]).run(400)])
+    diff = np.abs(plain - tuned).max(axis=(1, 2))
+    assert diff[:201].max() == 0.0 and diff[202:].min() > 0.0
+
+
+def short_scenario_path():
+    from conftest import CONFIG
+    return CONFIG / 'paper_cyclic.yaml'
+
+
+def _start(reply: str) -> float:
+    """The start [s] in the leader's response (not the request ros2 service call echoes)."""
+    return float(reply.split('response:')[1].split('start=')[1].split(')')[0].split(',')[0])
+
+
+def _set_gains(env, gains: str, start: float) -> str:
+    out = subprocess.run(['ros2', 'service', 'call', '/leader/set_gains', 'formation_interfaces/srv/SetGains',
+                          f'{{gains: "{gains}", start: {start}}}'], env=env, capture_output=True,
+                         text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    return out.stdout
+
+
+def test_a_lockstep_flight_tuned_through_set_gains_equals_the_engine_given_the_same_change(tmp_path):
+    """~/set_gains with a start time is taken by every agent and the leader node at one tick,
+    logged, and the flight equals the engine replaying the logged change (and differs from
+    the untuned one). (The refusals, which need no run under way, are in the hand-start test
+    of test_distributed.py.)"""
+    scenario_path = short_scenario(tmp_path, 12.0)
+    domain = fresh_domain()
+    run_dir = tmp_path / 'fly'
+    orchestrator = subprocess.Popen(['formation', 'fly', str(scenario_path), '--out', str(run_dir),
+                                     '--domain', str(domain), '--rate', '0.5'],
+                                    stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                    start_new_session=True)
+    env = ros_env(domain)
+    try:
+        wait_for_run_start(run_dir)
+        accepted = _set_gains(env, TUNED, TUNE_AT)
+        assert 'accepted=True' in accepted, accepted
+        start = _start(accepted)
+        out, err = orchestrator.communicate(timeout=240)
+    finally:
+        terminate(orchestrator)
+    assert orchestrator.returncode == 0, out + err
+    scenario = load_scenario(scenario_path)
+    assert TUNE_AT <= start < scenario.timing.duration - 1.0
+
+    log = run_dir / 'run.mcap'
+    changes = gain_changes(log)
+    assert [(c.start, dict(c.values)) for c in changes] == [(start, parse_gain_change(yaml.safe_load(TUNED)))]
+    events = [m for _, m in deserialize_all(log, ['/formation/events'])['/formation/events']]
+    tick = changes[0].first_tick(scenario.timing.control_dt)
+    applied = sorted(m.agent for m in events if m.kind == 'gains_changed' and f'from tick {tick}' in m.detail)
+    assert applied == ['uav1', 'uav2', 'uav3'], [(m.agent, m.detail) for m in events]
+
+    run = load_run(log)
+    replayed = np.stack([r.states[:, :3] for r in Engine(scenario, gain_changes=changes).run()])
+    untuned = np.stack([r.states[:, :3] for r in Engine(scenario).run()])
+    assert np.abs(replayed - run.positions).max() <= 1e-6
+    assert np.abs(untuned - run.positions).max() > 1e-4
