@@ -19,8 +19,8 @@ from formation_tools.analysis import gain_changes, load_run
 
 TUNED = '{altitude: {a1: 0.3, a2: 0.5}, yaw_damping: 2.0, centroid: {k: 1.2, saturation: 0.5}}'
 TUNE_AT = 3.0
-"""[s] early enough that the change moves the vehicles (1 mm in the engine), late enough that
-the request lands before it at half real time"""
+"""[s] the start asked for: the request lands before it at half real time (else the leader
+takes the next start it can and says so; the test uses that)"""
 
 
 @pytest.mark.parametrize('text, problem', [
@@ -112,5 +112,8 @@ def test_a_lockstep_flight_tuned_through_set_gains_equals_the_engine_given_the_s
     run = load_run(log)
     replayed = np.stack([r.states[:, :3] for r in Engine(scenario, gain_changes=changes).run()])
     untuned = np.stack([r.states[:, :3] for r in Engine(scenario).run()])
-    assert np.abs(replayed - run.positions).max() <= 1e-6
-    assert np.abs(untuned - run.positions).max() > 1e-4
+    replay_error = np.abs(replayed - run.positions).max()
+    assert replay_error <= 1e-6
+    # the change took effect: without it the engine is farther off by an order of magnitude
+    # (whenever the request landed: 1 mm for a start at 3 s, 15 um at 6 s)
+    assert np.abs(untuned - run.positions).max() > 10 * max(replay_error, 1e-9)
