@@ -64,6 +64,33 @@ def test_the_wait_for_a_tick_starts_when_its_data_is_out_not_before_a_long_step(
     assert [e.agent for e in sim.watchdog(5.1)] == ['a', 'b']
 
 
+def test_a_lost_agent_catching_up_rejoins_only_once_it_answers_the_tick_under_way():
+    """A restarted agent first answers the old ticks replayed to it. Readmitted on the first
+    of those, it was awaited at once and declared lost again while it caught up (the
+    respawn fault test with a 0.3 s timeout, now and then)."""
+    sim = _sim()
+    sim.command(0, 0, HOVER, np.zeros(3))
+    sim.command(1, 0, HOVER, np.zeros(3))
+    sim.advance()
+    sim.published(0.0)
+    sim.command(0, 1, HOVER, np.zeros(3))             # b dies before answering tick 1
+    assert [e.agent for e in sim.watchdog(2.1)] == ['b']
+    for tick in range(1, 6):                          # a flies on alone, to tick 6
+        if tick > 1:
+            sim.command(0, tick, HOVER, np.zeros(3))
+        assert not [e for e in sim.advance().events if e.kind == 'agent_rejoined']
+        sim.published(2.1 + tick)
+    for old in range(0, 6):                           # b's replay: ticks 0..5, behind
+        sim.command(1, old, HOVER, np.zeros(3))
+    sim.command(0, 6, HOVER, np.zeros(3))
+    assert [e.kind for e in sim.advance().events] == [] and sim.fleet.status[1] == Status.FAILSAFE
+    sim.published(9.0)
+    sim.command(1, 7, HOVER, np.zeros(3))             # caught up: the tick under way
+    sim.command(0, 7, HOVER, np.zeros(3))
+    assert [(e.kind, e.agent) for e in sim.advance().events] == [('agent_rejoined', 'b')]
+    assert sim.fleet.status[1] == Status.FLYING
+
+
 def test_without_rejoin_a_lost_agents_commands_are_ignored_and_reported_once():
     sim = _sim(rejoin=False)
     sim.fleet.declare_lost(1)
