@@ -57,6 +57,21 @@ def test_failsafe_holds_in_place_then_lands_below():
     assert track[:, :, 2].min() > config.ground - 0.06
 
 
+@pytest.mark.parametrize('silent', [-1, 0, 1])
+def test_the_engine_takes_a_killed_agents_commands_until_its_loss_and_its_samples_until_its_silence(silent):
+    """Killed between publishing the command and the sample of tick L-1 (silent_from L-1, lost
+    at L), its command of L-1 still reached the simulator: the engine applies it and sends no
+    sample; killed after both, the same from tick L; one more sample out, sent at L."""
+    scenario = load_scenario(CONFIG / 'paper_cyclic.yaml')
+    loss = 500
+    records = {r.tick: r for r in Engine(scenario, losses={'uav3': loss},
+                                         silent_from={'uav3': loss + silent}).run(loss + 2)}
+    i = scenario.index('uav3')
+    for k in (loss - 2, loss - 1, loss, loss + 1):
+        assert records[k].commanded[i] == (k < max(loss, loss + silent)), k
+        assert records[k].sent[i] == (k < loss + silent), k
+
+
 @pytest.mark.parametrize('lost', ['uav3', 'uav1'])
 def test_losing_an_agent_leaves_the_rest_in_formation(lost):
     """On the cycle uav1 -> uav2 -> uav3 -> uav1, losing uav3 leaves the chain uav1 -> uav2;
@@ -130,7 +145,9 @@ def test_a_sigkilled_agent_is_declared_lost_and_the_lockstep_run_goes_on(tmp_pat
     # from the loss on the run is deterministic: the engine with the same faults gives it
     faults = engine_faults(log, run.scenario)
     assert faults['losses'] == {'uav3': loss_tick}
-    assert faults['silent_from']['uav3'] in (loss_tick, loss_tick + 1)
+    # the first tick without its sample: the loss tick, or the one before when the kill fell
+    # between its command and its sample (the agent publishes them in that order)
+    assert faults['silent_from']['uav3'] in (loss_tick - 1, loss_tick, loss_tick + 1)
     records = list(Engine(run.scenario, **faults).run())
     engine = np.stack([r.states[:, :3] for r in records])
     assert np.abs(engine - run.positions).max() <= 1e-6

@@ -17,7 +17,8 @@ order of a tick, the order in which the lockstep nodes compute it:
 Faults are inputs, as they happen to a flight: ``losses`` gives the tick at which the
 simulator declared an agent lost (its vehicle flies the failsafe from then), and
 ``silent_from`` the first tick for which that agent sent no sample (default: its loss
-tick, the agent died before computing it). Crashes follow from the physics. So are gain
+tick, the agent died before computing it; one tick earlier when it died between sending
+that tick's command and its sample). Crashes follow from the physics. So are gain
 changes: ``gain_changes`` (formation_core.tuning) apply from their first tick, before that
 tick's commands and centroid message, as the nodes apply ``/formation/gains``.
 """
@@ -139,7 +140,10 @@ class Engine:
                 events.append(sim_event(k, 'ERROR', 'agent_lost', sc.agents[i],
                                         f'no command for tick {k}; failsafe from tick {k}'))
             alive = k < self.silent_tick
-            computing = alive & ((fleet.status == Status.FLYING) | (fleet.status == Status.FAILSAFE))
+            # its commands reach the plant until it is lost, also when its last sample did not
+            # go out (killed between publishing the command and the sample: silent_from = loss - 1)
+            commanding = k < np.maximum(self.silent_tick, self.loss_tick)
+            computing = commanding & ((fleet.status == Status.FLYING) | (fleet.status == Status.FAILSAFE))
             for name in controller.awaited(k):
                 controller.silence(name)
             for change in self.tuning.due(k):  # as every agent and the leader node apply it
