@@ -3,6 +3,7 @@ range (32) on one host, and a user's own profile kept."""
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 from xml.etree import ElementTree
@@ -83,3 +84,27 @@ def test_the_profile_holds_what_the_flight_asks_for_and_nothing_else(tmp_path, m
                 == pytest.approx(heartbeat)
         ranges = [int(e.text) for e in root.iter(f'{{{ns["p"]}}}maxInitialPeersRange')]
         assert ranges == ([fastdds.peers_range(PEERS)] if participants == PEERS else [])
+
+
+def _unicast_addresses(xml: str) -> list[str]:
+    root = ElementTree.fromstring(xml)
+    return [a.text or '' for a in root.iter('{http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles}address')]
+
+
+def test_a_visitor_takes_udp_unicast_only_on_the_range_it_discovers_in(monkeypatch, tmp_path):
+    """The ros2 verbs' profile: one UDPv4 default unicast locator (loopback under LOCALHOST,
+    any interface otherwise), so no shared-memory locator; the user's own profile wins."""
+    monkeypatch.setattr(fastdds.tempfile, 'gettempdir', lambda: str(tmp_path))
+    localhost = fastdds.visitor_profile({'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'})
+    subnet = fastdds.visitor_profile({})
+    assert localhost is not None and subnet is not None and localhost != subnet
+    assert _unicast_addresses(localhost.read_text()) == ['127.0.0.1']
+    locators = ElementTree.fromstring(subnet.read_text()).iter(
+        '{http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles}udpv4')
+    assert len(list(locators)) == 1 and _unicast_addresses(subnet.read_text()) == []
+    assert fastdds.visitor_profile({fastdds.PROFILE_ENV: '/mine.xml'}) is None
+    monkeypatch.delenv(fastdds.PROFILE_ENV, raising=False)
+    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    with fastdds.as_visitor():
+        assert os.environ[fastdds.PROFILE_ENV] == str(localhost)
+    assert fastdds.PROFILE_ENV not in os.environ

@@ -241,6 +241,27 @@ def test_topic_pub_reaches_topic_echo(live):
     assert echo.returncode == 0 and out == 'data: hello\n---\n', out + err
 
 
+def _shm_ports(domain: int) -> set[tuple[str, int]]:
+    """(name, inode) of the Fast DDS shared-memory ports of ``domain`` in /dev/shm (RTPS
+    port numbers 7400 + 250 domain ... + 249): a port made anew, or remade over a dead
+    process's, shows as a new pair."""
+    first = 7400 + 250 * domain
+    return {(entry.name, entry.inode()) for entry in os.scandir('/dev/shm')
+            if (m := re.fullmatch(r'fastrtps_port(\d+)', entry.name)) and first <= int(m[1]) < first + 250}
+
+
+def test_a_cli_call_takes_the_flights_data_over_udp_and_leaves_no_shared_memory_port(live):
+    """Every CLI process ends without DDS teardown and the next one takes its participant id;
+    a shared-memory port it left could swallow a flight node's data to every later call
+    (formation_tools/fastdds.py). So a call has none, and still hears the flight."""
+    domain = int(live['ROS_DOMAIN_ID'])
+    before = _shm_ports(domain)
+    assert before, 'the flight\'s own nodes use shared memory'
+    echo = ros2('topic', 'echo', '/uav1/odom', '--once', env=live)
+    assert echo.returncode == 0 and 'child_frame_id: uav1/base_link' in echo.stdout, echo.stderr
+    assert _shm_ports(domain) - before == set()
+
+
 @pytest.mark.parametrize('verb', [['topic', 'echo', '/uav1/odom'], ['topic', 'hz', '/uav1/odom'],
                                   ['topic', 'pub', '/scratch', 'std_msgs/msg/String', '{data: x}']])
 def test_ctrl_c_ends_a_verb_quietly_with_status_2(live, verb):

@@ -23,6 +23,19 @@ after 120 s). For such flights the profile adds a UDPv4 transport of a larger ra
 adds its own shared-memory and UDP transports after it, so data still goes through shared
 memory.
 
+Short-lived participants (``ros2`` verbs, their daemon, ``formation graph``) take their
+data over UDP only (:func:`visitor_profile`). Every such process ends without DDS teardown
+(formation_ros/spin.py) and the next one takes the same participant id, so the same
+shared-memory port name; it finds the old port a zombie and makes a new one, while a
+long-lived peer still holds the old mapping. Fast DDS's watchdog notices a dead listener
+only when it died waiting or processing a buffer; one that died in between looks alive
+for good, the peer keeps filling a port nobody reads, and every later process with that id
+never hears that peer (seen once: the CLI daemon matched the simulator's endpoints, over
+UDP metatraffic, but never got its ``ros_discovery_info``, so ``ros2 node list`` lacked
+``/sim`` for the whole flight). A participant that announces only UDP unicast locators has
+no shared-memory port to go stale: its peers send it UDP, which a new process on the same
+port simply receives.
+
 The QoS policies ROS sets (history, depth, reliability, durability, ...) still come from
 each endpoint's ROS profile: rmw_fastrtps applies them over the XML defaults.
 """
@@ -30,6 +43,9 @@ each endpoint's ROS profile: rmw_fastrtps applies them over the XML defaults.
 from __future__ import annotations
 
 import os
+import tempfile
+from collections.abc import Iterator, Mapping
+from contextlib import contextmanager
 from pathlib import Path
 
 LOSSY_HEARTBEAT = 0.02
@@ -45,6 +61,7 @@ PROFILE_ENV = 'FASTRTPS_DEFAULT_PROFILES_FILE'
 USER_PROFILE_ENVS = (PROFILE_ENV, 'FASTDDS_DEFAULT_PROFILES_FILE', 'RMW_FASTRTPS_USE_QOS_FROM_XML')
 """a user's own Fast DDS configuration: never replaced"""
 PROFILE_FILE = 'fastdds_profile.xml'
+DISCOVERY_RANGE_ENV = 'ROS_AUTOMATIC_DISCOVERY_RANGE'
 
 
 def peers_range(participants: int) -> int:
@@ -123,3 +140,55 @@ def configure(participants: int, discovery_range: str, run_dir: Path, env: dict[
     path.write_text(profile_xml(peers, heartbeat))
     env[PROFILE_ENV] = str(path)
     return path, ''
+
+
+def visitor_profile_xml(discovery_range: str) -> str:
+    """The Fast DDS profile of a short-lived participant: user data over UDP unicast only
+    (on 127.0.0.1 under ``LOCALHOST``, any interface otherwise), no shared-memory port."""
+    address = '<address>127.0.0.1</address>' if discovery_range == 'LOCALHOST' else ''
+    return f'''<?xml version="1.0" encoding="UTF-8" ?>
+<!-- written by formation (formation_tools/fastdds.py): a short-lived participant's data over UDP -->
+<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <participant profile_name="formation_visitor" is_default_profile="true">
+    <rtps>
+      <defaultUnicastLocatorList>
+        <locator><udpv4>{address}</udpv4></locator>
+      </defaultUnicastLocatorList>
+    </rtps>
+  </participant>
+</profiles>
+'''
+
+
+def visitor_profile(env: Mapping[str, str] | None = None) -> Path | None:
+    """The profile file a short-lived participant of this environment should load (written
+    once per user and discovery range), or None when the user's own Fast DDS configuration
+    is in force (``env``: default os.environ)."""
+    given: Mapping[str, str] = os.environ if env is None else env
+    if any(given.get(name) for name in USER_PROFILE_ENVS):
+        return None
+    discovery_range = given.get(DISCOVERY_RANGE_ENV, '') or 'SUBNET'
+    directory = Path(tempfile.gettempdir()) / f'formation-fastdds-{os.getuid()}'
+    directory.mkdir(mode=0o700, exist_ok=True)
+    path = directory / f'visitor-{discovery_range.lower()}.xml'
+    text = visitor_profile_xml(discovery_range)
+    if not path.is_file() or path.read_text() != text:
+        spare = path.with_suffix(f'.{os.getpid()}.tmp')
+        spare.write_text(text)
+        spare.replace(path)  # atomic: a concurrent reader sees the old or the new file
+    return path
+
+
+@contextmanager
+def as_visitor() -> Iterator[None]:
+    """Create the participant inside this block to make it a visitor (:func:`visitor_profile`);
+    the process's environment is as before afterwards."""
+    path = visitor_profile()
+    if path is None:
+        yield
+        return
+    os.environ[PROFILE_ENV] = str(path)
+    try:
+        yield
+    finally:
+        os.environ.pop(PROFILE_ENV, None)

@@ -20,6 +20,7 @@ from pathlib import Path
 from formation_core.leader import members
 from formation_core.scenario import Scenario, load_scenario
 from formation_ros import topics
+from formation_tools import fastdds
 
 DOMAIN_FILE = 'ros_domain_id'
 """written into a run directory by formation fly while the flight runs"""
@@ -70,10 +71,11 @@ def read_links(scenario: Scenario, domain: int, limit: float = 60.0) -> list[Nod
     import rclpy
     from rclpy.signals import SignalHandlerOptions
     context = rclpy.Context()
-    rclpy.init(context=context, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO,
-               args=['--ros-args', '--disable-rosout-logs'])
-    node = rclpy.create_node(f'_formation_graph_{os.getpid()}', context=context,
-                             start_parameter_services=False)
+    with fastdds.as_visitor():  # its data over UDP: it leaves no stale shared-memory port
+        rclpy.init(context=context, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO,
+                   args=['--ros-args', '--disable-rosout-logs'])
+        node = rclpy.create_node(f'_formation_graph_{os.getpid()}', context=context,
+                                 start_parameter_services=False)
     expected = expected_links(scenario)
     deadline = time.monotonic() + limit
     seen, since = None, time.monotonic()

@@ -19,6 +19,8 @@ from typing import Any, Protocol
 
 import yaml
 
+from formation_tools import fastdds
+
 GRAPH_SETTLE = 3.0
 """[s] a new participant has heard every live peer once it has been up this long and its
 view stopped changing: Fast DDS's participant announcement period"""
@@ -249,9 +251,10 @@ class Session:
         from rclpy.signals import SignalHandlerOptions
         if self.catch_sigint:
             signal.signal(signal.SIGINT, lambda _sig, _frame: self.fail(KeyboardInterrupt()))
-        rclpy.init(args=['--ros-args', '--disable-rosout-logs', '--log-level', 'warn'],
-                   signal_handler_options=SignalHandlerOptions.NO)
-        self.node = rclpy.create_node(self.name, start_parameter_services=False)
+        with fastdds.as_visitor():  # its data over UDP: it leaves no stale shared-memory port
+            rclpy.init(args=['--ros-args', '--disable-rosout-logs', '--log-level', 'warn'],
+                       signal_handler_options=SignalHandlerOptions.NO)
+            self.node = rclpy.create_node(self.name, start_parameter_services=False)
         self.executor = EventsExecutor()
         self.executor.add_node(self.node)
         self.started = time.monotonic()
