@@ -77,15 +77,14 @@ class Simulator:
         fleet = self.fleet
         status = fleet.status[index]
         if status != Status.FLYING:
-            if status == Status.FAILSAFE and self.rejoin and (tick >= fleet.tick or not self.lockstep):
+            if status == Status.FAILSAFE and self.rejoin:
                 # flies again from the next tick on. In lockstep only once it has caught up
                 # (a command for the tick under way): a restarted agent first answers the
                 # old ticks replayed to it, and readmitted then it would be awaited at once
                 # and could be declared lost again while it catches up.
-                self._rejoining[index] = True
+                if tick >= fleet.tick or not self.lockstep:
+                    self._rejoining[index] = True
                 return []
-            if status == Status.FAILSAFE and self.rejoin:
-                return []  # catching up
             if index in self._ignored:
                 return []
             self._ignored.add(index)

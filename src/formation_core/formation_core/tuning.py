@@ -33,6 +33,12 @@ class GainChange:
     start: float
     values: tuple[tuple[str, float], ...]
 
+    @classmethod
+    def of(cls, start: float, names: Iterable[str], values: Iterable[float]) -> GainChange:
+        """The change announced as ``start`` [s] and parallel ``names``/``values`` (the
+        GainsChange message's layout)."""
+        return cls(float(start), tuple(zip(names, (float(v) for v in values), strict=True)))
+
     def first_tick(self, control_dt: float) -> int:
         """The first tick at or after ``start`` (1 ns of slack for round-off)."""
         return max(0, math.ceil(self.start / control_dt - 1e-9 / control_dt))

@@ -258,7 +258,7 @@ def gains_message(sequence: int, change: GainChange, ns: int) -> GainsChange:
 
 def gain_change(msg: GainsChange) -> GainChange:
     """The core's GainChange of an announcement."""
-    return GainChange(msg.start, tuple(zip(msg.names, (float(v) for v in msg.values), strict=True)))
+    return GainChange.of(msg.start, msg.names, msg.values)
 
 
 def reference_pose(position: np.ndarray, ns: int) -> PoseStamped:

@@ -30,6 +30,8 @@ from rclpy.node import Node
 from rclpy.publisher import Publisher
 from rclpy.subscription import Subscription
 
+from formation_ros import topics
+
 POLL = 0.02
 """[s] wall period of the check (stops once done)"""
 REPORT_AFTER = 5.0
@@ -45,8 +47,8 @@ Output = tuple[Publisher, Sequence[str]]
 def unheard(node: Node, publisher: Publisher, listeners: Sequence[str]) -> list[str]:
     """The ``listeners`` (full node names) ``publisher`` is not matched to yet, in words."""
     topic = publisher.topic_name
-    subscribers = {ns.rstrip('/') + '/' + name for name, ns in
-                   ((s.node_name, s.node_namespace) for s in node.get_subscriptions_info_by_topic(topic))}
+    subscribers = {topics.node_name(s.node_namespace, s.node_name)
+                   for s in node.get_subscriptions_info_by_topic(topic)}
     out = [f'{listener} on {topic}' for listener in listeners if listener not in subscribers]
     if not out and publisher.get_subscription_count() < len(listeners):
         out.append(f'the subscriptions of {topic} this writer has not matched yet')

@@ -31,3 +31,9 @@ CENTROID_INPUT = 'centroid_input'
 def vehicle_topic(agent: str, name: str) -> str:
     """Absolute name of a per-vehicle topic: ``/<agent>/<name>``."""
     return f'/{agent}/{name}'
+
+
+def node_name(namespace: str, name: str) -> str:
+    """The full name of a node as the ROS graph lists it: ``/<ns>/<name>``, ``/<name>`` in
+    the root namespace."""
+    return namespace.rstrip('/') + '/' + name

@@ -234,8 +234,7 @@ def gain_changes(path: Path, messages: dict[str, list] | None = None) -> list[Ga
     the engine needs to replay a tuned lockstep flight."""
     if messages is None:
         messages = deserialize_all(path, [GAINS])
-    return [GainChange(msg.start, tuple(zip(msg.names, (float(v) for v in msg.values), strict=True)))
-            for _, msg in messages.get(GAINS, [])]
+    return [GainChange.of(msg.start, msg.names, msg.values) for _, msg in messages.get(GAINS, [])]
 
 
 def settling_time(times: np.ndarray, error: np.ndarray, level: float) -> float | None:

@@ -238,7 +238,7 @@ class _Observer:
 
     def missing(self, scenario: Scenario) -> list[str]:
         """What the graph does not show yet, in words."""
-        present = {ns.rstrip('/') + '/' + n for n, ns in self.node.get_node_names_and_namespaces()}
+        present = {topics.node_name(ns, n) for n, ns in self.node.get_node_names_and_namespaces()}
         gaps = [f'node {n}' for n in node_names(scenario) if n not in present]
         if gaps:
             return gaps
@@ -257,7 +257,7 @@ class _Observer:
             gaps.append(f'the {topics.REFERENCE} publisher of the leader node')
         for node, topic in expected_subscriptions(scenario):
             subs = self.node.get_subscriptions_info_by_topic(topic)
-            if not any(_qualified(s.node_namespace, s.node_name) == node for s in subs):
+            if not any(topics.node_name(s.node_namespace, s.node_name) == node for s in subs):
                 gaps.append(f'{node} subscribed to {topic}')
         return gaps
 
@@ -280,10 +280,6 @@ class _Observer:
             if time.monotonic() > deadline:
                 return False
             self.spin(0.05)
-
-def _qualified(namespace: str, name: str) -> str:
-    return namespace.rstrip('/') + '/' + name
-
 
 def _health_values(health) -> tuple[dict[str, str], dict[str, dict[str, str]]]:
     statuses = {s.name: {kv.key: kv.value for kv in s.values} for s in health.status}

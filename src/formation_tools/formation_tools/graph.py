@@ -80,7 +80,7 @@ def read_links(scenario: Scenario, domain: int, limit: float = 60.0) -> list[Nod
     deadline = time.monotonic() + limit
     seen, since = None, time.monotonic()
     while True:
-        present = {_qualified(ns, n) for n, ns in node.get_node_names_and_namespaces()}
+        present = {topics.node_name(ns, n) for n, ns in node.get_node_names_and_namespaces()}
         snapshot = (sorted(present), sorted(node.get_topic_names_and_types()))
         if snapshot != seen:
             seen, since = snapshot, time.monotonic()
@@ -97,7 +97,7 @@ def read_links(scenario: Scenario, domain: int, limit: float = 60.0) -> list[Nod
     for topic, _ in node.get_topic_names_and_types():
         owner = _vehicle_of(topic, scenario)
         for info in node.get_subscriptions_info_by_topic(topic):
-            who = _qualified(info.node_namespace, info.node_name)
+            who = topics.node_name(info.node_namespace, info.node_name)
             if who not in subscribed:
                 continue
             if owner is not None and topic == topics.vehicle_topic(owner, topics.CONSENSUS):
@@ -105,7 +105,7 @@ def read_links(scenario: Scenario, domain: int, limit: float = 60.0) -> list[Nod
             elif who != '/leader' and _foreign(topic, who, owner):
                 foreign[who].add(topic)
         if owner is not None and topic == topics.vehicle_topic(owner, topics.CONSENSUS):
-            publishers[owner] = {_qualified(i.node_namespace, i.node_name)
+            publishers[owner] = {topics.node_name(i.node_namespace, i.node_name)
                                  for i in node.get_publishers_info_by_topic(topic)}
     out = []
     for name, wanted in expected.items():
@@ -115,10 +115,6 @@ def read_links(scenario: Scenario, domain: int, limit: float = 60.0) -> list[Nod
                              tuple(sorted(foreign[name])),
                              agent is None or name in publishers.get(agent, set())))
     return out
-
-
-def _qualified(namespace: str, name: str) -> str:
-    return namespace.rstrip('/') + '/' + name
 
 
 def _vehicle_of(topic: str, scenario: Scenario) -> str | None:

@@ -19,6 +19,7 @@ from typing import Any, Protocol
 
 import yaml
 
+from formation_ros import topics
 from formation_tools import fastdds
 
 GRAPH_SETTLE = 3.0
@@ -45,7 +46,7 @@ def absolute(node: str) -> str:
 
 def full_name(name: str, namespace: str) -> str:
     """A node's fully qualified name."""
-    return namespace.rstrip('/') + '/' + name
+    return topics.node_name(namespace, name)
 
 
 def visible(name: str) -> bool:
