@@ -82,11 +82,16 @@ def wait_for_run_start(run_dir: Path, limit: float = 90.0) -> None:
 
 
 def terminate(process: subprocess.Popen) -> None:
+    """SIGKILL ``process`` and its group (a child started in its own session), or the
+    process alone when it leads no group, and reap it."""
     if process.poll() is None:
         try:
             os.killpg(process.pid, signal.SIGKILL)
         except ProcessLookupError:
-            pass
+            try:
+                process.kill()
+            except ProcessLookupError:
+                pass
         process.wait(timeout=10)
 
 

@@ -17,7 +17,7 @@ PEERS = 40
 """processes on one domain: 8 of them get participant ids beyond the LOCALHOST range"""
 
 MEMBER = '''
-import sys, time, rclpy
+import os, sys, time, rclpy
 n = int(sys.argv[2])
 rclpy.init()
 node = rclpy.create_node(f'peer{sys.argv[1]}')
@@ -26,8 +26,15 @@ def everyone():
     return len(node.get_node_names()) >= n
 while time.monotonic() < deadline and not everyone():
     rclpy.spin_once(node, timeout_sec=0.1)
-print(len(node.get_node_names()), flush=True)
+nodes = len(node.get_node_names())
+if nodes < n:  # which layer fell short: participants' endpoints, or their node names
+    writers = node.get_publishers_info_by_topic('/parameter_events')
+    unnamed = sum(1 for w in writers if w.node_name == '_NODE_NAME_UNKNOWN_')
+    print(f'{nodes} nodes; /parameter_events writers {len(writers)}, {unnamed} of unknown node',
+          file=sys.stderr, flush=True)
+print(nodes, flush=True)
 sys.stdin.read()  # stay discoverable until every member has answered
+os._exit(0)  # no DDS teardown: 40 at once can deadlock Fast DDS 2.14 (formation_ros/spin.py)
 '''
 
 
