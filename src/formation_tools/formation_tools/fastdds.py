@@ -64,6 +64,11 @@ PROFILE_FILE = 'fastdds_profile.xml'
 DISCOVERY_RANGE_ENV = 'ROS_AUTOMATIC_DISCOVERY_RANGE'
 
 
+def user_configuration(env: Mapping[str, str]) -> list[str]:
+    """The variables of ``env`` that hold the user's own Fast DDS configuration."""
+    return [name for name in USER_PROFILE_ENVS if env.get(name)]
+
+
 def peers_range(participants: int) -> int:
     """maxInitialPeersRange for ``participants`` processes of a flight plus the spare."""
     return participants + SPARE_PEERS
@@ -129,7 +134,7 @@ def configure(participants: int, discovery_range: str, run_dir: Path, env: dict[
     peers = peers_range(participants) if needs_peers(participants, discovery_range) else None
     if peers is None and heartbeat is None:
         return None, ''
-    own = [name for name in USER_PROFILE_ENVS if os.environ.get(name)]
+    own = user_configuration(os.environ)
     if own:
         wants = [f'raises the UDPv4 maxInitialPeersRange above {participants} (else processes '
                  f'beyond the {LOCALHOST_PEERS}th on this host will not discover each other under '
@@ -165,7 +170,7 @@ def visitor_profile(env: Mapping[str, str] | None = None) -> Path | None:
     once per user and discovery range), or None when the user's own Fast DDS configuration
     is in force (``env``: default os.environ)."""
     given: Mapping[str, str] = os.environ if env is None else env
-    if any(given.get(name) for name in USER_PROFILE_ENVS):
+    if user_configuration(given):
         return None
     discovery_range = given.get(DISCOVERY_RANGE_ENV, '') or 'SUBNET'
     directory = Path(tempfile.gettempdir()) / f'formation-fastdds-{os.getuid()}'

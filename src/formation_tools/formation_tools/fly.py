@@ -347,12 +347,12 @@ def fly(scenario: Scenario, options: FlyOptions) -> int:
         env[SCHEDULING_ENV] = 'batch'
     env.update({'ROS_DOMAIN_ID': str(lock.domain), 'PYTHONUNBUFFERED': '1',
                 'RCUTILS_COLORIZED_OUTPUT': '0',
-                'ROS_AUTOMATIC_DISCOVERY_RANGE': options.discovery_range})
+                fastdds.DISCOVERY_RANGE_ENV: options.discovery_range})
     # every node, the live view and this process's own observer
     profile, warning = fastdds.configure(len(node_names(scenario)) + 2, options.discovery_range,
                                          run_dir, env, options.heartbeat)
     # this process's own observer joins the flight's domain with its profile (until the end)
-    shared = ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE') + ((fastdds.PROFILE_ENV,) if profile else ())
+    shared = ('ROS_DOMAIN_ID', fastdds.DISCOVERY_RANGE_ENV) + ((fastdds.PROFILE_ENV,) if profile else ())
     outer = {k: os.environ.get(k) for k in shared}
     os.environ.update({k: env[k] for k in shared})
     if warning:
