@@ -13,8 +13,10 @@ from formation_core.timing import LEADER_LAG
 
 
 def _leader_input(record):
+    """The leader node's message of ``record``'s tick, for the tick it is applied at."""
     c = record.centroid
-    return None if c is None else LeaderInput(c.u_cm, c.w_reference, c.w_reference_rate)
+    return None if c is None else LeaderInput(c.u_cm, c.w_reference, c.w_reference_rate,
+                                              record.tick + LEADER_LAG)
 
 
 @pytest.mark.parametrize('name', ['paper_cyclic.yaml', 'circle_tracking.yaml', 'figure8_ring6.yaml'])

@@ -5,10 +5,11 @@ import numpy as np
 import pytest
 from conftest import CONFIG
 
-from formation_core.controller import FormationController, Sample, controller_config
+from formation_core.controller import FormationController, LeaderInput, Sample, controller_config
 from formation_core.engine import Engine
 from formation_core.scenario import load_scenario
 from formation_core.smooth import RESTORE_RAMP
+from formation_core.tracking import centroid_reference
 
 SCENARIO = load_scenario(CONFIG / 'paper_cyclic.yaml')   # uav1 hears uav3
 
@@ -134,3 +135,28 @@ def test_the_leader_sends_no_nan_when_every_member_comes_back_at_once():
     assert out is not None and out.members == len(observer.agents)
     assert np.all(np.isfinite(out.w_centroid)) and np.allclose(out.w_centroid, (1.0, -2.0))
     assert np.array_equal(out.u_cm, np.zeros(2))
+
+
+def test_a_late_leader_input_is_predicted_to_the_tick_it_is_used_at():
+    """Consensus mode: the leader node's w^d for tick m, used at tick k > m (free-running,
+    a late delivery), counts as w^d + (k - m) T ẇ^d, as a neighbour's late sample does. On
+    circle_tracking's circle (ω = 0.2 rad/s, γ = 1) what is left of the lateness is then
+    the change of ẇ^d itself, ω / γ = 0.2 of the error of holding the old w^d as current."""
+    scenario = load_scenario(CONFIG / 'circle_tracking.yaml')
+    leader = scenario.leader
+    lam, dt = scenario.gains.lam, scenario.timing.control_dt
+    state = next(Engine(scenario).run(ticks=0)).measured[scenario.index(leader):][:1]
+
+    def reference(tick):
+        return centroid_reference(scenario.reference.sample(tick * dt), lam, 'consensus')
+
+    def command(w, rate, tick):  # ū, the consensus-tracking input (the rate sent on)
+        return FormationController(controller_config(scenario, (leader,))).command(
+            1000, state, LeaderInput(np.zeros(2), w, rate, tick)).rate[0]
+
+    w_old, rate_old = reference(995)
+    late = command(w_old, rate_old, 995)
+    assert np.allclose(late, command(w_old + 5 * dt * rate_old, rate_old, 1000), rtol=0.0, atol=1e-12)
+    current = command(*reference(1000), 1000)
+    held = command(w_old, rate_old, 1000)         # the old w^d taken as current
+    assert np.linalg.norm(late - current) < 0.25 * np.linalg.norm(held - current)

@@ -120,7 +120,7 @@ class AgentNode(Node):
     def on_centroid(self, msg: CentroidInput) -> None:
         """The leader node's input (leader agent only); it may complete a lockstep tick."""
         tick = self.timing.tick_of(C.stamp_ns(msg.header.stamp))
-        self.latest_centroid = C.leader_input(msg)
+        self.latest_centroid = C.leader_input(msg, tick + LEADER_LAG)
         if self.leader_silent:
             self.leader_silent = False
             self.reporter.emit_now('INFO', 'leader_heard', self.name, f'the leader node is heard again '

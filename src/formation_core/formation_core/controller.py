@@ -51,10 +51,11 @@ if TYPE_CHECKING:
     from formation_core.scenario import Scenario
 
 NO_TICK = -(2 ** 62)
-RATE_CHANGE_TIME = 1.0
-PREDICTION_HORIZON = 0.25
-"""[s] time constant of the low-pass on the rate change an agent sends (see command)"""
 """tick of "never": older than any real tick"""
+RATE_CHANGE_TIME = 1.0
+"""[s] time constant of the low-pass on the rate change an agent sends (see command)"""
+PREDICTION_HORIZON = 0.25
+"""[s] the longest age a late sample or leader input is predicted over"""
 
 
 @dataclass(frozen=True)
@@ -92,6 +93,10 @@ class LeaderInput:
     """(2,) consensus mode: w^d at the tick it is applied at [m/s³]"""
     w_reference_rate: np.ndarray
     """(2,) consensus mode: ẇ^d [m/s⁴]"""
+    tick: int
+    """the tick the input is for: the leader node's message of tick m is for m + LEADER_LAG
+    (formation_core.timing). Used later (free-running, a late delivery), the consensus
+    mode's w^d is predicted over the lateness with ẇ^d, as a neighbour's sample is."""
 
 
 @dataclass(frozen=True)
@@ -343,6 +348,9 @@ class FormationController:
             if cfg.leader is not None and leader is not None:
                 pinned[cfg.leader] = 1.0
                 w_ref, w_ref_rate = leader.w_reference, leader.w_reference_rate
+                late = min((tick - leader.tick) * dt, PREDICTION_HORIZON)
+                if late:  # never in lockstep, where the input is always for this tick
+                    w_ref = w_ref + late * w_ref_rate
             rates = np.vstack([np.zeros((r, 2)), rate])
             u_bar = consensus_tracking_input(w_all, rates, senders, receivers, edge_weights, pinned,
                                              w_ref, w_ref_rate, cfg.tracking.gamma)[:r]

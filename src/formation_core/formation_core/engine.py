@@ -154,7 +154,7 @@ class Engine:
             applied = messages.pop(k - LEADER_LAG, None)
             if applied is not None and leader_row is not None:
                 leader_input = LeaderInput(applied.u_cm, applied.w_reference,
-                                           applied.w_reference_rate)
+                                           applied.w_reference_rate, k)
             measured = fleet.measured
             out = controller.command(k, measured, leader_input)
             for sender, receiver, available, why in out.changes:

@@ -231,10 +231,11 @@ def centroid_message(mode: str, out: CentroidOutput, ns: int) -> CentroidInput:
     return msg
 
 
-def leader_input(msg: CentroidInput) -> LeaderInput:
-    """The core's LeaderInput of a CentroidInput message: u_CM [m/s^3], the reference's w and its rate."""
+def leader_input(msg: CentroidInput, tick: int) -> LeaderInput:
+    """The core's LeaderInput of a CentroidInput message, for ``tick`` (its own tick plus
+    LEADER_LAG): u_CM [m/s^3], the reference's w and its rate."""
     return LeaderInput(np.array((msg.u_x, msg.u_y)), np.array((msg.w_reference_x, msg.w_reference_y)),
-                       np.array((msg.w_reference_rate_x, msg.w_reference_rate_y)))
+                       np.array((msg.w_reference_rate_x, msg.w_reference_rate_y)), tick)
 
 
 def formation_message(sequence: int, agents: Sequence[str], change: ShapeChange, ns: int) -> FormationChange:
