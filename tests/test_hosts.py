@@ -1,6 +1,7 @@
 """Two hosts of the test's own (network namespaces joined by a veth pair): the simulator,
 the leader and uav1 on one, uav2 and uav3 on the other. The paper scenario flies across
-them; then the link is cut mid-flight and the far agents are lost like killed ones."""
+them; then the link is cut mid-flight and the far agents are lost like killed ones. And
+free-running flights across them hold the formation through real packet loss."""
 
 from __future__ import annotations
 
@@ -10,7 +11,10 @@ import subprocess
 import time
 
 import pytest
-from ros_helpers import fresh_domain, short_scenario, terminate, wait_for
+from ros_helpers import fresh_domain, interrupt_all, short_scenario, terminate, wait_for
+
+from formation_tools import fastdds
+from formation_tools.analysis import compute_metrics, load_run
 
 NEAR, FAR = ('10.77.0.1', '10.77.0.2')
 
@@ -43,35 +47,48 @@ def hosts():
             subprocess.run(['ip', 'netns', 'delete', ns], capture_output=True, timeout=30)
 
 
+class Flight:
+    """The nodes of one flight across the two hosts: recorder (optional), simulator, leader
+    and uav1 on the near host, uav2 and uav3 on the far one, each its own ``ros2 run``."""
+
+    def __init__(self, tmp_path, hosts, scenario, *params_options: str,
+                 profile: str | None = None) -> None:
+        self.dir, (self.near, self.far, _) = tmp_path, hosts
+        params = tmp_path / 'params.yaml'
+        made = subprocess.run(['formation', 'params', str(scenario), '--out', str(params), *params_options],
+                              capture_output=True, text=True, timeout=60)
+        assert made.returncode == 0, made.stderr
+        self.base = ['--ros-args', '--params-file', str(params)]
+        # UDP only: shared memory would join the namespaces behind the veth's back
+        self.env = {'ROS_DOMAIN_ID': str(fresh_domain()), 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SUBNET',
+                    'FASTDDS_BUILTIN_TRANSPORTS': 'UDPv4', 'PYTHONUNBUFFERED': '1'}
+        if profile is not None:
+            (tmp_path / fastdds.PROFILE_FILE).write_text(profile)
+            self.env[fastdds.PROFILE_ENV] = str(tmp_path / fastdds.PROFILE_FILE)
+
+    def peer_env(self, ns: str) -> dict[str, str]:
+        """The environment of a process in ``ns``: its static peer is the other host."""
+        return dict(os.environ, **self.env, ROS_STATIC_PEERS=FAR if ns == self.near else NEAR)
+
+    def start(self, recorder: bool = False) -> list[subprocess.Popen]:
+        sim_time = ['-p', 'use_sim_time:=true']
+        nodes = [(self.near, 'sim', ['formation_sim', 'sim']),
+                 (self.near, 'leader', ['formation_leader', 'leader', *sim_time]),
+                 (self.near, 'uav1', ['formation_agent', 'agent', '-r', '__ns:=/uav1', *sim_time])]
+        nodes += [(self.far, a, ['formation_agent', 'agent', '-r', f'__ns:=/{a}', *sim_time])
+                  for a in ('uav2', 'uav3')]
+        if recorder:
+            nodes.insert(0, (self.near, 'recorder', ['formation_log', 'recorder']))
+        return [subprocess.Popen(['ip', 'netns', 'exec', ns, 'ros2', 'run', *node[:2], *self.base, *node[2:]],
+                                 env=self.peer_env(ns), stdout=open(self.dir / f'{log}.log', 'w'),
+                                 stderr=subprocess.STDOUT, start_new_session=True)
+                for ns, log, node in nodes]
+
+
 def test_a_flight_across_two_hosts_survives_a_cut_link_like_agent_loss(tmp_path, hosts):
     near, far, near_dev = hosts
-    scenario = short_scenario(tmp_path, 20.0)
-    params = tmp_path / 'params.yaml'
-    assert subprocess.run(['formation', 'params', str(scenario), '--out', str(params), '--rate', '1.0'],
-                          capture_output=True, timeout=60).returncode == 0
-    domain = str(fresh_domain())
-    base = ['--ros-args', '--params-file', str(params)]
-    sim_time = ['-p', 'use_sim_time:=true']
-
-    def env(peer: str) -> dict[str, str]:
-        out = dict(os.environ)
-        # UDP only: shared memory would join the namespaces behind the veth's back
-        out.update({'ROS_DOMAIN_ID': domain, 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SUBNET',
-                    'ROS_STATIC_PEERS': peer, 'FASTDDS_BUILTIN_TRANSPORTS': 'UDPv4',
-                    'PYTHONUNBUFFERED': '1'})
-        return out
-
-    def start(ns: str, peer: str, *node: str, log: str) -> subprocess.Popen:
-        return subprocess.Popen(['ip', 'netns', 'exec', ns, 'ros2', 'run', *node], env=env(peer),
-                                stdout=open(tmp_path / log, 'w'), stderr=subprocess.STDOUT,
-                                start_new_session=True)
-
-    procs = [start(near, FAR, 'formation_sim', 'sim', *base, log='sim.log'),
-             start(near, FAR, 'formation_leader', 'leader', *base, *sim_time, log='leader.log'),
-             start(near, FAR, 'formation_agent', 'agent', *base, '-r', '__ns:=/uav1', *sim_time,
-                   log='uav1.log')]
-    procs += [start(far, NEAR, 'formation_agent', 'agent', *base, '-r', f'__ns:=/{a}', *sim_time,
-                    log=f'{a}.log') for a in ('uav2', 'uav3')]
+    flight = Flight(tmp_path, hosts, short_scenario(tmp_path, 20.0), '--rate', '1.0')
+    procs = flight.start()
     sim_log = tmp_path / 'sim.log'
     try:
         # the simulator starts only once every agent's command publisher is seen: across
@@ -82,7 +99,7 @@ def test_a_flight_across_two_hosts_survives_a_cut_link_like_agent_loss(tmp_path,
         deadline = time.monotonic() + 120
         while time.monotonic() < deadline:
             out = subprocess.run(['ip', 'netns', 'exec', near, 'ros2', 'topic', 'echo', '/clock', '--once',
-                                  '--field', 'clock.sec', '--timeout', '10'], env=env(FAR),
+                                  '--field', 'clock.sec', '--timeout', '10'], env=flight.peer_env(near),
                                  capture_output=True, text=True, timeout=60)
             if out.returncode == 0 and int(out.stdout.split()[0]) >= 6:
                 break
@@ -104,3 +121,44 @@ def test_a_flight_across_two_hosts_survives_a_cut_link_like_agent_loss(tmp_path,
     tick = int(lost[0].split('tick ')[-1].split(':')[0].split()[0])
     assert tick > 500
 
+
+
+LOSS = 20
+"""[%] packets into the far host dropped at random"""
+
+
+@pytest.mark.skipif(shutil.which('nft') is None, reason='dropping packets needs nftables (nft)')
+@pytest.mark.parametrize('name', ['paper_cyclic', 'circle_tracking'])
+def test_free_running_across_hosts_holds_the_formation_through_real_packet_loss(tmp_path, hosts, name):
+    """Real loss on the wire, not the emulated links: nftables drops 20 % of the packets
+    entering the far host (both agents' odometry and neighbour samples, and the traffic
+    between them). Free-running at real time, with the heartbeat the loss needs
+    (``formation fly --heartbeat``, docs/faults.md), every agent predicting late samples
+    over their age: no agent is lost, and the formation (and the consensus-mode centroid)
+    hold to 1 cm after 30 s. Where the kernel has netem, 50 ms ± 20 ms of delay too."""
+    near, far, _ = hosts
+    nft = ['ip', 'netns', 'exec', far, 'nft']
+    for command in (['add', 'table', 'inet', 'loss'],
+                    ['add', 'chain', 'inet', 'loss', 'input', '{ type filter hook input priority 0 ; }'],
+                    ['add', 'rule', 'inet', 'loss', 'input', 'numgen', 'random', 'mod', '100', '<', str(LOSS),
+                     'drop']):
+        subprocess.run([*nft, *command], check=True, capture_output=True, timeout=30)
+    netem = subprocess.run(['ip', 'netns', 'exec', far, 'tc', 'qdisc', 'add', 'dev', 'lo', 'root', 'netem',
+                            'delay', '50ms', '20ms'], capture_output=True, text=True, timeout=30)
+    if netem.returncode != 0:
+        print(f'delay and jitter on the wire not tested: netem unavailable ({netem.stderr.strip()})')
+    flight = Flight(tmp_path, hosts, short_scenario(tmp_path, 30.0, name), '--realtime',
+                    profile=fastdds.profile_xml(None, fastdds.LOSSY_HEARTBEAT))
+    procs = flight.start(recorder=True)
+    try:
+        procs[1].wait(timeout=240)
+    finally:
+        interrupt_all(procs)
+    sim_log = (tmp_path / 'sim.log').read_text()
+    assert procs[1].returncode == 0 and 'run_complete: 3000 ticks' in sim_log, sim_log[-2000:]
+    assert 'agent_lost' not in sim_log, sim_log[-2000:]
+    run = load_run(tmp_path / 'run.mcap')
+    metrics = compute_metrics(run, settle_from=29.0)
+    assert metrics['formation_error_max_steady_m'] < 0.01, metrics
+    if name == 'circle_tracking':
+        assert metrics['centroid_error_max_steady_m'] < 0.01, metrics
