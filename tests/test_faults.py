@@ -332,9 +332,12 @@ INTRUDER = '''
 import itertools, math, sys, time
 import rclpy
 from geometry_msgs.msg import WrenchStamped
+from rclpy.duration import Duration
 from rclpy.qos import DurabilityPolicy, QoSProfile
+from formation_interfaces.msg import Event
 BAD = [(1e9, 0.0), (math.nan, 0.0), (0.3, math.inf), (-1.0, 0.0), (0.3, 50.0)]
 """(thrust [N], roll torque [N m]) pairs no vehicle may integrate"""
+topic, sent, until = sys.argv[1], int(sys.argv[2]), time.monotonic() + 60.0
 rclpy.init()
 node = rclpy.create_node('intruder')
 # what the simulator's command subscription asks for (formation_ros.qos.STREAM_IN); a
@@ -342,35 +345,72 @@ node = rclpy.create_node('intruder')
 # history as the system's own streams (formation_ros.qos.STREAM_HISTORY): with 10, under
 # load the intruder's writer overwrote a sample the recorder had not acknowledged yet, and
 # the recorder rightly reported it lost (twice in CI: /uav2/cmd, 1 sample)
-pub = node.create_publisher(WrenchStamped, sys.argv[1],
+pub = node.create_publisher(WrenchStamped, topic,
                             QoSProfile(depth=1000, durability=DurabilityPolicy.TRANSIENT_LOCAL))
-end = time.monotonic() + float(sys.argv[2])
-for thrust, roll in itertools.cycle(BAD):
-    if time.monotonic() > end:
-        break
+reported = []
+node.create_subscription(Event, '/formation/events',
+                         lambda e: reported.append(e) if e.kind == 'unknown_agent' else None,
+                         QoSProfile(depth=100, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+
+
+def spin_until(done, what):
+    while not done():
+        if time.monotonic() > until:
+            sys.exit(f'intruder: {what} within 60 s')
+        rclpy.spin_once(node, timeout_sec=0.05)
+
+
+def send(thrust, roll):
     msg = WrenchStamped()
     msg.header.stamp = node.get_clock().now().to_msg()
     msg.wrench.force.z, msg.wrench.torque.x = thrust, roll
     pub.publish(msg)
-    time.sleep(0.05)
+
+
+if sent:
+    # every one of them reaches the simulator: first matched by every subscriber the graph
+    # shows (the simulator and the recorder), then acknowledged. (Sent for 4 s from its
+    # start, how many arrived depended on discovery: once 20 of 80, as a late match whose
+    # replayed burst overflows the simulator's 10-deep reader history would give.)
+    spin_until(lambda: pub.get_subscription_count() >= max(2, node.count_subscribers(topic)),
+               'not matched by the simulator and the recorder')
+    for thrust, roll in itertools.islice(itertools.cycle(BAD), sent):
+        send(thrust, roll)
+        time.sleep(0.05)
+    if not pub.wait_for_all_acked(Duration(seconds=30)):
+        sys.exit('intruder: its commands were not all acknowledged within 30 s')
+else:
+    # nobody subscribes to a stranger's topic: sent every 50 ms until the simulator reports it
+    for thrust, roll in itertools.cycle(BAD):
+        if reported:
+            break
+        if time.monotonic() > until:
+            sys.exit('intruder: not reported by the simulator within 60 s')
+        send(thrust, roll)
+        rclpy.spin_once(node, timeout_sec=0.05)
 node.destroy_node()
 rclpy.shutdown()
 '''
+SENT = 25
+"""bad commands the intruder sends on an agent's topic (each one rejected)"""
 
 
-def _fly_with_intruder(tmp_path, topic: str, *options: str):
-    """Fly 20 s at double speed while INTRUDER publishes on ``topic`` for 4 s; returns
-    the run directory and its events."""
+def _fly_with_intruder(tmp_path, topic: str, sent: int, *options: str):
+    """Fly 40 s at double speed while INTRUDER publishes on ``topic`` (``sent`` commands
+    once matched, or, with 0, until the simulator reports the topic); returns the run
+    directory and its events."""
     domain = fresh_domain()
-    scenario = short_scenario(tmp_path, 20.0)
+    scenario = short_scenario(tmp_path, 40.0)
     orchestrator = subprocess.Popen(['formation', 'fly', str(scenario), '--out', str(tmp_path / 'fly'),
                                      '--domain', str(domain), '--rate', '2.0', '--no-analysis', *options],
                                     stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                                     start_new_session=True)
     try:
         wait_for_run_start(tmp_path / 'fly')
-        subprocess.run([sys.executable, '-c', INTRUDER, topic, '4.0'], env=ros_env(domain), timeout=60,
-                       check=True)
+        intruder = subprocess.run([sys.executable, '-c', INTRUDER, topic, str(sent)], env=ros_env(domain),
+                                  timeout=120, capture_output=True, text=True)
+        assert intruder.returncode == 0, intruder.stderr
+        assert orchestrator.poll() is None, 'the flight ended before the intruder was done'
         out, err = orchestrator.communicate(timeout=180)
     finally:
         terminate(orchestrator)
@@ -382,10 +422,10 @@ def _fly_with_intruder(tmp_path, topic: str, *options: str):
 def test_invalid_commands_are_rejected_and_never_integrated(tmp_path):
     """Free-running, so a bad command arriving between two of the agent's would be flown
     for a period if it were accepted: 1e9 N of thrust would throw the vehicle out of the
-    envelope at once."""
-    run_dir, events = _fly_with_intruder(tmp_path, '/uav2/cmd', '--realtime')
+    envelope at once. Every one sent is rejected, each with its reason."""
+    run_dir, events = _fly_with_intruder(tmp_path, '/uav2/cmd', SENT, '--realtime')
     rejected = [e.detail for e in events if e.kind == 'command_rejected' and e.agent == 'uav2']
-    assert len(rejected) > 20
+    assert len(rejected) == SENT
     for problem in ('thrust 1e+09 N outside', 'non-finite command (thrust nan', 'torque [inf,',
                     'thrust -1 N outside', 'torque [50.0'):
         assert any(problem in r and 'keeping the last valid command' in r for r in rejected), problem
@@ -396,7 +436,7 @@ def test_invalid_commands_are_rejected_and_never_integrated(tmp_path):
 
 
 def test_commands_of_a_vehicle_not_in_the_scenario_are_ignored_and_reported(tmp_path):
-    run_dir, events = _fly_with_intruder(tmp_path, '/uav9/cmd')
+    run_dir, events = _fly_with_intruder(tmp_path, '/uav9/cmd', 0)
     strangers = [m for m in events if m.kind == 'unknown_agent']
     assert [m.agent for m in strangers] == ['uav9']
     # nothing it sent reached a vehicle: the flight is the undisturbed one
