@@ -486,6 +486,11 @@ def test_a_sigkilled_agent_in_free_running_mode_is_declared_lost(tmp_path):
     assert processes_mentioning(str(run_dir)) == []
 
 
+def _time(event) -> float:
+    """[s] an event's simulation time."""
+    return event.header.stamp.sec + event.header.stamp.nanosec * 1e-9
+
+
 def test_a_respawned_agent_rejoins_and_its_neighbour_restores_the_edge_smoothly(tmp_path):
     """With a 0.3 s command timeout the restarted process (1-2 s to come up) finds its
     vehicle in failsafe and takes it back. (With the default 2 s a respawn is usually
@@ -505,9 +510,17 @@ def test_a_respawned_agent_rejoins_and_its_neighbour_restores_the_edge_smoothly(
     kinds = [(e.kind, e.agent) for e in events]
     assert ('agent_lost', 'uav3') in kinds and ('agent_rejoined', 'uav3') in kinds
     restored = [e for e in events if e.kind == 'edge_restored' and e.agent == 'uav1']
-    assert len(restored) == 1
-    back = restored[0].header.stamp.sec + restored[0].header.stamp.nanosec * 1e-9
+    assert restored, kinds
+    back = _time(restored[0])
     assert back < 40.0
+    # every loss ends in a rejoin and a restored edge. The 0.3 s timeout is a wall-clock
+    # limit: a later stall of that length on a busy host loses the agent once more (seen
+    # once: no command of tick 1492 for 0.32 s, 3 s after the rejoin), and it comes back
+    # the same way; that is the watchdog's behaviour, not a failed respawn
+    losses = [e for e in events if e.kind == 'agent_lost' and e.agent == 'uav3']
+    rejoins = [e for e in events if e.kind == 'agent_rejoined' and e.agent == 'uav3']
+    assert len(losses) == len(rejoins) == len(restored), kinds
+    later = [_time(e) for e in events if e.kind == 'edge_dropped' and e.agent == 'uav1' and _time(e) > back]
     run = load_run(log)
     # all three fly the triangle again by the end
     final = formation_errors(run.positions[-1:], run.offsets[-1]).max()
@@ -515,7 +528,7 @@ def test_a_respawned_agent_rejoins_and_its_neighbour_restores_the_edge_smoothly(
     # uav1's command has no jump where the edge comes back: no single tick carries more
     # than a few percent of how much its torque changes over the ramp
     i1 = run.scenario.index('uav1')
-    window = (run.times >= back - 0.5) & (run.times <= back + 3.0)
+    window = (run.times >= back - 0.5) & (run.times <= min([back + 3.0, *later]))
     torque = run.torque[window, i1]
     span = np.ptp(torque, axis=0).max()
     assert np.abs(np.diff(torque, axis=0)).max() < 0.05 * span
