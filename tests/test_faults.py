@@ -35,6 +35,11 @@ from formation_log.reader import deserialize_all
 from formation_tools.analysis import compute_metrics, engine_faults, load_run
 
 
+def _time(event) -> float:
+    """[s] an event's simulation time."""
+    return event.header.stamp.sec + event.header.stamp.nanosec * 1e-9
+
+
 def test_failsafe_holds_in_place_then_lands_below():
     params, config = VehicleParams(), FailsafeConfig()
     rotor = Multirotor(params, 0.001)
@@ -129,7 +134,7 @@ def test_a_sigkilled_agent_is_declared_lost_and_the_lockstep_run_goes_on(tmp_pat
     events = [m for _, m in deserialize_all(log, ['/formation/events'])['/formation/events']]
     lost = [e for e in events if e.kind == 'agent_lost']
     assert [e.agent for e in lost] == ['uav3']
-    loss_tick = int(round((lost[0].header.stamp.sec + lost[0].header.stamp.nanosec * 1e-9) * 100))
+    loss_tick = int(round(_time(lost[0]) * 100))
     assert 300 < loss_tick < 2500
     dropped = [e for e in events if e.kind == 'edge_dropped']
     assert [(e.agent, e.detail.split(':')[0]) for e in dropped] == [('uav1', 'uav3 -> uav1')]
@@ -478,17 +483,12 @@ def test_a_sigkilled_agent_in_free_running_mode_is_declared_lost(tmp_path):
     events = [m for _, m in deserialize_all(run_dir / 'run.mcap', ['/formation/events'])['/formation/events']]
     lost = [e for e in events if e.kind == 'agent_lost']
     assert [e.agent for e in lost] == ['uav3'] and 'no command for 2 s' in lost[0].detail
-    at = lost[0].header.stamp.sec + lost[0].header.stamp.nanosec * 1e-9
+    at = _time(lost[0])
     assert 4.0 < at < 12.0  # killed 4-5 s in (a progress line), declared 2 s of simulated time later
     assert any(e.kind == 'edge_dropped' and e.agent == 'uav1' for e in events)
     run = load_run(run_dir / 'run.mcap')
     assert abs(run.positions[-1, run.scenario.index('uav3'), 2]) < 0.05  # landed
     assert processes_mentioning(str(run_dir)) == []
-
-
-def _time(event) -> float:
-    """[s] an event's simulation time."""
-    return event.header.stamp.sec + event.header.stamp.nanosec * 1e-9
 
 
 def test_a_respawned_agent_rejoins_and_its_neighbour_restores_the_edge_smoothly(tmp_path):
