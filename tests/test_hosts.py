@@ -70,7 +70,8 @@ class Flight:
         """The environment of a process in ``ns``: its static peer is the other host."""
         return dict(os.environ, **self.env, ROS_STATIC_PEERS=FAR if ns == self.near else NEAR)
 
-    def start(self, recorder: bool = False) -> list[subprocess.Popen]:
+    def start(self, recorder: bool = False) -> dict[str, subprocess.Popen]:
+        """Every node's process, by log name (``sim``, ``leader``, ``uav1``, ..., ``recorder``)."""
         sim_time = ['-p', 'use_sim_time:=true']
         nodes = [(self.near, 'sim', ['formation_sim', 'sim']),
                  (self.near, 'leader', ['formation_leader', 'leader', *sim_time]),
@@ -79,10 +80,11 @@ class Flight:
                   for a in ('uav2', 'uav3')]
         if recorder:
             nodes.insert(0, (self.near, 'recorder', ['formation_log', 'recorder']))
-        return [subprocess.Popen(['ip', 'netns', 'exec', ns, 'ros2', 'run', *node[:2], *self.base, *node[2:]],
-                                 env=self.peer_env(ns), stdout=open(self.dir / f'{log}.log', 'w'),
-                                 stderr=subprocess.STDOUT, start_new_session=True)
-                for ns, log, node in nodes]
+        return {log: subprocess.Popen(['ip', 'netns', 'exec', ns, 'ros2', 'run', *node[:2], *self.base,
+                                       *node[2:]],
+                                      env=self.peer_env(ns), stdout=open(self.dir / f'{log}.log', 'w'),
+                                      stderr=subprocess.STDOUT, start_new_session=True)
+                for ns, log, node in nodes}
 
 
 def test_a_flight_across_two_hosts_survives_a_cut_link_like_agent_loss(tmp_path, hosts):
@@ -106,12 +108,12 @@ def test_a_flight_across_two_hosts_survives_a_cut_link_like_agent_loss(tmp_path,
         else:
             raise AssertionError(f'the flight across hosts never reached 6 s: {out}')
         _ip('-n', near, 'link', 'set', near_dev, 'down')
-        procs[0].wait(timeout=120)
+        procs['sim'].wait(timeout=120)
     finally:
-        for p in procs:
+        for p in procs.values():
             terminate(p)
     text = sim_log.read_text()
-    assert procs[0].returncode == 0, text[-2000:]
+    assert procs['sim'].returncode == 0, text[-2000:]
     assert 'run_complete: 2000 ticks' in text
     lost = [line for line in text.splitlines() if 'agent_lost' in line]
     assert any('agent_lost uav2' in line for line in lost) and any('agent_lost uav3' in line
@@ -151,11 +153,11 @@ def test_free_running_across_hosts_holds_the_formation_through_real_packet_loss(
                     profile=fastdds.profile_xml(None, fastdds.LOSSY_HEARTBEAT))
     procs = flight.start(recorder=True)
     try:
-        procs[1].wait(timeout=240)
+        procs['sim'].wait(timeout=240)
     finally:
-        interrupt_all(procs)
+        interrupt_all(list(procs.values()))
     sim_log = (tmp_path / 'sim.log').read_text()
-    assert procs[1].returncode == 0 and 'run_complete: 3000 ticks' in sim_log, sim_log[-2000:]
+    assert procs['sim'].returncode == 0 and 'run_complete: 3000 ticks' in sim_log, sim_log[-2000:]
     assert 'agent_lost' not in sim_log, sim_log[-2000:]
     run = load_run(tmp_path / 'run.mcap')
     metrics = compute_metrics(run, settle_from=29.0)
