@@ -7,6 +7,7 @@ import os
 import re
 import signal
 import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -294,11 +295,75 @@ def test_daemon_verbs_say_what_ros2cli_says(tmp_path):
     assert ros2('daemon', 'stop', env=env).stdout == 'The daemon is not running\n'
 
 
+FORGETFUL = '''
+import sys
+import rclpy
+from rcl_interfaces.msg import ParameterType, ParameterValue
+from rcl_interfaces.srv import GetParameters
+from std_srvs.srv import Trigger
+
+
+class Forgotten(Exception):
+    """the response that rmw_fastrtps drops when it has not matched the client's reader yet"""
+
+
+served = {}
+
+
+def forgetful(name, answer):
+    def callback(request, response):
+        served[name] = served.get(name, 0) + 1
+        print(f'{name} {served[name]}', flush=True)
+        if served[name] == 1:
+            raise Forgotten  # before send_response: this request is never answered
+        return answer(response)
+    return callback
+
+
+def parameter(response):
+    response.values = [ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=1.5)]
+    return response
+
+
+rclpy.init()
+node = rclpy.create_node('forgetful', start_parameter_services=False)
+node.create_service(GetParameters, '/forgetful/get_parameters', forgetful('get_parameters', parameter))
+node.create_service(Trigger, '/forgetful/trigger', forgetful('trigger', lambda response: response))
+while True:
+    try:
+        rclpy.spin_once(node, timeout_sec=1.0)
+    except Forgotten:
+        pass
+'''
+
+
+def test_a_lost_parameter_response_is_asked_again_and_a_service_call_is_sent_once(tmp_path):
+    env = ros_env(fresh_domain())
+    env['FORMATION_ROS2_DAEMON_DIR'] = str(tmp_path)
+    server = subprocess.Popen([sys.executable, '-c', FORGETFUL], env=env, stdout=subprocess.PIPE,
+                              text=True, start_new_session=True)
+    try:
+        wait_for(lambda: '/forgetful' in ros2('node', 'list', env=env).stdout, 60, 'the server node')
+        got = ros2('param', 'get', '/forgetful', 'anything', env=env)
+        assert got.returncode == 0 and got.stdout == 'Double value is: 1.5\n', got.stderr
+        called = ros2('service', 'call', '/forgetful/trigger', 'std_srvs/srv/Trigger', env=env)
+        assert called.returncode == 1 and 'did not answer within' in called.stderr, called.stdout
+    finally:
+        server.send_signal(signal.SIGKILL)
+        served = server.communicate(timeout=10)[0].split('\n')
+    assert [line for line in served if line] == ['get_parameters 1', 'get_parameters 2', 'trigger 1']
+    ros2('daemon', 'stop', env=env)
+
+
 def test_an_agents_own_gains_are_tunable_in_flight_and_lambda_is_not(live):
-    tuned = ros2('param', 'set', '/uav2/agent', 'gains.yaw_damping', '2.5', env=live)
-    assert tuned.returncode == 0 and tuned.stdout == 'Set parameter successful\n', tuned.stderr
+    for value in ('2.5', '2.5', '3.0'):  # the same value again is no change (RESENT_TYPES)
+        tuned = ros2('param', 'set', '/uav2/agent', 'gains.yaw_damping', value, env=live)
+        assert tuned.returncode == 0 and tuned.stdout == 'Set parameter successful\n', tuned.stderr
     assert ros2('param', 'get', '/uav2/agent', 'gains.yaw_damping', env=live).stdout == \
-        'Double value is: 2.5\n'
+        'Double value is: 3.0\n'
+    agent_log = Path(live['FORMATION_TEST_RUN_DIR']) / 'logs' / 'uav2.log'
+    wait_for(lambda: 'gains.yaw_damping = 3 from tick' in agent_log.read_text(), 30, 'the 3.0 change')
+    assert agent_log.read_text().count('gains.yaw_damping = 2.5 from tick') == 1
     bad = ros2('param', 'set', '/uav2/agent', 'gains.yaw_damping', '-1.0', env=live)
     assert bad.returncode == 1 and bad.stderr.startswith('Setting parameter failed')
     shared = ros2('param', 'set', '/uav2/agent', 'gains.lambda', '2.0', env=live)

@@ -144,7 +144,8 @@ class AgentNode(Node):
         """Live tuning (``ros2 param set``) of its own loops (P.LIVE_GAINS), free-running only:
         checked as the scenario checker checks them, applied from the next tick; a lockstep
         flight takes changes with a start time (the leader's ~/set_gains)."""
-        result, change = P.live_tuning(params, P.LIVE_GAINS, self.lockstep, self.timing.time(self.next_tick))
+        result, change = P.live_tuning(self, params, P.LIVE_GAINS, self.lockstep,
+                                       self.timing.time(self.next_tick))
         if change is not None:
             self.tuning.add(change)
         return result

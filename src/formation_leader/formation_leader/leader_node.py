@@ -221,7 +221,7 @@ class LeaderNode(Node):
     def on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
         """Live tuning (``ros2 param set``) of the centroid term's k and saturation, free-running
         only (applied from the next tick); lockstep takes a change with a start: ~/set_gains."""
-        result, change = P.live_tuning(params, P.LEADER_LIVE_GAINS, self.lockstep,
+        result, change = P.live_tuning(self, params, P.LEADER_LIVE_GAINS, self.lockstep,
                                        self.timing.time(self.next_tick))
         if change is not None:
             self.tuning.add(change)

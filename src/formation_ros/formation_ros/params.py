@@ -513,15 +513,18 @@ LEADER_LIVE_GAINS = {'gains.centroid_k': 'centroid.k', 'gains.centroid_saturatio
 """The leader node's parameters that retune its centroid term (77) -> their key under ``gains``."""
 
 
-def live_tuning(params: list[Parameter], live: dict[str, str], lockstep: bool,
+def live_tuning(node: Node, params: list[Parameter], live: dict[str, str], lockstep: bool,
                 start: float) -> tuple[SetParametersResult, GainChange | None]:
-    """The answer to a ``ros2 param set`` that may name gains of ``live``, and the change from
-    ``start`` [s] to schedule (None when it names none, or is refused: in lockstep, saying
-    what to do instead; or as the scenario checker words the problem)."""
+    """The answer to a ``ros2 param set`` on ``node`` that may name gains of ``live``, and the
+    change from ``start`` [s] to schedule (None when it names none, or only values the node's
+    parameters already have, or is refused: in lockstep, saying what to do instead; or as the
+    scenario checker words the problem). Setting a gain to its value changes nothing, so a
+    request sent again (formation_tools.ros2.api.RESENT_TYPES) is not a second change."""
     if lockstep and any(p.name in live for p in params):
         return SetParametersResult(successful=False, reason=LOCKSTEP_TUNING), None
+    changed = [p for p in params if p.name not in live or node.get_parameter(p.name).value != p.value]
     try:
-        return SetParametersResult(successful=True), live_change(params, live, start)
+        return SetParametersResult(successful=True), live_change(changed, live, start)
     except ScenarioError as exc:
         return SetParametersResult(successful=False, reason=str(exc)), None
 

@@ -29,6 +29,16 @@ GRAPH_LIMIT = 10.0
 """[s] longest discovery wait"""
 CALL_LIMIT = 5.0
 """[s] longest wait for a service to appear, and then for its response"""
+RESEND_PERIOD = 1.0
+"""[s] how long a request of RESENT_TYPES waits for its response before it is sent again"""
+RESENT_TYPES = frozenset(f'rcl_interfaces/srv/{name}' for name in (
+    'DescribeParameters', 'GetParameterTypes', 'GetParameters', 'ListParameters',
+    'SetParameters', 'SetParametersAtomically'))
+"""Services whose requests may be sent twice (reads, and sets to a value, which our nodes
+take as no change the second time). A response can be lost: when a new client's first
+request is served before the service's response writer has matched that client's response
+reader, rmw_fastrtps waits 100 ms and drops it ("client will not receive response",
+ros2/rmw_fastrtps#842). Other services (``ros2 service call``) get one request, as in ros2cli."""
 UNKNOWN_NODE = '_NODE_NAME_UNKNOWN_'
 """rmw's node name of an endpoint whose node is not discovered yet"""
 SIGINT_STATUS = 2
@@ -337,13 +347,23 @@ class Session:
             if time.monotonic() > deadline:
                 raise Ros2Error(f'Service {service} not available within {CALL_LIMIT:g} s')
             self.spin(0.05)
-        future = client.call_async(message)
-        deadline = time.monotonic() + CALL_LIMIT
-        while not future.done():
-            if time.monotonic() > deadline:
-                raise Ros2Error(f'Service {service} did not answer within {CALL_LIMIT:g} s')
-            self.spin(0.05)
-        response = future.result()
+        futures = [client.call_async(message)]
+        now = time.monotonic()
+        deadline = now + CALL_LIMIT
+        resend_at = now + RESEND_PERIOD if service_type in RESENT_TYPES else math.inf
+        try:
+            while not any(f.done() for f in futures):
+                now = time.monotonic()
+                if now > deadline:
+                    raise Ros2Error(f'Service {service} did not answer within {CALL_LIMIT:g} s')
+                if now >= resend_at:
+                    futures.append(client.call_async(message))
+                    resend_at = now + RESEND_PERIOD
+                self.spin(0.05)
+        finally:
+            for future in futures:  # the client outlives the call (the daemon's): no late answers
+                client.remove_pending_request(future)
+        response = next(f for f in futures if f.done()).result()
         return {'repr': str(response), 'plain': to_plain(response)}
 
 
