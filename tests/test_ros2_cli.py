@@ -349,10 +349,10 @@ def test_a_lost_parameter_response_is_asked_again_and_a_service_call_is_sent_onc
         called = ros2('service', 'call', '/forgetful/trigger', 'std_srvs/srv/Trigger', env=env)
         assert called.returncode == 1 and 'did not answer within' in called.stderr, called.stdout
     finally:
+        ros2('daemon', 'stop', env=env)
         server.send_signal(signal.SIGKILL)
         served = server.communicate(timeout=10)[0].split('\n')
     assert [line for line in served if line] == ['get_parameters 1', 'get_parameters 2', 'trigger 1']
-    ros2('daemon', 'stop', env=env)
 
 
 def test_an_agents_own_gains_are_tunable_in_flight_and_lambda_is_not(live):
