@@ -69,6 +69,13 @@ DISPLAY = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=STREAM_HISTORY,
                      reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 """/tf and markers: what a viewer shows now (deep history for the recorder, as /clock)."""
 
+VIEW_IN = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=STREAM_HISTORY,
+                     reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+"""The live view's subscription to the state stream: what flies from its match on (a view
+that joins late shows now, not a replay of the past), every sample of it (as deep as the
+writer: with STREAM_IN's 10, transient local, a view in a test showed 0.4 s and then
+0.81 s: ticks 41-80 had overflowed its history, in a replayed burst or a stall)."""
+
 
 DECLARED = QoSOverridingOptions.with_default_policies()
 """Every endpoint of the system declares its history, depth and reliability as read-only

@@ -80,7 +80,7 @@ class LiveNode(Node):
         self.scene = SceneUpdateChannel(LIVE_SCENE)
         self.tf = FrameTransformsChannel('/live/tf')
         self.metrics = foxglove.Channel(LIVE_METRICS, schema=METRICS_SCHEMA, message_encoding='json')
-        qos.subscription(self, VehicleStates, topics.STATES, self.on_states, qos.STREAM_IN)
+        qos.subscription(self, VehicleStates, topics.STATES, self.on_states, qos.VIEW_IN)
         qos.subscription(self, PoseStamped, topics.REFERENCE, self.on_reference, qos.STREAM_IN)
         for agent in self.agents:
             qos.subscription(self, WrenchStamped, topics.vehicle_topic(agent, topics.CMD),
