@@ -528,7 +528,10 @@ def test_a_respawned_agent_rejoins_and_its_neighbour_restores_the_edge_smoothly(
     # uav1's command has no jump where the edge comes back: no single tick carries more
     # than a few percent of how much its torque changes over the ramp
     i1 = run.scenario.index('uav1')
-    window = (run.times >= back - 0.5) & (run.times <= min([back + 3.0, *later]))
+    # (up to the next drop, which is a step by design: the drop's own tick is not in it)
+    window = (run.times >= back - 0.5) & (run.times <= back + 3.0)
+    if later:
+        window &= run.times < min(later)
     torque = run.torque[window, i1]
     span = np.ptp(torque, axis=0).max()
     assert np.abs(np.diff(torque, axis=0)).max() < 0.05 * span
