@@ -11,6 +11,7 @@ from xml.etree import ElementTree
 import pytest
 from ros_helpers import fresh_domain, ros_env, terminate
 
+from formation_ros import shm
 from formation_tools import fastdds
 
 PEERS = 40
@@ -43,6 +44,7 @@ def test_40_processes_on_one_host_discover_each_other_under_localhost_with_the_f
     range of 32 the processes that got participant ids 32-39 never see each other (the
     32-agent flights of bench/soak.py that were never ready: 3 of 4)."""
     env = ros_env(fresh_domain())
+    shm.clean_dead()  # as formation fly does first: no port of an earlier run's process is reused
     assert fastdds.needs_peers(PEERS, 'LOCALHOST') and not fastdds.needs_peers(10, 'LOCALHOST')
     assert not fastdds.needs_peers(PEERS, 'SUBNET')
     profile, warning = fastdds.configure(PEERS, 'LOCALHOST', tmp_path, env)

@@ -106,3 +106,19 @@ def test_the_shared_memory_a_sigkilled_participant_leaves_is_cleaned(tmp_path):
     mine = {n for n in left if n.startswith(('fastrtps_', 'sem.fastrtps_'))}
     assert mine and not mine & set(os.listdir(shm.SHM_DIR)), sorted(mine & set(os.listdir(shm.SHM_DIR)))
     assert mine <= set(cleaned.files)
+
+
+def test_a_port_segment_no_listener_holds_is_cleaned_and_a_listened_or_new_one_kept(tmp_path):
+    old = time.time() - 60
+    for name in ('fastrtps_port7411', 'sem.fastrtps_port7411_mutex',   # orphan: no lock file
+                 'fastrtps_port7413', 'fastrtps_port7413_el', 'sem.fastrtps_port7413_mutex',
+                 'fastrtps_port7415'):                                # orphan, but just made
+        (tmp_path / name).write_bytes(b'')
+        if name != 'fastrtps_port7415':
+            os.utime(tmp_path / name, (old, old))
+    with open(tmp_path / 'fastrtps_port7413_el', 'rb') as held:      # its listener lives
+        fcntl.flock(held, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        cleaned = shm.clean_dead(tmp_path)
+    assert sorted(cleaned.files) == ['fastrtps_port7411', 'sem.fastrtps_port7411_mutex']
+    assert sorted(os.listdir(tmp_path)) == ['fastrtps_port7413', 'fastrtps_port7413_el', 'fastrtps_port7415',
+                                            'sem.fastrtps_port7413_mutex']

@@ -24,6 +24,7 @@ from pathlib import Path
 SHM_DIR = Path('/dev/shm')
 SEGMENT_LOCK = re.compile(r'^fastrtps_[0-9a-z]{16}_(el|sl)$')
 PORT_LOCK = re.compile(r'^fastrtps_port\d{1,5}_(el|sl)$')
+PORT_SEGMENT = re.compile(r'^fastrtps_port\d{1,5}$')
 MIN_AGE = 2.0
 """[s] lock files younger than this are never touched"""
 
@@ -84,4 +85,27 @@ def clean_dead(shm_dir: Path = SHM_DIR, min_age: float = MIN_AGE) -> Cleaned:
             segments += 1
         else:
             ports += 1
+    # A port segment with no lock file has no listener: its owner closed it (or was cleaned
+    # above) while a writer that died without teardown still counted as a user, so Fast DDS
+    # never removed it. The next participant with that port id finds it already opened
+    # read-exclusive and cannot listen on it, while its peers write into it: a 40-process
+    # test's member then heard every endpoint but no node name (once in 4 make test runs).
+    listed = set(names) - set(removed)
+    for name in sorted(listed):
+        if not PORT_SEGMENT.match(name) or f'{name}_el' in listed or f'{name}_sl' in listed:
+            continue
+        segment = shm_dir / name
+        try:
+            if now - segment.stat().st_mtime < min_age:
+                continue
+            segment.unlink()
+        except OSError:
+            continue
+        removed.append(name)
+        ports += 1
+        try:
+            (shm_dir / f'sem.{name}_mutex').unlink()
+            removed.append(f'sem.{name}_mutex')
+        except OSError:
+            pass
     return Cleaned(segments, ports, in_use, tuple(removed))
