@@ -72,40 +72,41 @@ def clean_dead(shm_dir: Path = SHM_DIR, min_age: float = MIN_AGE) -> Cleaned:
             in_use += 1
             continue
         base = name[:-3]
-        victims = [lock, shm_dir / base] + ([shm_dir / f'sem.{base}_mutex'] if is_port else [])
-        for victim in victims:
-            try:
-                victim.unlink()
-                removed.append(victim.name)
-            except FileNotFoundError:
-                pass
-            except OSError:
-                continue
+        _unlink([lock, shm_dir / base] + ([shm_dir / f'sem.{base}_mutex'] if is_port else []), removed)
         if is_segment:
             segments += 1
         else:
             ports += 1
     # A port segment with no lock file has no listener: its owner closed it (or was cleaned
     # above) while a writer that died without teardown still counted as a user, so Fast DDS
-    # never removed it. The next participant with that port id finds it already opened
-    # read-exclusive and cannot listen on it, while its peers write into it: a 40-process
-    # test's member then heard every endpoint but no node name (once in 4 make test runs).
+    # never removed it. Our reading of Fast DDS: the next participant with that port id may
+    # reuse it while peers write into it unread; a 40-process test's member once heard every
+    # endpoint but no node name (once in 4 make test runs), with 80 such segments present.
     listed = set(names) - set(removed)
     for name in sorted(listed):
         if not PORT_SEGMENT.match(name) or f'{name}_el' in listed or f'{name}_sl' in listed:
             continue
-        segment = shm_dir / name
         try:
-            if now - segment.stat().st_mtime < min_age:
+            if now - (shm_dir / name).stat().st_mtime < min_age:
                 continue
-            segment.unlink()
         except OSError:
             continue
-        removed.append(name)
-        ports += 1
-        try:
-            (shm_dir / f'sem.{name}_mutex').unlink()
-            removed.append(f'sem.{name}_mutex')
-        except OSError:
-            pass
+        if _unlink([shm_dir / name, shm_dir / f'sem.{name}_mutex'], removed):
+            ports += 1
     return Cleaned(segments, ports, in_use, tuple(removed))
+
+
+def _unlink(paths: list[Path], removed: list[str]) -> bool:
+    """Remove ``paths`` in order (one already gone skipped; stop at one that cannot be
+    removed), naming each removed one in ``removed``; whether the first was removed."""
+    done = []
+    for path in paths:
+        try:
+            path.unlink()
+        except FileNotFoundError:
+            continue
+        except OSError:
+            break
+        done.append(path)
+        removed.append(path.name)
+    return bool(done) and done[0] == paths[0]
