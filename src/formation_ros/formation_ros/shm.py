@@ -91,22 +91,22 @@ def clean_dead(shm_dir: Path = SHM_DIR, min_age: float = MIN_AGE) -> Cleaned:
                 continue
         except OSError:
             continue
-        if _unlink([shm_dir / name, shm_dir / f'sem.{name}_mutex'], removed):
+        if _unlink([shm_dir / name], removed):
+            _unlink([shm_dir / f'sem.{name}_mutex'], removed)
             ports += 1
     return Cleaned(segments, ports, in_use, tuple(removed))
 
 
 def _unlink(paths: list[Path], removed: list[str]) -> bool:
-    """Remove ``paths`` in order (one already gone skipped; stop at one that cannot be
-    removed), naming each removed one in ``removed``; whether the first was removed."""
-    done = []
+    """Remove each of ``paths`` that exists and can be removed, naming it in ``removed``;
+    whether all of them are gone now."""
+    gone = True
     for path in paths:
         try:
             path.unlink()
+            removed.append(path.name)
         except FileNotFoundError:
-            continue
+            pass
         except OSError:
-            break
-        done.append(path)
-        removed.append(path.name)
-    return bool(done) and done[0] == paths[0]
+            gone = False
+    return gone
