@@ -22,7 +22,7 @@ from ros_helpers import (
 
 from formation_core.formation import formation_errors
 from formation_core.scenario import load_scenario
-from formation_log.reader import read_states
+from formation_log.reader import RUN_LOG, deserialize_all, read_states
 
 
 def fly(scenario, out, *extra, timeout=240):
@@ -238,3 +238,8 @@ def test_free_running_mode_never_runs_ahead_of_the_wall_clock_and_reports_deadli
     assert isinstance(metrics['deadline_misses'], int)
     assert metrics['formation_error_final_m'] < 0.5 * metrics['formation_error_initial_m']
     assert metrics['neighbour_age_p99_ms'] is not None
+    health = deserialize_all(tmp_path / 'rt' / RUN_LOG, ['/formation/health'])['/formation/health']
+    for agent in ('uav1', 'uav2', 'uav3'):  # an agent's reports carry the ticks they cover
+        stamps = [msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec for _, msg in health
+                  if msg.status and msg.status[0].name == f'{agent}/agent']
+        assert stamps == sorted(stamps) and stamps[-1] > 3.0, (agent, stamps)

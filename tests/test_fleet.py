@@ -1,4 +1,4 @@
-"""The plant (formation_core.fleet), the lockstep gate and pacing (formation_core.lockstep):
+"""The plant (formation_core.fleet), the lockstep gates and pacing (formation_core.lockstep):
 fast, without processes."""
 
 import math
@@ -10,9 +10,9 @@ import pytest
 from formation_core.disturbance import Disturbances, NoiseConfig
 from formation_core.dynamics import Multirotor, VehicleParams, Wrench, hover_state
 from formation_core.fleet import Fleet, PlantConfig, Status, reported
-from formation_core.lockstep import MAX_CATCH_UP, CommandLedger, LockstepGate, Pacer
-from formation_core.safety import SafetyConfig
-from formation_core.timing import Timing
+from formation_core.lockstep import MAX_CATCH_UP, AgentInputs, CommandLedger, LockstepGate, Pacer
+from formation_core.safety import FIRST_CONTACT, SafetyConfig
+from formation_core.timing import LEADER_LAG, Timing
 
 HOVER = VehicleParams().hover_thrust
 
@@ -128,6 +128,94 @@ def test_the_watchdog_names_who_kept_the_tick_waiting_and_gives_newcomers_time()
     assert gate.overdue(5, awaited, 102.1, 2.0, heard, first_contact=30.0) == [1]
     assert gate.overdue(5, awaited, 130.1, 2.0, heard, first_contact=30.0) == [1, 2]
     assert gate.overdue(5, awaited, 1e9, 0.0) == []  # timeout 0: never
+
+
+class _Neighbours:
+    """The controller's side of AgentInputs: tick k awaits each in-neighbour's sample of k - 1."""
+
+    def __init__(self, *senders: str) -> None:
+        self.newest = dict.fromkeys(senders, -1)
+        self.silent: set[str] = set()
+
+    def deliver(self, sender: str, tick: int) -> None:
+        self.newest[sender] = tick
+        self.silent.discard(sender)
+
+    def awaited(self, tick: int) -> list[str]:
+        return [s for s, k in self.newest.items() if s not in self.silent and k < tick - 1]
+
+    def heard(self, sender: str) -> bool:
+        return self.newest[sender] >= 0
+
+    def silence(self, sender: str) -> None:
+        self.silent.add(sender)
+
+
+def _computed(inputs: AgentInputs, known: bool = True, now: float = 0.0) -> list:
+    """The ticks computed now, each with what AgentInputs says its next tick is meanwhile."""
+    return [(k, inputs.next_tick, leader) for k, _, leader in inputs.due(known, lambda: now)]
+
+
+STATE = np.zeros(13)
+
+
+def test_an_agent_computes_a_tick_once_its_odometry_and_its_neighbours_samples_are_in():
+    neighbours = _Neighbours('uav1', 'uav3')
+    inputs = AgentInputs(neighbours, takes_leader_input=False, timeout=0.5)
+    assert inputs.odometry(0, STATE, 0.0) and inputs.odometry(1, STATE, 0.0)
+    assert _computed(inputs) == [(0, 0, None)]  # events of tick 0 are stamped with tick 0
+    neighbours.deliver('uav3', 0)
+    assert inputs.waiting() and _computed(inputs) == []  # tick 1 still awaits uav1's tick 0
+    neighbours.deliver('uav1', 0)
+    assert _computed(inputs) == [(1, 1, None)] and inputs.next_tick == 2
+    assert not inputs.waiting() and not inputs.odometry(1, STATE, 0.0)  # tick 1 is computed
+    free = AgentInputs(neighbours, takes_leader_input=False, timeout=0.0)  # free-running
+    assert [(k, free.next_tick) for k in free.at_once(41)] == [(41, 41)] and free.next_tick == 42
+
+
+def test_a_restarted_agent_joins_at_the_oldest_tick_replayed_and_skips_an_evicted_one():
+    neighbours = _Neighbours()
+    inputs = AgentInputs(neighbours, takes_leader_input=False, timeout=0.5)
+    assert inputs.odometry(57, STATE, 0.0) and inputs.next_tick == 57
+    assert _computed(inputs, known=False) == []  # first learn whether the vehicle is ours
+    assert [k for k, _, _ in _computed(inputs)] == [57]
+    inputs.odometry(60, STATE, 0.0)  # 58 and 59 were evicted before they reached us
+    assert [k for k, _, _ in _computed(inputs)] == [60]
+
+
+def test_the_leader_agent_waits_for_the_leader_nodes_input_of_k_minus_the_lag():
+    inputs = AgentInputs(_Neighbours(), takes_leader_input=True, timeout=0.5)
+    for k in range(LEADER_LAG + 1):
+        inputs.odometry(k, STATE, 0.0)
+    assert [k for k, _, _ in _computed(inputs)] == list(range(LEADER_LAG))  # before the lag: none
+    assert inputs.leader_input(0, 'w0') is False
+    assert _computed(inputs) == [(LEADER_LAG, LEADER_LAG, 'w0')]
+
+
+def test_the_agents_watchdog_silences_who_kept_a_tick_waiting_and_gives_newcomers_time():
+    neighbours = _Neighbours('uav1', 'uav3')
+    inputs = AgentInputs(neighbours, takes_leader_input=True, timeout=0.5)
+    neighbours.deliver('uav1', 0)  # uav3 is never heard
+    for k in range(LEADER_LAG):
+        inputs.odometry(k, STATE, 10.0)
+    inputs.leader_input(0, 'w0')
+    _computed(inputs, now=10.0)
+    assert inputs.next_tick == 1  # tick 1 awaits uav3
+    assert inputs.check_silent(10.4, leader_ever_heard=True) is None
+    assert inputs.check_silent(10.6, leader_ever_heard=True) is False and neighbours.silent == set()
+    assert inputs.check_silent(10.0 + FIRST_CONTACT, leader_ever_heard=True) is False
+    assert neighbours.silent == {'uav3'}
+    assert [k for k, _, _ in _computed(inputs, now=50.0)] == [1]
+    inputs.odometry(LEADER_LAG, STATE, 50.0)
+    neighbours.deliver('uav1', 1)
+    inputs.odometry(LEADER_LAG + 1, STATE, 50.0)  # the leader node's input of tick 1 never comes
+    assert _computed(inputs, now=50.0) == [(LEADER_LAG, LEADER_LAG, 'w0')] and inputs.waiting()
+    neighbours.deliver('uav1', LEADER_LAG)
+    assert inputs.check_silent(50.6, leader_ever_heard=True) is True  # once
+    assert inputs.check_silent(50.7, leader_ever_heard=True) is False
+    assert _computed(inputs, now=50.7) == [(LEADER_LAG + 1, LEADER_LAG + 1, None)]  # without it
+    assert inputs.leader_input(LEADER_LAG, 'w2') is True and not inputs.leader_silent  # heard again
+    assert AgentInputs(neighbours, True, timeout=0.0).check_silent(1e9, True) is None  # 0: never
 
 
 def test_pacing_banks_at_most_a_few_periods_and_an_unpaced_run_never_waits():

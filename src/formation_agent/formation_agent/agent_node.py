@@ -32,7 +32,7 @@ from formation_core.controller import FormationController, LeaderInput, Sample
 from formation_core.events import agent_node, edge_event
 from formation_core.fleet import Status
 from formation_core.formation import FormationError, ShapeChange
-from formation_core.safety import FIRST_CONTACT
+from formation_core.lockstep import AgentInputs
 from formation_core.timing import LEADER_LAG, Timing
 from formation_core.tuning import AGENT_GAINS, GainSchedule
 from formation_interfaces.msg import CentroidInput, ConsensusState, FormationChange, GainsChange
@@ -58,14 +58,10 @@ class AgentNode(Node):
         self.period = self.timing.control_period_ns
         self.lockstep: bool = p['lockstep']
         self.is_leader = self.controller.config.leader is not None
-        self.wait = p['silence_timeout']
-        self.odoms: dict[int, tuple[np.ndarray, float]] = {}
-        self.centroid: dict[int, LeaderInput] = {}
+        self.inputs = AgentInputs[LeaderInput](self.controller, self.is_leader, p['silence_timeout'])
         self.latest_centroid: LeaderInput | None = None
-        self.leader_silent = False
         self.status, self.status_tick, self.status_known = Status.FLYING, 0, False
-        self.next_tick, self.joined, self.last_sent = 0, False, -1
-        self.computed_at = 0.0
+        self.last_sent = -1
         self.shape_sequence = self.gains_sequence = 0
         self.tuning = GainSchedule(self.timing.control_dt)
         self.ages = AgeWindow(self.timing.control_dt)
@@ -74,7 +70,7 @@ class AgentNode(Node):
         self.cmd_pub: Publisher | None = None  # once the inputs are matched (readiness)
         self.consensus_encoder = C.ConsensusEncoder()
         self.wrench_encoder = C.WrenchEncoder(self.name)
-        self.reporter = Reporter(self, self.period, tick=lambda: self.next_tick)
+        self.reporter = Reporter(self, self.period, tick=lambda: self.inputs.next_tick)
         inputs = [qos.subscription(self, Odometry, topics.ODOM, self.on_odometry, qos.STREAM_IN, raw=True),
                   qos.subscription(self, DiagnosticArray, topics.STATUS, self.on_status, qos.STATUS)]
         for sender in dict.fromkeys(self.controller.senders):
@@ -91,8 +87,8 @@ class AgentNode(Node):
         self.add_on_set_parameters_callback(self.on_set_parameters)
         wall = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(p['health_period'], self.publish_health, clock=wall)
-        if self.lockstep and self.wait > 0.0:
-            self.create_timer(min(0.05, self.wait / 4), self.check_silent, clock=wall)
+        if self.lockstep and self.inputs.timeout > 0.0:
+            self.create_timer(min(0.05, self.inputs.timeout / 4), self.check_silent, clock=wall)
 
     # -- inputs ------------------------------------------------------------------------------
     def on_odometry(self, data: bytes) -> None:
@@ -101,40 +97,34 @@ class AgentNode(Node):
         tick = self.timing.tick_of(ns)
         if not self.lockstep:
             if tick == 0 or self.status_known:
-                self.compute(tick, state, self.latest_centroid if self.is_leader else None)
+                for k in self.inputs.at_once(tick):
+                    self.compute(k, state, self.latest_centroid if self.is_leader else None)
             return
-        if not self.joined:
-            # the first odometry heard: tick 0 at a normal start, the oldest replayed one
-            # (transient local) for an agent (re)started mid-flight
-            self.joined, self.next_tick = True, tick
-        if tick >= self.next_tick:
-            self.odoms[tick] = (state, time.monotonic())
-            self.try_compute()
+        if self.inputs.odometry(tick, state, time.monotonic()):
+            self.compute_due()
 
     def on_sample(self, sender: str, data: bytes) -> None:
         """An in-neighbour's sample: to the controller; it may complete a lockstep tick."""
         self.controller.deliver(sender, C.parse_consensus(data, self.period))
-        if self.lockstep and self.next_tick in self.odoms:  # else nothing waits for it
-            self.try_compute()
+        if self.lockstep and self.inputs.waiting():  # else nothing waits for it
+            self.compute_due()
 
     def on_centroid(self, msg: CentroidInput) -> None:
         """The leader node's input (leader agent only); it may complete a lockstep tick."""
         tick = self.timing.tick_of(C.stamp_ns(msg.header.stamp))
         self.latest_centroid = C.leader_input(msg, tick + LEADER_LAG)
-        if self.leader_silent:
-            self.leader_silent = False
-            self.reporter.emit_now('INFO', 'leader_heard', self.name, f'the leader node is heard again '
-                                                                      f'(tick {tick})')
-        if self.lockstep and tick + LEADER_LAG >= self.next_tick:
-            self.centroid[tick] = self.latest_centroid
-            self.try_compute()
+        if self.lockstep:
+            if self.inputs.leader_input(tick, self.latest_centroid):
+                self.reporter.emit_now('INFO', 'leader_heard', self.name, f'the leader node is heard '
+                                                                          f'again (tick {tick})')
+            self.compute_due()
 
     def on_status(self, msg: DiagnosticArray) -> None:
         """Its own vehicle's status (the simulator: the vehicle's autopilot)."""
         ns, status = C.parse_vehicle_status(msg)
         self.status, self.status_tick, self.status_known = status, self.timing.tick_of(ns), True
         if self.lockstep:
-            self.try_compute()
+            self.compute_due()
         if status != Status.FLYING:
             # tell the neighbours at once: from this tick the vehicle is not in the formation
             tick = max(self.status_tick, self.last_sent + 1)
@@ -145,7 +135,7 @@ class AgentNode(Node):
         checked as the scenario checker checks them, applied from the next tick; a lockstep
         flight takes changes with a start time (the leader's ~/set_gains)."""
         result, change = P.live_tuning(self, params, P.LIVE_GAINS, self.lockstep,
-                                       self.timing.time(self.next_tick))
+                                       self.timing.time(self.inputs.next_tick))
         if change is not None:
             self.tuning.add(change)
         return result
@@ -171,51 +161,26 @@ class AgentNode(Node):
                                    f'change {msg.sequence}: {exc}')
             return
         self.shape_sequence = msg.sequence
-        if self.timing.time(self.next_tick) > msg.start:
+        if self.timing.time(self.inputs.next_tick) > msg.start:
             self.reporter.emit_now('WARN', 'formation_change_late', self.name,
                                    f'change {msg.sequence} arrived after its start t = {msg.start:g} s')
 
     # -- lockstep ----------------------------------------------------------------------------
-    def try_compute(self) -> None:
-        """Compute every tick whose inputs are complete, in order."""
-        if self.odoms and self.next_tick not in self.odoms:
-            # Reliable delivery is in order, so a later tick heard first means this one is
-            # gone (evicted from the simulator's history before a (re)started agent caught
-            # up with the replay): lockstep never waits on us for a tick we cannot have.
-            self.next_tick = min(self.odoms)
-        while self.next_tick in self.odoms and not self.controller.awaited(self.next_tick):
-            if self.next_tick > 0 and not self.status_known:
-                return  # (re)started mid-flight: first learn whether the vehicle is ours
-            k = self.next_tick
-            leader = None
-            if self.is_leader and k >= LEADER_LAG and not self.leader_silent:
-                leader = self.centroid.get(k - LEADER_LAG)
-                if leader is None:
-                    return
-            state, _ = self.odoms.pop(k)
-            self.compute(k, state, leader)
-            self.centroid.pop(k - LEADER_LAG, None)
-            self.next_tick = k + 1
-            self.computed_at = time.monotonic()
+    def compute_due(self) -> None:
+        """Compute every tick whose inputs are complete, in order (formation_core.lockstep)."""
+        for tick, state, leader in self.inputs.due(self.status_known, time.monotonic):
+            self.compute(tick, state, leader)
 
     def check_silent(self) -> None:
-        """Peers that kept tick ``next_tick`` waiting for ``silence_timeout`` (counted from
-        its odometry, or the last tick computed) are silent."""
-        ready = self.odoms.get(self.next_tick)
-        waited = 0.0 if ready is None else time.monotonic() - max(ready[1], self.computed_at)
-        if waited < self.wait:
+        """Watchdog: the peers that kept the next tick waiting ``silence_timeout`` are silent."""
+        leader_silent = self.inputs.check_silent(time.monotonic(), self.latest_centroid is not None)
+        if leader_silent is None:
             return
-        k = self.next_tick
-        for sender in self.controller.awaited(k):
-            if self.controller.heard(sender) or waited >= FIRST_CONTACT:
-                self.controller.silence(sender)
-        if self.is_leader and k >= LEADER_LAG and k - LEADER_LAG not in self.centroid \
-                and not self.leader_silent \
-                and (self.latest_centroid is not None or waited >= FIRST_CONTACT):
-            self.leader_silent = True
+        if leader_silent:
+            k = self.inputs.next_tick
             self.reporter.emit_now('WARN', 'leader_silent', self.name,
                                    f'no leader input for tick {k}: flying without it (tick {k})')
-        self.try_compute()
+        self.compute_due()
 
     # -- output ------------------------------------------------------------------------------
     def open_commands(self) -> None:
@@ -249,7 +214,7 @@ class AgentNode(Node):
     def publish_health(self) -> None:
         """The diagnostics of this agent: the age of the neighbour data its commands used."""
         status = diagnostic_status(agent_node(self.name).strip('/'), self.name, self.ages.report())
-        self.reporter.health([status], self.timing.stamp(max(self.next_tick - 1, 0)))
+        self.reporter.health([status], self.timing.stamp(max(self.inputs.next_tick - 1, 0)))
 
 
 def main(args: list[str] | None = None) -> None:

@@ -1,8 +1,12 @@
-"""When the simulator may advance: the lockstep gate, pacing, and the free-running ledger.
+"""When the simulator may advance and when an agent may compute: the lockstep gates,
+pacing, and the free-running ledger.
 
 * :class:`LockstepGate` collects the commands of each tick (in any arrival order, early
   ones for later ticks too) and says when the current tick holds one from every vehicle
   it waits for; its watchdog names the vehicles that kept it waiting too long.
+* :class:`AgentInputs` is one agent's side of it: the odometry and leader inputs of each
+  tick (in any arrival order) and, with its controller's awaited neighbour samples, which
+  ticks may be computed now; its watchdog silences the peers that kept a tick waiting.
 * :class:`Pacer` turns a wall-clock timer into credits, so a paced run advances one tick
   per period and catches up a few periods at most after falling behind.
 * :class:`CommandLedger` is free-running's bookkeeping: the newest command tick of every
@@ -14,10 +18,13 @@ is tested without processes.
 
 from __future__ import annotations
 
-from collections.abc import Iterable
-from typing import Generic, TypeVar
+from collections.abc import Callable, Iterable, Iterator
+from typing import Generic, Protocol, TypeVar
 
 import numpy as np
+
+from formation_core.safety import FIRST_CONTACT
+from formation_core.timing import LEADER_LAG
 
 C = TypeVar('C')
 """a command as the simulator holds it"""
@@ -70,6 +77,120 @@ class LockstepGate(Generic[C]):
         known = np.ones(self.n, dtype=bool) if heard is None else heard
         return [int(i) for i in np.nonzero(awaited)[0]
                 if i not in have and (known[i] or waited >= first_contact)]
+
+
+class NeighbourWait(Protocol):
+    """What :class:`AgentInputs` asks of the agent's controller
+    (:class:`formation_core.controller.FormationController`) about its neighbour samples."""
+
+    def awaited(self, tick: int) -> list[str]:
+        """The in-neighbours whose sample the command of ``tick`` still waits for."""
+
+    def heard(self, sender: str) -> bool:
+        """Whether ``sender`` was ever heard."""
+
+    def silence(self, sender: str) -> None:
+        """Take ``sender``'s edges out until it is heard again."""
+
+
+L = TypeVar('L')
+"""the leader node's input as the agent holds it"""
+
+
+class AgentInputs(Generic[L]):
+    """One agent's lockstep inputs: tick k is due once its odometry, every awaited
+    neighbour's sample (the controller's :meth:`NeighbourWait.awaited`) and, for the leader
+    agent, the leader node's message of tick k - LEADER_LAG are in, in any order."""
+
+    def __init__(self, neighbours: NeighbourWait, takes_leader_input: bool, timeout: float) -> None:
+        self.neighbours = neighbours
+        self.takes_leader_input = takes_leader_input
+        self.timeout = timeout
+        """[s] of wall time a due tick waits for a peer before that peer is silent (0: never)"""
+        self.next_tick = 0
+        """the tick being computed, else the next one: the tick the agent's events are
+        stamped with"""
+        self.joined = False
+        self.leader_silent = False
+        """the leader node kept a tick waiting: ticks are computed without its input"""
+        self._odometry: dict[int, tuple[np.ndarray, float]] = {}
+        self._leader: dict[int, L] = {}
+        self._computed_at = 0.0
+
+    def odometry(self, tick: int, state: np.ndarray, now: float) -> bool:
+        """The vehicle's state (13,) of ``tick``, heard at wall time ``now`` [s]; False for a
+        tick already computed. The first heard sets the start: tick 0 at a normal start, the
+        oldest one replayed (transient local) to an agent (re)started mid-flight."""
+        if not self.joined:
+            self.joined, self.next_tick = True, tick
+        if tick < self.next_tick:
+            return False
+        self._odometry[tick] = (state, now)
+        return True
+
+    def leader_input(self, tick: int, value: L) -> bool:
+        """The leader node's message of ``tick`` (applied at tick + LEADER_LAG). True when
+        the leader node was silent and is heard again."""
+        if tick + LEADER_LAG >= self.next_tick:
+            self._leader[tick] = value
+        again, self.leader_silent = self.leader_silent, False
+        return again
+
+    def waiting(self) -> bool:
+        """Whether the next tick's odometry is in (so a neighbour sample may complete it)."""
+        return self.next_tick in self._odometry
+
+    def due(self, vehicle_known: bool,
+            now: Callable[[], float]) -> Iterator[tuple[int, np.ndarray, L | None]]:
+        """The ticks to compute now, in order, each as (tick, state (13,), leader input or
+        None); a tick counts as computed once the caller asks for the next. Before the first
+        tick after 0 the vehicle's status must be ``vehicle_known`` (a (re)started agent
+        first learns whether its vehicle flies). ``now()`` [s] is the wall clock."""
+        if self._odometry and self.next_tick not in self._odometry:
+            # Reliable delivery is in order, so a later tick heard first means this one is
+            # gone (evicted from the simulator's history before a (re)started agent caught
+            # up with the replay): lockstep never waits on us for a tick we cannot have.
+            self.next_tick = min(self._odometry)
+        while self.next_tick in self._odometry and not self.neighbours.awaited(self.next_tick):
+            if self.next_tick > 0 and not vehicle_known:
+                return
+            k = self.next_tick
+            leader = None
+            if self.takes_leader_input and k >= LEADER_LAG and not self.leader_silent:
+                leader = self._leader.get(k - LEADER_LAG)
+                if leader is None:
+                    return
+            state, _ = self._odometry.pop(k)
+            yield k, state, leader
+            self._leader.pop(k - LEADER_LAG, None)
+            self.next_tick = k + 1
+            self._computed_at = now()
+
+    def at_once(self, tick: int) -> Iterator[int]:
+        """Free-running, where nothing is awaited: ``tick`` is computed now, and counts as
+        computed once the caller asks for the next (as in :meth:`due`)."""
+        self.joined, self.next_tick = True, tick
+        yield tick
+        self.next_tick = tick + 1
+
+    def check_silent(self, now: float, leader_ever_heard: bool) -> bool | None:
+        """Silence the peers that kept the next tick waiting ``timeout`` [s] (counted from its
+        odometry or the last tick computed; a peer never heard only after FIRST_CONTACT: it
+        is being discovered). None when the tick has not waited that long (nothing changed),
+        else whether the leader node is newly silent."""
+        ready = self._odometry.get(self.next_tick)
+        waited = 0.0 if ready is None else now - max(ready[1], self._computed_at)
+        if self.timeout <= 0.0 or waited < self.timeout:
+            return None
+        k = self.next_tick
+        for sender in self.neighbours.awaited(k):
+            if self.neighbours.heard(sender) or waited >= FIRST_CONTACT:
+                self.neighbours.silence(sender)
+        if self.takes_leader_input and k >= LEADER_LAG and k - LEADER_LAG not in self._leader \
+                and not self.leader_silent and (leader_ever_heard or waited >= FIRST_CONTACT):
+            self.leader_silent = True
+            return True
+        return False
 
 
 class Pacer:
