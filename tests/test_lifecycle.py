@@ -1,5 +1,6 @@
 """How a run ends when its terminal goes away, when a domain is still held by a node of an
-earlier run, and what a SIGKILLed process leaves in /dev/shm."""
+earlier run, how it starts when the simulator's answer is lost, and what a SIGKILLed
+process leaves in /dev/shm."""
 
 from __future__ import annotations
 
@@ -21,7 +22,7 @@ from ros_helpers import (
 
 from formation_log.reader import read_states
 from formation_ros import shm
-from formation_tools.fly import DOMAIN_LOCKS
+from formation_tools.fly import DOMAIN_LOCKS, _Observer
 
 
 def test_sighup_stops_the_flight_like_ctrl_c_and_releases_everything(tmp_path):
@@ -83,6 +84,64 @@ print('up', flush=True)
 while True:
     rclpy.spin_once(node, timeout_sec=1.0)
 '''
+
+
+START_SERVER = '''
+import sys
+import rclpy
+from std_srvs.srv import Trigger
+from formation_ros.readiness import ALREADY_RUNNING
+
+
+class Forgotten(Exception):
+    """the response that rmw_fastrtps drops when it has not matched the client's reader yet"""
+
+
+served = [0]
+
+
+def start(request, response):
+    served[0] += 1
+    print(f'start {served[0]}', flush=True)
+    if served[0] == 1 and sys.argv[1] == 'forget-first':
+        raise Forgotten  # the run starts; the answer never leaves (before send_response)
+    response.success, response.message = False, ALREADY_RUNNING
+    return response
+
+
+rclpy.init()
+node = rclpy.create_node('sim', start_parameter_services=False)
+node.create_service(Trigger, '/sim/start', start)
+while True:
+    try:
+        rclpy.spin_once(node, timeout_sec=1.0)
+    except Forgotten:
+        pass
+'''
+
+
+def test_a_lost_start_answer_is_asked_again_and_a_run_started_by_someone_else_is_refused(monkeypatch):
+    """The orchestrator's ~/start: its first answer lost, "already running" to the request
+    sent again means our run started; "already running" to our only request does not."""
+    domain = fresh_domain()
+    for key in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE'):
+        monkeypatch.setenv(key, ros_env(domain)[key])
+    for mode in ('forget-first', 'running'):
+        server = subprocess.Popen([sys.executable, '-c', START_SERVER, mode], env=ros_env(domain),
+                                  stdout=subprocess.PIPE, text=True, start_new_session=True)
+        observer = _Observer()
+        try:
+            started = observer.start_simulator(60.0)
+        finally:
+            observer.node.destroy_node()
+            observer.context.try_shutdown()
+            server.send_signal(signal.SIGKILL)
+            served = server.communicate(timeout=10)[0].split('\n')[:-1]
+        assert served == [f'start {i}' for i in range(1, len(served) + 1)], served
+        if mode == 'forget-first':
+            assert started and len(served) >= 2, served
+        else:  # a second request only if DDS itself lost the first answer (docs/ros2-cli.md)
+            assert started is (len(served) > 1), served
 
 
 def test_the_shared_memory_a_sigkilled_participant_leaves_is_cleaned(tmp_path):

@@ -39,6 +39,8 @@ REPORT_AFTER = 5.0
 
 NOT_READY = 'not ready: '
 """how the simulator's ~/start begins its refusal while an agent does not hear it yet"""
+ALREADY_RUNNING = 'already running'
+"""the simulator's ~/start answer once the run has started"""
 
 Output = tuple[Publisher, Sequence[str]]
 """a publisher and the full names of the nodes that must be matched to it"""

@@ -45,7 +45,7 @@ from formation_ros import conversions as C
 from formation_ros import params as P
 from formation_ros import qos, topics
 from formation_ros.exit_codes import OK, RUN_ABORTED
-from formation_ros.readiness import NOT_READY, unheard
+from formation_ros.readiness import ALREADY_RUNNING, NOT_READY, unheard
 from formation_ros.reporting import Reporter, sim_health
 from formation_ros.spin import run
 from tf2_msgs.msg import TFMessage
@@ -126,7 +126,7 @@ class SimNode(Node):
         waiting = [] if self.sim.started else self.unheard()
         response.success = not waiting and self.start()
         response.message = (NOT_READY + ', '.join(waiting) if waiting
-                            else 'started' if response.success else 'already running')
+                            else 'started' if response.success else ALREADY_RUNNING)
         return response
 
     def start(self) -> bool:

@@ -34,11 +34,12 @@ from formation_log.reader import RUN_LOG
 from formation_log.recorder_node import disk_reserve
 from formation_ros import params as P
 from formation_ros import qos, shm, topics
-from formation_ros.readiness import NOT_READY
+from formation_ros.readiness import ALREADY_RUNNING, NOT_READY
 from formation_ros.spin import SCHEDULING_ENV
 from formation_tools import fastdds, processes
 from formation_tools.foxglove import write_layout
 from formation_tools.graph import DOMAIN_FILE
+from formation_tools.ros2.api import RESEND_PERIOD
 from formation_tools.run_metadata import run_metadata
 
 DOMAIN_LOCKS = Path('/tmp/formation-domains')
@@ -262,21 +263,36 @@ class _Observer:
         return gaps
 
     def start_simulator(self, limit: float) -> bool:
+        """Ask the simulator's ~/start until it starts the run, within ``limit`` [s]. It refuses
+        while an agent does not hear it yet: ask again. A request unanswered for RESEND_PERIOD
+        is sent again (a new client's response can be lost, docs/ros2-cli.md); "already
+        running" then answers a request of ours that did start the run."""
         client = self.node.create_client(Trigger, '/sim/start')
         deadline = time.monotonic() + limit
         while not client.service_is_ready():
             if time.monotonic() > deadline:
                 return False
             self.spin(0.05)
-        while True:  # the simulator refuses while an agent does not hear it yet: ask again
+        lost = False
+        while True:
             future = client.call_async(Trigger.Request())
+            resend_at = time.monotonic() + RESEND_PERIOD
             while not future.done():
-                if time.monotonic() > deadline:
+                now = time.monotonic()
+                if now > deadline:
                     return False
+                if now >= resend_at:
+                    client.remove_pending_request(future)
+                    lost = True
+                    break
                 self.spin(0.05)
+            if not future.done():
+                continue
             result = future.result()
-            if result.success or not result.message.startswith(NOT_READY):
-                return bool(result.success)
+            if result.success or (lost and result.message == ALREADY_RUNNING):
+                return True
+            if not result.message.startswith(NOT_READY):
+                return False
             if time.monotonic() > deadline:
                 return False
             self.spin(0.05)
