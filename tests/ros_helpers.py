@@ -6,6 +6,7 @@ import os
 import re
 import signal
 import subprocess
+import sys
 import threading
 import time
 from pathlib import Path
@@ -149,3 +150,68 @@ def wait_for_progress(process: subprocess.Popen, seconds: float, limit: float = 
                 raise AssertionError(f'the flight never showed simulation time {seconds:g} s')
             reader.changed.wait(remaining)
     return reader
+
+
+_FORGETFUL = '''
+import sys
+import rclpy
+from rcl_interfaces.msg import ParameterType, ParameterValue
+from rcl_interfaces.srv import GetParameters
+from std_srvs.srv import Trigger
+from formation_ros.readiness import ALREADY_RUNNING
+
+
+class Forgotten(Exception):
+    """the response that rmw_fastrtps drops when it has not matched the client's reader yet"""
+
+
+served = {}
+
+
+def forgetful(name, answer, forget=True):
+    def callback(request, response):
+        served[name] = served.get(name, 0) + 1
+        print(f'{name} {served[name]}', flush=True)
+        if served[name] == 1 and forget:
+            raise Forgotten  # before send_response: this request is never answered
+        return answer(response)
+    return callback
+
+
+def parameter(response):
+    response.values = [ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=1.5)]
+    return response
+
+
+def running(response):
+    response.success, response.message = False, ALREADY_RUNNING
+    return response
+
+
+rclpy.init()
+node = rclpy.create_node('forgetful', start_parameter_services=False)
+node.create_service(GetParameters, '/forgetful/get_parameters', forgetful('get_parameters', parameter))
+node.create_service(Trigger, '/forgetful/trigger', forgetful('trigger', lambda response: response))
+node.create_service(Trigger, '/sim/start', forgetful('start', running, forget=sys.argv[1] == 'forget-start'))
+while True:
+    try:
+        rclpy.spin_once(node, timeout_sec=1.0)
+    except Forgotten:
+        pass
+'''
+
+
+def forgetful_server(env: dict[str, str], forget_start: bool = True) -> subprocess.Popen:
+    """A node ``/forgetful`` whose services drop their first answer, as rmw_fastrtps does when
+    a new client's first request is served too early (docs/ros2-cli.md): a GetParameters
+    (answers 1.5), a Trigger, and a ``/sim/start`` that answers "already running" (its first
+    request unanswered unless not ``forget_start``). It prints ``<service> <n>`` for each
+    request; stop it with SIGKILL and read them with :func:`served`."""
+    return subprocess.Popen([sys.executable, '-c', _FORGETFUL, 'forget-start' if forget_start else 'answer-start'],
+                            env=env, stdout=subprocess.PIPE, text=True, start_new_session=True)
+
+
+def served(server: subprocess.Popen) -> list[str]:
+    """The requests a :func:`forgetful_server` was sent, in order (it is killed first)."""
+    server.send_signal(signal.SIGKILL)
+    return [line for line in server.communicate(timeout=10)[0].split('\n') if line]

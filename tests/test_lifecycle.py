@@ -12,9 +12,11 @@ import sys
 import time
 
 from ros_helpers import (
+    forgetful_server,
     fresh_domain,
     processes_mentioning,
     ros_env,
+    served,
     short_scenario,
     terminate,
     wait_for_run_start,
@@ -86,62 +88,27 @@ while True:
 '''
 
 
-START_SERVER = '''
-import sys
-import rclpy
-from std_srvs.srv import Trigger
-from formation_ros.readiness import ALREADY_RUNNING
-
-
-class Forgotten(Exception):
-    """the response that rmw_fastrtps drops when it has not matched the client's reader yet"""
-
-
-served = [0]
-
-
-def start(request, response):
-    served[0] += 1
-    print(f'start {served[0]}', flush=True)
-    if served[0] == 1 and sys.argv[1] == 'forget-first':
-        raise Forgotten  # the run starts; the answer never leaves (before send_response)
-    response.success, response.message = False, ALREADY_RUNNING
-    return response
-
-
-rclpy.init()
-node = rclpy.create_node('sim', start_parameter_services=False)
-node.create_service(Trigger, '/sim/start', start)
-while True:
-    try:
-        rclpy.spin_once(node, timeout_sec=1.0)
-    except Forgotten:
-        pass
-'''
-
-
 def test_a_lost_start_answer_is_asked_again_and_a_run_started_by_someone_else_is_refused(monkeypatch):
     """The orchestrator's ~/start: its first answer lost, "already running" to the request
     sent again means our run started; "already running" to our only request does not."""
-    domain = fresh_domain()
-    for key in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE'):
-        monkeypatch.setenv(key, ros_env(domain)[key])
-    for mode in ('forget-first', 'running'):
-        server = subprocess.Popen([sys.executable, '-c', START_SERVER, mode], env=ros_env(domain),
-                                  stdout=subprocess.PIPE, text=True, start_new_session=True)
+    for forget_start in (True, False):
+        env = ros_env(fresh_domain())  # each its own: no peer left over from the other
+        for key in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE'):
+            monkeypatch.setenv(key, env[key])
+        server = forgetful_server(env, forget_start)
         observer = _Observer()
         try:
             started = observer.start_simulator(60.0)
         finally:
+            observer.executor.shutdown()
             observer.node.destroy_node()
             observer.context.try_shutdown()
-            server.send_signal(signal.SIGKILL)
-            served = server.communicate(timeout=10)[0].split('\n')[:-1]
-        assert served == [f'start {i}' for i in range(1, len(served) + 1)], served
-        if mode == 'forget-first':
-            assert started and len(served) >= 2, served
+            requests = served(server)
+        assert requests == [f'start {i}' for i in range(1, len(requests) + 1)], requests
+        if forget_start:
+            assert started and len(requests) >= 2, requests
         else:  # a second request only if DDS itself lost the first answer (docs/ros2-cli.md)
-            assert started is (len(served) > 1), served
+            assert started is (len(requests) > 1), requests
 
 
 def test_the_shared_memory_a_sigkilled_participant_leaves_is_cleaned(tmp_path):

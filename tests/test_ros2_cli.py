@@ -7,7 +7,6 @@ import os
 import re
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -15,7 +14,16 @@ import pytest
 import yaml
 from conftest import FIXTURES
 from mcap.reader import make_reader
-from ros_helpers import fresh_domain, ros_env, short_scenario, terminate, wait_for, wait_for_run_start
+from ros_helpers import (
+    forgetful_server,
+    fresh_domain,
+    ros_env,
+    served,
+    short_scenario,
+    terminate,
+    wait_for,
+    wait_for_run_start,
+)
 
 from formation_tools.ros2.verbs.bag import seconds_text
 
@@ -295,53 +303,10 @@ def test_daemon_verbs_say_what_ros2cli_says(tmp_path):
     assert ros2('daemon', 'stop', env=env).stdout == 'The daemon is not running\n'
 
 
-FORGETFUL = '''
-import sys
-import rclpy
-from rcl_interfaces.msg import ParameterType, ParameterValue
-from rcl_interfaces.srv import GetParameters
-from std_srvs.srv import Trigger
-
-
-class Forgotten(Exception):
-    """the response that rmw_fastrtps drops when it has not matched the client's reader yet"""
-
-
-served = {}
-
-
-def forgetful(name, answer):
-    def callback(request, response):
-        served[name] = served.get(name, 0) + 1
-        print(f'{name} {served[name]}', flush=True)
-        if served[name] == 1:
-            raise Forgotten  # before send_response: this request is never answered
-        return answer(response)
-    return callback
-
-
-def parameter(response):
-    response.values = [ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=1.5)]
-    return response
-
-
-rclpy.init()
-node = rclpy.create_node('forgetful', start_parameter_services=False)
-node.create_service(GetParameters, '/forgetful/get_parameters', forgetful('get_parameters', parameter))
-node.create_service(Trigger, '/forgetful/trigger', forgetful('trigger', lambda response: response))
-while True:
-    try:
-        rclpy.spin_once(node, timeout_sec=1.0)
-    except Forgotten:
-        pass
-'''
-
-
 def test_a_lost_parameter_response_is_asked_again_and_a_service_call_is_sent_once(tmp_path):
     env = ros_env(fresh_domain())
     env['FORMATION_ROS2_DAEMON_DIR'] = str(tmp_path)
-    server = subprocess.Popen([sys.executable, '-c', FORGETFUL], env=env, stdout=subprocess.PIPE,
-                              text=True, start_new_session=True)
+    server = forgetful_server(env)
     try:
         wait_for(lambda: '/forgetful' in ros2('node', 'list', env=env).stdout, 60, 'the server node')
         got = ros2('param', 'get', '/forgetful', 'anything', env=env)
@@ -350,9 +315,8 @@ def test_a_lost_parameter_response_is_asked_again_and_a_service_call_is_sent_onc
         assert called.returncode == 1 and 'did not answer within' in called.stderr, called.stdout
     finally:
         ros2('daemon', 'stop', env=env)
-        server.send_signal(signal.SIGKILL)
-        served = server.communicate(timeout=10)[0].split('\n')
-    assert [line for line in served if line] == ['get_parameters 1', 'get_parameters 2', 'trigger 1']
+        requests = served(server)
+    assert requests == ['get_parameters 1', 'get_parameters 2', 'trigger 1']
 
 
 def test_an_agents_own_gains_are_tunable_in_flight_and_lambda_is_not(live):
