@@ -163,6 +163,8 @@ SIM = VEHICLE + (CONTROL_RATE, LOCKSTEP, SEED) + (
     Spec('marker_period_ticks', MARKER_PERIOD_TICKS, 'ticks between /formation/markers and /tf (0: none)',
          0, 1_000_000),
     _names('display_edges', 'graph edges to draw, as sender>receiver (display only)'),
+    _names('state_listeners', 'full names of the nodes /formation/states must be matched to '
+                              'before the run starts (all of them: a live view reads it volatile)'),
 )
 
 AGENT = VEHICLE + (CONTROL_RATE, LOCKSTEP, SEED, SILENCE) + (
@@ -399,9 +401,10 @@ delivery, so lockstep publishes it at a tenth of the control rate."""
 
 def scenario_params(scenario: Scenario, lockstep: bool = True, rate: float = 0.0,
                     autostart: bool = False, log: str | None = None,
-                    metadata: str | None = None) -> dict[str, dict[str, Any]]:
+                    metadata: str | None = None, live: bool = False) -> dict[str, dict[str, Any]]:
     """Parameters of every node of a run, keyed by fully qualified node name; the
-    recorder's with ``log`` (its output file) and ``metadata`` (the run metadata JSON)."""
+    recorder's with ``log`` (its output file) and ``metadata`` (the run metadata JSON); with
+    ``live``, the simulator starts only once the live view and the recorder hear its states."""
     vehicle = _vehicle_values(scenario.vehicle)
     timing = {'control_rate': scenario.timing.control_rate, 'lockstep': lockstep}
     init = scenario.initial
@@ -418,6 +421,7 @@ def scenario_params(scenario: Scenario, lockstep: bool = True, rate: float = 0.0
                  'clock_period_ticks': LOCKSTEP_CLOCK_PERIOD if lockstep else 1,
                  'display_edges': [f'{e.sender}>{e.receiver}' for e in scenario.graph.edges]
                  or [''],
+                 'state_listeners': ['/recorder', '/live'] if live else [''],
                  **_plant_values(scenario)},
     }
     g = scenario.gains

@@ -58,6 +58,7 @@ class SimNode(Node):
         super().__init__('sim')
         p = P.declare(self, P.SIM)
         self.agents = P.names(p, 'agents')
+        self.state_listeners = P.names(p, 'state_listeners')
         n = len(self.agents)
         if n == 0:
             raise ValueError('parameter agents: no vehicles to simulate')
@@ -108,11 +109,12 @@ class SimNode(Node):
             self.pace_timer.cancel()
 
     def unheard(self) -> list[str]:
-        """The agents its odometry and status publishers are not matched to yet, in words
-        (tick 0 must reach every agent: formation_ros.readiness)."""
+        """The agents its odometry and status publishers are not matched to yet, and the
+        state listeners its states, in words (tick 0 must reach them: formation_ros.readiness)."""
         return [gap for pubs in (self.odom_pubs, self.status_pubs)
                 for pub, agent in zip(pubs, self.agents, strict=True)
-                for gap in unheard(self, pub, [agent_node(agent)])]
+                for gap in unheard(self, pub, [agent_node(agent)])] \
+            + unheard(self, self.states_pub, self.state_listeners)
 
     def check_autostart(self) -> None:
         """Start the run once every agent's command topic has a publisher and every agent

@@ -351,7 +351,7 @@ def fly(scenario: Scenario, options: FlyOptions) -> int:
                                                  else 'fly free-running'), indent=1))
     params_path.write_text(P.params_file_text(P.scenario_params(
         scenario, lockstep=lockstep, rate=rate, autostart=False, log=str(run_dir / RUN_LOG),
-        metadata=str(meta_path))))
+        metadata=str(meta_path), live=options.live_port is not None)))
     (run_dir / 'scenario.yaml').write_text(scenario.source_text)
     write_layout(scenario, run_dir)
 
