@@ -11,9 +11,12 @@ import signal
 import struct
 import subprocess
 
-from ros_helpers import fresh_domain, short_scenario, terminate, wait_for_run_start
+from conftest import CONFIG
+from ros_helpers import fresh_domain, ros_env, short_scenario, terminate, wait_for, wait_for_run_start
 
+from formation_core.scenario import load_scenario
 from formation_log.reader import read_states
+from formation_ros import params as P
 
 PROTOCOL = 'foxglove.sdk.v1'
 MESSAGE_DATA = 0x01
@@ -96,3 +99,27 @@ def test_the_live_view_serves_the_flight_and_matches_its_log(tmp_path):
         for i, agent in enumerate(truth.agents):
             assert message['positions'][agent] == [float(v) for v in truth.states[k, i, :3]]
     assert metrics[-1]['formation_error'] < metrics[0]['formation_error']
+
+
+def test_a_live_flights_simulator_waits_until_the_view_hears_its_states(tmp_path):
+    """The view reads /formation/states volatile: a match after tick 0 would lose the first
+    ticks. So a --live flight's ~/start is refused, naming the view, until it is matched."""
+    env = ros_env(fresh_domain())
+    params = tmp_path / 'params.yaml'
+    params.write_text(P.params_file_text(P.scenario_params(load_scenario(CONFIG / 'paper_cyclic.yaml'),
+                                                           live=True)))
+    sim = subprocess.Popen(['ros2', 'run', 'formation_sim', 'sim', '--ros-args', '--params-file', str(params)],
+                           env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                           start_new_session=True)
+    try:
+        def refusal() -> str:
+            call = subprocess.run(['ros2', 'service', 'call', '/sim/start', 'std_srvs/srv/Trigger'], env=env,
+                                  capture_output=True, text=True, timeout=60)
+            return call.stdout if call.returncode == 0 else ''
+        answer = wait_for(refusal, 60, 'an answer of /sim/start')
+    finally:
+        terminate(sim)
+    assert 'success=False' in answer and 'not ready: ' in answer, answer
+    for listener in ('/live', '/recorder', '/uav1/agent'):
+        assert f'{listener} on /' in answer, answer
+    assert '/live on /formation/states' in answer, answer
