@@ -11,7 +11,7 @@ from formation_core.disturbance import Disturbances, NoiseConfig
 from formation_core.dynamics import Multirotor, VehicleParams, Wrench, hover_state
 from formation_core.fleet import Fleet, PlantConfig, Status, reported
 from formation_core.lockstep import MAX_CATCH_UP, AgentInputs, CommandLedger, LockstepGate, Pacer
-from formation_core.safety import FIRST_CONTACT, SafetyConfig
+from formation_core.safety import FIRST_CONTACT, SafetyConfig, silent
 from formation_core.timing import LEADER_LAG, Timing
 
 HOVER = VehicleParams().hover_thrust
@@ -125,9 +125,15 @@ def test_the_watchdog_names_who_kept_the_tick_waiting_and_gives_newcomers_time()
     assert gate.overdue(5, awaited, 101.9, 2.0) == []
     assert gate.overdue(5, awaited, 102.1, 2.0) == [1, 2]
     heard = np.array([True, True, False])  # vehicle 2 never sent a command: still discovering
-    assert gate.overdue(5, awaited, 102.1, 2.0, heard, first_contact=30.0) == [1]
-    assert gate.overdue(5, awaited, 130.1, 2.0, heard, first_contact=30.0) == [1, 2]
+    assert gate.overdue(5, awaited, 102.1, 2.0, heard) == [1]
+    assert gate.overdue(5, awaited, 100.1 + FIRST_CONTACT, 2.0, heard) == [1, 2]
     assert gate.overdue(5, awaited, 1e9, 0.0) == []  # timeout 0: never
+
+
+def test_one_silence_rule_a_heard_peer_after_the_timeout_a_new_one_after_first_contact():
+    assert not silent(1.99, 2.0, True) and silent(2.0, 2.0, True)
+    assert not silent(FIRST_CONTACT - 0.01, 2.0, False) and silent(FIRST_CONTACT, 2.0, False)
+    assert not silent(1e9, 0.0, True) and not silent(1e9, 0.0, False)  # timeout 0: never
 
 
 class _Neighbours:

@@ -23,7 +23,7 @@ from typing import Generic, Protocol, TypeVar
 
 import numpy as np
 
-from formation_core.safety import FIRST_CONTACT
+from formation_core.safety import silent
 from formation_core.timing import LEADER_LAG
 
 C = TypeVar('C')
@@ -66,17 +66,15 @@ class LockstepGate(Generic[C]):
         self._since = now
 
     def overdue(self, current: int, awaited: np.ndarray, now: float, timeout: float,
-                heard: np.ndarray | None = None, first_contact: float = np.inf) -> list[int]:
-        """The awaited vehicles tick ``current`` has waited for longer than ``timeout`` [s];
-        a vehicle never ``heard`` (N bools) only after ``first_contact`` [s]: until its first
-        command it is being discovered, not silent."""
+                heard: np.ndarray | None = None) -> list[int]:
+        """The awaited vehicles whose command tick ``current`` has waited for too long: by
+        :func:`formation_core.safety.silent`, with ``heard`` (N bools, None: all) saying which
+        ever sent a command."""
         waited = now - self._since
-        if timeout <= 0.0 or waited < timeout:
-            return []
         have = self._pending.get(current, {})
         known = np.ones(self.n, dtype=bool) if heard is None else heard
         return [int(i) for i in np.nonzero(awaited)[0]
-                if i not in have and (known[i] or waited >= first_contact)]
+                if i not in have and silent(waited, timeout, bool(known[i]))]
 
 
 class NeighbourWait(Protocol):
@@ -180,14 +178,14 @@ class AgentInputs(Generic[L]):
         else whether the leader node is newly silent."""
         ready = self._odometry.get(self.next_tick)
         waited = 0.0 if ready is None else now - max(ready[1], self._computed_at)
-        if self.timeout <= 0.0 or waited < self.timeout:
+        if not silent(waited, self.timeout, True):
             return None
         k = self.next_tick
         for sender in self.neighbours.awaited(k):
-            if self.neighbours.heard(sender) or waited >= FIRST_CONTACT:
+            if silent(waited, self.timeout, self.neighbours.heard(sender)):
                 self.neighbours.silence(sender)
         if self.takes_leader_input and k >= LEADER_LAG and k - LEADER_LAG not in self._leader \
-                and not self.leader_silent and (leader_ever_heard or waited >= FIRST_CONTACT):
+                and not self.leader_silent and silent(waited, self.timeout, leader_ever_heard):
             self.leader_silent = True
             return True
         return False

@@ -24,6 +24,14 @@ its first message it is being discovered (DDS discovery is per pair of processes
 took up to 16 s for 32 processes here), not silent"""
 
 
+def silent(waited: float, timeout: float, ever_heard: bool) -> bool:
+    """The one rule for a peer that keeps a tick waiting: after ``waited`` [s] it is silent
+    once it is past ``timeout`` [s] (0: never), and, if it was never heard, past
+    FIRST_CONTACT as well. The simulator's lockstep watchdog, the agents and the leader
+    node all apply it."""
+    return 0.0 < timeout <= waited and (ever_heard or waited >= FIRST_CONTACT)
+
+
 @dataclass(frozen=True)
 class SafetyConfig:
     max_tilt: float = 1.2

@@ -23,7 +23,6 @@ import numpy as np
 from formation_core.events import Event, sim_event
 from formation_core.fleet import Fleet, PlantConfig, Status
 from formation_core.lockstep import CommandLedger, LockstepGate, Pacer
-from formation_core.safety import FIRST_CONTACT
 
 COMPLETE, ABORTED = 'complete', 'aborted'
 """how a run ends: its last tick flown, or a crash with ``safety.on_crash: abort``"""
@@ -134,7 +133,7 @@ class Simulator:
         fleet = self.fleet
         return [self.declare_lost(i, f'no command for tick {fleet.tick} within {self.timeout:g} s')
                 for i in self.gate.overdue(fleet.tick, fleet.flying, now, self.timeout,
-                                           self.ledger.last >= 0, FIRST_CONTACT)]
+                                           self.ledger.last >= 0)]
 
     def pace(self) -> Step:
         """Free-running: one period of wall time passed; integrate the current tick."""

@@ -43,7 +43,7 @@ from formation_core.requests import (
     gains_request,
     reference_request,
 )
-from formation_core.safety import FIRST_CONTACT
+from formation_core.safety import silent
 from formation_core.timing import Timing
 from formation_core.tuning import GainSchedule
 from formation_interfaces.msg import CentroidInput, ConsensusState, FormationChange, GainsChange
@@ -141,10 +141,10 @@ class LeaderNode(Node):
         its first sample, or the last tick answered) are silent."""
         first = self.first_heard.get(self.next_tick)
         waited = 0.0 if first is None else time.monotonic() - max(first, self.published_at)
-        if waited < self.wait:
+        if not silent(waited, self.wait, True):
             return
         for agent in self.observer.awaited(self.next_tick):
-            if self.observer.heard(agent) or waited >= FIRST_CONTACT:
+            if silent(waited, self.wait, self.observer.heard(agent)):
                 self.observer.silence(agent)
         self.try_publish()
 
