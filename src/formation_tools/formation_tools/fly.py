@@ -39,7 +39,7 @@ from formation_ros.spin import SCHEDULING_ENV
 from formation_tools import fastdds, processes
 from formation_tools.foxglove import write_layout
 from formation_tools.graph import DOMAIN_FILE
-from formation_tools.ros2.api import RESEND_PERIOD
+from formation_tools.ros2.api import call_resending
 from formation_tools.run_metadata import run_metadata
 
 DOMAIN_LOCKS = Path('/tmp/formation-domains')
@@ -273,23 +273,12 @@ class _Observer:
             if time.monotonic() > deadline:
                 return False
             self.spin(0.05)
-        lost = False
         while True:
-            future = client.call_async(Trigger.Request())
-            resend_at = time.monotonic() + RESEND_PERIOD
-            while not future.done():
-                now = time.monotonic()
-                if now > deadline:
-                    return False
-                if now >= resend_at:
-                    client.remove_pending_request(future)
-                    lost = True
-                    break
-                self.spin(0.05)
-            if not future.done():
-                continue
-            result = future.result()
-            if result.success or (lost and result.message == ALREADY_RUNNING):
+            answer = call_resending(client, Trigger.Request(), self.spin, deadline)
+            if answer is None:
+                return False
+            result, resent = answer
+            if result.success or (resent and result.message == ALREADY_RUNNING):
                 return True
             if not result.message.startswith(NOT_READY):
                 return False

@@ -12,7 +12,7 @@ import math
 import os
 import signal
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any, Protocol
@@ -347,24 +347,37 @@ class Session:
             if time.monotonic() > deadline:
                 raise Ros2Error(f'Service {service} not available within {CALL_LIMIT:g} s')
             self.spin(0.05)
-        futures = [client.call_async(message)]
-        now = time.monotonic()
-        deadline = now + CALL_LIMIT
-        resend_at = now + RESEND_PERIOD if service_type in RESENT_TYPES else math.inf
-        try:
-            while not any(f.done() for f in futures):
-                now = time.monotonic()
-                if now > deadline:
-                    raise Ros2Error(f'Service {service} did not answer within {CALL_LIMIT:g} s')
-                if now >= resend_at:
-                    futures.append(client.call_async(message))
-                    resend_at = now + RESEND_PERIOD
-                self.spin(0.05)
-        finally:
-            for future in futures:  # the client outlives the call (the daemon's): no late answers
-                client.remove_pending_request(future)
-        response = next(f for f in futures if f.done()).result()
+        answer = call_resending(client, message, self.spin, time.monotonic() + CALL_LIMIT,
+                                RESEND_PERIOD if service_type in RESENT_TYPES else math.inf)
+        if answer is None:
+            raise Ros2Error(f'Service {service} did not answer within {CALL_LIMIT:g} s')
+        response = answer[0]
         return {'repr': str(response), 'plain': to_plain(response)}
+
+
+def call_resending(client: Any, request: Any, spin: Callable[[float], None], deadline: float,
+                   resend: float = RESEND_PERIOD) -> tuple[Any, bool] | None:
+    """Send ``request`` on an rclpy ``client`` and wait, ``spin(seconds)`` at a time, until
+    ``deadline`` (time.monotonic() [s]) for the first response, sending the request again each
+    time it has gone ``resend`` [s] unanswered (a new client's response can be lost: see
+    RESENT_TYPES; math.inf: once). The response and whether the request went out more than
+    once; None at the deadline. No request stays pending on the client (it may outlive the
+    call, as the daemon's do): no late answers."""
+    futures = [client.call_async(request)]
+    resend_at = time.monotonic() + resend
+    try:
+        while not any(f.done() for f in futures):
+            now = time.monotonic()
+            if now > deadline:
+                return None
+            if now >= resend_at:
+                futures.append(client.call_async(request))
+                resend_at = now + resend
+            spin(0.05)
+    finally:
+        for future in futures:
+            client.remove_pending_request(future)
+    return next(f for f in futures if f.done()).result(), len(futures) > 1
 
 
 class DirectGraph:
