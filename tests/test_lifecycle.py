@@ -1,10 +1,11 @@
 """How a run ends when its terminal goes away, when a domain is still held by a node of an
 earlier run, how it starts when the simulator's answer is lost, and what a SIGKILLed
-process leaves in /dev/shm."""
+process and the orchestrator leave in /dev/shm."""
 
 from __future__ import annotations
 
 import fcntl
+import json
 import os
 import signal
 import subprocess
@@ -132,6 +133,54 @@ def test_the_shared_memory_a_sigkilled_participant_leaves_is_cleaned(tmp_path):
     mine = {n for n in left if n.startswith(('fastrtps_', 'sem.fastrtps_'))}
     assert mine and not mine & set(os.listdir(shm.SHM_DIR)), sorted(mine & set(os.listdir(shm.SHM_DIR)))
     assert mine <= set(cleaned.files)
+
+
+OBSERVER = '''
+import json, os, sys, time
+import rclpy
+from formation_ros import shm
+from formation_tools.fly import _Observer
+
+def wait_for(new_locks, spin):
+    # a participant opens its segment and listening ports as it starts up
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline and not (any(shm.SEGMENT_LOCK.match(n) for n in new_locks())
+                                               and any(shm.PORT_LOCK.match(n) for n in new_locks())):
+        spin()
+
+rclpy.init()
+other = rclpy.create_node('other')  # another participant of the same process: kept
+wait_for(shm.held_locks, lambda: rclpy.spin_once(other, timeout_sec=0.05))
+before = shm.held_locks()
+observer = _Observer()
+wait_for(lambda: shm.held_locks() - before, lambda: observer.spin(0.05))
+print(json.dumps([sorted(before), sorted(shm.held_locks() - before)]), flush=True)
+sys.stdin.readline()
+print(json.dumps(shm.release_own(keep=before).files), flush=True)
+os._exit(0)  # as formation fly ends: no DDS teardown
+'''
+
+
+def test_the_orchestrators_observer_leaves_nothing_in_shared_memory():
+    """formation fly's observer outlives the flight's last clean: it removes its own
+    segment and ports as it ends, so no dead owner's file is left for the next run."""
+    child = subprocess.Popen([sys.executable, '-c', OBSERVER], env=ros_env(fresh_domain()), stdin=subprocess.PIPE,
+                             stdout=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        assert child.stdin is not None and child.stdout is not None
+        kept, locks = json.loads(child.stdout.readline())
+        files = {name for lock in locks for name in (lock, lock[:-3])}
+        assert any(shm.SEGMENT_LOCK.match(n) for n in locks) and any(shm.PORT_LOCK.match(n) for n in locks), locks
+        assert kept and files <= set(os.listdir(shm.SHM_DIR))
+        child.stdin.write('end\n')
+        child.stdin.flush()
+        removed = json.loads(child.stdout.readline())
+        assert child.wait(timeout=30) == 0
+    finally:
+        terminate(child)
+    assert files <= set(removed) and not set(kept) & set(removed)
+    assert not files & set(os.listdir(shm.SHM_DIR)), sorted(files & set(os.listdir(shm.SHM_DIR)))
+    shm.clean_dead(min_age=0.0)  # the other participant's, which ended without teardown
 
 
 def test_a_port_segment_no_listener_holds_is_cleaned_and_a_listened_or_new_one_kept(tmp_path):

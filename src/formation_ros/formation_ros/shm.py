@@ -71,8 +71,7 @@ def clean_dead(shm_dir: Path = SHM_DIR, min_age: float = MIN_AGE) -> Cleaned:
         if young or not _unlocked(lock):
             in_use += 1
             continue
-        base = name[:-3]
-        _unlink([lock, shm_dir / base] + ([shm_dir / f'sem.{base}_mutex'] if is_port else []), removed)
+        _remove(shm_dir, name, bool(is_port), removed)
         if is_segment:
             segments += 1
         else:
@@ -95,6 +94,44 @@ def clean_dead(shm_dir: Path = SHM_DIR, min_age: float = MIN_AGE) -> Cleaned:
             _unlink([shm_dir / f'sem.{name}_mutex'], removed)
             ports += 1
     return Cleaned(segments, ports, in_use, tuple(removed))
+
+
+def held_locks(shm_dir: Path = SHM_DIR, fd_dir: Path = Path('/proc/self/fd')) -> frozenset[str]:
+    """The exclusive lock files (``..._el``) of segments and ports this process holds open:
+    those of its own participants' segments and listening ports."""
+    held = set()
+    for fd in os.listdir(fd_dir):
+        try:
+            target = Path(os.readlink(fd_dir / fd))
+        except OSError:
+            continue  # closed meanwhile (the listing's own descriptor)
+        if target.parent == shm_dir and target.name.endswith('_el') and (
+                SEGMENT_LOCK.match(target.name) or PORT_LOCK.match(target.name)):
+            held.add(target.name)
+    return frozenset(held)
+
+
+def release_own(keep: frozenset[str] = frozenset(), shm_dir: Path = SHM_DIR,
+                fd_dir: Path = Path('/proc/self/fd')) -> Cleaned:
+    """Remove this process's own segments and listening ports (:func:`held_locks`) but those
+    of ``keep``, for participants that end without being destroyed and use DDS no more, so
+    that no later :func:`clean_dead` has to find them (``formation fly``'s observer outlives
+    its flight's last clean; ``keep``: what the process held before it). Ports opened shared
+    (``_sl``) may be other live processes' too: they are left."""
+    removed: list[str] = []
+    held = held_locks(shm_dir, fd_dir) - keep
+    ports = sum(bool(PORT_LOCK.match(name)) for name in held)
+    for name in sorted(held):
+        _remove(shm_dir, name, bool(PORT_LOCK.match(name)), removed)
+    return Cleaned(len(held) - ports, ports, 0, tuple(removed))
+
+
+def _remove(shm_dir: Path, lock: str, is_port: bool, removed: list[str]) -> None:
+    """Remove the segment or port of lock file ``lock``: the lock, the segment and (a port)
+    its semaphore."""
+    base = lock[:-3]
+    _unlink([shm_dir / lock, shm_dir / base] + ([shm_dir / f'sem.{base}_mutex'] if is_port else []),
+            removed)
 
 
 def _unlink(paths: list[Path], removed: list[str]) -> bool:

@@ -382,6 +382,7 @@ def fly(scenario: Scenario, options: FlyOptions) -> int:
     children = _children(scenario, run_dir, params_path, meta_path, use_sim_time=True,
                          live_port=options.live_port)
     failure = ''
+    held_before = shm.held_locks()  # of this process's other participants, if any
     try:
         for child in children:
             processes.start(child, env, keep_fds=(lock.fd,))
@@ -411,6 +412,8 @@ def fly(scenario: Scenario, options: FlyOptions) -> int:
             else:
                 os.environ[key] = value
         shm.clean_dead()
+        # the observer's segment and ports: it is not destroyed (formation_ros/spin.py) nor used again
+        shm.release_own(keep=held_before)
 
     _say('nodes:')
     for child in children:
