@@ -59,6 +59,7 @@ INVALID = [
     ('initial.uav1.position', [2.0, -1.0], 'initial.uav1.position: must be a list of 3 numbers'),
     ('initial.uav1.euler', [0.0, 2.0, 0.0], 'initial.uav1.euler: roll and pitch must be within'),
     ('timing.duration', 0, 'timing.duration: must be > 0'),
+    ('timing.duration', 1.8e306, 'timing.duration: must be at most 1e+06 s (got 1.8e+306)'),
     ('timing.physics_rate', 150.0, 'timing.physics_rate: must be a whole multiple of control_rate'),
     ('reference.type', 'spiral', "reference.type: must be one of hover, circle, waypoints, lissajous (got 'spiral')"),
     ('reference.altitude', -1.0, 'reference.altitude: must be > 0'),

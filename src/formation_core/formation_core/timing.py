@@ -17,6 +17,9 @@ MAX_CONTROL_RATE = 10_000.0
 """[Hz]"""
 MAX_PHYSICS_RATE = 1e6
 """[Hz]"""
+MAX_DURATION = 1e6
+"""[s] (11.6 days): the ticks of a run and its nanosecond stamps stay ordinary integers (a
+duration of 1.8e306 s made the tick count infinite; found by tests/test_scenario_fuzz.py)"""
 
 NEIGHBOUR_LAG = 1
 """Ticks between an agent's sample and the command that uses it: the command of tick k
@@ -51,6 +54,8 @@ class Timing:
     def __post_init__(self) -> None:
         check = Requirements()
         check(self.duration > 0.0, 'duration', f'must be > 0 (got {self.duration:g})')
+        check(not self.duration > MAX_DURATION, 'duration',
+              f'must be at most {MAX_DURATION:g} s (got {self.duration:g})')
         rates = check(0.0 < self.control_rate <= MAX_CONTROL_RATE, 'control_rate',
                       f'must be in (0, {MAX_CONTROL_RATE:g}] Hz (got {self.control_rate:g})')
         rates &= check(0.0 < self.physics_rate <= MAX_PHYSICS_RATE, 'physics_rate',
