@@ -56,6 +56,12 @@ LOCALHOST_PEERS = 32
 SPARE_PEERS = 32
 """room for the participants that join a flight's domain later (ros2 CLI calls, a daemon,
 nodes started by hand from another shell)"""
+SHM_HEALTH_CHECK_MS = 10_000
+"""[ms] how long a participant waits for a peer's shared-memory port to answer its health
+check before it takes the port for a dead one and makes a new one of that name, which the
+peer never reads (Fast DDS's default: 1000). With 40 processes starting on two cores some
+members got no node names from some peers (test_fastdds's 40-process test: 2 of 5 runs
+failed with the default, 9 of 9 passed with this, 2026-12-17, AMD EPYC host)"""
 PROFILE_ENV = 'FASTRTPS_DEFAULT_PROFILES_FILE'
 """the variable Fast DDS 2.x (Jazzy) reads its XML profile from"""
 USER_PROFILE_ENVS = (PROFILE_ENV, 'FASTDDS_DEFAULT_PROFILES_FILE', 'RMW_FASTRTPS_USE_QOS_FROM_XML')
@@ -88,17 +94,24 @@ def _duration(seconds: float) -> str:
 def profile_xml(peers: int | None, heartbeat: float | None = None) -> str:
     """The Fast DDS XML profile: given ``heartbeat`` [s], that period for every writer with
     no response delays (else Fast DDS's own); given ``peers``, a participant whose UDPv4
-    transport announces to that many participant ids."""
+    transport announces to that many participant ids and whose shared-memory transport waits
+    SHM_HEALTH_CHECK_MS for a busy peer's port."""
     participant = '' if peers is None else f'''  <transport_descriptors>
     <transport_descriptor>
       <transport_id>formation_udp_many_peers</transport_id>
       <type>UDPv4</type>
       <maxInitialPeersRange>{peers}</maxInitialPeersRange>
     </transport_descriptor>
+    <transport_descriptor>
+      <transport_id>formation_shm_patient</transport_id>
+      <type>SHM</type>
+      <healthy_check_timeout_ms>{SHM_HEALTH_CHECK_MS}</healthy_check_timeout_ms>
+    </transport_descriptor>
   </transport_descriptors>
   <participant profile_name="formation_many_peers" is_default_profile="true">
     <rtps>
       <userTransports>
+        <transport_id>formation_shm_patient</transport_id>
         <transport_id>formation_udp_many_peers</transport_id>
       </userTransports>
       <useBuiltinTransports>false</useBuiltinTransports>
