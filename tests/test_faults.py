@@ -376,12 +376,16 @@ if sent:
     # every one of them reaches the simulator: first matched by every subscriber the graph
     # shows (the simulator and the recorder), then acknowledged. (Sent for 4 s from its
     # start, how many arrived depended on discovery: once 20 of 80, as a late match whose
-    # replayed burst overflows the simulator's 10-deep reader history would give.)
+    # replayed burst overflowed the simulator's reader history, 10 deep then, would give.)
     spin_until(lambda: pub.get_subscription_count() >= max(2, node.count_subscribers(topic)),
                'not matched by the simulator and the recorder')
+    # then all at once, while the test holds the simulator stopped: they queue up for it
+    # as behind a stall of its process, and it must still check every one
+    print('matched', flush=True)
+    sys.stdin.readline()
     for thrust, roll in itertools.islice(itertools.cycle(BAD), sent):
         send(thrust, roll)
-        time.sleep(0.05)
+    print('sent', flush=True)
     if not pub.wait_for_all_acked(Duration(seconds=30)):
         sys.exit('intruder: its commands were not all acknowledged within 30 s')
 else:
@@ -402,8 +406,8 @@ SENT = 25
 
 def _fly_with_intruder(tmp_path, topic: str, sent: int, *options: str):
     """Fly 40 s at double speed while INTRUDER publishes on ``topic`` (``sent`` commands
-    once matched, or, with 0, until the simulator reports the topic); returns the run
-    directory and its events."""
+    once matched, in one burst while the simulator's process is stopped, or, with 0, until
+    the simulator reports the topic); returns the run directory and its events."""
     domain = fresh_domain()
     scenario = short_scenario(tmp_path, 40.0)
     orchestrator = subprocess.Popen(['formation', 'fly', str(scenario), '--out', str(tmp_path / 'fly'),
@@ -412,9 +416,16 @@ def _fly_with_intruder(tmp_path, topic: str, sent: int, *options: str):
                                     start_new_session=True)
     try:
         wait_for_run_start(tmp_path / 'fly')
-        intruder = subprocess.run([sys.executable, '-c', INTRUDER, topic, str(sent)], env=ros_env(domain),
-                                  timeout=120, capture_output=True, text=True)
-        assert intruder.returncode == 0, intruder.stderr
+        intruder = subprocess.Popen([sys.executable, '-c', INTRUDER, topic, str(sent)], env=ros_env(domain),
+                                    stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                    text=True)
+        try:
+            if sent:
+                _burst_into_a_stopped_simulator(intruder, tmp_path / 'fly')
+            _, problem = intruder.communicate(timeout=120)
+        finally:
+            terminate(intruder)
+        assert intruder.returncode == 0, problem
         assert orchestrator.poll() is None, 'the flight ended before the intruder was done'
         out, err = orchestrator.communicate(timeout=180)
     finally:
@@ -424,10 +435,28 @@ def _fly_with_intruder(tmp_path, topic: str, sent: int, *options: str):
     return tmp_path / 'fly', [m for _, m in events]
 
 
+def _burst_into_a_stopped_simulator(intruder: subprocess.Popen, run_dir) -> None:
+    """SIGSTOP the simulator from the intruder's match until its burst is out (a stall of
+    a few ms, well below the 1 s after which Fast DDS would give up on the port)."""
+    assert intruder.stdout.readline().strip() == 'matched', intruder.communicate(timeout=120)[1]
+    simulator = pids_mentioning(str(run_dir), 'formation_sim')
+    assert simulator, 'no simulator process'
+    try:
+        for pid in simulator:
+            os.kill(pid, signal.SIGSTOP)
+        intruder.stdin.write('go\n')
+        intruder.stdin.flush()
+        assert intruder.stdout.readline().strip() == 'sent', intruder.communicate(timeout=120)[1]
+    finally:
+        for pid in simulator:
+            os.kill(pid, signal.SIGCONT)
+
+
 def test_invalid_commands_are_rejected_and_never_integrated(tmp_path):
     """Free-running, so a bad command arriving between two of the agent's would be flown
     for a period if it were accepted: 1e9 N of thrust would throw the vehicle out of the
-    envelope at once. Every one sent is rejected, each with its reason."""
+    envelope at once. Every one sent is rejected, each with its reason, also those that
+    queued up behind a stall of the simulator (the burst is more than STREAM_IN's 10)."""
     run_dir, events = _fly_with_intruder(tmp_path, '/uav2/cmd', SENT, '--realtime')
     rejected = [e.detail for e in events if e.kind == 'command_rejected' and e.agent == 'uav2']
     assert len(rejected) == SENT

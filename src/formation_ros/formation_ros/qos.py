@@ -8,6 +8,7 @@ consensus,                                       10      a lost sample would sta
 centroid input,                                          the run; transient local hands a late
 state broadcast                                          subscriber (discovery is per pair of
                                                          processes) what it missed
+cmd (simulator)    as above                      1000    every command is checked, none skipped
 reference          as the streams above (one sample a tick; the analysis reads each)
 clock, tf,         reliable     volatile         1000    readers want the newest; the recorder
 markers                                                  keeps every one, also after a stall
@@ -48,6 +49,15 @@ STREAM_IN = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=STREAM_READ,
                        reliability=ReliabilityPolicy.RELIABLE,
                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
 """The nodes' subscriptions to those streams (depth is not part of QoS matching)."""
+
+COMMAND_IN = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=STREAM_HISTORY,
+                        reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
+"""The simulator's subscriptions to the vehicles' commands: it checks every command sent
+to a vehicle and reports each one it refuses, also after a stall. With STREAM_IN's 10, a
+free-running simulator at 2x real time stalled 0.18 s on a loaded host, and 16 of the 26
+/uav2/cmd samples that had queued up were dropped from its reader's history unread, two
+invalid ones among them, never reported (test_faults, 2026-12-17)."""
 
 CLOCK = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=STREAM_HISTORY,
                    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)

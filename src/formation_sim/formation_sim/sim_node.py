@@ -92,7 +92,7 @@ class SimNode(Node):
         self.status_pubs = [qos.publisher(self, DiagnosticArray, topics.vehicle_topic(a, topics.STATUS),
                                                   qos.STATUS) for a in self.agents]
         self.cmd_subs = [qos.subscription(self, WrenchStamped, topics.vehicle_topic(a, topics.CMD),
-                                                  partial(self.on_command, i), qos.STREAM_IN, raw=True)
+                                                  partial(self.on_command, i), qos.COMMAND_IN, raw=True)
                          for i, a in enumerate(self.agents)]
         self.odom_encoders = [C.OdometryEncoder(a) for a in self.agents]
         self.states_encoder = C.VehicleStatesEncoder(list(self.agents))
