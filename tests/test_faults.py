@@ -549,7 +549,16 @@ def test_a_respawned_agent_rejoins_and_its_neighbour_restores_the_edge_smoothly(
     losses = [e for e in events if e.kind == 'agent_lost' and e.agent == 'uav3']
     rejoins = [e for e in events if e.kind == 'agent_rejoined' and e.agent == 'uav3']
     assert len(losses) == len(rejoins) == len(restored), kinds
-    later = [_time(e) for e in events if e.kind == 'edge_dropped' and e.agent == 'uav1' and _time(e) > back]
+    # the window below holds none of the steps made by design in uav1's command (each at
+    # its own tick; a restore ramps instead): uav1's own loss or rejoin, a drop of one of
+    # its edges, the leader dropping a vehicle from the centroid. Seen around the respawn,
+    # with the 0.3 s wall-clock timeout, on a host running nothing else: the leader
+    # dropping uav3 for one tick 1.3 s after the restore, and uav1 lost for two ticks 0.04 s
+    # before it (0.3 s without its command while the respawned process was discovered)
+    steps = [_time(e) for e in events if e.kind == 'member_dropped' or (
+        e.agent == 'uav1' and e.kind in ('agent_lost', 'agent_rejoined', 'edge_dropped'))]
+    before = [t for t in steps if t <= back]
+    after = [t for t in steps if t > back]
     run = load_run(log)
     # all three fly the triangle again by the end
     final = formation_errors(run.positions[-1:], run.offsets[-1]).max()
@@ -557,10 +566,11 @@ def test_a_respawned_agent_rejoins_and_its_neighbour_restores_the_edge_smoothly(
     # uav1's command has no jump where the edge comes back: no single tick carries more
     # than a few percent of how much its torque changes over the ramp
     i1 = run.scenario.index('uav1')
-    # (up to the next drop, which is a step by design: the drop's own tick is not in it)
-    window = (run.times >= back - 0.5) & (run.times <= back + 3.0)
-    if later:
-        window &= run.times < min(later)
+    # (from the last step before it, whose own tick is the first after that step, up to the
+    # next one, whose own tick is not in it)
+    start = max([back - 0.5] + [t - 1e-9 for t in before])
+    end = min([back + 3.0 + 1e-9] + [t - 1e-9 for t in after])
+    window = (run.times >= start) & (run.times < end)
     torque = run.torque[window, i1]
     span = np.ptp(torque, axis=0).max()
     assert np.abs(np.diff(torque, axis=0)).max() < 0.05 * span
