@@ -50,9 +50,7 @@ STREAM_IN = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=STREAM_READ,
                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
 """The nodes' subscriptions to those streams (depth is not part of QoS matching)."""
 
-COMMAND_IN = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=STREAM_HISTORY,
-                        reliability=ReliabilityPolicy.RELIABLE,
-                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
+COMMAND_IN = STREAM
 """The simulator's subscriptions to the vehicles' commands: it checks every command sent
 to a vehicle and reports each one it refuses, also after a stall. With STREAM_IN's 10, a
 free-running simulator at 2x real time stalled 0.18 s on a loaded host, and 16 of the 26
