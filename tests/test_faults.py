@@ -542,13 +542,19 @@ def test_a_respawned_agent_rejoins_and_its_neighbour_restores_the_edge_smoothly(
     assert restored, kinds
     back = _time(restored[0])
     assert back < 40.0
-    # every loss ends in a rejoin and a restored edge. The 0.3 s timeout is a wall-clock
-    # limit: a later stall of that length on a busy host loses the agent once more (seen
-    # once: no command of tick 1492 for 0.32 s, 3 s after the rejoin), and it comes back
-    # the same way; that is the watchdog's behaviour, not a failed respawn
+    # every loss ends in a rejoin, and every drop of uav3's edge at uav1 in its restore.
+    # The timeouts are wall-clock limits, so a later stall on a busy host can repeat either,
+    # each coming back the same way: the simulator loses an agent after 0.3 s without its
+    # command (seen once: no command of tick 1492 for 0.32 s, 3 s after the rejoin), uav1
+    # drops the edge by its own silence rule, a quarter of that, with no loss at all (seen
+    # once: tick 1120, 0.5 s after the rejoin). That is the watchdogs' behaviour, not a
+    # failed respawn
     losses = [e for e in events if e.kind == 'agent_lost' and e.agent == 'uav3']
     rejoins = [e for e in events if e.kind == 'agent_rejoined' and e.agent == 'uav3']
-    assert len(losses) == len(rejoins) == len(restored), kinds
+    assert len(losses) == len(rejoins), kinds
+    edge = [e.kind for e in events if e.agent == 'uav1' and e.kind in ('edge_dropped', 'edge_restored')
+            and e.detail.startswith('uav3 -> uav1')]
+    assert edge == ['edge_dropped', 'edge_restored'] * (len(edge) // 2) and len(edge) >= 2 * len(losses), kinds
     # the window below holds none of the steps made by design in uav1's command (each at
     # its own tick; a restore ramps instead): uav1's own loss or rejoin, a drop of one of
     # its edges, the leader dropping a vehicle from the centroid. Seen around the respawn,
