@@ -158,6 +158,7 @@ import rclpy
 from rcl_interfaces.msg import ParameterType, ParameterValue
 from rcl_interfaces.srv import GetParameters
 from std_srvs.srv import Trigger
+from formation_interfaces.srv import SetGains
 from formation_ros.readiness import ALREADY_RUNNING
 
 
@@ -183,6 +184,11 @@ def parameter(response):
     return response
 
 
+def accepted(response):
+    response.accepted, response.start = True, 5.0
+    return response
+
+
 def running(response):
     response.success, response.message = False, ALREADY_RUNNING
     return response
@@ -192,6 +198,7 @@ rclpy.init()
 node = rclpy.create_node('forgetful', start_parameter_services=False)
 node.create_service(GetParameters, '/forgetful/get_parameters', forgetful('get_parameters', parameter))
 node.create_service(Trigger, '/forgetful/trigger', forgetful('trigger', lambda response: response))
+node.create_service(SetGains, '/forgetful/set_gains', forgetful('set_gains', accepted))
 node.create_service(Trigger, '/sim/start', forgetful('start', running, forget=sys.argv[1] == 'forget-start'))
 while True:
     try:
@@ -204,7 +211,8 @@ while True:
 def forgetful_server(env: dict[str, str], forget_start: bool = True) -> subprocess.Popen:
     """A node ``/forgetful`` whose services drop their first answer, as rmw_fastrtps does when
     a new client's first request is served too early (docs/ros2-cli.md): a GetParameters
-    (answers 1.5), a Trigger, and a ``/sim/start`` that answers "already running" (its first
+    (answers 1.5), a Trigger, a SetGains (accepts, start 5 s), and a ``/sim/start`` that
+    answers "already running" (its first
     request unanswered unless not ``forget_start``). It prints ``<service> <n>`` for each
     request; stop it with SIGKILL and read them with :func:`served`."""
     return subprocess.Popen([sys.executable, '-c', _FORGETFUL, 'forget-start' if forget_start else 'answer-start'],

@@ -304,6 +304,8 @@ def test_daemon_verbs_say_what_ros2cli_says(tmp_path):
 
 
 def test_a_lost_parameter_response_is_asked_again_and_a_service_call_is_sent_once(tmp_path):
+    """Parameter requests and the leader's change requests are sent again when their answer
+    is lost (RESENT_TYPES); any other service call once, as in ros2cli."""
     env = ros_env(fresh_domain())
     env['FORMATION_ROS2_DAEMON_DIR'] = str(tmp_path)
     server = forgetful_server(env)
@@ -313,10 +315,27 @@ def test_a_lost_parameter_response_is_asked_again_and_a_service_call_is_sent_onc
         assert got.returncode == 0 and got.stdout == 'Double value is: 1.5\n', got.stderr
         called = ros2('service', 'call', '/forgetful/trigger', 'std_srvs/srv/Trigger', env=env)
         assert called.returncode == 1 and 'did not answer within' in called.stderr, called.stdout
+        tuned = ros2('service', 'call', '/forgetful/set_gains', 'formation_interfaces/srv/SetGains',
+                     '{gains: "{yaw_damping: 2.0}", start: 0.0}', env=env)
+        assert tuned.returncode == 0 and "accepted=True, reason='', start=5.0" in tuned.stdout, tuned.stderr
     finally:
         ros2('daemon', 'stop', env=env)
         requests = served(server)
-    assert requests == ['get_parameters 1', 'get_parameters 2', 'trigger 1']
+    assert requests == ['get_parameters 1', 'get_parameters 2', 'trigger 1', 'set_gains 1', 'set_gains 2']
+
+
+def test_the_leader_answers_a_change_request_sent_again_as_the_first_and_changes_nothing(live):
+    """What a re-sent request (its first answer lost) meets: the same request twice, start 0
+    (as soon as the agents can hear of it, computed at its arrival)."""
+    request = '{gains: "{altitude: {a2: 0.12}}", start: 0.0}'
+    replies = [ros2('service', 'call', '/leader/set_gains', 'formation_interfaces/srv/SetGains', request,
+                    env=live) for _ in range(2)]
+    assert all(r.returncode == 0 and 'accepted=True' in r.stdout for r in replies), replies
+    first, again = (r.stdout.split('response:')[1] for r in replies)
+    assert first == again  # the start the leader chose for the first, not a later one
+    leader_log = Path(live['FORMATION_TEST_RUN_DIR']) / 'logs' / 'leader.log'
+    wait_for(lambda: 'gains.altitude_a2 = 0.12 from' in leader_log.read_text(), 30, 'the gains_changed event')
+    assert leader_log.read_text().count('gains.altitude_a2 = 0.12 from') == 1
 
 
 def test_an_agents_own_gains_are_tunable_in_flight_and_lambda_is_not(live):

@@ -12,6 +12,7 @@ import yaml
 from ros_helpers import fresh_domain, ros_env, short_scenario, terminate, wait_for_run_start
 
 from formation_core.engine import Engine
+from formation_core.requests import REPEAT_WINDOW, answering_repeats
 from formation_core.scenario import ScenarioError, load_scenario, parse_gain_change
 from formation_core.tuning import GainChange, GainSchedule
 from formation_log.reader import deserialize_all
@@ -117,3 +118,25 @@ def test_a_lockstep_flight_tuned_through_set_gains_equals_the_engine_given_the_s
     # the change took effect: without it the engine is farther off by an order of magnitude
     # (whenever the request landed: 1 mm for a start at 3 s, 15 um at 6 s)
     assert np.abs(untuned - run.positions).max() > 10 * max(replay_error, 1e-9)
+
+
+def test_a_request_sent_again_gets_the_first_answer_and_is_served_once():
+    """A client re-sends a request whose answer was lost: within REPEAT_WINDOW of the first,
+    an equal request is answered as the first was; another request, or the same one later, is
+    served anew."""
+    now = [100.0]
+    served = []
+
+    def serve(request, response):
+        served.append(request)
+        return (response, now[0])  # an answer that depends on when it was served
+
+    once = answering_repeats(serve, clock=lambda: now[0])
+    first = once('a', 'r')
+    now[0] += REPEAT_WINDOW / 2
+    assert once('a', 'r') == first and served == ['a']
+    assert once('b', 'r') == ('r', now[0]) and served == ['a', 'b']
+    now[0] += 1.0
+    assert once('a', 'r') == ('r', now[0])  # 'a' is not the last one served any more
+    now[0] += REPEAT_WINDOW + 1.0
+    assert once('a', 'r') == ('r', now[0]) and served == ['a', 'b', 'a', 'a']

@@ -6,7 +6,9 @@ services to these and announces what they return.
 
 from __future__ import annotations
 
-from typing import Any
+import time
+from collections.abc import Callable
+from typing import Any, TypeVar
 
 import yaml
 
@@ -20,6 +22,15 @@ ANNOUNCE_LEAD = 0.5
 and its start, so that every agent holds the announcement before the first tick that uses it"""
 MAX_TRANSITION = 600.0
 """[s] longest transition a request may ask for"""
+REPEAT_WINDOW = 10.0
+"""[s] of wall-clock time within which a request equal to the one a service answered last
+is that request sent again: a client re-sends when an answer is lost (rmw_fastrtps drops
+the answer to a new client's first request when the server has not matched the client's
+response reader yet, ros2/rmw_fastrtps#842), and longer than any client's wait (the ros2
+CLI's 5 s)"""
+
+Request = TypeVar('Request')
+Response = TypeVar('Response')
 
 
 class RequestRefused(ValueError):
@@ -73,3 +84,21 @@ def gains_request(text: str, start: float) -> GainChange:
         return GainChange(start, tuple(parse_gain_change(_yaml(text), 'request').items()))
     except ScenarioError as exc:
         raise RequestRefused(str(exc)) from None
+
+
+def answering_repeats(serve: Callable[[Request, Response], Response], window: float = REPEAT_WINDOW,
+                      clock: Callable[[], float] = time.monotonic) -> Callable[[Request, Response], Response]:
+    """``serve`` (a service callback: request, empty response -> response) that answers a
+    request equal (``==``) to the last one it served, within ``window`` [s] of ``clock``, with
+    that request's response again instead of serving it twice: a re-sent request is one
+    change, whatever its first answer said (a start computed at its arrival stays that start)."""
+    last: list[tuple[Request, Response, float]] = []
+
+    def serve_once(request: Request, response: Response) -> Response:
+        now = clock()
+        if last and last[0][0] == request and now - last[0][2] <= window:
+            return last[0][1]
+        answer = serve(request, response)
+        last[:] = [(request, answer, now)]
+        return answer
+    return serve_once

@@ -39,6 +39,7 @@ from formation_core.events import LEADER, agent_event, agent_node
 from formation_core.requests import (
     ANNOUNCE_LEAD,
     RequestRefused,
+    answering_repeats,
     formation_request,
     gains_request,
     reference_request,
@@ -86,9 +87,10 @@ class LeaderNode(Node):
                                    partial(self.on_sample, agent), qos.STREAM_IN, raw=True)
                   for agent in self.observer.agents]
         self.readiness = WhenMatched(self, inputs, self.open_centroid_input)
-        self.create_service(SetReference, '~/set_reference', self.on_set_reference)
-        self.create_service(SetFormation, '~/set_formation', self.on_set_formation)
-        self.create_service(SetGains, '~/set_gains', self.on_set_gains)
+        # a request sent again because its answer was lost is the same request (the ros2 CLI re-sends)
+        self.create_service(SetReference, '~/set_reference', answering_repeats(self.on_set_reference))
+        self.create_service(SetFormation, '~/set_formation', answering_repeats(self.on_set_formation))
+        self.create_service(SetGains, '~/set_gains', answering_repeats(self.on_set_gains))
         self.add_on_set_parameters_callback(self.on_set_parameters)
         if self.lockstep and self.wait > 0.0:
             self.create_timer(min(0.05, self.wait / 4), self.check_silent,

@@ -31,14 +31,17 @@ CALL_LIMIT = 5.0
 """[s] longest wait for a service to appear, and then for its response"""
 RESEND_PERIOD = 1.0
 """[s] how long a request of RESENT_TYPES waits for its response before it is sent again"""
-RESENT_TYPES = frozenset(f'rcl_interfaces/srv/{name}' for name in (
+RESENT_TYPES = frozenset([f'rcl_interfaces/srv/{name}' for name in (
     'DescribeParameters', 'GetParameterTypes', 'GetParameters', 'ListParameters',
-    'SetParameters', 'SetParametersAtomically'))
-"""Services whose requests may be sent twice (reads, and sets to a value, which our nodes
-take as no change the second time). A response can be lost: when a new client's first
-request is served before the service's response writer has matched that client's response
-reader, rmw_fastrtps waits 100 ms and drops it ("client will not receive response",
-ros2/rmw_fastrtps#842). Other services (``ros2 service call``) get one request, as in ros2cli."""
+    'SetParameters', 'SetParametersAtomically')] + [f'formation_interfaces/srv/{name}' for name in (
+        'SetFormation', 'SetGains', 'SetReference')])
+"""Services whose requests may be sent twice: reads, sets to a value (which our nodes take as
+no change the second time), and the leader's mid-flight changes (a repeat of the request it
+answered last is answered the same and changes nothing: formation_core.requests.REPEAT_WINDOW).
+A response can be lost: when a new client's first request is served before the service's
+response writer has matched that client's response reader, rmw_fastrtps waits 100 ms and
+drops it ("client will not receive response", ros2/rmw_fastrtps#842). Other services get one
+request, as in ros2cli."""
 UNKNOWN_NODE = '_NODE_NAME_UNKNOWN_'
 """rmw's node name of an endpoint whose node is not discovered yet"""
 SIGINT_STATUS = 2
