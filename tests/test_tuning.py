@@ -17,6 +17,7 @@ from formation_core.scenario import ScenarioError, load_scenario, parse_gain_cha
 from formation_core.tuning import GainChange, GainSchedule
 from formation_log.reader import deserialize_all
 from formation_tools.analysis import gain_changes, load_run
+from formation_tools.ros2.api import CALL_LIMIT
 
 TUNED = '{altitude: {a1: 0.3, a2: 0.5}, yaw_damping: 2.0, centroid: {k: 1.2, saturation: 0.5}}'
 TUNE_AT = 3.0
@@ -140,3 +141,9 @@ def test_a_request_sent_again_gets_the_first_answer_and_is_served_once():
     assert once('a', 'r') == ('r', now[0])  # 'a' is not the last one served any more
     now[0] += REPEAT_WINDOW + 1.0
     assert once('a', 'r') == ('r', now[0]) and served == ['a', 'b', 'a', 'a']
+
+
+def test_the_repeat_window_outlasts_the_ros2_clis_wait():
+    """Every re-send of our ros2 service call comes within CALL_LIMIT of its first request;
+    a window shorter than that would serve a late re-send as a new request."""
+    assert REPEAT_WINDOW > CALL_LIMIT
