@@ -31,14 +31,16 @@ command -v g++ >/dev/null || fail "a C++ compiler is missing (apt-get install g+
 # The packet-loss tests drop packets between network namespaces with nftables; they need
 # root, and without nft they are skipped, so a root set-up with apt installs it (pinned).
 nftables_deb="nftables=1.0.6-2+deb12u2"
+install_nftables() {
+  apt-get install -y -q --no-install-recommends "$nftables_deb" >> "$logdir/apt.log" 2>&1
+}
 if ! command -v nft >/dev/null && [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
   step "apt: installing $nftables_deb (tests/test_hosts.py drops packets with nft)"
-  if ! apt-get install -y -q --no-install-recommends "$nftables_deb" > "$logdir/apt.log" 2>&1; then
-    apt-get update -q >> "$logdir/apt.log" 2>&1 || true
-    apt-get install -y -q --no-install-recommends "$nftables_deb" >> "$logdir/apt.log" 2>&1 \
-      || echo "[bootstrap] could not install $nftables_deb (see $logdir/apt.log):" \
-              "the packet-loss tests will be skipped" >&2
-  fi
+  : > "$logdir/apt.log"
+  # a machine with no package lists yet needs an update first
+  install_nftables || { apt-get update -q >> "$logdir/apt.log" 2>&1; install_nftables; } \
+    || echo "[bootstrap] could not install $nftables_deb (see $logdir/apt.log):" \
+            "the packet-loss tests will be skipped" >&2
 fi
 
 req_hash="$(sha256sum "$root/requirements.txt" | cut -d' ' -f1)"
