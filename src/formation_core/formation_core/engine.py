@@ -33,7 +33,7 @@ import numpy as np
 from formation_core.controller import FormationController, LeaderInput, Output, Sample, controller_config
 from formation_core.events import Event, agent_event, edge_event, sim_event
 from formation_core.failsafe import FailsafeConfig
-from formation_core.fleet import Fleet, Status, initial_states
+from formation_core.fleet import CRASHED, FAILSAFE, FLYING, Fleet, initial_states
 from formation_core.formation import OffsetSchedule
 from formation_core.leader import CentroidObserver, CentroidOutput, observer_for
 from formation_core.scenario import Scenario, plant_config
@@ -143,7 +143,7 @@ class Engine:
             # its commands reach the plant until it is lost, also when its last sample did not
             # go out (killed between publishing the command and the sample: silent_from = loss - 1)
             commanding = k < np.maximum(self.silent_tick, self.loss_tick)
-            computing = commanding & ((fleet.status == Status.FLYING) | (fleet.status == Status.FAILSAFE))
+            computing = commanding & ((fleet.status == FLYING) | (fleet.status == FAILSAFE))
             for name in controller.awaited(k):
                 controller.silence(name)
             for change in self.tuning.due(k):  # as every agent and the leader node apply it
@@ -164,8 +164,8 @@ class Engine:
             # an agent whose vehicle is not flying says so in its sample, once it knows: a
             # crash from the crash tick (then it sends no more: a crashed vehicle reports no
             # odometry), a failsafe declared while the tick waited from the next tick
-            crashed = fleet.status == Status.CRASHED
-            flying = ~crashed & ((fleet.status == Status.FLYING) | (fleet.loss_tick == k))
+            crashed = fleet.status == CRASHED
+            flying = ~crashed & ((fleet.status == FLYING) | (fleet.loss_tick == k))
             sending = alive & (~crashed | (fleet.crash_tick == k))
             controller.deliver_all(k, out, sending, flying, self.sender_rows)
             centroid = None

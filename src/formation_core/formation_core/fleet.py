@@ -51,6 +51,13 @@ class Status(IntEnum):
     CRASHED = 2
 
 
+FLYING, FAILSAFE, CRASHED = int(Status.FLYING), int(Status.FAILSAFE), int(Status.CRASHED)
+"""The codes as plain ints, for comparisons with status arrays on every tick: numpy compares
+an array or its scalar with an IntEnum member ~6-50 times slower than with an int (it looks
+for the array protocol's attributes through the enum's metaclass; measured 10 µs against
+1.6 µs per comparison of 3 statuses)."""
+
+
 @dataclass(frozen=True)
 class PlantConfig:
     """Everything the plant needs to know about a run."""
@@ -98,12 +105,14 @@ def initial_states(initial: tuple[InitialState, ...] | list[InitialState]) -> np
     return out
 
 
-def reported(states: np.ndarray) -> np.ndarray:
+def reported(states: np.ndarray, body_velocity: np.ndarray | None = None) -> np.ndarray:
     """States (N, 13) as an estimator reports them: the velocity goes through the body frame
-    (odometry's twist is body-frame), which rounds it; the agents read back these bits."""
+    (odometry's twist is body-frame), which rounds it; the agents read back these bits.
+    ``body_velocity`` (N, 3) [m/s]: the states' velocity in the body frame, if known."""
     out = states.copy()
-    out[:, VELOCITY] = body_to_world(states[:, QUATERNION],
-                                     world_to_body(states[:, QUATERNION], states[:, VELOCITY]))
+    if body_velocity is None:
+        body_velocity = world_to_body(states[:, QUATERNION], states[:, VELOCITY])
+    out[:, VELOCITY] = body_to_world(states[:, QUATERNION], body_velocity)
     return out
 
 
@@ -133,7 +142,7 @@ class Fleet:
         """(N,) [N] the held commands"""
         self.torque = np.zeros((n, 3))
         """(N, 3) [N·m]"""
-        self.status = np.full(n, Status.FLYING, dtype=np.uint8)
+        self.status = np.full(n, FLYING, dtype=np.uint8)
         self.loss_tick = np.full(n, -1, dtype=np.int64)
         """tick at which each vehicle went to failsafe, -1 while its agent flies it"""
         self.crash_tick = np.full(n, -1, dtype=np.int64)
@@ -145,7 +154,9 @@ class Fleet:
         self._limit = np.asarray(cfg.vehicle.max_torque) * (1.0 + 1e-9)
         self.sensed = self._disturbances.measure(self.states)
         """(N, 13) the vehicles' estimates at this tick: true state + sensor noise"""
-        self.measured = reported(self.sensed)
+        self.sensed_body_velocity = world_to_body(self.sensed[:, QUATERNION], self.sensed[:, VELOCITY])
+        """(N, 3) [m/s] their velocity in the body frame (odometry's twist)"""
+        self.measured = reported(self.sensed, self.sensed_body_velocity)
         """(N, 13) the same as the agents read it back from their odometry"""
 
     # -- commands --------------------------------------------------------------------------
@@ -170,9 +181,9 @@ class Fleet:
     def command(self, index: int, thrust: float, torque: np.ndarray) -> str:
         """Hold a vehicle's command for the coming step; returns '' if accepted, else why
         it was refused (the vehicle keeps its last accepted command)."""
-        if self.status[index] == Status.CRASHED:
+        if self.status[index] == CRASHED:
             return f'the vehicle crashed at tick {self.crash_tick[index]}'
-        if self.status[index] == Status.FAILSAFE:
+        if self.status[index] == FAILSAFE:
             return f'the vehicle flies the failsafe since tick {self.loss_tick[index]}'
         why = self.refusal(thrust, torque)
         if not why:
@@ -185,7 +196,7 @@ class Fleet:
         refused row was refused (usually none)."""
         rows = np.asarray(rows, dtype=np.intp)
         t, q = thrust[rows], torque[rows]
-        ok = (self.status[rows] == Status.FLYING) & self.acceptable(t, q)
+        ok = (self.status[rows] == FLYING) & self.acceptable(t, q)
         self.thrust[rows[ok]], self.torque[rows[ok]] = t[ok], q[ok]
         # the refused few through the one-vehicle path: its reasons, word for word
         return {int(i): self.command(int(i), float(thrust[i]), torque[i]) for i in rows[~ok]}
@@ -193,27 +204,27 @@ class Fleet:
     # -- loss and readmission ------------------------------------------------------------
     def declare_lost(self, index: int) -> None:
         """From this tick the failsafe flies the vehicle (hold where it is, then land)."""
-        if self.status[index] != Status.FLYING:
+        if self.status[index] != FLYING:
             return
-        self.status[index] = Status.FAILSAFE
+        self.status[index] = FAILSAFE
         self.loss_tick[index] = self.tick
         self.hold[index] = self.states[index, POSITION]
 
     def readmit(self, index: int) -> None:
         """Its agent flies the vehicle again from this tick (a lost agent heard again)."""
-        if self.status[index] == Status.FAILSAFE:
-            self.status[index] = Status.FLYING
+        if self.status[index] == FAILSAFE:
+            self.status[index] = FLYING
             self.loss_tick[index] = -1
 
     @property
     def flying(self) -> np.ndarray:
         """(N,) bool: the vehicles whose agents fly them."""
-        return self.status == Status.FLYING
+        return self.status == FLYING
 
     # -- physics ---------------------------------------------------------------------------
     def step(self) -> list[Crash]:
         """Integrate one control period (``s_k -> s_{k+1}``); returns the new crashes."""
-        lost = self.status == Status.FAILSAFE
+        lost = self.status == FAILSAFE
         if lost.any():
             elapsed = (self.tick - self.loss_tick[lost]) * self.config.timing.control_dt
             self.thrust[lost], self.torque[lost] = failsafe_commands(
@@ -223,16 +234,17 @@ class Fleet:
                                        self.config.timing.control_dt,
                                        self._disturbances.wind_force())
         self.tick += 1
-        crashed = self.status == Status.CRASHED
+        crashed = self.status == CRASHED
         self.states[crashed] = self._wreck[crashed]
         crashes = []
         for i, why in enumerate(envelope_violations(self.states, self.config.safety)):
             if why and not crashed[i]:
-                self.status[i] = Status.CRASHED
+                self.status[i] = CRASHED
                 self.crash_tick[i] = self.tick
                 self._wreck[i] = frozen(self.states[i])
                 self.states[i] = self._wreck[i]
                 crashes.append(Crash(i, why))
         self.sensed = self._disturbances.measure(self.states)
-        self.measured = reported(self.sensed)
+        self.sensed_body_velocity = world_to_body(self.sensed[:, QUATERNION], self.sensed[:, VELOCITY])
+        self.measured = reported(self.sensed, self.sensed_body_velocity)
         return crashes

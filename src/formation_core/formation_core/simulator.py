@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from formation_core.events import Event, sim_event
-from formation_core.fleet import Fleet, PlantConfig, Status
+from formation_core.fleet import CRASHED, FAILSAFE, FLYING, Fleet, PlantConfig, Status
 from formation_core.lockstep import CommandLedger, LockstepGate, Pacer
 
 COMPLETE, ABORTED = 'complete', 'aborted'
@@ -75,8 +75,8 @@ class Simulator:
         """A command of vehicle ``index`` for ``tick`` arrived."""
         fleet = self.fleet
         status = fleet.status[index]
-        if status != Status.FLYING:
-            if status == Status.FAILSAFE and self.rejoin:
+        if status != FLYING:
+            if status == FAILSAFE and self.rejoin:
                 # flies again from the next tick on. In lockstep only once it has caught up
                 # (a command for the tick under way): a restarted agent first answers the
                 # old ticks replayed to it, and readmitted then it would be awaited at once
@@ -112,8 +112,13 @@ class Simulator:
     def advance(self) -> Step:
         """Lockstep: integrate the current tick with the commands the gate holds; the wait
         for the next tick's commands starts once its data is out (:meth:`published`)."""
-        for i, (thrust, torque) in self.gate.take(self.fleet.tick).items():
-            self.fleet.command(i, thrust, torque)
+        fleet = self.fleet
+        taken = self.gate.take(fleet.tick)
+        if taken:  # held at once: one check of all rows instead of one per vehicle
+            thrust, torque = fleet.thrust.copy(), fleet.torque.copy()
+            for i, (held_thrust, held_torque) in taken.items():
+                thrust[i], torque[i] = held_thrust, held_torque
+            fleet.command_all(np.fromiter(taken, dtype=np.intp, count=len(taken)), thrust, torque)
         result = self.step()
         self.pacer.spend()
         return result
@@ -185,4 +190,4 @@ class Simulator:
                          f'{fleet.tick} ticks in {wall:.3f} s wall; deadline misses '
                          f'{int(self.ledger.misses.sum())}, rejected commands {int(self.rejected.sum())}, '
                          f'lost agents {int((fleet.loss_tick >= 0).sum())}, '
-                         f'crashed vehicles {int((fleet.status == Status.CRASHED).sum())}')
+                         f'crashed vehicles {int((fleet.status == CRASHED).sum())}')

@@ -35,10 +35,9 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
-from formation_core.dynamics import POSITION, QUATERNION, VELOCITY
+from formation_core.dynamics import POSITION
 from formation_core.events import Event, agent_node, sim_event
-from formation_core.fleet import InitialState, Status, initial_states
-from formation_core.rotation import world_to_body
+from formation_core.fleet import CRASHED, InitialState, Status, initial_states
 from formation_core.simulator import ABORTED, Simulator, Step
 from formation_interfaces.msg import VehicleStates
 from formation_ros import conversions as C
@@ -189,9 +188,8 @@ class SimNode(Node):
             self.sent_status[i] = fleet.status[i]
             self.status_pubs[i].publish(C.vehicle_status(self.agents[i], Status(fleet.status[i]), ns))
         # the agents wait for their odometry: it goes first
-        seen = fleet.sensed
-        body_velocity = world_to_body(seen[:, QUATERNION], seen[:, VELOCITY])
-        for i in np.nonzero(fleet.status != Status.CRASHED)[0]:
+        seen, body_velocity = fleet.sensed, fleet.sensed_body_velocity
+        for i in np.nonzero(fleet.status != CRASHED)[0]:
             self.odom_pubs[i].publish(self.odom_encoders[i].encode(seen[i], ns, body_velocity[i]))
         self.states_pub.publish(self.states_encoder.encode(fleet.states, fleet.status, ns))
         if fleet.tick % self.clock_period == 0:

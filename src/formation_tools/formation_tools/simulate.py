@@ -17,7 +17,7 @@ import numpy as np
 from formation_core.dynamics import POSITION, QUATERNION, VELOCITY
 from formation_core.engine import Engine
 from formation_core.events import sim_event
-from formation_core.fleet import Status
+from formation_core.fleet import CRASHED, FLYING, Status
 from formation_core.rotation import world_to_body
 from formation_core.scenario import Scenario
 from formation_log.writer import RunLogWriter
@@ -94,9 +94,9 @@ def simulate(scenario: Scenario, out_dir: Path) -> Path:
             log.write(topics.STATES, states.encode(record.states, record.status, ns), at)
             seen = record.sensed
             body = world_to_body(seen[:, QUATERNION], seen[:, VELOCITY])
-            flying = record.status == Status.FLYING
+            flying = record.status == FLYING
             for i in range(len(agents)):
-                if record.status[i] != Status.CRASHED:
+                if record.status[i] != CRASHED:
                     log.write(per_vehicle[topics.ODOM][i], odom[i].encode(seen[i], ns, body[i]), at)
                 if record.sent[i]:
                     log.write(per_vehicle[topics.CONSENSUS][i],
