@@ -1,0 +1,293 @@
+"""The floor of a lockstep tick over rclpy on this machine: the two data flows with no control.
+
+Every process is a bare rclpy node in the nodes' own process shell (formation_ros.spin.run:
+EventsExecutor, SCHED_BATCH as in a lockstep flight, gc.freeze), with raw CDR bytes both
+ways and the system's stream QoS (reliable, transient local). Its only work is lockstep's
+bookkeeping: no dynamics, no control law, no log file. Both flows have a simulator, N
+agents, a leader and a recorder (which subscribes to every topic and counts), 100 Hz ticks:
+
+* ``broadcast``: the simulator publishes one message with every vehicle's state; each agent
+  answers it with its command; the leader reads the broadcast.
+* ``neighbour``: the simulator publishes each vehicle's state on its own topic; each agent
+  waits for it and for the samples of tick k - 1 of its two ring neighbours, then publishes
+  its command and its sample of tick k; the leader reads every agent's sample (the
+  system's flow, docs/timing.md).
+
+The simulator steps once it holds every command of the tick. Figures, per flow and N: ticks
+per second / 100 (the real-time factor this floor would give at 100 Hz control) and the CPU
+per tick of each kind of process. What the real system adds on top of the floor is its own
+cost; what the floor costs, no design with these processes and topics can avoid.
+
+    python bench/bench_floor.py [--agents 3,16,32] [--ticks 1000] [--flows broadcast,neighbour]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import select
+import signal
+import struct
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from common import emit, process_cpu_seconds  # noqa: E402
+
+WARM_UP = 200
+"""ticks flown before the measurement starts (discovery's last matches, caches)"""
+READY_LIMIT = 120.0
+"""[s] the simulator's bound on waiting for every endpoint to match"""
+STATE_DOUBLES = 13
+
+
+def _message(doubles: int) -> tuple[bytearray, int]:
+    """A serialized std_msgs/Float64MultiArray of ``doubles`` values and the offset of the first."""
+    from rclpy.serialization import serialize_message
+    from std_msgs.msg import Float64MultiArray
+    sentinel = 123456.789
+    data = serialize_message(Float64MultiArray(data=[sentinel] + [0.0] * (doubles - 1)))
+    return bytearray(data), data.index(struct.pack('<d', sentinel))
+
+
+def _ring_neighbours(index: int, n: int) -> list[int]:
+    """The agents next to agent ``index`` on an undirected ring of ``n``."""
+    return sorted({(index + 1) % n, (index - 1) % n} - {index})
+
+
+def _node_process(role: str, index: int, n: int, flow: str, ticks: int) -> None:
+    """One process of the floor (``role`` = sim, agent, leader or recorder), in the system's
+    own process shell (formation_ros.spin.run: its executor, scheduling and gc.freeze)."""
+    from formation_ros.spin import run
+    run(lambda: _make_node(role, index, n, flow, ticks), None)
+
+
+def _make_node(role: str, index: int, n: int, flow: str, ticks: int):
+    """The node of one floor process, its publishers and subscriptions."""
+    import rclpy
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import Float64MultiArray as Msg
+
+    pub_qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    sub_qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    agents = [f'uav{i + 1}' for i in range(n)]
+    node = rclpy.create_node(f'floor_{role}{index if role == "agent" else ""}')
+    state, state_at = _message(STATE_DOUBLES * (n if flow == 'broadcast' else 1))
+    small, small_at = _message(8)
+    tick_of = struct.Struct('<d')
+
+    def stamped(buffer: bytearray, at: int, tick: int) -> bytes:
+        tick_of.pack_into(buffer, at, float(tick))
+        return bytes(buffer)
+
+    if role == 'sim':
+        pubs = ([node.create_publisher(Msg, '/floor/states', pub_qos)] if flow == 'broadcast'
+                else [node.create_publisher(Msg, f'/floor/{a}/odom', pub_qos) for a in agents])
+        held = {'tick': 0, 'commands': 0, 'started': 0.0}
+
+        def on_command(data: bytes) -> None:
+            if int(tick_of.unpack_from(data, small_at)[0]) != held['tick']:
+                return
+            held['commands'] += 1
+            if held['commands'] < n:
+                return
+            held['tick'] += 1
+            held['commands'] = 0
+            if held['tick'] == WARM_UP:
+                held['started'] = time.monotonic()
+                print('measuring', flush=True)
+            if held['tick'] == WARM_UP + ticks:
+                print(f'ticks_per_second {ticks / (time.monotonic() - held["started"]):.3f}', flush=True)
+                return
+            for pub in pubs:
+                pub.publish(stamped(state, state_at, held['tick']))
+
+        for a in agents:
+            node.create_subscription(Msg, f'/floor/{a}/cmd', on_command, sub_qos, raw=True)
+        expected = {pub.topic_name: (n + 2 if flow == 'broadcast' else 2) for pub in pubs}
+        # a sample's readers: the agent's ring neighbours, the leader, the recorder
+        if flow == 'neighbour':
+            expected.update({f'/floor/{a}/consensus': len(_ring_neighbours(i, n)) + 2
+                             for i, a in enumerate(agents)})
+        deadline = time.monotonic() + READY_LIMIT
+
+        def start() -> None:
+            if any(node.count_subscribers(t) < k for t, k in expected.items()) or \
+                    any(node.count_publishers(f'/floor/{a}/cmd') < 1 for a in agents):
+                if time.monotonic() > deadline:
+                    print('not ready', flush=True)
+                    timer.cancel()
+                return
+            timer.cancel()
+            for pub in pubs:
+                pub.publish(stamped(state, state_at, 0))
+
+        timer = node.create_timer(0.05, start)
+    elif role == 'agent':
+        me = agents[index]
+        cmd = node.create_publisher(Msg, f'/floor/{me}/cmd', pub_qos)
+        if flow == 'broadcast':
+            def answer(data: bytes) -> None:
+                cmd.publish(stamped(small, small_at, int(tick_of.unpack_from(data, state_at)[0])))
+
+            node.create_subscription(Msg, '/floor/states', answer, sub_qos, raw=True)
+        else:
+            sample = node.create_publisher(Msg, f'/floor/{me}/consensus', pub_qos)
+            neighbours = [agents[j] for j in _ring_neighbours(index, n)]
+            heard = {j: -1 for j in neighbours}
+            odometry: list[int] = []
+
+            def due() -> None:
+                while odometry and all(t >= odometry[0] - 1 for t in heard.values()):
+                    k = odometry.pop(0)
+                    cmd.publish(stamped(small, small_at, k))
+                    sample.publish(stamped(small, small_at, k))
+
+            def on_odometry(data: bytes) -> None:
+                odometry.append(int(tick_of.unpack_from(data, state_at)[0]))
+                due()
+
+            def on_sample(j: str, data: bytes) -> None:
+                heard[j] = int(tick_of.unpack_from(data, small_at)[0])
+                if odometry:
+                    due()
+
+            node.create_subscription(Msg, f'/floor/{me}/odom', on_odometry, sub_qos, raw=True)
+            for j in neighbours:
+                node.create_subscription(Msg, f'/floor/{j}/consensus', lambda data, j=j: on_sample(j, data),
+                                         sub_qos, raw=True)
+    elif role == 'leader':
+        out = node.create_publisher(Msg, '/floor/centroid_input', pub_qos)
+        if flow == 'broadcast':
+            def on_states(data: bytes) -> None:
+                out.publish(stamped(small, small_at, int(tick_of.unpack_from(data, state_at)[0])))
+
+            node.create_subscription(Msg, '/floor/states', on_states, sub_qos, raw=True)
+        else:
+            count: dict[int, int] = {}
+
+            def on_sample(data: bytes) -> None:
+                k = int(tick_of.unpack_from(data, small_at)[0])
+                count[k] = count.get(k, 0) + 1
+                if count[k] == n:
+                    del count[k]
+                    out.publish(stamped(small, small_at, k))
+
+            for a in agents:
+                node.create_subscription(Msg, f'/floor/{a}/consensus', on_sample, sub_qos, raw=True)
+    else:  # recorder: every topic, counted
+        received = [0]
+
+        def on_any(data: bytes) -> None:
+            received[0] += 1
+
+        names = ['/floor/centroid_input'] + (['/floor/states'] if flow == 'broadcast' else [])
+        for a in agents:
+            names += [f'/floor/{a}/cmd'] + ([f'/floor/{a}/odom', f'/floor/{a}/consensus']
+                                            if flow == 'neighbour' else [])
+        for topic in names:
+            node.create_subscription(Msg, topic, on_any, QoSProfile(
+                history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
+                durability=DurabilityPolicy.TRANSIENT_LOCAL), raw=True)
+    return node
+
+
+def measure(n: int, flow: str, ticks: int, workdir: Path) -> dict:
+    """Fly the floor once: ticks per second and CPU per tick by process kind [µs]."""
+    from formation_ros.spin import SCHEDULING_ENV
+    from formation_tools import fastdds
+    from formation_tools.fly import DomainLock
+    lock = DomainLock(None)
+    env = dict(os.environ, ROS_DOMAIN_ID=str(lock.domain))
+    env[SCHEDULING_ENV] = 'batch'  # as formation fly runs every node in lockstep
+    env.setdefault(fastdds.DISCOVERY_RANGE_ENV, 'LOCALHOST')
+    fastdds.configure(n + 3, env[fastdds.DISCOVERY_RANGE_ENV], workdir, env)
+    roles = [('sim', 0), ('leader', 0), ('recorder', 0)] + [('agent', i) for i in range(n)]
+    procs = {}
+    try:
+        for role, i in roles:
+            command = [sys.executable, __file__, '--role', role, '--index', str(i), '--agents', str(n),
+                       '--flows', flow, '--ticks', str(ticks)]
+            procs[(role, i)] = subprocess.Popen(
+                command, env=env, stdout=subprocess.PIPE if role == 'sim' else subprocess.DEVNULL, text=True,
+                start_new_session=True, pass_fds=(lock.fd,))
+        sim = procs[('sim', 0)]
+        cpu0 = {}
+        for line in _lines(sim, time.monotonic() + READY_LIMIT + ticks / 10.0 + 60.0):
+            if line.startswith('measuring'):
+                cpu0 = {k: process_cpu_seconds(p.pid) for k, p in procs.items()}
+            elif line.startswith('ticks_per_second'):
+                cpu1 = {k: process_cpu_seconds(p.pid) for k, p in procs.items()}
+                rate = float(line.split()[1])
+                break
+            elif line.startswith('not ready'):
+                raise RuntimeError(f'{flow} N={n}: not every endpoint matched in {READY_LIMIT:g} s')
+        else:
+            raise RuntimeError(f'{flow} N={n}: the simulator ended with {sim.wait()}')
+        cpu: dict[str, float] = {}
+        for key in procs:
+            kind = 'agents' if key[0] == 'agent' else key[0]
+            cpu[kind] = cpu.get(kind, 0.0) + (cpu1[key] - cpu0[key]) / ticks * 1e6
+        return {'rate': rate, 'cpu': cpu}
+    finally:
+        for p in procs.values():
+            _stop(p)
+        lock.release()
+
+
+def _lines(proc: subprocess.Popen, deadline: float) -> Iterator[str]:
+    """The lines ``proc`` prints, until it ends; RuntimeError at ``deadline`` (monotonic [s]):
+    a stalled floor (a process that died) must not hang the benchmark."""
+    assert proc.stdout is not None
+    while True:
+        ready, _, _ = select.select([proc.stdout], [], [], max(0.0, deadline - time.monotonic()))
+        if not ready:
+            raise RuntimeError(f'the floor\'s simulator printed nothing more by its deadline: {proc.args}')
+        line = proc.stdout.readline()
+        if not line:
+            return
+        yield line
+
+
+def _stop(proc: subprocess.Popen) -> None:
+    """SIGINT the process group, SIGKILL it if it is still there after 5 s."""
+    for sig, wait in ((signal.SIGINT, 5.0), (signal.SIGKILL, 5.0)):
+        try:
+            os.killpg(proc.pid, sig)
+        except ProcessLookupError:
+            return
+        try:
+            proc.wait(wait)
+            return
+        except subprocess.TimeoutExpired:
+            continue
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
+    parser.add_argument('--agents', default='3,16,32')
+    parser.add_argument('--ticks', type=int, default=1000, help='ticks measured (after the warm-up)')
+    parser.add_argument('--flows', default='broadcast,neighbour')
+    parser.add_argument('--role', help=argparse.SUPPRESS)
+    parser.add_argument('--index', type=int, default=0, help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.role:
+        _node_process(args.role, args.index, int(args.agents), args.flows, args.ticks)
+    with tempfile.TemporaryDirectory() as tmp:
+        for n in (int(v) for v in args.agents.split(',')):
+            for flow in args.flows.split(','):
+                r = measure(n, flow, args.ticks, Path(tmp))
+                emit('floor_real_time_factor', round(r['rate'] / 100.0, 3), 'x', agents=n, flow=flow)
+                for kind, micros in sorted(r['cpu'].items()):
+                    emit(f'floor_cpu_per_tick_{kind}', round(micros, 1), 'us', agents=n, flow=flow)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
