@@ -69,13 +69,12 @@ def _node_process(role: str, index: int, n: int, flow: str, ticks: int) -> None:
 def _make_node(role: str, index: int, n: int, flow: str, ticks: int):
     """The node of one floor process, its publishers and subscriptions."""
     import rclpy
-    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
     from std_msgs.msg import Float64MultiArray as Msg
 
-    pub_qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
-    sub_qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    from formation_log.recorder_node import adapted_qos
+    from formation_ros import qos
+
+    pub_qos, sub_qos = qos.STREAM, qos.STREAM_IN
     agents = [f'uav{i + 1}' for i in range(n)]
     node = rclpy.create_node(f'floor_{role}{index if role == "agent" else ""}')
     state, state_at = _message(STATE_DOUBLES * (n if flow == 'broadcast' else 1))
@@ -191,10 +190,8 @@ def _make_node(role: str, index: int, n: int, flow: str, ticks: int):
         for a in agents:
             names += [f'/floor/{a}/cmd'] + ([f'/floor/{a}/odom', f'/floor/{a}/consensus']
                                             if flow == 'neighbour' else [])
-        for topic in names:
-            node.create_subscription(Msg, topic, on_any, QoSProfile(
-                history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
-                durability=DurabilityPolicy.TRANSIENT_LOCAL), raw=True)
+        for topic in names:  # as the recorder subscribes to a stream
+            node.create_subscription(Msg, topic, on_any, adapted_qos([qos.STREAM]), raw=True)
     return node
 
 

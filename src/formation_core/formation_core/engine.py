@@ -52,6 +52,8 @@ class TickRecord:
     """(N, 13) s_k, the true states"""
     sensed: np.ndarray
     """(N, 13) the vehicles' estimates (true state + sensor noise)"""
+    sensed_body_velocity: np.ndarray
+    """(N, 3) [m/s] their velocity in the body frame (odometry's twist)"""
     measured: np.ndarray
     """(N, 13) the same as the agents read them back (the agents act on these)"""
     status: np.ndarray
@@ -177,8 +179,8 @@ class Engine:
                 centroid, changes = observer.output(k)
                 events += [agent_event(k, '/leader', agent, member, why)
                            for agent, member, why in changes]
-            yield TickRecord(k, sc.timing.time(k), fleet.states.copy(), fleet.sensed, measured,
-                             fleet.status.copy(),
+            yield TickRecord(k, sc.timing.time(k), fleet.states.copy(), fleet.sensed,
+                             fleet.sensed_body_velocity, measured, fleet.status.copy(),
                              out, computing.copy(), sending.copy(), centroid, tuple(events))
             if k == ticks:
                 return
@@ -192,7 +194,8 @@ class Engine:
             if any(e.kind == 'run_aborted' for e in pending):
                 none = np.zeros(sc.n_agents, dtype=bool)
                 yield TickRecord(k + 1, sc.timing.time(k + 1), fleet.states.copy(), fleet.sensed,
-                                 fleet.measured, fleet.status.copy(), out, none, none, None,
+                                 fleet.sensed_body_velocity, fleet.measured, fleet.status.copy(),
+                                 out, none, none, None,
                                  tuple(pending))
                 return
             if centroid is not None:

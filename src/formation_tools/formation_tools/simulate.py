@@ -14,11 +14,10 @@ from pathlib import Path
 
 import numpy as np
 
-from formation_core.dynamics import POSITION, QUATERNION, VELOCITY
+from formation_core.dynamics import POSITION
 from formation_core.engine import Engine
 from formation_core.events import sim_event
 from formation_core.fleet import CRASHED, FLYING, Status
-from formation_core.rotation import world_to_body
 from formation_core.scenario import Scenario
 from formation_log.writer import RunLogWriter
 from formation_ros import conversions as C
@@ -92,8 +91,7 @@ def simulate(scenario: Scenario, out_dir: Path) -> Path:
                 log.write_message(per_vehicle[topics.STATUS][changed],
                                   C.vehicle_status(agents[changed], Status(status[changed]), ns), at)
             log.write(topics.STATES, states.encode(record.states, record.status, ns), at)
-            seen = record.sensed
-            body = world_to_body(seen[:, QUATERNION], seen[:, VELOCITY])
+            seen, body = record.sensed, record.sensed_body_velocity
             flying = record.status == FLYING
             for i in range(len(agents)):
                 if record.status[i] != CRASHED:
