@@ -39,6 +39,11 @@ def test_the_engines_vectorised_commands_follow_the_same_rules_word_for_word():
     cases = [(HOVER + 0.01, (1e-4, 0.0, 0.0)), (math.nan, (0.0, 0.0, 0.0)), (1e9, (0.0, 0.0, 0.0)),
              (-1.0, (0.0, 0.0, 0.0)), (HOVER, (0.0, math.inf, 0.0)), (HOVER, (50.0, 0.0, 0.0)),
              (HOVER, (0.0, 0.0, 0.0))]
+    # the bounds themselves, and just beyond them (the 1e-9 tolerance)
+    top, limit = VehicleParams().max_thrust, VehicleParams().max_torque
+    cases += [(top, (0.0, 0.0, 0.0)), (top * (1 + 3e-9), (0.0, 0.0, 0.0)), (0.0, limit),
+              (HOVER, (-limit[0] * (1 + 3e-9), 0.0, 0.0)), (-math.inf, (0.0, 0.0, 0.0)),
+              (HOVER, (0.0, 0.0, math.nan)), (-0.0, (-limit[0], -limit[1], -limit[2]))]
     thrust = np.array([c[0] for c in cases])
     torque = np.array([c[1] for c in cases])
     one, many = _fleet(len(cases)), _fleet(len(cases))
@@ -46,7 +51,7 @@ def test_the_engines_vectorised_commands_follow_the_same_rules_word_for_word():
         fleet.declare_lost(6)  # a vehicle in failsafe refuses even a good command
     expected = {i: why for i in range(len(cases)) if (why := one.command(i, thrust[i], torque[i]))}
     assert many.command_all(np.arange(len(cases)), thrust, torque) == expected
-    assert sorted(expected) == [1, 2, 3, 4, 5, 6]
+    assert sorted(expected) == [1, 2, 3, 4, 5, 6, 8, 10, 11, 12]
     assert np.array_equal(one.thrust, many.thrust) and np.array_equal(one.torque, many.torque)
 
 
@@ -277,3 +282,12 @@ def test_the_plant_has_the_ground_plane_and_refuses_a_start_below_it():
     assert fleet.states[0, 2] == GROUND_ALTITUDE and fleet.status[0] == Status.FLYING
     with pytest.raises(ConfigError, match='below the ground'):
         InitialState((0.0, 0.0, -0.1))
+
+
+def test_vehicle_limits_must_be_finite():
+    # the plant's command check relies on finite bounds (an infinite one would fly ±inf)
+    from formation_core.errors import ConfigError
+    for bad, key in (({'max_thrust': math.inf}, 'max_thrust'),
+                     ({'max_torque': (1e-2, math.inf, 3e-3)}, 'max_torque[1]')):
+        with pytest.raises(ConfigError, match=key.replace('[', r'\[')):
+            VehicleParams(**bad)

@@ -78,8 +78,9 @@ class VehicleParams:
             values = getattr(self, key)
             check(len(values) == 3, key, f'must be 3 values (got {list(values)})')
             for i, value in enumerate(values):
-                check(value > 0.0, f'{key}[{i}]', f'must be > 0 (got {value:g})')
+                check(0.0 < value < math.inf, f'{key}[{i}]', f'must be > 0 and finite (got {value:g})')
         check(self.gravity > 0.0, 'gravity', f'must be > 0 (got {self.gravity:g})')
+        check(math.isfinite(self.max_thrust), 'max_thrust', f'must be finite (got {self.max_thrust:g})')
         check(self.max_thrust > self.mass * self.gravity, 'max_thrust',
               f'must exceed the weight m g = {self.mass * self.gravity:.4g} N or the vehicle '
               f'cannot hover (got {self.max_thrust:g})')

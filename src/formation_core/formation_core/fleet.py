@@ -38,7 +38,7 @@ from formation_core.dynamics import (
 )
 from formation_core.errors import require
 from formation_core.failsafe import FailsafeConfig, failsafe_commands
-from formation_core.rotation import body_to_world, euler_to_quat, world_to_body
+from formation_core.rotation import euler_to_quat, quat_to_matrix, rotate, rotate_back
 from formation_core.safety import SafetyConfig, envelope_violations, frozen
 from formation_core.timing import Timing
 
@@ -105,14 +105,18 @@ def initial_states(initial: tuple[InitialState, ...] | list[InitialState]) -> np
     return out
 
 
-def reported(states: np.ndarray, body_velocity: np.ndarray | None = None) -> np.ndarray:
+def reported(states: np.ndarray, body_velocity: np.ndarray | None = None,
+             rotation: np.ndarray | None = None) -> np.ndarray:
     """States (N, 13) as an estimator reports them: the velocity goes through the body frame
     (odometry's twist is body-frame), which rounds it; the agents read back these bits.
-    ``body_velocity`` (N, 3) [m/s]: the states' velocity in the body frame, if known."""
+    ``body_velocity`` (N, 3) [m/s]: the states' velocity in the body frame, and ``rotation``
+    (N, 3, 3) their body→world matrices, if known."""
     out = states.copy()
+    if rotation is None:
+        rotation = quat_to_matrix(states[:, QUATERNION])
     if body_velocity is None:
-        body_velocity = world_to_body(states[:, QUATERNION], states[:, VELOCITY])
-    out[:, VELOCITY] = body_to_world(states[:, QUATERNION], body_velocity)
+        body_velocity = rotate_back(rotation, states[:, VELOCITY])
+    out[:, VELOCITY] = rotate(rotation, body_velocity)
     return out
 
 
@@ -152,31 +156,33 @@ class Fleet:
         self._rotor = Multirotor(cfg.vehicle, cfg.timing.physics_dt, ground=cfg.ground)
         self._disturbances = DisturbanceModel(cfg.disturbances, n, cfg.timing.control_dt, cfg.seed)
         self._limit = np.asarray(cfg.vehicle.max_torque) * (1.0 + 1e-9)
-        self.sensed = self._disturbances.measure(self.states)
-        """(N, 13) the vehicles' estimates at this tick: true state + sensor noise"""
-        self.sensed_body_velocity = world_to_body(self.sensed[:, QUATERNION], self.sensed[:, VELOCITY])
-        """(N, 3) [m/s] their velocity in the body frame (odometry's twist)"""
-        self.measured = reported(self.sensed, self.sensed_body_velocity)
-        """(N, 13) the same as the agents read it back from their odometry"""
+        self._max_thrust = cfg.vehicle.max_thrust * (1.0 + 1e-9)
+        self._limit_floats = [float(limit) for limit in self._limit]
+        self._sense()
 
     # -- commands --------------------------------------------------------------------------
     def acceptable(self, thrust: np.ndarray, torque: np.ndarray) -> np.ndarray:
         """(M,) bool: which commands, thrust ``(M,)`` [N] and torque ``(M, 3)`` [N m], may be
-        flown: finite and within the vehicle's limits. The one rule; :meth:`refusal` words it."""
-        return (np.isfinite(thrust) & np.isfinite(torque).all(axis=1) & (thrust >= 0.0)
-                & (thrust <= self.config.vehicle.max_thrust * (1.0 + 1e-9))
+        flown: finite and within the vehicle's limits. The rule of :meth:`refusal`, for many
+        commands at once (a test holds the two equal)."""
+        # no isfinite(): NaN fails every comparison and ±inf a finite bound (VehicleParams)
+        return ((thrust >= 0.0) & (thrust <= self._max_thrust)
                 & (np.abs(torque) <= self._limit).all(axis=1))
 
     def refusal(self, thrust: float, torque: np.ndarray) -> str:
-        """Why :meth:`acceptable` refuses a command, in words ('' if it accepts it)."""
+        """Why one command may not be flown, in words ('' if it may): the rule of
+        :meth:`acceptable` in plain floats (numpy costs ~15 µs per call on one row, and the
+        simulator checks each command as it arrives)."""
         v = self.config.vehicle
-        if self.acceptable(np.array([thrust]), np.atleast_2d(torque))[0]:
-            return ''
-        if not (math.isfinite(thrust) and np.all(np.isfinite(torque))):
-            return f'non-finite command (thrust {thrust}, torque {np.asarray(torque).tolist()})'
-        if not 0.0 <= thrust <= v.max_thrust * (1.0 + 1e-9):
+        values = [float(t) for t in np.ravel(torque)]
+        if not (math.isfinite(thrust) and all(map(math.isfinite, values))):
+            return f'non-finite command (thrust {thrust}, torque {values})'
+        if not 0.0 <= thrust <= self._max_thrust:
             return f'thrust {thrust:g} N outside [0, {v.max_thrust:g}]'
-        return f'torque {np.asarray(torque).tolist()} N m beyond {list(v.max_torque)}'
+        if len(values) != 3 or any(abs(t) > limit
+                                   for t, limit in zip(values, self._limit_floats, strict=True)):
+            return f'torque {values} N m beyond {list(v.max_torque)}'
+        return ''
 
     def command(self, index: int, thrust: float, torque: np.ndarray) -> str:
         """Hold a vehicle's command for the coming step; returns '' if accepted, else why
@@ -244,7 +250,15 @@ class Fleet:
                 self._wreck[i] = frozen(self.states[i])
                 self.states[i] = self._wreck[i]
                 crashes.append(Crash(i, why))
-        self.sensed = self._disturbances.measure(self.states)
-        self.sensed_body_velocity = world_to_body(self.sensed[:, QUATERNION], self.sensed[:, VELOCITY])
-        self.measured = reported(self.sensed, self.sensed_body_velocity)
+        self._sense()
         return crashes
+
+    def _sense(self) -> None:
+        """What the vehicles' estimators report of the current states."""
+        self.sensed = self._disturbances.measure(self.states)
+        """(N, 13) the vehicles' estimates at this tick: true state + sensor noise"""
+        rotation = quat_to_matrix(self.sensed[:, QUATERNION])
+        self.sensed_body_velocity = rotate_back(rotation, self.sensed[:, VELOCITY])
+        """(N, 3) [m/s] their velocity in the body frame (odometry's twist)"""
+        self.measured = reported(self.sensed, self.sensed_body_velocity, rotation)
+        """(N, 13) the same as the agents read it back from their odometry"""

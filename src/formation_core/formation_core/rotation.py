@@ -63,10 +63,16 @@ def quat_to_euler(q: np.ndarray) -> np.ndarray:
     """ZYX Euler angles ``(φ, θ, ψ)`` [rad] of unit quaternions."""
     x, y, z, w = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
     out = np.empty(q.shape[:-1] + (3,))
-    out[..., 0] = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-    out[..., 1] = np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0))
+    out[..., 0], out[..., 1] = quat_to_roll_pitch(q)
     out[..., 2] = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
     return out
+
+
+def quat_to_roll_pitch(q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The roll φ and pitch θ [rad] of :func:`quat_to_euler` alone (the tilt checks need no yaw)."""
+    x, y, z, w = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    return (np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y)),
+            np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0)))
 
 
 def euler_to_quat(euler: np.ndarray) -> np.ndarray:
@@ -142,16 +148,29 @@ def world_to_body(q: np.ndarray, v: np.ndarray) -> np.ndarray:
     Written out element by element (no BLAS), so that one row gives the same bits
     alone as in a batch: odometry carries the body-frame velocity, and the agents
     (one row) and the engine (all rows) must read back the same numbers."""
-    r = quat_to_matrix(q)
-    return np.stack([r[..., 0, i] * v[..., 0] + r[..., 1, i] * v[..., 1] + r[..., 2, i] * v[..., 2]
-                     for i in range(3)], axis=-1)
+    return rotate_back(quat_to_matrix(q), v)
 
 
 def body_to_world(q: np.ndarray, v: np.ndarray) -> np.ndarray:
     """``R(q) v``: a body vector in the world frame (element by element, as above)."""
-    r = quat_to_matrix(q)
-    return np.stack([r[..., i, 0] * v[..., 0] + r[..., i, 1] * v[..., 1] + r[..., i, 2] * v[..., 2]
-                     for i in range(3)], axis=-1)
+    return rotate(quat_to_matrix(q), v)
+
+
+def rotate(r: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """``R v`` for rotation matrices ``(..., 3, 3)`` and vectors ``(..., 3)``, element by
+    element (:func:`body_to_world` given the matrix: compute it once for both directions)."""
+    out = np.empty(np.broadcast_shapes(r.shape[:-2], v.shape[:-1]) + (3,))
+    for i in range(3):
+        out[..., i] = r[..., i, 0] * v[..., 0] + r[..., i, 1] * v[..., 1] + r[..., i, 2] * v[..., 2]
+    return out
+
+
+def rotate_back(r: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """``Rᵀ v`` (:func:`world_to_body` given the matrix), element by element."""
+    out = np.empty(np.broadcast_shapes(r.shape[:-2], v.shape[:-1]) + (3,))
+    for i in range(3):
+        out[..., i] = r[..., 0, i] * v[..., 0] + r[..., 1, i] * v[..., 1] + r[..., 2, i] * v[..., 2]
+    return out
 
 
 def body_to_world_row(q: tuple[float, float, float, float],

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from formation_core.errors import Requirements
-from formation_core.rotation import quat_to_euler
+from formation_core.rotation import quat_to_roll_pitch
 
 ON_CRASH = ('continue', 'abort')
 FIRST_CONTACT = 30.0
@@ -76,10 +76,10 @@ class SafetyConfig:
 def envelope_violations(states: np.ndarray, config: SafetyConfig) -> list[str]:
     """Per vehicle of ``states (N, 13)``: why it is outside the envelope, '' if inside."""
     finite = np.isfinite(states).all(axis=1)
+    rows = slice(None) if finite.all() else finite  # all, every tick of a flight: no copy
     tilt = np.zeros(len(states))
-    if finite.any():
-        euler = quat_to_euler(states[finite, 6:10])
-        tilt[finite] = np.abs(euler[:, :2]).max(axis=1)
+    roll, pitch = quat_to_roll_pitch(states[rows, 6:10])
+    tilt[rows] = np.maximum(np.abs(roll), np.abs(pitch))
     altitude = states[:, 2]
     outside = ~finite | (tilt > config.max_tilt) | ~((altitude >= config.min_altitude)
                                                      & (altitude <= config.max_altitude))
