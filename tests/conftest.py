@@ -15,6 +15,20 @@ FIXTURE_PLACES = (ROOT.parent / 'shared' / 'fixtures' / 'rosbag2',
 """MCAP files written by real rosbag2: beside the checkout, or where this machine keeps them
 (a clone elsewhere, e.g. under /tmp, has no ../shared)"""
 FIXTURES = next((p for p in FIXTURE_PLACES if p.is_dir()), FIXTURE_PLACES[0])
+NO_SKIPS_ENV = 'FORMATION_NO_SKIPS'
+"""set (CI: .ci/run): a test that skips fails instead, with its reason (a machine that
+should run everything must not pass by running less)"""
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item, call):
+    """Under NO_SKIPS_ENV, a skip (a skipif mark or pytest.skip in any phase) is a failure."""
+    outcome = yield
+    report = outcome.get_result()
+    if report.skipped and os.environ.get(NO_SKIPS_ENV) and not hasattr(report, 'wasxfail'):
+        reason = report.longrepr[2] if isinstance(report.longrepr, tuple) else str(report.longrepr)
+        report.outcome = 'failed'
+        report.longrepr = f'skipped, and {NO_SKIPS_ENV} is set: {reason}'
 
 
 @pytest.fixture(autouse=True)
