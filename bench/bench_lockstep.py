@@ -72,7 +72,9 @@ def fly(n: int, duration: float, workdir: Path, realtime: bool = False, extra: t
     sim_log = run_dir / 'logs' / 'sim.log'
 
     def sample() -> None:
-        """RSS once a second; CPU per process from the run's start (after start-up) on."""
+        """RSS once a second; CPU per process from the run's start (after start-up) to its
+        end (the window must not run on through the shutdown and the analysis, when the
+        processes no longer tick: that counted 3x the ticks flown at 3 agents)."""
         count = 0
         while not done.wait(0.1):
             count += 1
@@ -80,8 +82,10 @@ def fly(n: int, duration: float, workdir: Path, realtime: bool = False, extra: t
                 rss = agent_rss_mb(run_dir)
                 if rss is not None:
                     samples.append(rss)
-            started = sim_log.is_file() and 'run_started' in sim_log.read_text(errors='replace')
-            if not started:
+            log = sim_log.read_text(errors='replace') if sim_log.is_file() else ''
+            if 'run_complete' in log:
+                return
+            if 'run_started' not in log:
                 continue
             for pid, role in run_processes(run_dir).items():
                 try:
