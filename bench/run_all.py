@@ -8,6 +8,8 @@ Figures (one name each; see docs/performance.md):
   floor_real_time_factor        bench_floor.py: the same processes and topics with no work but
                                 lockstep's bookkeeping, flow = broadcast or neighbour [x]
   floor_cpu_per_tick_<kind>     that floor's CPU per tick by kind of process [us]
+  work_per_tick_<role>          bench_work.py: the nodes' own work per tick without ROS, in one
+                                process: sim, agents (all), leader [us]
   engine_vehicle_steps_per_second  formation simulate's loop, N vehicles [1/s]
   analysis_load_rate            all odometry of a 16-agent run into numpy [msg/s]
   analysis_wall / _peak_rss     formation analyze (metrics + figures) of 500 agents x 30 s [s, MB]
@@ -38,6 +40,7 @@ from common import machine_header  # noqa: E402
 BENCHES = [
     ['bench_lockstep.py'],
     ['bench_floor.py'],
+    ['bench_work.py'],
     ['bench_engine.py'],
     ['bench_load.py'],
     ['bench_recorder.py', '--agents', '16', '--seconds', '20'],
@@ -79,6 +82,7 @@ SMOKE_ARGS = {
     'bench_lockstep.py': ['--agents', '2', '--duration', '1', '--realtime-agents', '2', '--live-agents', '2',
                           '--repeats', '1'],
     'bench_floor.py': ['--agents', '2', '--ticks', '20'],
+    'bench_work.py': ['--agents', '2', '--ticks', '10', '--repeat', '1'],
     'bench_engine.py': ['--agents', '10,100', '--ticks', '5'],
     'bench_load.py': ['--agents', '3', '--duration', '2', '--analysis-agents', '12',
                       '--analysis-duration', '2'],
