@@ -38,10 +38,9 @@ class Loop:
         from formation_core.leader import observer_for
         from formation_core.scenario import load_scenario, plant_config
         from formation_core.simulator import Simulator
-        from formation_core.timing import LEADER_LAG
         from formation_ros import conversions as C
 
-        self.C, self.lag = C, LEADER_LAG
+        self.C = C
         scenario = load_scenario(write_ring(workdir / f'ring{n}.yaml', n, 1000.0))
         self.agents = scenario.agents
         self.leader = scenario.leader
@@ -59,6 +58,7 @@ class Loop:
         self.states = C.VehicleStatesEncoder(list(self.agents))
         self.wrench = {a: C.WrenchEncoder(a) for a in self.agents}
         self.consensus = {a: C.ConsensusEncoder() for a in self.agents}
+        self.centroid, self.reference = C.CentroidEncoder(observer.mode), C.ReferenceEncoder()
         self.commands: list[bytes] = []
         self.odom_out: list[bytes] = []
         self.samples: dict[str, bytes] = {}
@@ -92,15 +92,15 @@ class Loop:
             self.commands.append(self.wrench[agent].encode(float(out.thrust[0]), out.torque[0], ns))
             self.samples[agent] = self.consensus[agent].encode(out.sample(0, k, True), ns)
         t1 = time.perf_counter()
-        # the leader node: every sample of k -> its input for k + LEADER_LAG
+        # the leader node: every sample of k -> its input for k + LEADER_LAG (as the agent parses it)
         for agent in self.observer.agents:
             self.observer.deliver(agent, C.parse_consensus(self.samples[agent], self.period))
         centroid, _ = self.observer.output(k)
         if centroid is not None:
             ns = self.timing.stamp(k)
-            message = C.centroid_message(self.observer.mode, centroid, ns)
-            C.reference_pose(centroid.reference[0], ns)
-            self.leader_inputs.append(C.leader_input(message, k + self.lag))
+            message = self.centroid.encode(centroid, ns)
+            self.reference.encode(centroid.reference[0], ns)
+            self.leader_inputs.append(C.parse_centroid(message, self.period)[1])
         t2 = time.perf_counter()
         # the simulator: every command of k -> step -> odometry of k + 1
         for i, data in enumerate(self.commands):

@@ -33,7 +33,7 @@ from formation_core.events import agent_node, edge_event
 from formation_core.fleet import Status
 from formation_core.formation import FormationError, ShapeChange
 from formation_core.lockstep import AgentInputs
-from formation_core.timing import LEADER_LAG, Timing
+from formation_core.timing import Timing
 from formation_core.tuning import AGENT_GAINS, GainSchedule
 from formation_interfaces.msg import CentroidInput, ConsensusState, FormationChange, GainsChange
 from formation_ros import conversions as C
@@ -79,7 +79,7 @@ class AgentNode(Node):
                                            qos.STREAM_IN, raw=True))
         if self.is_leader:
             inputs.append(qos.subscription(self, CentroidInput, topics.CENTROID_INPUT, self.on_centroid,
-                                           qos.STREAM_IN))
+                                           qos.STREAM_IN, raw=True))
         qos.subscription(self, FormationChange, topics.SHAPE, self.on_shape, qos.EVENTS)
         qos.subscription(self, GainsChange, topics.GAINS, self.on_gains, qos.EVENTS)
         self.readiness = WhenMatched(self, inputs, self.open_commands,
@@ -109,10 +109,9 @@ class AgentNode(Node):
         if self.lockstep and self.inputs.waiting():  # else nothing waits for it
             self.compute_due()
 
-    def on_centroid(self, msg: CentroidInput) -> None:
+    def on_centroid(self, data: bytes) -> None:
         """The leader node's input (leader agent only); it may complete a lockstep tick."""
-        tick = self.timing.tick_of(C.stamp_ns(msg.header.stamp))
-        self.latest_centroid = C.leader_input(msg, tick + LEADER_LAG)
+        tick, self.latest_centroid = C.parse_centroid(data, self.period)
         if self.lockstep:
             if self.inputs.leader_input(tick, self.latest_centroid):
                 self.reporter.emit_now('INFO', 'leader_heard', self.name, f'the leader node is heard '

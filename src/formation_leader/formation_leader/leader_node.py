@@ -65,6 +65,7 @@ class LeaderNode(Node):
         p = P.declare(self, P.LEADER)
         self.agents, self.leader_agent, self.observer, self.shape = P.leader_from(p)
         self.mode = self.observer.mode
+        self.centroid_encoder, self.reference_encoder = C.CentroidEncoder(self.mode), C.ReferenceEncoder()
         self.timing = Timing(1.0, p['control_rate'])
         self.lockstep: bool = p['lockstep']
         self.wait = p['silence_timeout']
@@ -168,8 +169,8 @@ class LeaderNode(Node):
         assert self.offered is not None
         self.offered.begun()
         assert self.centroid_pub is not None and self.reference_pub is not None
-        self.centroid_pub.publish(C.centroid_message(self.mode, out, ns))
-        self.reference_pub.publish(C.reference_pose(out.reference[0], ns))
+        self.centroid_pub.publish(self.centroid_encoder.encode(out, ns))
+        self.reference_pub.publish(self.reference_encoder.encode(out.reference[0], ns))
 
     # -- mid-flight changes (checked by formation_core.requests) ------------------------------
     def on_set_reference(self, request: SetReference.Request,

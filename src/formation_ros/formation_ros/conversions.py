@@ -29,7 +29,7 @@ from formation_core.fleet import Status
 from formation_core.formation import ShapeChange
 from formation_core.leader import CentroidOutput
 from formation_core.rotation import body_to_world_row, world_to_body
-from formation_core.timing import NS_PER_S
+from formation_core.timing import LEADER_LAG, NS_PER_S
 from formation_core.tuning import GainChange
 from formation_interfaces.msg import (
     CentroidInput,
@@ -231,11 +231,47 @@ def centroid_message(mode: str, out: CentroidOutput, ns: int) -> CentroidInput:
     return msg
 
 
-def leader_input(msg: CentroidInput, tick: int) -> LeaderInput:
-    """The core's LeaderInput of a CentroidInput message, for ``tick`` (its own tick plus
-    LEADER_LAG): u_CM [m/s^3], the reference's w and its rate."""
-    return LeaderInput(np.array((msg.u_x, msg.u_y)), np.array((msg.w_reference_x, msg.w_reference_y)),
-                       np.array((msg.w_reference_rate_x, msg.w_reference_rate_y)), tick)
+_CENTROID = struct.Struct(f'<{L.CENTROID_INPUT.doubles}d?')
+
+
+class CentroidEncoder:
+    """CDR bytes of :func:`centroid_message` for one tracking mode (the leader node's
+    message every tick, without building it)."""
+
+    def __init__(self, mode: str) -> None:
+        out = CentroidOutput(0, np.zeros(2), np.zeros(2), np.zeros(2), np.zeros(2), False, np.zeros(3), 0)
+        self._template = _Template(centroid_message(mode, out, 0), L.CENTROID_INPUT)
+
+    def encode(self, out: CentroidOutput, ns: int) -> bytes:
+        """CDR bytes of ``out`` stamped ``ns`` [ns]."""
+        data = self._template.stamped(ns)
+        _CENTROID.pack_into(data, self._template.doubles_at, *out.u_cm, *out.w_centroid,
+                            *out.w_reference, *out.w_reference_rate, bool(out.saturated))
+        return bytes(data)
+
+
+def parse_centroid(data: bytes, period_ns: int) -> tuple[int, LeaderInput]:
+    """The tick a CentroidInput's CDR bytes are stamped with, and the core's LeaderInput of
+    them (for that tick plus LEADER_LAG): u_CM [m/s^4], the reference's w and its rate."""
+    tick = int(round(_stamp_of(data) / period_ns))
+    v = _CENTROID.unpack_from(data, _doubles_offset(data, L.CENTROID_INPUT.strings))
+    return tick, LeaderInput(np.array(v[0:2]), np.array(v[4:6]), np.array(v[6:8]), tick + LEADER_LAG)
+
+
+_POSITION = struct.Struct('<3d')
+
+
+class ReferenceEncoder:
+    """CDR bytes of :func:`reference_pose`."""
+
+    def __init__(self) -> None:
+        self._template = _Template(reference_pose(np.zeros(3), 0), L.POSE)
+
+    def encode(self, position: np.ndarray, ns: int) -> bytes:
+        """CDR bytes of the reference ``position`` (3,) [m] stamped ``ns`` [ns]."""
+        data = self._template.stamped(ns)
+        _POSITION.pack_into(data, self._template.doubles_at, *(float(v) for v in position))
+        return bytes(data)
 
 
 def formation_message(sequence: int, agents: Sequence[str], change: ShapeChange, ns: int) -> FormationChange:

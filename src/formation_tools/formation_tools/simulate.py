@@ -72,6 +72,7 @@ def simulate(scenario: Scenario, out_dir: Path) -> Path:
         cmd = [C.WrenchEncoder(a) for a in agents]
         consensus = C.ConsensusEncoder()
         states = C.VehicleStatesEncoder(agents)
+        centroid, reference = C.CentroidEncoder(scenario.tracking.mode), C.ReferenceEncoder()
         pairs = ((scenario.index(e.sender), scenario.index(e.receiver)) for e in scenario.graph.edges)
         edges = sorted({(min(pair), max(pair)) for pair in pairs})
         status = np.full(scenario.n_agents, Status.FLYING, dtype=np.uint8)
@@ -107,9 +108,8 @@ def simulate(scenario: Scenario, out_dir: Path) -> Path:
                     agents, record.states[:, POSITION], edges, ns), at)
                 log.write_message(topics.TF, C.tf_message(agents, record.states, ns), at)
             if leader_topic is not None and record.centroid is not None:
-                log.write_message(leader_topic, C.centroid_message(scenario.tracking.mode,
-                                                                   record.centroid, ns), at)
-                log.write_message(topics.REFERENCE, C.reference_pose(record.centroid.reference[0], ns), at)
+                log.write(leader_topic, centroid.encode(record.centroid, ns), at)
+                log.write(topics.REFERENCE, reference.encode(record.centroid.reference[0], ns), at)
         crashed = int((status == Status.CRASHED).sum())
         done = sim_event(last, 'INFO', 'run_complete', '', f'{last} ticks; lost agents '
                          f'{len(engine.losses)}, crashed vehicles {crashed}')
