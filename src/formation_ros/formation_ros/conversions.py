@@ -239,7 +239,8 @@ class CentroidEncoder:
     message every tick, without building it)."""
 
     def __init__(self, mode: str) -> None:
-        out = CentroidOutput(0, np.zeros(2), np.zeros(2), np.zeros(2), np.zeros(2), False, np.zeros(3), 0)
+        zero = np.zeros(2)
+        out = CentroidOutput(0, zero, zero, zero, zero, False, np.zeros((5, 3)), 0)
         self._template = _Template(centroid_message(mode, out, 0), L.CENTROID_INPUT)
 
     def encode(self, out: CentroidOutput, ns: int) -> bytes:
