@@ -64,8 +64,8 @@ class LeaderNode(Node):
         super().__init__('leader')
         p = P.declare(self, P.LEADER)
         self.agents, self.leader_agent, self.observer, self.shape = P.leader_from(p)
-        self.mode = self.observer.mode
-        self.centroid_encoder, self.reference_encoder = C.CentroidEncoder(self.mode), C.ReferenceEncoder()
+        self.centroid_encoder = C.CentroidEncoder(self.observer.mode)
+        self.reference_encoder = C.ReferenceEncoder()
         self.timing = Timing(1.0, p['control_rate'])
         self.lockstep: bool = p['lockstep']
         self.wait = p['silence_timeout']
