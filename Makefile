@@ -3,7 +3,7 @@ SHELL := /bin/bash
 RUN_DIR ?= runs/$(shell date +%Y%m%d-%H%M%S)
 SCENARIO ?= config/paper_cyclic.yaml
 
-.PHONY: bootstrap fly lint test bench clean
+.PHONY: bootstrap fly lint test test-fast bench clean
 
 bootstrap:
 	@bash scripts/bootstrap.sh
@@ -19,6 +19,10 @@ lint: bootstrap
 
 test: lint
 	@bash scripts/in_workspace.sh python -m pytest tests -q $(PYTEST_ARGS)
+
+# what a developer runs while editing: every test that starts no process (no `flight` mark)
+test-fast: lint
+	@bash scripts/in_workspace.sh python -m pytest tests -q -m 'not flight' $(PYTEST_ARGS)
 
 bench: bootstrap
 	@bash scripts/in_workspace.sh python bench/run_all.py

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import _posixsubprocess
 import os
+import subprocess
 from pathlib import Path
 
 import pytest
@@ -18,6 +20,56 @@ FIXTURES = next((p for p in FIXTURE_PLACES if p.is_dir()), FIXTURE_PLACES[0])
 NO_SKIPS_ENV = 'FORMATION_NO_SKIPS'
 """set (CI: .ci/run): a test that skips fails instead, with its reason (a machine that
 should run everything must not pass by running less)"""
+
+
+FLIGHT = 'flight'
+"""The marker of a test that starts processes (nodes, the formation or ros2 command, a Dask
+cluster): `make test-fast` runs every test without it."""
+
+
+def pytest_configure(config):
+    config.addinivalue_line('markers', f'{FLIGHT}: the test starts processes (deselected by make test-fast)')
+
+
+def _refusing_processes(item: pytest.Item) -> pytest.MonkeyPatch:
+    """Every way a Python process starts another made to fail the test, naming the command:
+    subprocess (fork_exec, or posix_spawn), multiprocessing's spawn and forkserver
+    (fork_exec), fork."""
+
+    def refuse(what: str) -> None:
+        pytest.fail(f'{item.nodeid} starts a process ({what[:200]}): mark it '
+                    f'@pytest.mark.{FLIGHT}', pytrace=False)
+
+    def refuse_exec(args, *rest, **kwargs):
+        refuse(' '.join(os.fsdecode(a) for a in args or ()))
+
+    patch = pytest.MonkeyPatch()
+    patch.setattr(subprocess, '_fork_exec', refuse_exec)
+    patch.setattr(_posixsubprocess, 'fork_exec', refuse_exec)
+    patch.setattr(os, 'posix_spawn', lambda path, args, *a, **k: refuse_exec(args))
+    patch.setattr(os, 'posix_spawnp', lambda path, args, *a, **k: refuse_exec(args))
+    patch.setattr(os, 'fork', lambda: refuse('os.fork()'))
+    return patch
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_setup(item):
+    """A test not marked `flight` that starts a process fails, in its own code and in its
+    fixtures of every scope (set up with it): the marker is what keeps `make test-fast`
+    fast, so it must be on every test that needs it."""
+    patch = None if item.get_closest_marker(FLIGHT) else _refusing_processes(item)
+    yield
+    if patch is not None:
+        patch.undo()
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_call(item):
+    """See :func:`pytest_runtest_setup`."""
+    patch = None if item.get_closest_marker(FLIGHT) else _refusing_processes(item)
+    yield
+    if patch is not None:
+        patch.undo()
 
 
 @pytest.hookimpl(hookwrapper=True)

@@ -242,6 +242,7 @@ def test_control_kernels_equal_the_numpy_reference(kernels):
         assert saturated.any() and (~saturated).any()
 
 
+@pytest.mark.flight
 def test_light_kernels_never_load_numba():
     """What the nodes use: a node must not pay numba's import in the middle of a run."""
     probe = ('import sys, numpy as np\n'

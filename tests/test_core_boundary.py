@@ -4,6 +4,8 @@ import pkgutil
 import subprocess
 import sys
 
+import pytest
+
 import formation_core
 
 PROBE = '''
@@ -17,6 +19,7 @@ assert not leaked, leaked
 '''
 
 
+@pytest.mark.flight
 def test_every_core_module_imports_without_ros():
     names = [f'formation_core.{m.name}' for m in pkgutil.iter_modules(formation_core.__path__)]
     assert len(names) > 10

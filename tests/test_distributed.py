@@ -41,6 +41,7 @@ def paper_flight(tmp_path_factory):
     return root, run, sim
 
 
+@pytest.mark.flight
 def test_fly_converges_with_separate_processes_and_leaves_none(paper_flight):
     root, run, _ = paper_flight
     assert run.returncode == 0, run.stdout + run.stderr
@@ -58,6 +59,7 @@ def test_fly_converges_with_separate_processes_and_leaves_none(paper_flight):
     assert err[t >= 20.0].max() < 0.01 and err[0] > 1.0
 
 
+@pytest.mark.flight
 def test_lockstep_run_equals_the_in_process_engine(paper_flight):
     root, run, sim = paper_flight
     assert run.returncode == 0 and sim.returncode == 0, sim.stderr
@@ -70,6 +72,7 @@ def test_lockstep_run_equals_the_in_process_engine(paper_flight):
     assert diff <= 1e-6
 
 
+@pytest.mark.flight
 def test_two_lockstep_runs_are_identical(tmp_path):
     scenario = short_scenario(tmp_path, 4.0)
     a, b = fly(scenario, tmp_path / 'a'), fly(scenario, tmp_path / 'b')
@@ -81,6 +84,7 @@ def test_two_lockstep_runs_are_identical(tmp_path):
     assert 'max position difference: 0.000e+00 m' in out.stdout
 
 
+@pytest.mark.flight
 def test_fly_rejects_an_invalid_scenario_before_starting_anything(tmp_path):
     bad = tmp_path / 'bad.yaml'
     bad.write_text((CONFIG / 'paper_cyclic.yaml').read_text().replace('lambda: 1.0', 'lambda: -1.0'))
@@ -95,6 +99,7 @@ def _hand_start_commands() -> list[list[str]]:
     return [line.split() for line in text.splitlines() if line.startswith('ros2 run ')]
 
 
+@pytest.mark.flight
 def test_nodes_started_by_hand_from_the_docs_fly_and_analyse_like_formation_fly(tmp_path):
     """Every node started by hand with the commands of docs/hand-start.md; the last agent
     only once the others are in the graph: the simulator waits for it (observed: no
@@ -161,6 +166,7 @@ def test_nodes_started_by_hand_from_the_docs_fly_and_analyse_like_formation_fly(
     assert same.returncode == 0, same.stdout + same.stderr
 
 
+@pytest.mark.flight
 def test_ros2_cli_works_from_a_second_shell_and_ctrl_c_leaves_nothing(tmp_path):
     scenario = short_scenario(tmp_path, 600.0)
     domain = fresh_domain()
@@ -209,6 +215,7 @@ def test_ros2_cli_works_from_a_second_shell_and_ctrl_c_leaves_nothing(tmp_path):
     assert len(read_states(run_dir / 'run.mcap').stamps) > 100
 
 
+@pytest.mark.flight
 def test_ros2_run_reports_unknown_package_and_executable_like_ros2cli():
     pkg = subprocess.run(['ros2', 'run', 'no_such_pkg', 'x'], capture_output=True, text=True, timeout=30)
     assert pkg.returncode == 1 and pkg.stderr.strip() == "Package 'no_such_pkg' not found"
@@ -217,6 +224,7 @@ def test_ros2_run_reports_unknown_package_and_executable_like_ros2cli():
     assert exe.returncode == 1 and exe.stderr.strip() == 'No executable found'
 
 
+@pytest.mark.flight
 def test_fly_writes_params_metadata_and_scenario(paper_flight):
     root, run, _ = paper_flight
     meta = json.loads((root / 'fly' / 'metadata.json').read_text())
@@ -225,6 +233,7 @@ def test_fly_writes_params_metadata_and_scenario(paper_flight):
     assert (root / 'fly' / 'params.yaml').read_text().count('ros__parameters') == 7
 
 
+@pytest.mark.flight
 def test_free_running_mode_never_runs_ahead_of_the_wall_clock_and_reports_deadline_misses(tmp_path):
     """Free-running, the simulator advances on its own wall-clock timer: it can fall behind
     real time on a busy machine (the figure is bench/bench_lockstep.py's

@@ -121,6 +121,7 @@ def _fly_and_kill(tmp_path, scenario_path, *options: str, at: float, victim: str
     return orchestrator.returncode, out, err, run_dir
 
 
+@pytest.mark.flight
 def test_a_sigkilled_agent_is_declared_lost_and_the_lockstep_run_goes_on(tmp_path):
     code, out, err, run_dir = _fly_and_kill(tmp_path, short_scenario(tmp_path, 30.0), '--rate', '2.0',
                                             at=6.0)
@@ -224,6 +225,7 @@ def _assert_fly_equals_simulate(tmp_path, data: dict) -> None:
     assert out.returncode == 0, out.stdout
 
 
+@pytest.mark.flight
 def test_impaired_links_flown_distributed_equal_the_engine(tmp_path):
     """The agents' link model is the engine's: a lockstep flight with delays, jitter and
     drops on every edge equals `formation simulate` of the same scenario."""
@@ -233,6 +235,7 @@ def test_impaired_links_flown_distributed_equal_the_engine(tmp_path):
     _assert_fly_equals_simulate(tmp_path, data)
 
 
+@pytest.mark.flight
 def test_an_unwritable_output_directory_is_refused_before_anything_starts(tmp_path):
     blocker = tmp_path / 'a_file'
     blocker.write_text('not a directory')
@@ -278,6 +281,7 @@ def test_noise_and_gusts_are_seeded():
     assert np.array_equal(first, again) and not np.array_equal(first, other)
 
 
+@pytest.mark.flight
 def test_noise_wind_and_the_observer_flown_distributed_equal_the_engine(tmp_path):
     """The simulator's noise and gusts and the agents' observer are the engine's."""
     data = yaml.safe_load((CONFIG / 'paper_cyclic.yaml').read_text())
@@ -295,6 +299,7 @@ def _fragile(policy: str, duration: float = 20.0) -> dict:
     return data
 
 
+@pytest.mark.flight
 def test_a_vehicle_leaving_the_envelope_is_marked_crashed_and_the_others_fly_on(tmp_path):
     data = _fragile('continue')
     scenario = parse_scenario(yaml.safe_dump(data))
@@ -320,6 +325,7 @@ def test_a_vehicle_leaving_the_envelope_is_marked_crashed_and_the_others_fly_on(
     assert metrics['settling_time_1cm_s'] is None and metrics['settling_time_5cm_s'] is None
 
 
+@pytest.mark.flight
 def test_on_crash_abort_stops_the_run_and_says_why(tmp_path):
     path = tmp_path / 'abort.yaml'
     path.write_text(yaml.safe_dump(_fragile('abort')))
@@ -452,6 +458,7 @@ def _burst_into_a_stopped_simulator(intruder: subprocess.Popen, run_dir) -> None
             os.kill(pid, signal.SIGCONT)
 
 
+@pytest.mark.flight
 def test_invalid_commands_are_rejected_and_never_integrated(tmp_path):
     """Free-running, so a bad command arriving between two of the agent's would be flown
     for a period if it were accepted: 1e9 N of thrust would throw the vehicle out of the
@@ -469,6 +476,7 @@ def test_invalid_commands_are_rejected_and_never_integrated(tmp_path):
     assert compute_metrics(run)['formation_error_final_m'] < 0.01
 
 
+@pytest.mark.flight
 def test_commands_of_a_vehicle_not_in_the_scenario_are_ignored_and_reported(tmp_path):
     run_dir, events = _fly_with_intruder(tmp_path, '/uav9/cmd', 0)
     strangers = [m for m in events if m.kind == 'unknown_agent']
@@ -478,6 +486,7 @@ def test_commands_of_a_vehicle_not_in_the_scenario_are_ignored_and_reported(tmp_
     assert compute_metrics(run)['formation_error_final_m'] < 1e-3
 
 
+@pytest.mark.flight
 def test_two_runs_at_once_never_cross(tmp_path):
     """Both fly uav1..uav3 on one machine at the same time, each on a domain of its own:
     either would be corrupted by the other's messages, yet each equals its engine run."""
@@ -505,6 +514,7 @@ def test_two_runs_at_once_never_cross(tmp_path):
     assert domains[0] != domains[1]
 
 
+@pytest.mark.flight
 def test_a_sigkilled_agent_in_free_running_mode_is_declared_lost(tmp_path):
     code, out, err, run_dir = _fly_and_kill(tmp_path, short_scenario(tmp_path, 20.0), '--realtime',
                                             '--no-analysis', at=4.0)
@@ -520,6 +530,7 @@ def test_a_sigkilled_agent_in_free_running_mode_is_declared_lost(tmp_path):
     assert processes_mentioning(str(run_dir)) == []
 
 
+@pytest.mark.flight
 def test_a_respawned_agent_rejoins_and_its_neighbour_restores_the_edge_smoothly(tmp_path):
     """With a 0.3 s command timeout the restarted process (1-2 s to come up) finds its
     vehicle in failsafe and takes it back. (With the default 2 s a respawn is usually
@@ -602,6 +613,7 @@ def small_disk(tmp_path):
         subprocess.run(['umount', '-l', str(point)], capture_output=True, timeout=30)
 
 
+@pytest.mark.flight
 @pytest.mark.skipif(os.geteuid() != 0, reason='mounting a small disk needs root')
 def test_a_full_disk_is_refused_before_the_flight_or_stops_it_keeping_the_log(tmp_path, small_disk):
     tiny = small_disk('1m')

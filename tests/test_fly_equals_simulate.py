@@ -52,6 +52,7 @@ CASES = {
 }
 
 
+@pytest.mark.flight
 @pytest.mark.parametrize('name', list(CASES))
 def test_lockstep_flight_equals_the_engine_bit_for_bit(tmp_path, name):
     path = tmp_path / f'{name}.yaml'

@@ -65,6 +65,7 @@ def _subscriptions(domain: int, nodes: list[str], limit: float = 90.0) -> dict[s
         rclpy.try_shutdown(context=context)
 
 
+@pytest.mark.flight
 @pytest.mark.parametrize('name', list(SCENARIOS))
 def test_every_agent_subscribes_exactly_to_its_in_neighbours_samples(tmp_path, name):
     data = SCENARIOS[name](tmp_path)
@@ -110,6 +111,7 @@ def test_every_agent_subscribes_exactly_to_its_in_neighbours_samples(tmp_path, n
     assert processes_mentioning(str(run_dir)) == []
 
 
+@pytest.mark.flight
 def test_formation_graph_reports_a_difference_and_exits_1(tmp_path):
     """The flight is the paper's cycle; checked against a chain, uav1's subscriptions differ."""
     domain = fresh_domain()

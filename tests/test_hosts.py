@@ -87,6 +87,7 @@ class Flight:
                 for ns, log, node in nodes}
 
 
+@pytest.mark.flight
 def test_a_flight_across_two_hosts_survives_a_cut_link_like_agent_loss(tmp_path, hosts):
     near, far, near_dev = hosts
     flight = Flight(tmp_path, hosts, short_scenario(tmp_path, 20.0), '--rate', '1.0')
@@ -129,6 +130,7 @@ LOSS = 20
 """[%] packets into the far host dropped at random"""
 
 
+@pytest.mark.flight
 @pytest.mark.skipif(shutil.which('nft') is None, reason='dropping packets needs nftables (nft)')
 @pytest.mark.parametrize('name', ['paper_cyclic', 'circle_tracking'])
 def test_free_running_across_hosts_holds_the_formation_through_real_packet_loss(tmp_path, hosts, name):

@@ -11,6 +11,7 @@ import signal
 import struct
 import subprocess
 
+import pytest
 from conftest import CONFIG
 from ros_helpers import fresh_domain, ros_env, short_scenario, terminate, wait_for, wait_for_run_start
 
@@ -65,6 +66,7 @@ async def _watch(port: int, wanted: int) -> tuple[dict[str, dict], list[dict], d
     return channels, metrics, counts
 
 
+@pytest.mark.flight
 def test_the_live_view_serves_the_flight_and_matches_its_log(tmp_path):
     port = 18765 + os.getpid() % 1000
     run_dir = tmp_path / 'fly'
@@ -101,6 +103,7 @@ def test_the_live_view_serves_the_flight_and_matches_its_log(tmp_path):
     assert metrics[-1]['formation_error'] < metrics[0]['formation_error']
 
 
+@pytest.mark.flight
 def test_a_live_flights_simulator_waits_until_the_view_hears_its_states(tmp_path):
     """The view reads /formation/states volatile: a match after tick 0 would lose the first
     ticks. So a --live flight's ~/start is refused, naming the view, until it is matched."""

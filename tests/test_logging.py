@@ -32,6 +32,7 @@ def flown(tmp_path_factory):
     return root / 'run'
 
 
+@pytest.mark.flight
 def test_rosbags_reads_every_message_of_a_real_run(flown):
     expected = {'/uav1/odom', '/uav2/cmd', '/formation/states', '/uav1/centroid_input',
                 '/formation/reference', '/formation/markers', '/formation/health',
@@ -45,6 +46,7 @@ def test_rosbags_reads_every_message_of_a_real_run(flown):
     assert decoded == total > 500 * 9
 
 
+@pytest.mark.flight
 def test_every_tick_of_every_stream_was_recorded(flown):
     info = summarize(flown / 'run.mcap')
     for agent in ('uav1', 'uav2', 'uav3'):
@@ -55,6 +57,7 @@ def test_every_tick_of_every_stream_was_recorded(flown):
     assert info.topics['/clock'][1] == 51      # lockstep: every 10th tick
 
 
+@pytest.mark.flight
 def test_rosbag2_layout_schemas_channels_and_metadata(flown):
     with open(flown / 'run.mcap', 'rb') as stream:
         reader = make_reader(stream)
@@ -116,6 +119,7 @@ def _talker(domain: int) -> subprocess.Popen:
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
 
 
+@pytest.mark.flight
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM, signal.SIGKILL])
 def test_recorder_leaves_a_readable_file_on_every_exit(tmp_path, sig):
     domain = fresh_domain()
@@ -149,6 +153,7 @@ def test_recorder_leaves_a_readable_file_on_every_exit(tmp_path, sig):
     assert lost < 4096 * 4  # at most about one (small) chunk
 
 
+@pytest.mark.flight
 def test_recover_refuses_what_it_cannot_recover_and_writes_nothing(tmp_path, flown):
     text = tmp_path / 'notes.mcap'
     text.write_text('not a log at all\n')
@@ -168,6 +173,7 @@ def test_recover_refuses_what_it_cannot_recover_and_writes_nothing(tmp_path, flo
     assert not (tmp_path / 'cut.recovered.mcap').exists()
 
 
+@pytest.mark.flight
 @pytest.mark.parametrize('fixture', sorted(p.name for p in FIXTURES.glob('*.mcap')))
 def test_analysis_of_foreign_rosbag2_files_fails_cleanly(fixture):
     out = subprocess.run(['formation', 'analyze', str(FIXTURES / fixture), '--out', '/tmp/unused'],
@@ -177,6 +183,7 @@ def test_analysis_of_foreign_rosbag2_files_fails_cleanly(fixture):
     assert 'Traceback' not in out.stderr
 
 
+@pytest.mark.flight
 def test_odometry_reader_matches_rosbags_on_a_real_rosbag2_style_log(flown):
     ours = read_odometry(flown / 'run.mcap')['/uav2/odom']
     with AnyReader([flown / 'run.mcap']) as reader:
@@ -193,6 +200,7 @@ JAZZY_TFMESSAGE_HASH = 'RIHS01_e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22
 """tf2_msgs/msg/TFMessage's type hash as ROS 2 Jazzy's own tf2_msgs generates it"""
 
 
+@pytest.mark.flight
 def test_tf_of_every_vehicle_is_recorded_with_jazzys_type_and_reads_back_independently(flown):
     """The simulator's /tf (world -> <agent>/base_link, every 10th tick), decoded by rosbags
     from the file's own schema, holds every vehicle where /formation/states has it."""
@@ -225,6 +233,7 @@ def test_tf_of_every_vehicle_is_recorded_with_jazzys_type_and_reads_back_indepen
     assert built['type_hashes'][0]['hash_string'] == JAZZY_TFMESSAGE_HASH
 
 
+@pytest.mark.flight
 def test_every_run_carries_a_foxglove_layout_naming_its_vehicles(tmp_path, flown):
     data = yaml.safe_load((CONFIG / 'paper_cyclic.yaml').read_text())
     data['agents'] = [f'uav{i}' for i in range(1, 6)]
@@ -252,6 +261,7 @@ def test_every_run_carries_a_foxglove_layout_naming_its_vehicles(tmp_path, flown
     assert summarize(tmp_path / 'sim' / 'run.mcap').topics['/tf'] == ('tf2_msgs/msg/TFMessage', 6)
 
 
+@pytest.mark.flight
 def test_recover_and_analyze_report_their_progress(tmp_path, flown):
     """What their progress bars show (on a terminal): recover the bytes read, up to what
     it recovered; analyze its four steps."""
@@ -269,6 +279,7 @@ def test_recover_and_analyze_report_their_progress(tmp_path, flown):
     assert steps == list(range(1, ANALYSIS_STEPS + 1))
 
 
+@pytest.mark.flight
 @pytest.mark.parametrize('chunk_size', [4096, 1 << 20])
 def test_the_one_pass_reader_equals_rosbags_on_every_topic(tmp_path, chunk_size):
     """formation_log.reader (one walk over the chunks, arrays filled in place) against

@@ -79,6 +79,7 @@ def test_settling_time_definition():
     assert settling_time(t, np.array([0.5] * 5), 0.1) is None
 
 
+@pytest.mark.flight
 def test_a_run_where_every_vehicle_crashes_reports_no_formation_and_exits_6(tmp_path):
     """λ = 50 at 100 Hz: every vehicle crashes within 0.1 s. No tick after that has a
     formation to measure (None, not 0 m), nothing is settled, and the verdict is the exit code."""
@@ -115,6 +116,7 @@ def _hover_log(path, sc, failsafe_from: dict[str, int], ticks: int = 300):
 @pytest.mark.parametrize('lost, verdict, code', [({}, 'completed', 0), ({'b': 1}, 'no_formation', 7),
                                                  ({'a': 1, 'b': 1}, 'no_formation', 7),
                                                  ({'b': 100}, 'no_formation', 7)])
+@pytest.mark.flight
 def test_a_run_that_ends_without_a_formation_says_so_and_exits_7(tmp_path, lost, verdict, code):
     """Every agent lost at tick 1 (a start that went wrong) is not a completed flight; nor is a
     pair of which one is lost: fewer than two vehicles fly the formation at the end."""

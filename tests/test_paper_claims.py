@@ -14,6 +14,7 @@ from formation_core.scenario import load_scenario
 from formation_log.reader import read_states
 
 
+@pytest.mark.flight
 @pytest.mark.parametrize('name', ['paper_cyclic', 'paper_chain'])
 def test_formation_converges_below_one_centimetre_from_20_s(tmp_path, name):
     out = tmp_path / name

@@ -54,6 +54,7 @@ Pose pose
 """
 
 
+@pytest.mark.flight
 def test_interface_show_expands_nested_types_as_ros2interface():
     out = ros2('interface', 'show', 'geometry_msgs/msg/PoseStamped')
     assert out.returncode == 0 and out.stdout == POSE_STAMPED, out.stdout + out.stderr
@@ -76,6 +77,7 @@ def _rosbag2_metadata(path) -> dict:
     return found[-1]
 
 
+@pytest.mark.flight
 def test_bag_info_of_a_real_rosbag2_file_agrees_with_rosbag2s_own_metadata():
     path = FIXTURES / 'only_topics.mcap'
     truth = _rosbag2_metadata(path)  # written by real rosbag2 when it closed the file
@@ -107,6 +109,7 @@ def test_bag_info_of_a_real_rosbag2_file_agrees_with_rosbag2s_own_metadata():
     assert 'Service:           0' in lines
 
 
+@pytest.mark.flight
 def test_bag_info_takes_a_run_directory_and_refuses_a_non_log(tmp_path):
     run = tmp_path / 'run'
     run.mkdir()
@@ -143,6 +146,7 @@ def live(tmp_path_factory):
 NODES = ['/leader', '/recorder', '/sim', '/uav1/agent', '/uav2/agent', '/uav3/agent']
 
 
+@pytest.mark.flight
 def test_node_list_and_info_are_shaped_like_ros2node(live):
     listed = ros2('node', 'list', env=live)
     assert listed.returncode == 0 and listed.stdout.splitlines() == NODES, listed.stdout + listed.stderr
@@ -171,6 +175,7 @@ ENDPOINT_LINES = ['Node name:', 'Node namespace:', 'Topic type:', 'Topic type ha
                   '  Lifespan:', '  Deadline:', '  Liveliness:', '  Liveliness lease duration:']
 
 
+@pytest.mark.flight
 def test_topic_info_verbose_is_shaped_like_ros2topic_and_shows_every_depth(live):
     out = ros2('topic', 'info', '/uav2/consensus', '-v', env=live)
     assert out.returncode == 0, out.stderr
@@ -195,6 +200,7 @@ def test_topic_info_verbose_is_shaped_like_ros2topic_and_shows_every_depth(live)
     assert short == 'Type: formation_interfaces/msg/ConsensusState\nPublisher count: 1\nSubscription count: 3\n'
 
 
+@pytest.mark.flight
 def test_param_verbs_are_shaped_like_ros2param(live):
     every = ros2('param', 'list', env=live)
     assert every.returncode == 0, every.stderr
@@ -215,6 +221,7 @@ def test_param_verbs_are_shaped_like_ros2param(live):
     assert ros2('param', 'get', '/nobody', 'x', env=live).stderr == 'Node not found\n'
 
 
+@pytest.mark.flight
 def test_service_verbs_are_shaped_like_ros2service(live):
     listed = ros2('service', 'list', '-t', env=live).stdout.splitlines()
     assert listed == sorted(listed)
@@ -230,6 +237,7 @@ def test_service_verbs_are_shaped_like_ros2service(live):
     assert "string_value='uav1'" in response
 
 
+@pytest.mark.flight
 def test_topic_pub_reaches_topic_echo(live):
     """echo subscribes first (its type given); pub waits for two subscriptions, echo's and
     the recorder's (which subscribes once the publisher exists), so neither misses it."""
@@ -259,6 +267,7 @@ def _shm_ports(domain: int) -> set[tuple[str, int]]:
             if (m := re.fullmatch(r'fastrtps_port(\d+)', entry.name)) and first <= int(m[1]) < first + 250}
 
 
+@pytest.mark.flight
 def test_a_cli_call_takes_the_flights_data_over_udp_and_leaves_no_shared_memory_port(live):
     """Every CLI process ends without DDS teardown and the next one takes its participant id;
     a shared-memory port it left could swallow a flight node's data to every later call
@@ -273,6 +282,7 @@ def test_a_cli_call_takes_the_flights_data_over_udp_and_leaves_no_shared_memory_
 
 @pytest.mark.parametrize('verb', [['topic', 'echo', '/uav1/odom'], ['topic', 'hz', '/uav1/odom'],
                                   ['topic', 'pub', '/scratch', 'std_msgs/msg/String', '{data: x}']])
+@pytest.mark.flight
 def test_ctrl_c_ends_a_verb_quietly_with_status_2(live, verb):
     proc = subprocess.Popen(['ros2', *verb], env=live, text=True, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, start_new_session=True)
@@ -288,6 +298,7 @@ def test_ctrl_c_ends_a_verb_quietly_with_status_2(live, verb):
     assert proc.returncode == 2 and err == '', err
 
 
+@pytest.mark.flight
 def test_daemon_verbs_say_what_ros2cli_says(tmp_path):
     env = ros_env(fresh_domain())
     env['FORMATION_ROS2_DAEMON_DIR'] = str(tmp_path)
@@ -303,6 +314,7 @@ def test_daemon_verbs_say_what_ros2cli_says(tmp_path):
     assert ros2('daemon', 'stop', env=env).stdout == 'The daemon is not running\n'
 
 
+@pytest.mark.flight
 def test_a_lost_parameter_response_is_asked_again_and_a_service_call_is_sent_once(tmp_path):
     """Parameter requests and the leader's change requests are sent again when their answer
     is lost (RESENT_TYPES); any other service call once, as in ros2cli."""
@@ -324,6 +336,7 @@ def test_a_lost_parameter_response_is_asked_again_and_a_service_call_is_sent_onc
     assert requests == ['get_parameters 1', 'get_parameters 2', 'trigger 1', 'set_gains 1', 'set_gains 2']
 
 
+@pytest.mark.flight
 def test_the_leader_answers_a_change_request_sent_again_as_the_first_and_changes_nothing(live):
     """What a re-sent request (its first answer lost) meets: the same request twice, start 0
     (as soon as the agents can hear of it, computed at its arrival)."""
@@ -338,6 +351,7 @@ def test_the_leader_answers_a_change_request_sent_again_as_the_first_and_changes
     assert leader_log.read_text().count('gains.altitude_a2 = 0.12 from') == 1
 
 
+@pytest.mark.flight
 def test_an_agents_own_gains_are_tunable_in_flight_and_lambda_is_not(live):
     for value in ('2.5', '2.5', '3.0'):  # the same value again is no change (RESENT_TYPES)
         tuned = ros2('param', 'set', '/uav2/agent', 'gains.yaw_damping', value, env=live)
@@ -354,6 +368,7 @@ def test_an_agents_own_gains_are_tunable_in_flight_and_lambda_is_not(live):
     assert ros2('param', 'get', '/uav2/agent', 'gains.lambda', env=live).stdout == 'Double value is: 1.0\n'
 
 
+@pytest.mark.flight
 def test_the_leaders_centroid_term_is_tunable_in_a_free_running_flight(live):
     tuned = ros2('param', 'set', '/leader', 'gains.centroid_k', '0.8', env=live)
     assert tuned.returncode == 0 and tuned.stdout == 'Set parameter successful\n', tuned.stderr

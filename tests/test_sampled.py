@@ -80,6 +80,7 @@ def test_the_predicted_initial_tilt_is_the_engines_when_the_loop_is_linear():
     assert math.isclose(predicted, flown, rel_tol=0.1), (predicted, flown)
 
 
+@pytest.mark.flight
 def test_check_warns_that_lambda_50_crashes_at_100_hz_and_the_engine_agrees(tmp_path):
     scenario = _paper(50.0, duration=1.0)
     path = tmp_path / 'fast.yaml'
@@ -97,6 +98,7 @@ def test_check_warns_that_lambda_50_crashes_at_100_hz_and_the_engine_agrees(tmp_
     assert calm.returncode == 0 and calm.stderr == '' and 'largest |z| 0.99' in calm.stdout
 
 
+@pytest.mark.flight
 def test_check_of_a_500_agent_scenario_stays_readable(tmp_path):
     """Lists are cut to a dozen entries, the spectrum says it was not computed (no empty
     list, no nan), and the sampled loop is still judged (Gershgorin circles)."""

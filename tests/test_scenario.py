@@ -123,6 +123,7 @@ def test_the_shipped_scenarios_are_equilateral_triangles_of_side_one():
         assert abs(d.sum(axis=0)).max() < 1e-12
 
 
+@pytest.mark.flight
 def test_formation_check_cli_exit_codes(tmp_path, cyclic_data):
     ok = subprocess.run(['formation', 'check', str(CONFIG / 'paper_cyclic.yaml')],
                         capture_output=True, text=True, timeout=60)

@@ -21,6 +21,7 @@ def _study(tmp_path, **extra) -> str:
     return str(path)
 
 
+@pytest.mark.flight
 def test_a_study_gives_the_same_table_on_a_local_pool_and_on_a_dask_cluster(tmp_path):
     from distributed import LocalCluster
     study = load_study(_study(tmp_path, monte_carlo={'draws': 2, 'seed': 5,
@@ -37,6 +38,7 @@ def test_a_study_gives_the_same_table_on_a_local_pool_and_on_a_dask_cluster(tmp_
             assert by[(2.0, drop, seed)]['formation_error_final_m'] < row['formation_error_final_m']
 
 
+@pytest.mark.flight
 def test_a_bad_study_gets_the_scenarios_key_path_errors_and_runs_nothing(tmp_path):
     path = _study(tmp_path, grid={'gains.lambda': [1.0, -1.0], 'gains.lamda': [2.0]},
                   monte_carlo={'draws': 1, 'keys': {'links.delay': {'gauss': [0, 1]}}}, colour='red')
@@ -54,6 +56,7 @@ def test_a_bad_study_gets_the_scenarios_key_path_errors_and_runs_nothing(tmp_pat
     assert not (tmp_path / 'out').exists()
 
 
+@pytest.mark.flight
 def test_an_interrupted_study_keeps_every_finished_row_and_resumes(tmp_path):
     study = load_study(_study(tmp_path))
     out = tmp_path / 'out'

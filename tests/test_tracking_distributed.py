@@ -8,6 +8,7 @@ import subprocess
 from dataclasses import replace
 
 import numpy as np
+import pytest
 import yaml
 from ros_helpers import fresh_domain, ros_env, short_scenario, terminate, wait_for_run_start
 
@@ -49,6 +50,7 @@ def _start(reply: str) -> float:
     return float(reply.split('response:')[1].split('start=')[1].split(')')[0].split(',')[0])
 
 
+@pytest.mark.flight
 def test_circle_tracking_distributed_with_mid_flight_shape_and_reference_changes(tmp_path):
     scenario_path = short_scenario(tmp_path, 60.0, 'circle_tracking')
     domain = fresh_domain()

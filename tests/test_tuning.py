@@ -78,6 +78,7 @@ def _set_gains(env, gains: str, start: float) -> str:
     return out.stdout
 
 
+@pytest.mark.flight
 def test_a_lockstep_flight_tuned_through_set_gains_equals_the_engine_given_the_same_change(tmp_path):
     """~/set_gains with a start time is taken by every agent and the leader node at one tick,
     logged, and the flight equals the engine replaying the logged change (and differs from
