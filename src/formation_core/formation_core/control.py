@@ -63,13 +63,16 @@ class ControlGains:
     observer_time: float = 0.0
     """Time constant of each agent's disturbance observer [s]; 0: off (the paper's law).
     See :func:`observe_disturbance`."""
+    drag: float = 0.0
+    """``c`` [1/s] of the horizontal chain with linear drag, ``p̈_h = g β - c ṗ_h``; 0: the
+    paper's chain. See :func:`drag_compensated`."""
 
     def __post_init__(self) -> None:
         check = Requirements()
         check(self.lam > 0.0, 'lambda', f'must be > 0 (got {self.lam:g})')
         # A node holds only its own gains; the others are 0 there.
         for key in ('altitude_a1', 'altitude_a2', 'yaw_damping', 'centroid_k',
-                    'centroid_saturation', 'observer_time'):
+                    'centroid_saturation', 'observer_time', 'drag'):
             value = getattr(self, key)
             check(value >= 0.0, key, f'must be >= 0 (got {value:g})')
         check.done()
@@ -169,6 +172,30 @@ def attitude_state(states: np.ndarray, kernels: str = 'auto') -> AttitudeState:
     spin = euler_rate[:, 2:3] * np.einsum('nij,jk,nk->ni', rot, _S, body_tilt)
     tilt_rate = spin + np.einsum('nij,nj->ni', rot, body_tilt_rate)
     return AttitudeState(euler, euler_rate, tilt, tilt_rate, body_tilt, body_tilt_rate)
+
+
+def drag_compensated(att: AttitudeState, velocity: np.ndarray, drag: float,
+                     gravity: float) -> AttitudeState:
+    """The chain's tilt where the vehicle's drag decelerates it: ``att`` with β, β̇ replaced
+    by ``β_c = β - (c/g) ṗ`` and ``β̇_c = β̇ - c β + (c²/g) ṗ`` (``velocity (N, 2)`` [m/s] ṗ_h,
+    ``drag`` c [1/s]).
+
+    With ``p̈ = g β - c ṗ`` (a rotorcraft's rotor drag near hover: every rotor's hub drag is
+    ``-k_d ω v``, :func:`formation_core.rotors.hover_drag_rate`), ``p̈ = g β_c`` and
+    ``p⁽³⁾ = g β̇_c`` exactly, so :func:`consensus_variables` and :func:`commands` evaluated on
+    ``β_c`` are the paper's chain again, given one more term: ``p⁽⁴⁾ = g β̈ - c p⁽³⁾`` asks for
+    ``β̈ = p⁽⁴⁾_des / g + c β̇_c``, i.e. a commanded ``ū`` larger by ``g c β̇_c``
+    (:func:`drag_input`). The body tilt α, α̇ that the torques act on is left as it is.
+    """
+    tilt = att.tilt - (drag / gravity) * velocity
+    tilt_rate = att.tilt_rate - drag * att.tilt + (drag ** 2 / gravity) * velocity
+    return AttitudeState(att.euler, att.euler_rate, tilt, tilt_rate, att.body_tilt, att.body_tilt_rate)
+
+
+def drag_input(att: AttitudeState, drag: float, gravity: float) -> np.ndarray:
+    """``g c β̇_c`` (N, 2) [m/s⁴]: what :func:`commands` adds to ``ū`` on a :func:`drag_compensated`
+    chain so that its closed loop is ``ẇ = ū`` again."""
+    return (gravity * drag) * att.tilt_rate
 
 
 def fixed_offset_chain(offsets: np.ndarray, lam: float) -> np.ndarray:

@@ -38,9 +38,11 @@ from formation_core.control import (
     commands,
     consensus_variables,
     disagreement,
+    drag_compensated,
+    drag_input,
     observe_disturbance,
 )
-from formation_core.dynamics import POSITION, VehicleParams
+from formation_core.dynamics import POSITION, ROTORS, VELOCITY, VehicleParams
 from formation_core.formation import OffsetSchedule, ShapeChange
 from formation_core.graph import phase_index
 from formation_core.links import Channel, LinkConfig, edge_seed
@@ -321,6 +323,9 @@ class FormationController:
                 self._hold(i, got)
         offset_chain, offset_rate = cfg.offsets.chain(t, lam)
         att = attitude_state(states, cfg.kernels)
+        drag = cfg.gains.drag
+        if drag > 0.0:
+            att = drag_compensated(att, states[:, VELOCITY][:, :2], drag, cfg.vehicle.gravity)
         own = consensus_variables(states, offset_chain, lam, cfg.vehicle.gravity, att)
         position = states[:, POSITION][:, :2]
         changes = self._availability(tick, position)
@@ -367,8 +372,13 @@ class FormationController:
             u_bar = u_bar - self._estimate
         # what the four-integrator model missed over the last period (the ZOH lets the
         # chain's lower derivatives drift within a period): the rate the receivers
-        # predict with is the command plus it
-        missed = np.zeros((r, 2)) if before is None else (own.w - before[1]) / dt - before[2]
+        # predict with is the command plus it. Not on rotors that lag: there most of what
+        # the model misses is the rotors still answering this agent's own last commands,
+        # and a neighbour that feeds that back into its command (the consensus mode adds
+        # its neighbours' rates) closes a loop through every lag on a cycle, which grows
+        # (circle_tracking_crazyflie crashed in 0.8 s with it; docs/vehicle.md)
+        missed = np.zeros((r, 2)) if before is None or cfg.vehicle.model == ROTORS \
+            else (own.w - before[1]) / dt - before[2]
         expected = u_bar + missed
         # the rate's rate of change, low-passed: raw differences of commands spike when the
         # commands jump (the start, a neighbour coming back), and an extrapolation over a
@@ -378,7 +388,8 @@ class FormationController:
             self._own_rate_change = self._own_rate_change + min(1.0, dt / RATE_CHANGE_TIME) * (
                 raw - self._own_rate_change)
         self._own_previous = (tick, own.w, u_bar, expected)
-        thrust, torque = commands(states, u_bar, offset_rate, yaw_term[:r],
+        flown = u_bar if drag == 0.0 else u_bar + drag_input(att, drag, cfg.vehicle.gravity)
+        thrust, torque = commands(states, flown, offset_rate, yaw_term[:r],
                                   np.full(r, cfg.altitude), cfg.gains, cfg.vehicle, att, cfg.kernels)
         oldest = np.zeros(r, dtype=np.int64)
         np.maximum.at(oldest, receivers, tick - self.held_tick[used])

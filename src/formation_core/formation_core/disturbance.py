@@ -7,9 +7,10 @@
   simulator's ground truth (what the analysis measures errors against).
 * **Wind**: a uniform wind field ``mean + gust(t)`` [m/s], world frame; the gust is a
   first-order Gauss-Markov process per axis with standard deviation ``gust_std`` and
-  correlation time ``gust_time``, sampled per control tick. It pushes each vehicle with
-  ``drag · wind`` [N] (linear drag; the vehicle's own airspeed is neglected), held over
-  the tick.
+  correlation time ``gust_time``, sampled per control tick and held over the tick. On the
+  rigid-body vehicle it pushes each vehicle with ``drag · wind`` [N] (linear drag; the
+  vehicle's own airspeed is neglected); on the rotor model it enters the airspeed of the
+  rotor and body drag (formation_core.rotors), and ``drag`` is not used.
 
 Every draw comes from ``numpy.random.Generator`` seeded by the scenario seed and a
 stream name, one fixed-size draw per tick in tick order, so a seeded run repeats and the
@@ -61,8 +62,8 @@ class WindConfig:
     gust_time: float = 2.0
     """[s] correlation time of the gusts"""
     drag: float = 0.01
-    """[N·s/m] force per unit wind speed: an assumed linear drag for a 30 g quadrotor
-    (order of magnitude of published Crazyflie identifications)"""
+    """[N·s/m] force per unit wind speed on the rigid-body vehicle: an assumed linear drag
+    for a 30 g quadrotor (order of magnitude of published Crazyflie identifications)"""
 
     def __post_init__(self) -> None:
         check = Requirements()
@@ -94,7 +95,7 @@ def _stream(seed: int, name: str) -> np.random.Generator:
 
 
 class DisturbanceModel:
-    """The draws of one run: call :meth:`measure` and :meth:`wind_force` once per tick, in order."""
+    """The draws of one run: call :meth:`measure` and :meth:`wind` once per tick, in order."""
 
     def __init__(self, config: Disturbances, n_vehicles: int, control_dt: float, seed: int) -> None:
         self.config = config
@@ -121,11 +122,11 @@ class DisturbanceModel:
         out[:, 10:13] += cfg.angular_velocity * draw[:, 9:12]
         return out
 
-    def wind_force(self) -> np.ndarray | None:
-        """The wind's force on every vehicle over the coming tick (N, 3) [N]; None if calm."""
+    def wind(self) -> np.ndarray | None:
+        """The wind at every vehicle over the coming tick (N, 3) [m/s], world frame; None if calm."""
         cfg = self.config.wind
         if not cfg.active:
             return None
         step = self.wind_rng.standard_normal(3)
         self.gust = self.decay * self.gust + np.sqrt(1.0 - self.decay ** 2) * cfg.gust_std * step
-        return np.tile(cfg.drag * (np.asarray(cfg.mean) + self.gust), (self.n, 1))
+        return np.tile(np.asarray(cfg.mean) + self.gust, (self.n, 1))

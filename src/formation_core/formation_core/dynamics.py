@@ -47,17 +47,30 @@ QUATERNION = slice(6, 10)
 ANGULAR_VELOCITY = slice(10, 13)
 
 
+RIGID_BODY = 'rigid_body'
+"""The paper's idealised vehicle: collective thrust and body torques act at once, bounded
+only by ``max_thrust`` and ``max_torque`` (this module)."""
+ROTORS = 'rotors'
+"""Four rotors whose speeds lag their commands and saturate, with rotor and body drag
+(:mod:`formation_core.rotors`)."""
+MODELS = (RIGID_BODY, ROTORS)
+ROTOR_FIELDS = ('inertia_products', 'arm_length', 'rotor_directions', 'k_eta', 'k_m', 'tau_m',
+                'rotor_speed_min', 'rotor_speed_max', 'k_d', 'k_z', 'c_d')
+"""The fields only the rotor model uses."""
+
+
 @dataclass(frozen=True)
 class VehicleParams:
-    """Physical parameters of one quadrotor.
+    """Physical parameters of one quadrotor, and the model that flies them (``model``).
 
-    Defaults are the Crazyflie 2.0 nano quadrotor (a "mini rotorcraft" as in the
-    paper, which gives none): mass 0.030 kg and principal inertia
-    (1.43e-5, 1.43e-5, 2.89e-5) kg·m² from the physical model of B. Landry,
-    "Planning and control for quadrotor flight through cluttered environments",
-    MIT thesis 2015 (the values used by the UPenn/rotorpy Crazyflie models);
-    maximum thrust 4 · k_F · ω_max² = 4 · 2.3e-8 · 2500² ≈ 0.575 N from the same
-    source's rotor model (thrust-to-weight ≈ 1.95).
+    Defaults are the paper's idealised vehicle (``preset: paper``) with the mass and
+    principal inertia of a Crazyflie 2.0 nano quadrotor (a "mini rotorcraft" as in the
+    paper, which gives none): 0.030 kg and (1.43e-5, 1.43e-5, 2.89e-5) kg·m², from
+    B. Landry, "Planning and control for quadrotor flight through cluttered environments",
+    MIT thesis 2015 (RotorPy's ``crazyflie_params.py`` has the same); maximum thrust
+    4 · k_η · ω_max² = 4 · 2.3e-8 · 2500² ≈ 0.575 N from the same rotor model
+    (thrust-to-weight ≈ 1.95). The rotor fields' defaults are RotorPy 3.0.0's Crazyflie
+    (:data:`formation_core.rotors.CRAZYFLIE`); the rigid-body model does not read them.
     """
 
     mass: float = 0.030
@@ -67,9 +80,35 @@ class VehicleParams:
     gravity: float = GRAVITY
     """[m/s²]"""
     max_thrust: float = 0.575
-    """Upper bound of the collective thrust [N]; the lower bound is 0."""
+    """Upper bound of the collective thrust [N] a command may ask for; the lower bound is 0."""
     max_torque: tuple[float, float, float] = (1.0e-2, 1.0e-2, 3.0e-3)
-    """Bound of |ℓ|, |m|, |n| [N·m] accepted by the simulator."""
+    """Bound of |ℓ|, |m|, |n| [N·m] a command may ask for."""
+    model: str = RIGID_BODY
+    """:data:`RIGID_BODY` or :data:`ROTORS`"""
+    inertia_products: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    """(J_xy, J_xz, J_yz) [kg·m²] of the full inertia matrix (rotor model)"""
+    arm_length: float = 0.043
+    """[m] from the centre of mass to each rotor hub, X configuration in RotorPy's order:
+    rotors 1-4 at 45°, -45°, -135°, 135° from body +x (front left, front right, rear right,
+    rear left)"""
+    rotor_directions: tuple[float, float, float, float] = (1.0, -1.0, 1.0, -1.0)
+    """+1: the rotor's drag torque is +k_m ω² about body +z; -1: the opposite"""
+    k_eta: float = 2.3e-8
+    """thrust coefficient [N/(rad/s)²]: a rotor's thrust is k_η ω²"""
+    k_m: float = 7.8e-10
+    """drag-torque coefficient [N·m/(rad/s)²]"""
+    tau_m: float = 0.072
+    """motor time constant [s]: ω̇ = (ω_cmd - ω) / τ_m"""
+    rotor_speed_min: float = 0.0
+    """[rad/s]"""
+    rotor_speed_max: float = 2500.0
+    """[rad/s]"""
+    k_d: float = 1.02506e-6
+    """rotor drag in the rotor plane [N/(rad/s · m/s)]: H = -ω k_d v_local"""
+    k_z: float = 7.553e-7
+    """induced-inflow drag along the rotor axis [N/(rad/s · m/s)]"""
+    c_d: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    """parasitic drag of the body per body axis [N/(m/s)²]: D = -|v_air| c_d v_air"""
 
     def __post_init__(self) -> None:
         check = Requirements()
@@ -84,12 +123,48 @@ class VehicleParams:
         check(self.max_thrust > self.mass * self.gravity, 'max_thrust',
               f'must exceed the weight m g = {self.mass * self.gravity:.4g} N or the vehicle '
               f'cannot hover (got {self.max_thrust:g})')
+        check(self.model in MODELS, 'model', f'must be one of {", ".join(MODELS)} (got {self.model!r})')
+        if self.model == ROTORS:
+            self._check_rotors(check)
+        else:
+            check(not any(self.inertia_products), 'inertia_products',
+                  f'the {RIGID_BODY} model has principal axes only (got {list(self.inertia_products)}); '
+                  f'products of inertia need model: {ROTORS}')
         check.done()
+
+    def _check_rotors(self, check: Requirements) -> None:
+        for key in ('arm_length', 'k_eta', 'k_m', 'tau_m', 'rotor_speed_max'):
+            value = getattr(self, key)
+            check(0.0 < value < math.inf, key, f'must be > 0 and finite (got {value:g})')
+        for key in ('k_d', 'k_z'):
+            value = getattr(self, key)
+            check(0.0 <= value < math.inf, key, f'must be >= 0 and finite (got {value:g})')
+        check(0.0 <= self.rotor_speed_min < self.rotor_speed_max, 'rotor_speed_min',
+              f'must be >= 0 and below rotor_speed_max (got {self.rotor_speed_min:g})')
+        check(len(self.rotor_directions) == 4 and all(d in (-1.0, 1.0) for d in self.rotor_directions)
+              and sum(self.rotor_directions) == 0.0, 'rotor_directions',
+              f'must be four of +1 / -1, two of each (got {list(self.rotor_directions)})')
+        check(len(self.c_d) == 3 and all(0.0 <= c < math.inf for c in self.c_d), 'c_d',
+              f'must be 3 values >= 0 (got {list(self.c_d)})')
+        matrix = self.full_inertia
+        check(bool(np.all(np.isfinite(matrix))) and bool(np.all(np.linalg.eigvalsh(matrix) > 0.0)),
+              'inertia_products', f'with inertia {list(self.inertia)} must give a positive definite '
+              f'inertia matrix (got {list(self.inertia_products)})')
+        lift = 4.0 * self.k_eta * self.rotor_speed_max ** 2
+        check(lift > self.mass * self.gravity, 'rotor_speed_max',
+              f'4 k_eta rotor_speed_max² = {lift:.4g} N must exceed the weight '
+              f'{self.mass * self.gravity:.4g} N or the vehicle cannot hover')
 
     @property
     def inertia_matrix(self) -> np.ndarray:
-        """``J`` as a 3x3 array [kg·m²]."""
+        """``J`` as a 3x3 array [kg·m²]: the principal moments (the paper's vehicle)."""
         return np.diag(self.inertia)
+
+    @property
+    def full_inertia(self) -> np.ndarray:
+        """The full 3x3 inertia matrix [kg·m²], products of inertia included (rotor model)."""
+        (jx, jy, jz), (jxy, jxz, jyz) = self.inertia, self.inertia_products
+        return np.array([[jx, jxy, jxz], [jxy, jy, jyz], [jxz, jyz, jz]], dtype=float)
 
     @property
     def hover_thrust(self) -> float:

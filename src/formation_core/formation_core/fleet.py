@@ -32,7 +32,6 @@ from formation_core.dynamics import (
     QUATERNION,
     STATE_SIZE,
     VELOCITY,
-    Multirotor,
     VehicleParams,
     Wrench,
 )
@@ -41,6 +40,7 @@ from formation_core.failsafe import FailsafeConfig, failsafe_commands
 from formation_core.rotation import euler_to_quat, quat_to_matrix, rotate, rotate_back
 from formation_core.safety import SafetyConfig, envelope_violations, frozen
 from formation_core.timing import Timing
+from formation_core.vehicles import vehicle_model
 
 
 class Status(IntEnum):
@@ -153,7 +153,10 @@ class Fleet:
         self.hold = np.zeros((n, 3))
         """[m] where each lost vehicle holds"""
         self._wreck = np.zeros((n, STATE_SIZE))
-        self._rotor = Multirotor(cfg.vehicle, cfg.timing.physics_dt, ground=cfg.ground)
+        self._model = vehicle_model(cfg.vehicle, cfg.timing.physics_dt, n, cfg.ground,
+                                    cfg.disturbances.wind.drag)
+        self.saturated_ticks = np.zeros(n, dtype=np.int64)
+        """(N,) ticks on which a flying vehicle's command could not be met exactly (rotor model)"""
         self._disturbances = DisturbanceModel(cfg.disturbances, n, cfg.timing.control_dt, cfg.seed)
         self._limit = np.asarray(cfg.vehicle.max_torque) * (1.0 + 1e-9)
         self._max_thrust = cfg.vehicle.max_thrust * (1.0 + 1e-9)
@@ -223,6 +226,16 @@ class Fleet:
             self.loss_tick[index] = -1
 
     @property
+    def rotor_speeds(self) -> np.ndarray | None:
+        """(N, 4) [rad/s] the rotor speeds at this tick (None: the model has no rotors)."""
+        return self._model.speeds
+
+    @property
+    def saturated(self) -> np.ndarray:
+        """(N,) bool: whose command of the last step the vehicle could not meet exactly."""
+        return self._model.saturated
+
+    @property
     def flying(self) -> np.ndarray:
         """(N,) bool: the vehicles whose agents fly them."""
         return self.status == FLYING
@@ -236,12 +249,13 @@ class Fleet:
             self.thrust[lost], self.torque[lost] = failsafe_commands(
                 self.states[lost], self.hold[lost], elapsed, self.config.vehicle,
                 self.config.failsafe)
-        self.states = self._rotor.step(self.states, Wrench(self.thrust, self.torque),
-                                       self.config.timing.control_dt,
-                                       self._disturbances.wind_force())
+        self.states = self._model.step(self.states, Wrench(self.thrust, self.torque),
+                                       self.config.timing.control_dt, self._disturbances.wind())
+        self.saturated_ticks += self._model.saturated & (self.status == FLYING)
         self.tick += 1
         crashed = self.status == CRASHED
         self.states[crashed] = self._wreck[crashed]
+        self._model.stop(crashed)
         crashes = []
         for i, why in enumerate(envelope_violations(self.states, self.config.safety)):
             if why and not crashed[i]:
@@ -249,6 +263,7 @@ class Fleet:
                 self.crash_tick[i] = self.tick
                 self._wreck[i] = frozen(self.states[i])
                 self.states[i] = self._wreck[i]
+                self._model.stop(np.array([i]))
                 crashes.append(Crash(i, why))
         self._sense()
         return crashes

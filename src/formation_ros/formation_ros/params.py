@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from functools import partial
 from itertools import pairwise
 from typing import Any, TypeVar
@@ -108,13 +108,34 @@ def _names(name: str, description: str) -> Spec:
 
 TRACKING_MODE = Spec('tracking.mode', _TRACKING.mode,
                      'tracking law: paper, paper_feedforward or consensus')
-VEHICLE = (
-    Spec('vehicle.mass', _VEHICLE.mass, 'vehicle mass [kg]', 1e-6, BIG),
-    Spec('vehicle.inertia', list(_VEHICLE.inertia), 'principal inertia Jx, Jy, Jz [kg m^2]'),
-    Spec('vehicle.gravity', _VEHICLE.gravity, 'gravity [m/s^2]', 0.0, 100.0),
-    Spec('vehicle.max_thrust', _VEHICLE.max_thrust, 'largest collective thrust [N]', 0.0, BIG),
-    Spec('vehicle.max_torque', list(_VEHICLE.max_torque), 'largest |torque| per body axis [N m]'),
-)
+_VEHICLE_MEANINGS = {
+    'mass': ('vehicle mass [kg]', 1e-6, BIG),
+    'inertia': ('principal inertia Jx, Jy, Jz [kg m^2]', None, None),
+    'gravity': ('gravity [m/s^2]', 0.0, 100.0),
+    'max_thrust': ('largest collective thrust a command may ask for [N]', 0.0, BIG),
+    'max_torque': ('largest |torque| per body axis a command may ask for [N m]', None, None),
+    'model': ('vehicle model: rigid_body (the paper\'s) or rotors', None, None),
+    'inertia_products': ('products of inertia Jxy, Jxz, Jyz [kg m^2] (rotors)', None, None),
+    'arm_length': ('centre of mass to rotor hub, X configuration [m] (rotors)', 0.0, BIG),
+    'rotor_directions': ('spin of rotors 1-4, +1 or -1 (rotors)', None, None),
+    'k_eta': ('rotor thrust coefficient [N/(rad/s)^2] (rotors)', 0.0, BIG),
+    'k_m': ('rotor drag-torque coefficient [N m/(rad/s)^2] (rotors)', 0.0, BIG),
+    'tau_m': ('motor time constant [s] (rotors)', 0.0, BIG),
+    'rotor_speed_min': ('lowest rotor speed [rad/s] (rotors)', 0.0, BIG),
+    'rotor_speed_max': ('highest rotor speed [rad/s] (rotors)', 0.0, BIG),
+    'k_d': ('in-plane rotor drag [N/(rad/s m/s)] (rotors)', 0.0, BIG),
+    'k_z': ('induced-inflow rotor drag [N/(rad/s m/s)] (rotors)', 0.0, BIG),
+    'c_d': ('parasitic body drag per body axis [N/(m/s)^2] (rotors)', None, None),
+}
+"""VehicleParams field -> its parameter's meaning and range (every field is a parameter)"""
+
+
+def _parameter_value(value: Any) -> Any:
+    return list(value) if isinstance(value, tuple) else value
+
+
+VEHICLE = tuple(Spec(f'vehicle.{f.name}', _parameter_value(getattr(_VEHICLE, f.name)),
+                     *_VEHICLE_MEANINGS[f.name]) for f in fields(VehicleParams))
 CONTROL_RATE = Spec('control_rate', _TIMING.control_rate,
                     'control ticks per simulated second [Hz]', 0.1, 10000.0)
 LOCKSTEP = Spec('lockstep', True, "wait for every tick's inputs (deterministic) instead of "
@@ -182,6 +203,8 @@ AGENT = VEHICLE + (CONTROL_RATE, LOCKSTEP, SEED, SILENCE) + (
     Spec('gains.altitude_a1', 0.12, 'a1 of (20) [N s/m]; tunable in flight', 0.0, BIG, tunable=True),
     Spec('gains.altitude_a2', 0.12, 'a2 of (20) [N/m]; tunable in flight', 0.0, BIG, tunable=True),
     Spec('gains.yaw_damping', 1.0, 'lambda of (57) [1/s]; tunable in flight', 0.0, BIG, tunable=True),
+    Spec('gains.drag', 0.0, "c of the chain with drag, p_h'' = g beta - c p_h' [1/s]; 0: the paper's chain",
+         0.0, BIG),
     Spec('gains.disturbance_observer', 0.0, 'time constant of the disturbance observer [s]; 0: off',
          0.0, BIG),
     TRACKING_MODE,
@@ -285,9 +308,11 @@ def display_edges(agents: tuple[str, ...], texts: tuple[str, ...]) -> list[tuple
 
 def vehicle_from(values: dict[str, Any]) -> VehicleParams:
     """VehicleParams of the ``vehicle.*`` parameter values."""
-    return VehicleParams(mass=values['vehicle.mass'], inertia=tuple(values['vehicle.inertia']),
-                         gravity=values['vehicle.gravity'], max_thrust=values['vehicle.max_thrust'],
-                         max_torque=tuple(values['vehicle.max_torque']))
+    given: dict[str, Any] = {}
+    for f in fields(VehicleParams):
+        value = values[f'vehicle.{f.name}']
+        given[f.name] = tuple(value) if isinstance(value, list) else value
+    return VehicleParams(**given)
 
 
 def gains_from(values: dict[str, Any]) -> ControlGains:
@@ -298,7 +323,8 @@ def gains_from(values: dict[str, Any]) -> ControlGains:
                         yaw_damping=values.get('gains.yaw_damping', 0.0),
                         centroid_k=values.get('gains.centroid_k', 0.0),
                         centroid_saturation=values.get('gains.centroid_saturation', 0.0),
-                        observer_time=values.get('gains.disturbance_observer', 0.0))
+                        observer_time=values.get('gains.disturbance_observer', 0.0),
+                        drag=values.get('gains.drag', 0.0))
 
 
 def plant_from(values: dict[str, Any]) -> PlantConfig:
@@ -389,8 +415,7 @@ def _links(values: dict[str, Any], k: int) -> list[LinkConfig]:
 
 
 def _vehicle_values(v: VehicleParams) -> dict[str, Any]:
-    return {'vehicle.mass': v.mass, 'vehicle.inertia': list(v.inertia), 'vehicle.gravity': v.gravity,
-            'vehicle.max_thrust': v.max_thrust, 'vehicle.max_torque': list(v.max_torque)}
+    return {f'vehicle.{f.name}': _parameter_value(getattr(v, f.name)) for f in fields(VehicleParams)}
 
 
 LOCKSTEP_CLOCK_PERIOD = 10
@@ -440,7 +465,7 @@ def scenario_params(scenario: Scenario, lockstep: bool = True, rate: float = 0.0
             'is_leader': cfg.leader is not None, 'altitude': cfg.altitude,
             'gains.lambda': g.lam, 'gains.altitude_a1': g.altitude_a1,
             'gains.altitude_a2': g.altitude_a2, 'gains.yaw_damping': g.yaw_damping,
-            'gains.disturbance_observer': g.observer_time,
+            'gains.disturbance_observer': g.observer_time, 'gains.drag': g.drag,
             'tracking.gamma': scenario.tracking.gamma,
             'switch_times': list(cfg.phase_starts[1:]) or [-1.0],
             'switch_weights': [w for phase in phases[1:] for w in phase] or [0.0],

@@ -93,7 +93,8 @@ class _Phase:
 
     def read(self, node: Any, path: str) -> Graph | None:
         check = self.check
-        if not isinstance(node, list) or not node:
+        if not isinstance(node, list) or (not node and len(self.agents) > 1):
+            # one vehicle alone has no edges to list
             check.fail(path, f'must be a non-empty list of edges (got {show(node)})')
             return None
         before = check.count

@@ -83,8 +83,8 @@ def parse_scenario(text: str, source: str = '<scenario>', default_name: str = 's
     tracking = read_tracking(check, top.get('tracking', {}))
     topology = read_topology(check, top.get('graph'), agents, leader, tracking.mode)
     offsets = read_formation(check, top.get('formation'), agents)
-    gains = read_gains(check, top.get('gains'))
     vehicle = read_vehicle(check, top.get('vehicle', {}))
+    gains = read_gains(check, top.get('gains'), vehicle)
     initial = read_initial(check, top.get('initial'), agents)
     reference = read_reference(check, top['reference']) if 'reference' in top else None
     if leader is not None and 'reference' not in top:

@@ -15,16 +15,18 @@ import numpy as np
 
 from formation_core.control import ControlGains
 from formation_core.disturbance import Disturbances, NoiseConfig, WindConfig
-from formation_core.dynamics import VehicleParams
+from formation_core.dynamics import ROTOR_FIELDS, ROTORS, VehicleParams
 from formation_core.fleet import InitialState
 from formation_core.formation import FormationError, RelativeOffset, centred, offsets_from_relative
 from formation_core.graph import Topology
 from formation_core.links import LinkConfig
+from formation_core.rotors import hover_drag_rate
 from formation_core.safety import SafetyConfig
 from formation_core.scenario.checker import Checker, show
 from formation_core.scenario.model import LoggingConfig
 from formation_core.timing import Timing
 from formation_core.tracking import Tracking
+from formation_core.vehicles import PAPER, PRESETS
 
 
 def keys(cls: type) -> tuple[str, ...]:
@@ -54,8 +56,25 @@ def read_safety(check: Checker, node: Any) -> SafetyConfig:
 
 
 def read_vehicle(check: Checker, node: Any) -> VehicleParams:
-    """``vehicle``: the quadrotor's physical parameters."""
-    return read_flat(check, node, 'vehicle', VehicleParams) or VehicleParams()
+    """``vehicle``: the quadrotor's model and physical parameters, from a ``preset``
+    (formation_core.vehicles.PRESETS, default ``paper``) with any field overridden. A rotor
+    field given for a model without rotors is refused: it would do nothing."""
+    section = check.mapping(node, 'vehicle', (), keys(VehicleParams) + ('preset',))
+    if section is None:
+        return PAPER
+    preset = section.get('preset', 'paper')
+    if preset not in PRESETS:
+        check.fail('vehicle.preset', f'must be one of {", ".join(PRESETS)} (got {show(preset)})')
+        return PAPER
+    params = check.fields(section, 'vehicle', VehicleParams, PRESETS[preset])
+    if params is None:
+        return PAPER
+    if params.model != ROTORS:
+        for key in ROTOR_FIELDS:
+            if key in section:
+                check.fail(f'vehicle.{key}', f'is a parameter of model: {ROTORS}, and this vehicle '
+                           f'is model: {params.model}')
+    return params
 
 
 def read_logging(check: Checker, node: Any) -> LoggingConfig:
@@ -111,12 +130,19 @@ GAIN_KEYS = {'lambda': 'lam', 'yaw_damping': 'yaw_damping',
 """scenario key -> ControlGains field of the flat gains"""
 
 
-def read_gains(check: Checker, node: Any) -> ControlGains:
+def model_drag(vehicle: VehicleParams) -> float:
+    """The horizontal drag c [1/s] the vehicle model has near hover (0 on the rigid body)."""
+    return hover_drag_rate(vehicle) if vehicle.model == ROTORS else 0.0
+
+
+def read_gains(check: Checker, node: Any, vehicle: VehicleParams = PAPER) -> ControlGains:
     """``gains``: λ, the altitude law's a1 and a2, the yaw damping (default λ), the
-    centroid term's k and saturation, the disturbance observer's time constant (0: off)."""
+    centroid term's k and saturation, the disturbance observer's time constant (0: off),
+    the chain's drag c [1/s] (default: the vehicle model's, :func:`model_drag`; 0: the
+    paper's chain)."""
     fallback = ControlGains(1.0, 1.0, 1.0, 1.0, 1.0, 1.0)
     gains = check.mapping(node, 'gains', ('lambda', 'altitude'),
-                          ('yaw_damping', 'centroid', 'disturbance_observer'))
+                          ('yaw_damping', 'centroid', 'disturbance_observer', 'drag'))
     if gains is None:
         return fallback
     before = check.count
@@ -139,9 +165,10 @@ def read_gains(check: Checker, node: Any) -> ControlGains:
                                       gt=0.0) if 'saturation' in centroid else 1.0
     observer = check.number(gains.get('disturbance_observer', 0.0), 'gains.disturbance_observer',
                             ge=0.0)
+    drag = check.number(gains.get('drag', model_drag(vehicle)), 'gains.drag', ge=0.0)
     if check.count > before:
         return fallback
-    made = check.config('gains', lambda: ControlGains(lam, a1, a2, yaw, k, saturation, observer))
+    made = check.config('gains', lambda: ControlGains(lam, a1, a2, yaw, k, saturation, observer, drag))
     return made or fallback
 
 
@@ -153,7 +180,8 @@ agent's own loops and the leader node's centroid term"""
 FIXED_IN_FLIGHT = {'lambda': 'λ defines the consensus variable every agent shares: it is fixed '
                              'for the flight',
                    'disturbance_observer': 'the observer\'s state starts with the flight: it is '
-                                           'fixed for the flight'}
+                                           'fixed for the flight',
+                   'drag': 'the drag the chain accounts for is the vehicle\'s: it is fixed for the flight'}
 
 
 def read_gain_change(check: Checker, node: Any, path: str = 'gains') -> dict[str, float]:

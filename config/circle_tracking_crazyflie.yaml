@@ -1,0 +1,47 @@
+# The circle-tracking benchmark (config/circle_tracking.yaml) flown by Crazyflie 2.x
+# quadrotors on four rotors: motor lag, rotor speed limits and rotor drag (docs/vehicle.md).
+# On a moving reference the rotor drag is a steady force along the velocity; the chain's
+# drag term (gains.drag, the model's by default) accounts for it.
+name: circle_tracking_crazyflie
+description: paper triangle, centroid on a 2 m circle at 0.4 m/s, consensus tracking, Crazyflie rotors
+seed: 1
+agents: [uav1, uav2, uav3]
+leader: uav1
+graph:
+  directed: true
+  edges:                 # [sender, receiver]: the receiver uses the sender's data
+    - [uav1, uav2]
+    - [uav2, uav3]
+    - [uav3, uav1]
+formation:
+  relative:              # p_a - p_b = offset [m], (66)-(71) with r = 1, (69) corrected
+    - {a: uav1, b: uav2, offset: [0.8660254037844386, -0.5]}
+    - {a: uav3, b: uav1, offset: [-0.8660254037844386, -0.5]}
+    - {a: uav2, b: uav3, offset: [0.0, 1.0]}
+gains:
+  lambda: 1.0            # [1/s] triple pole of each agent's four-integrator chain
+  altitude: {a1: 0.12, a2: 0.12}   # (20) [N s/m], [N/m]: z'' = -4 z' - 4 (z - 1) for m = 0.03 kg
+  yaw_damping: 1.0       # (57) [1/s]
+  centroid: {k: 0.5, saturation: 1.0}   # (77): k [1/s], sat bound [m/s^3]
+initial:                 # Section V
+  uav1: {position: [2.0, -1.0, 0.0], velocity: [-0.1, -0.1, 0.2]}
+  uav2: {position: [-1.0, 2.0, 0.0], velocity: [-0.1, -0.2, 0.3]}
+  uav3: {position: [-1.0, -1.0, 0.0], velocity: [0.2, 0.3, -0.5]}
+reference:
+  type: circle
+  center: [0.0, 0.0]     # [m]
+  radius: 2.0            # [m]
+  speed: 0.4             # [m/s] tangential, counter-clockwise
+  altitude: 1.0          # z^d [m]
+tracking:
+  mode: consensus        # paper | paper_feedforward | consensus (docs/tracking.md)
+  gamma: 1.0             # [1/s] consensus mode: rate of w_i -> w^d
+timing:
+  duration: 90.0         # [s]
+  control_rate: 100.0    # [Hz]
+  physics_rate: 1000.0   # [Hz] RK4 step 1 ms
+vehicle:
+  preset: crazyflie      # model: rotors with RotorPy's Crazyflie parameters
+logging:
+  compression: zstd
+  chunk_size: 262144

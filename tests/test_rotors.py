@@ -1,0 +1,272 @@
+"""The rotor model (formation_core.rotors) against RotorPy 3.0.0's Multirotor, the
+independent implementation of the same vehicle, and against the laws of mechanics.
+
+RotorPy uses this project's frames (world z up, body z along the thrust, quaternions
+(x, y, z, w)), so states map one to one: our 13 rigid-body states and 4 rotor speeds are its
+[0:13] and [16:20]; its [13:16] is the wind velocity, which ours takes as an input.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from rotorpy.vehicles.crazyflie_params import quad_params
+from rotorpy.vehicles.multirotor import Multirotor as RotorPyMultirotor
+
+from formation_core import rotors
+from formation_core.controller import FormationController, controller_config
+from formation_core.dynamics import ROTORS, VehicleParams, Wrench
+from formation_core.engine import Engine
+from formation_core.fast_rotors import _derivative
+from formation_core.fleet import initial_states
+from formation_core.scenario import ScenarioError, parse_scenario
+from formation_core.vehicles import CRAZYFLIE
+
+# the Crazyflie, with the two parts RotorPy's preset leaves at zero switched on so that
+# their terms are compared too: parasitic drag and products of inertia
+DRAGGY = replace(CRAZYFLIE, c_d=(5e-4, 7e-4, 1e-3), inertia_products=(1e-7, -2e-7, 3e-7))
+
+
+def rotorpy_params(p: VehicleParams) -> dict:
+    """RotorPy's parameter dictionary of ``p`` (its Crazyflie file, our values)."""
+    out = dict(quad_params)
+    hubs = rotors.rotor_positions(p)
+    out.update(mass=p.mass, Ixx=p.inertia[0], Iyy=p.inertia[1], Izz=p.inertia[2],
+               Ixy=p.inertia_products[0], Ixz=p.inertia_products[1], Iyz=p.inertia_products[2],
+               c_Dx=p.c_d[0], c_Dy=p.c_d[1], c_Dz=p.c_d[2], k_eta=p.k_eta, k_m=p.k_m, k_d=p.k_d,
+               k_z=p.k_z, k_h=0.0, k_flap=0.0, tau_m=p.tau_m, rotor_speed_min=p.rotor_speed_min,
+               rotor_speed_max=p.rotor_speed_max,
+               rotor_directions=np.asarray(p.rotor_directions, dtype=int),
+               rotor_pos={f'r{i + 1}': hubs[i] for i in range(4)})
+    return out
+
+
+def theirs(p: VehicleParams, abstraction: str = 'cmd_motor_speeds') -> RotorPyMultirotor:
+    vehicle = RotorPyMultirotor(rotorpy_params(p), control_abstraction=abstraction, aero=True)
+    assert vehicle.g == p.gravity
+    return vehicle
+
+
+def random_states(rng: np.random.Generator, n: int) -> np.ndarray:
+    """RotorPy state vectors (n, 20): attitude anywhere, brisk motion, wind, rotor speeds."""
+    s = np.zeros((n, 20))
+    q = rng.normal(size=(n, 4))
+    s[:, 0:3] = rng.normal(size=(n, 3))
+    s[:, 3:6] = 3.0 * rng.normal(size=(n, 3))
+    s[:, 6:10] = q / np.linalg.norm(q, axis=1, keepdims=True)
+    s[:, 10:13] = 5.0 * rng.normal(size=(n, 3))
+    s[:, 13:16] = 2.0 * rng.normal(size=(n, 3))
+    s[:, 16:20] = rng.uniform(0.0, 2500.0, size=(n, 4))
+    return s
+
+
+def relative(ours: np.ndarray, reference: np.ndarray) -> float:
+    """Largest relative difference per block of the derivative (velocity, quaternion, body
+    rates, rotor speeds)."""
+    return max(np.linalg.norm(ours[b] - reference[b]) / np.linalg.norm(reference[b])
+               for b in (slice(3, 6), slice(6, 10), slice(10, 13), slice(13, 17)))
+
+
+def ours_both(p: VehicleParams, s: np.ndarray, cmd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Our derivative (17,) of one RotorPy state: numpy reference, compiled kernel."""
+    d, dw = rotors.state_derivative(s[None, :13], s[None, 16:], cmd[None], p, s[None, 13:16])
+    out, out_w = np.empty(13), np.empty(4)
+    _derivative(s[:13].copy(), s[16:].copy(), cmd, s[13:16].copy(), *rotors._kernel_constants(p),
+                out, out_w)
+    return np.concatenate([d[0], dw[0]]), np.concatenate([out, out_w])
+
+
+def test_the_derivative_equals_rotorpys_at_1000_random_states_and_rotor_commands():
+    rng = np.random.default_rng(20261220)
+    vehicle = theirs(DRAGGY)
+    states, commands = random_states(rng, 1000), rng.uniform(0.0, 2500.0, size=(1000, 4))
+    worst = 0.0
+    for s, cmd in zip(states, commands, strict=True):
+        reference = vehicle._s_dot_fn(0.0, s, cmd)
+        reference = np.concatenate([reference[:13], reference[16:]])
+        for ours in ours_both(DRAGGY, s, cmd):
+            worst = max(worst, relative(ours, reference))
+    assert worst < 1e-9
+
+
+def test_thrust_and_torque_commands_map_to_rotorpys_own_allocation():
+    """ctbm: RotorPy turns (T, M) into rotor speeds through its allocation; ours through the
+    mixer, which for a command the rotors can make is the inverse allocation."""
+    rng = np.random.default_rng(7)
+    vehicle = theirs(DRAGGY, 'cmd_ctbm')
+    n = 1000
+    thrust = rng.uniform(0.15, 0.45, n)
+    torque = rng.uniform(-1.0, 1.0, (n, 3)) * np.array([1.5e-3, 1.5e-3, 1.5e-3])
+    speeds, saturated = rotors.mix(DRAGGY, thrust, torque)
+    assert not saturated.any()
+    states = random_states(rng, n)
+    worst_speed = worst_derivative = 0.0
+    for i in range(n):
+        state = RotorPyMultirotor._unpack_state(states[i])
+        cmd = np.clip(vehicle.get_cmd_motor_speeds(state, {'cmd_thrust': thrust[i], 'cmd_moment': torque[i]}),
+                      DRAGGY.rotor_speed_min, DRAGGY.rotor_speed_max)
+        worst_speed = max(worst_speed, np.abs(speeds[i] - cmd).max() / np.abs(cmd).max())
+        reference = vehicle._s_dot_fn(0.0, states[i], cmd)
+        ours, _ = ours_both(DRAGGY, states[i], speeds[i])
+        worst_derivative = max(worst_derivative, relative(ours, np.concatenate([reference[:13], reference[16:]])))
+    assert worst_speed < 1e-9
+    assert worst_derivative < 1e-9
+
+
+def test_the_compiled_loop_equals_the_numpy_reference_over_a_control_period():
+    rng = np.random.default_rng(3)
+    s = random_states(rng, 16)
+    states, wind = s[:, :13], s[:, 13:16]
+    thrust, torque = rng.uniform(0.2, 0.4, 16), rng.uniform(-2e-3, 2e-3, (16, 3))
+    a = rotors.RotorCraft(DRAGGY, 1e-3, 16, compiled=False)
+    b = rotors.RotorCraft(DRAGGY, 1e-3, 16, compiled=True)
+    a.speeds[:] = b.speeds[:] = s[:, 16:]
+    out_a = a.step(states, Wrench(thrust, torque), 0.01, wind)
+    out_b = b.step(states, Wrench(thrust, torque), 0.01, wind)
+    np.testing.assert_allclose(out_b, out_a, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(b.speeds, a.speeds, rtol=1e-12, atol=0)
+
+
+def hover(p: VehicleParams) -> np.ndarray:
+    return initial_states([_at_rest()])[0]
+
+
+def _at_rest():
+    from formation_core.fleet import InitialState
+    return InitialState((0.0, 0.0, 1.0))
+
+
+@pytest.mark.parametrize('compiled', [False, True])
+def test_the_preset_hovers_at_its_hover_rotor_speed(compiled):
+    p = CRAZYFLIE
+    omega = rotors.hover_speed(p)
+    assert omega == pytest.approx(np.sqrt(0.03 * 9.81 / (4 * 2.3e-8)))  # 1788.5 rad/s
+    craft = rotors.RotorCraft(p, 1e-3, 1, compiled=compiled)
+    state = hover(p)[None]
+    after = craft.step(state, Wrench(np.array([p.hover_thrust]), np.zeros((1, 3))), 2.0)
+    np.testing.assert_allclose(after, state, atol=1e-12)
+    np.testing.assert_allclose(craft.speeds, omega, rtol=1e-12)
+
+
+def test_a_motor_step_reaches_63_percent_at_its_time_constant():
+    p = CRAZYFLIE
+    craft = rotors.RotorCraft(p, 1e-4, 1, compiled=True)
+    start = craft.speeds[0, 0]
+    step_to = 2200.0
+    speeds, _ = rotors.mix(p, np.array([4 * p.k_eta * step_to ** 2]), np.zeros((1, 3)))
+    assert speeds[0] == pytest.approx(step_to)
+    state = hover(p)[None]
+    craft.step(state, Wrench(np.array([4 * p.k_eta * step_to ** 2]), np.zeros((1, 3))), p.tau_m)
+    reached = (craft.speeds[0, 0] - start) / (step_to - start)
+    assert reached == pytest.approx(1.0 - np.exp(-1.0), abs=1e-9)
+
+
+def test_with_rotors_stopped_and_no_drag_energy_and_angular_momentum_are_conserved():
+    """A tumbling body with a full inertia matrix and the rotors at rest: only gravity acts,
+    so ½ m v² + ½ Ωᵀ J Ω + m g z and the world-frame angular momentum R J Ω stay constant."""
+    p = replace(CRAZYFLIE, k_d=0.0, k_z=0.0, c_d=(0.0, 0.0, 0.0), rotor_speed_min=0.0,
+                inertia_products=(2e-6, -1e-6, 1.5e-6))
+    rng = np.random.default_rng(11)
+    s = random_states(rng, 8)[:, :13]
+    craft = rotors.RotorCraft(p, 1e-4, 8, compiled=True)
+    craft.speeds[:] = 0.0
+    J = p.full_inertia
+
+    def energy(x):
+        omega = x[:, 10:13]
+        return (0.5 * p.mass * (x[:, 3:6] ** 2).sum(1) + 0.5 * np.einsum('ni,ij,nj->n', omega, J, omega)
+                + p.mass * p.gravity * x[:, 2])
+
+    def momentum(x):
+        from formation_core.rotation import quat_to_matrix
+        return np.einsum('nij,nj->ni', quat_to_matrix(x[:, 6:10]), x[:, 10:13] @ J.T)
+
+    after = craft.step(s, Wrench(np.zeros(8), np.zeros((8, 3))), 1.0)
+    assert np.all(craft.speeds == 0.0)
+    np.testing.assert_allclose(energy(after), energy(s), rtol=1e-9)
+    np.testing.assert_allclose(momentum(after), momentum(s), rtol=1e-8, atol=1e-14)
+
+
+def test_the_mixer_keeps_roll_and_pitch_then_thrust_then_yaw():
+    p = CRAZYFLIE
+    allocation = rotors.allocation(p)
+    f_max = p.k_eta * p.rotor_speed_max ** 2
+
+    def made(thrust, torque):
+        speeds, saturated = rotors.mix(p, np.array([thrust]), np.array([torque]))
+        return allocation @ (p.k_eta * speeds[0] ** 2), bool(saturated[0])
+
+    # feasible: made exactly, not saturated
+    wrench, saturated = made(0.3, [1e-3, -5e-4, 2e-4])
+    np.testing.assert_allclose(wrench, [0.3, 1e-3, -5e-4, 2e-4], rtol=1e-12, atol=1e-15)
+    assert not saturated
+    # full thrust with a roll torque: roll kept, thrust lowered to make room
+    roll = 4e-3
+    wrench, saturated = made(4 * f_max, [roll, 0.0, 0.0])
+    assert saturated and wrench[1] == pytest.approx(roll, rel=1e-9) and wrench[0] < 4 * f_max
+    # roll and pitch beyond the rotors' range: scaled together, the direction kept
+    wrench, saturated = made(0.3, [0.02, 0.01, 0.0])
+    assert saturated and wrench[1] / wrench[2] == pytest.approx(2.0, rel=1e-9)
+    # a yaw torque where roll and thrust use the range: yaw gives way, roll and thrust kept
+    wrench, saturated = made(0.3, [roll, 0.0, 5e-3])
+    assert saturated
+    assert wrench[0] == pytest.approx(0.3, rel=1e-9) and wrench[1] == pytest.approx(roll, rel=1e-9)
+    assert 0.0 <= wrench[3] < 5e-3
+
+
+SCENARIO = """
+agents: [uav1]
+leader: null
+graph: {{directed: true, edges: []}}
+formation: {{offsets: {{uav1: [0.0, 0.0]}}}}
+gains: {{lambda: 1.0, altitude: {{a1: 0.12, a2: 0.12}}}}
+initial: {{uav1: {{position: [0.4, -0.3, 0.6], velocity: [0.3, 0.2, 0.1]}}}}
+timing: {{duration: 5.0, control_rate: 100.0, physics_rate: 1000.0}}
+vehicle: {{preset: crazyflie{extra}}}
+"""
+
+
+def test_our_controller_flies_our_plant_and_rotorpys_within_a_millimetre_for_5_s():
+    """One vehicle under the agent's own controller (FormationController), the loop closed
+    once through our plant (the engine) and once through RotorPy's Multirotor, integrated by
+    its solve_ivp at a tight tolerance, given the same commands' wrench (its own allocation)."""
+    scenario = parse_scenario(SCENARIO.format(extra=''))
+    ours = np.stack([r.states for r in Engine(scenario).run()])[:, 0]
+    controller = FormationController(controller_config(scenario, scenario.agents))
+    vehicle = RotorPyMultirotor(rotorpy_params(scenario.vehicle), control_abstraction='cmd_ctbm',
+                                aero=True, integrator_kwargs={'method': 'DOP853', 'rtol': 1e-11,
+                                                              'atol': 1e-12})
+    s = initial_states(scenario.initial)[0]
+    state = {'x': s[0:3], 'v': s[3:6], 'q': s[6:10], 'w': s[10:13], 'wind': np.zeros(3),
+             'rotor_speeds': np.full(4, rotors.hover_speed(scenario.vehicle))}
+    positions = []
+    for k in range(scenario.timing.ticks + 1):
+        now = np.concatenate([state['x'], state['v'], state['q'], state['w']])[None]
+        positions.append(now[0, 0:3].copy())
+        out = controller.command(k, now)
+        speeds, saturated = rotors.mix(scenario.vehicle, out.thrust, out.torque)
+        assert not saturated.any(), f'tick {k}: the comparison needs commands the rotors can make'
+        state = vehicle.step(state, {'cmd_thrust': float(out.thrust[0]), 'cmd_moment': out.torque[0]},
+                             scenario.timing.control_dt)
+    difference = np.abs(np.array(positions) - ours[:, 0:3]).max()
+    travelled = np.abs(ours[:, 0:3] - ours[0, 0:3]).max()
+    assert travelled > 0.2  # the vehicle did fly somewhere
+    print(f"closed loop, ours vs RotorPy: {difference:.3e} m over {travelled:.3f} m travelled")
+    assert difference < 1e-3
+
+
+def test_the_preset_and_its_overrides_are_checked_with_key_paths():
+    assert parse_scenario(SCENARIO.format(extra='')).vehicle == CRAZYFLIE
+    assert parse_scenario(SCENARIO.format(extra=', tau_m: 0.03')).vehicle.tau_m == 0.03
+    with pytest.raises(ScenarioError, match=r'vehicle\.tau_m: must be > 0'):
+        parse_scenario(SCENARIO.format(extra=', tau_m: -1'))
+    with pytest.raises(ScenarioError, match=r'vehicle\.preset: must be one of paper, crazyflie'):
+        parse_scenario(SCENARIO.format(extra='').replace('crazyflie', 'mavic'))
+    with pytest.raises(ScenarioError, match=r'vehicle\.k_eta: is a parameter of model: rotors'):
+        parse_scenario(SCENARIO.format(extra=', model: rigid_body, k_eta: 1.0e-8'))
+    with pytest.raises(ScenarioError, match=r'vehicle\.rotor_speed_max: 4 k_eta'):
+        parse_scenario(SCENARIO.format(extra=', rotor_speed_max: 1000'))
+    assert parse_scenario(SCENARIO.format(extra='').replace('preset: crazyflie', 'preset: paper')
+                          ).vehicle.model != ROTORS
