@@ -23,6 +23,8 @@ Figures (one name each; see docs/performance.md):
   ros2_cli_*                    a ros2 call with a cold / warm daemon or none [s]
   tracking_*                    bench_tracking.py (not in make bench: 6 flights of 90 s);
                                 docs/tracking.md
+  vehicle_*                     bench_vehicle.py (not in make bench: the paper's law on the
+                                rotor model, the engine, ~1 min); docs/vehicle.md
 """
 
 from __future__ import annotations

@@ -49,6 +49,10 @@ CASES = {
     # six agents, consensus mode, across the topology switch at 40 s
     'figure8_ring6_switching': lambda: _shipped('figure8_ring6', 41.0),
     'edge_removed_and_restored': _square_with_an_edge_removed_and_restored,
+    # the rotor model (docs/vehicle.md): its rotor speeds are plant state the engine and the
+    # simulator node must carry alike; the circle in consensus mode, on the drag-aware chain
+    'paper_cyclic_crazyflie': lambda: _shipped('paper_cyclic_crazyflie', 6.0),
+    'circle_tracking_crazyflie': lambda: _shipped('circle_tracking_crazyflie', 6.0),
 }
 
 

@@ -31,8 +31,10 @@ horizontal velocities as published.
 
 from __future__ import annotations
 
+import importlib
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -243,6 +245,28 @@ def ground_contact(states: np.ndarray, ground: float) -> None:
         states[below, 5] = np.maximum(states[below, 5], 0.0)
 
 
+def compiled_loop(module: str, compiled: bool | None) -> Any:
+    """The ``rk4_steps`` of the numba module ``module``: None where ``compiled`` is False, or
+    where it is None (use it if it can be had) and numba is not installed."""
+    if compiled is False:
+        return None
+    try:
+        return importlib.import_module(module).rk4_steps
+    except ImportError:
+        if compiled:
+            raise
+        return None
+
+
+def whole_steps(duration: float, physics_dt: float) -> int:
+    """How many RK4 steps of ``physics_dt`` [s] make ``duration`` [s]; ValueError if not whole."""
+    substeps = int(round(duration / physics_dt))
+    if substeps < 1 or abs(substeps * physics_dt - duration) > 1e-9 * duration:
+        raise ValueError(f'duration {duration} s is not a whole number of physics steps '
+                         f'of {physics_dt} s')
+    return substeps
+
+
 class Multirotor:
     """N quadrotors integrated together: ``step(state, wrench, dt)`` like rotorpy's contract.
 
@@ -262,24 +286,13 @@ class Multirotor:
         self.params = params
         self.physics_dt = physics_dt
         self.ground = ground
-        self._compiled = None
-        if compiled is None or compiled:
-            try:
-                from formation_core.fast_dynamics import rk4_steps
-            except ImportError:
-                if compiled:
-                    raise
-            else:
-                self._compiled = rk4_steps
+        self._compiled = compiled_loop('formation_core.fast_dynamics', compiled)
         self._inertia = np.asarray(params.inertia, dtype=float)
 
     def step(self, state: np.ndarray, wrench: Wrench, duration: float,
              external_force: np.ndarray | None = None) -> np.ndarray:
         """Advance states ``(N, 13)`` by ``duration`` [s] (a multiple of ``physics_dt``)."""
-        substeps = int(round(duration / self.physics_dt))
-        if substeps < 1 or abs(substeps * self.physics_dt - duration) > 1e-9 * duration:
-            raise ValueError(f'duration {duration} s is not a whole number of physics steps '
-                             f'of {self.physics_dt} s')
+        substeps = whole_steps(duration, self.physics_dt)
         if self._compiled is not None:
             force = (np.zeros((state.shape[0], 3)) if external_force is None
                      else np.ascontiguousarray(external_force, dtype=float))

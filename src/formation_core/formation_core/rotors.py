@@ -41,7 +41,9 @@ from formation_core.dynamics import (
     VELOCITY,
     VehicleParams,
     Wrench,
+    compiled_loop,
     ground_contact,
+    whole_steps,
 )
 from formation_core.rotation import quat_derivative, quat_to_matrix
 
@@ -177,15 +179,7 @@ class RotorCraft:
         self.commands = self.speeds.copy()
         """(N, 4) [rad/s] the rotor speed commands of the last step"""
         self.saturated = np.zeros(n, dtype=bool)
-        self._compiled = None
-        if compiled is None or compiled:
-            try:
-                from formation_core.fast_rotors import rk4_steps
-            except ImportError:
-                if compiled:
-                    raise
-            else:
-                self._compiled = rk4_steps
+        self._compiled = compiled_loop('formation_core.fast_rotors', compiled)
         self._constants = _kernel_constants(params)
 
     def stop(self, rows: np.ndarray) -> None:
@@ -197,10 +191,7 @@ class RotorCraft:
              wind: np.ndarray | None = None) -> np.ndarray:
         """Advance states ``(N, 13)`` and the rotor speeds by ``duration`` [s] (whole physics
         steps) under ``wrench`` through the mixer; ``wind`` ``(N, 3)`` [m/s] world frame."""
-        substeps = int(round(duration / self.physics_dt))
-        if substeps < 1 or abs(substeps * self.physics_dt - duration) > 1e-9 * duration:
-            raise ValueError(f'duration {duration} s is not a whole number of physics steps '
-                             f'of {self.physics_dt} s')
+        substeps = whole_steps(duration, self.physics_dt)
         self.commands, self.saturated = mix(self.params, wrench.thrust, wrench.torque)
         if self._compiled is not None:
             air = np.zeros((state.shape[0], 3)) if wind is None else np.ascontiguousarray(wind, dtype=float)
