@@ -24,8 +24,10 @@ MESSAGE_DATA = 0x01
 """binary opcode of a message: u8 opcode, u32 subscription id, u64 log time [ns], payload"""
 
 
-async def _watch(port: int, wanted: int) -> tuple[dict[str, dict], list[dict], dict[str, int]]:
-    """(advertised channels by topic, metrics messages, binary messages per topic)."""
+async def _watch(port: int, wanted: int, payloads: dict[str, list] | None = None
+                 ) -> tuple[dict[str, dict], list[dict], dict[str, int]]:
+    """(advertised channels by topic, metrics messages, binary messages per topic); the JSON
+    messages of the topics named in ``payloads`` go into its lists."""
     from tornado.httpclient import HTTPRequest
     from tornado.websocket import websocket_connect
     request = HTTPRequest(f'ws://127.0.0.1:{port}/', headers={'Sec-WebSocket-Protocol': PROTOCOL})
@@ -62,6 +64,8 @@ async def _watch(port: int, wanted: int) -> tuple[dict[str, dict], list[dict], d
             payload = json.loads(message[13:])
             assert payload['stamp_ns'] == log_time
             metrics.append(payload)
+        elif payloads is not None and topic in payloads:
+            payloads[topic].append((log_time, json.loads(message[13:])))
     conn.close()
     return channels, metrics, counts
 
@@ -101,6 +105,41 @@ def test_the_live_view_serves_the_flight_and_matches_its_log(tmp_path):
         for i, agent in enumerate(truth.agents):
             assert message['positions'][agent] == [float(v) for v in truth.states[k, i, :3]]
     assert metrics[-1]['formation_error'] < metrics[0]['formation_error']
+
+
+@pytest.mark.flight
+def test_the_live_view_shows_a_rotorcrafts_rotor_speeds_as_its_log_has_them(tmp_path):
+    """On the rotor model the view forwards every /<agent>/motors at the display rate under
+    the same name, so the run's layout plots the rotor speeds live as from the MCAP."""
+    port = 19765 + os.getpid() % 1000
+    run_dir = tmp_path / 'fly'
+    orchestrator = subprocess.Popen(
+        ['formation', 'fly', str(short_scenario(tmp_path, 600.0, 'paper_cyclic_crazyflie')), '--out',
+         str(run_dir), '--rate', '1.0', '--domain', str(fresh_domain()), '--no-analysis', '--live',
+         '--port', str(port)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        start_new_session=True)
+    payloads: dict[str, list] = {f'/{a}/motors': [] for a in ('uav1', 'uav2', 'uav3')}
+    try:
+        wait_for_run_start(run_dir)
+        channels, _, _ = asyncio.run(_watch(port, wanted=15, payloads=payloads))
+    finally:
+        os.killpg(orchestrator.pid, signal.SIGINT)
+        try:
+            _, err = orchestrator.communicate(timeout=60)
+        finally:
+            terminate(orchestrator)
+    assert orchestrator.returncode == 130, err
+    from formation_log.reader import deserialize_all
+    logged = deserialize_all(run_dir / 'run.mcap', list(payloads))
+    for topic, received in payloads.items():
+        assert channels[topic]['encoding'] == 'json'
+        assert len(received) >= 5, topic
+        by_stamp = {m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec: m for _, m in logged[topic]}
+        stamps = [t for t, _ in received]
+        assert all(b - a == 100_000_000 for a, b in zip(stamps, stamps[1:], strict=False)), stamps
+        for stamp, payload in received:
+            assert payload['name'] == ['rotor1', 'rotor2', 'rotor3', 'rotor4']
+            assert payload['velocity'] == list(by_stamp[stamp].velocity)
 
 
 @pytest.mark.flight

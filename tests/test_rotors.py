@@ -12,6 +12,8 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+import yaml
+from conftest import CONFIG
 from rotorpy.vehicles.crazyflie_params import quad_params
 from rotorpy.vehicles.multirotor import Multirotor as RotorPyMultirotor
 
@@ -270,3 +272,42 @@ def test_the_preset_and_its_overrides_are_checked_with_key_paths():
         parse_scenario(SCENARIO.format(extra=', rotor_speed_max: 1000'))
     assert parse_scenario(SCENARIO.format(extra='').replace('preset: crazyflie', 'preset: paper')
                           ).vehicle.model != ROTORS
+
+
+def test_saturation_is_counted_logged_as_events_and_read_back_into_the_metrics(tmp_path):
+    """Rotors capped at 2000 rad/s make 0.368 N at most: the paper's initial climb asks for
+    more, the mixer cuts it for the first ticks. The engine's count, the simulator's events
+    and the analysis of the log agree, and the rotor speeds logged on /<agent>/motors are
+    the plant's."""
+    from formation_tools.analysis import compute_metrics, load_run
+    from formation_tools.figures import rotor_speeds
+    from formation_tools.simulate import simulate
+    data = yaml.safe_load((CONFIG / 'paper_cyclic_crazyflie.yaml').read_text())
+    data['vehicle']['rotor_speed_max'] = 2000.0
+    data['timing']['duration'] = 3.0
+    scenario = parse_scenario(yaml.safe_dump(data))
+    engine = Engine(scenario)
+    records = list(engine.run())
+    counted = dict(zip(scenario.agents, engine.fleet.saturated_ticks.tolist(), strict=True))
+    assert all(n > 0 for n in counted.values()), counted
+    events = [e for r in records for e in r.events if e.kind.startswith('rotors_')]
+    for agent in scenario.agents:
+        mine = [e for e in events if e.agent == agent]
+        assert [e.kind for e in mine] == ['rotors_saturated', 'rotors_unsaturated']
+        assert f'after {counted[agent]} cut ticks' in mine[1].detail
+    simulate(scenario, tmp_path)
+    run = load_run(tmp_path / 'run.mcap')
+    assert compute_metrics(run)['saturated_ticks'] == counted
+    np.testing.assert_array_equal(run.rotor_speeds, np.stack([r.rotor_speeds for r in records]))
+    assert run.rotor_speeds.max() <= 2000.0
+    assert rotor_speeds(run, tmp_path).stat().st_size > 10_000
+
+
+def test_the_rigid_body_has_no_rotor_metrics_or_topics(tmp_path):
+    from formation_tools.analysis import compute_metrics, load_run
+    from formation_tools.simulate import simulate
+    text = (CONFIG / 'paper_cyclic.yaml').read_text().replace('duration: 30.0', 'duration: 0.5')
+    simulate(parse_scenario(text), tmp_path)
+    run = load_run(tmp_path / 'run.mcap')
+    assert run.rotor_speeds is None and compute_metrics(run)['saturated_ticks'] is None
+    assert not any(t.endswith('/motors') for t in run.summary.topics)

@@ -31,7 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from formation_core.controller import FormationController, LeaderInput, Output, Sample, controller_config
-from formation_core.events import Event, agent_event, edge_event, sim_event
+from formation_core.events import Event, agent_event, edge_event, saturation_event, sim_event
 from formation_core.failsafe import FailsafeConfig
 from formation_core.fleet import CRASHED, FAILSAFE, FLYING, Fleet, initial_states
 from formation_core.formation import OffsetSchedule
@@ -68,6 +68,8 @@ class TickRecord:
     """the leader node's message of tick k (None without a leader)"""
     events: tuple[Event, ...]
     """what happened at this tick, as the nodes report it"""
+    rotor_speeds: np.ndarray | None = None
+    """(N, 4) [rad/s] the rotor speeds at t_k (None: a model without rotors)"""
 
     @property
     def thrust(self) -> np.ndarray:
@@ -179,9 +181,11 @@ class Engine:
                 centroid, changes = observer.output(k)
                 events += [agent_event(k, '/leader', agent, member, why)
                            for agent, member, why in changes]
+            speeds = fleet.rotor_speeds
             yield TickRecord(k, sc.timing.time(k), fleet.states.copy(), fleet.sensed,
                              fleet.sensed_body_velocity, measured, fleet.status.copy(),
-                             out, computing.copy(), sending.copy(), centroid, tuple(events))
+                             out, computing.copy(), sending.copy(), centroid, tuple(events),
+                             None if speeds is None else speeds.copy())
             if k == ticks:
                 return
             for crash in fleet.step():
@@ -191,6 +195,8 @@ class Engine:
                     pending.append(sim_event(k + 1, 'ERROR', 'run_aborted', '',
                                              f'safety.on_crash is abort: {sc.agents[crash.index]} '
                                              f'crashed at tick {k + 1}'))
+            pending += [saturation_event(k, sc.agents[s.index], s.started, s.ticks)
+                        for s in fleet.saturations]
             if any(e.kind == 'run_aborted' for e in pending):
                 none = np.zeros(sc.n_agents, dtype=bool)
                 yield TickRecord(k + 1, sc.timing.time(k + 1), fleet.states.copy(), fleet.sensed,

@@ -35,6 +35,17 @@ def sim_event(tick: int, level: str, kind: str, agent: str, detail: str) -> Even
     return Event(tick, LEVELS[level], SIM, kind, agent, detail)
 
 
+def saturation_event(tick: int, agent: str, started: bool, ticks: int) -> Event:
+    """The simulator's word that a vehicle's rotors began (``started``) or ceased to cut its
+    commands (after ``ticks`` cut steps); the mixer's priority is formation_core.rotors'."""
+    if started:
+        return sim_event(tick, 'WARN', 'rotors_saturated', agent,
+                         f'the rotors cannot make the command of tick {tick}: roll and pitch kept '
+                         f'first, then thrust, then yaw')
+    return sim_event(tick, 'INFO', 'rotors_unsaturated', agent,
+                     f'commands met again from tick {tick}, after {ticks} cut ticks')
+
+
 def edge_event(tick: int, sender: str, receiver: str, available: bool, why: str) -> Event:
     """An agent's edge from ``sender`` dropped (``why``) or back (ramping in)."""
     if available:

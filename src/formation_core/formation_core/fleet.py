@@ -128,6 +128,17 @@ class Crash:
     reason: str
 
 
+@dataclass(frozen=True)
+class Saturation:
+    """A flying vehicle whose commands the rotors began or ceased to cut in the last step."""
+
+    index: int
+    started: bool
+    """True: cut from this step on; False: met again"""
+    ticks: int
+    """False: how many steps in a row were cut"""
+
+
 @dataclass
 class Fleet:
     """The vehicles of a run; see the module docstring. ``initial``: states (N, 13)."""
@@ -157,6 +168,9 @@ class Fleet:
                                     cfg.disturbances.wind.drag)
         self.saturated_ticks = np.zeros(n, dtype=np.int64)
         """(N,) ticks on which a flying vehicle's command could not be met exactly (rotor model)"""
+        self.saturations: list[Saturation] = []
+        """the saturations that began or ended in the last step"""
+        self._cut_since = np.full(n, -1, dtype=np.int64)
         self._disturbances = DisturbanceModel(cfg.disturbances, n, cfg.timing.control_dt, cfg.seed)
         self._limit = np.asarray(cfg.vehicle.max_torque) * (1.0 + 1e-9)
         self._max_thrust = cfg.vehicle.max_thrust * (1.0 + 1e-9)
@@ -251,7 +265,7 @@ class Fleet:
                 self.config.failsafe)
         self.states = self._model.step(self.states, Wrench(self.thrust, self.torque),
                                        self.config.timing.control_dt, self._disturbances.wind())
-        self.saturated_ticks += self._model.saturated & (self.status == FLYING)
+        self._note_saturation(self._model.saturated & (self.status == FLYING))
         self.tick += 1
         crashed = self.status == CRASHED
         self.states[crashed] = self._wreck[crashed]
@@ -267,6 +281,21 @@ class Fleet:
                 crashes.append(Crash(i, why))
         self._sense()
         return crashes
+
+    def _note_saturation(self, cut: np.ndarray) -> None:
+        """Count the flying vehicles whose command of this step was cut (``cut (N,)``) and
+        note where a run of cut steps began or ended (:attr:`saturations`)."""
+        self.saturated_ticks += cut
+        self.saturations = []
+        if not (cut.any() or (self._cut_since >= 0).any()):
+            return
+        for i in np.nonzero(cut != (self._cut_since >= 0))[0]:
+            if cut[i]:
+                self._cut_since[i] = self.tick
+                self.saturations.append(Saturation(int(i), True, 0))
+            else:
+                self.saturations.append(Saturation(int(i), False, int(self.tick - self._cut_since[i])))
+                self._cut_since[i] = -1
 
     def _sense(self) -> None:
         """What the vehicles' estimators report of the current states."""

@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from formation_core.events import Event, sim_event
+from formation_core.events import Event, saturation_event, sim_event
 from formation_core.fleet import CRASHED, FAILSAFE, FLYING, Fleet, PlantConfig, Status
 from formation_core.lockstep import CommandLedger, LockstepGate, Pacer
 
@@ -173,6 +173,8 @@ class Simulator:
             self.ledger.readmitted(int(i), fleet.tick)
             out.events.append(sim_event(fleet.tick, 'INFO', 'agent_rejoined', self.agents[i],
                                         f'heard again; flies its vehicle from tick {fleet.tick} on'))
+        out.events += [saturation_event(fleet.tick - 1, self.agents[s.index], s.started, s.ticks)
+                       for s in fleet.saturations]
         for crash in crashes:
             out.events.append(sim_event(fleet.tick, 'ERROR', 'vehicle_crashed', self.agents[crash.index],
                                         f'{crash.reason} at tick {fleet.tick}: stopped where it was'))

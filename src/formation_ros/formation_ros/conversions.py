@@ -19,6 +19,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, PoseStamped, TransformStamped, WrenchStamped
 from nav_msgs.msg import Odometry
 from rclpy.serialization import serialize_message
+from sensor_msgs.msg import JointState
 from visualization_msgs.msg import Marker, MarkerArray
 
 from formation_core.controller import LeaderInput, Sample
@@ -419,6 +420,21 @@ def transform(agent: str, state: np.ndarray, ns: int) -> TransformStamped:
     t, r = msg.transform.translation, msg.transform.rotation
     t.x, t.y, t.z = (float(v) for v in state[POSITION])
     r.x, r.y, r.z, r.w = (float(v) for v in state[QUATERNION])
+    return msg
+
+
+ROTOR_JOINTS = ('rotor1', 'rotor2', 'rotor3', 'rotor4')
+"""the joint names of /<agent>/motors, in formation_core.rotors' order"""
+
+
+def motor_state(agent: str, speeds: np.ndarray, ns: int) -> JointState:
+    """A vehicle's rotor speeds ``(4,)`` [rad/s] at simulation time ``ns`` as JointState
+    velocities, frame ``<agent>/base_link``."""
+    msg = JointState()
+    msg.header.stamp = stamp(ns)
+    msg.header.frame_id = body_frame(agent)
+    msg.name = list(ROTOR_JOINTS)
+    msg.velocity = [float(v) for v in speeds]
     return msg
 
 

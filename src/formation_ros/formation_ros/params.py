@@ -34,7 +34,7 @@ from rclpy.parameter import Parameter
 from formation_core.control import ControlGains
 from formation_core.controller import ControllerConfig, Edge, controller_config
 from formation_core.disturbance import Disturbances, NoiseConfig, WindConfig
-from formation_core.dynamics import VehicleParams
+from formation_core.dynamics import ROTORS, VehicleParams
 from formation_core.errors import ConfigError
 from formation_core.events import LEADER as LEADER_NODE
 from formation_core.events import agent_node
@@ -246,6 +246,7 @@ LIVE = (
     Spec('display_rate', 10.0, 'displayed ticks per second of simulation time [Hz]', 0.1, 1000.0),
     Spec('host', '127.0.0.1', 'address the WebSocket server listens on (0.0.0.0: every interface)'),
     Spec('port', LIVE_PORT, 'TCP port of the WebSocket server', 1, 65535),
+    Spec('rotors', False, 'the vehicles have rotors: show each /<agent>/motors'),
 )
 
 RECORDER = (
@@ -483,7 +484,8 @@ def scenario_params(scenario: Scenario, lockstep: bool = True, rate: float = 0.0
                           'reference': _flow_yaml(scenario.reference.to_mapping())}
     out['/live'] = {'agents': list(scenario.agents),
                     'offsets': [float(v) for v in scenario.offsets.ravel()],
-                    'display_edges': out['/sim']['display_edges']}
+                    'display_edges': out['/sim']['display_edges'],
+                    'rotors': scenario.vehicle.model == ROTORS}
     if log is not None:
         out['/recorder'] = {'output': log, 'metadata_file': metadata or '',
                             'compression': scenario.logging.compression,

@@ -20,12 +20,21 @@ ODOM = 'odom'
 """nav_msgs/Odometry: the vehicle's own state as its estimator gives it (simulator -> agent)"""
 STATUS = 'status'
 """diagnostic_msgs/DiagnosticArray: the vehicle's status (flying, failsafe, crashed), on change"""
+MOTORS = 'motors'
+"""sensor_msgs/JointState: the vehicle's four rotor speeds [rad/s] as ``velocity`` of joints
+rotor1-rotor4, every tick (simulator; ``vehicle.model: rotors`` only)"""
 CMD = 'cmd'
 """geometry_msgs/WrenchStamped: collective thrust (force.z) and body torques (agent -> simulator)"""
 CONSENSUS = 'consensus'
 """formation_interfaces/ConsensusState: the agent's sample for its out-neighbours and the leader"""
 CENTROID_INPUT = 'centroid_input'
 """formation_interfaces/CentroidInput injected by the leader node (leader -> leader agent)"""
+
+
+def vehicle_topics(rotors: bool) -> tuple[str, ...]:
+    """Every per-vehicle topic of a run (relative names); ``rotors``: its vehicle model has rotors."""
+    out = (ODOM, CMD, CONSENSUS, STATUS)
+    return out + (MOTORS,) if rotors else out
 
 
 def vehicle_topic(agent: str, name: str) -> str:

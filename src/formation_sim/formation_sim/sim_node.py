@@ -4,7 +4,8 @@
 
 Publishes, per vehicle, ``/<agent>/odom`` (nav_msgs/Odometry: the state its estimator
 reports, sensor noise included; none once the vehicle crashed) and ``/<agent>/status``
-(on change: flying, failsafe, crashed); for the whole run ``/formation/states`` (every
+(on change: flying, failsafe, crashed), on the rotor model ``/<agent>/motors``
+(sensor_msgs/JointState: the four rotor speeds [rad/s]); for the whole run ``/formation/states`` (every
 true state, for the log and the views), ``/clock``, ``/formation/markers``,
 ``/formation/health`` and ``/formation/events``. Subscribes ``/<agent>/cmd``
 (geometry_msgs/WrenchStamped: force.z = collective thrust [N], torque = body torques
@@ -32,6 +33,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
@@ -93,6 +95,9 @@ class SimNode(Node):
         self.cmd_subs = [qos.subscription(self, WrenchStamped, topics.vehicle_topic(a, topics.CMD),
                                                   partial(self.on_command, i), qos.COMMAND_IN, raw=True)
                          for i, a in enumerate(self.agents)]
+        self.motor_pubs = [] if self.fleet.rotor_speeds is None else [
+            qos.publisher(self, JointState, topics.vehicle_topic(a, topics.MOTORS), qos.STREAM)
+            for a in self.agents]
         self.odom_encoders = [C.OdometryEncoder(a) for a in self.agents]
         self.states_encoder = C.VehicleStatesEncoder(list(self.agents))
         self.create_service(Trigger, '~/start', self.on_start)
@@ -181,7 +186,7 @@ class SimNode(Node):
 
     def publish_tick(self) -> None:
         """Publish s_k: status changes, each vehicle's odometry (first: the agents wait for it), the ground
-        truth, the clock, markers and /tf."""
+        truth, the rotor speeds, the clock, markers and /tf."""
         fleet = self.fleet
         ns = self.timing.stamp(fleet.tick)
         for i in np.nonzero(fleet.status != self.sent_status)[0]:
@@ -192,6 +197,10 @@ class SimNode(Node):
         for i in np.nonzero(fleet.status != CRASHED)[0]:
             self.odom_pubs[i].publish(self.odom_encoders[i].encode(seen[i], ns, body_velocity[i]))
         self.states_pub.publish(self.states_encoder.encode(fleet.states, fleet.status, ns))
+        speeds = fleet.rotor_speeds
+        if speeds is not None:
+            for agent, pub, row in zip(self.agents, self.motor_pubs, speeds, strict=True):
+                pub.publish(C.motor_state(agent, row, ns))
         if fleet.tick % self.clock_period == 0:
             self.clock_pub.publish(ClockMsg(clock=C.stamp(ns)))
         if self.marker_period and fleet.tick % self.marker_period == 0:

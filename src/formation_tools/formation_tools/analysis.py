@@ -14,8 +14,8 @@ from typing import Any
 
 import numpy as np
 
-from formation_core.control import consensus_variables, fixed_offset_chain
-from formation_core.dynamics import POSITION, QUATERNION
+from formation_core.control import attitude_state, consensus_variables, drag_compensated, fixed_offset_chain
+from formation_core.dynamics import POSITION, QUATERNION, ROTORS, VELOCITY
 from formation_core.fleet import Status
 from formation_core.formation import OffsetSchedule, ShapeChange, formation_error_stats
 from formation_core.rotation import quat_to_euler
@@ -70,6 +70,9 @@ class RunData:
     stamps: dict[str, np.ndarray] = field(default_factory=dict, repr=False)
     """topic -> header stamps (T_topic,) [ns] of each vehicle's odometry and command and of
     the reference, as logged (what :func:`completeness` checks)"""
+    rotor_speeds: np.ndarray | None = field(default=None, repr=False)
+    """(T, N, 4) [rad/s] each vehicle's rotor speeds at the ground truth's stamps (NaN where
+    none was logged); None for a model without rotors"""
     messages: dict[str, list] = field(default_factory=dict, repr=False)
     """topic -> (log time [ns], message) of /formation/events, /formation/shape and
     /formation/health, decoded"""
@@ -115,8 +118,9 @@ def load_run(path: str | Path) -> RunData:
     summary = summarize(path)
     scenario = scenario_of(path, summary)
     odometry = [f'/{a}/odom' for a in scenario.agents]
+    motors = [f'/{a}/motors' for a in scenario.agents] if scenario.vehicle.model == ROTORS else []
     contents = read_log(path, series_types=[WRENCH_TYPE, POSE_TYPE, ODOMETRY_TYPE], stamps_only=odometry,
-                        states=True, raw_topics=DECODED_TOPICS)
+                        states=True, raw_topics=DECODED_TOPICS + tuple(motors))
     truth = contents.states
     if truth is None:
         raise LogError(f'{path}: no /formation/states in it (the simulator\'s ground truth, which '
@@ -127,6 +131,7 @@ def load_run(path: str | Path) -> RunData:
     if len(truth.stamps) < 2:
         raise LogError(f'{path}: fewer than two ground-truth samples')
     messages = decode(contents, DECODED_TOPICS)
+    rotor_speeds = _rotor_speeds(decode(contents, motors), motors, truth.stamps) if motors else None
     series = contents.series
     del contents  # the raw messages: decoded
     order = [truth.agents.index(a) for a in scenario.agents]
@@ -153,7 +158,19 @@ def load_run(path: str | Path) -> RunData:
                    torque=None if cmd is None else cmd[..., WRENCH_TORQUE],
                    reference=reference, consensus_w=w, offsets=offsets, status=status,
                    flying=status == Status.FLYING, **_declared(messages, scenario),
-                   stamps={topic: s.stamps for topic, s in series.items()}, messages=messages)
+                   stamps={topic: s.stamps for topic, s in series.items()}, rotor_speeds=rotor_speeds,
+                   messages=messages)
+
+
+def _rotor_speeds(decoded: dict[str, list], motors: list[str], stamps: np.ndarray) -> np.ndarray:
+    """(T, N, 4) [rad/s] of the /<agent>/motors JointStates at ``stamps`` [ns] (NaN: none)."""
+    out = np.full((len(stamps), len(motors), 4), np.nan)
+    for column, topic in enumerate(motors):
+        for _, msg in decoded.get(topic, []):
+            row = np.searchsorted(stamps, msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec)
+            if row < len(stamps) and len(msg.velocity) == 4:
+                out[row, column] = msg.velocity
+    return out
 
 
 CONSENSUS_BLOCK = 2000
@@ -162,7 +179,8 @@ CONSENSUS_BLOCK = 2000
 
 def _consensus_w(states: np.ndarray, shape: OffsetSchedule, times: np.ndarray,
                  scenario: Scenario) -> np.ndarray:
-    """w (T, N, 2) [m/s³] of the logged states (T, N, 13), in blocks of samples."""
+    """w (T, N, 2) [m/s³] of the logged states (T, N, 13), as the agents compute it, in
+    blocks of samples."""
     lam, n = scenario.gains.lam, scenario.n_agents
     fixed = None if shape.changes else fixed_offset_chain(scenario.offsets, lam)
     out = np.empty((len(times), n, 2))
@@ -173,8 +191,13 @@ def _consensus_w(states: np.ndarray, shape: OffsetSchedule, times: np.ndarray,
             chains = np.concatenate([shape.chain(t, lam)[0] for t in times[lo:hi]])
         else:
             chains = np.tile(fixed, (hi - lo, 1))
-        out[lo:hi] = consensus_variables(states[lo:hi].reshape(-1, 13), chains, lam,
-                                         scenario.vehicle.gravity).w.reshape(hi - lo, n, 2)
+        rows = states[lo:hi].reshape(-1, 13)
+        att = attitude_state(rows)
+        if scenario.gains.drag > 0.0:  # the chain the agents evaluate (docs/vehicle.md)
+            att = drag_compensated(att, rows[:, VELOCITY][:, :2], scenario.gains.drag,
+                                   scenario.vehicle.gravity)
+        out[lo:hi] = consensus_variables(rows, chains, lam, scenario.vehicle.gravity,
+                                         att).w.reshape(hi - lo, n, 2)
     return out
 
 
@@ -321,6 +344,24 @@ def verdict(run: RunData) -> str:
     return 'completed'
 
 
+def saturated_ticks(run: RunData) -> dict[str, int]:
+    """agent -> control ticks on which its rotors could not make its command (the
+    simulator's rotors_saturated / rotors_unsaturated events; a run of cut ticks still open
+    at the end counts to the last sample)."""
+    dt = run.scenario.timing.control_dt
+    out = dict.fromkeys(run.scenario.agents, 0)
+    since: dict[str, float] = {}
+    for _, msg in run.messages.get('/formation/events', []):
+        at = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+        if msg.kind == 'rotors_saturated' and msg.agent in out:
+            since[msg.agent] = at
+        elif msg.kind == 'rotors_unsaturated' and msg.agent in since:
+            out[msg.agent] += int(round((at - since.pop(msg.agent)) / dt))
+    for agent, at in since.items():
+        out[agent] += int(round((run.times[-1] - at) / dt)) + 1
+    return out
+
+
 def compute_metrics(run: RunData, settle_from: float | None = None) -> dict:
     """Every metric of ``docs/metrics.md`` (values in SI units, None where not logged)."""
     sc, t = run.scenario, run.times
@@ -350,6 +391,7 @@ def compute_metrics(run: RunData, settle_from: float | None = None) -> dict:
         'altitude_error_max_steady_m': float(altitude_err[late].max()) if late.any() else None,
         'lost_agents': {a: float(at) for a, at in sorted(run.losses.items())},
         'crashed_agents': {a: float(at) for a, at in sorted(run.crashes.items())},
+        'saturated_ticks': saturated_ticks(run) if sc.vehicle.model == ROTORS else None,
     }
     centroid = flying_centroid(run)
     if run.reference is not None:
@@ -464,6 +506,8 @@ def metrics_table(metrics: dict) -> str:
          f'{metrics["neighbour_age_p50_ms"]:.3f} / {metrics["neighbour_age_p99_ms"]:.3f}', 'ms'),
         ('deadline misses', metrics['deadline_misses'], ''),
         ('real-time factor', metrics['real_time_factor'], 'x'),
+        ('rotor-saturated ticks', 'n/a' if metrics.get('saturated_ticks') is None else
+         ', '.join(f'{a} {n}' for a, n in metrics['saturated_ticks'].items()), ''),
         ('agents lost (failsafe) at', ', '.join(f'{a} {t:.2f} s' for a, t in
                                                 metrics['lost_agents'].items()) or 'none', ''),
         ('samples missing from the log', metrics.get('missing_samples_total', 0), ''),

@@ -11,6 +11,7 @@ import matplotlib.pyplot as plt  # noqa: E402  (after selecting the headless bac
 import numpy as np  # noqa: E402
 
 from formation_core.rotation import quat_to_euler  # noqa: E402
+from formation_core.rotors import hover_speed  # noqa: E402
 from formation_tools.analysis import flying_centroid, formation_error_series  # noqa: E402
 
 DPI = 150
@@ -243,5 +244,36 @@ def centroid(run, out: Path) -> Path:
 
 def make_figures(run, metrics: dict, out: Path) -> list[Path]:
     """Every figure of a run, written to ``out``."""
-    return [trajectories_3d(run, out), top_view(run, out), formation_error(run, metrics, out),
+    made = [trajectories_3d(run, out), top_view(run, out), formation_error(run, metrics, out),
             states(run, out), centroid(run, out)]
+    if run.rotor_speeds is not None:
+        made.append(rotor_speeds(run, out))
+    return made
+
+
+def rotor_speeds(run, out: Path) -> Path:
+    """rotor_speeds.png: every vehicle's four rotor speeds [rad/s] over time, the rotors'
+    range and the hover speed; its path."""
+    sc, v = run.scenario, run.scenario.vehicle
+    speeds = run.rotor_speeds
+    fig, axes = plt.subplots(2, 2, figsize=(10, 6.5), sharex=True, sharey=True)
+    colours = _colours(sc.n_agents)
+    times = np.broadcast_to(run.times[:, None], speeds.shape[:2])
+    for rotor, ax in enumerate(axes.flat):
+        _vehicle_lines(ax, times, speeds[..., rotor], sc.agents, colours, 1.0)
+        for level, style in ((v.rotor_speed_min, ':'), (v.rotor_speed_max, ':'),
+                             (hover_speed(v), '--')):
+            ax.axhline(level, color='k', ls=style, lw=0.8)
+        ax.set_title(f'rotor {rotor + 1}', fontsize=9)
+        ax.grid(alpha=0.3)
+    axes[0, 0].legend(fontsize=8)
+    for ax in axes[1]:
+        ax.set_xlabel('time [s]')
+    for ax in axes[:, 0]:
+        ax.set_ylabel('rotor speed [rad/s]')
+    fig.suptitle(f'{sc.name}: rotor speeds (dotted: range, dashed: hover {hover_speed(v):.0f} rad/s)')
+    path = out / 'rotor_speeds.png'
+    fig.tight_layout()
+    fig.savefig(path, dpi=DPI)
+    plt.close(fig)
+    return path

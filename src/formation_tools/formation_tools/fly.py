@@ -26,6 +26,7 @@ from rclpy.experimental import EventsExecutor
 from rclpy.signals import SignalHandlerOptions
 from std_srvs.srv import Trigger
 
+from formation_core.dynamics import ROTORS
 from formation_core.formation import formation_error_stats
 from formation_core.leader import members
 from formation_core.scenario import Scenario
@@ -172,8 +173,8 @@ def recorded_topics(scenario: Scenario) -> list[str]:
     """Topics the recorder must have subscribed before the simulator may start."""
     out = [topics.CLOCK, topics.HEALTH, topics.EVENTS, topics.STATES, topics.MARKERS, topics.TF]
     for agent in scenario.agents:
-        out += [topics.vehicle_topic(agent, t) for t in (topics.ODOM, topics.CMD, topics.CONSENSUS,
-                                                          topics.STATUS)]
+        out += [topics.vehicle_topic(agent, t)
+                for t in topics.vehicle_topics(scenario.vehicle.model == ROTORS)]
     if scenario.leader is not None and scenario.reference is not None:
         out += [topics.REFERENCE, topics.vehicle_topic(scenario.leader, topics.CENTROID_INPUT)]
     return out

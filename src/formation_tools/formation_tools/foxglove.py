@@ -12,6 +12,7 @@ import json
 from pathlib import Path
 from typing import Any
 
+from formation_core.dynamics import ROTORS
 from formation_core.scenario import Scenario
 from formation_ros import topics
 
@@ -32,8 +33,19 @@ def _plot(title: str, scenario: Scenario, topic: str, field: str) -> dict[str, A
             'showLegend': len(shown) > 1, 'legendDisplay': 'floating', 'xAxisVal': 'timestamp'}
 
 
+def _rotor_plot(scenario: Scenario) -> dict[str, Any]:
+    """The rotor speeds of the first vehicles (all four rotors of each: at most PLOTTED lines)."""
+    shown = scenario.agents[:max(1, PLOTTED // 4)]
+    return {'title': f'rotor speeds [rad/s] of {", ".join(shown)}',
+            'paths': [{'value': f'{topics.vehicle_topic(a, topics.MOTORS)}.velocity[{i}]', 'enabled': True,
+                       'timestampMethod': 'headerStamp', 'label': f'{a} rotor {i + 1}'}
+                      for a in shown for i in range(4)],
+            'showLegend': True, 'legendDisplay': 'floating', 'xAxisVal': 'timestamp'}
+
+
 def layout(scenario: Scenario) -> dict[str, Any]:
-    """The layout (Foxglove's JSON) for ``scenario``."""
+    """The layout (Foxglove's JSON) for ``scenario``; with a plot of the rotor speeds where
+    its vehicle model has rotors."""
     extent = max(4.0, 3.0 * float(abs(scenario.offsets).max(initial=0.0)))
     scene = {
         'followTf': 'world',
@@ -47,9 +59,13 @@ def layout(scenario: Scenario) -> dict[str, Any]:
         'layers': {'grid': {'layerId': 'foxglove.Grid', 'visible': True, 'frameId': 'world',
                             'size': 2 * round(extent), 'divisions': 2 * round(extent), 'lineWidth': 1}},
     }
+    rotors = scenario.vehicle.model == ROTORS
+    thrust: Any = {'direction': 'row', 'first': 'Plot!thrust', 'second': 'Plot!rotors'} if rotors \
+        else 'Plot!thrust'
     return {
         'configById': {
             '3D!formation': scene,
+            **({'Plot!rotors': _rotor_plot(scenario)} if rotors else {}),
             'Plot!x': _plot('x of every vehicle [m]', scenario, topics.ODOM, 'pose.pose.position.x'),
             'Plot!y': _plot('y of every vehicle [m]', scenario, topics.ODOM, 'pose.pose.position.y'),
             'Plot!thrust': _plot('collective thrust [N]', scenario, topics.CMD, 'wrench.force.z'),
@@ -65,7 +81,7 @@ def layout(scenario: Scenario) -> dict[str, Any]:
                    'second': {'direction': 'column', 'splitPercentage': 33, 'first': 'Plot!x',
                               'second': {'direction': 'column', 'splitPercentage': 50, 'first': 'Plot!y',
                                          'second': {'direction': 'column', 'splitPercentage': 50,
-                                                    'first': 'Plot!thrust',
+                                                    'first': thrust,
                                                     'second': {'direction': 'row', 'first': 'Plot!live',
                                                                'second': 'RawMessages!events'}}}}},
     }

@@ -6,8 +6,11 @@ Subscribes like the recorder (``/formation/states``, ``/formation/reference``, e
 time): ``/live/scene`` (foxglove.SceneUpdate: vehicles, names, the graph's edges, the
 reference), ``/live/tf`` (foxglove.FrameTransforms: world -> <agent>/base_link) and
 ``/live/metrics`` (JSON: time, formation and centroid errors, positions, thrust), each
-logged at the tick's simulation time. Parameters: ``port``, ``host``, ``display_rate``,
-``agents``, ``offsets``, ``display_edges`` (formation params writes them).
+logged at the tick's simulation time; with ``rotors``, every ``/<agent>/motors`` at the
+display rate under its own name (JSON with JointState's fields), so that the run's layout
+plots the rotor speeds live as it does from the log. Parameters: ``port``, ``host``,
+``display_rate``, ``agents``, ``offsets``, ``display_edges``, ``rotors`` (formation params
+writes them).
 """
 
 from __future__ import annotations
@@ -35,6 +38,7 @@ from foxglove.messages import (
 )
 from geometry_msgs.msg import PoseStamped, WrenchStamped
 from rclpy.node import Node
+from sensor_msgs.msg import JointState
 
 from formation_core.conventions import WORLD_FRAME, body_frame
 from formation_core.display import Decimator, Frame, frame
@@ -51,6 +55,13 @@ METRICS_SCHEMA = {
                    'formation_error': {'type': ['number', 'null']},
                    'centroid_error': {'type': ['number', 'null']},
                    'positions': {'type': 'object'}, 'thrust': {'type': 'object'}}}
+
+
+MOTORS_SCHEMA = {
+    'type': 'object',
+    'properties': {'header': {'type': 'object'}, 'name': {'type': 'array', 'items': {'type': 'string'}},
+                   'velocity': {'type': 'array', 'items': {'type': 'number'}}}}
+"""a forwarded /<agent>/motors: JointState's header, names and velocities [rad/s]"""
 
 
 def _time(ns: int) -> Timestamp:
@@ -85,6 +96,13 @@ class LiveNode(Node):
         for agent in self.agents:
             qos.subscription(self, WrenchStamped, topics.vehicle_topic(agent, topics.CMD),
                              partial(self.on_command, agent), qos.STREAM_IN)
+        self.motors = {}
+        if p['rotors']:
+            for agent in self.agents:
+                name = topics.vehicle_topic(agent, topics.MOTORS)
+                self.motors[agent] = (foxglove.Channel(name, schema=MOTORS_SCHEMA, message_encoding='json'),
+                                      Decimator(p['display_rate']))
+                qos.subscription(self, JointState, name, partial(self.on_motors, agent), qos.STREAM_IN)
         self.get_logger().info(f'live view on ws://{p["host"]}:{self.server.port} '
                                f'({p["display_rate"]:g} Hz of simulation time)')
 
@@ -95,6 +113,15 @@ class LiveNode(Node):
     def on_command(self, agent: str, msg: WrenchStamped) -> None:
         """An agent's command: its thrust [N], shown beside its vehicle."""
         self.thrust[agent] = float(msg.wrench.force.z)
+
+    def on_motors(self, agent: str, msg: JointState) -> None:
+        """A vehicle's rotor speeds: at the display rate, to Foxglove under the same name."""
+        channel, decimator = self.motors[agent]
+        ns = msg.header.stamp.sec * NS_PER_S + msg.header.stamp.nanosec
+        if decimator.due(ns):
+            channel.log({'header': {'stamp': {'sec': msg.header.stamp.sec, 'nsec': msg.header.stamp.nanosec},
+                                    'frame_id': msg.header.frame_id},
+                         'name': list(msg.name), 'velocity': list(msg.velocity)}, log_time=ns)
 
     def on_states(self, msg: VehicleStates) -> None:
         """The ground truth: at the display rate, the scene and the live metrics to Foxglove."""

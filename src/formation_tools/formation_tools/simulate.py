@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from formation_core.dynamics import POSITION
+from formation_core.dynamics import POSITION, ROTORS
 from formation_core.engine import Engine
 from formation_core.events import sim_event
 from formation_core.fleet import CRASHED, FLYING, Status
@@ -29,6 +29,7 @@ from formation_tools.run_metadata import run_metadata
 TYPES = {
     topics.ODOM: ('nav_msgs/msg/Odometry', qos.STREAM),
     topics.CMD: ('geometry_msgs/msg/WrenchStamped', qos.STREAM),
+    topics.MOTORS: ('sensor_msgs/msg/JointState', qos.STREAM),
     topics.CONSENSUS: ('formation_interfaces/msg/ConsensusState', qos.STREAM),
     topics.STATUS: ('diagnostic_msgs/msg/DiagnosticArray', qos.STATUS),
     topics.STATES: ('formation_interfaces/msg/VehicleStates', qos.STREAM),
@@ -60,7 +61,7 @@ def simulate(scenario: Scenario, out_dir: Path) -> Path:
             return topic
 
         per_vehicle = {kind: [add(topics.vehicle_topic(a, kind), kind) for a in agents]
-                       for kind in (topics.ODOM, topics.CMD, topics.CONSENSUS, topics.STATUS)}
+                       for kind in topics.vehicle_topics(scenario.vehicle.model == ROTORS)}
         for kind in (topics.STATES, topics.EVENTS, topics.MARKERS, topics.TF, topics.CLOCK):
             add(kind, kind)
         engine = Engine(scenario)
@@ -97,6 +98,9 @@ def simulate(scenario: Scenario, out_dir: Path) -> Path:
             for i in range(len(agents)):
                 if record.status[i] != CRASHED:
                     log.write(per_vehicle[topics.ODOM][i], odom[i].encode(seen[i], ns, body[i]), at)
+                if record.rotor_speeds is not None:
+                    log.write_message(per_vehicle[topics.MOTORS][i],
+                                      C.motor_state(agents[i], record.rotor_speeds[i], ns), at)
                 if record.sent[i]:
                     log.write(per_vehicle[topics.CONSENSUS][i],
                               consensus.encode(record.sample(i, bool(flying[i])), ns), at)
