@@ -23,7 +23,7 @@ from formation_core.dynamics import ROTORS, VehicleParams, Wrench
 from formation_core.engine import Engine
 from formation_core.fast_rotors import _derivative
 from formation_core.fleet import initial_states
-from formation_core.scenario import ScenarioError, parse_scenario
+from formation_core.scenario import Scenario, ScenarioError, parse_scenario
 from formation_core.vehicles import CRAZYFLIE
 
 # the Crazyflie, with the two parts RotorPy's preset leaves at zero switched on so that
@@ -311,3 +311,45 @@ def test_the_rigid_body_has_no_rotor_metrics_or_topics(tmp_path):
     run = load_run(tmp_path / 'run.mcap')
     assert run.rotor_speeds is None and compute_metrics(run)['saturated_ticks'] is None
     assert not any(t.endswith('/motors') for t in run.summary.topics)
+
+
+def _near_formation(lam: float, preset: str) -> Scenario:
+    """The paper's triangle on the Crazyflie scenario, each vehicle 1-3 cm off its place at
+    hover: the linear regime, no saturation."""
+    data = yaml.safe_load((CONFIG / 'paper_cyclic_crazyflie.yaml').read_text())
+    data['gains']['lambda'] = lam
+    data['vehicle'] = {'preset': preset}
+    data['timing']['duration'] = 4.0
+    places = parse_scenario(yaml.safe_dump(data)).offsets
+    data['initial'] = {a: {'position': [float(places[i][0]) + 0.01 * (i + 1), float(places[i][1]) - 0.01, 1.0]}
+                       for i, a in enumerate(data['agents'])}
+    return parse_scenario(yaml.safe_dump(data))
+
+
+@pytest.mark.parametrize('lam, preset, diverges', [(6.0, 'crazyflie', False), (12.0, 'crazyflie', True),
+                                                   (12.0, 'paper', False)])
+def test_the_sampled_loop_with_the_motor_lag_predicts_the_engine(lam, preset, diverges):
+    """formation check's sampled loop carries the rotors' 72 ms lag: it says λ = 12 cannot be
+    flown on the Crazyflie at 100 Hz (|z| 1.019) though the rigid body flies it (0.985), and
+    the engine agrees: there the formation error grows, elsewhere it decays."""
+    from formation_core.formation import formation_error_stats
+    from formation_core.sampled import sampled_loop
+    from formation_tools.check import warnings
+    scenario = _near_formation(lam, preset)
+    loop = sampled_loop(scenario)
+    assert (loop.horizontal >= 1.0) == diverges, loop.horizontal
+    assert any('cannot be flown' in w for w in warnings(scenario, loop)) == diverges
+    records = list(Engine(scenario).run())
+    error, _ = formation_error_stats(np.stack([r.states[:, :2] for r in records]), scenario.offsets)
+    grew = error[-1] / error[100]  # from 1 s, when the fast decaying modes are gone, to 4 s
+    assert (grew > 3.0) if diverges else (grew < 1.0), grew
+
+
+def test_check_warns_when_the_rotors_cannot_make_the_first_command():
+    from formation_tools.check import check
+    data = yaml.safe_load((CONFIG / 'paper_cyclic_crazyflie.yaml').read_text())
+    assert not [w for w in check(parse_scenario(yaml.safe_dump(data)))[1] if 'saturate' in w]
+    data['vehicle']['rotor_speed_max'] = 2000.0
+    found = [w for w in check(parse_scenario(yaml.safe_dump(data)))[1] if 'saturate' in w]
+    assert [w.split(':')[0] for w in found] == ['initial.uav1', 'initial.uav2', 'initial.uav3']
+    assert 'beyond the 0.368 N the rotors make at 2000 rad/s' in found[2]

@@ -8,6 +8,11 @@ with ``v = −Σ_j a_ij (w_i − w_j) − 3λ e⁽³⁾ − 3λ² ë − λ³ ė
 exact ZOH discretisation), and in the Laplacian's eigen-coordinates each eigenvalue μ
 gives one 4 × 4 loop ``A + B K(μ)``. Altitude (20) and yaw (57) are sampled the same way.
 
+On the rotor model (``vehicle.model: rotors``) the rotors' first-order lag τ_m sits between
+each loop's command and the chain it drives (near hover a rotor's thrust follows its command
+with the time constant of its speed): the chain gains one state, ``e⁽⁴⁾ = a``,
+``ȧ = (v − a) / τ_m``, discretised exactly with it (:func:`lagged_chain`).
+
 Model choices (docs/timing.md): a neighbour's sample is one period old but predicted to
 the present with its rate, exact in this model, so the coupling is taken as current; the
 centroid term (77) is bounded by its saturation and left out; torque limits and the
@@ -21,11 +26,14 @@ asks for 183° of tilt and 42 times the torque limit, and every vehicle crashes 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.linalg import expm
 
 from formation_core.conventions import GRAVITY
+from formation_core.dynamics import ROTORS
+from formation_core.rotors import mix
 
 AGREEMENT = 1e-9
 """|z − 1| below which an eigenvalue is the agreement mode (a common offset is free)"""
@@ -46,6 +54,27 @@ def _zoh_chain(order: int, period: float) -> tuple[np.ndarray, np.ndarray]:
     return a, b
 
 
+def lagged_chain(order: int, period: float, lag: float) -> tuple[np.ndarray, np.ndarray]:
+    """Exact ZOH discretisation of an ``order``-integrator chain whose input passes a
+    first-order lag of time constant ``lag`` [s] (one more state: the lagged input); without
+    a lag, :func:`_zoh_chain`."""
+    if lag <= 0.0:
+        return _zoh_chain(order, period)
+    n = order + 1
+    continuous = np.zeros((n + 1, n + 1))
+    for row in range(order):
+        continuous[row, row + 1] = 1.0
+    continuous[order, order] = -1.0 / lag
+    continuous[order, n] = 1.0 / lag
+    discrete = expm(continuous * period)
+    return discrete[:n, :n], discrete[:n, n]
+
+
+def _padded(gain: np.ndarray, size: int) -> np.ndarray:
+    """A gain on the chain's states, zero on the lagged input (if the chain has one)."""
+    return np.concatenate([gain, np.zeros(size - len(gain), dtype=gain.dtype)])
+
+
 def chain_gain(lam: float, mu: complex) -> np.ndarray:
     """K(μ) on ``(e, ė, ë, e⁽³⁾)``: ``v = K x`` for one Laplacian eigenvalue μ."""
     return -np.array([mu * lam ** 3, lam ** 3 + 3 * mu * lam ** 2, 3 * lam ** 2 + 3 * mu * lam,
@@ -60,28 +89,61 @@ def _radius(a: np.ndarray, b: np.ndarray, k: np.ndarray, free_modes: int) -> flo
     return float(max(abs(v) for v in kept)) if kept else 0.0
 
 
-def horizontal_radius(lam: float, mus: np.ndarray, period: float) -> tuple[float, complex]:
-    """(largest |z| over the Laplacian eigenvalues ``mus``, the μ where it is)."""
-    a, b = _zoh_chain(4, period)
+def horizontal_radius(lam: float, mus: np.ndarray, period: float,
+                      lag: float = 0.0) -> tuple[float, complex]:
+    """(largest |z| over the Laplacian eigenvalues ``mus``, the μ where it is); ``lag`` [s]:
+    the rotors' time constant (0: the rigid body)."""
+    a, b = lagged_chain(4, period, lag)
     worst, where = 0.0, complex(0.0)
     for mu in mus:
-        r = _radius(a, b, chain_gain(lam, complex(mu)), 1 if abs(mu) < AGREEMENT else 0)
+        r = _radius(a, b, _padded(chain_gain(lam, complex(mu)), len(b)),
+                    1 if abs(mu) < AGREEMENT else 0)
         if r > worst:
             worst, where = r, complex(mu)
     return worst, where
 
 
-def altitude_radius(a1: float, a2: float, mass: float, period: float) -> float:
+def altitude_radius(a1: float, a2: float, mass: float, period: float, lag: float = 0.0) -> float:
     """Largest |z| of the sampled altitude law (20): ``z̈ = −(a1 ż + a2 (z − z^d)) / m``."""
-    a, b = _zoh_chain(2, period)
-    return _radius(a, b, -np.array([a2, a1]) / mass, 1 if a2 == 0 else 0)
+    a, b = lagged_chain(2, period, lag)
+    return _radius(a, b, _padded(-np.array([a2, a1]) / mass, len(b)), 1 if a2 == 0 else 0)
 
 
-def yaw_radius(damping: float, mus: np.ndarray, period: float) -> float:
+def yaw_radius(damping: float, mus: np.ndarray, period: float, lag: float = 0.0) -> float:
     """Largest |z| of the sampled yaw consensus (57) over the Laplacian eigenvalues."""
-    a, b = _zoh_chain(2, period)
-    return max(_radius(a, b, -np.array([mu, mu + damping], dtype=complex),
+    a, b = lagged_chain(2, period, lag)
+    return max(_radius(a, b, _padded(-np.array([mu, mu + damping], dtype=complex), len(b)),
                        1 if abs(mu) < AGREEMENT else 0) for mu in mus)
+
+
+def motor_lag(scenario) -> float:
+    """[s] the rotors' time constant the loops see (0 on the rigid body)."""
+    return scenario.vehicle.tau_m if scenario.vehicle.model == ROTORS else 0.0
+
+
+def initial_rotor_cuts(scenario) -> dict[str, str]:
+    """agent -> why the rotors cannot make its first command (the altitude law (20) at its
+    initial state, no torque), for the agents whose first command the mixer must cut; {} on
+    the rigid body."""
+    vehicle = scenario.vehicle
+    if vehicle.model != ROTORS:
+        return {}
+    g = scenario.gains
+    out = {}
+    for agent, state in zip(scenario.agents, scenario.initial, strict=True):
+        roll, pitch = state.euler[0], state.euler[1]
+        thrust = ((vehicle.mass * vehicle.gravity - g.altitude_a1 * state.velocity[2]
+                   - g.altitude_a2 * (state.position[2] - scenario.altitude))
+                  / (math.cos(roll) * math.cos(pitch)))
+        thrust = min(max(thrust, 0.0), vehicle.max_thrust)
+        _, cut = mix(vehicle, np.array([thrust]), np.zeros((1, 3)))
+        if cut[0]:
+            most = 4.0 * vehicle.k_eta * vehicle.rotor_speed_max ** 2
+            out[agent] = (f'its first thrust command {thrust:.4g} N is beyond the {most:.4g} N the rotors '
+                          f'make at {vehicle.rotor_speed_max:g} rad/s' if thrust > most else
+                          f'its first thrust command {thrust:.4g} N is below what the rotors make at '
+                          f'{vehicle.rotor_speed_min:g} rad/s')
+    return out
 
 
 def gershgorin_points(in_degrees: np.ndarray) -> np.ndarray:
@@ -108,6 +170,10 @@ class SampledLoop:
     """[rad] largest |roll| or |pitch| the sampled linear loop asks for from the initial states"""
     peak_torque_ratio: float
     """largest torque it asks for, as a multiple of the vehicle's limit"""
+    motor_lag: float = 0.0
+    """[s] the rotors' time constant in the loop (0: the rigid body)"""
+    rotor_cuts: dict[str, str] = field(default_factory=dict)
+    """agent -> why the rotors must cut its first command (:func:`initial_rotor_cuts`)"""
 
     @property
     def radius(self) -> float:
@@ -123,14 +189,14 @@ def _peak_transient(scenario, period: float) -> tuple[float, float]:
     graph = scenario.phases.graphs[0]
     senders, receivers, weights = graph.edge_arrays()
     n = scenario.n_agents
-    a, b = _zoh_chain(4, period)
+    a, b = lagged_chain(4, period, motor_lag(scenario))
     vehicle = scenario.vehicle
     ticks = int(min(TRANSIENT_LIMIT, max(2.0, 10.0 / lam) / period, scenario.timing.duration / period + 1))
     tilt, torque = 0.0, 0.0
     # axis x: ẍ = g θ (pitch, inertia[1]); axis y: ÿ = −g φ (roll, inertia[0])
     for axis, attitude_index in ((0, 1), (1, 0)):
         sign = 1.0 if axis == 0 else -1.0
-        x = np.zeros((n, 4))
+        x = np.zeros((n, len(b)))
         for i, state in enumerate(scenario.initial):
             x[i, 0] = state.position[axis] - scenario.offsets[i][axis]
             x[i, 1] = state.velocity[axis]
@@ -139,6 +205,7 @@ def _peak_transient(scenario, period: float) -> tuple[float, float]:
         limit = vehicle.max_torque[attitude_index] / vehicle.inertia[attitude_index]
         for _ in range(ticks):
             w = x[:, 3] + 3 * lam * x[:, 2] + 3 * lam ** 2 * x[:, 1] + lam ** 3 * x[:, 0]
+            # (with a motor lag, x[:, 4] is the lagged snap: the chain's input, not fed back)
             coupling = np.bincount(receivers, weights * (w[receivers] - w[senders]), n) if n else w
             v = -coupling - 3 * lam * x[:, 3] - 3 * lam ** 2 * x[:, 2] - lam ** 3 * x[:, 1]
             tilt = max(tilt, float(np.max(np.abs(x[:, 2]))) / GRAVITY)
@@ -165,10 +232,12 @@ def sampled_loop(scenario) -> SampledLoop:
             _, receivers, weights = graph.edge_arrays()
             mus_all.append(gershgorin_points(np.bincount(receivers, weights, len(graph.agents))))
     mus = np.unique(np.round(np.concatenate(mus_all), 9)) if mus_all else np.zeros(1)
-    horizontal, worst = horizontal_radius(gains.lam, mus, period)
+    lag = motor_lag(scenario)
+    horizontal, worst = horizontal_radius(gains.lam, mus, period, lag)
     tilt, torque = _peak_transient(scenario, period)
     return SampledLoop(horizontal=horizontal, worst_eigenvalue=worst,
                        altitude=altitude_radius(gains.altitude_a1, gains.altitude_a2,
-                                                scenario.vehicle.mass, period),
-                       yaw=yaw_radius(gains.yaw_damping, mus, period), spectrum_exact=exact,
-                       peak_tilt=tilt, peak_torque_ratio=torque)
+                                                scenario.vehicle.mass, period, lag),
+                       yaw=yaw_radius(gains.yaw_damping, mus, period, lag), spectrum_exact=exact,
+                       peak_tilt=tilt, peak_torque_ratio=torque, motor_lag=lag,
+                       rotor_cuts=initial_rotor_cuts(scenario))

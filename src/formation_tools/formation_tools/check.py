@@ -58,7 +58,8 @@ def summary(scenario: Scenario, loop: SampledLoop) -> list[str]:
                      + ', '.join(f'{s:g} s' for s in scenario.phases.starts))
     t = scenario.timing
     lines.append(f'timing: {t.duration:g} s, control {t.control_rate:g} Hz, physics {t.physics_rate:g} Hz')
-    lines.append(f'sampled at {t.control_rate:g} Hz: largest |z| {loop.radius:.4f} '
+    lag = f', motor lag {loop.motor_lag * 1e3:g} ms in the loop' if loop.motor_lag else ''
+    lines.append(f'sampled at {t.control_rate:g} Hz{lag}: largest |z| {loop.radius:.4f} '
                  f'({"stable" if loop.radius < 1 else "diverges"}; horizontal {loop.horizontal:.4f}, '
                  f'altitude {loop.altitude:.4f}, yaw {loop.yaw:.4f})')
     if math.isinf(loop.peak_tilt):
@@ -92,6 +93,9 @@ def warnings(scenario: Scenario, loop: SampledLoop) -> list[str]:
     elif loop.horizontal < 1 and loop.peak_tilt > SMALL_ANGLE:
         out.append(f'gains.lambda: the initial transient tilts up to {math.degrees(loop.peak_tilt):.0f}°, '
                    'beyond the small-angle model the laws are designed on')
+    for agent, why in loop.rotor_cuts.items():
+        out.append(f'initial.{agent}: the rotors will saturate at the start: {why}; the mixer keeps '
+                   'roll and pitch and cuts the thrust (docs/vehicle.md)')
     return out
 
 
