@@ -24,7 +24,9 @@ test: lint
 test-fast: lint
 	@bash scripts/in_workspace.sh python -m pytest tests -q -m 'not flight' $(PYTEST_ARGS)
 
+# torch and RotorPy's batched extras for bench/bench_rotorpy.py only (make test never needs them)
 bench: bootstrap
+	@.venv/bin/python -m pip install --disable-pip-version-check -q -r bench/requirements-batched.txt
 	@bash scripts/in_workspace.sh python bench/run_all.py
 
 clean:

@@ -57,6 +57,7 @@ def cases(name: str) -> list[tuple[str, Scenario]]:
         ("paper's chain (gains.drag: 0)", replace(base, gains=replace(g, drag=0.0))),
         ("paper's chain, no rotor drag (k_d = k_z = 0)",
          replace(base, vehicle=replace(v, k_d=0.0, k_z=0.0), gains=replace(g, drag=0.0))),
+        ('drag-aware chain, no induced-inflow drag (k_z = 0)', replace(base, vehicle=replace(v, k_z=0.0))),
         ('drag-aware chain, motor lag 5 ms', replace(base, vehicle=replace(v, tau_m=0.005))),
         ("paper's vehicle (rigid body)",
          replace(base, vehicle=replace(v, model='rigid_body'), gains=replace(g, drag=0.0))),

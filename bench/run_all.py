@@ -11,6 +11,9 @@ Figures (one name each; see docs/performance.md):
   work_per_tick_<role>          bench_work.py: the nodes' own work per tick without ROS, in one
                                 process: sim, agents (all), leader [us]
   engine_vehicle_steps_per_second  formation simulate's loop, N vehicles [1/s]
+  rotor_model_vehicle_steps_per_second  bench_rotorpy.py: the rotor model's RK4 loop, ours and
+                                RotorPy's batched rk4 (torch), 1000 vehicles [1/s]
+  rotor_model_speedup_over_rotorpy  their ratio, same run [x]
   analysis_load_rate            all odometry of a 16-agent run into numpy [msg/s]
   analysis_wall / _peak_rss     formation analyze (metrics + figures) of 500 agents x 30 s [s, MB]
   recorder_messages_per_second  16 vehicles x (odom + cmd) x 100 Hz offered to the recorder
@@ -44,6 +47,7 @@ BENCHES = [
     ['bench_floor.py'],
     ['bench_work.py'],
     ['bench_engine.py'],
+    ['bench_rotorpy.py'],
     ['bench_load.py'],
     ['bench_recorder.py', '--agents', '16', '--seconds', '20'],
     ['bench_ros2_cli.py'],
@@ -86,6 +90,7 @@ SMOKE_ARGS = {
     'bench_floor.py': ['--agents', '2', '--ticks', '20'],
     'bench_work.py': ['--agents', '2', '--ticks', '10', '--repeat', '1'],
     'bench_engine.py': ['--agents', '10,100', '--ticks', '5'],
+    'bench_rotorpy.py': ['--agents', '10', '--seconds', '0.05', '--rotorpy-seconds', '0.005'],
     'bench_load.py': ['--agents', '3', '--duration', '2', '--analysis-agents', '12',
                       '--analysis-duration', '2'],
     'bench_recorder.py': ['--agents', '2', '--seconds', '1'],

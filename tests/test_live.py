@@ -70,24 +70,30 @@ async def _watch(port: int, wanted: int, payloads: dict[str, list] | None = None
     return channels, metrics, counts
 
 
-@pytest.mark.flight
-def test_the_live_view_serves_the_flight_and_matches_its_log(tmp_path):
-    port = 18765 + os.getpid() % 1000
+def _live_flight(tmp_path, port: int, name: str = 'paper_cyclic', payloads: dict[str, list] | None = None):
+    """A paced --live flight watched until 15 metrics messages came, then ended with Ctrl-C:
+    (run directory, channels, metrics, counts) of :func:`_watch`."""
     run_dir = tmp_path / 'fly'
     orchestrator = subprocess.Popen(
-        ['formation', 'fly', str(short_scenario(tmp_path, 600.0)), '--out', str(run_dir), '--rate', '1.0',
-         '--domain', str(fresh_domain()), '--no-analysis', '--live', '--port', str(port)],
+        ['formation', 'fly', str(short_scenario(tmp_path, 600.0, name)), '--out', str(run_dir), '--rate',
+         '1.0', '--domain', str(fresh_domain()), '--no-analysis', '--live', '--port', str(port)],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
     try:
         wait_for_run_start(run_dir)
-        channels, metrics, counts = asyncio.run(_watch(port, wanted=15))
+        channels, metrics, counts = asyncio.run(_watch(port, wanted=15, payloads=payloads))
     finally:
         os.killpg(orchestrator.pid, signal.SIGINT)
         try:
-            out, err = orchestrator.communicate(timeout=60)
+            _, err = orchestrator.communicate(timeout=60)
         finally:
             terminate(orchestrator)
     assert orchestrator.returncode == 130, err
+    return run_dir, channels, metrics, counts
+
+
+@pytest.mark.flight
+def test_the_live_view_serves_the_flight_and_matches_its_log(tmp_path):
+    run_dir, channels, metrics, counts = _live_flight(tmp_path, 18765 + os.getpid() % 1000)
     assert {'/live/scene', '/live/tf', '/live/metrics'} <= set(channels)
     assert channels['/live/scene']['schemaName'] == 'foxglove.SceneUpdate'
     assert channels['/live/tf']['schemaName'] == 'foxglove.FrameTransforms'
@@ -111,24 +117,9 @@ def test_the_live_view_serves_the_flight_and_matches_its_log(tmp_path):
 def test_the_live_view_shows_a_rotorcrafts_rotor_speeds_as_its_log_has_them(tmp_path):
     """On the rotor model the view forwards every /<agent>/motors at the display rate under
     the same name, so the run's layout plots the rotor speeds live as from the MCAP."""
-    port = 19765 + os.getpid() % 1000
-    run_dir = tmp_path / 'fly'
-    orchestrator = subprocess.Popen(
-        ['formation', 'fly', str(short_scenario(tmp_path, 600.0, 'paper_cyclic_crazyflie')), '--out',
-         str(run_dir), '--rate', '1.0', '--domain', str(fresh_domain()), '--no-analysis', '--live',
-         '--port', str(port)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-        start_new_session=True)
     payloads: dict[str, list] = {f'/{a}/motors': [] for a in ('uav1', 'uav2', 'uav3')}
-    try:
-        wait_for_run_start(run_dir)
-        channels, _, _ = asyncio.run(_watch(port, wanted=15, payloads=payloads))
-    finally:
-        os.killpg(orchestrator.pid, signal.SIGINT)
-        try:
-            _, err = orchestrator.communicate(timeout=60)
-        finally:
-            terminate(orchestrator)
-    assert orchestrator.returncode == 130, err
+    run_dir, channels, _, _ = _live_flight(tmp_path, 19765 + os.getpid() % 1000, 'paper_cyclic_crazyflie',
+                                           payloads)
     from formation_log.reader import deserialize_all
     logged = deserialize_all(run_dir / 'run.mcap', list(payloads))
     for topic, received in payloads.items():

@@ -353,3 +353,73 @@ def test_check_warns_when_the_rotors_cannot_make_the_first_command():
     found = [w for w in check(parse_scenario(yaml.safe_dump(data)))[1] if 'saturate' in w]
     assert [w.split(':')[0] for w in found] == ['initial.uav1', 'initial.uav2', 'initial.uav3']
     assert 'beyond the 0.368 N the rotors make at 2000 rad/s' in found[2]
+
+
+def test_the_rotors_drag_moment_is_the_plants():
+    """hover_drag_moment's G: at hover, rotors at the hover speed, any body rates Ω, the
+    plant's moment (J Ω̇ + Ω × J Ω) is −G Ω up to the quadratic terms."""
+    p = CRAZYFLIE
+    G = rotors.hover_drag_moment(p)
+    np.testing.assert_allclose(np.diag(G), rotors.hover_speed(p) * p.arm_length ** 2
+                               * np.array([2 * p.k_z, 2 * p.k_z, 4 * p.k_d]), rtol=1e-12)
+    rng = np.random.default_rng(5)
+    for omega in rng.normal(0.0, 1e-3, (20, 3)):
+        s = hover(p)[None].copy()
+        s[0, 10:13] = omega
+        speeds = np.full((1, 4), rotors.hover_speed(p))
+        d, _ = rotors.state_derivative(s, speeds, speeds, p)
+        J = p.full_inertia
+        moment = J @ d[0, 10:13] + np.cross(omega, J @ omega)
+        np.testing.assert_allclose(moment, -G @ omega, rtol=1e-9, atol=1e-18)
+
+
+def _formation_error_at(scenario: Scenario, t: float) -> tuple[float, float | None]:
+    from formation_core.formation import formation_error_stats
+    records = list(Engine(scenario).run())
+    k = int(round(t / scenario.timing.control_dt))
+    error, _ = formation_error_stats(records[k].states[None, :, :2], scenario.offsets)
+    centroid = None
+    if records[k].centroid is not None:
+        centroid = float(np.linalg.norm(records[k].states[:, :2].mean(axis=0)
+                                        - records[k].centroid.reference[0][:2]))
+    return float(error[0]), centroid
+
+
+def test_with_its_rotor_drag_accounted_for_the_crazyflie_flies_the_paper_scenario_as_the_paper_vehicle():
+    """The paper's chain on the Crazyflie misses by the rotor drag (1.1 cm at 20 s); with the
+    drag in the chain and its moment given back (gains.drag, the model's) it is within 10 %
+    of the paper's vehicle (3.2e-6 m at 20 s)."""
+    data = yaml.safe_load((CONFIG / 'paper_cyclic_crazyflie.yaml').read_text())
+    data['timing']['duration'] = 20.0
+    shipped = parse_scenario(yaml.safe_dump(data))
+    rigid = replace(shipped, vehicle=replace(shipped.vehicle, model='rigid_body'),
+                    gains=replace(shipped.gains, drag=0.0))
+    paper_chain = replace(shipped, gains=replace(shipped.gains, drag=0.0))
+    reference, _ = _formation_error_at(rigid, 20.0)
+    assert reference < 1e-5
+    assert _formation_error_at(paper_chain, 20.0)[0] > 1e-2
+    assert _formation_error_at(shipped, 20.0)[0] < 1.1 * reference
+
+
+def test_the_crazyflies_track_the_circle_within_a_centimetre_in_the_consensus_mode():
+    data = yaml.safe_load((CONFIG / 'circle_tracking_crazyflie.yaml').read_text())
+    data['timing']['duration'] = 30.0
+    error, centroid = _formation_error_at(parse_scenario(yaml.safe_dump(data)), 30.0)
+    assert error < 1e-2 and centroid is not None and centroid < 1e-2, (error, centroid)
+
+
+def test_the_loop_shared_over_the_cores_gives_the_same_bits():
+    rng = np.random.default_rng(9)
+    n = rotors.PARALLEL_ROWS
+    s = random_states(rng, n)
+    thrust, torque = rng.uniform(0.2, 0.4, n), rng.uniform(-2e-3, 2e-3, (n, 3))
+    serial = rotors.RotorCraft(DRAGGY, 1e-3, n - 1, compiled=True)
+    shared = rotors.RotorCraft(DRAGGY, 1e-3, n, compiled=True)
+    assert serial._compiled.__name__ == 'rk4_steps' and shared._compiled.__name__ == 'rk4_steps_parallel'
+    serial.speeds = s[:, 16:].copy()
+    shared.speeds = s[:, 16:].copy()
+    wrench = Wrench(thrust, torque)
+    a = serial.step(s[:, :13], wrench, 0.01, s[:, 13:16])
+    b = shared.step(s[:, :13], wrench, 0.01, s[:, 13:16])
+    np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(serial.speeds, shared.speeds)

@@ -42,10 +42,11 @@ from formation_core.control import (
     drag_input,
     observe_disturbance,
 )
-from formation_core.dynamics import POSITION, ROTORS, VELOCITY, VehicleParams
+from formation_core.dynamics import ANGULAR_VELOCITY, POSITION, ROTORS, VELOCITY, VehicleParams
 from formation_core.formation import OffsetSchedule, ShapeChange
 from formation_core.graph import phase_index
 from formation_core.links import Channel, LinkConfig, edge_seed
+from formation_core.rotors import hover_drag_moment
 from formation_core.smooth import RESTORE_RAMP, ramp_up
 from formation_core.tracking import Tracking, consensus_tracking_input
 
@@ -180,6 +181,8 @@ class FormationController:
 
     def __init__(self, config: ControllerConfig) -> None:
         self.config = config
+        self._drag_moment = hover_drag_moment(config.vehicle) if config.vehicle.model == ROTORS \
+            else np.zeros((3, 3))
         r, e = len(config.receivers), len(config.edges)
         for edge in config.edges:
             if len(edge.weights) != len(config.phase_starts):
@@ -391,6 +394,11 @@ class FormationController:
         flown = u_bar if drag == 0.0 else u_bar + drag_input(att, drag, cfg.vehicle.gravity)
         thrust, torque = commands(states, flown, offset_rate, yaw_term[:r],
                                   np.full(r, cfg.altitude), cfg.gains, cfg.vehicle, att, cfg.kernels)
+        if drag > 0.0 and cfg.vehicle.model == ROTORS:
+            # the moment the rotors' drag makes against the body rates, given back so that
+            # the linearised attitude is the paper's again (rotors.hover_drag_moment)
+            limit = np.asarray(cfg.vehicle.max_torque)
+            torque = np.clip(torque + states[:, ANGULAR_VELOCITY] @ self._drag_moment.T, -limit, limit)
         oldest = np.zeros(r, dtype=np.int64)
         np.maximum.at(oldest, receivers, tick - self.held_tick[used])
         return Output(thrust, torque, own.w, expected, own.yaw, own.yaw_rate, position.copy(),

@@ -245,13 +245,13 @@ def ground_contact(states: np.ndarray, ground: float) -> None:
         states[below, 5] = np.maximum(states[below, 5], 0.0)
 
 
-def compiled_loop(module: str, compiled: bool | None) -> Any:
-    """The ``rk4_steps`` of the numba module ``module``: None where ``compiled`` is False, or
-    where it is None (use it if it can be had) and numba is not installed."""
+def compiled_loop(module: str, compiled: bool | None, name: str = 'rk4_steps') -> Any:
+    """The function ``name`` of the numba module ``module``: None where ``compiled`` is False,
+    or where it is None (use it if it can be had) and numba is not installed."""
     if compiled is False:
         return None
     try:
-        return importlib.import_module(module).rk4_steps
+        return getattr(importlib.import_module(module), name)
     except ImportError:
         if compiled:
             raise

@@ -7,10 +7,10 @@ tests check against RotorPy), written out per vehicle; a test holds the two with
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 
-@njit(cache=True, fastmath=False)
+@njit(cache=True, fastmath=False, error_model='numpy')
 def _derivative(s, w, cmd, wind, mass, gravity, inertia, inverse, hubs, spins,
                 k_eta, k_m, tau_m, k_d, k_z, c_d, out, out_w):
     qx, qy, qz, qw = s[6], s[7], s[8], s[9]
@@ -72,51 +72,74 @@ def _derivative(s, w, cmd, wind, mass, gravity, inertia, inverse, hubs, spins,
     out[12] = inverse[2, 0] * ex + inverse[2, 1] * ey + inverse[2, 2] * ez
 
 
-@njit(cache=True, fastmath=False)
+SCRATCH = 5 * 13 + 5 * 4
+"""floats of one vehicle's RK4 stages: four derivatives and a trial state, of the body and rotors"""
+
+
+@njit(cache=True, fastmath=False, error_model='numpy')
+def _advance(s, w, cmd, air, dt, substeps, ground, mass, gravity, inertia, inverse, hubs, spins,
+             k_eta, k_m, tau_m, k_d, k_z, c_d, scratch):
+    """``substeps`` RK4 steps of one vehicle, in place on its state ``s`` (13,) and rotor
+    speeds ``w`` (4,); ``scratch`` (SCRATCH,) holds the stages."""
+    k1, k2, k3, k4, tmp = scratch[0:13], scratch[13:26], scratch[26:39], scratch[39:52], scratch[52:65]
+    m1, m2, m3, m4, tmp_w = scratch[65:69], scratch[69:73], scratch[73:77], scratch[77:81], scratch[81:85]
+    for _ in range(substeps):
+        _derivative(s, w, cmd, air, mass, gravity, inertia, inverse, hubs, spins,
+                    k_eta, k_m, tau_m, k_d, k_z, c_d, k1, m1)
+        for j in range(13):
+            tmp[j] = s[j] + 0.5 * dt * k1[j]
+        for j in range(4):
+            tmp_w[j] = w[j] + 0.5 * dt * m1[j]
+        _derivative(tmp, tmp_w, cmd, air, mass, gravity, inertia, inverse, hubs, spins,
+                    k_eta, k_m, tau_m, k_d, k_z, c_d, k2, m2)
+        for j in range(13):
+            tmp[j] = s[j] + 0.5 * dt * k2[j]
+        for j in range(4):
+            tmp_w[j] = w[j] + 0.5 * dt * m2[j]
+        _derivative(tmp, tmp_w, cmd, air, mass, gravity, inertia, inverse, hubs, spins,
+                    k_eta, k_m, tau_m, k_d, k_z, c_d, k3, m3)
+        for j in range(13):
+            tmp[j] = s[j] + dt * k3[j]
+        for j in range(4):
+            tmp_w[j] = w[j] + dt * m3[j]
+        _derivative(tmp, tmp_w, cmd, air, mass, gravity, inertia, inverse, hubs, spins,
+                    k_eta, k_m, tau_m, k_d, k_z, c_d, k4, m4)
+        for j in range(13):
+            s[j] = s[j] + (dt / 6.0) * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
+        for j in range(4):
+            w[j] = w[j] + (dt / 6.0) * (m1[j] + 2.0 * m2[j] + 2.0 * m3[j] + m4[j])
+        norm = np.sqrt(s[6] * s[6] + s[7] * s[7] + s[8] * s[8] + s[9] * s[9])
+        for j in range(6, 10):
+            s[j] = s[j] / norm
+        if s[2] < ground:
+            s[2] = ground
+            s[5] = max(s[5], 0.0)
+
+
+@njit(cache=True, fastmath=False, error_model='numpy')
 def rk4_steps(states, speeds, commands, dt, substeps, wind, ground, mass, gravity, inertia,
               inverse, hubs, spins, k_eta, k_m, tau_m, k_d, k_z, c_d):
     """Advance states (N, 13) and rotor speeds (N, 4) by ``substeps`` RK4 steps of ``dt``
     [s] under rotor speed commands (N, 4); returns new arrays. ``ground`` [m] as in
     :func:`dynamics.ground_contact` (-inf: none)."""
-    n = states.shape[0]
     out = states.copy()
     out_w = speeds.copy()
-    k1, k2, k3, k4, tmp = np.empty(13), np.empty(13), np.empty(13), np.empty(13), np.empty(13)
-    m1, m2, m3, m4, tmp_w = np.empty(4), np.empty(4), np.empty(4), np.empty(4), np.empty(4)
-    for i in range(n):
-        s = out[i]
-        w = out_w[i]
-        cmd = commands[i]
-        air = wind[i]
-        for _ in range(substeps):
-            _derivative(s, w, cmd, air, mass, gravity, inertia, inverse, hubs, spins,
-                        k_eta, k_m, tau_m, k_d, k_z, c_d, k1, m1)
-            for j in range(13):
-                tmp[j] = s[j] + 0.5 * dt * k1[j]
-            for j in range(4):
-                tmp_w[j] = w[j] + 0.5 * dt * m1[j]
-            _derivative(tmp, tmp_w, cmd, air, mass, gravity, inertia, inverse, hubs, spins,
-                        k_eta, k_m, tau_m, k_d, k_z, c_d, k2, m2)
-            for j in range(13):
-                tmp[j] = s[j] + 0.5 * dt * k2[j]
-            for j in range(4):
-                tmp_w[j] = w[j] + 0.5 * dt * m2[j]
-            _derivative(tmp, tmp_w, cmd, air, mass, gravity, inertia, inverse, hubs, spins,
-                        k_eta, k_m, tau_m, k_d, k_z, c_d, k3, m3)
-            for j in range(13):
-                tmp[j] = s[j] + dt * k3[j]
-            for j in range(4):
-                tmp_w[j] = w[j] + dt * m3[j]
-            _derivative(tmp, tmp_w, cmd, air, mass, gravity, inertia, inverse, hubs, spins,
-                        k_eta, k_m, tau_m, k_d, k_z, c_d, k4, m4)
-            for j in range(13):
-                s[j] = s[j] + (dt / 6.0) * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
-            for j in range(4):
-                w[j] = w[j] + (dt / 6.0) * (m1[j] + 2.0 * m2[j] + 2.0 * m3[j] + m4[j])
-            norm = np.sqrt(s[6] * s[6] + s[7] * s[7] + s[8] * s[8] + s[9] * s[9])
-            for j in range(6, 10):
-                s[j] = s[j] / norm
-            if s[2] < ground:
-                s[2] = ground
-                s[5] = max(s[5], 0.0)
+    scratch = np.empty(SCRATCH)
+    for i in range(states.shape[0]):
+        _advance(out[i], out_w[i], commands[i], wind[i], dt, substeps, ground, mass, gravity, inertia,
+                 inverse, hubs, spins, k_eta, k_m, tau_m, k_d, k_z, c_d, scratch)
+    return out, out_w
+
+
+@njit(cache=True, fastmath=False, error_model='numpy', parallel=True)
+def rk4_steps_parallel(states, speeds, commands, dt, substeps, wind, ground, mass, gravity, inertia,
+                       inverse, hubs, spins, k_eta, k_m, tau_m, k_d, k_z, c_d):
+    """:func:`rk4_steps` with the vehicles shared out over the cores: each vehicle's steps
+    are the same operations in the same order, so the results are the same bits."""
+    out = states.copy()
+    out_w = speeds.copy()
+    scratch = np.empty((states.shape[0], SCRATCH))
+    for i in prange(states.shape[0]):
+        _advance(out[i], out_w[i], commands[i], wind[i], dt, substeps, ground, mass, gravity, inertia,
+                 inverse, hubs, spins, k_eta, k_m, tau_m, k_d, k_z, c_d, scratch[i])
     return out, out_w

@@ -265,7 +265,8 @@ class Fleet:
                 self.config.failsafe)
         self.states = self._model.step(self.states, Wrench(self.thrust, self.torque),
                                        self.config.timing.control_dt, self._disturbances.wind())
-        self._note_saturation(self._model.saturated & (self.status == FLYING))
+        if self._model.speeds is not None:  # only a model with rotors cuts commands
+            self._note_saturation(self._model.saturated & (self.status == FLYING))
         self.tick += 1
         crashed = self.status == CRASHED
         self.states[crashed] = self._wreck[crashed]

@@ -48,6 +48,10 @@ from formation_core.dynamics import (
 from formation_core.rotation import quat_derivative, quat_to_matrix
 
 ROTORS = 4
+PARALLEL_ROWS = 256
+"""From this many vehicles the compiled loop shares them out over the cores (the engine's
+large swarms, the same bits); below, one core: the simulator node shares the machine with
+the agents' processes."""
 _DIAGONAL = math.sqrt(0.5)
 _X_LAYOUT = np.array([[_DIAGONAL, _DIAGONAL], [_DIAGONAL, -_DIAGONAL],
                       [-_DIAGONAL, -_DIAGONAL], [-_DIAGONAL, _DIAGONAL]])
@@ -77,6 +81,19 @@ def hover_drag_rate(params: VehicleParams) -> float:
     hover speed each drag ``k_d ω_h`` per m/s of in-plane air speed (the body's parasitic
     drag is quadratic and vanishes at hover)."""
     return 4.0 * params.k_d * hover_speed(params) / params.mass
+
+
+def hover_drag_moment(params: VehicleParams) -> np.ndarray:
+    """``G`` (3, 3) [N·m·s]: the rotors' drag moment near hover is ``M = −G Ω`` for body rates
+    ``Ω`` [rad/s]. Each hub moves with ``Ω × r_i`` and drags ``−ω_h diag(k_d, k_d, k_z)`` of
+    that; the translational airspeed drags every hub alike, so its moments cancel (Σ r_i = 0).
+    In the X configuration ``G = ω_h diag(2 k_z d², 2 k_z d², 4 k_d d²)``."""
+    drag = np.diag([params.k_d, params.k_d, params.k_z])
+    out = np.zeros((3, 3))
+    for hub in rotor_positions(params):
+        for axis in range(3):
+            out[:, axis] += np.cross(hub, drag @ np.cross(np.eye(3)[axis], hub))
+    return hover_speed(params) * out
 
 
 def torque_limits(params: VehicleParams) -> tuple[float, float, float]:
@@ -179,7 +196,8 @@ class RotorCraft:
         self.commands = self.speeds.copy()
         """(N, 4) [rad/s] the rotor speed commands of the last step"""
         self.saturated = np.zeros(n, dtype=bool)
-        self._compiled = compiled_loop('formation_core.fast_rotors', compiled)
+        self._compiled = compiled_loop('formation_core.fast_rotors', compiled,
+                                       'rk4_steps_parallel' if n >= PARALLEL_ROWS else 'rk4_steps')
         self._constants = _kernel_constants(params)
 
     def stop(self, rows: np.ndarray) -> None:

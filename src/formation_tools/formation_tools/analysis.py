@@ -372,6 +372,7 @@ def compute_metrics(run: RunData, settle_from: float | None = None) -> dict:
               for level in SETTLE_THRESHOLDS}
     start = settle_from if settle_from is not None else (settle['settling_time_1cm_s'] or t[-1])
     late = t >= start
+    cut = saturated_ticks(run) if sc.vehicle.model == ROTORS else None
     euler = quat_to_euler(run.quaternions)
     tilt = np.degrees(np.where(run.flying, np.abs(euler[..., :2]).max(axis=2), 0.0).max(axis=1))
     altitude_err = np.where(run.flying, np.abs(run.positions[..., 2] - sc.altitude), 0.0).max(axis=1)
@@ -391,7 +392,8 @@ def compute_metrics(run: RunData, settle_from: float | None = None) -> dict:
         'altitude_error_max_steady_m': float(altitude_err[late].max()) if late.any() else None,
         'lost_agents': {a: float(at) for a, at in sorted(run.losses.items())},
         'crashed_agents': {a: float(at) for a, at in sorted(run.crashes.items())},
-        'saturated_ticks': saturated_ticks(run) if sc.vehicle.model == ROTORS else None,
+        'saturated_ticks': cut,
+        'saturated_ticks_total': None if cut is None else sum(cut.values()),
     }
     centroid = flying_centroid(run)
     if run.reference is not None:

@@ -75,10 +75,12 @@ def warnings(scenario: Scenario, loop: SampledLoop) -> list[str]:
     out = []
     rate = scenario.timing.control_rate
     if loop.horizontal >= 1:
-        out.append(f'gains.lambda: {scenario.gains.lam:g} cannot be flown at {rate:g} Hz: the sampled '
+        lag = f' with the rotors\' {loop.motor_lag:g} s lag' if loop.motor_lag else ''
+        out.append(f'gains.lambda: {scenario.gains.lam:g} cannot be flown at {rate:g} Hz{lag}: the sampled '
                    f'horizontal loop diverges (|z| = {loop.horizontal:.3f} at Laplacian eigenvalue '
                    f'{_complex(loop.worst_eigenvalue)}) and only the torque limit holds the vehicles; '
-                   'raise timing.control_rate or lower lambda')
+                   + ('lower lambda or use faster motors (vehicle.tau_m)' if loop.motor_lag else
+                      'raise timing.control_rate or lower lambda'))
     if loop.altitude >= 1:
         out.append(f'gains.altitude: a1, a2 cannot be flown at {rate:g} Hz (|z| = {loop.altitude:.3f})')
     if loop.yaw >= 1:
