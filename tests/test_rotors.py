@@ -266,6 +266,8 @@ def test_the_preset_and_its_overrides_are_checked_with_key_paths():
         parse_scenario(SCENARIO.format(extra=', tau_m: -1'))
     with pytest.raises(ScenarioError, match=r'vehicle\.preset: must be one of paper, crazyflie'):
         parse_scenario(SCENARIO.format(extra='').replace('crazyflie', 'mavic'))
+    with pytest.raises(ScenarioError, match=r'vehicle\.preset: must be one of paper, crazyflie \(got \[1\]\)'):
+        parse_scenario(SCENARIO.format(extra='').replace('preset: crazyflie', 'preset: [1]'))
     with pytest.raises(ScenarioError, match=r'vehicle\.k_eta: is a parameter of model: rotors'):
         parse_scenario(SCENARIO.format(extra=', model: rigid_body, k_eta: 1.0e-8'))
     with pytest.raises(ScenarioError, match=r'vehicle\.rotor_speed_max: 4 k_eta'):

@@ -8,8 +8,10 @@ Per control tick ``k`` (docs/timing.md):
 2. commands come in (:meth:`Fleet.command`: accepted and held, or refused with the
    reason); lost vehicles are flown by the failsafe instead (hold, then land);
 3. :meth:`Fleet.step` integrates ``s_k -> s_{k+1}`` with the held commands (zero-order
-   hold, RK4, the tick's wind, the ground plane), keeps crashed vehicles where they crashed, and marks
-   every vehicle that left the safe envelope crashed.
+   hold, RK4, the tick's wind, the ground plane) through the scenario's vehicle model
+   (:mod:`formation_core.vehicles`: the rigid body, or rotors that lag and saturate, whose
+   cut commands it counts), keeps crashed vehicles where they crashed, and marks every
+   vehicle that left the safe envelope crashed.
 
 Status of a vehicle: ``FLYING`` (its agent flies it), ``FAILSAFE`` (its agent was
 declared lost: the failsafe flies it, until the agent is readmitted), ``CRASHED`` (it

@@ -63,7 +63,7 @@ def read_vehicle(check: Checker, node: Any) -> VehicleParams:
     if section is None:
         return PAPER
     preset = section.get('preset', 'paper')
-    if preset not in PRESETS:
+    if not isinstance(preset, str) or preset not in PRESETS:  # a list is not even hashable
         check.fail('vehicle.preset', f'must be one of {", ".join(PRESETS)} (got {show(preset)})')
         return PAPER
     params = check.fields(section, 'vehicle', VehicleParams, PRESETS[preset])
