@@ -31,6 +31,7 @@ which anything was cut is *saturated*.
 from __future__ import annotations
 
 import math
+from functools import lru_cache
 
 import numpy as np
 
@@ -71,6 +72,14 @@ def allocation(params: VehicleParams) -> np.ndarray:
                       (params.k_m / params.k_eta) * np.asarray(params.rotor_directions)])
 
 
+@lru_cache(maxsize=8)
+def _inverse_allocation(params: VehicleParams) -> np.ndarray:
+    """``A⁻¹`` of :func:`allocation`, computed once per vehicle (the mixer runs every tick)."""
+    inverse = np.linalg.inv(allocation(params))
+    inverse.setflags(write=False)
+    return inverse
+
+
 def hover_speed(params: VehicleParams) -> float:
     """The rotor speed [rad/s] at which four rotors carry the weight."""
     return math.sqrt(params.hover_thrust / (4.0 * params.k_eta))
@@ -108,7 +117,7 @@ def torque_limits(params: VehicleParams) -> tuple[float, float, float]:
 def mix(params: VehicleParams, thrust: np.ndarray, torque: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Rotor speed commands ``(N, 4)`` [rad/s] for thrust ``(N,)`` [N] and torque ``(N, 3)``
     [N·m], and ``(N,)`` bool: which commands had to be cut (see the module docstring)."""
-    inverse = np.linalg.inv(allocation(params))
+    inverse = _inverse_allocation(params)
     f_min = params.k_eta * params.rotor_speed_min ** 2
     f_max = params.k_eta * params.rotor_speed_max ** 2
     span = f_max - f_min
