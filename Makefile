@@ -1,6 +1,7 @@
 # The README's two commands: `make fly` and `make test`. Both bootstrap first (idempotent).
 SHELL := /bin/bash
-RUN_DIR ?= runs/$(shell date +%Y%m%d-%H%M%S)
+# RUN_DIR: where `make fly` writes its run (default: a new runs/<date-time>, never an old run)
+RUN_DIR ?=
 SCENARIO ?= config/paper_cyclic.yaml
 
 .PHONY: bootstrap fly lint test test-fast bench clean
@@ -9,7 +10,7 @@ bootstrap:
 	@bash scripts/bootstrap.sh
 
 fly: bootstrap
-	@.venv/bin/formation fly $(SCENARIO) --out $(RUN_DIR)
+	@.venv/bin/formation fly $(SCENARIO) $(if $(RUN_DIR),--out $(RUN_DIR))
 
 PACKAGES := formation_core formation_ros formation_log formation_tools formation_sim formation_agent formation_leader
 

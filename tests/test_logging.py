@@ -145,7 +145,8 @@ def test_recorder_leaves_a_readable_file_on_every_exit(tmp_path, sig):
     rec = subprocess.run(['formation', 'recover', str(path)], capture_output=True, text=True, timeout=60)
     assert rec.returncode == 0, rec.stderr
     assert 'lost the last' in rec.stdout
-    with AnyReader([tmp_path / 'rec.recovered.mcap']) as reader:
+    assert (tmp_path / 'rec.mcap.unfinished').is_file()  # the original, kept beside it
+    with AnyReader([path]) as reader:
         recovered = [reader.deserialize(raw, c.msgtype).data for c, _, raw in reader.messages()
                      if c.topic == '/chatter']
     assert len(recovered) > 50
@@ -170,7 +171,7 @@ def test_recover_refuses_what_it_cannot_recover_and_writes_nothing(tmp_path, flo
     cut.write_bytes((flown / 'run.mcap').read_bytes()[:200])
     out = subprocess.run(['formation', 'recover', str(cut)], capture_output=True, text=True, timeout=60)
     assert out.returncode == 2 and 'nothing written' in out.stderr
-    assert not (tmp_path / 'cut.recovered.mcap').exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ['cut.mcap', 'notes.mcap']
 
 
 @pytest.mark.flight

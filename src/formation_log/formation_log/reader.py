@@ -42,6 +42,26 @@ class LogError(ValueError):
 
 RUN_LOG = 'run.mcap'
 """the log's name in a run directory (``formation fly`` and ``formation simulate`` write it)"""
+UNFINISHED_SUFFIX = '.unfinished'
+"""``formation recover`` keeps an unfinished log beside its recovered copy under this suffix
+(not ``.mcap``: the recovered log is the run's log)"""
+
+
+def being_written(path: Path) -> bool:
+    """Whether a writer still has ``path`` open (:class:`~formation_log.writer.RunLogWriter`
+    holds an exclusive ``flock`` on its file until it closes; a killed writer's lock goes
+    with it)."""
+    import fcntl
+    try:
+        with open(path, 'rb') as probe:
+            try:
+                fcntl.flock(probe, fcntl.LOCK_SH | fcntl.LOCK_NB)
+            except BlockingIOError:
+                return True
+            fcntl.flock(probe, fcntl.LOCK_UN)
+    except OSError:
+        return False
+    return False
 
 
 def log_path(path: str | Path) -> Path:
@@ -142,6 +162,9 @@ def _read_index(path: Path, stream) -> _Index:
     stream.seek(max(0, size - len(MAGIC)))
     tail = stream.read(len(MAGIC))
     if head == MAGIC and tail != MAGIC:
+        if being_written(path):
+            raise LogError(f'{path}: still being written (its writer has it open; the summary is '
+                           'written when the run ends): wait for the run to finish')
         raise LogError(f'{path}: unfinished MCAP file (no footer: its writer was killed or ran '
                        f'out of disk); `formation recover {path}` gets back what it holds')
     try:

@@ -3,9 +3,11 @@
 An MCAP file cut off before ``finish()`` (the recorder was SIGKILLed, the disk filled)
 has no summary or footer, and standard readers refuse it. Its complete chunks are
 still there: this reads the records in order until the first incomplete one and writes
-them to a new, finalized file in the same rosbag2 layout. A file that is not MCAP, or
-holds no complete record, gives no output file; a complete file needs no recovery
-(:class:`AlreadyComplete`).
+them to a new, finalized file in the same rosbag2 layout. By default the recovered file
+takes the unfinished one's name (a run directory's ``run.mcap``, where ``analyze`` and
+``ros2 bag info`` look) and the original is kept beside it as ``run.mcap.unfinished``;
+nothing is deleted. A file that is not MCAP, holds no complete record, or is still being
+written gives no output file; a complete file needs no recovery (:class:`AlreadyComplete`).
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ from typing import Any, BinaryIO, cast
 from mcap.records import Channel, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 
-from formation_log.reader import MAGIC, LogError, log_path, summarize
+from formation_log.reader import MAGIC, UNFINISHED_SUFFIX, LogError, being_written, log_path, summarize
 from formation_log.writer import RunLogWriter
 
 
@@ -41,6 +43,8 @@ class Recovery:
     bytes_total: int
     last_log_time_ns: int | None
     stopped_because: str
+    original: Path
+    """where the unfinished file is now (moved aside when the recovered one took its name)"""
 
     @property
     def bytes_lost(self) -> int:
@@ -69,12 +73,18 @@ PROGRESS_EVERY = 1 << 20
 def recover(source: str | Path, output: str | Path | None = None,
             progress: Callable[[int, int], Any] | None = None) -> Recovery:
     """Copy every complete record of ``source`` (a file or a run directory) into ``output``
-    (default ``<name>.recovered.mcap``). ValueError, and no output, when there is nothing
-    to recover; :class:`AlreadyComplete` for a finalized file. ``progress(bytes read,
+    (default: ``source``'s own name, the original kept as ``<name>.unfinished``). ValueError,
+    and no output, when there is nothing to recover or ``source`` is still being written;
+    :class:`AlreadyComplete` for a finalized file. ``progress(bytes read,
     bytes in all)`` is called as the file is read (every PROGRESS_EVERY bytes, and at the end)."""
     source = log_path(source)
-    output = Path(output) if output else source.with_suffix('.recovered.mcap')
-    if output.resolve() == source.resolve():
+    in_place = output is None
+    if output is None:
+        output = (source.with_name(source.name[:-len(UNFINISHED_SUFFIX)])
+                  if source.name.endswith(UNFINISHED_SUFFIX) else source)
+    output = Path(output)
+    kept = source.with_name(source.name + UNFINISHED_SUFFIX) if output == source else source
+    if output.resolve() == source.resolve() and not in_place:
         raise ValueError('the recovered file must not overwrite its source')
     total = source.stat().st_size
     with open(source, 'rb') as head:
@@ -88,6 +98,14 @@ def recover(source: str | Path, output: str | Path | None = None,
         pass  # unfinished or damaged: recover it
     else:
         raise AlreadyComplete(source, sum(count for _, count in summary.topics.values()))
+    if kept != source and kept.exists():
+        raise ValueError(f'{kept} exists already (an earlier recovery\'s original?): move it, or '
+                         'give --out')
+    if output != source and output.exists():
+        raise ValueError(f'{output} exists already: give --out another file')
+    if being_written(source):
+        raise ValueError(f'{source}: still being written (its writer has it open): nothing to '
+                         'recover until the run ends')
     stream = _CountingFile(source)
     schemas: dict[int, Schema] = {}
     channels: dict[int, Channel] = {}
@@ -97,7 +115,8 @@ def recover(source: str | Path, output: str | Path | None = None,
     count = 0
     reason = 'end of file'
     reported = 0
-    writer = RunLogWriter(output)
+    target = output.with_name(output.name + '.recovering') if output == source else output
+    writer = RunLogWriter(target, file_name=output.name, sidecar=False)
     try:
         records = StreamReader(cast(BinaryIO, stream)).records
         while True:
@@ -135,6 +154,10 @@ def recover(source: str | Path, output: str | Path | None = None,
         stream.close()
         writer.close()
     if count == 0:
-        output.unlink(missing_ok=True)
+        target.unlink(missing_ok=True)
         raise ValueError(f'{source}: no complete message in it ({reason}); nothing written')
-    return Recovery(source, output, count, len(registered), last_good, total, last_time, reason)
+    if target != output:  # the original steps aside, then the recovered file takes its name
+        source.rename(kept)
+        target.rename(output)
+    writer.write_bag_metadata()
+    return Recovery(source, output, count, len(registered), last_good, total, last_time, reason, kept)

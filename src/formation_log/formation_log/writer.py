@@ -11,6 +11,7 @@ process loses at most the open chunk (see :mod:`formation_log.recover`).
 
 from __future__ import annotations
 
+import fcntl
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, BinaryIO, cast
@@ -51,10 +52,13 @@ def qos_yaml(profiles: Sequence[QoSProfile]) -> str:
 
 
 class _FlushingFile:
-    """Binary file whose every write reaches the OS at once (chunks survive a SIGKILL)."""
+    """Binary file whose every write reaches the OS at once (chunks survive a SIGKILL),
+    held under an exclusive ``flock`` while open, so a reader can tell a log being written
+    from one whose writer was killed (``reader.being_written``)."""
 
     def __init__(self, path: Path) -> None:
         self._file = open(path, 'wb', buffering=0)
+        fcntl.flock(self._file, fcntl.LOCK_EX | fcntl.LOCK_NB)
 
     def write(self, data: bytes) -> int:
         view = memoryview(data)
@@ -77,8 +81,13 @@ class RunLogWriter:
     """Writes one rosbag2-layout MCAP file; use as a context manager or call :meth:`close`."""
 
     def __init__(self, path: str | Path, compression: str = 'zstd', chunk_size: int = 262144,
-                 ros_distro: str = 'jazzy') -> None:
+                 ros_distro: str = 'jazzy', file_name: str | None = None, sidecar: bool = True) -> None:
+        """``file_name``: the name the log will have in its bag (default ``path``'s, for a
+        file renamed once written); ``sidecar``: write rosbag2's metadata.yaml beside it at
+        close (else :meth:`write_bag_metadata` does, once the file is in place)."""
         self.path = Path(path)
+        self.file_name = file_name or self.path.name
+        self._sidecar = sidecar
         self._file = _FlushingFile(self.path)
         self._writer = Writer(cast(BinaryIO, self._file), chunk_size=chunk_size,
                               compression=_COMPRESSION[compression])
@@ -175,8 +184,8 @@ class RunLogWriter:
             'topics_with_message_count': list(self._topics.values()),
             'compression_format': '',
             'compression_mode': '',
-            'relative_file_paths': [self.path.name],
-            'files': [{'path': self.path.name,
+            'relative_file_paths': [self.file_name],
+            'files': [{'path': self.file_name,
                        'starting_time': {'nanoseconds_since_epoch': start},
                        'duration': {'nanoseconds': duration},
                        'message_count': self.message_count}],
@@ -194,8 +203,14 @@ class RunLogWriter:
         self._writer.add_metadata(name='rosbag2', data={'serialized_metadata': meta})
         self._writer.finish()
         self._file.close()
+        self._meta = meta
+        if self._sidecar:
+            self.write_bag_metadata()
+
+    def write_bag_metadata(self) -> None:
+        """rosbag2's metadata.yaml beside the log (after :meth:`close`)."""
         (self.path.parent / 'metadata.yaml').write_text(
-            yaml.safe_dump({'rosbag2_bagfile_information': yaml.safe_load(meta)}, sort_keys=False),
+            yaml.safe_dump({'rosbag2_bagfile_information': yaml.safe_load(self._meta)}, sort_keys=False),
             encoding='utf-8')
 
     def __enter__(self) -> RunLogWriter:

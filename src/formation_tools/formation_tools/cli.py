@@ -11,13 +11,13 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-import time
 from pathlib import Path
 
 from formation_core.scenario import Scenario, ScenarioError, load_scenario
 from formation_log.reader import RUN_LOG, LogError, log_path
 from formation_ros import exit_codes as X
 from formation_ros.params import LIVE_PORT
+from formation_tools.run_dirs import RunDirError, claim, default_run_dir
 
 
 def _load(path: str) -> Scenario:
@@ -64,7 +64,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     """``formation simulate SCENARIO``: the in-process engine run, logged like a flight."""
     from formation_tools.simulate import simulate
     scenario = _load(args.scenario)
-    out = Path(args.out)
+    out = claim(Path(args.out), args.overwrite)
     path = simulate(scenario, out)
     print(f'formation simulate: {scenario.name}: wrote {path}')
     return report(path) if not args.no_analysis else X.OK
@@ -83,7 +83,7 @@ def cmd_fly(args: argparse.Namespace) -> int:
     if args.domain is not None and not 0 <= args.domain <= 232:
         print(f'formation fly: --domain must be 0..232 (got {args.domain})', file=sys.stderr)
         return X.BAD_PARAMETERS
-    out = Path(args.out) if args.out else Path('runs') / time.strftime('%Y%m%d-%H%M%S')
+    out = claim(Path(args.out), args.overwrite) if args.out else claim(default_run_dir(), False)
     options = FlyOptions(out_dir=out, rate=args.rate or 0.0, realtime=args.realtime,
                          domain=args.domain, ready_timeout=args.ready_timeout,
                          on_node_exit=args.on_node_exit, respawn=args.respawn,
@@ -110,7 +110,12 @@ def cmd_fly(args: argparse.Namespace) -> int:
 
 def cmd_analyze(args: argparse.Namespace) -> int:
     """``formation analyze RUN``: metrics and figures of a logged run; its exit code."""
-    return report(log_path(args.run), Path(args.out) if args.out else None)
+    log = log_path(args.run)
+    out = Path(args.out) if args.out else None
+    if out is not None and (out / RUN_LOG).exists() and (out / RUN_LOG).resolve() != log.resolve():
+        raise RunDirError(f'--out {out}: holds another run ({out / RUN_LOG}); its metrics and figures '
+                          'would mix with this one\'s: choose another directory')
+    return report(log, out)
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
@@ -225,11 +230,17 @@ def cmd_recover(args: argparse.Namespace) -> int:
         return X.BAD_PARAMETERS
     print(f'formation recover: {result.messages} messages on {result.topics} topics '
           f'written to {result.output}')
+    if result.original != result.source:
+        print(f'  the unfinished original is kept as {result.original}')
     print(f'  read {result.bytes_read} of {result.bytes_total} bytes; '
           f'lost the last {result.bytes_lost} bytes ({result.stopped_because})')
     if result.last_log_time_ns is not None:
         print(f'  last message recovered at log time {result.last_log_time_ns * 1e-9:.3f} s')
     return X.OK
+
+
+OVERWRITE_HELP = ('--out may name a directory that holds a run: that run is removed whole first '
+                  '(without it such a directory is refused)')
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -245,6 +256,7 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument('scenario', help='scenario YAML file')
     sim.add_argument('--out', required=True, help='output directory (run.mcap is written there)')
     sim.add_argument('--no-analysis', action='store_true', help='skip metrics and figures')
+    sim.add_argument('--overwrite', action='store_true', help=OVERWRITE_HELP)
     sim.set_defaults(func=cmd_simulate)
 
     fl = sub.add_parser('fly', help='fly a scenario as separate ROS 2 node processes')
@@ -258,6 +270,7 @@ def build_parser() -> argparse.ArgumentParser:
     fl.add_argument('--ready-timeout', type=float, default=60.0,
                     help='longest wait for every node to appear [s] (default 60)')
     fl.add_argument('--no-analysis', action='store_true', help='skip metrics and figures')
+    fl.add_argument('--overwrite', action='store_true', help=OVERWRITE_HELP)
     fl.add_argument('--on-node-exit', choices=('continue', 'abort'), default='continue',
                     help='an agent or the leader exiting mid-flight: continue (its vehicle flies '
                          'the failsafe, docs/faults.md) or abort the run (default: continue)')
@@ -275,7 +288,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     rec = sub.add_parser('recover', help='finalize what an unfinished (killed) MCAP file holds')
     rec.add_argument('run', help='the unfinished MCAP file, or its run directory')
-    rec.add_argument('--out', help='recovered file (default: <name>.recovered.mcap)')
+    rec.add_argument('--out', help='recovered file (default: the unfinished file\'s own name, where '
+                     'analyze and ros2 bag info look; the original is kept as <name>.unfinished)')
     rec.set_defaults(func=cmd_recover)
 
     an = sub.add_parser('analyze', help='metrics.json, figures and a table of a run.mcap')
@@ -328,7 +342,7 @@ def main(argv: list[str] | None = None) -> int:
     except ScenarioError as exc:
         print(exc, file=sys.stderr)
         return X.BAD_PARAMETERS
-    except LogError as exc:
+    except (LogError, RunDirError) as exc:
         print(f'formation {args.command}: {exc}', file=sys.stderr)
         return X.BAD_PARAMETERS
     except OSError as exc:
