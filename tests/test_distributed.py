@@ -23,6 +23,7 @@ from ros_helpers import (
 from formation_core.formation import formation_errors
 from formation_core.scenario import load_scenario
 from formation_log.reader import RUN_LOG, deserialize_all, read_states
+from formation_ros import exit_codes as X
 
 
 def fly(scenario, out, *extra, timeout=240):
@@ -231,6 +232,19 @@ def test_fly_writes_params_metadata_and_scenario(paper_flight):
     assert meta['scenario_name'] == 'paper_cyclic' and meta['mode'] == 'fly lockstep'
     # sim, leader, three agents, the live view and the recorder
     assert (root / 'fly' / 'params.yaml').read_text().count('ros__parameters') == 7
+
+
+@pytest.mark.flight
+def test_a_free_running_run_the_machine_cannot_keep_up_with_is_overloaded_not_completed(tmp_path):
+    """Free-running at 50x real time (a 0.2 ms tick for three processes exchanging samples
+    over DDS) is beyond two cores: the physics no longer waits for the commands, so the run
+    is no evidence of the law, and its verdict and exit code say so."""
+    out = fly(short_scenario(tmp_path, 4.0), tmp_path / 'rt', '--realtime', '--rate', '50')
+    assert out.returncode == X.OVERLOADED, out.stdout + out.stderr
+    metrics = json.loads((tmp_path / 'rt' / 'metrics.json').read_text())
+    assert metrics['verdict'] == 'overloaded'
+    assert 'formation: overloaded: ' in out.stderr
+    assert metrics['real_time_factor'] < 0.75 * 50 or metrics['deadline_misses'] > 0.5 * 3 * 400
 
 
 @pytest.mark.flight

@@ -32,6 +32,7 @@ from formation_core.formation import formation_errors
 from formation_core.rotation import euler_to_quat
 from formation_core.scenario import ScenarioError, load_scenario, parse_scenario
 from formation_log.reader import deserialize_all
+from formation_ros import exit_codes as X
 from formation_tools.analysis import compute_metrics, engine_faults, load_run
 
 
@@ -145,6 +146,9 @@ def test_a_sigkilled_agent_is_declared_lost_and_the_lockstep_run_goes_on(tmp_pat
     metrics = compute_metrics(run, settle_from=25.0)
     assert metrics['lost_agents'] == {'uav3': pytest.approx(loss_tick * 0.01)}
     assert metrics['formation_error_max_steady_m'] < 0.01  # uav1 and uav2 keep their shape
+    # flown to the end, but not with every agent: the verdict says so, not 'completed'
+    assert metrics['verdict'] == 'degraded' and '1 of 3 agents lost' in metrics['verdict_reason']
+    assert json.loads((run_dir / 'metrics.json').read_text())['verdict'] == 'degraded'
     uav3 = run.scenario.index('uav3')
     assert abs(run.positions[-1, uav3, 2]) < 0.05  # landed
 
@@ -541,9 +545,11 @@ def test_a_respawned_agent_rejoins_and_its_neighbour_restores_the_edge_smoothly(
     data['safety'] = {'command_timeout': 0.3}
     scenario_path = tmp_path / 'respawn.yaml'
     scenario_path.write_text(yaml.safe_dump(data))
-    _, out, err, run_dir = _fly_and_kill(tmp_path, scenario_path, '--rate', '2.0', '--respawn',
-                                         at=8.0)
+    code, out, err, run_dir = _fly_and_kill(tmp_path, scenario_path, '--rate', '2.0', '--respawn',
+                                            at=8.0)
     assert 'respawned /uav3/agent' in err, out + err
+    # a node died (exit 1, as without --respawn); the analysis still says what happened
+    assert code == X.FAILED and 'formation: degraded: 1 of 3 agents lost' in err, out + err
     assert processes_mentioning(str(run_dir)) == []
     log = run_dir / 'run.mcap'
     events = [m for _, m in deserialize_all(log, ['/formation/events'])['/formation/events']]

@@ -98,8 +98,10 @@ def test_a_run_where_every_vehicle_crashes_reports_no_formation_and_exits_6(tmp_
     assert all(metrics[f'settling_time_{c}cm_s'] is None for c in (1, 5))
 
 
-def _hover_log(path, sc, failsafe_from: dict[str, int], ticks: int = 300):
-    """Two vehicles hovering at their offsets; each named one in failsafe from its tick on."""
+def _hover_log(path, sc, failsafe_from: dict[str, int], ticks: int | None = None):
+    """Two vehicles hovering at their offsets; each named one in failsafe from its tick on;
+    ``ticks`` samples (default: the scenario's whole duration)."""
+    ticks = sc.timing.ticks + 1 if ticks is None else ticks
     with RunLogWriter(path) as log:
         log.add_metadata('formation', run_metadata(sc, 'synthetic'))
         log.add_topic('/formation/states', 'formation_interfaces/msg/VehicleStates', [qos.STREAM])

@@ -23,6 +23,15 @@ holds a vehicle crash (its metrics say ``verdict: crashed``)"""
 NO_FORMATION = 7
 """as VEHICLE_CRASHED, when no vehicle crashed but fewer than two flew the formation at the end
 (the others lost to failsafe; metrics: ``verdict: no_formation``)"""
+RUN_INTERRUPTED = 8
+"""as VEHICLE_CRASHED, for a log that ends before its scenario's last tick (the run was
+stopped or killed; metrics: ``verdict: interrupted``); RUN_ABORTED for ``verdict: aborted``"""
+AGENTS_LOST = 9
+"""as VEHICLE_CRASHED, for a run that flew to the end but lost agents to failsafe on the
+way (metrics: ``verdict: degraded``)"""
+OVERLOADED = 10
+"""as VEHICLE_CRASHED, for a free-running run the machine did not keep up with (metrics:
+``verdict: overloaded``)"""
 INTERRUPTED = 130
 """the ``formation`` command was stopped by a signal (128 + SIGINT, as a shell reports it)"""
 

@@ -35,6 +35,8 @@ from formation_log.reader import (
 )
 from formation_ros.layouts import WRENCH_THRUST, WRENCH_TORQUE
 from formation_ros.topics import GAINS
+from formation_tools.run_metadata import free_running
+from formation_tools.verdicts import Outcome, decide, rate_note
 
 SETTLE_THRESHOLDS = (0.05, 0.01)
 """[m] formation-error levels whose settling times are reported"""
@@ -270,10 +272,13 @@ def settling_time(times: np.ndarray, error: np.ndarray, level: float) -> float |
     return float(times[above[-1] + 1])
 
 
-def health_metrics(path: Path, messages: dict[str, list] | None = None) -> dict[str, float | int | None]:
+def health_metrics(path: Path | None, messages: dict[str, list] | None = None,
+                   free: bool = True) -> dict[str, float | int | None]:
     """Deadline misses, real-time factor and neighbour-data age from /formation/health
-    (read from ``path`` unless ``messages`` holds the decoded topic already)."""
+    (read from ``path`` unless ``messages`` holds the decoded topic already). Deadline
+    misses only where they can occur (``free``: a free-running run; None otherwise)."""
     if messages is None:
+        assert path is not None
         messages = deserialize_all(path, ['/formation/health'])
     health = messages.get('/formation/health', [])
     out: dict[str, float | int | None] = {'deadline_misses': None, 'real_time_factor': None,
@@ -285,7 +290,7 @@ def health_metrics(path: Path, messages: dict[str, list] | None = None) -> dict[
         for status in msg.status:
             values = {kv.key: kv.value for kv in status.values}
             if status.name == 'sim':
-                out['deadline_misses'] = int(values.get('deadline_misses', 0))
+                out['deadline_misses'] = int(values.get('deadline_misses', 0)) if free else None
                 out['real_time_factor'] = float(values.get('real_time_factor', 0.0))
                 if 'tick_wall_p50_ms' in values:
                     out['tick_wall_p50_ms'] = float(values['tick_wall_p50_ms'])
@@ -322,26 +327,52 @@ def _defined(values: np.ndarray, reduce) -> float | None:
     return float(reduce(kept)) if len(kept) else None
 
 
+def _nanmax_rows(values: np.ndarray) -> np.ndarray:
+    """(T,) the largest defined value of each row of ``values (T, N)``, NaN for a row with none."""
+    defined = ~np.isnan(values)
+    out = np.full(len(values), np.nan)
+    rows = defined.any(axis=1)
+    out[rows] = np.where(defined[rows], values[rows], -np.inf).max(axis=1)
+    return out
+
+
 def _number(value: float) -> float | None:
     """A metric value for metrics.json: None where it is undefined (NaN)."""
     return None if not np.isfinite(value) else float(value)
 
 
 def flying_centroid(run: RunData) -> np.ndarray:
-    """Horizontal centroid (T, 2) [m] of the vehicles flying the formation."""
-    weights = run.flying / np.maximum(run.flying.sum(axis=1, keepdims=True), 1)
-    return np.einsum('tn,tnk->tk', weights, run.positions[..., :2])
+    """Horizontal centroid (T, 2) [m] of the vehicles flying the formation (NaN where none
+    flies: an empty formation has no centroid)."""
+    count = run.flying.sum(axis=1, keepdims=True)
+    weights = run.flying / np.maximum(count, 1)
+    centroid = np.einsum('tn,tnk->tk', weights, run.positions[..., :2])
+    centroid[count[:, 0] == 0] = np.nan
+    return centroid
 
 
-def verdict(run: RunData) -> str:
-    """``crashed`` if a vehicle crashed; else ``no_formation`` if fewer than two vehicles
-    (of two or more) fly the formation at the end (every other one lost to failsafe: a run
-    whose agents were all lost at tick 1 is not a completed flight); else ``completed``."""
-    if run.crashes:
-        return 'crashed'
-    if run.scenario.n_agents >= 2 and int(run.flying[-1].sum()) < 2:
-        return 'no_formation'
-    return 'completed'
+def crash_ticks(run: RunData) -> np.ndarray:
+    """(T, N) bool: the sample at which each vehicle crashed (its last state in flight,
+    the one that left the envelope)."""
+    crashed = run.status == Status.CRASHED
+    first = crashed.copy()
+    first[1:] &= ~crashed[:-1]
+    return first
+
+
+def outcome(run: RunData, health: dict) -> Outcome:
+    """What the log says about how the run went, for :func:`verdicts.decide`."""
+    meta = run.summary.metadata.get('formation', {})
+    dt = run.scenario.timing.control_dt
+    aborted = [msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+               for _, msg in run.messages.get('/formation/events', []) if msg.kind == 'run_aborted']
+    return Outcome(last_tick=int(round(run.times[-1] / dt)), planned_ticks=run.scenario.timing.ticks,
+                   aborted_at=min(aborted) if aborted else None, crashes=run.crashes, losses=run.losses,
+                   agents=run.scenario.n_agents, flying_at_end=int(run.flying[-1].sum()),
+                   free_running=free_running(meta.get('mode', '')),
+                   deadline_misses=health.get('deadline_misses'),
+                   vehicle_ticks=int(run.flying[1:].sum()), rate_asked=float(meta.get('rate', 0.0)),
+                   rate_held=health.get('real_time_factor'))
 
 
 def saturated_ticks(run: RunData) -> dict[str, int]:
@@ -374,12 +405,18 @@ def compute_metrics(run: RunData, settle_from: float | None = None) -> dict:
     late = t >= start
     cut = saturated_ticks(run) if sc.vehicle.model == ROTORS else None
     euler = quat_to_euler(run.quaternions)
-    tilt = np.degrees(np.where(run.flying, np.abs(euler[..., :2]).max(axis=2), 0.0).max(axis=1))
-    altitude_err = np.where(run.flying, np.abs(run.positions[..., 2] - sc.altitude), 0.0).max(axis=1)
+    # the tilt that crashed a vehicle counts: its crash sample is the state that left the envelope
+    tilted = run.flying | crash_ticks(run)
+    tilt = np.where(tilted, np.abs(euler[..., :2]).max(axis=2), np.nan)
+    altitude_err = _nanmax_rows(np.where(run.flying, np.abs(run.positions[..., 2] - sc.altitude), np.nan))
+    health = health_metrics(None, run.messages, free_running(
+        run.summary.metadata.get('formation', {}).get('mode', '')))
+    how = outcome(run, health)
+    judged, why = decide(how, sc.timing.control_dt)
     m = {
         'scenario': sc.name, 'agents': sc.n_agents, 'duration_s': float(t[-1] - t[0]),
         'samples': int(len(t)),
-        'verdict': verdict(run),
+        'verdict': judged.value, 'verdict_reason': why, 'rate_note': rate_note(how),
         'formation_error_initial_m': _number(err_max[0]),
         'formation_error_final_m': _number(err_max[-1]),
         'formation_error_rms_final_m': _number(err_rms[-1]),
@@ -387,9 +424,9 @@ def compute_metrics(run: RunData, settle_from: float | None = None) -> dict:
         'steady_state_from_s': float(start),
         'formation_error_max_steady_m': _defined(err_max[late], np.max),
         'formation_error_rms_steady_m': _defined(err_rms[late], lambda v: np.sqrt((v ** 2).mean())),
-        'max_tilt_deg': float(tilt.max()),
-        'altitude_error_final_m': float(altitude_err[-1]),
-        'altitude_error_max_steady_m': float(altitude_err[late].max()) if late.any() else None,
+        'max_tilt_deg': _defined(np.degrees(tilt).ravel(), np.max),
+        'altitude_error_final_m': _number(altitude_err[-1]),
+        'altitude_error_max_steady_m': _defined(altitude_err[late], np.max),
         'lost_agents': {a: float(at) for a, at in sorted(run.losses.items())},
         'crashed_agents': {a: float(at) for a, at in sorted(run.crashes.items())},
         'saturated_ticks': cut,
@@ -398,13 +435,13 @@ def compute_metrics(run: RunData, settle_from: float | None = None) -> dict:
     centroid = flying_centroid(run)
     if run.reference is not None:
         c_err = np.linalg.norm(centroid - run.reference[:, :2], axis=1)
-        m.update({'centroid_error_final_m': float(c_err[-1]),
-                  'centroid_error_max_steady_m': float(c_err[late].max()) if late.any() else None,
-                  'centroid_error_rms_steady_m': float(np.sqrt((c_err[late] ** 2).mean()))
-                  if late.any() else None})
+        m.update({'centroid_error_final_m': _number(c_err[-1]),
+                  'centroid_error_max_steady_m': _defined(c_err[late], np.max),
+                  'centroid_error_rms_steady_m': _defined(c_err[late], lambda v: np.sqrt((v ** 2).mean()))})
     else:
         m.update({'centroid_error_final_m': None, 'centroid_error_max_steady_m': None,
                   'centroid_error_rms_steady_m': None})
+    m.update(health)
     spread = np.ptp(run.consensus_w, axis=1).max(axis=1)
     m.update({'consensus_disagreement_initial': float(spread[0]),
               'consensus_disagreement_final': float(spread[-1])})
@@ -469,7 +506,6 @@ def analyze(path: str | Path, out_dir: str | Path | None = None, figures: bool =
     run = load_run(path)
     step(1)
     metrics = compute_metrics(run)
-    metrics.update(health_metrics(path, run.messages))
     step(2)
     metrics.update(completeness(path, run))
     step(3)

@@ -1,9 +1,10 @@
 """``formation``: check, simulate and fly scenarios, and study their logs.
 
 Exit codes: 0 success, 1 a run or tool failed, 2 bad input (invalid scenario, bad
-arguments, unreadable log), 6 the analysed run holds a vehicle crash, 7 it ended without
-a formation (fewer than two vehicles flying it: the rest lost) (6 and 7: ``analyze``, and
-``fly`` / ``simulate`` unless ``--no-analysis``). No traceback reaches the user for bad input.
+arguments, unreadable log, a run directory that holds a run); ``analyze``, and ``fly`` /
+``simulate`` unless ``--no-analysis``, exit with their run's verdict
+(``formation_tools.verdicts``): 3 aborted, 6 crashed, 7 no formation, 8 interrupted,
+9 degraded (agents lost), 10 overloaded. No traceback reaches the user for bad input.
 """
 
 from __future__ import annotations
@@ -41,6 +42,7 @@ def report(mcap: Path, out: Path | None = None) -> int:
     """Analyse a run's log: metrics.json, figures and the terminal table."""
     from formation_tools.analysis import ANALYSIS_STEPS, analyze, metrics_table
     from formation_tools.progress import Progress
+    from formation_tools.verdicts import EXIT_CODES, Verdict
     with Progress('analyze', ANALYSIS_STEPS, unit='step') as bar:
         metrics, figures = analyze(mcap, out, progress=bar.update)
     where = (out or mcap.parent).resolve()
@@ -48,16 +50,12 @@ def report(mcap: Path, out: Path | None = None) -> int:
     print(metrics_table(metrics))
     if figures:
         print(f'figures: {", ".join(p.name for p in figures)} in {where}')
-    if metrics['crashed_agents']:
-        print('formation: vehicles crashed: ' + ', '.join(
-            f'{a} at {t:.2f} s' for a, t in metrics['crashed_agents'].items()), file=sys.stderr)
-        return X.VEHICLE_CRASHED
-    if metrics['verdict'] == 'no_formation':
-        lost = metrics['lost_agents']
-        print('formation: no formation at the end: lost ' + (', '.join(
-            f'{a} at {t:.2f} s' for a, t in lost.items()) or 'nothing'), file=sys.stderr)
-        return X.NO_FORMATION
-    return X.OK
+    if metrics.get('rate_note'):
+        print(f'formation: {metrics["rate_note"]}', file=sys.stderr)
+    verdict = Verdict(metrics['verdict'])
+    if verdict is not Verdict.COMPLETED:
+        print(f'formation: {verdict.value}: {metrics["verdict_reason"]}', file=sys.stderr)
+    return EXIT_CODES[verdict]
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
@@ -143,9 +141,9 @@ def cmd_params(args: argparse.Namespace) -> int:
     import json
 
     from formation_ros.params import params_file_text, scenario_params
-    from formation_tools.run_metadata import run_metadata
+    from formation_tools.run_metadata import FLY_FREE_RUNNING, FLY_LOCKSTEP, run_metadata
     scenario = _load(args.scenario)
-    mode = 'fly free-running' if args.realtime else 'fly lockstep'
+    mode = FLY_FREE_RUNNING if args.realtime else FLY_LOCKSTEP
     if not args.out:
         sys.stdout.write(params_file_text(scenario_params(scenario, lockstep=not args.realtime,
                                                           rate=args.rate, autostart=True)))
@@ -153,7 +151,8 @@ def cmd_params(args: argparse.Namespace) -> int:
     out = Path(args.out).resolve()
     log = Path(args.log).resolve() if args.log else out.with_name(RUN_LOG)
     meta = out.with_name(out.stem + '.metadata.json')
-    meta.write_text(json.dumps(run_metadata(scenario, f'{mode} (started by hand)'), indent=1))
+    meta.write_text(json.dumps(run_metadata(scenario, f'{mode} (started by hand)',
+                                            args.rate or (1.0 if args.realtime else 0.0)), indent=1))
     out.write_text(params_file_text(scenario_params(scenario, lockstep=not args.realtime, rate=args.rate,
                                                     autostart=True, log=str(log), metadata=str(meta))))
     print(f'wrote {out} (and {meta.name}, the run metadata the recorder stores in {log.name}); '

@@ -41,7 +41,7 @@ from formation_tools import fastdds, processes
 from formation_tools.foxglove import write_layout
 from formation_tools.graph import DOMAIN_FILE
 from formation_tools.ros2.api import call_resending
-from formation_tools.run_metadata import run_metadata
+from formation_tools.run_metadata import FLY_FREE_RUNNING, FLY_LOCKSTEP, run_metadata
 
 DOMAIN_LOCKS = Path('/tmp/formation-domains')
 DOMAIN_RANGE = range(1, 102)
@@ -337,8 +337,8 @@ def fly(scenario: Scenario, options: FlyOptions) -> int:
     rate = options.rate if options.rate > 0 else (1.0 if options.realtime else 0.0)
     params_path = run_dir / 'params.yaml'
     meta_path = run_dir / 'metadata.json'
-    meta_path.write_text(json.dumps(run_metadata(scenario, 'fly lockstep' if lockstep
-                                                 else 'fly free-running'), indent=1))
+    meta_path.write_text(json.dumps(run_metadata(scenario, FLY_LOCKSTEP if lockstep
+                                                 else FLY_FREE_RUNNING, rate), indent=1))
     params_path.write_text(P.params_file_text(P.scenario_params(
         scenario, lockstep=lockstep, rate=rate, autostart=False, log=str(run_dir / RUN_LOG),
         metadata=str(meta_path), live=options.live_port is not None)))

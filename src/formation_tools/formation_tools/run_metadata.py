@@ -8,15 +8,27 @@ import platform
 from formation_core.scenario import Scenario
 from formation_tools import __version__
 
+SIMULATE = 'simulate'
+FLY_LOCKSTEP = 'fly lockstep'
+FLY_FREE_RUNNING = 'fly free-running'
+"""the ``mode`` a log records (a hand-started run adds ' (started by hand)')"""
 
-def run_metadata(scenario: Scenario, mode: str) -> dict[str, str]:
-    """The ``formation`` MCAP metadata record: scenario text, graph, gains, seed, versions."""
+
+def free_running(mode: str) -> bool:
+    """Whether a log's ``mode`` is a free-running flight (nodes on their own clocks)."""
+    return mode.startswith(FLY_FREE_RUNNING)
+
+
+def run_metadata(scenario: Scenario, mode: str, rate: float = 0.0) -> dict[str, str]:
+    """The ``formation`` MCAP metadata record: scenario text, graph, gains, seed, versions,
+    and how it was run (``mode``; ``rate``: the real-time factor asked, 0 as fast as possible)."""
     props = scenario.graph.properties()
     gains = scenario.gains
     return {
         'scenario_name': scenario.name,
         'scenario_yaml': scenario.source_text,
         'mode': mode,
+        'rate': repr(float(rate)),
         'seed': str(scenario.seed),
         'agents': json.dumps(list(scenario.agents)),
         'leader': scenario.leader or '',

@@ -24,7 +24,7 @@ from formation_ros import conversions as C
 from formation_ros import qos, topics
 from formation_ros.params import LOCKSTEP_CLOCK_PERIOD, MARKER_PERIOD_TICKS
 from formation_tools.foxglove import write_layout
-from formation_tools.run_metadata import run_metadata
+from formation_tools.run_metadata import SIMULATE, run_metadata
 
 TYPES = {
     topics.ODOM: ('nav_msgs/msg/Odometry', qos.STREAM),
@@ -53,7 +53,7 @@ def simulate(scenario: Scenario, out_dir: Path) -> Path:
     epoch = time.time_ns()
     leader_topic = None
     with RunLogWriter(path, scenario.logging.compression, scenario.logging.chunk_size) as log:
-        log.add_metadata('formation', run_metadata(scenario, 'simulate'))
+        log.add_metadata('formation', run_metadata(scenario, SIMULATE))
 
         def add(topic: str, kind: str) -> str:
             type_name, profile = TYPES[kind]
