@@ -106,8 +106,7 @@ def test_nodes_started_by_hand_from_the_docs_fly_and_analyse_like_formation_fly(
     only once the others are in the graph: the simulator waits for it (observed: no
     run_started before), the flight equals the engine and its log analyses."""
     scenario = short_scenario(tmp_path, 3.0)
-    run_dir = tmp_path / 'run'
-    run_dir.mkdir()
+    run_dir = tmp_path / 'run'  # `formation params --out run/params.yaml` makes it, as the docs say
     params = run_dir / 'params.yaml'
     made = subprocess.run(['formation', 'params', str(scenario), '--out', str(params)],
                           capture_output=True, text=True, timeout=60)

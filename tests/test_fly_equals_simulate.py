@@ -53,6 +53,11 @@ CASES = {
     # simulator node must carry alike; the circle in consensus mode, on the drag-aware chain
     'paper_cyclic_crazyflie': lambda: _shipped('paper_cyclic_crazyflie', 6.0),
     'circle_tracking_crazyflie': lambda: _shipped('circle_tracking_crazyflie', 6.0),
+    # a control rate whose period the default physics rate (1 kHz) is no multiple of: each
+    # node takes its timing from the scenario (the agents and the leader once assumed 1 kHz
+    # and refused to start with a physics_rate error)
+    'paper_cyclic_400hz_control_2khz_physics': lambda: _shipped(
+        'paper_cyclic', 2.0, timing={'duration': 2.0, 'control_rate': 400.0, 'physics_rate': 2000.0}),
 }
 
 

@@ -378,3 +378,16 @@ def test_the_leaders_centroid_term_is_tunable_in_a_free_running_flight(live):
              'the gains_changed event')
     bad = ros2('param', 'set', '/leader', 'gains.centroid_saturation', '-1.0', env=live)
     assert bad.returncode == 1 and bad.stderr.startswith('Setting parameter failed')
+
+
+@pytest.mark.flight
+def test_topic_echo_timeout_counts_from_the_start_not_after_the_topic_search():
+    """--timeout 1 on a topic nobody publishes: the search for the topic spends the second
+    too. Before, the search alone took its 10 s limit (api.GRAPH_LIMIT) and only then did
+    the timeout begin, so the bound below cannot be met by that behaviour."""
+    from formation_tools.ros2.api import GRAPH_LIMIT
+    began = time.monotonic()
+    out = ros2('topic', 'echo', '/nobody/publishes/this', '--timeout', '1', env=ros_env(fresh_domain()))
+    took = time.monotonic() - began
+    assert out.returncode == 1 and 'No message received on /nobody/publishes/this within 1 s' in out.stderr
+    assert took < GRAPH_LIMIT, took

@@ -33,7 +33,7 @@ from formation_core.events import agent_node, edge_event
 from formation_core.fleet import Status
 from formation_core.formation import FormationError, ShapeChange
 from formation_core.lockstep import AgentInputs
-from formation_core.timing import Timing
+from formation_core.timing import control_grid
 from formation_core.tuning import AGENT_GAINS, GainSchedule
 from formation_interfaces.msg import CentroidInput, ConsensusState, FormationChange, GainsChange
 from formation_ros import conversions as C
@@ -54,7 +54,7 @@ class AgentNode(Node):
         if not self.name:
             raise ValueError('parameter agent: empty, and the node has no namespace to take it from')
         self.controller = FormationController(P.agent_from(p, self.name))
-        self.timing = Timing(1.0, p['control_rate'])
+        self.timing = control_grid(p['control_rate'])
         self.period = self.timing.control_period_ns
         self.lockstep: bool = p['lockstep']
         self.is_leader = self.controller.config.leader is not None

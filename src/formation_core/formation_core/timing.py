@@ -106,3 +106,10 @@ class Timing:
     def tick_of(self, stamp_ns: int) -> int:
         """The tick of a stamp [ns]."""
         return tick_of(stamp_ns, self.control_period_ns)
+
+
+def control_grid(control_rate: float) -> Timing:
+    """The control ticks alone, for the nodes that never integrate the physics (agents,
+    leader): validated as a scenario's control rate is, whatever its physics rate (which
+    only the simulator knows and checks)."""
+    return Timing(1.0, control_rate, control_rate)

@@ -45,7 +45,7 @@ from formation_core.requests import (
     reference_request,
 )
 from formation_core.safety import silent
-from formation_core.timing import Timing
+from formation_core.timing import control_grid
 from formation_core.tuning import GainSchedule
 from formation_interfaces.msg import CentroidInput, ConsensusState, FormationChange, GainsChange
 from formation_interfaces.srv import SetFormation, SetGains, SetReference
@@ -66,7 +66,7 @@ class LeaderNode(Node):
         self.agents, self.leader_agent, self.observer, self.shape = P.leader_from(p)
         self.centroid_encoder = C.CentroidEncoder(self.observer.mode)
         self.reference_encoder = C.ReferenceEncoder()
-        self.timing = Timing(1.0, p['control_rate'])
+        self.timing = control_grid(p['control_rate'])
         self.lockstep: bool = p['lockstep']
         self.wait = p['silence_timeout']
         self.next_tick, self.newest_heard = 0, -1

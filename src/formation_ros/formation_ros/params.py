@@ -45,9 +45,10 @@ from formation_core.leader import CentroidObserver, members
 from formation_core.links import LinkConfig
 from formation_core.safety import SafetyConfig
 from formation_core.scenario import LoggingConfig, Scenario, ScenarioError, parse_gain_change, parse_reference
-from formation_core.timing import Timing
+from formation_core.timing import Timing, control_grid
 from formation_core.tracking import Tracking
 from formation_core.tuning import LOCKSTEP_TUNING, GainChange
+from formation_ros import topics
 
 BIG = 1e9
 MARKER_PERIOD_TICKS = 10
@@ -186,6 +187,8 @@ SIM = VEHICLE + (CONTROL_RATE, LOCKSTEP, SEED) + (
     _names('display_edges', 'graph edges to draw, as sender>receiver (display only)'),
     _names('state_listeners', 'full names of the nodes /formation/states must be matched to '
                               'before the run starts (all of them: a live view reads it volatile)'),
+    _names('recorded_topics', 'topics the recorder (/recorder) must subscribe before autostart '
+                              'starts the run (a hand start with a recorder: it records tick 0)'),
 )
 
 AGENT = VEHICLE + (CONTROL_RATE, LOCKSTEP, SEED, SILENCE) + (
@@ -374,7 +377,7 @@ def agent_from(values: dict[str, Any], name: str) -> ControllerConfig:
         receivers=(name,), edges=edges, offsets=OffsetSchedule(np.array([values["offset"]], dtype=float)),
         leader=0 if values['is_leader'] else None, altitude=values['altitude'],
         gains=gains_from(values), vehicle=vehicle_from(values), tracking=tracking,
-        control_dt=Timing(1.0, values['control_rate']).control_dt,
+        control_dt=control_grid(values['control_rate']).control_dt,
         phase_starts=(0.0,) + tuple(times), silence_timeout=values['silence_timeout'],
         seed=values['seed'])
 
@@ -397,7 +400,7 @@ def leader_from(values: dict[str, Any]) -> tuple[tuple[str, ...], str, CentroidO
         raise ValueError(str(exc)) from None
     observer = CentroidObserver(members(agents, leader, mode), mode, values['gains.lambda'],
                                 values['gains.centroid_k'], values['gains.centroid_saturation'], reference,
-                                Timing(1.0, values['control_rate']).control_dt, values['silence_timeout'])
+                                control_grid(values['control_rate']).control_dt, values['silence_timeout'])
     return agents, leader, observer, OffsetSchedule(np.reshape(values['offsets'], (len(agents), 2)))
 
 
@@ -448,6 +451,7 @@ def scenario_params(scenario: Scenario, lockstep: bool = True, rate: float = 0.0
                  'display_edges': [f'{e.sender}>{e.receiver}' for e in scenario.graph.edges]
                  or [''],
                  'state_listeners': ['/recorder', '/live'] if live else [''],
+                 'recorded_topics': topics.recorded_topics(scenario) if log is not None else [''],
                  **_plant_values(scenario)},
     }
     g = scenario.gains
@@ -474,7 +478,7 @@ def scenario_params(scenario: Scenario, lockstep: bool = True, rate: float = 0.0
             'links.jitter': [e.link.jitter for e in cfg.edges] if scenario.links else [0.0],
             'links.drop': [e.link.drop for e in cfg.edges] if scenario.links else [0.0],
             'links.range': [e.link.range or 0.0 for e in cfg.edges] if scenario.links else [0.0]}
-    if scenario.leader is not None and scenario.reference is not None:
+    if scenario.reference is not None and scenario.has_leader_node:
         out['/leader'] = {**timing, **tracking, 'silence_timeout': scenario.safety.member_timeout,
                           'agents': list(scenario.agents),
                           'leader_agent': scenario.leader,
@@ -500,9 +504,8 @@ def consensus_listeners(scenario: Scenario) -> dict[str, list[str]]:
     for receiver in scenario.agents:
         for sender in scenario.phases.in_neighbours(receiver):
             out[sender].append(agent_node(receiver))
-    if scenario.leader is not None and scenario.reference is not None:
-        for agent in members(scenario.agents, scenario.leader, scenario.tracking.mode):
-            out[agent].append(LEADER_NODE)
+    for agent in scenario.leader_listens_to:
+        out[agent].append(LEADER_NODE)
     return out
 
 

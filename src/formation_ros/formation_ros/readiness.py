@@ -57,6 +57,18 @@ def unheard(node: Node, publisher: Publisher, listeners: Sequence[str]) -> list[
     return out
 
 
+def unsubscribed(node: Node, names: Sequence[str], subscriber: str) -> list[str]:
+    """The topics of ``names`` that the node ``subscriber`` (full name) has no subscription
+    on yet, as the graph shows it, in words."""
+    out = []
+    for topic in names:
+        found = {topics.node_name(s.node_namespace, s.node_name)
+                 for s in node.get_subscriptions_info_by_topic(topic)}
+        if subscriber not in found:
+            out.append(f'{subscriber} on {topic}')
+    return out
+
+
 class WhenMatched:
     """Calls ``then()`` once, when every subscription of ``inputs`` is matched and every
     publisher of ``outputs`` is matched by its listeners, or :meth:`begun` is called

@@ -77,7 +77,9 @@ def sim_health(sim, agents: list[str], wall: float, tick_walls: np.ndarray | Non
         x, y, z = fleet.states[i, POSITION]
         status = Status(fleet.status[i])
         out.append(diagnostic_status(agent, agent, {
-            'position': f'{x:.6f} {y:.6f} {z:.6f}', 'tilt_deg': f'{tilt[i]:.3f}',
+            # every digit: the progress line's formation error is computed from these and
+            # reaches 1e-8 m (rounded to 1e-6 m it showed the rounding, not the error)
+            'position': f'{float(x)!r} {float(y)!r} {float(z)!r}', 'tilt_deg': f'{tilt[i]:.3f}',
             'last_command_tick': str(sim.ledger.last[i]), 'rejected_commands': str(sim.rejected[i]),
             'deadline_misses': str(sim.ledger.misses[i])},
             DiagnosticStatus.OK if status == Status.FLYING else DiagnosticStatus.ERROR,

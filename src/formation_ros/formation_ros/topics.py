@@ -1,5 +1,14 @@
 """Topic names. Per-vehicle topics are relative, under the namespace ``/<agent>``."""
 
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from formation_core.dynamics import ROTORS
+
+if TYPE_CHECKING:
+    from formation_core.scenario import Scenario
+
 CLOCK = '/clock'
 TF = '/tf'
 """tf2_msgs/TFMessage: world -> <agent>/base_link of every vehicle (display rate)"""
@@ -46,3 +55,19 @@ def node_name(namespace: str, name: str) -> str:
     """The full name of a node as the ROS graph lists it: ``/<ns>/<name>``, ``/<name>`` in
     the root namespace."""
     return namespace.rstrip('/') + '/' + name
+
+
+RECORDER = '/recorder'
+"""the recorder node's full name"""
+
+
+def recorded_topics(scenario: Scenario) -> list[str]:
+    """Topics the recorder must have subscribed before the simulator may start (so that it
+    records tick 0 of each): ``formation fly`` checks them, and a hand-started simulator
+    with a recorder in its params file (``recorded_topics``) waits for them."""
+    out = [CLOCK, HEALTH, EVENTS, STATES, MARKERS, TF]
+    for agent in scenario.agents:
+        out += [vehicle_topic(agent, t) for t in vehicle_topics(scenario.vehicle.model == ROTORS)]
+    if scenario.has_leader_node:
+        out += [REFERENCE, vehicle_topic(scenario.leader or '', CENTROID_INPUT)]
+    return out

@@ -46,7 +46,7 @@ from formation_ros import conversions as C
 from formation_ros import params as P
 from formation_ros import qos, topics
 from formation_ros.exit_codes import OK, RUN_ABORTED
-from formation_ros.readiness import ALREADY_RUNNING, NOT_READY, unheard
+from formation_ros.readiness import ALREADY_RUNNING, NOT_READY, unheard, unsubscribed
 from formation_ros.reporting import Reporter, sim_health
 from formation_ros.spin import run
 from tf2_msgs.msg import TFMessage
@@ -60,6 +60,7 @@ class SimNode(Node):
         p = P.declare(self, P.SIM)
         self.agents = P.names(p, 'agents')
         self.state_listeners = P.names(p, 'state_listeners')
+        self.recorded_topics = P.names(p, 'recorded_topics')
         n = len(self.agents)
         if n == 0:
             raise ValueError('parameter agents: no vehicles to simulate')
@@ -113,12 +114,14 @@ class SimNode(Node):
             self.pace_timer.cancel()
 
     def unheard(self) -> list[str]:
-        """The agents its odometry and status publishers are not matched to yet, and the
-        state listeners its states, in words (tick 0 must reach them: formation_ros.readiness)."""
+        """The agents its odometry and status publishers are not matched to yet, the state
+        listeners its states, and the recorder the topics it must record from tick 0, in words
+        (formation_ros.readiness)."""
         return [gap for pubs in (self.odom_pubs, self.status_pubs)
                 for pub, agent in zip(pubs, self.agents, strict=True)
                 for gap in unheard(self, pub, [agent_node(agent)])] \
-            + unheard(self, self.states_pub, self.state_listeners)
+            + unheard(self, self.states_pub, self.state_listeners) \
+            + unsubscribed(self, self.recorded_topics, topics.RECORDER)
 
     def check_autostart(self) -> None:
         """Start the run once every agent's command topic has a publisher and every agent

@@ -105,3 +105,15 @@ def check(scenario: Scenario) -> tuple[list[str], list[str]]:
     """(summary lines, warnings) of a valid scenario."""
     loop = sampled_loop(scenario)
     return summary(scenario, loop), warnings(scenario, loop)
+
+
+def refusal(scenario: Scenario) -> tuple[str | None, list[str]]:
+    """What ``fly`` and ``simulate`` say before running: (why they refuse, or None, and the
+    warnings). They refuse a sampled closed loop that diverges at the control rate (the run
+    would only show the torque limit or the envelope catching it) unless told ``--force``."""
+    loop = sampled_loop(scenario)
+    found = warnings(scenario, loop)
+    if loop.radius < 1:
+        return None, found
+    return (f'the sampled closed loop diverges at {scenario.timing.control_rate:g} Hz '
+            f'(largest |z| {loop.radius:.3f}); give --force to run it anyway'), found

@@ -58,10 +58,25 @@ def report(mcap: Path, out: Path | None = None) -> int:
     return EXIT_CODES[verdict]
 
 
+def _checked(scenario: Scenario, command: str, force: bool) -> bool:
+    """Run ``formation check``'s sampled-loop analysis before a run: print its warnings;
+    False (refused, said why) for a diverging loop without ``force``."""
+    from formation_tools.check import refusal
+    refused, found = refusal(scenario)
+    for warning in found:
+        print(f'warning: {warning}', file=sys.stderr)
+    if refused and not force:
+        print(f'formation {command}: {scenario.name}: {refused}', file=sys.stderr)
+        return False
+    return True
+
+
 def cmd_simulate(args: argparse.Namespace) -> int:
     """``formation simulate SCENARIO``: the in-process engine run, logged like a flight."""
     from formation_tools.simulate import simulate
     scenario = _load(args.scenario)
+    if not _checked(scenario, 'simulate', args.force):
+        return X.BAD_PARAMETERS
     out = claim(Path(args.out), args.overwrite)
     path = simulate(scenario, out)
     print(f'formation simulate: {scenario.name}: wrote {path}')
@@ -72,11 +87,22 @@ def cmd_fly(args: argparse.Namespace) -> int:
     """``formation fly SCENARIO``: the distributed run, one process per node; its exit code."""
     from formation_tools.fly import FlyError, FlyOptions, fly
     scenario = _load(args.scenario)
+    if not _checked(scenario, 'fly', args.force):
+        return X.BAD_PARAMETERS
     if args.rate is not None and args.rate < 0:
         print('formation fly: --rate must be >= 0', file=sys.stderr)
         return X.BAD_PARAMETERS
     if args.heartbeat is not None and not 0.001 <= args.heartbeat <= 10.0:
         print(f'formation fly: --heartbeat must be 0.001..10 s (got {args.heartbeat:g})', file=sys.stderr)
+        return X.BAD_PARAMETERS
+    if args.port is not None and not args.live:
+        print(f'formation fly: --port {args.port} does nothing without --live (the live view\'s port)',
+              file=sys.stderr)
+        return X.BAD_PARAMETERS
+    if args.realtime and args.rate is not None and args.rate == 0:
+        print('formation fly: --realtime --rate 0: a free-running run is paced by the wall clock; '
+              'give its real-time factor (> 0, default 1.0), or leave out --realtime to fly '
+              'lockstep as fast as possible', file=sys.stderr)
         return X.BAD_PARAMETERS
     if args.domain is not None and not 0 <= args.domain <= 232:
         print(f'formation fly: --domain must be 0..232 (got {args.domain})', file=sys.stderr)
@@ -149,6 +175,7 @@ def cmd_params(args: argparse.Namespace) -> int:
                                                           rate=args.rate, autostart=True)))
         return X.OK
     out = Path(args.out).resolve()
+    out.parent.mkdir(parents=True, exist_ok=True)  # run/params.yaml makes run/, as the docs say
     log = Path(args.log).resolve() if args.log else out.with_name(RUN_LOG)
     meta = out.with_name(out.stem + '.metadata.json')
     meta.write_text(json.dumps(run_metadata(scenario, f'{mode} (started by hand)',
@@ -238,6 +265,8 @@ def cmd_recover(args: argparse.Namespace) -> int:
     return X.OK
 
 
+FORCE_HELP = ('run a scenario whose sampled closed loop diverges (refused without it; '
+              'formation check says why)')
 OVERWRITE_HELP = ('--out may name a directory that holds a run: that run is removed whole first '
                   '(without it such a directory is refused)')
 
@@ -256,6 +285,7 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument('--out', required=True, help='output directory (run.mcap is written there)')
     sim.add_argument('--no-analysis', action='store_true', help='skip metrics and figures')
     sim.add_argument('--overwrite', action='store_true', help=OVERWRITE_HELP)
+    sim.add_argument('--force', action='store_true', help=FORCE_HELP)
     sim.set_defaults(func=cmd_simulate)
 
     fl = sub.add_parser('fly', help='fly a scenario as separate ROS 2 node processes')
@@ -270,6 +300,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help='longest wait for every node to appear [s] (default 60)')
     fl.add_argument('--no-analysis', action='store_true', help='skip metrics and figures')
     fl.add_argument('--overwrite', action='store_true', help=OVERWRITE_HELP)
+    fl.add_argument('--force', action='store_true', help=FORCE_HELP)
     fl.add_argument('--on-node-exit', choices=('continue', 'abort'), default='continue',
                     help='an agent or the leader exiting mid-flight: continue (its vehicle flies '
                          'the failsafe, docs/faults.md) or abort the run (default: continue)')

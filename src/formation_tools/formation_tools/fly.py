@@ -26,9 +26,8 @@ from rclpy.experimental import EventsExecutor
 from rclpy.signals import SignalHandlerOptions
 from std_srvs.srv import Trigger
 
-from formation_core.dynamics import ROTORS
+from formation_core.fleet import Status
 from formation_core.formation import formation_error_stats
-from formation_core.leader import members
 from formation_core.scenario import Scenario
 from formation_interfaces.msg import Event
 from formation_log.reader import RUN_LOG
@@ -164,20 +163,9 @@ def node_names(scenario: Scenario) -> list[str]:
     """Full names of the nodes a flight of ``scenario`` starts (the recorder and live view aside from
     agents)."""
     names = ['/recorder', '/sim'] + [f'/{a}/agent' for a in scenario.agents]
-    if scenario.leader is not None and scenario.reference is not None:
+    if scenario.has_leader_node:
         names.insert(2, '/leader')
     return names
-
-
-def recorded_topics(scenario: Scenario) -> list[str]:
-    """Topics the recorder must have subscribed before the simulator may start."""
-    out = [topics.CLOCK, topics.HEALTH, topics.EVENTS, topics.STATES, topics.MARKERS, topics.TF]
-    for agent in scenario.agents:
-        out += [topics.vehicle_topic(agent, t)
-                for t in topics.vehicle_topics(scenario.vehicle.model == ROTORS)]
-    if scenario.leader is not None and scenario.reference is not None:
-        out += [topics.REFERENCE, topics.vehicle_topic(scenario.leader, topics.CENTROID_INPUT)]
-    return out
 
 
 def expected_subscriptions(scenario: Scenario) -> list[tuple[str, str]]:
@@ -189,9 +177,8 @@ def expected_subscriptions(scenario: Scenario) -> list[tuple[str, str]]:
         out.append((node, topics.vehicle_topic(agent, topics.ODOM)))
         out += [(node, topics.vehicle_topic(n, topics.CONSENSUS))
                 for n in scenario.phases.in_neighbours(agent)]
-    if scenario.leader is not None and scenario.reference is not None:
-        out += [('/leader', topics.vehicle_topic(agent, topics.CONSENSUS))
-                for agent in members(scenario.agents, scenario.leader, scenario.tracking.mode)]
+    out += [('/leader', topics.vehicle_topic(agent, topics.CONSENSUS))
+            for agent in scenario.leader_listens_to]
     return out
 
 
@@ -204,7 +191,7 @@ def _children(scenario: Scenario, run_dir: Path, params_path: Path, meta_path: P
                                           *common], logs / 'recorder.log')]
     kids.append(processes.Child('/sim', ['ros2', 'run', 'formation_sim', 'sim', '--ros-args',
                                          *common], logs / 'sim.log'))
-    if scenario.leader is not None and scenario.reference is not None:
+    if scenario.has_leader_node:
         kids.append(processes.Child('/leader', ['ros2', 'run', 'formation_leader', 'leader',
                                                 '--ros-args', *common, *sim_time],
                                     logs / 'leader.log'))
@@ -244,7 +231,7 @@ class _Observer:
         gaps = [f'node {n}' for n in node_names(scenario) if n not in present]
         if gaps:
             return gaps
-        for topic in recorded_topics(scenario):
+        for topic in topics.recorded_topics(scenario):
             subs = self.node.get_subscriptions_info_by_topic(topic)
             if not any(s.node_name == 'recorder' for s in subs):
                 gaps.append(f'the recorder on {topic}')
@@ -253,7 +240,7 @@ class _Observer:
                 pubs = self.node.get_publishers_info_by_topic(topics.vehicle_topic(agent, topic))
                 if not any(p.node_namespace == f'/{agent}' for p in pubs):
                     gaps.append(f'the {topic} publisher of {agent}')
-        if scenario.leader is not None and scenario.reference is not None and not any(
+        if scenario.has_leader_node and not any(
                 p.node_name == 'leader' for p in self.node.get_publishers_info_by_topic(topics.REFERENCE)):
             # offered once the leader agent is matched to its centroid input (readiness)
             gaps.append(f'the {topics.REFERENCE} publisher of the leader node')
@@ -292,6 +279,11 @@ def _health_values(health) -> tuple[dict[str, str], dict[str, dict[str, str]]]:
     return statuses.pop('sim', {}), statuses
 
 
+def _vehicle_flying(health, agent: str) -> bool:
+    """Whether the simulator's health report says ``agent``'s vehicle flies the formation."""
+    return any(s.name == agent and s.message == Status.FLYING.name.lower() for s in health.status)
+
+
 class _Progress:
     """One status line: simulation time, real-time factor, live formation error."""
 
@@ -307,10 +299,11 @@ class _Progress:
                             for a in self.scenario.agents])
         except (KeyError, ValueError):
             return
-        err = float(formation_error_stats(pos[None], self.scenario.offsets)[0][0])
+        flying = np.array([_vehicle_flying(health, a) for a in self.scenario.agents])
+        err = float(formation_error_stats(pos[None], self.scenario.offsets, flying[None])[0][0])
         line = (f't = {float(sim.get("sim_time", 0)):7.2f} / {self.scenario.timing.duration:g} s   '
                 f'real-time factor {float(sim.get("real_time_factor", 0)):5.2f}x   '
-                f'formation error {err:.3e} m')
+                + (f'formation error {err:.3e} m' if np.isfinite(err) else 'no formation'))
         now = time.monotonic()
         if self.tty:
             _say('\r' + line, end='\n' if final else '', flush=True)

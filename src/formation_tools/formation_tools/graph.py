@@ -17,7 +17,6 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from formation_core.leader import members
 from formation_core.scenario import Scenario, load_scenario
 from formation_ros import topics
 from formation_tools import fastdds
@@ -61,8 +60,8 @@ def target(path: str) -> tuple[Scenario, int | None]:
 def expected_links(scenario: Scenario) -> dict[str, tuple[str, ...]]:
     """Node -> the agents whose consensus topic it must subscribe to."""
     out = {f'/{a}/agent': scenario.phases.in_neighbours(a) for a in scenario.agents}
-    if scenario.leader is not None and scenario.reference is not None:
-        out['/leader'] = members(scenario.agents, scenario.leader, scenario.tracking.mode)
+    if scenario.has_leader_node:
+        out['/leader'] = scenario.leader_listens_to
     return out
 
 

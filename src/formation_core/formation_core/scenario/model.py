@@ -13,6 +13,7 @@ from formation_core.errors import Requirements
 from formation_core.failsafe import FailsafeConfig
 from formation_core.fleet import InitialState, PlantConfig
 from formation_core.graph import Graph, Topology
+from formation_core.leader import members
 from formation_core.links import LinkConfig
 from formation_core.reference import FileReference
 from formation_core.safety import SafetyConfig
@@ -86,6 +87,19 @@ class Scenario:
     def phases(self) -> Topology:
         """The topology over time (one phase when the graph does not switch)."""
         return self.topology if self.topology is not None else Topology.fixed(self.graph)
+
+    @property
+    def has_leader_node(self) -> bool:
+        """Whether the run has a leader node: a leader agent and a reference to track."""
+        return self.leader is not None and self.reference is not None
+
+    @property
+    def leader_listens_to(self) -> tuple[str, ...]:
+        """The agents whose consensus samples the leader node subscribes to (none without a
+        leader node): the one rule fly, graph and params read."""
+        if self.leader is None or self.reference is None:
+            return ()
+        return members(self.agents, self.leader, self.tracking.mode)
 
     @property
     def n_agents(self) -> int:

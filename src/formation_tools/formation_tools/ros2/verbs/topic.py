@@ -58,10 +58,17 @@ def topic_echo(args: argparse.Namespace) -> int:
     """``ros2 topic echo TOPIC``: each message (or ``--field``) as YAML, until Ctrl-C,
     ``--once`` or ``--timeout``."""
     from formation_log.definitions import message_class
+    # --timeout counts from the start: joining the graph and finding the topic spend it too
+    deadline = None if args.timeout is None else time.monotonic() + args.timeout
     with api.Session() as session:
         # a given type subscribes at once, before any publisher exists (as ros2cli)
-        topic_type = args.message_type or session.wait_for_topic(args.topic_name)
+        topic_type = args.message_type or session.wait_for_topic(
+            args.topic_name, api.GRAPH_LIMIT if deadline is None
+            else min(api.GRAPH_LIMIT, max(0.0, deadline - time.monotonic())))
         if topic_type is None:
+            if deadline is not None and time.monotonic() >= deadline:
+                raise Ros2Error(f'No message received on {args.topic_name} within {args.timeout:g} s '
+                                '(the topic was not found)')
             raise Ros2Error(f'Could not determine the type for the passed topic {args.topic_name!r}')
         cls = message_class(topic_type)
         if args.field:
@@ -84,11 +91,13 @@ def topic_echo(args: argparse.Namespace) -> int:
                 session.fail(exc)
 
         session.node.create_subscription(cls, args.topic_name, on_message, _subscription_qos(pubs))
-        deadline = None if args.timeout is None else time.monotonic() + args.timeout
         while not (args.once and received):
-            if deadline is not None and time.monotonic() > deadline:
+            left = None if deadline is None else deadline - time.monotonic()
+            if left is not None and left <= 0.0:
+                if received:
+                    break  # the time given is up: what arrived was printed
                 raise Ros2Error(f'No message received on {args.topic_name} within {args.timeout:g} s')
-            session.spin(0.1)
+            session.spin(0.1 if left is None else min(0.1, left))
     return 0
 
 
