@@ -22,6 +22,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import emit, process_cpu_seconds  # noqa: E402
 from scenarios import write_ring  # noqa: E402
 
+from formation_tools.verdicts import EXIT_CODES  # noqa: E402
+
+VERDICT_CODES = set(EXIT_CODES.values())
+
 ROLES = (('formation_sim/', 'sim'), ('formation_agent/', 'agents'), ('formation_leader/', 'leader'),
          ('formation_log/', 'recorder'))
 
@@ -104,7 +108,9 @@ def fly(n: int, duration: float, workdir: Path, realtime: bool = False, extra: t
                          capture_output=True, text=True, timeout=duration * 40 + 300)
     done.set()
     sampler.join()
-    if out.returncode != 0:
+    # a run whose verdict is not 'completed' (a free-running second that misses its start,
+    # say) still measured what it cost; only a failed run (1) or bad input (2) has no figures
+    if out.returncode not in VERDICT_CODES:
         nodes = out.stdout[out.stdout.find('nodes:'):].split('metrics')[0]
         raise RuntimeError(f'N={n}: formation fly failed: {out.stderr[-800:]}\n{nodes}')
     ready = float(re.search(r'ready after ([0-9.]+) s', out.stdout).group(1))

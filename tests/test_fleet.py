@@ -291,3 +291,49 @@ def test_vehicle_limits_must_be_finite():
                      ({'max_torque': (1e-2, math.inf, 3e-3)}, 'max_torque[1]')):
         with pytest.raises(ConfigError, match=key.replace('[', r'\[')):
             VehicleParams(**bad)
+
+
+@pytest.mark.parametrize('preset', ['paper', 'crazyflie'])
+@pytest.mark.parametrize('height, crashes', [(2.0, True), (0.1, False)])
+def test_meeting_the_ground_faster_than_the_impact_speed_is_a_crash(preset, height, crashes):
+    """A vehicle dropped with its rotors idle meets the ground at sqrt(2 g h): 6.26 m/s from
+    2 m (a crash, beyond max_impact_speed 2 m/s), 1.40 m/s from 0.1 m (a landing: it stays
+    flying on the ground). Both vehicle models, whose integration loops clamp at the ground."""
+    from formation_core.fleet import InitialState, initial_states
+    from formation_core.vehicles import PRESETS
+    vehicle = PRESETS[preset]
+    fleet = Fleet(PlantConfig(timing=Timing(10.0), vehicle=vehicle),
+                  initial_states([InitialState((0.0, 0.0, height))]))
+    expected = math.sqrt(2 * vehicle.gravity * height)
+    found = []
+    while fleet.states[0, 2] > 0.0 and fleet.tick < 200:
+        fleet.command(0, 0.0, np.zeros(3))
+        found += fleet.step()
+    if crashes:
+        assert [c.index for c in found] == [0], found
+        speed = float(found[0].reason.split('hit the ground at ')[1].split()[0])
+        # at most one control period of the fall before it is met (the check is per tick)
+        assert speed == pytest.approx(expected, abs=vehicle.gravity * 0.01)
+        assert 'max_impact_speed 2 m/s' in found[0].reason
+        assert fleet.status[0] == Status.CRASHED
+    else:
+        assert found == [] and fleet.status[0] == Status.FLYING and fleet.states[0, 2] == 0.0
+
+
+def test_the_ground_impact_is_measured_alike_by_the_compiled_and_the_numpy_loops():
+    state = hover_state(np.array([[0.0, 0.0, 0.01], [1.0, 0.0, 3.0]]))
+    state[0, 5] = -3.0  # falling at 3 m/s, 1 cm up: it meets the ground within the period
+    impacts = []
+    for compiled in (True, False):
+        body = Multirotor(VehicleParams(), 1e-3, compiled=compiled, ground=0.0)
+        body.step(state.copy(), Wrench(np.zeros(2), np.zeros((2, 3))), 0.01)
+        impacts.append(body.impact.copy())
+    assert impacts[0][1] == impacts[1][1] == 0.0  # far above: no contact
+    assert impacts[0][0] == impacts[1][0] and 3.0 < impacts[0][0] < 3.0 + 9.81 * 0.02
+
+
+def test_min_altitude_below_the_ground_is_refused_naming_the_key():
+    from formation_core.errors import ConfigError
+    with pytest.raises(ConfigError, match='min_altitude: must be at or above the ground'):
+        SafetyConfig(min_altitude=-0.5)
+    assert SafetyConfig().min_altitude == 0.0 and SafetyConfig(min_altitude=0.3).min_altitude == 0.3

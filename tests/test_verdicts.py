@@ -211,3 +211,23 @@ def test_a_real_log_cut_short_is_interrupted(tmp_path, capsys):
     capsys.readouterr()
     assert main(['analyze', str(tmp_path / 'sim')]) == X.RUN_INTERRUPTED
     assert 'formation: interrupted: the log ends at' in capsys.readouterr().err
+
+
+def test_a_real_run_whose_vehicle_hits_the_ground_is_crashed(tmp_path, capsys):
+    """uav1 starts 0.3 m up diving at 4 m/s: its agent's climb command brakes it, yet it
+    meets the ground faster than safety.max_impact_speed (2 m/s). Before the impact rule it
+    stood on the ground FLYING and the run read completed."""
+    from formation_log.reader import deserialize_all
+    data = yaml.safe_load((CONFIG / 'paper_cyclic.yaml').read_text())
+    data['timing']['duration'] = 1.0
+    data['initial']['uav1'] = {'position': [2.0, -1.0, 0.3], 'velocity': [0.0, 0.0, -4.0]}
+    path = tmp_path / 'dive.yaml'
+    path.write_text(yaml.safe_dump(data))
+    assert main(['simulate', str(path), '--out', str(tmp_path / 'sim')]) == X.VEHICLE_CRASHED
+    m = json.loads((tmp_path / 'sim' / 'metrics.json').read_text())
+    assert m['verdict'] == 'crashed' and list(m['crashed_agents']) == ['uav1']
+    assert m['crashed_agents']['uav1'] < 0.1
+    events = deserialize_all(tmp_path / 'sim' / RUN_LOG, ['/formation/events'])['/formation/events']
+    crash = next(msg for _, msg in events if msg.kind == 'vehicle_crashed')
+    speed = float(crash.detail.split('hit the ground at ')[1].split()[0])
+    assert 2.0 < speed < 4.0 + 9.81 * 0.3 / 4.0 and 'max_impact_speed 2 m/s' in crash.detail

@@ -235,14 +235,18 @@ def rk4_step(state: np.ndarray, thrust: np.ndarray, torque: np.ndarray, dt: floa
     return new
 
 
-def ground_contact(states: np.ndarray, ground: float) -> None:
+def ground_contact(states: np.ndarray, ground: float) -> np.ndarray:
     """Apply the ground plane ``z = ground`` [m] after an integration step, in place on
     ``states (N, 13)``: a vehicle below it is put on it and loses its downward velocity
-    [m/s] (see the module docstring)."""
+    (see the module docstring). Returns (N,) the downward speed [m/s] each one lost (0
+    without contact): the impact the safety envelope judges."""
     below = states[:, 2] < ground
+    impact = np.zeros(len(states))
     if below.any():
+        impact[below] = np.maximum(-states[below, 5], 0.0)
         states[below, 2] = ground
         states[below, 5] = np.maximum(states[below, 5], 0.0)
+    return impact
 
 
 def compiled_loop(module: str, compiled: bool | None, name: str = 'rk4_steps') -> Any:
@@ -288,11 +292,16 @@ class Multirotor:
         self.ground = ground
         self._compiled = compiled_loop('formation_core.fast_dynamics', compiled)
         self._inertia = np.asarray(params.inertia, dtype=float)
+        self.impact = np.zeros(0)
+        """(N,) [m/s] the largest downward speed the ground took from each vehicle in the
+        last :meth:`step` (0 without contact)"""
 
     def step(self, state: np.ndarray, wrench: Wrench, duration: float,
              external_force: np.ndarray | None = None) -> np.ndarray:
         """Advance states ``(N, 13)`` by ``duration`` [s] (a multiple of ``physics_dt``)."""
         substeps = whole_steps(duration, self.physics_dt)
+        if len(self.impact) != state.shape[0]:
+            self.impact = np.zeros(state.shape[0])
         if self._compiled is not None:
             force = (np.zeros((state.shape[0], 3)) if external_force is None
                      else np.ascontiguousarray(external_force, dtype=float))
@@ -301,10 +310,11 @@ class Multirotor:
                                   np.ascontiguousarray(wrench.torque, dtype=float),
                                   self.physics_dt, substeps, self.params.mass, self._inertia,
                                   self.params.gravity, force,
-                                  -math.inf if self.ground is None else self.ground)
+                                  -math.inf if self.ground is None else self.ground, self.impact)
+        self.impact[:] = 0.0
         for _ in range(substeps):
             state = rk4_step(state, wrench.thrust, wrench.torque, self.physics_dt,
                              self.params, external_force)
             if self.ground is not None:
-                ground_contact(state, self.ground)
+                np.maximum(self.impact, ground_contact(state, self.ground), out=self.impact)
         return state

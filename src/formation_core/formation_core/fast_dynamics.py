@@ -33,9 +33,11 @@ def _derivative(s, thrust, torque, mass, jx, jy, jz, gravity, fx, fy, fz, out):
 
 
 @njit(cache=True, fastmath=False)
-def rk4_steps(states, thrust, torque, dt, substeps, mass, inertia, gravity, force, ground):
+def rk4_steps(states, thrust, torque, dt, substeps, mass, inertia, gravity, force, ground, impact):
     """Advance states (N, 13) by ``substeps`` RK4 steps of ``dt`` [s]; returns a new array.
-    ``ground`` [m]: the ground plane of :func:`dynamics.ground_contact` (-inf: none)."""
+    ``ground`` [m]: the ground plane of :func:`dynamics.ground_contact` (-inf: none);
+    ``impact`` (N,) [m/s] is set to the largest downward speed the ground took from each
+    vehicle over the steps (0 without contact)."""
     n = states.shape[0]
     out = states.copy()
     k1 = np.empty(13)
@@ -46,6 +48,7 @@ def rk4_steps(states, thrust, torque, dt, substeps, mass, inertia, gravity, forc
     jx, jy, jz = inertia[0], inertia[1], inertia[2]
     for i in range(n):
         s = out[i]
+        impact[i] = 0.0
         fx, fy, fz = force[i, 0], force[i, 1], force[i, 2]
         for _ in range(substeps):
             _derivative(s, thrust[i], torque[i], mass, jx, jy, jz, gravity, fx, fy, fz, k1)
@@ -65,5 +68,6 @@ def rk4_steps(states, thrust, torque, dt, substeps, mass, inertia, gravity, forc
                 s[j] = s[j] / norm
             if s[2] < ground:
                 s[2] = ground
+                impact[i] = max(impact[i], -s[5])
                 s[5] = max(s[5], 0.0)
     return out

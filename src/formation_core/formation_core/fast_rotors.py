@@ -80,7 +80,9 @@ SCRATCH = 5 * 13 + 5 * 4
 def _advance(s, w, cmd, air, dt, substeps, ground, mass, gravity, inertia, inverse, hubs, spins,
              k_eta, k_m, tau_m, k_d, k_z, c_d, scratch):
     """``substeps`` RK4 steps of one vehicle, in place on its state ``s`` (13,) and rotor
-    speeds ``w`` (4,); ``scratch`` (SCRATCH,) holds the stages."""
+    speeds ``w`` (4,); ``scratch`` (SCRATCH,) holds the stages. Returns the largest downward
+    speed [m/s] the ground took from it (0 without contact)."""
+    hit = 0.0
     k1, k2, k3, k4, tmp = scratch[0:13], scratch[13:26], scratch[26:39], scratch[39:52], scratch[52:65]
     m1, m2, m3, m4, tmp_w = scratch[65:69], scratch[69:73], scratch[73:77], scratch[77:81], scratch[81:85]
     for _ in range(substeps):
@@ -113,33 +115,36 @@ def _advance(s, w, cmd, air, dt, substeps, ground, mass, gravity, inertia, inver
             s[j] = s[j] / norm
         if s[2] < ground:
             s[2] = ground
+            hit = max(hit, -s[5])
             s[5] = max(s[5], 0.0)
+    return hit
 
 
 @njit(cache=True, fastmath=False, error_model='numpy')
-def rk4_steps(states, speeds, commands, dt, substeps, wind, ground, mass, gravity, inertia,
+def rk4_steps(states, speeds, commands, dt, substeps, wind, ground, impact, mass, gravity, inertia,
               inverse, hubs, spins, k_eta, k_m, tau_m, k_d, k_z, c_d):
     """Advance states (N, 13) and rotor speeds (N, 4) by ``substeps`` RK4 steps of ``dt``
     [s] under rotor speed commands (N, 4); returns new arrays. ``ground`` [m] as in
-    :func:`dynamics.ground_contact` (-inf: none)."""
+    :func:`dynamics.ground_contact` (-inf: none); ``impact`` (N,) [m/s] is set to the largest
+    downward speed the ground took from each vehicle."""
     out = states.copy()
     out_w = speeds.copy()
     scratch = np.empty(SCRATCH)
     for i in range(states.shape[0]):
-        _advance(out[i], out_w[i], commands[i], wind[i], dt, substeps, ground, mass, gravity, inertia,
-                 inverse, hubs, spins, k_eta, k_m, tau_m, k_d, k_z, c_d, scratch)
+        impact[i] = _advance(out[i], out_w[i], commands[i], wind[i], dt, substeps, ground, mass, gravity,
+                             inertia, inverse, hubs, spins, k_eta, k_m, tau_m, k_d, k_z, c_d, scratch)
     return out, out_w
 
 
 @njit(cache=True, fastmath=False, error_model='numpy', parallel=True)
-def rk4_steps_parallel(states, speeds, commands, dt, substeps, wind, ground, mass, gravity, inertia,
-                       inverse, hubs, spins, k_eta, k_m, tau_m, k_d, k_z, c_d):
+def rk4_steps_parallel(states, speeds, commands, dt, substeps, wind, ground, impact, mass, gravity,
+                       inertia, inverse, hubs, spins, k_eta, k_m, tau_m, k_d, k_z, c_d):
     """:func:`rk4_steps` with the vehicles shared out over the cores: each vehicle's steps
     are the same operations in the same order, so the results are the same bits."""
     out = states.copy()
     out_w = speeds.copy()
     scratch = np.empty((states.shape[0], SCRATCH))
     for i in prange(states.shape[0]):
-        _advance(out[i], out_w[i], commands[i], wind[i], dt, substeps, ground, mass, gravity, inertia,
-                 inverse, hubs, spins, k_eta, k_m, tau_m, k_d, k_z, c_d, scratch[i])
+        impact[i] = _advance(out[i], out_w[i], commands[i], wind[i], dt, substeps, ground, mass, gravity,
+                             inertia, inverse, hubs, spins, k_eta, k_m, tau_m, k_d, k_z, c_d, scratch[i])
     return out, out_w

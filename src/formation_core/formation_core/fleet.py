@@ -274,7 +274,7 @@ class Fleet:
         self.states[crashed] = self._wreck[crashed]
         self._model.stop(crashed)
         crashes = []
-        for i, why in enumerate(envelope_violations(self.states, self.config.safety)):
+        for i, why in enumerate(envelope_violations(self.states, self.config.safety, self._model.impact)):
             if why and not crashed[i]:
                 self.status[i] = CRASHED
                 self.crash_tick[i] = self.tick

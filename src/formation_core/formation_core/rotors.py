@@ -205,6 +205,9 @@ class RotorCraft:
         self.commands = self.speeds.copy()
         """(N, 4) [rad/s] the rotor speed commands of the last step"""
         self.saturated = np.zeros(n, dtype=bool)
+        self.impact = np.zeros(n)
+        """(N,) [m/s] the largest downward speed the ground took from each vehicle in the
+        last :meth:`step` (0 without contact)"""
         self._compiled = compiled_loop('formation_core.fast_rotors', compiled,
                                        'rk4_steps_parallel' if n >= PARALLEL_ROWS else 'rk4_steps')
         self._constants = _kernel_constants(params)
@@ -219,19 +222,22 @@ class RotorCraft:
         """Advance states ``(N, 13)`` and the rotor speeds by ``duration`` [s] (whole physics
         steps) under ``wrench`` through the mixer; ``wind`` ``(N, 3)`` [m/s] world frame."""
         substeps = whole_steps(duration, self.physics_dt)
+        if len(self.impact) != state.shape[0]:  # the kernels write one entry per row, unchecked
+            self.impact = np.zeros(state.shape[0])
         self.commands, self.saturated = mix(self.params, wrench.thrust, wrench.torque)
         if self._compiled is not None:
             air = np.zeros((state.shape[0], 3)) if wind is None else np.ascontiguousarray(wind, dtype=float)
             out, self.speeds = self._compiled(
                 np.ascontiguousarray(state, dtype=float), np.ascontiguousarray(self.speeds),
                 self.commands, self.physics_dt, substeps, air,
-                -math.inf if self.ground is None else self.ground, *self._constants)
+                -math.inf if self.ground is None else self.ground, self.impact, *self._constants)
             return out
         speeds = self.speeds
+        self.impact[:] = 0.0
         for _ in range(substeps):
             state, speeds = rk4_step(state, speeds, self.commands, self.physics_dt, self.params, wind)
             if self.ground is not None:
-                ground_contact(state, self.ground)
+                np.maximum(self.impact, ground_contact(state, self.ground), out=self.impact)
         self.speeds = speeds
         return state
 

@@ -1,7 +1,11 @@
 """The safe flight envelope: when a vehicle leaves it, the simulator marks it crashed.
 
 A vehicle is crashed when its state is not finite, its tilt (the larger of |roll| and
-|pitch|) exceeds ``max_tilt``, or its altitude leaves ``[min_altitude, max_altitude]``.
+|pitch|) exceeds ``max_tilt``, its altitude leaves ``[min_altitude, max_altitude]``, or it
+meets the ground (the plane it cannot pass, formation_core.dynamics.ground_contact) faster
+than ``max_impact_speed``. ``min_altitude`` is at or above the ground: a floor of the
+envelope (at the ground by default, where only the impact speed and the tilt judge a
+contact).
 A crashed vehicle stops (its state is frozen where it crashed, at rest), its status in
 the broadcast is CRASHED so its neighbours and the leader leave it out, and its agent's
 commands are ignored. ``on_crash`` says whether the run goes on or is aborted.
@@ -14,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from formation_core.conventions import GROUND_ALTITUDE
 from formation_core.errors import Requirements
 from formation_core.rotation import quat_to_roll_pitch
 
@@ -36,12 +41,15 @@ def silent(waited: float, timeout: float, ever_heard: bool) -> bool:
 class SafetyConfig:
     max_tilt: float = 1.2
     """[rad] (about 69°)"""
-    min_altitude: float = -0.5
-    """[m] below the ground the vehicles start on and land at"""
+    min_altitude: float = GROUND_ALTITUDE
+    """[m] the envelope's floor, at or above the ground (a vehicle lower than it crashed)"""
     max_altitude: float = 100.0
     """[m]"""
     on_crash: str = 'continue'
     """'continue' or 'abort'"""
+    max_impact_speed: float = 2.0
+    """[m/s] the fastest a vehicle may meet the ground (a landing; faster: a crash). A
+    Crazyflie-class frame survives a drop from about 0.2 m (2 m/s); a 2 m fall hits at 6.3 m/s"""
     command_timeout: float = 2.0
     """[s] an agent silent this long is declared lost by the simulator (lockstep: wall time
     waiting on a tick; free-running: simulation time); 0: never"""
@@ -49,6 +57,10 @@ class SafetyConfig:
     def __post_init__(self) -> None:
         check = Requirements()
         check(0.0 < self.max_tilt <= math.pi, 'max_tilt', f'must be in (0, π] (got {self.max_tilt:g})')
+        check(self.min_altitude >= GROUND_ALTITUDE, 'min_altitude',
+              f'must be at or above the ground, z = {GROUND_ALTITUDE:g} m (got {self.min_altitude:g}; '
+              'vehicles cannot pass the ground: max_impact_speed judges a contact)')
+        check(self.max_impact_speed > 0.0, 'max_impact_speed', f'must be > 0 (got {self.max_impact_speed:g})')
         check(self.max_altitude > self.min_altitude, 'max_altitude',
               f'must be > min_altitude {self.min_altitude:g} (got {self.max_altitude:g})')
         check(self.on_crash in ON_CRASH, 'on_crash',
@@ -73,22 +85,29 @@ class SafetyConfig:
         return 0.75 * self.command_timeout
 
 
-def envelope_violations(states: np.ndarray, config: SafetyConfig) -> list[str]:
-    """Per vehicle of ``states (N, 13)``: why it is outside the envelope, '' if inside."""
+def envelope_violations(states: np.ndarray, config: SafetyConfig,
+                        impact: np.ndarray | None = None) -> list[str]:
+    """Per vehicle of ``states (N, 13)``: why it is outside the envelope, '' if inside;
+    ``impact`` (N,) [m/s]: the downward speed at which each met the ground in the step."""
     finite = np.isfinite(states).all(axis=1)
     rows = slice(None) if finite.all() else finite  # all, every tick of a flight: no copy
     tilt = np.zeros(len(states))
     roll, pitch = quat_to_roll_pitch(states[rows, 6:10])
     tilt[rows] = np.maximum(np.abs(roll), np.abs(pitch))
     altitude = states[:, 2]
-    outside = ~finite | (tilt > config.max_tilt) | ~((altitude >= config.min_altitude)
-                                                     & (altitude <= config.max_altitude))
+    hard = np.zeros(len(states), dtype=bool) if impact is None else impact > config.max_impact_speed
+    outside = ~finite | (tilt > config.max_tilt) | hard | ~((altitude >= config.min_altitude)
+                                                            & (altitude <= config.max_altitude))
     out = [''] * len(states)
     for i in np.nonzero(outside)[0]:  # words only for the few outside
         if not finite[i]:
             out[i] = 'state is not finite'
         elif tilt[i] > config.max_tilt:
             out[i] = f'tilt {np.degrees(tilt[i]):.1f}° beyond {np.degrees(config.max_tilt):.1f}°'
+        elif hard[i]:
+            assert impact is not None
+            out[i] = (f'hit the ground at {impact[i]:.2f} m/s (faster than max_impact_speed '
+                      f'{config.max_impact_speed:g} m/s)')
         else:
             out[i] = (f'altitude {altitude[i]:.3f} m outside [{config.min_altitude:g}, '
                       f'{config.max_altitude:g}] m')

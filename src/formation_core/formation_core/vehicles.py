@@ -30,6 +30,11 @@ class VehicleModel(Protocol):
     def saturated(self) -> np.ndarray:
         """(N,) bool: whose last command could not be met exactly."""
 
+    @property
+    def impact(self) -> np.ndarray:
+        """(N,) [m/s] the largest downward speed the ground took from each vehicle in the
+        last step (0 without contact): what the safety envelope judges a landing by."""
+
     def step(self, states: np.ndarray, wrench: Wrench, duration: float,
              wind: np.ndarray | None) -> np.ndarray:
         """States (N, 13) after ``duration`` [s] under ``wrench`` and ``wind`` (N, 3) [m/s]."""
@@ -49,6 +54,11 @@ class RigidBody:
         self._body = Multirotor(params, physics_dt, compiled=compiled, ground=ground)
         self._drag = wind_drag
         self.saturated = np.zeros(n, dtype=bool)
+
+    @property
+    def impact(self) -> np.ndarray:
+        """See :class:`VehicleModel`."""
+        return self._body.impact
 
     def step(self, states: np.ndarray, wrench: Wrench, duration: float,
              wind: np.ndarray | None) -> np.ndarray:

@@ -171,6 +171,8 @@ SIM = VEHICLE + (CONTROL_RATE, LOCKSTEP, SEED) + (
          1e-6, math.pi),
     Spec('safety.min_altitude', _SAFETY.min_altitude, 'crash below this altitude [m]', -BIG, BIG),
     Spec('safety.max_altitude', _SAFETY.max_altitude, 'crash above this altitude [m]', -BIG, BIG),
+    Spec('safety.max_impact_speed', _SAFETY.max_impact_speed,
+         'crash when meeting the ground faster than this [m/s]', 1e-6, BIG),
     Spec('safety.on_crash', _SAFETY.on_crash, 'after a crash: continue or abort the run'),
     Spec('noise.position', _NOISE.position, 'σ of the reported positions [m]', 0.0, BIG),
     Spec('noise.velocity', _NOISE.velocity, 'σ of the reported velocities [m/s]', 0.0, BIG),
@@ -334,9 +336,11 @@ def gains_from(values: dict[str, Any]) -> ControlGains:
 def plant_from(values: dict[str, Any]) -> PlantConfig:
     """The simulator's plant configuration."""
     timing = Timing(values['duration'], values['control_rate'], values['physics_rate'])
-    safety = checked(lambda: SafetyConfig(values['safety.max_tilt'], values['safety.min_altitude'],
-                                          values['safety.max_altitude'], values['safety.on_crash'],
-                                          values['command_timeout']), 'safety.')
+    safety = checked(lambda: SafetyConfig(
+        max_tilt=values['safety.max_tilt'], min_altitude=values['safety.min_altitude'],
+        max_altitude=values['safety.max_altitude'], on_crash=values['safety.on_crash'],
+        max_impact_speed=values['safety.max_impact_speed'], command_timeout=values['command_timeout']),
+        'safety.')
     if len(values['wind.mean']) != 3:
         raise ValueError(f'parameter wind.mean: needs 3 values (got {len(values["wind.mean"])})')
     disturbances = Disturbances(
@@ -513,7 +517,7 @@ def _plant_values(scenario: Scenario) -> dict[str, Any]:
     noise, wind, safety = scenario.disturbances.noise, scenario.disturbances.wind, scenario.safety
     return {'safety.max_tilt': safety.max_tilt, 'safety.min_altitude': safety.min_altitude,
             'safety.max_altitude': safety.max_altitude, 'safety.on_crash': safety.on_crash,
-            'command_timeout': safety.command_timeout,
+            'safety.max_impact_speed': safety.max_impact_speed, 'command_timeout': safety.command_timeout,
             'noise.position': noise.position, 'noise.velocity': noise.velocity,
             'noise.attitude': noise.attitude, 'noise.angular_velocity': noise.angular_velocity,
             'wind.mean': [float(v) for v in wind.mean], 'wind.gust_std': wind.gust_std,
