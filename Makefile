@@ -4,7 +4,7 @@ SHELL := /bin/bash
 RUN_DIR ?=
 SCENARIO ?= config/paper_cyclic.yaml
 
-.PHONY: bootstrap fly lint test test-fast bench clean
+.PHONY: bootstrap fly lint test test-fast fuzz bench clean
 
 bootstrap:
 	@bash scripts/bootstrap.sh
@@ -24,6 +24,10 @@ test: lint
 # what a developer runs while editing: every test that starts no process (no `flight` mark)
 test-fast: lint
 	@bash scripts/in_workspace.sh python -m pytest tests -q -m 'not flight' $(PYTEST_ARGS)
+
+# the scenario fuzzer exploring new cases (make test draws the same ones every run)
+fuzz: bootstrap
+	@HYPOTHESIS_PROFILE=explore bash scripts/in_workspace.sh python -m pytest tests/test_scenario_fuzz.py -q $(PYTEST_ARGS)
 
 # torch and RotorPy's batched extras for bench/bench_rotorpy.py only (make test never needs them)
 bench: bootstrap

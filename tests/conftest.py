@@ -9,6 +9,13 @@ from pathlib import Path
 
 import pytest
 import yaml
+from hypothesis import settings
+
+# make test draws the same cases every run (a CI failure is the code's, and it repeats);
+# make fuzz explores new ones (HYPOTHESIS_PROFILE=explore)
+settings.register_profile('repeatable', derandomize=True, print_blob=True)
+settings.register_profile('explore', derandomize=False, max_examples=5000, print_blob=True)
+settings.load_profile(os.environ.get('HYPOTHESIS_PROFILE', 'repeatable'))
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / 'config'

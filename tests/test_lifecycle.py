@@ -129,12 +129,12 @@ def test_the_shared_memory_a_sigkilled_participant_leaves_is_cleaned(tmp_path):
         left = set(os.listdir(shm.SHM_DIR)) - before
         assert any(shm.SEGMENT_LOCK.match(n) for n in left), left
         # alive: its locks are held, nothing of it may be removed
-        assert not set(shm.clean_dead(min_age=0.0).files) & left
+        assert not set(shm.clean_dead(min_age=0.0, only=left).files) & left
     finally:
         os.killpg(doomed.pid, signal.SIGKILL)
         doomed.wait(timeout=10)
     assert left <= set(os.listdir(shm.SHM_DIR))  # SIGKILL: no teardown, all still there
-    cleaned = shm.clean_dead(min_age=0.0)
+    cleaned = shm.clean_dead(min_age=0.0, only=left)  # its files only: a flight may start beside
     mine = {n for n in left if n.startswith(('fastrtps_', 'sem.fastrtps_'))}
     assert mine and not mine & set(os.listdir(shm.SHM_DIR)), sorted(mine & set(os.listdir(shm.SHM_DIR)))
     assert mine <= set(cleaned.files)
@@ -186,7 +186,7 @@ def test_the_orchestrators_observer_leaves_nothing_in_shared_memory():
         terminate(child)
     assert files <= set(removed) and not set(kept) & set(removed)
     assert not files & set(os.listdir(shm.SHM_DIR)), sorted(files & set(os.listdir(shm.SHM_DIR)))
-    shm.clean_dead(min_age=0.0)  # the other participant's, which ended without teardown
+    shm.clean_dead(min_age=0.0, only=kept)  # the other participant's, which ended without teardown
 
 
 def test_a_port_segment_no_listener_holds_is_cleaned_and_a_listened_or_new_one_kept(tmp_path):
@@ -203,3 +203,16 @@ def test_a_port_segment_no_listener_holds_is_cleaned_and_a_listened_or_new_one_k
     assert sorted(cleaned.files) == ['fastrtps_port7411', 'sem.fastrtps_port7411_mutex']
     assert sorted(os.listdir(tmp_path)) == ['fastrtps_port7413', 'fastrtps_port7413_el', 'fastrtps_port7415',
                                             'sem.fastrtps_port7413_mutex']
+
+
+def test_a_clean_limited_to_some_lock_files_leaves_every_other_dead_ones(tmp_path):
+    """What the tests clean after their own participant: never another flight's files."""
+    old = time.time() - 60
+    for name in ('fastrtps_port7411', 'fastrtps_port7411_el', 'sem.fastrtps_port7411_mutex',
+                 'fastrtps_port7421', 'fastrtps_port7421_el', 'sem.fastrtps_port7421_mutex'):
+        (tmp_path / name).write_bytes(b'')
+        os.utime(tmp_path / name, (old, old))
+    cleaned = shm.clean_dead(tmp_path, min_age=0.0, only={'fastrtps_port7411_el'})
+    assert sorted(cleaned.files) == ['fastrtps_port7411', 'fastrtps_port7411_el', 'sem.fastrtps_port7411_mutex']
+    assert sorted(os.listdir(tmp_path)) == ['fastrtps_port7421', 'fastrtps_port7421_el',
+                                            'sem.fastrtps_port7421_mutex']

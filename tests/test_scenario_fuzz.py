@@ -56,7 +56,8 @@ def _mutate(tree, path, action, value):
     return tree
 
 
-@settings(max_examples=400, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(settings.default, deadline=None, suppress_health_check=[HealthCheck.too_slow],
+          max_examples=max(400, settings.default.max_examples))
 @given(data=st.data())
 def test_mutated_scenarios_are_accepted_or_rejected_naming_the_key(data):
     name = data.draw(st.sampled_from(sorted(SCENARIOS)))

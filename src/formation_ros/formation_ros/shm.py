@@ -18,6 +18,7 @@ import fcntl
 import os
 import re
 import time
+from collections.abc import Collection
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -50,8 +51,11 @@ def _unlocked(path: Path) -> bool:
         return False
 
 
-def clean_dead(shm_dir: Path = SHM_DIR, min_age: float = MIN_AGE) -> Cleaned:
-    """Remove the segments and ports of dead participants under ``shm_dir``."""
+def clean_dead(shm_dir: Path = SHM_DIR, min_age: float = MIN_AGE,
+               only: Collection[str] | None = None) -> Cleaned:
+    """Remove the segments and ports of dead participants under ``shm_dir``; ``only``: of
+    these lock files alone (a test cleaning after its own participant, never the files of
+    a flight starting beside it, which ``min_age`` protects otherwise)."""
     try:
         names = sorted(os.listdir(shm_dir))
     except OSError:
@@ -61,7 +65,7 @@ def clean_dead(shm_dir: Path = SHM_DIR, min_age: float = MIN_AGE) -> Cleaned:
     segments = ports = in_use = 0
     for name in names:
         is_segment, is_port = SEGMENT_LOCK.match(name), PORT_LOCK.match(name)
-        if not (is_segment or is_port):
+        if not (is_segment or is_port) or (only is not None and name not in only):
             continue
         lock = shm_dir / name
         try:
