@@ -252,3 +252,57 @@ def test_light_kernels_never_load_numba():
              'assert "numba" not in sys.modules\n')
     done = subprocess.run([sys.executable, '-c', probe], capture_output=True, text=True, timeout=60)
     assert done.returncode == 0, done.stderr
+
+
+# uav1 -> uav2 (1), uav2 -> uav3 (2), uav3 -> uav1 (0.5), uav1 -> uav3 (1.5): strongly
+# connected, not balanced (uav1 sends 2.5, receives 0.5), so the meeting point weighs the
+# agents by the Laplacian's left null vector, not equally
+WEIGHTED_UNBALANCED = [['uav1', 'uav2', 1.0], ['uav2', 'uav3', 2.0], ['uav3', 'uav1', 0.5],
+                       ['uav1', 'uav3', 1.5]]
+
+
+def _laplacian(agents, edges) -> np.ndarray:
+    index = {a: i for i, a in enumerate(agents)}
+    lap = np.zeros((len(agents), len(agents)))
+    for sender, receiver, weight in edges:
+        lap[index[receiver], index[sender]] -= weight
+        lap[index[receiver], index[receiver]] += weight
+    return lap
+
+
+def test_on_a_weighted_unbalanced_graph_consensus_meets_where_the_left_null_vector_says(cyclic_data):
+    """ẇ = -L w (the paper's consensus on its shared variables, here through the engine's
+    controller): w meets at Σ v_i w_i(0) / Σ v_i with v^T L = 0, and its disagreement decays
+    at the slowest nonzero eigenvalue's real part. A controller that ignores the weights,
+    uses the transposed graph or scales them misses one or the other."""
+    data = dict(cyclic_data)
+    data['leader'] = None
+    data.pop('reference')
+    data['graph'] = {'directed': True, 'edges': WEIGHTED_UNBALANCED}
+    data['timing'] = {'duration': 12.0}
+    rng = np.random.default_rng(5)
+    for agent in data['agents']:
+        data['initial'][agent] = {'position': [float(v) for v in rng.uniform(-0.3, 0.3, 2)] + [1.0],
+                                  'velocity': [float(v) for v in rng.uniform(-0.2, 0.2, 2)] + [0.0]}
+    scenario = parse_scenario(yaml.safe_dump(data))
+    lap = _laplacian(scenario.agents, WEIGHTED_UNBALANCED)
+    values, left = np.linalg.eig(lap.T)
+    v = np.real(left[:, np.argmin(np.abs(values))])
+    v /= v.sum()
+    assert np.abs(v - 1 / 3).max() > 0.05  # the weighting matters: not the plain mean
+    rate = np.sort(np.real(values))[1]  # slowest decay of the disagreement [1/s]
+    chain = fixed_offset_chain(scenario.offsets, scenario.gains.lam)
+    lam, g = scenario.gains.lam, scenario.vehicle.gravity
+    start = initial_states(scenario.initial)
+    w0 = consensus_variables(start, chain, lam, g).w
+    meeting = v @ w0
+    spread = {}
+    for record in Engine(scenario).run():
+        if record.tick in (100, 400, 1200):
+            w = consensus_variables(record.states, chain, lam, g).w
+            spread[record.tick] = np.abs(w - meeting).max()
+    # the disagreement decays as exp(-rate t) from 1 s (the fast mode gone) to 4 s, towards
+    # v·w(0); later it meets the sampled loop's own meeting point, a little off that
+    measured = np.log(spread[100] / spread[400]) / 3.0
+    assert measured == pytest.approx(rate, rel=0.1), (measured, rate)
+    assert spread[1200] < 1e-2 * np.abs(w0 - meeting).max()

@@ -31,7 +31,7 @@ from formation_core.failsafe import FailsafeConfig, failsafe_commands
 from formation_core.formation import formation_errors
 from formation_core.rotation import euler_to_quat
 from formation_core.scenario import ScenarioError, load_scenario, parse_scenario
-from formation_log.reader import deserialize_all
+from formation_log.reader import deserialize_all, read_series
 from formation_ros import exit_codes as X
 from formation_tools.analysis import compute_metrics, engine_faults, load_run
 
@@ -39,6 +39,11 @@ from formation_tools.analysis import compute_metrics, engine_faults, load_run
 def _time(event) -> float:
     """[s] an event's simulation time."""
     return event.header.stamp.sec + event.header.stamp.nanosec * 1e-9
+
+
+def _last_stamp(log, topic: str) -> float:
+    """[s] the header stamp of the last message of ``topic`` in ``log``."""
+    return float(read_series(log, topics=[topic])[topic].stamps[-1]) * 1e-9
 
 
 def test_failsafe_holds_in_place_then_lands_below():
@@ -137,7 +142,10 @@ def test_a_sigkilled_agent_is_declared_lost_and_the_lockstep_run_goes_on(tmp_pat
     lost = [e for e in events if e.kind == 'agent_lost']
     assert [e.agent for e in lost] == ['uav3']
     loss_tick = int(round(_time(lost[0]) * 100))
-    assert 300 < loss_tick < 2500
+    # observed, not a window: lockstep waits at the first tick uav3 sent no command for, and
+    # that is the tick its loss is declared at; the kill came once the progress showed 6 s
+    last_command = _last_stamp(log, '/uav3/cmd')
+    assert loss_tick == int(round(last_command * 100)) + 1 and last_command >= 6.0 - 0.01, (loss_tick, last_command)
     dropped = [e for e in events if e.kind == 'edge_dropped']
     assert [(e.agent, e.detail.split(':')[0]) for e in dropped] == [('uav1', 'uav3 -> uav1')]
     assert any(e.kind == 'run_complete' and 'lost agents 1' in e.detail for e in events)
@@ -527,7 +535,10 @@ def test_a_sigkilled_agent_in_free_running_mode_is_declared_lost(tmp_path):
     lost = [e for e in events if e.kind == 'agent_lost']
     assert [e.agent for e in lost] == ['uav3'] and 'no command for 2 s' in lost[0].detail
     at = _time(lost[0])
-    assert 4.0 < at < 12.0  # killed 4-5 s in (a progress line), declared 2 s of simulated time later
+    # free-running: declared once 2 s of simulation time passed since its last command (the
+    # simulator's check runs every tick: within one period), which came after the kill's 4 s
+    last_command = _last_stamp(run_dir / 'run.mcap', '/uav3/cmd')
+    assert last_command >= 4.0 - 0.1 and 0.0 <= at - (last_command + 2.0) <= 0.02, (at, last_command)
     assert any(e.kind == 'edge_dropped' and e.agent == 'uav1' for e in events)
     run = load_run(run_dir / 'run.mcap')
     assert abs(run.positions[-1, run.scenario.index('uav3'), 2]) < 0.05  # landed
@@ -558,7 +569,10 @@ def test_a_respawned_agent_rejoins_and_its_neighbour_restores_the_edge_smoothly(
     restored = [e for e in events if e.kind == 'edge_restored' and e.agent == 'uav1']
     assert restored, kinds
     back = _time(restored[0])
-    assert back < 40.0
+    # in order: lost, rejoined through the ramp, then uav1 takes uav3's edge back
+    first_loss, first_rejoin = (_time(next(e for e in events if e.kind == kind and e.agent == 'uav3'))
+                                for kind in ('agent_lost', 'agent_rejoined'))
+    assert first_loss < first_rejoin <= back, (first_loss, first_rejoin, back)
     # every loss ends in a rejoin, and every drop of uav3's edge at uav1 in its restore.
     # The timeouts are wall-clock limits, so a later stall on a busy host can repeat either,
     # each coming back the same way: the simulator loses an agent after 0.3 s without its
