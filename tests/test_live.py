@@ -101,6 +101,7 @@ def test_the_live_view_serves_the_flight_and_matches_its_log(tmp_path):
     assert counts.get('/live/scene', 0) >= 5 and counts.get('/live/tf', 0) >= 5
     # one message per display period (10 Hz of simulation time): every tenth tick
     stamps = [m['stamp_ns'] for m in metrics]
+    assert len(stamps) >= 5, stamps  # not an empty window: the checks below see messages
     assert all(b - a == 100_000_000 for a, b in zip(stamps, stamps[1:], strict=False)), stamps
     # the positions are the log's at the same stamp
     truth = read_states(run_dir / 'run.mcap')

@@ -100,7 +100,7 @@ def test_circle_tracking_distributed_with_mid_flight_shape_and_reference_changes
     assert 'formation_refused' in kinds and 'formation_changed' in kinds
     assert 'reference_refused' in kinds and 'reference_changed' in kinds
     radius = np.linalg.norm(run.reference[run.times >= blend_at + BLEND_FOR, :2], axis=1)
-    assert np.allclose(radius, 2.5)
+    assert len(radius) >= 100 and np.allclose(radius, 2.5), len(radius)  # a second of it at least
 
     # lockstep with runtime changes is still the engine's run with those changes
     schedule = shape_schedule(log, scenario)
@@ -116,6 +116,7 @@ def test_circle_tracking_distributed_with_mid_flight_shape_and_reference_changes
     abrupt_torque = np.stack([r.torque for r in Engine(replace(scenario, reference=blended),
                                                        abrupt).run()])
     window = (run.times[1:] >= change_at - 1.0) & (run.times[1:] <= change_at + CHANGE_FOR + 1.0)
+    assert window.sum() >= 100 * CHANGE_FOR  # the change itself is in the window, not an empty one
     logged_step = np.abs(np.diff(run.torque, axis=0)).max(axis=(1, 2))[window].max()
     abrupt_step = np.abs(np.diff(abrupt_torque, axis=0)).max(axis=(1, 2))[window].max()
     assert logged_step < 0.01 * abrupt_step
