@@ -231,3 +231,22 @@ def test_a_real_run_whose_vehicle_hits_the_ground_is_crashed(tmp_path, capsys):
     crash = next(msg for _, msg in events if msg.kind == 'vehicle_crashed')
     speed = float(crash.detail.split('hit the ground at ')[1].split()[0])
     assert 2.0 < speed < 4.0 + 9.81 * 0.3 / 4.0 and 'max_impact_speed 2 m/s' in crash.detail
+
+
+def test_the_consensus_disagreement_counts_flying_vehicles_only(tmp_path, capsys):
+    """b crashes far from a at tick 100: its frozen w no longer widens the spread; with no
+    vehicle flying there is none to state."""
+    sc = _pair()
+
+    def states(k):
+        s = np.stack([_tilted(0.0), _tilted(0.0)])
+        s[0, 0:3] = (0.5, 0.0, 1.0)
+        s[1, 0:3] = (-0.5, 0.0, 1.0) if k < 100 else (-3.0, 2.0, 0.0)
+        return s
+
+    def status(k):
+        return [Status.FLYING, Status.FLYING if k < 100 else Status.CRASHED]
+    _log(tmp_path / RUN_LOG, sc, states=states, status=status, events=[(100, 'vehicle_crashed', 'b')])
+    _, m, _ = _analyse(tmp_path, capsys)
+    assert m['consensus_disagreement_initial'] == pytest.approx(0.0, abs=1e-9)
+    assert m['consensus_disagreement_final'] == 0.0  # a alone: no spread

@@ -442,9 +442,13 @@ def compute_metrics(run: RunData, settle_from: float | None = None) -> dict:
         m.update({'centroid_error_final_m': None, 'centroid_error_max_steady_m': None,
                   'centroid_error_rms_steady_m': None})
     m.update(health)
-    spread = np.ptp(run.consensus_w, axis=1).max(axis=1)
-    m.update({'consensus_disagreement_initial': float(spread[0]),
-              'consensus_disagreement_final': float(spread[-1])})
+    # over the vehicles flying the formation, as the formation error (NaN: none flies)
+    mask = run.flying[..., None]
+    spread = (np.where(mask, run.consensus_w, -np.inf).max(axis=1)
+              - np.where(mask, run.consensus_w, np.inf).min(axis=1)).max(axis=1)
+    spread[~run.flying.any(axis=1)] = np.nan
+    m.update({'consensus_disagreement_initial': _number(spread[0]),
+              'consensus_disagreement_final': _number(spread[-1])})
     if run.thrust is not None and run.torque is not None:
         dt = np.diff(t).mean()
         hover = sc.vehicle.hover_thrust
