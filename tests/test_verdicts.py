@@ -101,6 +101,14 @@ CASES = {
     'overloaded_rate': (dict(mode=FLY_FREE_RUNNING, rate=1.0,
                              health={'deadline_misses': 3, 'real_time_factor': 0.59}),
                         'overloaded', X.OVERLOADED, 'real-time factor 0.59x held of 1x asked'),
+    # the crash of a run that did not keep up is not the law's: the verdict says overloaded
+    # and names the crash
+    'overloaded_with_a_crash': (dict(mode=FLY_FREE_RUNNING, rate=50.0,
+                                     status=lambda k: [Status.FLYING, Status.FLYING if k < 170 else Status.CRASHED],
+                                     events=[(170, 'vehicle_crashed', 'b')],
+                                     health={'deadline_misses': 100, 'real_time_factor': 5.4}),
+                                'overloaded', X.OVERLOADED, 'real-time factor 5.40x held of 50x asked (less '
+                                'than 75%); meanwhile crashed: b at 1.70 s'),
     'free_running_kept_up': (dict(mode=FLY_FREE_RUNNING, rate=1.0,
                                   health={'deadline_misses': 200, 'real_time_factor': 0.9}),
                              'completed', X.OK, 'whole duration'),

@@ -6,11 +6,12 @@ that holds is the run's:
 - ``aborted``: the simulator ended the run early (``safety.on_crash: abort``);
 - ``interrupted``: the log ends before the scenario's last tick (the run was stopped or
   killed);
-- ``crashed``: a vehicle left the safe envelope;
 - ``overloaded``: free-running, the machine did not keep up: more than
   OVERLOAD_MISS_SHARE of the flying vehicles' ticks missed their command's deadline, or
   the real-time factor held was below OVERLOAD_RATE_SHARE of the one asked (tried before
-  the losses: an agent whose commands came too late is lost as a consequence);
+  crashes and losses: a vehicle whose commands came too late crashes or is lost as a
+  consequence, not by the law; the reason names them);
+- ``crashed``: a vehicle left the safe envelope;
 - ``no_formation``: fewer than two vehicles (of two or more) fly the formation at the end;
 - ``degraded``: agents were lost (their vehicles flew the failsafe) at some time;
 - ``completed``: the whole duration flown with every agent.
@@ -40,8 +41,8 @@ class Verdict(enum.StrEnum):
 
     ABORTED = 'aborted'
     INTERRUPTED = 'interrupted'
-    CRASHED = 'crashed'
     OVERLOADED = 'overloaded'
+    CRASHED = 'crashed'
     NO_FORMATION = 'no_formation'
     DEGRADED = 'degraded'
     COMPLETED = 'completed'
@@ -78,6 +79,13 @@ def _times(events: dict[str, float]) -> str:
     return ', '.join(f'{a} at {t:.2f} s' for a, t in sorted(events.items(), key=lambda kv: kv[1]))
 
 
+def _meanwhile(o: Outcome) -> str:
+    """What else happened in an overloaded run, for its reason line."""
+    parts = ([f'crashed: {_times(o.crashes)}'] if o.crashes else []) + (
+        [f'lost: {_times(o.losses)}'] if o.losses else [])
+    return f'; meanwhile {"; ".join(parts)}' if parts else ''
+
+
 def decide(o: Outcome, dt: float) -> tuple[Verdict, str]:
     """The verdict of a run whose control period is ``dt`` [s], and why (one line)."""
     if o.aborted_at is not None:
@@ -86,16 +94,17 @@ def decide(o: Outcome, dt: float) -> tuple[Verdict, str]:
     if o.last_tick < o.planned_ticks:
         return Verdict.INTERRUPTED, (f'the log ends at {o.last_tick * dt:.2f} s of '
                                      f'{o.planned_ticks * dt:.2f} s: the run was stopped early')
-    if o.crashes:
-        return Verdict.CRASHED, f'vehicles crashed: {_times(o.crashes)}'
     if o.free_running:
         share = (o.deadline_misses or 0) / max(o.vehicle_ticks, 1)
         if share > OVERLOAD_MISS_SHARE:
             return Verdict.OVERLOADED, (f'{o.deadline_misses} deadline misses, {share:.0%} of the '
-                                        f'vehicle ticks (more than {OVERLOAD_MISS_SHARE:.0%})')
+                                        f'vehicle ticks (more than {OVERLOAD_MISS_SHARE:.0%})'
+                                        + _meanwhile(o))
         if o.rate_asked > 0 and o.rate_held is not None and o.rate_held < OVERLOAD_RATE_SHARE * o.rate_asked:
             return Verdict.OVERLOADED, (f'real-time factor {o.rate_held:.2f}x held of {o.rate_asked:g}x '
-                                        f'asked (less than {OVERLOAD_RATE_SHARE:.0%})')
+                                        f'asked (less than {OVERLOAD_RATE_SHARE:.0%})' + _meanwhile(o))
+    if o.crashes:
+        return Verdict.CRASHED, f'vehicles crashed: {_times(o.crashes)}'
     if o.agents >= 2 and o.flying_at_end < 2:
         return Verdict.NO_FORMATION, 'no formation at the end: lost ' + (_times(o.losses) or 'nothing')
     if o.losses:
