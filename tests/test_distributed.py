@@ -24,6 +24,7 @@ from formation_core.formation import formation_errors
 from formation_core.scenario import load_scenario
 from formation_log.reader import RUN_LOG, deserialize_all, read_states
 from formation_ros import exit_codes as X
+from formation_tools.analysis import analyze
 
 
 def fly(scenario, out, *extra, timeout=240):
@@ -98,6 +99,34 @@ def _hand_start_commands() -> list[list[str]]:
     """The ``ros2 run`` lines of docs/hand-start.md, as argument lists."""
     text = (CONFIG.parent / 'docs' / 'hand-start.md').read_text()
     return [line.split() for line in text.splitlines() if line.startswith('ros2 run ')]
+
+
+@pytest.mark.flight
+def test_the_documented_hand_start_all_at_once_records_every_sample_and_every_node_exits_0(tmp_path):
+    """docs/hand-start.md to the letter, each command started at once in the documented
+    order: the simulator waits for the recorder to subscribe every recorded topic, so the
+    log holds every sample from tick 0 and the recorder exits 0 (it lost 7 samples of the
+    start and exited 5 before)."""
+    scenario = short_scenario(tmp_path, 2.0)
+    params = tmp_path / 'run' / 'params.yaml'
+    made = subprocess.run(['formation', 'params', str(scenario), '--out', str(params)],
+                          capture_output=True, text=True, timeout=60)
+    assert made.returncode == 0, made.stderr
+    env = ros_env(fresh_domain())
+    logs = [tmp_path / f'node{i}.log' for i in range(len(_hand_start_commands()))]
+    procs = [subprocess.Popen([str(params) if w == 'run/params.yaml' else w for w in cmd], env=env,
+                              start_new_session=True, stdout=open(log, 'w'), stderr=subprocess.STDOUT)
+             for cmd, log in zip(_hand_start_commands(), logs, strict=True)]
+    try:
+        procs[1].wait(timeout=180)  # the simulator ends its process when the run is complete
+    finally:
+        interrupt_all(procs)
+    codes = [p.returncode for p in procs]
+    assert codes == [0] * len(procs), [(c, log.read_text()[-600:]) for c, log in zip(codes, logs, strict=True)
+                                       if c != 0]
+    metrics, _ = analyze(tmp_path / 'run' / RUN_LOG, figures=False)
+    assert metrics['missing_samples_total'] == 0 and metrics['lost_samples'] == {}, metrics['missing_samples']
+    assert metrics['verdict'] == 'completed'
 
 
 @pytest.mark.flight
