@@ -189,8 +189,9 @@ SIM = VEHICLE + (CONTROL_RATE, LOCKSTEP, SEED) + (
     _names('display_edges', 'graph edges to draw, as sender>receiver (display only)'),
     _names('state_listeners', 'full names of the nodes /formation/states must be matched to '
                               'before the run starts (all of them: a live view reads it volatile)'),
-    _names('recorded_topics', 'topics the recorder (/recorder) must subscribe before autostart '
-                              'starts the run (a hand start with a recorder: it records tick 0)'),
+    _names('recorded_topics', 'topics a running recorder (/recorder) must subscribe before '
+                              'autostart starts the run (a hand start with a recorder: it records '
+                              'tick 0; without one in the graph, none is waited for)'),
 )
 
 AGENT = VEHICLE + (CONTROL_RATE, LOCKSTEP, SEED, SILENCE) + (

@@ -59,7 +59,11 @@ def unheard(node: Node, publisher: Publisher, listeners: Sequence[str]) -> list[
 
 def unsubscribed(node: Node, names: Sequence[str], subscriber: str) -> list[str]:
     """The topics of ``names`` that the node ``subscriber`` (full name) has no subscription
-    on yet, as the graph shows it, in words."""
+    on yet, as the graph shows it, in words; nothing while ``subscriber`` is not in the graph
+    (an optional node, such as a recorder a hand start leaves out, is not waited for)."""
+    present = {topics.node_name(ns, n) for n, ns in node.get_node_names_and_namespaces()}
+    if subscriber not in present:
+        return []
     out = []
     for topic in names:
         found = {topics.node_name(s.node_namespace, s.node_name)
