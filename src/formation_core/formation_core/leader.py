@@ -22,7 +22,7 @@ from formation_core.controller import NO_TICK, Sample
 from formation_core.reference import Reference
 from formation_core.smooth import RESTORE_RAMP, ramp_up
 from formation_core.timing import LEADER_LAG
-from formation_core.tracking import centroid_input, centroid_reference
+from formation_core.tracking import centroid_input, centroid_reference, members
 
 if TYPE_CHECKING:
     from formation_core.scenario import Scenario
@@ -166,13 +166,6 @@ class CentroidObserver:
             saturated = bool(np.any(np.abs(w_ref - w_cm) > self.saturation))
         return CentroidOutput(tick, u_cm, w_cm, w_ref, w_ref_rate, saturated, x_d,
                               len(members)), tuple(changes)
-
-
-def members(agents: tuple[str, ...], leader: str, mode: str) -> tuple[str, ...]:
-    """The agents the leader node listens to: every agent (the centroid of their w) in the
-    paper modes; in the consensus mode only the leader agent, whose samples pace it (that
-    law needs no centroid)."""
-    return (leader,) if mode == 'consensus' else agents
 
 
 def observer_for(scenario: Scenario) -> CentroidObserver | None:

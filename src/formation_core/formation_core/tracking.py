@@ -114,3 +114,10 @@ def consensus_tracking_input(w: np.ndarray, neighbour_rates: np.ndarray, senders
     numerator += pinned[:, None] * (w_reference_rate - gamma * (w - w_reference))
     degree = np.bincount(receivers, weights, n) + pinned
     return numerator / np.where(degree > 0.0, degree, 1.0)[:, None]
+
+
+def members(agents: tuple[str, ...], leader: str, mode: str) -> tuple[str, ...]:
+    """The agents the leader node listens to: every agent (the centroid of their w) in the
+    paper modes; in the consensus mode only the leader agent, whose samples pace it (that
+    law needs no centroid)."""
+    return (leader,) if mode == 'consensus' else agents

@@ -41,12 +41,12 @@ from formation_core.events import agent_node
 from formation_core.failsafe import FailsafeConfig
 from formation_core.fleet import PlantConfig
 from formation_core.formation import OffsetSchedule
-from formation_core.leader import CentroidObserver, members
+from formation_core.leader import CentroidObserver
 from formation_core.links import LinkConfig
 from formation_core.safety import SafetyConfig
 from formation_core.scenario import LoggingConfig, Scenario, ScenarioError, parse_gain_change, parse_reference
 from formation_core.timing import Timing, control_grid
-from formation_core.tracking import Tracking
+from formation_core.tracking import Tracking, members
 from formation_core.tuning import LOCKSTEP_TUNING, GainChange
 from formation_ros import topics
 

@@ -49,8 +49,7 @@ Output = tuple[Publisher, Sequence[str]]
 def unheard(node: Node, publisher: Publisher, listeners: Sequence[str]) -> list[str]:
     """The ``listeners`` (full node names) ``publisher`` is not matched to yet, in words."""
     topic = publisher.topic_name
-    subscribers = {topics.node_name(s.node_namespace, s.node_name)
-                   for s in node.get_subscriptions_info_by_topic(topic)}
+    subscribers = _subscribers(node, topic)
     out = [f'{listener} on {topic}' for listener in listeners if listener not in subscribers]
     if not out and publisher.get_subscription_count() < len(listeners):
         out.append(f'the subscriptions of {topic} this writer has not matched yet')
@@ -64,13 +63,13 @@ def unsubscribed(node: Node, names: Sequence[str], subscriber: str) -> list[str]
     present = {topics.node_name(ns, n) for n, ns in node.get_node_names_and_namespaces()}
     if subscriber not in present:
         return []
-    out = []
-    for topic in names:
-        found = {topics.node_name(s.node_namespace, s.node_name)
-                 for s in node.get_subscriptions_info_by_topic(topic)}
-        if subscriber not in found:
-            out.append(f'{subscriber} on {topic}')
-    return out
+    return [f'{subscriber} on {topic}' for topic in names if subscriber not in _subscribers(node, topic)]
+
+
+def _subscribers(node: Node, topic: str) -> set[str]:
+    """Full names of the nodes the graph shows subscribed to ``topic``."""
+    return {topics.node_name(s.node_namespace, s.node_name)
+            for s in node.get_subscriptions_info_by_topic(topic)}
 
 
 class WhenMatched:

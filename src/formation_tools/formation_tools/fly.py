@@ -34,7 +34,7 @@ from formation_log.reader import RUN_LOG
 from formation_log.recorder_node import disk_reserve
 from formation_ros import params as P
 from formation_ros import qos, shm, topics
-from formation_ros.readiness import ALREADY_RUNNING, NOT_READY
+from formation_ros.readiness import ALREADY_RUNNING, NOT_READY, unsubscribed
 from formation_ros.spin import SCHEDULING_ENV
 from formation_tools import fastdds, processes
 from formation_tools.foxglove import write_layout
@@ -231,10 +231,7 @@ class _Observer:
         gaps = [f'node {n}' for n in node_names(scenario) if n not in present]
         if gaps:
             return gaps
-        for topic in topics.recorded_topics(scenario):
-            subs = self.node.get_subscriptions_info_by_topic(topic)
-            if not any(s.node_name == 'recorder' for s in subs):
-                gaps.append(f'the recorder on {topic}')
+        gaps += unsubscribed(self.node, topics.recorded_topics(scenario), topics.RECORDER)
         for agent in scenario.agents:
             for topic in (topics.CMD, topics.CONSENSUS):
                 pubs = self.node.get_publishers_info_by_topic(topics.vehicle_topic(agent, topic))

@@ -13,12 +13,11 @@ from formation_core.errors import Requirements
 from formation_core.failsafe import FailsafeConfig
 from formation_core.fleet import InitialState, PlantConfig
 from formation_core.graph import Graph, Topology
-from formation_core.leader import members
 from formation_core.links import LinkConfig
 from formation_core.reference import FileReference
 from formation_core.safety import SafetyConfig
 from formation_core.timing import Timing
-from formation_core.tracking import Tracking
+from formation_core.tracking import Tracking, members
 
 COMPRESSIONS = ('zstd', 'lz4', 'none')
 HOLD_ALTITUDE = 1.0
