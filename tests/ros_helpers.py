@@ -82,6 +82,14 @@ def wait_for_run_start(run_dir: Path, limit: float = 90.0) -> None:
              'the run to start')
 
 
+def fly_in_background(scenario: Path, run_dir: Path, domain: int, *options: str) -> subprocess.Popen:
+    """``formation fly SCENARIO --out RUN_DIR --domain DOMAIN OPTIONS...`` started in its own
+    session (``terminate`` stops it and its nodes), stdout and stderr piped."""
+    return subprocess.Popen(['formation', 'fly', str(scenario), '--out', str(run_dir), '--domain', str(domain),
+                             *options], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+
+
 def terminate(process: subprocess.Popen) -> None:
     """SIGKILL ``process`` and its group (a child started in its own session), or the
     process alone when it leads no group, and reap it."""
@@ -106,6 +114,52 @@ def interrupt_all(procs: list[subprocess.Popen], limit: float = 30.0) -> None:
             p.wait(timeout=limit)
         except subprocess.TimeoutExpired:
             terminate(p)
+
+
+LEADER_SERVICES = {'formation': 'SetFormation', 'reference': 'SetReference', 'gains': 'SetGains'}
+
+
+def leader_service(env: dict[str, str], name: str, values: str) -> str:
+    """``ros2 service call /leader/set_<name>`` with ``values`` (YAML); the leader's response
+    (the part after what ros2 echoes of the request)."""
+    out = subprocess.run(['ros2', 'service', 'call', f'/leader/set_{name}',
+                          f'formation_interfaces/srv/{LEADER_SERVICES[name]}', values],
+                         env=env, capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    return out.stdout.split('response:')[1]
+
+
+def reply_start(reply: str) -> float:
+    """The start [s] a leader's response reports: the one asked for, or its next tick when
+    the request came later than that."""
+    return float(reply.split('start=')[1].split(')')[0].split(',')[0])
+
+
+_PTRACE_DETACH, _PTRACE_SEIZE, _PTRACE_INTERRUPT = 17, 0x4206, 0x4207
+_WALL = 0x40000000
+"""waitpid's __WALL: wait for any thread of another process traced by us"""
+
+
+def stop_python_thread(pid: int, seconds: float) -> None:
+    """Hold the main thread of process ``pid`` (its Python thread: every callback of its
+    node) stopped for ``seconds`` while its other threads (Fast DDS's: they assert its
+    liveliness, receive and acknowledge) run on: a node that is slow, not dead. A stop by
+    ptrace, which stops the one thread it traces (SIGSTOP would stop them all)."""
+    import ctypes
+    libc = ctypes.CDLL(None, use_errno=True)
+    libc.ptrace.argtypes = [ctypes.c_long, ctypes.c_long, ctypes.c_void_p, ctypes.c_void_p]
+
+    def ptrace(request: int) -> None:
+        if libc.ptrace(request, pid, None, None) != 0:
+            raise OSError(ctypes.get_errno(), f'ptrace({request:#x}, {pid})')
+
+    ptrace(_PTRACE_SEIZE)
+    try:
+        ptrace(_PTRACE_INTERRUPT)
+        os.waitpid(pid, _WALL)  # stopped
+        time.sleep(seconds)  # the stall itself: the stimulus, not a wait for anything
+    finally:
+        ptrace(_PTRACE_DETACH)
 
 
 class ProgressReader:

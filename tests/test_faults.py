@@ -356,20 +356,24 @@ import itertools, math, sys, time
 import rclpy
 from geometry_msgs.msg import WrenchStamped
 from rclpy.duration import Duration
-from rclpy.qos import DurabilityPolicy, QoSProfile
+from rclpy.qos import DurabilityPolicy, LivelinessPolicy, QoSProfile
 from formation_interfaces.msg import Event
 BAD = [(1e9, 0.0), (math.nan, 0.0), (0.3, math.inf), (-1.0, 0.0), (0.3, 50.0)]
 """(thrust [N], roll torque [N m]) pairs no vehicle may integrate"""
 topic, sent, until = sys.argv[1], int(sys.argv[2]), time.monotonic() + 60.0
 rclpy.init()
 node = rclpy.create_node('intruder')
-# what the simulator's command subscription asks for (formation_ros.qos.STREAM_IN); a
-# volatile publisher is never matched (the simulator logs the incompatible QoS). As deep a
+# what the simulator's command subscription asks for (formation_ros.qos.COMMAND_IN); a
+# volatile publisher, or one offering no liveliness lease as short as
+# formation_ros.qos.LIVELINESS_LEASE, is never matched (the simulator logs the incompatible
+# QoS). As deep a
 # history as the system's own streams (formation_ros.qos.STREAM_HISTORY): with 10, under
 # load the intruder's writer overwrote a sample the recorder had not acknowledged yet, and
 # the recorder rightly reported it lost (twice in CI: /uav2/cmd, 1 sample)
 pub = node.create_publisher(WrenchStamped, topic,
-                            QoSProfile(depth=1000, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+                            QoSProfile(depth=1000, durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                                       liveliness=LivelinessPolicy.AUTOMATIC,
+                                       liveliness_lease_duration=Duration(seconds=0.5)))
 reported = []
 node.create_subscription(Event, '/formation/events',
                          lambda e: reported.append(e) if e.kind == 'unknown_agent' else None,

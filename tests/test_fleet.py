@@ -10,8 +10,8 @@ import pytest
 from formation_core.disturbance import Disturbances, NoiseConfig
 from formation_core.dynamics import Multirotor, VehicleParams, Wrench, hover_state
 from formation_core.fleet import Fleet, PlantConfig, Status, reported
-from formation_core.lockstep import MAX_CATCH_UP, AgentInputs, CommandLedger, LockstepGate, Pacer
-from formation_core.safety import FIRST_CONTACT, SafetyConfig, silent
+from formation_core.lockstep import MAX_CATCH_UP, AgentInputs, CommandLedger, LeaderGate, LockstepGate, Pacer
+from formation_core.safety import FIRST_CONTACT, HUNG, SafetyConfig, silent
 from formation_core.timing import LEADER_LAG, Timing
 
 HOVER = VehicleParams().hover_thrust
@@ -139,6 +139,18 @@ def test_one_silence_rule_a_heard_peer_after_the_timeout_a_new_one_after_first_c
     assert not silent(1.99, 2.0, True) and silent(2.0, 2.0, True)
     assert not silent(FIRST_CONTACT - 0.01, 2.0, False) and silent(FIRST_CONTACT, 2.0, False)
     assert not silent(1e9, 0.0, True) and not silent(1e9, 0.0, False)  # timeout 0: never
+    # a peer DDS holds alive is slow, not silent: waited for up to HUNG, whatever the timeout
+    assert not silent(2.0, 2.0, True, alive=True) and not silent(HUNG - 0.01, 0.01, True, alive=True)
+    assert silent(HUNG, 2.0, True, alive=True)
+    assert not silent(FIRST_CONTACT - 0.01, 2.0, False, alive=True)  # still being discovered
+
+
+def test_the_simulators_watchdog_waits_for_a_live_agent_and_loses_a_dead_one():
+    gate = LockstepGate(3)
+    gate.started(100.0)
+    awaited, alive = np.ones(3, dtype=bool), np.array([True, True, False])
+    assert gate.overdue(5, awaited, 102.1, 2.0, None, alive) == [2]
+    assert gate.overdue(5, awaited, 100.0 + HUNG, 2.0, None, alive) == [0, 1, 2]
 
 
 class _Neighbours:
@@ -227,6 +239,67 @@ def test_the_agents_watchdog_silences_who_kept_a_tick_waiting_and_gives_newcomer
     assert _computed(inputs, now=50.7) == [(LEADER_LAG + 1, LEADER_LAG + 1, None)]  # without it
     assert inputs.leader_input(LEADER_LAG, 'w2') is True and not inputs.leader_silent  # heard again
     assert AgentInputs(neighbours, True, timeout=0.0).check_silent(1e9, True) is None  # 0: never
+
+
+def test_an_agent_waits_for_a_slow_peer_that_is_alive_and_drops_a_dead_one():
+    """A stall of a live neighbour or of the leader node (a busy host, a service request
+    being answered) costs no tick: only a peer whose liveliness DDS lost is silenced."""
+    neighbours = _Neighbours('uav1', 'uav3')
+    inputs = AgentInputs(neighbours, takes_leader_input=True, timeout=0.5)
+    for k in range(LEADER_LAG + 1):
+        inputs.odometry(k, STATE, 10.0)
+    neighbours.deliver('uav1', 0)
+    neighbours.deliver('uav3', 0)
+    inputs.leader_input(0, 'w0')
+    _computed(inputs, now=10.0)
+    assert inputs.next_tick == 2  # awaits both neighbours' tick 1
+    alive = {'uav1': True, 'uav3': True}
+    assert inputs.check_silent(15.0, True, alive.get, leader_alive=True) is False
+    assert neighbours.silent == set()
+    alive['uav3'] = False  # its process died: DDS lets its lease lapse
+    assert inputs.check_silent(15.0, True, alive.get, leader_alive=True) is False
+    assert neighbours.silent == {'uav3'}
+    neighbours.deliver('uav1', 1)
+    assert [k for k, _, _ in _computed(inputs, now=15.0)] == [2]
+    inputs.odometry(LEADER_LAG + 1, STATE, 15.0)
+    neighbours.deliver('uav1', 2)
+    # the leader node's input of tick 1 is late but the node is alive: waited for
+    assert inputs.check_silent(20.0, True, alive.get, leader_alive=True) is False
+    assert not inputs.leader_silent and _computed(inputs, now=20.0) == []
+    assert inputs.check_silent(20.0, True, alive.get, leader_alive=False) is True
+
+
+class _Members(_Neighbours):
+    """The centroid observer's side of LeaderGate: tick k awaits every member's sample of k."""
+
+    def awaited(self, tick: int) -> list[str]:
+        return [s for s, k in self.newest.items() if s not in self.silent and k < tick]
+
+    def expected(self) -> int:
+        return len(self.newest) - len(self.silent)
+
+
+def test_the_leader_node_answers_a_tick_once_every_member_is_in_and_silences_only_the_dead():
+    members = _Members('uav1', 'uav2', 'uav3')
+    gate = LeaderGate(members, timeout=1.5)
+    for agent in ('uav3', 'uav1'):
+        members.deliver(agent, 0)
+        assert not gate.sample(0, 10.0)
+    members.deliver('uav2', 0)
+    assert gate.sample(0, 10.0) and list(gate.due(lambda: 10.0)) == [0] and gate.next_tick == 1
+    for agent in ('uav1', 'uav2'):
+        members.deliver(agent, 1)
+        gate.sample(1, 10.1)
+    assert list(gate.due(lambda: 10.1)) == []  # uav3's tick 1 is missing
+    alive = {'uav1': True, 'uav2': True, 'uav3': True}
+    assert not gate.check_silent(11.5, alive.get)  # not waited the timeout yet
+    assert gate.check_silent(11.7, alive.get) and members.silent == set()  # slow, alive
+    alive['uav3'] = False
+    assert gate.check_silent(11.7, alive.get) and members.silent == {'uav3'}
+    assert list(gate.due(lambda: 11.7)) == [1] and gate.next_tick == 2
+    gate.answered(5)  # free-running answers each new tick at once
+    assert gate.next_tick == 6
+    assert not LeaderGate(members, timeout=0.0).check_silent(1e9)  # 0: never
 
 
 def test_pacing_banks_at_most_a_few_periods_and_an_unpaced_run_never_waits():

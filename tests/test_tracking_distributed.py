@@ -4,13 +4,21 @@ second shell."""
 
 from __future__ import annotations
 
-import subprocess
 from dataclasses import replace
 
 import numpy as np
 import pytest
 import yaml
-from ros_helpers import fresh_domain, ros_env, short_scenario, terminate, wait_for_run_start
+from ros_helpers import (
+    fly_in_background,
+    fresh_domain,
+    leader_service,
+    reply_start,
+    ros_env,
+    short_scenario,
+    terminate,
+    wait_for_run_start,
+)
 
 from formation_core.engine import Engine
 from formation_core.formation import OffsetSchedule, ShapeChange
@@ -25,29 +33,13 @@ NEW_REFERENCE = '{type: circle, center: [0.0, 0.0], radius: 2.5, speed: 0.4, alt
 BLEND_AT, BLEND_FOR = 42.0, 10.0
 
 
-def _service(env, name: str, values: str) -> str:
-    """``ros2 service call /leader/set_<name>``; its output."""
-    srv = {'formation': 'SetFormation', 'reference': 'SetReference'}[name]
-    out = subprocess.run(['ros2', 'service', 'call', f'/leader/set_{name}',
-                          f'formation_interfaces/srv/{srv}', values],
-                         env=env, capture_output=True, text=True, timeout=60)
-    assert out.returncode == 0, out.stderr
-    return out.stdout
-
-
 def _call(env, shape: str, duration: float, start: float) -> str:
-    return _service(env, 'formation', f'{{formation: "{shape}", duration: {duration}, start: {start}}}')
+    return leader_service(env, 'formation', f'{{formation: "{shape}", duration: {duration}, start: {start}}}')
 
 
 def _call_reference(env, reference: str, duration: float, start: float) -> str:
-    return _service(env, 'reference',
+    return leader_service(env, 'reference',
                     f'{{reference: "{reference}", blend_duration: {duration}, start: {start}}}')
-
-
-def _start(reply: str) -> float:
-    """The start time [s] the leader's reply reports: the one asked for, or its next tick
-    when the request came later than that."""
-    return float(reply.split('response:')[1].split('start=')[1].split(')')[0].split(',')[0])
 
 
 @pytest.mark.flight
@@ -55,10 +47,7 @@ def test_circle_tracking_distributed_with_mid_flight_shape_and_reference_changes
     scenario_path = short_scenario(tmp_path, 60.0, 'circle_tracking')
     domain = fresh_domain()
     run_dir = tmp_path / 'fly'
-    orchestrator = subprocess.Popen(['formation', 'fly', str(scenario_path), '--out', str(run_dir),
-                                     '--domain', str(domain), '--rate', '2.0'],
-                                    stdout=subprocess.PIPE,
-                                    stderr=subprocess.PIPE, text=True, start_new_session=True)
+    orchestrator = fly_in_background(scenario_path, run_dir, domain, '--rate', '2.0')
     env = ros_env(domain)
     try:
         wait_for_run_start(run_dir)
@@ -67,7 +56,7 @@ def test_circle_tracking_distributed_with_mid_flight_shape_and_reference_changes
         shape = '{offsets: {' + ', '.join(f'{a}: {v}' for a, v in WIDER.items()) + '}}'
         accepted = _call(env, shape, CHANGE_FOR, CHANGE_AT)
         assert 'accepted=True' in accepted, accepted
-        change_at = _start(accepted)
+        change_at = reply_start(accepted)
         higher = NEW_REFERENCE.replace('altitude: 1.0', 'altitude: 2.0')
         refused = _call_reference(env, higher, BLEND_FOR, BLEND_AT)
         assert 'accepted=False' in refused and 'reference.altitude: must stay 1 m' in refused
@@ -75,7 +64,7 @@ def test_circle_tracking_distributed_with_mid_flight_shape_and_reference_changes
         assert 'accepted=True' in accepted, accepted
         # what follows holds whenever the requests landed: the leader starts a late one at
         # its next tick and says when; the test takes the start it reports
-        blend_at = _start(accepted)
+        blend_at = reply_start(accepted)
         assert change_at >= CHANGE_AT and blend_at >= BLEND_AT
         out, err = orchestrator.communicate(timeout=240)
     finally:

@@ -4,12 +4,19 @@ a start time."""
 
 from __future__ import annotations
 
-import subprocess
-
 import numpy as np
 import pytest
 import yaml
-from ros_helpers import fresh_domain, ros_env, short_scenario, terminate, wait_for_run_start
+from ros_helpers import (
+    fly_in_background,
+    fresh_domain,
+    leader_service,
+    reply_start,
+    ros_env,
+    short_scenario,
+    terminate,
+    wait_for_run_start,
+)
 
 from formation_core.engine import Engine
 from formation_core.requests import REPEAT_WINDOW, answering_repeats
@@ -65,17 +72,8 @@ def short_scenario_path():
     return CONFIG / 'paper_cyclic.yaml'
 
 
-def _start(reply: str) -> float:
-    """The start [s] in the leader's response (not the request ros2 service call echoes)."""
-    return float(reply.split('response:')[1].split('start=')[1].split(')')[0].split(',')[0])
-
-
 def _set_gains(env, gains: str, start: float) -> str:
-    out = subprocess.run(['ros2', 'service', 'call', '/leader/set_gains', 'formation_interfaces/srv/SetGains',
-                          f'{{gains: "{gains}", start: {start}}}'], env=env, capture_output=True,
-                         text=True, timeout=60)
-    assert out.returncode == 0, out.stderr
-    return out.stdout
+    return leader_service(env, 'gains', f'{{gains: "{gains}", start: {start}}}')
 
 
 @pytest.mark.flight
@@ -87,16 +85,13 @@ def test_a_lockstep_flight_tuned_through_set_gains_equals_the_engine_given_the_s
     scenario_path = short_scenario(tmp_path, 12.0)
     domain = fresh_domain()
     run_dir = tmp_path / 'fly'
-    orchestrator = subprocess.Popen(['formation', 'fly', str(scenario_path), '--out', str(run_dir),
-                                     '--domain', str(domain), '--rate', '0.5'],
-                                    stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                                    start_new_session=True)
+    orchestrator = fly_in_background(scenario_path, run_dir, domain, '--rate', '0.5')
     env = ros_env(domain)
     try:
         wait_for_run_start(run_dir)
         accepted = _set_gains(env, TUNED, TUNE_AT)
         assert 'accepted=True' in accepted, accepted
-        start = _start(accepted)
+        start = reply_start(accepted)
         out, err = orchestrator.communicate(timeout=240)
     finally:
         terminate(orchestrator)

@@ -9,7 +9,8 @@ events and ``/formation/health``.
 
 Lockstep: tick k is computed once its odometry, every awaited neighbour's sample of k-1 and
 (leader agent) the leader's message of k-2 are in, in any order (formation_core.timing); a
-peer keeping it waiting ``silence_timeout`` is silent: its edge is dropped until heard again.
+peer that keeps it waiting ``silence_timeout`` and whose liveliness DDS lost is silent: its
+edge is dropped until it is heard again.
 Free-running: each odometry is answered at once with the newest samples at hand.
 """
 
@@ -39,6 +40,7 @@ from formation_interfaces.msg import CentroidInput, ConsensusState, FormationCha
 from formation_ros import conversions as C
 from formation_ros import params as P
 from formation_ros import qos, topics
+from formation_ros.liveliness import Liveliness
 from formation_ros.readiness import WhenMatched
 from formation_ros.reporting import AgeWindow, Reporter, diagnostic_status
 from formation_ros.spin import run
@@ -59,6 +61,8 @@ class AgentNode(Node):
         self.lockstep: bool = p['lockstep']
         self.is_leader = self.controller.config.leader is not None
         self.inputs = AgentInputs[LeaderInput](self.controller, self.is_leader, p['silence_timeout'])
+        self.alive = Liveliness()
+        """the in-neighbours (by name) and the leader node (by its topic) DDS holds alive"""
         self.latest_centroid: LeaderInput | None = None
         self.status, self.status_tick, self.status_known = Status.FLYING, 0, False
         self.last_sent = -1
@@ -76,10 +80,11 @@ class AgentNode(Node):
         for sender in dict.fromkeys(self.controller.senders):
             topic = topics.vehicle_topic(sender, topics.CONSENSUS)
             inputs.append(qos.subscription(self, ConsensusState, topic, partial(self.on_sample, sender),
-                                           qos.STREAM_IN, raw=True))
+                                           qos.STREAM_IN, raw=True, event_callbacks=self.alive.watch(sender)))
         if self.is_leader:
             inputs.append(qos.subscription(self, CentroidInput, topics.CENTROID_INPUT, self.on_centroid,
-                                           qos.STREAM_IN, raw=True))
+                                           qos.STREAM_IN, raw=True,
+                                           event_callbacks=self.alive.watch(topics.CENTROID_INPUT)))
         qos.subscription(self, FormationChange, topics.SHAPE, self.on_shape, qos.EVENTS)
         qos.subscription(self, GainsChange, topics.GAINS, self.on_gains, qos.EVENTS)
         self.readiness = WhenMatched(self, inputs, self.open_commands,
@@ -171,8 +176,10 @@ class AgentNode(Node):
             self.compute(tick, state, leader)
 
     def check_silent(self) -> None:
-        """Watchdog: the peers that kept the next tick waiting ``silence_timeout`` are silent."""
-        leader_silent = self.inputs.check_silent(time.monotonic(), self.latest_centroid is not None)
+        """Watchdog: the peers that kept the next tick waiting ``silence_timeout`` (and whose
+        liveliness DDS lost) are silent."""
+        leader_silent = self.inputs.check_silent(time.monotonic(), self.latest_centroid is not None,
+                                                 self.alive, self.alive(topics.CENTROID_INPUT))
         if leader_silent is None:
             return
         if leader_silent:

@@ -7,6 +7,11 @@ pacing, and the free-running ledger.
 * :class:`AgentInputs` is one agent's side of it: the odometry and leader inputs of each
   tick (in any arrival order) and, with its controller's awaited neighbour samples, which
   ticks may be computed now; its watchdog silences the peers that kept a tick waiting.
+* :class:`LeaderGate` is the leader node's: which ticks' messages are due, with its
+  observer's awaited members, and the same watchdog.
+
+Every watchdog applies :func:`formation_core.safety.silent`: a peer DDS still holds alive
+(the caller says which) is waited for, so a slow one never costs a tick.
 * :class:`Pacer` turns a wall-clock timer into credits, so a paced run advances one tick
   per period and catches up a few periods at most after falling behind.
 * :class:`CommandLedger` is free-running's bookkeeping: the newest command tick of every
@@ -66,29 +71,44 @@ class LockstepGate(Generic[C]):
         self._since = now
 
     def overdue(self, current: int, awaited: np.ndarray, now: float, timeout: float,
-                heard: np.ndarray | None = None) -> list[int]:
+                heard: np.ndarray | None = None, alive: np.ndarray | None = None) -> list[int]:
         """The awaited vehicles whose command tick ``current`` has waited for too long: by
         :func:`formation_core.safety.silent`, with ``heard`` (N bools, None: all) saying which
-        ever sent a command."""
+        ever sent a command and ``alive`` (N bools, None: none) which DDS holds alive."""
         waited = now - self._since
         have = self._pending.get(current, {})
         known = np.ones(self.n, dtype=bool) if heard is None else heard
+        live = np.zeros(self.n, dtype=bool) if alive is None else alive
         return [int(i) for i in np.nonzero(awaited)[0]
-                if i not in have and silent(waited, timeout, bool(known[i]))]
+                if i not in have and silent(waited, timeout, bool(known[i]), bool(live[i]))]
 
 
 class NeighbourWait(Protocol):
     """What :class:`AgentInputs` asks of the agent's controller
-    (:class:`formation_core.controller.FormationController`) about its neighbour samples."""
+    (:class:`formation_core.controller.FormationController`), and :class:`LeaderGate` of
+    the centroid observer (:class:`formation_core.leader.CentroidObserver`), about the
+    samples of the peers they hear."""
 
     def awaited(self, tick: int) -> list[str]:
-        """The in-neighbours whose sample the command of ``tick`` still waits for."""
+        """The peers whose sample ``tick``'s output still waits for."""
 
     def heard(self, sender: str) -> bool:
         """Whether ``sender`` was ever heard."""
 
     def silence(self, sender: str) -> None:
-        """Take ``sender``'s edges out until it is heard again."""
+        """Take ``sender`` out until it is heard again."""
+
+
+class MemberWait(NeighbourWait, Protocol):
+    """The centroid observer, as :class:`LeaderGate` asks it."""
+
+    def expected(self) -> int:
+        """How many samples a tick normally waits for."""
+
+
+def nobody_alive(_peer: str) -> bool:
+    """``alive`` for a caller with no liveliness to go by: the timeout alone decides."""
+    return False
 
 
 L = TypeVar('L')
@@ -171,24 +191,84 @@ class AgentInputs(Generic[L]):
         yield tick
         self.next_tick = tick + 1
 
-    def check_silent(self, now: float, leader_ever_heard: bool) -> bool | None:
+    def check_silent(self, now: float, leader_ever_heard: bool,
+                     alive: Callable[[str], bool] = nobody_alive,
+                     leader_alive: bool = False) -> bool | None:
         """Silence the peers that kept the next tick waiting ``timeout`` [s] (counted from its
-        odometry or the last tick computed; a peer never heard only after FIRST_CONTACT: it
-        is being discovered). None when the tick has not waited that long (nothing changed),
-        else whether the leader node is newly silent."""
+        odometry or the last tick computed) by :func:`formation_core.safety.silent`:
+        ``alive(sender)`` and ``leader_alive`` say which DDS holds alive. None when the tick
+        has not waited that long (nothing changed), else whether the leader node is newly
+        silent."""
         ready = self._odometry.get(self.next_tick)
         waited = 0.0 if ready is None else now - max(ready[1], self._computed_at)
         if not silent(waited, self.timeout, True):
             return None
         k = self.next_tick
         for sender in self.neighbours.awaited(k):
-            if silent(waited, self.timeout, self.neighbours.heard(sender)):
+            if silent(waited, self.timeout, self.neighbours.heard(sender), alive(sender)):
                 self.neighbours.silence(sender)
         if self.takes_leader_input and k >= LEADER_LAG and k - LEADER_LAG not in self._leader \
-                and not self.leader_silent and silent(waited, self.timeout, leader_ever_heard):
+                and not self.leader_silent \
+                and silent(waited, self.timeout, leader_ever_heard, leader_alive):
             self.leader_silent = True
             return True
         return False
+
+
+class LeaderGate:
+    """The leader node's lockstep side: its message of tick k is due once the sample of k
+    of every member the observer awaits (:meth:`NeighbourWait.awaited`) is in, in any
+    arrival order; its watchdog silences the members that kept a tick waiting, by the
+    agents' rule (:func:`formation_core.safety.silent`)."""
+
+    def __init__(self, members: MemberWait, timeout: float) -> None:
+        self.members = members
+        self.timeout = timeout
+        """[s] of wall time a tick waits for a member before that member is silent (0: never)"""
+        self.next_tick = 0
+        """the first tick not answered yet"""
+        self.newest_heard = -1
+        self._first_heard: dict[int, float] = {}
+        """tick -> wall time its first sample arrived (the wait for the others starts then)"""
+        self._count: dict[int, int] = {}
+        """tick -> samples heard of it (the members are looked at once they may be complete)"""
+        self._answered_at = 0.0
+
+    def sample(self, tick: int, now: float) -> bool:
+        """A member's sample of ``tick`` arrived at wall time ``now`` [s]; True when the
+        next tick may be complete now (ask :meth:`due`)."""
+        self.newest_heard = max(self.newest_heard, tick)
+        self._first_heard.setdefault(tick, now)
+        self._count[tick] = self._count.get(tick, 0) + 1
+        return self._count.get(self.next_tick, 0) >= self.members.expected()
+
+    def due(self, now: Callable[[], float]) -> Iterator[int]:
+        """The ticks to answer now, in order; a tick counts as answered once the caller asks
+        for the next. ``now()`` [s] is the wall clock."""
+        while self.next_tick <= self.newest_heard and not self.members.awaited(self.next_tick):
+            yield self.next_tick
+            self.answered(self.next_tick)
+            self._answered_at = now()
+
+    def answered(self, tick: int) -> None:
+        """``tick`` was answered (free-running answers each new tick at once)."""
+        self.next_tick = tick + 1
+        for table in (self._first_heard, self._count):
+            for old in [t for t in table if t < self.next_tick]:
+                del table[old]
+
+    def check_silent(self, now: float, alive: Callable[[str], bool] = nobody_alive) -> bool:
+        """Silence the members that kept the next tick waiting ``timeout`` [s] (counted from
+        its first sample or the last tick answered); ``alive(member)``: DDS holds it alive.
+        Whether the tick has waited that long (then ask :meth:`due`)."""
+        first = self._first_heard.get(self.next_tick)
+        waited = 0.0 if first is None else now - max(first, self._answered_at)
+        if not silent(waited, self.timeout, True):
+            return False
+        for member in self.members.awaited(self.next_tick):
+            if silent(waited, self.timeout, self.members.heard(member), alive(member)):
+                self.members.silence(member)
+        return True
 
 
 class Pacer:

@@ -29,12 +29,25 @@ its first message it is being discovered (DDS discovery is per pair of processes
 took up to 16 s for 32 processes here), not silent"""
 
 
-def silent(waited: float, timeout: float, ever_heard: bool) -> bool:
-    """The one rule for a peer that keeps a tick waiting: after ``waited`` [s] it is silent
-    once it is past ``timeout`` [s] (0: never), and, if it was never heard, past
-    FIRST_CONTACT as well. The simulator's lockstep watchdog, the agents and the leader
-    node all apply it."""
-    return 0.0 < timeout <= waited and (ever_heard or waited >= FIRST_CONTACT)
+HUNG = 30.0
+"""[s] of wall time a peer that DDS still holds alive may keep a tick waiting before it
+counts as silent all the same: its process runs (its DDS threads assert its liveliness)
+but it sends nothing, as a deadlocked one would"""
+
+
+def silent(waited: float, timeout: float, ever_heard: bool, alive: bool = False) -> bool:
+    """The one rule for a peer that keeps a lockstep tick waiting: after ``waited`` [s] of
+    wall time it is silent once it is past ``timeout`` [s] (0: never) and DDS no longer
+    holds it ``alive`` (its writer's liveliness lease lapsed: the process died or its link
+    was cut), or past HUNG even so; if it was never heard, only past FIRST_CONTACT. So a
+    live peer that is merely slow (a stalled host, a service request being answered) is
+    waited for and costs nobody a tick: lockstep stays deterministic. The simulator's
+    lockstep watchdog, the agents and the leader node all apply it."""
+    if not 0.0 < timeout <= waited:
+        return False
+    if not ever_heard:
+        return waited >= FIRST_CONTACT
+    return not alive or waited >= HUNG
 
 
 @dataclass(frozen=True)

@@ -130,15 +130,16 @@ class Simulator:
         the step, a 2 s compile of a fresh checkout declared every agent lost at tick 1."""
         self.gate.started(now)
 
-    def watchdog(self, now: float) -> list[Event]:
-        """Lockstep: declare lost every agent the current tick waited for too long (one never
-        heard yet only after FIRST_CONTACT: it is being discovered)."""
+    def watchdog(self, now: float, alive: np.ndarray | None = None) -> list[Event]:
+        """Lockstep: declare lost every agent the current tick waited for too long, by
+        :func:`formation_core.safety.silent` (``alive``: N bools, which agents DDS holds
+        alive; None: none)."""
         if not self.started or self.finished is not None:
             return []
         fleet = self.fleet
         return [self.declare_lost(i, f'no command for tick {fleet.tick} within {self.timeout:g} s')
                 for i in self.gate.overdue(fleet.tick, fleet.flying, now, self.timeout,
-                                           self.ledger.last >= 0)]
+                                           self.ledger.last >= 0, alive)]
 
     def pace(self) -> Step:
         """Free-running: one period of wall time passed; integrate the current tick."""

@@ -8,9 +8,10 @@ the centroid term ``u_CM`` of (77) in the paper modes, the next tick's ``w^d, แบ
 consensus mode), ``/formation/reference`` (geometry_msgs/PoseStamped, x^d(t_k)) and
 accepted shape changes on ``/formation/shape``.
 
-Lockstep: the message of tick k is computed once every awaited agent's sample of tick k
-is in (an agent that keeps it waiting for ``silence_timeout`` is left out until it is
-heard again); the leader agent applies it at tick k + 2 (formation_core.timing.LEADER_LAG).
+Lockstep (formation_core.lockstep.LeaderGate): the message of tick k is computed once
+every awaited agent's sample of tick k is in (an agent that keeps it waiting for
+``silence_timeout`` after DDS lost its liveliness is left out until it is heard again);
+the leader agent applies it at tick k + 2 (formation_core.timing.LEADER_LAG).
 Free-running: each new tick heard is answered at once with the newest samples, predicted
 to that tick.
 
@@ -36,6 +37,7 @@ from rclpy.parameter import Parameter
 from rclpy.publisher import Publisher
 
 from formation_core.events import LEADER, agent_event, agent_node
+from formation_core.lockstep import LeaderGate
 from formation_core.requests import (
     ANNOUNCE_LEAD,
     RequestRefused,
@@ -44,7 +46,6 @@ from formation_core.requests import (
     gains_request,
     reference_request,
 )
-from formation_core.safety import silent
 from formation_core.timing import control_grid
 from formation_core.tuning import GainSchedule
 from formation_interfaces.msg import CentroidInput, ConsensusState, FormationChange, GainsChange
@@ -52,6 +53,7 @@ from formation_interfaces.srv import SetFormation, SetGains, SetReference
 from formation_ros import conversions as C
 from formation_ros import params as P
 from formation_ros import qos, topics
+from formation_ros.liveliness import Liveliness
 from formation_ros.readiness import WhenMatched
 from formation_ros.reporting import Reporter
 from formation_ros.spin import run
@@ -68,13 +70,8 @@ class LeaderNode(Node):
         self.reference_encoder = C.ReferenceEncoder()
         self.timing = control_grid(p['control_rate'])
         self.lockstep: bool = p['lockstep']
-        self.wait = p['silence_timeout']
-        self.next_tick, self.newest_heard = 0, -1
-        self.first_heard: dict[int, float] = {}
-        """tick -> wall time its first sample arrived (the wait for the others starts then)"""
-        self.published_at = 0.0
-        self.count: dict[int, int] = {}
-        """tick -> samples heard of it (the output is looked at once they may be complete)"""
+        self.gate = LeaderGate(self.observer, p['silence_timeout'])
+        self.alive = Liveliness()
         self.changes = 0
 
         self.centroid_pub: Publisher | None = None  # once the inputs are matched (readiness)
@@ -83,9 +80,10 @@ class LeaderNode(Node):
         self.shape_pub = qos.publisher(self, FormationChange, topics.SHAPE, qos.EVENTS)
         self.gains_pub = qos.publisher(self, GainsChange, topics.GAINS, qos.EVENTS)
         self.tuning, self.gain_changes = GainSchedule(self.timing.control_dt), 0
-        self.reporter = Reporter(self, self.timing.control_period_ns, tick=lambda: self.next_tick)
+        self.reporter = Reporter(self, self.timing.control_period_ns, tick=lambda: self.gate.next_tick)
         inputs = [qos.subscription(self, ConsensusState, topics.vehicle_topic(agent, topics.CONSENSUS),
-                                   partial(self.on_sample, agent), qos.STREAM_IN, raw=True)
+                                   partial(self.on_sample, agent), qos.STREAM_IN, raw=True,
+                                   event_callbacks=self.alive.watch(agent))
                   for agent in self.observer.agents]
         self.readiness = WhenMatched(self, inputs, self.open_centroid_input)
         # a request sent again because its answer was lost is the same request (the ros2 CLI re-sends)
@@ -93,19 +91,19 @@ class LeaderNode(Node):
         self.create_service(SetFormation, '~/set_formation', answering_repeats(self.on_set_formation))
         self.create_service(SetGains, '~/set_gains', answering_repeats(self.on_set_gains))
         self.add_on_set_parameters_callback(self.on_set_parameters)
-        if self.lockstep and self.wait > 0.0:
-            self.create_timer(min(0.05, self.wait / 4), self.check_silent,
+        if self.lockstep and self.gate.timeout > 0.0:
+            self.create_timer(min(0.05, self.gate.timeout / 4), self.check_silent,
                               clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     @property
     def stamp_now(self) -> int:
         """Stamp [ns] of :attr:`now`."""
-        return self.timing.stamp(max(self.next_tick - 1, 0))
+        return self.timing.stamp(max(self.gate.next_tick - 1, 0))
 
     @property
     def now(self) -> float:
         """Simulation time of the newest tick answered [s]."""
-        return self.timing.time(max(self.next_tick - 1, 0))
+        return self.timing.time(max(self.gate.next_tick - 1, 0))
 
     def open_centroid_input(self) -> None:
         """Offer the leader agent's centroid_input topic (once the inputs are matched); the
@@ -124,32 +122,24 @@ class LeaderNode(Node):
         """An agent's consensus sample: to the centroid observer; it may complete a tick."""
         sample = C.parse_consensus(data, self.timing.control_period_ns)
         self.observer.deliver(agent, sample)
-        self.newest_heard = max(self.newest_heard, sample.tick)
-        self.first_heard.setdefault(sample.tick, time.monotonic())
-        self.count[sample.tick] = self.count.get(sample.tick, 0) + 1
+        complete = self.gate.sample(sample.tick, time.monotonic())
         if not self.lockstep:
-            if sample.tick >= self.next_tick:
+            if sample.tick >= self.gate.next_tick:
                 self.publish(sample.tick)
-        elif self.count.get(self.next_tick, 0) >= self.observer.expected():
-            self.try_publish()
+                self.gate.answered(sample.tick)
+        elif complete:
+            self.publish_due()
 
-    def try_publish(self) -> None:
+    def publish_due(self) -> None:
         """Publish every tick whose samples are all in (or whose missing senders count silent)."""
-        while self.next_tick <= self.newest_heard and not self.observer.awaited(self.next_tick):
-            self.publish(self.next_tick)
-            self.published_at = time.monotonic()
+        for tick in self.gate.due(time.monotonic):
+            self.publish(tick)
 
     def check_silent(self) -> None:
-        """Agents that kept tick ``next_tick`` waiting for ``silence_timeout`` (counted from
-        its first sample, or the last tick answered) are silent."""
-        first = self.first_heard.get(self.next_tick)
-        waited = 0.0 if first is None else time.monotonic() - max(first, self.published_at)
-        if not silent(waited, self.wait, True):
-            return
-        for agent in self.observer.awaited(self.next_tick):
-            if silent(waited, self.wait, self.observer.heard(agent)):
-                self.observer.silence(agent)
-        self.try_publish()
+        """Watchdog: the agents that kept the next tick waiting ``silence_timeout`` (and whose
+        liveliness DDS lost) are silent."""
+        if self.gate.check_silent(time.monotonic(), self.alive):
+            self.publish_due()
 
     def publish(self, tick: int) -> None:
         """Publish the centroid input of ``tick`` and the membership events it brings."""
@@ -158,10 +148,6 @@ class LeaderNode(Node):
         out, changes = self.observer.output(tick)
         for agent, member, why in changes:
             self.reporter.emit(agent_event(tick, LEADER, agent, member, why))
-        self.next_tick = tick + 1
-        for table in (self.first_heard, self.count):
-            for old in [t for t in table if t < self.next_tick]:
-                del table[old]
         if out is None:
             return
         ns = self.timing.stamp(tick)
@@ -177,7 +163,7 @@ class LeaderNode(Node):
                          response: SetReference.Response) -> SetReference.Response:
         """Service set_reference: blend into a new reference from its start (at the earliest the next
         tick), or refuse it."""
-        start = max(request.start, self.timing.time(self.next_tick))  # the first tick not answered
+        start = max(request.start, self.timing.time(self.gate.next_tick))  # the first tick not answered
         try:
             blend = reference_request(self.observer.reference, request.reference, request.blend_duration,
                                       start, self.now)
@@ -225,11 +211,11 @@ class LeaderNode(Node):
         """Live tuning (``ros2 param set``) of the centroid term's k and saturation, free-running
         only (applied from the next tick); lockstep takes a change with a start: ~/set_gains."""
         result, change = P.live_tuning(self, params, P.LEADER_LIVE_GAINS, self.lockstep,
-                                       self.timing.time(self.next_tick))
+                                       self.timing.time(self.gate.next_tick))
         if change is not None:
             self.tuning.add(change)
             self.reporter.emit_now('INFO', 'gains_changed', '',
-                                   f'{change.describe()} from tick {self.next_tick}')
+                                   f'{change.describe()} from tick {self.gate.next_tick}')
         return result
 
     def refuse(self, response, kind: str, reason: str):

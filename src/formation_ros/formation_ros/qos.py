@@ -16,6 +16,12 @@ status             reliable     transient local  10      on change: a late joine
 events, health     reliable     transient local  100     a late recorder still gets the history
 =================  ===========  ===============  =====  =====================================
 
+The streams (odometry, cmd, consensus, centroid input, the state broadcast, reference,
+motors) also carry AUTOMATIC liveliness with LIVELINESS_LEASE: offered by their
+publishers, requested by the nodes' subscriptions, so DDS tells a waiting node when a peer
+died (formation_ros.liveliness). The recorder and ``ros2 topic echo`` ask for none, which
+every publisher satisfies.
+
 Best effort was measured at most 10-15 % faster (see docs/performance.md) and would
 break lockstep's guarantee, so every stream is reliable. Every publisher of the system
 keeps enough history that a recorder stalled for seconds loses nothing (the recorder
@@ -25,9 +31,10 @@ counts and reports any sample DDS says it will never get).
 from collections.abc import Callable
 from typing import Any
 
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.publisher import Publisher
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.qos_overriding_options import QoSOverridingOptions
 from rclpy.subscription import Subscription
 
@@ -40,15 +47,26 @@ STREAM_READ = 10
 """Samples a node's stream subscription keeps: the nodes take every sample as it comes,
 and an agent (re)started mid-flight replays at most this many old ticks."""
 
+LIVELINESS_LEASE = 0.5
+"""[s] a stream publisher whose process asserts nothing this long counts as not alive to
+the nodes that wait on it (measured: a SIGKILLed writer's loss is reported this long after
+its last sample; a writer whose Python thread blocks for 1.5 s at a time stays alive, since
+its DDS threads assert for it). As long as an agent's neighbour timeout by default, so a
+death is noticed when it was before liveliness was watched."""
+
+_ALIVE = {'liveliness': LivelinessPolicy.AUTOMATIC,
+          'liveliness_lease_duration': Duration(nanoseconds=int(LIVELINESS_LEASE * 1e9))}
+
 STREAM = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=STREAM_HISTORY,
                     reliability=ReliabilityPolicy.RELIABLE,
-                    durability=DurabilityPolicy.TRANSIENT_LOCAL)
+                    durability=DurabilityPolicy.TRANSIENT_LOCAL, **_ALIVE)
 """Publishers of odometry, commands, consensus samples, centroid input, the state broadcast."""
 
 STREAM_IN = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=STREAM_READ,
                        reliability=ReliabilityPolicy.RELIABLE,
-                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
-"""The nodes' subscriptions to those streams (depth is not part of QoS matching)."""
+                       durability=DurabilityPolicy.TRANSIENT_LOCAL, **_ALIVE)
+"""The nodes' subscriptions to those streams (depth is not part of QoS matching; the
+requested lease is: a publisher must offer one at most as long)."""
 
 COMMAND_IN = STREAM
 """The simulator's subscriptions to the vehicles' commands: it checks every command sent

@@ -16,7 +16,8 @@ Lockstep (``lockstep: true``): tick k's odometry is published, then the simulato
 advances to k+1 once every flying vehicle's command stamped t_k is in, paced to ``rate``
 times real time if ``rate > 0``. Free-running: a wall-clock timer advances one control
 period every ``1 / (control_rate · rate)`` seconds with the newest valid commands. An
-agent silent for ``command_timeout`` is declared lost and its vehicle flies the failsafe.
+agent silent for ``command_timeout`` (lockstep: and no longer alive to DDS,
+formation_ros.liveliness) is declared lost and its vehicle flies the failsafe.
 """
 
 from __future__ import annotations
@@ -46,6 +47,7 @@ from formation_ros import conversions as C
 from formation_ros import params as P
 from formation_ros import qos, topics
 from formation_ros.exit_codes import OK, RUN_ABORTED
+from formation_ros.liveliness import Liveliness
 from formation_ros.readiness import ALREADY_RUNNING, NOT_READY, unheard, unsubscribed
 from formation_ros.reporting import Reporter, sim_health
 from formation_ros.spin import run
@@ -93,8 +95,10 @@ class SimNode(Node):
                                                 qos.STREAM) for a in self.agents]
         self.status_pubs = [qos.publisher(self, DiagnosticArray, topics.vehicle_topic(a, topics.STATUS),
                                                   qos.STATUS) for a in self.agents]
+        self.alive = Liveliness()
         self.cmd_subs = [qos.subscription(self, WrenchStamped, topics.vehicle_topic(a, topics.CMD),
-                                                  partial(self.on_command, i), qos.COMMAND_IN, raw=True)
+                                          partial(self.on_command, i), qos.COMMAND_IN, raw=True,
+                                          event_callbacks=self.alive.watch(a))
                          for i, a in enumerate(self.agents)]
         self.motor_pubs = [] if self.fleet.rotor_speeds is None else [
             qos.publisher(self, JointState, topics.vehicle_topic(a, topics.MOTORS), qos.STREAM)
@@ -167,7 +171,8 @@ class SimNode(Node):
 
     def check_lost(self) -> None:
         """Watchdog timer: declare silent agents lost, then step what has become ready."""
-        self.emit(self.sim.watchdog(time.monotonic()))
+        alive = np.array([self.alive(a) for a in self.agents], dtype=bool)
+        self.emit(self.sim.watchdog(time.monotonic(), alive))
         self.try_advance()
 
     def try_advance(self) -> None:

@@ -1,0 +1,94 @@
+"""Lockstep stays deterministic when a node is slow: service requests, refused and accepted,
+and nodes whose Python thread stalls for longer than the timeouts cost nobody a tick, and the
+flight equals the engine given the same changes, bit for bit.
+
+A peer that keeps a tick waiting counts silent only once DDS lost its liveliness
+(formation_core.safety.silent, formation_ros.liveliness); before, a wall-clock timeout
+alone decided, and a host busy answering a request (or starting the ``ros2`` CLI that
+sends it) could make a live node miss it: the leader agent then flew a tick without the
+leader node's input, and the flight left the engine's by micrometres.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+import yaml
+from ros_helpers import (
+    fly_in_background,
+    fresh_domain,
+    leader_service,
+    pids_mentioning,
+    reply_start,
+    ros_env,
+    short_scenario,
+    stop_python_thread,
+    terminate,
+    wait_for_run_start,
+)
+
+from formation_core.engine import Engine
+from formation_core.reference import BlendedReference
+from formation_core.scenario import load_scenario, parse_gain_change, parse_reference
+from formation_log.reader import deserialize_all
+from formation_tools.analysis import gain_changes, load_run, shape_schedule
+
+WIDER = '{offsets: {uav1: [0.8, 0.0], uav2: [-0.4, 0.7], uav3: [-0.4, -0.7]}}'
+NEW_REFERENCE = '{type: circle, center: [0.0, 0.0], radius: 2.5, speed: 0.4, altitude: 1.0}'
+GAINS = '{yaw_damping: 2.0, centroid: {k: 1.2}}'
+LEADER_STALL = 1.0
+"""[s] twice the leader agent's wait for the leader node (¼ of command_timeout, 2 s)"""
+AGENT_STALL = 2.5
+"""[s] longer than the simulator's wait for a command (all of command_timeout): a stalled
+agent keeps the simulator waiting, and nobody else (no odometry, no tick due)"""
+SILENCES = ('edge_dropped', 'member_dropped', 'leader_silent', 'agent_lost')
+
+
+@pytest.mark.flight
+def test_requests_and_stalled_nodes_cost_no_tick_and_the_flight_equals_the_engine(tmp_path):
+    scenario_path = short_scenario(tmp_path, 30.0, 'circle_tracking')
+    domain = fresh_domain()
+    run_dir = tmp_path / 'fly'
+    orchestrator = fly_in_background(scenario_path, run_dir, domain, '--rate', '1.0', '--no-analysis')
+    env = ros_env(domain)
+    try:
+        wait_for_run_start(run_dir)
+        refused = [leader_service(env, 'formation', '{formation: "{offsets: {uav1: [0.0, 0.0]}}", duration: 2.0}'),
+                   leader_service(env, 'reference', f'{{reference: "{NEW_REFERENCE.replace("1.0}", "2.0}")}", '
+                                           'blend_duration: 4.0}'),
+                   leader_service(env, 'gains', '{gains: "{lambda: 2.0}", start: 20.0}')]
+        assert all('accepted=False' in r for r in refused), refused
+        leader = pids_mentioning(str(run_dir), 'formation_leader')
+        agent = pids_mentioning(str(run_dir), 'formation_agent', 'uav2')
+        assert len(leader) == 1 and len(agent) == 1, (leader, agent)
+        stop_python_thread(leader[0], LEADER_STALL)
+        shape = leader_service(env, 'formation', f'{{formation: "{WIDER}", duration: 3.0, start: 12.0}}')
+        reference = leader_service(env, 'reference', f'{{reference: "{NEW_REFERENCE}", blend_duration: 4.0, start: 16.0}}')
+        gains = leader_service(env, 'gains', f'{{gains: "{GAINS}", start: 20.0}}')
+        assert all('accepted=True' in r for r in (shape, reference, gains)), (shape, reference, gains)
+        stop_python_thread(agent[0], AGENT_STALL)
+        out, err = orchestrator.communicate(timeout=240)
+    finally:
+        terminate(orchestrator)
+    assert orchestrator.returncode == 0, out + err
+
+    log = run_dir / 'run.mcap'
+    events = [m for _, m in deserialize_all(log, ['/formation/events'])['/formation/events']]
+    kinds = [m.kind for m in events]
+    assert [k for k in kinds if k in SILENCES] == [], [(m.kind, m.detail) for m in events if m.kind in SILENCES]
+    assert kinds.count('formation_refused') == kinds.count('reference_refused') == kinds.count('gains_refused') == 1
+    assert kinds.count('formation_changed') == kinds.count('reference_changed') == kinds.count('gains_changed') - 3 == 1
+
+    scenario = load_scenario(scenario_path)
+    changes = gain_changes(log)
+    assert [dict(c.values) for c in changes] == [parse_gain_change(yaml.safe_load(GAINS))]
+    blended = BlendedReference(scenario.reference, parse_reference(yaml.safe_load(NEW_REFERENCE)),
+                               reply_start(reference), 4.0)
+    engine = Engine(replace(scenario, reference=blended), shape_schedule(log, scenario), gain_changes=changes)
+    replayed = np.stack([r.states for r in engine.run()])
+    run = load_run(log)
+    assert replayed.shape[0] == len(run.times)
+    # bit for bit: nothing in the flight depended on when a request came or a node stalled
+    assert np.array_equal(replayed[:, :, :3], run.positions), np.abs(replayed[:, :, :3] - run.positions).max()
