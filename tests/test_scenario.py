@@ -69,6 +69,8 @@ INVALID = [
     ('vehicle', {'inertia': [1e-5, 0.0, 2e-5]}, 'vehicle.inertia[1]: must be > 0'),
     ('logging.compression', 'gzip', 'logging.compression: must be one of zstd, lz4, none'),
     ('seed', -3, 'seed: must be >= 0'),
+    ('safety', {'command_timeout': 0.02}, 'safety.command_timeout: must be 0 (never) or at least 8 control periods, 0.08 s'),
+    ('safety', {'min_altitude': -0.5}, 'min_altitude: must be at or above the ground'),
 ]
 
 

@@ -33,6 +33,11 @@ TOP_OPTIONAL = ('name', 'description', 'seed', 'leader', 'reference', 'vehicle',
                 'tracking', 'links', 'disturbances', 'safety')
 
 
+STALE_PERIODS = 2
+"""Control periods a neighbour's newest sample may be old without counting stale: the
+shortest neighbour timeout (¼ of ``safety.command_timeout``) a scenario may ask for"""
+
+
 def load_scenario(path: str | Path) -> Scenario:
     """Read and validate a scenario file; :class:`ScenarioError` on any problem."""
     path = Path(path)
@@ -95,6 +100,11 @@ def parse_scenario(text: str, source: str = '<scenario>', default_name: str = 's
     disturbances = read_disturbances(check, top['disturbances']) if 'disturbances' in top \
         else Disturbances()
     safety = read_safety(check, top['safety']) if 'safety' in top else SafetyConfig()
+    if 0.0 < safety.neighbour_timeout < STALE_PERIODS * timing.control_dt:
+        check.fail('safety.command_timeout', f'must be 0 (never) or at least {STALE_PERIODS * 4} control '
+                   f'periods, {STALE_PERIODS * 4 * timing.control_dt:g} s (got {safety.command_timeout:g}): '
+                   'an agent counts a neighbour whose newest sample is older than a quarter of it '
+                   f'silent, and a sample in use is a period old or two')
 
     if check.problems:
         raise ScenarioError(source, check.problems)
