@@ -5,6 +5,7 @@ free-running flights across them hold the formation through real packet loss."""
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import subprocess
@@ -128,6 +129,14 @@ def test_a_flight_across_two_hosts_survives_a_cut_link_like_agent_loss(tmp_path,
 
 LOSS = 20
 """[%] packets into the far host dropped at random"""
+DROP_MARGIN = 2.0
+"""[percentage points] the measured drop rate may differ from LOSS by"""
+
+
+def _counters(listing: str) -> list[int]:
+    """The packet count of each rule's counter, in rule order, from ``nft -j list table``."""
+    rules = [item['rule'] for item in json.loads(listing)['nftables'] if 'rule' in item]
+    return [expr['counter']['packets'] for rule in rules for expr in rule['expr'] if 'counter' in expr]
 
 
 @pytest.mark.flight
@@ -139,18 +148,23 @@ def test_free_running_across_hosts_holds_the_formation_through_real_packet_loss(
     between them). Free-running at real time, with the heartbeat the loss needs
     (``formation fly --heartbeat``, docs/faults.md), every agent predicting late samples
     over their age: no agent is lost, and the formation (and the consensus-mode centroid)
-    hold to 1 cm after 30 s. Where the kernel has netem, 50 ms ± 20 ms of delay too."""
-    near, far, _ = hosts
+    hold to 1 cm after 30 s. nftables' counters show the drop rate. Where the kernel has
+    netem, each end of the veth delays what it sends by 50 ms ± 20 ms too."""
+    near, far, near_end = hosts
     nft = ['ip', 'netns', 'exec', far, 'nft']
     for command in (['add', 'table', 'inet', 'loss'],
                     ['add', 'chain', 'inet', 'loss', 'input', '{ type filter hook input priority 0 ; }'],
+                    ['add', 'rule', 'inet', 'loss', 'input', 'counter'],  # every packet in
                     ['add', 'rule', 'inet', 'loss', 'input', 'numgen', 'random', 'mod', '100', '<', str(LOSS),
-                     'drop']):
+                     'counter', 'drop']):
         subprocess.run([*nft, *command], check=True, capture_output=True, timeout=30)
-    netem = subprocess.run(['ip', 'netns', 'exec', far, 'tc', 'qdisc', 'add', 'dev', 'lo', 'root', 'netem',
-                            'delay', '50ms', '20ms'], capture_output=True, text=True, timeout=30)
-    if netem.returncode != 0:
-        print(f'delay and jitter on the wire not tested: netem unavailable ({netem.stderr.strip()})')
+    # delay and jitter on the wire itself: each end of the veth delays what it sends
+    for ns, dev in ((near, near_end), (far, 'vf' + near_end[2:])):
+        netem = subprocess.run(['ip', 'netns', 'exec', ns, 'tc', 'qdisc', 'add', 'dev', dev, 'root', 'netem',
+                                'delay', '50ms', '20ms'], capture_output=True, text=True, timeout=30)
+        if netem.returncode != 0:
+            print(f'delay and jitter on the wire not tested: netem unavailable ({netem.stderr.strip()})')
+            break
     flight = Flight(tmp_path, hosts, short_scenario(tmp_path, 30.0, name), '--realtime',
                     profile=fastdds.profile_xml(None, fastdds.LOSSY_HEARTBEAT))
     procs = flight.start(recorder=True)
@@ -161,6 +175,12 @@ def test_free_running_across_hosts_holds_the_formation_through_real_packet_loss(
     sim_log = (tmp_path / 'sim.log').read_text()
     assert procs['sim'].returncode == 0 and 'run_complete: 3000 ticks' in sim_log, sim_log[-2000:]
     assert 'agent_lost' not in sim_log, sim_log[-2000:]
+    # the loss happened: nftables' own counters, of every packet in and of those dropped
+    listed = subprocess.run([*nft, '-j', 'list', 'table', 'inet', 'loss'], check=True, capture_output=True,
+                            text=True, timeout=30)
+    arrived, dropped = _counters(listed.stdout)
+    # binomial: at 2000 packets or more, 2 points are over 4.4 standard deviations (0.45 points)
+    assert arrived >= 2000 and abs(100 * dropped / arrived - LOSS) < DROP_MARGIN, (arrived, dropped)
     run = load_run(tmp_path / 'run.mcap')
     metrics = compute_metrics(run, settle_from=29.0)
     assert metrics['formation_error_max_steady_m'] < 0.01, metrics
