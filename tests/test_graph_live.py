@@ -35,30 +35,50 @@ SCENARIOS = {
 }
 
 
+def _declared(node, executor, full_name: str, deadline: float) -> set[str]:
+    """The topics node ``full_name`` says it subscribes to: every endpoint of the system
+    declares its QoS as ``qos_overrides.<topic>.subscription.*`` parameters
+    (formation_ros.qos.DECLARED), read through its list_parameters service."""
+    from rcl_interfaces.srv import ListParameters
+    client = node.create_client(ListParameters, f'{full_name}/list_parameters')
+    try:
+        while not client.wait_for_service(timeout_sec=0.5):
+            assert time.monotonic() < deadline, f'{full_name}/list_parameters never appeared'
+        future = client.call_async(ListParameters.Request(prefixes=['qos_overrides']))
+        executor.spin_until_future_complete(future, timeout_sec=max(deadline - time.monotonic(), 1.0))
+        assert future.done(), f'{full_name}/list_parameters never answered'
+        names = future.result().result.names
+    finally:
+        node.destroy_client(client)
+    return {n[len('qos_overrides.'):].rsplit('.subscription.', 1)[0] for n in names if '.subscription.' in n}
+
+
 def _subscriptions(domain: int, nodes: list[str], limit: float = 90.0) -> dict[str, set[str]]:
-    """node -> the /<agent>/consensus topics it subscribes to, read with rclpy's graph API
-    once every node is discovered and the graph has not changed for 3 s."""
+    """node -> the topics it subscribes to, read with rclpy's graph API once discovery has
+    brought every subscription each node declares (``_declared``: its own word, so the wait
+    ends on an observation, not on a quiet spell)."""
     import rclpy
+    from rclpy.executors import SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
     try:
         node = rclpy.create_node('_graph_test', context=context, start_parameter_services=False)
-        deadline, last, since = time.monotonic() + limit, None, time.monotonic()
-        while time.monotonic() < deadline:
-            present = {ns.rstrip('/') + '/' + n for n, ns in node.get_node_names_and_namespaces()}
-            snapshot = (sorted(present), sorted(node.get_topic_names_and_types()))
-            if snapshot != last:
-                last, since = snapshot, time.monotonic()
-            if set(nodes) <= present and time.monotonic() - since > 3.0:
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        deadline = time.monotonic() + limit
+        declared = {n: _declared(node, executor, n, deadline) for n in nodes}
+        while True:
+            out: dict[str, set[str]] = {n: set() for n in nodes}
+            for topic, _ in node.get_topic_names_and_types():
+                for info in node.get_subscriptions_info_by_topic(topic):
+                    who = info.node_namespace.rstrip('/') + '/' + info.node_name
+                    if who in out:
+                        out[who].add(topic)
+            if all(declared[n] <= out[n] for n in nodes):
                 break
-            time.sleep(0.1)
-        out: dict[str, set[str]] = {n: set() for n in nodes}
-        for topic, _ in node.get_topic_names_and_types():
-            for info in node.get_subscriptions_info_by_topic(topic):
-                who = info.node_namespace.rstrip('/') + '/' + info.node_name
-                if who in out:
-                    out[who].add(topic)
+            assert time.monotonic() < deadline, {n: declared[n] - out[n] for n in nodes}
+            executor.spin_once(timeout_sec=0.1)  # the graph changes as discovery goes on
         node.destroy_node()
         return out
     finally:

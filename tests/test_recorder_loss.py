@@ -12,6 +12,7 @@ import time
 
 import numpy as np
 import pytest
+from mcap.reader import make_reader
 from ros_helpers import (
     fresh_domain,
     pids_mentioning,
@@ -24,34 +25,52 @@ from ros_helpers import (
 
 from formation_log.reader import read_series, read_states, summarize
 
+STALL = 0.8
+"""[s] the recorder is held stopped (stalls beyond about 1 s trip Fast DDS's port health check)"""
+SHM_PORT_MESSAGES = 512
+"""messages a shared-memory port holds for its reader"""
+
+
+def _receive_times(log) -> np.ndarray:
+    """Every message's receive time [s] in ``log``, in order (read by the mcap library)."""
+    with open(log, 'rb') as stream:
+        return np.sort([message.log_time / 1e9 for _, _, message in make_reader(stream).iter_messages()])
+
 
 @pytest.mark.flight
 def test_a_recorder_stalled_for_seconds_mid_flight_still_records_every_tick(tmp_path):
-    """SIGSTOP the recorder for 0.8 s of a lockstep flight flying as fast as it can: several
-    times what its shared-memory port holds (512 messages) arrives meanwhile; the
+    """SIGSTOP the recorder for 0.8 s of a lockstep flight flying as fast as it can: more
+    than its shared-memory port holds (512 messages) arrives meanwhile; the
     publishers' history re-sends it, so every tick of every per-tick stream is in the log
     and the recorder reports no loss. (Stalls beyond about 1 s trip Fast DDS's port health
     check, after which some writers stop sending to the stalled reader: docs/faults.md.)"""
     run_dir = tmp_path / 'run'
     fly = subprocess.Popen(['formation', 'fly', str(short_scenario(tmp_path, 12.0)), '--out',
                             str(run_dir), '--domain', str(fresh_domain()), '--no-analysis'],
-                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                           stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                            start_new_session=True)
     try:
-        wait_for_run_start(run_dir)
+        wait_for_run_start(run_dir)  # the samples flow from here
         recorder = pids_mentioning(str(run_dir), 'formation_log')
         assert recorder
-        time.sleep(0.5)
         for pid in recorder:
             os.kill(pid, signal.SIGSTOP)
-        time.sleep(0.8)
+        time.sleep(STALL)  # the stall itself: the stimulus, not a wait for anything
         for pid in recorder:
             os.kill(pid, signal.SIGCONT)
-        out, err = fly.communicate(timeout=300)
+        out, _ = fly.communicate(timeout=300)
     finally:
         terminate(fly)
-    assert fly.returncode == 0, out + err
+    assert fly.returncode == 0, out
     log = run_dir / 'run.mcap'
+    # the stall was real and long: the recorder received nothing for most of it, while (at
+    # the rate it received the rest of the flight) more samples were sent than its port
+    # holds (measured 1070 in a run on a loaded host)
+    times = _receive_times(log)
+    gaps = np.diff(times)
+    gap = gaps.max()
+    rate = len(times) / (times[-1] - times[0] - gap)
+    assert gap >= 0.75 * STALL and rate * gap > SHM_PORT_MESSAGES, (gap, rate)
     ticks = np.arange(1201)
     series = read_series(log)
     for agent in ('uav1', 'uav2', 'uav3'):
@@ -75,8 +94,12 @@ pub = node.create_publisher(PoseStamped, '/flood', QoSProfile(
 victim = int(sys.argv[1])
 while pub.get_subscription_count() < 1:
     rclpy.spin_once(node, timeout_sec=0.1)
-time.sleep(1.0)
 msg = PoseStamped()
+# matched on both sides: the recorder acknowledged a first sample (one it matched too
+# late for would reach it from no history, and be neither received nor counted lost)
+pub.publish(msg)
+if not pub.wait_for_all_acked(rclpy.duration.Duration(seconds=30)):
+    sys.exit('flood: the recorder never acknowledged the first sample')
 for phase, count in (('run', 100), ('stopped', 2000), ('run', 100)):
     if phase == 'stopped':
         os.kill(victim, signal.SIGSTOP)
@@ -98,24 +121,27 @@ def test_samples_a_publisher_dropped_are_counted_per_topic_in_the_log_and_the_ex
     how many it lost, stores that in the log, and exits SAMPLES_LOST (5)."""
     domain = fresh_domain()
     output = tmp_path / 'hand.mcap'
+    log = tmp_path / 'recorder.log'
     recorder = subprocess.Popen(['ros2', 'run', 'formation_log', 'recorder', '--ros-args', '-p',
                                  f'output:={output}', '-p', 'discovery_period:=0.1'],
-                                env=ros_env(domain), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                env=ros_env(domain), stdout=open(log, 'w'), stderr=subprocess.STDOUT,
                                 text=True, start_new_session=True)
     try:
         wait_for(lambda: output.exists(), 60, 'the recorder to open its file')
         flood = subprocess.run([sys.executable, '-c', FLOOD, str(recorder.pid)], env=ros_env(domain),
                                capture_output=True, text=True, timeout=120)
         assert flood.returncode == 0, flood.stderr
-        time.sleep(1.0)
+        # the loss is reported (DDS told the recorder) before the recorder is stopped
+        wait_for(lambda: 'samples lost' in log.read_text(), 60, 'the recorder to report the loss')
         os.killpg(recorder.pid, signal.SIGINT)
-        out, _ = recorder.communicate(timeout=60)
+        recorder.wait(timeout=60)
     finally:
         terminate(recorder)
+    out = log.read_text()
     assert recorder.returncode == 5, out
     summary = summarize(output)
     lost = json.loads(summary.metadata['formation_recording']['lost_samples'])
     received = summary.topics['/flood'][1]
     # every sample is either in the file or counted lost
-    assert lost['/flood'] > 0 and received + lost['/flood'] == 2200, (received, lost)
+    assert lost['/flood'] > 0 and received + lost['/flood'] == 1 + 2200, (received, lost)
     assert f'lost {lost["/flood"]} samples of /flood' in out
