@@ -15,6 +15,7 @@ from formation_core.control import (
     fixed_offset_chain,
     linearizing_torque,
 )
+from formation_core.controller import FormationController, controller_config
 from formation_core.dynamics import VehicleParams, hover_state, state_derivative
 from formation_core.engine import Engine
 from formation_core.fleet import initial_states
@@ -57,16 +58,19 @@ def test_feedback_linearisation_gives_phi_ddot_equal_tau_tilde():
     assert np.abs(phi_ddot_p - tau).max() > 1e-2
 
 
-def _chain_closed_loop(laplacian: np.ndarray, lam: float) -> np.ndarray:
-    """Jacobian of the x-axis chain (x, ẋ, θ, θ̇) per agent under the core's law.
+def _chain_closed_loop(scenario) -> np.ndarray:
+    """Jacobian of the x-axis chains (x, ẋ, θ, θ̇) of every agent, rows agent-major,
+    under the controller itself (formation_core.controller.FormationController: its
+    neighbour sum, weights and prediction, as the engine and the nodes run it).
 
-    Linear model ẍ = g θ, θ̈ = τ̃_θ, with τ̃_θ from the core's commands (recovered from its
-    torque through the exact linearisation) and continuous-time consensus.
+    Linear model ẍ = g θ, θ̈ = τ̃_θ, with τ̃_θ recovered from the controller's torque through
+    the exact linearisation. The neighbours' samples are of the tick before, from the same
+    state: at the scenario's control rate (set high here) the one-period prediction is
+    negligible, and the loop is the paper's continuous-time one.
     """
-    n = laplacian.shape[0]
-    g = PARAMS.gravity
-    adj = np.diag(np.diag(laplacian)) - laplacian
-    senders, receivers = np.nonzero(adj.T)  # adj[r, s] > 0  <=> edge s -> r
+    n = scenario.n_agents
+    vehicle = scenario.vehicle
+    g = vehicle.gravity
 
     def theta_accel(chain):
         state = hover_state(np.zeros((n, 3)))
@@ -76,17 +80,15 @@ def _chain_closed_loop(laplacian: np.ndarray, lam: float) -> np.ndarray:
         euler[:, 1] = chain[2::4]
         state[:, 6:10] = euler_to_quat(euler)
         state[:, 11] = chain[3::4] / np.cos(euler[:, 0])  # θ̇ = cos φ Q at φ = 0
-        shared = consensus_variables(state, np.zeros((n, 2)), lam, g)
-        w = shared.w
-        w_term = np.zeros((n, 2))
-        for s, r in zip(senders, receivers, strict=True):
-            w_term[r] += adj[r, s] * (w[r] - w[s])
-        _, torque = commands(state, -w_term, None, np.zeros(n), np.zeros(n),
-                             ControlGains(lam, 0.12, 0.12, 1.0, 0.5, 1.0),
-                             VehicleParams(max_torque=(1e9, 1e9, 1e9)))
+        controller = FormationController(controller_config(scenario, scenario.agents, kernels='light'))
+        before = controller.command(0, state)
+        for row, agent in enumerate(scenario.agents):
+            if agent in controller.senders:
+                controller.deliver(agent, before.sample(row, 0))
+        torque = controller.command(1, state).torque
         euler_now = quat_to_euler(state[:, 6:10])
         rate = np.einsum('nij,nj->ni', euler_rate_matrix(euler_now), state[:, 10:13])
-        omega_dot = state_derivative(state, np.zeros(n), torque, PARAMS)[:, 10:13]
+        omega_dot = state_derivative(state, np.zeros(n), torque, vehicle)[:, 10:13]
         h_dot = euler_rate_matrix_derivative(euler_now, rate)
         phi_ddot = (np.einsum('nij,nj->ni', h_dot, state[:, 10:13])
                     + np.einsum('nij,nj->ni', euler_rate_matrix(euler_now), omega_dot))
@@ -103,18 +105,39 @@ def _chain_closed_loop(laplacian: np.ndarray, lam: float) -> np.ndarray:
     size = 4 * n
     jac = np.empty((size, size))
     step = 1e-6
+    base = flow(np.zeros(size))  # the offsets shift the equilibrium, not the Jacobian
     for k in range(size):
         e = np.zeros(size)
         e[k] = step
-        jac[:, k] = (flow(e) - flow(-e)) / (2 * step)
+        jac[:, k] = (flow(e) - base - (flow(-e) - base)) / (2 * step)
     return jac
 
 
-def test_linearised_closed_loop_has_the_predicted_eigenvalues():
-    lam = 1.3
-    laplacian = np.array([[1.0, -1.0, 0.0], [0.0, 1.0, -1.0], [-1.0, 0.0, 1.0]])  # directed cycle
-    eig = np.linalg.eigvals(_chain_closed_loop(laplacian, lam))
-    expected = np.concatenate([np.full(3 * 3, -lam), -np.linalg.eigvals(laplacian)])
+def _weighted_unbalanced(cyclic_data) -> dict:
+    """paper_cyclic with a weighted, unbalanced, strongly connected graph (a directed cycle
+    plus one weighted chord), no leader, a control rate high enough to be continuous."""
+    data = dict(cyclic_data)
+    data['leader'] = None
+    data.pop('reference')
+    data['graph'] = {'directed': True, 'edges': [['uav1', 'uav2', 1.0], ['uav2', 'uav3', 2.0],
+                                                 ['uav3', 'uav1', 0.5], ['uav1', 'uav3', 1.5]]}
+    data['timing'] = {'duration': 1.0, 'control_rate': 10000.0, 'physics_rate': 10000.0}
+    return data
+
+
+@pytest.mark.parametrize('graph', ['paper_cycle', 'weighted_unbalanced'])
+def test_linearised_closed_loop_has_the_predicted_eigenvalues(cyclic_data, graph):
+    """The chains' poles are −λ (three per agent) and −eig(L) for the scenario's weighted
+    Laplacian L: the controller's neighbour sum is the paper's, weights included (halve
+    them and the consensus poles halve)."""
+    data = _weighted_unbalanced(cyclic_data)
+    if graph == 'paper_cycle':
+        data['graph'] = cyclic_data['graph']
+    scenario = parse_scenario(yaml.safe_dump(data))
+    lam = scenario.gains.lam
+    eig = np.linalg.eigvals(_chain_closed_loop(scenario))
+    laplacian = scenario.graph.laplacian
+    expected = np.concatenate([np.full(3 * scenario.n_agents, -lam), -np.linalg.eigvals(laplacian)])
     # match each predicted eigenvalue to a computed one (triple roots: accuracy ~ eps^(1/3))
     remaining = list(eig)
     for value in expected:
