@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import json
 from collections.abc import Callable
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -17,7 +16,7 @@ import numpy as np
 from formation_core.control import attitude_state, consensus_variables, drag_compensated, fixed_offset_chain
 from formation_core.dynamics import POSITION, QUATERNION, ROTORS, VELOCITY
 from formation_core.fleet import Status
-from formation_core.formation import OffsetSchedule, ShapeChange, formation_error_stats
+from formation_core.formation import OffsetSchedule, ShapeChange
 from formation_core.rotation import quat_to_euler
 from formation_core.scenario import Scenario, ScenarioError, parse_scenario
 from formation_core.tuning import GainChange
@@ -35,49 +34,12 @@ from formation_log.reader import (
 )
 from formation_ros.layouts import WRENCH_THRUST, WRENCH_TORQUE
 from formation_ros.topics import GAINS
+from formation_tools.run_data import RunData, crash_ticks, crashed_by, flying_centroid, formation_error_series
 from formation_tools.run_metadata import free_running
 from formation_tools.verdicts import Outcome, decide, rate_note
 
 SETTLE_THRESHOLDS = (0.05, 0.01)
 """[m] formation-error levels whose settling times are reported"""
-
-
-@dataclass(frozen=True)
-class RunData:
-    """A run's aligned arrays: times (T,) [s], positions (T, N, 3) [m], ..."""
-
-    scenario: Scenario
-    summary: LogSummary
-    times: np.ndarray
-    positions: np.ndarray
-    quaternions: np.ndarray
-    thrust: np.ndarray | None
-    """(T, N) [N] commands at the same ticks, None if not logged"""
-    torque: np.ndarray | None
-    reference: np.ndarray | None
-    """(T, 3) [m] centroid reference x^d at the same ticks, None if not logged"""
-    consensus_w: np.ndarray
-    """(T, N, 2) [m/s³] w_i = (d/dt + λ)³ (p_i - d_i), from the odometry"""
-    offsets: np.ndarray
-    """(T, N, 2) [m] the desired shape d_i(t) (the scenario's, then any logged shape change)"""
-    status: np.ndarray
-    """(T, N) fleet.Status of each vehicle (the simulator's ground truth)"""
-    flying: np.ndarray
-    """(T, N) bool: the vehicle flies the formation (not while its agent is lost, never
-    again once it crashed)"""
-    losses: dict[str, float]
-    """agent -> simulation time at which its vehicle first flew the failsafe [s]"""
-    crashes: dict[str, float]
-    """agent -> simulation time at which its vehicle crashed [s]"""
-    stamps: dict[str, np.ndarray] = field(default_factory=dict, repr=False)
-    """topic -> header stamps (T_topic,) [ns] of each vehicle's odometry and command and of
-    the reference, as logged (what :func:`completeness` checks)"""
-    rotor_speeds: np.ndarray | None = field(default=None, repr=False)
-    """(T, N, 4) [rad/s] each vehicle's rotor speeds at the ground truth's stamps (NaN where
-    none was logged); None for a model without rotors"""
-    messages: dict[str, list] = field(default_factory=dict, repr=False)
-    """topic -> (log time [ns], message) of /formation/events, /formation/shape and
-    /formation/health, decoded"""
 
 
 def scenario_of(path: Path, summary: LogSummary) -> Scenario:
@@ -308,19 +270,6 @@ def health_metrics(path: Path | None, messages: dict[str, list] | None = None,
     return out
 
 
-def formation_error_series(run: RunData) -> tuple[np.ndarray, np.ndarray]:
-    """Max and RMS over pairs of the formation error (T,) [m]; vehicles in failsafe (agent
-    lost) have left the formation, so only pairs of flying vehicles count (NaN where no
-    pair flies)."""
-    return formation_error_stats(run.positions, run.offsets, run.flying)
-
-
-def crashed_by(run: RunData) -> np.ndarray:
-    """(T,) bool: some vehicle has crashed by then (the formation can no longer settle)."""
-    first = min(run.crashes.values(), default=np.inf)
-    return run.times >= first - 1e-9
-
-
 def _defined(values: np.ndarray, reduce) -> float | None:
     """``reduce`` of the defined (not NaN) values; None when there are none."""
     kept = values[~np.isnan(values)]
@@ -339,25 +288,6 @@ def _nanmax_rows(values: np.ndarray) -> np.ndarray:
 def _number(value: float) -> float | None:
     """A metric value for metrics.json: None where it is undefined (NaN)."""
     return None if not np.isfinite(value) else float(value)
-
-
-def flying_centroid(run: RunData) -> np.ndarray:
-    """Horizontal centroid (T, 2) [m] of the vehicles flying the formation (NaN where none
-    flies: an empty formation has no centroid)."""
-    count = run.flying.sum(axis=1, keepdims=True)
-    weights = run.flying / np.maximum(count, 1)
-    centroid = np.einsum('tn,tnk->tk', weights, run.positions[..., :2])
-    centroid[count[:, 0] == 0] = np.nan
-    return centroid
-
-
-def crash_ticks(run: RunData) -> np.ndarray:
-    """(T, N) bool: the sample at which each vehicle crashed (its last state in flight,
-    the one that left the envelope)."""
-    crashed = run.status == Status.CRASHED
-    first = crashed.copy()
-    first[1:] &= ~crashed[:-1]
-    return first
 
 
 def outcome(run: RunData, health: dict) -> Outcome:

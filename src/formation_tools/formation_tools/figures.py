@@ -12,7 +12,7 @@ import numpy as np  # noqa: E402
 
 from formation_core.rotation import quat_to_euler  # noqa: E402
 from formation_core.rotors import hover_speed  # noqa: E402
-from formation_tools.analysis import flying_centroid, formation_error_series  # noqa: E402
+from formation_tools.run_data import flying_centroid, formation_error_series  # noqa: E402
 
 DPI = 150
 LEGEND_AGENTS = 10

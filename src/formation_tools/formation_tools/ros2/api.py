@@ -1,9 +1,10 @@
 """What the verbs of the ``ros2`` subset share: names, a direct ROS session, message
-text, and a view of the ROS graph (from the daemon, or discovered directly).
+text, and the graph as this process discovers it.
 
 The verbs only parse arguments and print; everything that talks to ROS is here or in
-:mod:`formation_tools.ros2.daemon`. rclpy is imported only inside the functions that
-need it, so that ``ros2 run`` and the daemon's clients start fast.
+:mod:`formation_tools.ros2.daemon`, which builds on this module
+(:mod:`formation_tools.ros2.views` picks one of the two for a verb). rclpy is imported only
+inside the functions that need it, so that ``ros2 run`` and the daemon's clients start fast.
 """
 
 from __future__ import annotations
@@ -12,8 +13,7 @@ import math
 import os
 import signal
 import time
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, Protocol
 
@@ -430,17 +430,6 @@ def interfaces_of(node: Any, full: str) -> NodeInterfaces:
         listed(node.get_publisher_names_and_types_by_node(name, namespace)),
         listed(node.get_service_names_and_types_by_node(name, namespace)),
         listed(node.get_client_names_and_types_by_node(name, namespace)))
-
-
-@contextmanager
-def graph(no_daemon: bool = False) -> Iterator[Graph]:
-    """The graph for one verb: the daemon's (started on first use), or a direct one."""
-    if no_daemon:
-        with Session() as session:
-            yield DirectGraph(session)
-        return
-    from formation_tools.ros2.daemon import DaemonGraph
-    yield DaemonGraph()
 
 
 def node_names(view: Graph, include_hidden: bool = False) -> list[str]:

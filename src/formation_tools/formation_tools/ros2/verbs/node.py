@@ -4,14 +4,14 @@ from __future__ import annotations
 
 import argparse
 
-from formation_tools.ros2 import api
+from formation_tools.ros2 import api, views
 from formation_tools.ros2.api import Ros2Error
 from formation_tools.ros2.verbs import add_daemon_option
 
 
 def node_list(args: argparse.Namespace) -> int:
     """``ros2 node list``: every node's full name, sorted."""
-    with api.graph(args.no_daemon) as view:
+    with views.graph(args.no_daemon) as view:
         names = api.node_names(view, include_hidden=args.all)
     if args.count_nodes:
         print(len(names))
@@ -29,7 +29,7 @@ def _print_names_and_types(items: list[tuple[str, list[str]]], include_hidden: b
 
 def node_info(args: argparse.Namespace) -> int:
     """``ros2 node info NODE``: its subscribers, publishers, services and actions."""
-    with api.graph(args.no_daemon) as view:
+    with views.graph(args.no_daemon) as view:
         names = api.node_names(view, include_hidden=args.include_hidden)
         if args.node_name not in names:
             raise Ros2Error(f"Unable to find node '{args.node_name}'")

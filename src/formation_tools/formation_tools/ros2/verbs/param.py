@@ -10,7 +10,7 @@ from typing import Any
 
 import yaml
 
-from formation_tools.ros2 import api
+from formation_tools.ros2 import api, views
 from formation_tools.ros2.api import Ros2Error
 from formation_tools.ros2.verbs import add_daemon_option
 
@@ -33,7 +33,7 @@ def _sort_key(full: str) -> tuple[str, str]:
 def param_list(args: argparse.Namespace) -> int:
     """``ros2 param list [NODE]``: parameter names of one node, or of every node."""
     pattern = re.compile(args.filter) if args.filter else None
-    with api.graph(args.no_daemon) as view:
+    with views.graph(args.no_daemon) as view:
         nodes = api.node_names(view, include_hidden=args.include_hidden_nodes)
         if args.node_name:
             wanted = api.absolute(args.node_name)
@@ -60,7 +60,7 @@ def param_list(args: argparse.Namespace) -> int:
 
 def param_get(args: argparse.Namespace) -> int:
     """``ros2 param get NODE NAME``: one parameter's type and value."""
-    with api.graph(args.no_daemon) as view:
+    with views.graph(args.no_daemon) as view:
         node = api.require_node(view, args.node_name)
         values = api.get_parameters(view, node, [args.parameter_name])
     if not values:
@@ -97,7 +97,7 @@ def parameter_message(text: str) -> dict[str, Any]:
 
 def param_set(args: argparse.Namespace) -> int:
     """``ros2 param set NODE NAME VALUE``: the node's answer (set, or refused with its reason)."""
-    with api.graph(args.no_daemon) as view:
+    with views.graph(args.no_daemon) as view:
         node = api.require_node(view, args.node_name)
         response = view.call(f'{node}/set_parameters', 'rcl_interfaces/srv/SetParameters',
                              {'parameters': [{'name': args.parameter_name,
@@ -125,7 +125,7 @@ def nested(names: list[str], values: list[Any]) -> dict[str, Any]:
 
 def param_dump(args: argparse.Namespace) -> int:
     """``ros2 param dump NODE``: its parameters as a params file."""
-    with api.graph(args.no_daemon) as view:
+    with views.graph(args.no_daemon) as view:
         node = api.require_node(view, args.node_name)
         names = api.list_parameters(view, node)
         values = [api.parameter_value(v) for v in api.get_parameters(view, node, names)]

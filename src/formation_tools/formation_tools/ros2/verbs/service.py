@@ -6,14 +6,14 @@ import argparse
 
 import yaml
 
-from formation_tools.ros2 import api
+from formation_tools.ros2 import api, views
 from formation_tools.ros2.api import Ros2Error
 from formation_tools.ros2.verbs import add_daemon_option
 
 
 def service_list(args: argparse.Namespace) -> int:
     """``ros2 service list``: every service (with ``-t``, its types)."""
-    with api.graph(args.no_daemon) as view:
+    with views.graph(args.no_daemon) as view:
         services = view.services()
     api.print_names_and_types(services, args.show_types, args.count_services, args.include_hidden_services)
     return 0
@@ -35,7 +35,7 @@ def service_call(args: argparse.Namespace) -> int:
         api.fill(request, values)
     except (ValueError, TypeError, AssertionError) as exc:
         raise Ros2Error(f'Failed to populate field: {exc}') from None
-    with api.graph(args.no_daemon) as view:
+    with views.graph(args.no_daemon) as view:
         if not any(name == args.service_name for name, _ in view.services()):
             print('waiting for service to become available...', flush=True)
         print(f'requester: making request: {request!r}\n', flush=True)

@@ -10,14 +10,14 @@ from typing import Any
 
 import yaml
 
-from formation_tools.ros2 import api
+from formation_tools.ros2 import api, views
 from formation_tools.ros2.api import Ros2Error
 from formation_tools.ros2.verbs import add_daemon_option
 
 
 def topic_list(args: argparse.Namespace) -> int:
     """``ros2 topic list``: every topic (with ``-t``, its types)."""
-    with api.graph(args.no_daemon) as view:
+    with views.graph(args.no_daemon) as view:
         topics = view.topics()
     api.print_names_and_types(topics, args.show_types, args.count_topics, args.include_hidden_topics)
     return 0
@@ -25,7 +25,7 @@ def topic_list(args: argparse.Namespace) -> int:
 
 def topic_info(args: argparse.Namespace) -> int:
     """``ros2 topic info TOPIC [-v]``: its type, publishers and subscriptions (with QoS when verbose)."""
-    with api.graph(args.no_daemon) as view:
+    with views.graph(args.no_daemon) as view:
         types = dict(view.topics()).get(args.topic_name)
         if not types:
             raise Ros2Error(f"Unknown topic '{args.topic_name}'")
