@@ -1,10 +1,14 @@
-"""The core is ROS-free: every formation_core module imports with rclpy made unimportable."""
+"""The core is ROS-free: every formation_core module imports with rclpy made unimportable;
+and no module of the project imports itself back through others (no import cycle)."""
 
+import ast
 import pkgutil
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
+from conftest import ROOT
 
 import formation_core
 
@@ -25,4 +29,95 @@ def test_every_core_module_imports_without_ros():
     assert len(names) > 10
     done = subprocess.run([sys.executable, '-c', PROBE, *names], capture_output=True, text=True,
                           timeout=120)
+    assert done.returncode == 0, done.stderr
+
+
+def _module_imports(src: Path) -> dict[str, set[str]]:
+    """module -> the project modules it imports (at the top or inside a function: a cycle
+    hidden in a function-level import is still a cycle), read from the source with ast."""
+    files = {}
+    for package in src.glob('*/formation_*'):
+        for path in package.rglob('*.py'):
+            parts = path.relative_to(package.parent).with_suffix('').parts
+            files['.'.join(parts).removesuffix('.__init__')] = path
+    imports: dict[str, set[str]] = {name: set() for name in files}
+    for name, path in files.items():
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            if isinstance(node, ast.Import):
+                targets = [alias.name for alias in node.names]
+            elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+                targets = [node.module] + [f'{node.module}.{alias.name}' for alias in node.names]
+            else:
+                continue
+            imports[name].update(t for t in targets if t in files and t != name)
+    return imports
+
+
+def _cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """The strongly connected components of more than one module (Tarjan, iterative)."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on_stack: set[str] = set()
+    found = []
+    for root in graph:
+        if root in index:
+            continue
+        work = [(root, iter(sorted(graph[root])))]
+        index[root] = low[root] = len(index)
+        stack.append(root)
+        on_stack.add(root)
+        while work:
+            node, children = work[-1]
+            child = next(children, None)
+            if child is not None:
+                if child not in index:
+                    index[child] = low[child] = len(index)
+                    stack.append(child)
+                    on_stack.add(child)
+                    work.append((child, iter(sorted(graph[child]))))
+                elif child in on_stack:
+                    low[node] = min(low[node], index[child])
+                continue
+            work.pop()
+            if work:
+                low[work[-1][0]] = min(low[work[-1][0]], low[node])
+            if low[node] == index[node]:
+                component = []
+                while True:
+                    member = stack.pop()
+                    on_stack.discard(member)
+                    component.append(member)
+                    if member == node:
+                        break
+                if len(component) > 1:
+                    found.append(sorted(component))
+    return found
+
+
+def test_the_cycle_finder_finds_a_cycle_and_only_one():
+    assert _cycles({'a': {'b'}, 'b': {'c'}, 'c': {'a'}, 'd': {'a'}}) == [['a', 'b', 'c']]
+    assert _cycles({'a': {'b'}, 'b': set()}) == []
+
+
+def test_no_module_of_the_project_imports_itself_back_through_others():
+    imports = _module_imports(ROOT / 'src')
+    assert len(imports) > 60 and 'formation_tools.ros2.views' in imports['formation_tools.ros2.verbs.node']
+    assert _cycles(imports) == []
+
+
+CLI_PROBE = '''
+import sys
+from formation_tools.cli import build_parser
+build_parser().parse_args(['check', 'x.yaml'])
+heavy = sorted(m for m in ('numpy', 'scipy', 'numba', 'rclpy', 'matplotlib', 'mcap') if m in sys.modules)
+assert not heavy, heavy
+'''
+
+
+@pytest.mark.flight
+def test_the_cli_parses_its_arguments_without_the_heavy_libraries():
+    """``formation --help``, a typo or a usage error cost only the parser (0.2 s here, 3 s
+    when every verb's imports came first): each verb imports what it needs when it runs."""
+    done = subprocess.run([sys.executable, '-c', CLI_PROBE], capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr

@@ -13,15 +13,19 @@ import argparse
 import os
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from formation_core.scenario import Scenario, ScenarioError, load_scenario
-from formation_log.reader import RUN_LOG, LogError, log_path
 from formation_ros import exit_codes as X
-from formation_ros.params import LIVE_PORT
-from formation_tools.run_dirs import RunDirError, claim, default_run_dir
+
+if TYPE_CHECKING:
+    from formation_core.scenario import Scenario
+
+# Each verb imports what it needs when it runs: the scenario checker alone pulls in scipy
+# and numba, so ``formation --help`` (or a typo) would cost a second of imports.
 
 
 def _load(path: str) -> Scenario:
+    from formation_core.scenario import load_scenario
     return load_scenario(path)
 
 
@@ -73,6 +77,7 @@ def _checked(scenario: Scenario, command: str, force: bool) -> bool:
 
 def cmd_simulate(args: argparse.Namespace) -> int:
     """``formation simulate SCENARIO``: the in-process engine run, logged like a flight."""
+    from formation_tools.run_dirs import claim
     from formation_tools.simulate import simulate
     scenario = _load(args.scenario)
     if not _checked(scenario, 'simulate', args.force):
@@ -85,7 +90,10 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
 def cmd_fly(args: argparse.Namespace) -> int:
     """``formation fly SCENARIO``: the distributed run, one process per node; its exit code."""
+    from formation_log.reader import RUN_LOG, LogError
+    from formation_ros.params import LIVE_PORT
     from formation_tools.fly import FlyError, FlyOptions, fly
+    from formation_tools.run_dirs import claim, default_run_dir
     scenario = _load(args.scenario)
     if not _checked(scenario, 'fly', args.force):
         return X.BAD_PARAMETERS
@@ -134,6 +142,8 @@ def cmd_fly(args: argparse.Namespace) -> int:
 
 def cmd_analyze(args: argparse.Namespace) -> int:
     """``formation analyze RUN``: metrics and figures of a logged run; its exit code."""
+    from formation_log.reader import RUN_LOG, log_path
+    from formation_tools.run_dirs import RunDirError
     log = log_path(args.run)
     out = Path(args.out) if args.out else None
     if out is not None and (out / RUN_LOG).exists() and (out / RUN_LOG).resolve() != log.resolve():
@@ -166,6 +176,7 @@ def cmd_params(args: argparse.Namespace) -> int:
     """``formation params SCENARIO``: every node's parameters of the scenario (a params file)."""
     import json
 
+    from formation_log.reader import RUN_LOG
     from formation_ros.params import params_file_text, scenario_params
     from formation_tools.run_metadata import FLY_FREE_RUNNING, FLY_LOCKSTEP, run_metadata
     scenario = _load(args.scenario)
@@ -369,19 +380,30 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return args.func(args)
-    except ScenarioError as exc:
-        print(exc, file=sys.stderr)
-        return X.BAD_PARAMETERS
-    except (LogError, RunDirError) as exc:
-        print(f'formation {args.command}: {exc}', file=sys.stderr)
-        return X.BAD_PARAMETERS
-    except OSError as exc:
-        print(f'formation {args.command}: {exc.strerror or exc}: {exc.filename or ""}',
-              file=sys.stderr)
-        return X.FAILED
     except KeyboardInterrupt:
         print(f'formation {args.command}: interrupted', file=sys.stderr)
         return X.INTERRUPTED
+    except Exception as exc:
+        return _failed(args.command, exc)
+
+
+def _failed(command: str, exc: Exception) -> int:
+    """The message and exit code of a verb that raised ``exc``: bad input (an invalid
+    scenario, an unreadable log, a run directory that holds a run) or a failing file;
+    anything else is a bug, raised with its traceback."""
+    from formation_core.scenario import ScenarioError
+    from formation_log.reader import LogError
+    from formation_tools.run_dirs import RunDirError
+    if isinstance(exc, ScenarioError):
+        print(exc, file=sys.stderr)
+        return X.BAD_PARAMETERS
+    if isinstance(exc, (LogError, RunDirError)):
+        print(f'formation {command}: {exc}', file=sys.stderr)
+        return X.BAD_PARAMETERS
+    if isinstance(exc, OSError):
+        print(f'formation {command}: {exc.strerror or exc}: {exc.filename or ""}', file=sys.stderr)
+        return X.FAILED
+    raise exc
 
 
 def entry() -> None:
