@@ -25,6 +25,7 @@ from formation_core.scenario import load_scenario
 from formation_log.reader import RUN_LOG, deserialize_all, read_states
 from formation_ros import exit_codes as X
 from formation_tools.analysis import analyze
+from formation_tools.simulate import simulate
 
 
 def fly(scenario, out, *extra, timeout=240):
@@ -286,9 +287,22 @@ def test_free_running_mode_never_runs_ahead_of_the_wall_clock_and_reports_deadli
     assert 'free-running' in out.stdout
     metrics = json.loads((tmp_path / 'rt' / 'metrics.json').read_text())
     assert 0.0 < metrics['real_time_factor'] <= 1.02
-    assert isinstance(metrics['deadline_misses'], int)
-    assert metrics['formation_error_final_m'] < 0.5 * metrics['formation_error_initial_m']
-    assert metrics['neighbour_age_p99_ms'] is not None
+    # the log's count of missed deadlines is the simulator's own
+    sim_log = (tmp_path / 'rt' / 'logs' / 'sim.log').read_text()
+    assert f"deadline misses {metrics['deadline_misses']}," in sim_log, sim_log[-600:]
+    # it converges as the model does: the engine's final formation error (the same law,
+    # sampled exactly) within 6 % (measured 0.9 %). Free-running agents answer with the
+    # newest samples, predicted over their age, so the flight follows the model closely:
+    # this is not a delay test (agents fed a state 5 ticks old still pass), it catches a
+    # free-running flight that does not fly the scenario's law
+    expected = analyze(simulate(load_scenario(scenario), tmp_path / 'engine'), figures=False)[0][
+        'formation_error_final_m']
+    assert abs(metrics['formation_error_final_m'] - expected) <= 0.06 * expected, (metrics, expected)
+    # samples in use are never older than the neighbour timeout (¼ of 2 s: an older one
+    # counts silent, and no edge was dropped)
+    assert 0.0 <= metrics['neighbour_age_p50_ms'] <= metrics['neighbour_age_p99_ms'] <= 500.0, metrics
+    events = deserialize_all(tmp_path / 'rt' / RUN_LOG, ['/formation/events'])['/formation/events']
+    assert not [m for _, m in events if m.kind == 'edge_dropped']
     health = deserialize_all(tmp_path / 'rt' / RUN_LOG, ['/formation/health'])['/formation/health']
     for agent in ('uav1', 'uav2', 'uav3'):  # an agent's reports carry the ticks they cover
         stamps = [msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec for _, msg in health
