@@ -21,9 +21,10 @@ lint: bootstrap
 test: lint
 	@bash scripts/in_workspace.sh python -m pytest tests -q $(PYTEST_ARGS)
 
-# what a developer runs while editing: every test that starts no process (no `flight` mark)
+# what a developer runs while editing: every test that starts no process (no `flight` mark),
+# spread over the cores (they share nothing: no process, no ROS domain, no shared memory)
 test-fast: lint
-	@bash scripts/in_workspace.sh python -m pytest tests -q -m 'not flight' $(PYTEST_ARGS)
+	@bash scripts/in_workspace.sh python -m pytest tests -q -m 'not flight' -n auto $(PYTEST_ARGS)
 
 # the scenario fuzzer exploring new cases (make test draws the same ones every run)
 fuzz: bootstrap
