@@ -1,10 +1,13 @@
 """The simulator's decisions (formation_core.simulator), without processes."""
 
 import numpy as np
+import yaml
 
 from formation_core.dynamics import VehicleParams, hover_state
-from formation_core.fleet import PlantConfig, Status
+from formation_core.engine import Engine
+from formation_core.fleet import PlantConfig, Status, initial_states
 from formation_core.safety import SafetyConfig
+from formation_core.scenario import parse_scenario, plant_config
 from formation_core.simulator import ABORTED, COMPLETE, Simulator
 from formation_core.timing import Timing
 
@@ -126,3 +129,25 @@ def test_free_running_counts_deadline_misses_and_finds_silent_agents():
         sim.command(0, sim.tick, HOVER, np.zeros(3))
         lost += [e for e in sim.pace().events if e.kind == 'agent_lost']
     assert [e.agent for e in lost] == ['b']
+
+
+def test_the_engine_and_the_simulator_word_a_double_crash_and_the_abort_alike(cyclic_data):
+    """Two vehicles leave the envelope in one step of an on_crash: abort run: the engine
+    and the simulator node's core raise the same events, with one run_aborted naming both
+    (the engine raised one per crash before they shared formation_core.simulator's rule)."""
+    data = dict(cyclic_data)
+    data['safety'] = {'max_tilt': 0.05, 'on_crash': 'abort'}
+    for agent in ('uav1', 'uav2'):
+        data['initial'] = {**data['initial'], agent: {**data['initial'][agent], 'euler': [0.0, 0.06, 0.0]}}
+    scenario = parse_scenario(yaml.safe_dump(data))
+    records = list(Engine(scenario).run())
+    engine = [(e.kind, e.agent, e.detail) for r in records for e in r.events
+              if e.kind in ('vehicle_crashed', 'run_aborted')]
+    assert [kind for kind, _, _ in engine] == ['vehicle_crashed', 'vehicle_crashed', 'run_aborted'], engine
+    assert engine[-1][2] == 'safety.on_crash is abort: uav1, uav2 crashed'
+
+    sim = Simulator(plant_config(scenario), initial_states(scenario.initial), scenario.agents)
+    sim.start(0.0)
+    step = sim.step()
+    assert [(e.kind, e.agent, e.detail) for e in step.events
+            if e.kind in ('vehicle_crashed', 'run_aborted')] == engine and step.finished == ABORTED

@@ -31,12 +31,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from formation_core.controller import FormationController, LeaderInput, Output, Sample, controller_config
-from formation_core.events import Event, agent_event, edge_event, saturation_event, sim_event
+from formation_core.events import Event, agent_event, edge_event, saturation_event
 from formation_core.failsafe import FailsafeConfig
 from formation_core.fleet import CRASHED, FAILSAFE, FLYING, Fleet, initial_states
 from formation_core.formation import OffsetSchedule
 from formation_core.leader import CentroidObserver, CentroidOutput, observer_for
 from formation_core.scenario import Scenario, plant_config
+from formation_core.simulator import crash_events, lose
 from formation_core.timing import LEADER_LAG
 from formation_core.tuning import AGENT_GAINS, GainChange, GainSchedule
 
@@ -140,9 +141,7 @@ class Engine:
         for k in range(ticks + 1):
             events, pending = pending, []
             for i in np.nonzero(self.loss_tick == k)[0]:
-                fleet.declare_lost(int(i))
-                events.append(sim_event(k, 'ERROR', 'agent_lost', sc.agents[i],
-                                        f'no command for tick {k}; failsafe from tick {k}'))
+                events.append(lose(fleet, sc.agents, int(i), f'no command for tick {k}'))
             alive = k < self.silent_tick
             # its commands reach the plant until it is lost, also when its last sample did not
             # go out (killed between publishing the command and the sample: silent_from = loss - 1)
@@ -188,16 +187,10 @@ class Engine:
                              None if speeds is None else speeds.copy())
             if k == ticks:
                 return
-            for crash in fleet.step():
-                pending.append(sim_event(k + 1, 'ERROR', 'vehicle_crashed', sc.agents[crash.index],
-                                         f'{crash.reason} at tick {k + 1}'))
-                if sc.safety.on_crash == 'abort':
-                    pending.append(sim_event(k + 1, 'ERROR', 'run_aborted', '',
-                                             f'safety.on_crash is abort: {sc.agents[crash.index]} '
-                                             f'crashed at tick {k + 1}'))
+            pending, aborted = crash_events(k + 1, sc.agents, fleet.step(), sc.safety.on_crash)
             pending += [saturation_event(k, sc.agents[s.index], s.started, s.ticks)
                         for s in fleet.saturations]
-            if any(e.kind == 'run_aborted' for e in pending):
+            if aborted:
                 none = np.zeros(sc.n_agents, dtype=bool)
                 yield TickRecord(k + 1, sc.timing.time(k + 1), fleet.states.copy(), fleet.sensed,
                                  fleet.sensed_body_velocity, fleet.measured, fleet.status.copy(),

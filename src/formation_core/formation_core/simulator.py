@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from formation_core.events import Event, saturation_event, sim_event
-from formation_core.fleet import CRASHED, FAILSAFE, FLYING, Fleet, PlantConfig, Status
+from formation_core.fleet import CRASHED, FAILSAFE, FLYING, Crash, Fleet, PlantConfig, Status
 from formation_core.lockstep import CommandLedger, LockstepGate, Pacer
 
 COMPLETE, ABORTED = 'complete', 'aborted'
@@ -154,11 +154,7 @@ class Simulator:
 
     def declare_lost(self, index: int, why: str) -> Event:
         """Vehicle ``index``'s agent is lost (``why``): the failsafe flies it; the agent_lost event."""
-        fleet = self.fleet
-        fleet.declare_lost(index)
-        return sim_event(fleet.tick, 'ERROR', 'agent_lost', self.agents[index],
-                         f'{why}; tick {fleet.tick}: failsafe (hold {fleet.config.failsafe.hold_time:g} s '
-                         f'at {np.round(fleet.hold[index], 3).tolist()}, then land)')
+        return lose(self.fleet, self.agents, index, why)
 
     def step(self) -> Step:
         """Integrate the current tick (or end the run at its last tick)."""
@@ -176,13 +172,9 @@ class Simulator:
                                         f'heard again; flies its vehicle from tick {fleet.tick} on'))
         out.events += [saturation_event(fleet.tick - 1, self.agents[s.index], s.started, s.ticks)
                        for s in fleet.saturations]
-        for crash in crashes:
-            out.events.append(sim_event(fleet.tick, 'ERROR', 'vehicle_crashed', self.agents[crash.index],
-                                        f'{crash.reason} at tick {fleet.tick}: stopped where it was'))
-        if crashes and fleet.config.safety.on_crash == 'abort':
-            out.events.append(sim_event(fleet.tick, 'ERROR', 'run_aborted', '',
-                                        'safety.on_crash is abort: '
-                                        + ', '.join(self.agents[c.index] for c in crashes) + ' crashed'))
+        events, aborted = crash_events(fleet.tick, self.agents, crashes, fleet.config.safety.on_crash)
+        out.events += events
+        if aborted:
             self.finished = out.finished = ABORTED
         return out
 
@@ -194,3 +186,27 @@ class Simulator:
                          f'{int(self.ledger.misses.sum())}, rejected commands {int(self.rejected.sum())}, '
                          f'lost agents {int((fleet.loss_tick >= 0).sum())}, '
                          f'crashed vehicles {int((fleet.status == CRASHED).sum())}')
+
+
+def lose(fleet: Fleet, agents: tuple[str, ...], index: int, why: str) -> Event:
+    """Vehicle ``index``'s agent is lost (``why``) at the fleet's current tick: the failsafe
+    flies it from there; the agent_lost event. The one decision and wording of the simulator
+    node and the engine."""
+    fleet.declare_lost(index)
+    return sim_event(fleet.tick, 'ERROR', 'agent_lost', agents[index],
+                     f'{why}; tick {fleet.tick}: failsafe (hold {fleet.config.failsafe.hold_time:g} s '
+                     f'at {np.round(fleet.hold[index], 3).tolist()}, then land)')
+
+
+def crash_events(tick: int, agents: tuple[str, ...], crashes: list[Crash],
+                 on_crash: str) -> tuple[list[Event], bool]:
+    """The events of the vehicles that crashed in the step to ``tick`` (one vehicle_crashed
+    each, and with ``safety.on_crash: abort`` one run_aborted naming them all), and whether
+    the run ends there. The one decision and wording of the simulator node and the engine."""
+    events = [sim_event(tick, 'ERROR', 'vehicle_crashed', agents[c.index],
+                        f'{c.reason} at tick {tick}: stopped where it was') for c in crashes]
+    aborted = bool(crashes) and on_crash == 'abort'
+    if aborted:
+        events.append(sim_event(tick, 'ERROR', 'run_aborted', '', 'safety.on_crash is abort: '
+                                + ', '.join(agents[c.index] for c in crashes) + ' crashed'))
+    return events, aborted
