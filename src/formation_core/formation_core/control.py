@@ -78,6 +78,14 @@ class ControlGains:
         check.done()
 
 
+GAIN_DEFAULTS = ControlGains(lam=1.0, altitude_a1=0.12, altitude_a2=0.12, yaw_damping=1.0,
+                             centroid_k=1.0, centroid_saturation=1.0)
+"""The one set of gain defaults: what a scenario may leave out (the yaw damping: λ; the
+centroid term's k and saturation: 1 and 1; the observer off; the drag: the model's) and
+what a node started without a parameters file flies (λ, a1 and a2, which a scenario must
+give, are the paper scenario's)."""
+
+
 @dataclass(frozen=True)
 class ConsensusVariables:
     """What an agent shares with its neighbours, for N agents.

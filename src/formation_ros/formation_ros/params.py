@@ -31,13 +31,13 @@ from rcl_interfaces.msg import (
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from formation_core.control import ControlGains
+from formation_core.control import GAIN_DEFAULTS, ControlGains
 from formation_core.controller import ControllerConfig, Edge, controller_config
 from formation_core.disturbance import Disturbances, NoiseConfig, WindConfig
 from formation_core.dynamics import ROTORS, VehicleParams
 from formation_core.errors import ConfigError
 from formation_core.events import LEADER as LEADER_NODE
-from formation_core.events import agent_node
+from formation_core.events import SIM as SIM_NODE
 from formation_core.failsafe import FailsafeConfig
 from formation_core.fleet import PlantConfig
 from formation_core.formation import OffsetSchedule
@@ -45,9 +45,10 @@ from formation_core.leader import CentroidObserver
 from formation_core.links import LinkConfig
 from formation_core.safety import SafetyConfig
 from formation_core.scenario import LoggingConfig, Scenario, ScenarioError, parse_gain_change, parse_reference
+from formation_core.scenario.sections import LIVE_GAIN_PATHS
 from formation_core.timing import Timing, control_grid
 from formation_core.tracking import Tracking, members
-from formation_core.tuning import LOCKSTEP_TUNING, GainChange
+from formation_core.tuning import AGENT_GAINS, LEADER_GAINS, LOCKSTEP_TUNING, GainChange
 from formation_ros import topics
 
 BIG = 1e9
@@ -145,6 +146,8 @@ SILENCE = Spec('silence_timeout', _SAFETY.neighbour_timeout,
                'a peer without a new sample this long is left out (lockstep: wall time waiting '
                'on a tick; free-running: simulation time) [s]; 0: never', 0.0, 1e6)
 SEED = Spec('seed', 0, 'the scenario seed (every seeded draw)', 0, 2 ** 31 - 1)
+_GAINS = GAIN_DEFAULTS
+LAMBDA = Spec('gains.lambda', _GAINS.lam, 'lambda of (30)-(47) [1/s]', 1e-6, BIG)
 
 SIM = VEHICLE + (CONTROL_RATE, LOCKSTEP, SEED) + (
     _names('agents', 'names of the vehicles (one namespace each)'),
@@ -205,10 +208,13 @@ AGENT = VEHICLE + (CONTROL_RATE, LOCKSTEP, SEED, SILENCE) + (
     Spec('offset', [0.0, 0.0], 'formation offset d_i, world frame [m]'),
     Spec('is_leader', False, 'receives the leader node\'s input'),
     Spec('altitude', 1.0, 'desired altitude z^d [m]', -BIG, BIG),
-    Spec('gains.lambda', 1.0, 'lambda of (30)-(47) [1/s]', 1e-6, BIG),
-    Spec('gains.altitude_a1', 0.12, 'a1 of (20) [N s/m]; tunable in flight', 0.0, BIG, tunable=True),
-    Spec('gains.altitude_a2', 0.12, 'a2 of (20) [N/m]; tunable in flight', 0.0, BIG, tunable=True),
-    Spec('gains.yaw_damping', 1.0, 'lambda of (57) [1/s]; tunable in flight', 0.0, BIG, tunable=True),
+    LAMBDA,
+    Spec('gains.altitude_a1', _GAINS.altitude_a1, 'a1 of (20) [N s/m]; tunable in flight', 0.0, BIG,
+         tunable=True),
+    Spec('gains.altitude_a2', _GAINS.altitude_a2, 'a2 of (20) [N/m]; tunable in flight', 0.0, BIG,
+         tunable=True),
+    Spec('gains.yaw_damping', _GAINS.yaw_damping, 'lambda of (57) [1/s]; tunable in flight', 0.0, BIG,
+         tunable=True),
     Spec('gains.drag', 0.0, "c of the chain with drag, p_h'' = g beta - c p_h' [1/s]; 0: the paper's chain",
          0.0, BIG),
     Spec('gains.disturbance_observer', 0.0, 'time constant of the disturbance observer [s]; 0: off',
@@ -234,10 +240,10 @@ LEADER = (CONTROL_RATE, LOCKSTEP, SILENCE) + (
     Spec('leader_agent', '', 'the agent that receives the leader\'s input'),
     Spec('offsets', [0.0], 'formation offsets d_i of every agent, 2 values each [m] (shape changes '
                            'are checked against them)'),
-    Spec('gains.lambda', 1.0, 'lambda of (30)-(47) [1/s]', 1e-6, BIG),
-    Spec('gains.centroid_k', 0.5, 'k of (77) [1/s]; tunable in flight', 0.0, BIG, tunable=True),
-    Spec('gains.centroid_saturation', 1.0, 'bound of sat() in (77) [m/s^3]; tunable in flight', 0.0, BIG,
-         tunable=True),
+    LAMBDA,
+    Spec('gains.centroid_k', _GAINS.centroid_k, 'k of (77) [1/s]; tunable in flight', 0.0, BIG, tunable=True),
+    Spec('gains.centroid_saturation', _GAINS.centroid_saturation, 'bound of sat() in (77) [m/s^3]; tunable '
+         'in flight', 0.0, BIG, tunable=True),
     TRACKING_MODE,
     Spec('reference', '{type: hover, position: [0.0, 0.0], altitude: 1.0}',
          'centroid reference as a scenario-file mapping (YAML): hover, circle, waypoints, lissajous'),
@@ -443,7 +449,7 @@ def scenario_params(scenario: Scenario, lockstep: bool = True, rate: float = 0.0
     timing = {'control_rate': scenario.timing.control_rate, 'lockstep': lockstep}
     init = scenario.initial
     out: dict[str, dict[str, Any]] = {
-        '/sim': {**vehicle, **timing, 'seed': scenario.seed,
+        SIM_NODE: {**vehicle, **timing, 'seed': scenario.seed,
                  'agents': list(scenario.agents),
                  'initial_position': [float(c) for s in init for c in s.position],
                  'initial_velocity': [float(c) for s in init for c in s.velocity],
@@ -455,14 +461,14 @@ def scenario_params(scenario: Scenario, lockstep: bool = True, rate: float = 0.0
                  'clock_period_ticks': LOCKSTEP_CLOCK_PERIOD if lockstep else 1,
                  'display_edges': [f'{e.sender}>{e.receiver}' for e in scenario.graph.edges]
                  or [''],
-                 'state_listeners': ['/recorder', '/live'] if live else [''],
+                 'state_listeners': [topics.RECORDER, topics.LIVE] if live else [''],
                  'recorded_topics': topics.recorded_topics(scenario) if log is not None else [''],
                  **_plant_values(scenario)},
     }
     g = scenario.gains
     tracking = {'tracking.mode': scenario.tracking.mode}
     silence = {'silence_timeout': scenario.safety.neighbour_timeout}
-    listeners = consensus_listeners(scenario)
+    listeners = topics.consensus_listeners(scenario)
     for agent in scenario.agents:
         cfg = controller_config(scenario, (agent,))
         phases = list(zip(*(e.weights for e in cfg.edges), strict=True)) if cfg.edges else [()]
@@ -484,33 +490,21 @@ def scenario_params(scenario: Scenario, lockstep: bool = True, rate: float = 0.0
             'links.drop': [e.link.drop for e in cfg.edges] if scenario.links else [0.0],
             'links.range': [e.link.range or 0.0 for e in cfg.edges] if scenario.links else [0.0]}
     if scenario.reference is not None and scenario.has_leader_node:
-        out['/leader'] = {**timing, **tracking, 'silence_timeout': scenario.safety.member_timeout,
+        out[LEADER_NODE] = {**timing, **tracking, 'silence_timeout': scenario.safety.member_timeout,
                           'agents': list(scenario.agents),
                           'leader_agent': scenario.leader,
                           'offsets': [float(v) for v in scenario.offsets.ravel()],
                           'gains.lambda': g.lam, 'gains.centroid_k': g.centroid_k,
                           'gains.centroid_saturation': g.centroid_saturation,
                           'reference': _flow_yaml(scenario.reference.to_mapping())}
-    out['/live'] = {'agents': list(scenario.agents),
+    out[topics.LIVE] = {'agents': list(scenario.agents),
                     'offsets': [float(v) for v in scenario.offsets.ravel()],
-                    'display_edges': out['/sim']['display_edges'],
+                    'display_edges': out[SIM_NODE]['display_edges'],
                     'rotors': scenario.vehicle.model == ROTORS}
     if log is not None:
-        out['/recorder'] = {'output': log, 'metadata_file': metadata or '',
+        out[topics.RECORDER] = {'output': log, 'metadata_file': metadata or '',
                             'compression': scenario.logging.compression,
                             'chunk_size': scenario.logging.chunk_size}
-    return out
-
-
-def consensus_listeners(scenario: Scenario) -> dict[str, list[str]]:
-    """agent -> full names of the nodes subscribed to its consensus topic: the agents that
-    have it as an in-neighbour in some phase, and the leader node where it observes it."""
-    out: dict[str, list[str]] = {a: [] for a in scenario.agents}
-    for receiver in scenario.agents:
-        for sender in scenario.phases.in_neighbours(receiver):
-            out[sender].append(agent_node(receiver))
-    for agent in scenario.leader_listens_to:
-        out[agent].append(LEADER_NODE)
     return out
 
 
@@ -543,12 +537,12 @@ class _PlainDumper(yaml.SafeDumper):
         return True
 
 
-LIVE_GAINS = {'gains.altitude_a1': 'altitude.a1', 'gains.altitude_a2': 'altitude.a2',
-              'gains.yaw_damping': 'yaw_damping'}
+LIVE_GAINS = {f'gains.{f}': path for path, f in LIVE_GAIN_PATHS.items() if f in AGENT_GAINS}
 """An agent's parameters that retune its running controller -> their key under a scenario's
-``gains``. Only the agent's own loops: λ defines the consensus variable its neighbours
-share, so it is read-only (changing it on one agent would change what its samples mean)."""
-LEADER_LIVE_GAINS = {'gains.centroid_k': 'centroid.k', 'gains.centroid_saturation': 'centroid.saturation'}
+``gains`` (the one table: formation_core.scenario.sections.LIVE_GAIN_PATHS). Only the
+agent's own loops: λ defines the consensus variable its neighbours share, so it is
+read-only (changing it on one agent would change what its samples mean)."""
+LEADER_LIVE_GAINS = {f'gains.{f}': path for path, f in LIVE_GAIN_PATHS.items() if f in LEADER_GAINS}
 """The leader node's parameters that retune its centroid term (77) -> their key under ``gains``."""
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 from formation_core.dynamics import ROTORS
+from formation_core.events import LEADER, agent_node
 
 if TYPE_CHECKING:
     from formation_core.scenario import Scenario
@@ -59,6 +60,8 @@ def node_name(namespace: str, name: str) -> str:
 
 RECORDER = '/recorder'
 """the recorder node's full name"""
+LIVE = '/live'
+"""the live view's node (formation fly --live)"""
 
 
 def recorded_topics(scenario: Scenario) -> list[str]:
@@ -70,4 +73,25 @@ def recorded_topics(scenario: Scenario) -> list[str]:
         out += [vehicle_topic(agent, t) for t in vehicle_topics(scenario.vehicle.model == ROTORS)]
     if scenario.has_leader_node:
         out += [REFERENCE, vehicle_topic(scenario.leader or '', CENTROID_INPUT)]
+    return out
+
+
+def consensus_subscriptions(scenario: Scenario) -> dict[str, tuple[str, ...]]:
+    """Node (full name) -> the agents whose consensus topic it subscribes to: each agent its
+    in-neighbours over every topology phase, the leader node (where there is one) the agents
+    it observes. The one rule of who hears whom, which ``formation fly`` waits for, ``formation
+    graph`` checks and the parameters file hands each node."""
+    out = {agent_node(a): scenario.phases.in_neighbours(a) for a in scenario.agents}
+    if scenario.has_leader_node:
+        out[LEADER] = scenario.leader_listens_to
+    return out
+
+
+def consensus_listeners(scenario: Scenario) -> dict[str, list[str]]:
+    """Agent -> full names of the nodes subscribed to its consensus topic
+    (:func:`consensus_subscriptions` turned around)."""
+    out: dict[str, list[str]] = {a: [] for a in scenario.agents}
+    for node, senders in consensus_subscriptions(scenario).items():
+        for sender in senders:
+            out[sender].append(node)
     return out

@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from formation_core.control import ControlGains
+from formation_core.control import GAIN_DEFAULTS, ControlGains
 from formation_core.disturbance import Disturbances, NoiseConfig, WindConfig
 from formation_core.dynamics import ROTOR_FIELDS, ROTORS, VehicleParams
 from formation_core.fleet import InitialState
@@ -26,7 +26,7 @@ from formation_core.scenario.checker import Checker, show
 from formation_core.scenario.model import LoggingConfig
 from formation_core.timing import Timing
 from formation_core.tracking import Tracking
-from formation_core.vehicles import PAPER, PRESETS
+from formation_core.vehicles import DEFAULT_PRESET, PAPER, PRESETS
 
 
 def keys(cls: type) -> tuple[str, ...]:
@@ -62,7 +62,7 @@ def read_vehicle(check: Checker, node: Any) -> VehicleParams:
     section = check.mapping(node, 'vehicle', (), keys(VehicleParams) + ('preset',))
     if section is None:
         return PAPER
-    preset = section.get('preset', 'paper')
+    preset = section.get('preset', DEFAULT_PRESET)
     if not isinstance(preset, str) or preset not in PRESETS:  # a list is not even hashable
         check.fail('vehicle.preset', f'must be one of {", ".join(PRESETS)} (got {show(preset)})')
         return PAPER
@@ -140,29 +140,29 @@ def read_gains(check: Checker, node: Any, vehicle: VehicleParams = PAPER) -> Con
     centroid term's k and saturation, the disturbance observer's time constant (0: off),
     the chain's drag c [1/s] (default: the vehicle model's, :func:`model_drag`; 0: the
     paper's chain)."""
-    fallback = ControlGains(1.0, 1.0, 1.0, 1.0, 1.0, 1.0)
+    fallback = GAIN_DEFAULTS
     gains = check.mapping(node, 'gains', ('lambda', 'altitude'),
                           ('yaw_damping', 'centroid', 'disturbance_observer', 'drag'))
     if gains is None:
         return fallback
     before = check.count
-    lam = check.number(gains.get('lambda'), 'gains.lambda', 1.0, gt=0.0) if 'lambda' in gains \
-        else 1.0
-    a1 = a2 = 1.0
+    lam = check.number(gains.get('lambda'), 'gains.lambda', fallback.lam, gt=0.0) if 'lambda' in gains \
+        else fallback.lam
+    a1, a2 = fallback.altitude_a1, fallback.altitude_a2
     if 'altitude' in gains:
         altitude = check.mapping(gains['altitude'], 'gains.altitude', ('a1', 'a2'))
         if altitude is not None:
-            a1 = check.number(altitude.get('a1'), 'gains.altitude.a1', gt=0.0) if 'a1' in altitude else 1.0
-            a2 = check.number(altitude.get('a2'), 'gains.altitude.a2', gt=0.0) if 'a2' in altitude else 1.0
+            a1 = check.number(altitude.get('a1'), 'gains.altitude.a1', gt=0.0) if 'a1' in altitude else a1
+            a2 = check.number(altitude.get('a2'), 'gains.altitude.a2', gt=0.0) if 'a2' in altitude else a2
     yaw = check.number(gains['yaw_damping'], 'gains.yaw_damping', gt=0.0) \
         if 'yaw_damping' in gains else lam
-    k = saturation = 1.0
+    k, saturation = fallback.centroid_k, fallback.centroid_saturation
     if 'centroid' in gains:
         centroid = check.mapping(gains['centroid'], 'gains.centroid', ('k', 'saturation'))
         if centroid is not None:
-            k = check.number(centroid.get('k'), 'gains.centroid.k', gt=0.0) if 'k' in centroid else 1.0
+            k = check.number(centroid.get('k'), 'gains.centroid.k', gt=0.0) if 'k' in centroid else k
             saturation = check.number(centroid.get('saturation'), 'gains.centroid.saturation',
-                                      gt=0.0) if 'saturation' in centroid else 1.0
+                                      gt=0.0) if 'saturation' in centroid else saturation
     observer = check.number(gains.get('disturbance_observer', 0.0), 'gains.disturbance_observer',
                             ge=0.0)
     drag = check.number(gains.get('drag', model_drag(vehicle)), 'gains.drag', ge=0.0)
