@@ -31,7 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from formation_core.controller import FormationController, LeaderInput, Output, Sample, controller_config
-from formation_core.events import Event, agent_event, edge_event, saturation_event
+from formation_core.events import LEADER, Event, agent_event, edge_event, saturation_event
 from formation_core.failsafe import FailsafeConfig
 from formation_core.fleet import CRASHED, FAILSAFE, FLYING, Fleet, initial_states
 from formation_core.formation import OffsetSchedule
@@ -178,7 +178,7 @@ class Engine:
                 for name in observer.awaited(k):
                     observer.silence(name)
                 centroid, changes = observer.output(k)
-                events += [agent_event(k, '/leader', agent, member, why)
+                events += [agent_event(k, LEADER, agent, member, why)
                            for agent, member, why in changes]
             speeds = fleet.rotor_speeds
             yield TickRecord(k, sc.timing.time(k), fleet.states.copy(), fleet.sensed,

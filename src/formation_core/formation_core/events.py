@@ -11,6 +11,12 @@ LEVELS = {'INFO': INFO, 'WARN': WARN, 'ERROR': ERROR}
 
 SIM = '/sim'
 LEADER = '/leader'
+"""the simulator's and the leader node's full names (root namespace)"""
+
+
+def base_name(full: str) -> str:
+    """A node's own name, without its namespace: what it passes to rclpy's ``Node``."""
+    return full.rsplit('/', 1)[-1]
 
 
 def agent_node(agent: str) -> str:

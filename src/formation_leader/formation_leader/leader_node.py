@@ -36,7 +36,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.publisher import Publisher
 
-from formation_core.events import LEADER, agent_event, agent_node
+from formation_core.events import LEADER, agent_event, agent_node, base_name
 from formation_core.lockstep import LeaderGate
 from formation_core.requests import (
     ANNOUNCE_LEAD,
@@ -63,7 +63,7 @@ class LeaderNode(Node):
     """The leader node; see the module docstring."""
 
     def __init__(self) -> None:
-        super().__init__('leader')
+        super().__init__(base_name(LEADER))
         p = P.declare(self, P.LEADER)
         self.agents, self.leader_agent, self.observer, self.shape = P.leader_from(p)
         self.centroid_encoder = C.CentroidEncoder(self.observer.mode)

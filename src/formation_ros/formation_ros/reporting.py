@@ -9,7 +9,7 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.node import Node
 
-from formation_core.events import INFO, LEVELS, Event
+from formation_core.events import INFO, LEVELS, SIM, Event, base_name
 from formation_interfaces.msg import Event as EventMsg
 from formation_ros import conversions as C
 from formation_ros import qos, topics
@@ -70,7 +70,7 @@ def sim_health(sim, agents: list[str], wall: float, tick_walls: np.ndarray | Non
     if tick_walls is not None and len(tick_walls):
         values.update(tick_wall_p50_ms=f'{np.percentile(tick_walls, 50):.4f}',
                       tick_wall_p99_ms=f'{np.percentile(tick_walls, 99):.4f}')
-    out = [diagnostic_status('sim', 'sim', values, DiagnosticStatus.OK,
+    out = [diagnostic_status(base_name(SIM), base_name(SIM), values, DiagnosticStatus.OK,
                              'running' if sim.started else 'waiting to start')]
     tilt = np.degrees(np.abs(quat_to_euler(fleet.states[:, QUATERNION])[:, :2]).max(axis=1))
     for i, agent in enumerate(agents):

@@ -39,7 +39,7 @@ from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
 from formation_core.dynamics import POSITION
-from formation_core.events import Event, agent_node, sim_event
+from formation_core.events import SIM, Event, agent_node, base_name, sim_event
 from formation_core.fleet import CRASHED, InitialState, Status, initial_states
 from formation_core.simulator import ABORTED, Simulator, Step
 from formation_interfaces.msg import VehicleStates
@@ -58,7 +58,7 @@ class SimNode(Node):
     """The simulator; see the module docstring."""
 
     def __init__(self) -> None:
-        super().__init__('sim')
+        super().__init__(base_name(SIM))
         p = P.declare(self, P.SIM)
         self.agents = P.names(p, 'agents')
         self.state_listeners = P.names(p, 'state_listeners')

@@ -32,8 +32,8 @@ from formation_log.reader import (
     read_series,
     summarize,
 )
+from formation_ros import topics as T
 from formation_ros.layouts import WRENCH_THRUST, WRENCH_TORQUE
-from formation_ros.topics import GAINS
 from formation_tools.run_data import RunData, crash_ticks, crashed_by, flying_centroid, formation_error_series
 from formation_tools.run_metadata import free_running
 from formation_tools.verdicts import Outcome, decide, rate_note
@@ -71,7 +71,7 @@ def _aligned(series, topics_by_agent: list[str], stamps: np.ndarray, columns: sl
     return np.stack(out, axis=1)
 
 
-DECODED_TOPICS = ('/formation/events', '/formation/shape', '/formation/health')
+DECODED_TOPICS = (T.EVENTS, T.SHAPE, T.HEALTH)
 """the variable-layout topics the analysis decodes (with rclpy)"""
 
 
@@ -81,8 +81,9 @@ def load_run(path: str | Path) -> RunData:
     path = Path(path)
     summary = summarize(path)
     scenario = scenario_of(path, summary)
-    odometry = [f'/{a}/odom' for a in scenario.agents]
-    motors = [f'/{a}/motors' for a in scenario.agents] if scenario.vehicle.model == ROTORS else []
+    odometry = [T.vehicle_topic(a, T.ODOM) for a in scenario.agents]
+    rotors = scenario.vehicle.model == ROTORS
+    motors = [T.vehicle_topic(a, T.MOTORS) for a in scenario.agents] if rotors else []
     contents = read_log(path, series_types=[WRENCH_TYPE, POSE_TYPE, ODOMETRY_TYPE], stamps_only=odometry,
                         states=True, raw_topics=DECODED_TOPICS + tuple(motors))
     truth = contents.states
@@ -103,7 +104,7 @@ def load_run(path: str | Path) -> RunData:
     if order != list(range(len(order))):
         states, status = states[:, order], status[:, order]
     del truth
-    cmd = _aligned(series, [f'/{a}/cmd' for a in scenario.agents], stamps, slice(0, 6))
+    cmd = _aligned(series, [T.vehicle_topic(a, T.CMD) for a in scenario.agents], stamps, slice(0, 6))
     shape = shape_schedule(path, scenario, messages)
     times = stamps * 1e-9
     if shape.changes:
@@ -112,7 +113,7 @@ def load_run(path: str | Path) -> RunData:
         offsets = np.broadcast_to(scenario.offsets, (len(times),) + scenario.offsets.shape)
     w = _consensus_w(states, shape, times, scenario)
     reference = None
-    ref = series.get('/formation/reference')
+    ref = series.get(T.REFERENCE)
     if ref is not None:
         idx = np.clip(np.searchsorted(ref.stamps, stamps, side='right') - 1, 0, len(ref.stamps) - 1)
         reference = ref.values[idx, 0:3]
@@ -169,7 +170,7 @@ def _declared(messages: dict[str, list], scenario: Scenario) -> dict[str, dict[s
     """When the simulator declared each agent lost and each vehicle crashed (its events):
     agent -> the first such time [s]."""
     out: dict[str, dict[str, float]] = {'losses': {}, 'crashes': {}}
-    for _, msg in messages.get('/formation/events', []):
+    for _, msg in messages.get(T.EVENTS, []):
         key = {'agent_lost': 'losses', 'vehicle_crashed': 'crashes'}.get(msg.kind)
         if key is not None and msg.agent in scenario.agents:
             out[key].setdefault(msg.agent, msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9)
@@ -185,7 +186,7 @@ def engine_faults(path: str | Path, scenario: Scenario) -> dict[str, dict[str, i
     losses: dict[str, int] = {}
     leader: dict[str, int] = {}
     neighbours: dict[str, int] = {}
-    for _, msg in deserialize_all(Path(path), ['/formation/events']).get('/formation/events', []):
+    for _, msg in deserialize_all(Path(path), [T.EVENTS]).get(T.EVENTS, []):
         tick = scenario.timing.tick_of(msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec)
         if msg.kind == 'agent_lost':
             losses.setdefault(msg.agent, tick)
@@ -204,8 +205,8 @@ def shape_schedule(path: Path, scenario: Scenario, messages: dict[str, list] | N
     shape = OffsetSchedule(scenario.offsets)
     index = {a: i for i, a in enumerate(scenario.agents)}
     if messages is None:
-        messages = deserialize_all(path, ['/formation/shape'])
-    for _, msg in messages.get('/formation/shape', []):
+        messages = deserialize_all(path, [T.SHAPE])
+    for _, msg in messages.get(T.SHAPE, []):
         offsets = np.reshape(msg.offsets, (-1, 2))
         if sorted(msg.agents) != sorted(scenario.agents) or len(offsets) != len(msg.agents):
             raise LogError(f'{path}: shape change {msg.sequence} does not list every agent')
@@ -220,8 +221,8 @@ def gain_changes(path: Path, messages: dict[str, list] | None = None) -> list[Ga
     """Every gain change logged on /formation/gains (the leader's ~/set_gains), in order: what
     the engine needs to replay a tuned lockstep flight."""
     if messages is None:
-        messages = deserialize_all(path, [GAINS])
-    return [GainChange.of(msg.start, msg.names, msg.values) for _, msg in messages.get(GAINS, [])]
+        messages = deserialize_all(path, [T.GAINS])
+    return [GainChange.of(msg.start, msg.names, msg.values) for _, msg in messages.get(T.GAINS, [])]
 
 
 def settling_time(times: np.ndarray, error: np.ndarray, level: float) -> float | None:
@@ -241,8 +242,8 @@ def health_metrics(path: Path | None, messages: dict[str, list] | None = None,
     misses only where they can occur (``free``: a free-running run; None otherwise)."""
     if messages is None:
         assert path is not None
-        messages = deserialize_all(path, ['/formation/health'])
-    health = messages.get('/formation/health', [])
+        messages = deserialize_all(path, [T.HEALTH])
+    health = messages.get(T.HEALTH, [])
     out: dict[str, float | int | None] = {'deadline_misses': None, 'real_time_factor': None,
                                           'neighbour_age_p50_ms': None, 'neighbour_age_p99_ms': None,
                                           'neighbour_age_max_ticks': None,
@@ -295,7 +296,7 @@ def outcome(run: RunData, health: dict) -> Outcome:
     meta = run.summary.metadata.get('formation', {})
     dt = run.scenario.timing.control_dt
     aborted = [msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
-               for _, msg in run.messages.get('/formation/events', []) if msg.kind == 'run_aborted']
+               for _, msg in run.messages.get(T.EVENTS, []) if msg.kind == 'run_aborted']
     return Outcome(last_tick=int(round(run.times[-1] / dt)), planned_ticks=run.scenario.timing.ticks,
                    aborted_at=min(aborted) if aborted else None, crashes=run.crashes, losses=run.losses,
                    agents=run.scenario.n_agents, flying_at_end=int(run.flying[-1].sum()),
@@ -312,7 +313,7 @@ def saturated_ticks(run: RunData) -> dict[str, int]:
     dt = run.scenario.timing.control_dt
     out = dict.fromkeys(run.scenario.agents, 0)
     since: dict[str, float] = {}
-    for _, msg in run.messages.get('/formation/events', []):
+    for _, msg in run.messages.get(T.EVENTS, []):
         at = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
         if msg.kind == 'rotors_saturated' and msg.agent in out:
             since[msg.agent] = at
@@ -398,18 +399,18 @@ def completeness(path: Path, run: RunData) -> dict[str, object]:
     flies, now and at the next tick), and what the recorder itself counted as lost."""
     ticks = np.round(run.times / run.scenario.timing.control_dt).astype(np.int64)
     full = np.arange(ticks[0], ticks[-1] + 1)
-    expected: dict[str, np.ndarray] = {'/formation/states': full}
+    expected: dict[str, np.ndarray] = {T.STATES: full}
     if run.reference is not None:
-        expected['/formation/reference'] = full
+        expected[T.REFERENCE] = full
     status = run.status
     for i, agent in enumerate(run.scenario.agents):
-        expected[f'/{agent}/odom'] = ticks[status[:, i] != Status.CRASHED]
+        expected[T.vehicle_topic(agent, T.ODOM)] = ticks[status[:, i] != Status.CRASHED]
         flying = status[:, i] == Status.FLYING
-        expected[f'/{agent}/cmd'] = ticks[:-1][flying[:-1] & flying[1:]]
+        expected[T.vehicle_topic(agent, T.CMD)] = ticks[:-1][flying[:-1] & flying[1:]]
     present = run.stamps or {t: s.stamps for t, s in read_series(path, topics=list(expected)).items()}
     missing = {}
     for topic, wanted in expected.items():
-        if topic == '/formation/states':
+        if topic == T.STATES:
             have = ticks
         elif topic in present:
             have = np.round(present[topic] / (run.scenario.timing.control_period_ns)).astype(np.int64)

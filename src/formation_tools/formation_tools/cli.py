@@ -13,9 +13,10 @@ import argparse
 import os
 import sys
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from formation_ros import exit_codes as X
+from formation_tools.options import ON_NODE_EXIT
 
 if TYPE_CHECKING:
     from formation_core.scenario import Scenario
@@ -282,15 +283,15 @@ OVERWRITE_HELP = ('--out may name a directory that holds a run: that run is remo
                   '(without it such a directory is refused)')
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The ``formation`` argument parser, one sub-command per verb."""
-    parser = argparse.ArgumentParser(prog='formation', description=__doc__.split('\n')[0])
-    sub = parser.add_subparsers(dest='command', required=True, metavar='COMMAND')
-
+def _check_parser(sub: Any) -> None:
+    """``formation check``'s arguments."""
     check = sub.add_parser('check', help='validate a scenario and print its graph properties')
     check.add_argument('scenario', help='scenario YAML file')
     check.set_defaults(func=cmd_check)
 
+
+def _simulate_parser(sub: Any) -> None:
+    """``formation simulate``'s arguments."""
     sim = sub.add_parser('simulate', help='run a scenario in one process and log it to MCAP')
     sim.add_argument('scenario', help='scenario YAML file')
     sim.add_argument('--out', required=True, help='output directory (run.mcap is written there)')
@@ -299,6 +300,9 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument('--force', action='store_true', help=FORCE_HELP)
     sim.set_defaults(func=cmd_simulate)
 
+
+def _fly_parser(sub: Any) -> None:
+    """``formation fly``'s arguments."""
     fl = sub.add_parser('fly', help='fly a scenario as separate ROS 2 node processes')
     fl.add_argument('scenario', help='scenario YAML file')
     fl.add_argument('--out', help='run directory (default runs/<date-time>)')
@@ -312,7 +316,7 @@ def build_parser() -> argparse.ArgumentParser:
     fl.add_argument('--no-analysis', action='store_true', help='skip metrics and figures')
     fl.add_argument('--overwrite', action='store_true', help=OVERWRITE_HELP)
     fl.add_argument('--force', action='store_true', help=FORCE_HELP)
-    fl.add_argument('--on-node-exit', choices=('continue', 'abort'), default='continue',
+    fl.add_argument('--on-node-exit', choices=ON_NODE_EXIT, default=ON_NODE_EXIT[0],
                     help='an agent or the leader exiting mid-flight: continue (its vehicle flies '
                          'the failsafe, docs/faults.md) or abort the run (default: continue)')
     fl.add_argument('--live', action='store_true',
@@ -327,17 +331,26 @@ def build_parser() -> argparse.ArgumentParser:
                     help='restart an agent process that exits mid-flight; it rejoins the formation')
     fl.set_defaults(func=cmd_fly)
 
+
+def _recover_parser(sub: Any) -> None:
+    """``formation recover``'s arguments."""
     rec = sub.add_parser('recover', help='finalize what an unfinished (killed) MCAP file holds')
     rec.add_argument('run', help='the unfinished MCAP file, or its run directory')
     rec.add_argument('--out', help='recovered file (default: the unfinished file\'s own name, where '
                      'analyze and ros2 bag info look; the original is kept as <name>.unfinished)')
     rec.set_defaults(func=cmd_recover)
 
+
+def _analyze_parser(sub: Any) -> None:
+    """``formation analyze``'s arguments."""
     an = sub.add_parser('analyze', help='metrics.json, figures and a table of a run.mcap')
     an.add_argument('run', help='a run directory or a rosbag2-layout MCAP file')
     an.add_argument('--out', help='output directory (default: beside the file)')
     an.set_defaults(func=cmd_analyze)
 
+
+def _sweep_parser(sub: Any) -> None:
+    """``formation sweep``'s arguments."""
     sw = sub.add_parser('sweep', help='run a parameter study on the engine (docs/studies.md)')
     sw.add_argument('study', help='study YAML file (config/studies/)')
     sw.add_argument('--out', help='results directory (default: studies/<name>); reruns resume there')
@@ -348,6 +361,9 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument('--no-plots', action='store_true', help='only the table')
     sw.set_defaults(func=cmd_sweep)
 
+
+def _graph_parser(sub: Any) -> None:
+    """``formation graph``'s arguments."""
     gr = sub.add_parser('graph', help="check a running flight's ROS graph against its scenario")
     gr.add_argument('target', help='the run directory of a running formation fly, or a scenario file')
     gr.add_argument('--domain', type=int, help='ROS_DOMAIN_ID of the flight (default: the run '
@@ -356,6 +372,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help='longest wait for the flight\'s nodes to be discovered [s] (default 60)')
     gr.set_defaults(func=cmd_graph)
 
+
+def _params_parser(sub: Any) -> None:
+    """``formation params``'s arguments."""
     prm = sub.add_parser('params', help='write the ROS parameters file of a scenario\'s nodes')
     prm.add_argument('scenario', help='scenario YAML file')
     prm.add_argument('--out', help='file to write, with its run metadata beside it (default: standard '
@@ -365,11 +384,29 @@ def build_parser() -> argparse.ArgumentParser:
     prm.add_argument('--realtime', action='store_true', help='free-running instead of lockstep')
     prm.set_defaults(func=cmd_params)
 
+
+def _compare_parser(sub: Any) -> None:
+    """``formation compare``'s arguments."""
     cmp_ = sub.add_parser('compare', help='max trajectory difference of two logs')
     cmp_.add_argument('run_a', help='first run (a run directory or its run.mcap)')
     cmp_.add_argument('run_b', help='second run (a run directory or its run.mcap)')
     cmp_.add_argument('--tolerance', type=float, help='exit 1 when the difference exceeds it [m]')
     cmp_.set_defaults(func=cmd_compare)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``formation`` argument parser, one sub-command per verb."""
+    parser = argparse.ArgumentParser(prog='formation', description=__doc__.split('\n')[0])
+    sub = parser.add_subparsers(dest='command', required=True, metavar='COMMAND')
+    _check_parser(sub)
+    _simulate_parser(sub)
+    _fly_parser(sub)
+    _recover_parser(sub)
+    _analyze_parser(sub)
+    _sweep_parser(sub)
+    _graph_parser(sub)
+    _params_parser(sub)
+    _compare_parser(sub)
     return parser
 
 

@@ -26,12 +26,14 @@ from rclpy.experimental import EventsExecutor
 from rclpy.signals import SignalHandlerOptions
 from std_srvs.srv import Trigger
 
+from formation_core.events import LEADER, SIM, agent_node, base_name
 from formation_core.fleet import Status
 from formation_core.formation import formation_error_stats
 from formation_core.scenario import Scenario
 from formation_interfaces.msg import Event
 from formation_log.reader import RUN_LOG
 from formation_log.recorder_node import disk_reserve
+from formation_ros import exit_codes as X
 from formation_ros import params as P
 from formation_ros import qos, shm, topics
 from formation_ros.readiness import ALREADY_RUNNING, NOT_READY, unsubscribed
@@ -39,6 +41,7 @@ from formation_ros.spin import SCHEDULING_ENV
 from formation_tools import fastdds, processes
 from formation_tools.foxglove import write_layout
 from formation_tools.graph import DOMAIN_FILE
+from formation_tools.options import ABORT_ON_EXIT, ON_NODE_EXIT
 from formation_tools.ros2.api import call_resending
 from formation_tools.run_metadata import FLY_FREE_RUNNING, FLY_LOCKSTEP, run_metadata
 
@@ -74,9 +77,9 @@ class FlyOptions:
     stall_timeout: float = 30.0
     """[s] longest time without simulation progress before the run is declared stalled"""
     discovery_range: str = 'LOCALHOST'
-    on_node_exit: str = 'continue'
-    """an agent or leader process that exits mid-flight: 'continue' (the simulator flies
-    its vehicle's failsafe, the rest go on) or 'abort' (stop the run)"""
+    on_node_exit: str = ON_NODE_EXIT[0]
+    """an agent or leader process that exits mid-flight (ON_NODE_EXIT): 'continue' (the
+    simulator flies its vehicle's failsafe, the rest go on) or 'abort' (stop the run)"""
     respawn: bool = False
     """with 'continue': start an agent that exited again; it rejoins when it is heard"""
     live_port: int | None = None
@@ -162,23 +165,18 @@ def lock_holders(path: Path) -> list[str]:
 def node_names(scenario: Scenario) -> list[str]:
     """Full names of the nodes a flight of ``scenario`` starts (the recorder and live view aside from
     agents)."""
-    names = ['/recorder', '/sim'] + [f'/{a}/agent' for a in scenario.agents]
+    names = [topics.RECORDER, SIM] + [agent_node(a) for a in scenario.agents]
     if scenario.has_leader_node:
-        names.insert(2, '/leader')
+        names.insert(2, LEADER)
     return names
 
 
 def expected_subscriptions(scenario: Scenario) -> list[tuple[str, str]]:
     """(node, topic) of every subscription the data flow needs: each agent its own
     odometry and its in-neighbours' samples, the leader every agent's samples."""
-    out = []
-    for agent in scenario.agents:
-        node = f'/{agent}/agent'
-        out.append((node, topics.vehicle_topic(agent, topics.ODOM)))
-        out += [(node, topics.vehicle_topic(n, topics.CONSENSUS))
-                for n in scenario.phases.in_neighbours(agent)]
-    out += [('/leader', topics.vehicle_topic(agent, topics.CONSENSUS))
-            for agent in scenario.leader_listens_to]
+    out = [(agent_node(agent), topics.vehicle_topic(agent, topics.ODOM)) for agent in scenario.agents]
+    for node, senders in topics.consensus_subscriptions(scenario).items():
+        out += [(node, topics.vehicle_topic(sender, topics.CONSENSUS)) for sender in senders]
     return out
 
 
@@ -187,12 +185,12 @@ def _children(scenario: Scenario, run_dir: Path, params_path: Path, meta_path: P
     logs = run_dir / 'logs'
     sim_time = ['-p', f'use_sim_time:={"true" if use_sim_time else "false"}']
     common = ['--params-file', str(params_path)]
-    kids = [processes.Child('/recorder', ['ros2', 'run', 'formation_log', 'recorder', '--ros-args',
+    kids = [processes.Child(topics.RECORDER, ['ros2', 'run', 'formation_log', 'recorder', '--ros-args',
                                           *common], logs / 'recorder.log')]
-    kids.append(processes.Child('/sim', ['ros2', 'run', 'formation_sim', 'sim', '--ros-args',
+    kids.append(processes.Child(SIM, ['ros2', 'run', 'formation_sim', 'sim', '--ros-args',
                                          *common], logs / 'sim.log'))
     if scenario.has_leader_node:
-        kids.append(processes.Child('/leader', ['ros2', 'run', 'formation_leader', 'leader',
+        kids.append(processes.Child(LEADER, ['ros2', 'run', 'formation_leader', 'leader',
                                                 '--ros-args', *common, *sim_time],
                                     logs / 'leader.log'))
     for agent in scenario.agents:
@@ -200,7 +198,7 @@ def _children(scenario: Scenario, run_dir: Path, params_path: Path, meta_path: P
             'ros2', 'run', 'formation_agent', 'agent', '--ros-args', '-r', f'__ns:=/{agent}',
             *common, *sim_time], logs / f'{agent}.log'))
     if live_port is not None:
-        kids.append(processes.Child('/live', ['ros2', 'run', 'formation_tools', 'live', '--ros-args',
+        kids.append(processes.Child(topics.LIVE, ['ros2', 'run', 'formation_tools', 'live', '--ros-args',
                                               *common, '-p', f'port:={live_port}'], logs / 'live.log'))
     return kids
 
@@ -237,8 +235,8 @@ class _Observer:
                 pubs = self.node.get_publishers_info_by_topic(topics.vehicle_topic(agent, topic))
                 if not any(p.node_namespace == f'/{agent}' for p in pubs):
                     gaps.append(f'the {topic} publisher of {agent}')
-        if scenario.has_leader_node and not any(
-                p.node_name == 'leader' for p in self.node.get_publishers_info_by_topic(topics.REFERENCE)):
+        reference = self.node.get_publishers_info_by_topic(topics.REFERENCE)
+        if scenario.has_leader_node and not any(p.node_name == base_name(LEADER) for p in reference):
             # offered once the leader agent is matched to its centroid input (readiness)
             gaps.append(f'the {topics.REFERENCE} publisher of the leader node')
         for node, topic in expected_subscriptions(scenario):
@@ -273,7 +271,7 @@ class _Observer:
 
 def _health_values(health) -> tuple[dict[str, str], dict[str, dict[str, str]]]:
     statuses = {s.name: {kv.key: kv.value for kv in s.values} for s in health.status}
-    return statuses.pop('sim', {}), statuses
+    return statuses.pop(base_name(SIM), {}), statuses
 
 
 def _vehicle_flying(health, agent: str) -> bool:
@@ -389,10 +387,10 @@ def fly(scenario: Scenario, options: FlyOptions) -> int:
             failure = _watch_flight(observer, scenario, children, options, stop_request, env,
                                     (lock.fd,))
     finally:
-        sim = next(c for c in children if c.name == '/sim')
-        others = [c for c in children if c.name not in ('/sim', '/recorder')]
+        sim = next(c for c in children if c.name == SIM)
+        others = [c for c in children if c.name not in (SIM, topics.RECORDER)]
         processes.stop([sim] + others)
-        processes.stop([c for c in children if c.name == '/recorder'], grace=10.0)
+        processes.stop([c for c in children if c.name == topics.RECORDER], grace=10.0)
         for sig, handler in previous.items():
             signal.signal(sig, handler)
         lock.release()
@@ -409,21 +407,21 @@ def fly(scenario: Scenario, options: FlyOptions) -> int:
     _say('nodes:')
     for child in children:
         _say(f'  {processes.describe_exit(child)}')
-    bad = [c for c in children if (c.poll() or 0) != 0]
+    bad = [c for c in children if (c.poll() or X.OK) != X.OK]
     if stop_request:
         _say(f'formation fly: stopped by {stop_request[0]}; everything was shut down', file=sys.stderr)
-        return 130
+        return X.INTERRUPTED
     if failure:
         _say(f'formation fly: {failure}', file=sys.stderr)
-        return 1
+        return X.FAILED
     if bad:
         _say('formation fly: failed nodes: ' + ', '.join(c.name for c in bad)
               + f' (logs in {run_dir / "logs"})', file=sys.stderr)
         for child in bad:
             for line in processes.last_errors(child.log_path):
                 _say(f'  {child.name}: {line}', file=sys.stderr)
-        return 1
-    return 0
+        return X.FAILED
+    return X.OK
 
 
 def _wait_ready(observer: _Observer, scenario: Scenario, children: list[processes.Child],
@@ -448,7 +446,7 @@ def _wait_ready(observer: _Observer, scenario: Scenario, children: list[processe
 def _watch_flight(observer: _Observer, scenario: Scenario, children: list[processes.Child],
                   options: FlyOptions, stop_request: list[str], env: dict[str, str],
                   keep_fds: tuple[int, ...]) -> str:
-    sim = next(c for c in children if c.name == '/sim')
+    sim = next(c for c in children if c.name == SIM)
     progress = _Progress(scenario)
     last_tick, last_change = -1, time.monotonic()
     reported: list[processes.Child] = []
@@ -461,12 +459,12 @@ def _watch_flight(observer: _Observer, scenario: Scenario, children: list[proces
             if tick != last_tick:
                 last_tick, last_change = tick, time.monotonic()
         if code is not None:
-            return '' if code == 0 else f'the simulator failed: {processes.describe_exit(sim)}'
+            return '' if code == X.OK else f'the simulator failed: {processes.describe_exit(sim)}'
         dead = [c for c in children if c is not sim and c.poll() is not None and c not in reported]
         for child in dead:
             reported.append(child)
             what = processes.describe_exit(child) + f' (log: {child.log_path})'
-            if options.on_node_exit == 'abort' or child.name == '/recorder':
+            if options.on_node_exit == ABORT_ON_EXIT or child.name == topics.RECORDER:
                 return 'node died during the flight: ' + what
             _say(f'\nformation fly: node exited during the flight: {what}; going on '
                   '(--on-node-exit continue)', file=sys.stderr, flush=True)

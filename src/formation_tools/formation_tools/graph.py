@@ -19,6 +19,7 @@ from pathlib import Path
 
 from formation_core.scenario import Scenario, load_scenario
 from formation_ros import topics
+from formation_ros.topics import consensus_subscriptions
 from formation_tools import fastdds
 
 DOMAIN_FILE = 'ros_domain_id'
@@ -58,11 +59,9 @@ def target(path: str) -> tuple[Scenario, int | None]:
 
 
 def expected_links(scenario: Scenario) -> dict[str, tuple[str, ...]]:
-    """Node -> the agents whose consensus topic it must subscribe to."""
-    out = {f'/{a}/agent': scenario.phases.in_neighbours(a) for a in scenario.agents}
-    if scenario.has_leader_node:
-        out['/leader'] = scenario.leader_listens_to
-    return out
+    """Node -> the agents whose consensus topic it must subscribe to
+    (formation_ros.topics.consensus_subscriptions)."""
+    return consensus_subscriptions(scenario)
 
 
 def read_links(scenario: Scenario, domain: int, limit: float = 60.0) -> list[NodeLinks]:
