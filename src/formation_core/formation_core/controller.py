@@ -48,7 +48,7 @@ from formation_core.graph import phase_index
 from formation_core.links import Channel, LinkConfig, edge_seed
 from formation_core.rotors import hover_drag_moment
 from formation_core.smooth import RESTORE_RAMP, ramp_up
-from formation_core.tracking import Tracking, consensus_tracking_input
+from formation_core.tracking import Tracking, TrackingMode, consensus_tracking_input
 
 if TYPE_CHECKING:
     from formation_core.scenario import Scenario
@@ -350,7 +350,7 @@ class FormationController:
         edge_weights = weights[used] * self._ramp(tick, used)
         shared = ConsensusVariables(w=w_all, yaw=yaw_all, yaw_rate=yaw_rate_all)
         w_term, yaw_term = disagreement(shared, shared, senders, receivers, edge_weights, n_all)
-        if cfg.tracking.mode == 'consensus':
+        if cfg.tracking.mode == TrackingMode.CONSENSUS:
             pinned = np.zeros(n_all)
             w_ref = w_ref_rate = np.zeros(2)
             if cfg.leader is not None and leader is not None:

@@ -22,7 +22,7 @@ from formation_core.controller import NO_TICK, Sample
 from formation_core.reference import Reference
 from formation_core.smooth import RESTORE_RAMP, ramp_up
 from formation_core.timing import LEADER_LAG
-from formation_core.tracking import centroid_input, centroid_reference, members
+from formation_core.tracking import TrackingMode, centroid_input, centroid_reference, members
 
 if TYPE_CHECKING:
     from formation_core.scenario import Scenario
@@ -154,7 +154,7 @@ class CentroidObserver:
         # 0 / 0 here once sent NaN to the leader agent, and through it to its neighbours
         w_cm = (weights[:, None] * w).sum(axis=0) / count if count > 0.0 else w.mean(axis=0)
         x_d = self.reference.sample(tick * self.dt)
-        if self.mode == 'consensus':
+        if self.mode == TrackingMode.CONSENSUS:
             # the pinning reference of the tick the leader agent applies this at
             w_ref, w_ref_rate = centroid_reference(
                 self.reference.sample((tick + LEADER_LAG) * self.dt), self.lam, self.mode)

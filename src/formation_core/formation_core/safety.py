@@ -23,6 +23,8 @@ from formation_core.errors import Requirements
 from formation_core.rotation import quat_to_roll_pitch
 
 ON_CRASH = ('continue', 'abort')
+"""what ``safety.on_crash`` may say, the default first: fly on, or end the run"""
+ABORT_ON_CRASH = ON_CRASH[1]
 FIRST_CONTACT = 30.0
 """[s] of wall time a peer never heard yet is waited for before it counts as silent: until
 its first message it is being discovered (DDS discovery is per pair of processes and
@@ -58,8 +60,8 @@ class SafetyConfig:
     """[m] the envelope's floor, at or above the ground (a vehicle lower than it crashed)"""
     max_altitude: float = 100.0
     """[m]"""
-    on_crash: str = 'continue'
-    """'continue' or 'abort'"""
+    on_crash: str = ON_CRASH[0]
+    """one of ON_CRASH"""
     max_impact_speed: float = 2.0
     """[m/s] the fastest a vehicle may meet the ground (a landing; faster: a crash). A
     Crazyflie-class frame survives a drop from about 0.2 m (2 m/s); a 2 m fall hits at 6.3 m/s"""

@@ -23,6 +23,7 @@ import numpy as np
 from formation_core.events import Event, saturation_event, sim_event
 from formation_core.fleet import CRASHED, FAILSAFE, FLYING, Crash, Fleet, PlantConfig, Status
 from formation_core.lockstep import CommandLedger, LockstepGate, Pacer
+from formation_core.safety import ABORT_ON_CRASH
 
 COMPLETE, ABORTED = 'complete', 'aborted'
 """how a run ends: its last tick flown, or a crash with ``safety.on_crash: abort``"""
@@ -205,7 +206,7 @@ def crash_events(tick: int, agents: tuple[str, ...], crashes: list[Crash],
     the run ends there. The one decision and wording of the simulator node and the engine."""
     events = [sim_event(tick, 'ERROR', 'vehicle_crashed', agents[c.index],
                         f'{c.reason} at tick {tick}: stopped where it was') for c in crashes]
-    aborted = bool(crashes) and on_crash == 'abort'
+    aborted = bool(crashes) and on_crash == ABORT_ON_CRASH
     if aborted:
         events.append(sim_event(tick, 'ERROR', 'run_aborted', '', 'safety.on_crash is abort: '
                                 + ', '.join(agents[c.index] for c in crashes) + ' crashed'))

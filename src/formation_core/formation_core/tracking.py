@@ -32,20 +32,31 @@ All three act on the consensus variables ``w_i = (d/dt + λ)³ (p_i - d_i)`` of
 from __future__ import annotations
 
 from dataclasses import dataclass
+from enum import StrEnum
 
 import numpy as np
 
 from formation_core.errors import Requirements
 from formation_core.smooth import chain
 
-MODES = ('paper', 'paper_feedforward', 'consensus')
+
+class TrackingMode(StrEnum):
+    """How the formation tracks the reference (``tracking.mode``; the module docstring)."""
+
+    PAPER = 'paper'
+    PAPER_FEEDFORWARD = 'paper_feedforward'
+    CONSENSUS = 'consensus'
+
+
+MODES = tuple(m.value for m in TrackingMode)
+"""the modes' names, as a scenario and a node parameter spell them (plain strings)"""
 
 
 @dataclass(frozen=True)
 class Tracking:
     """The tracking law of a scenario."""
 
-    mode: str = 'paper'
+    mode: str = TrackingMode.PAPER.value
     """one of MODES"""
     gamma: float = 1.0
     """consensus mode: γ, the rate at which every w_i converges to w^d [1/s]"""
@@ -62,7 +73,7 @@ def centroid_reference(sample: np.ndarray, lam: float, mode: str) -> tuple[np.nd
 
     ``paper`` keeps the paper's ``λ³ x^d`` and no rate; the other modes the exact chain.
     """
-    if mode == 'paper':
+    if mode == TrackingMode.PAPER:
         return lam ** 3 * sample[0, :2], np.zeros(2)
     return chain(sample[:, :2], lam)
 
@@ -75,7 +86,7 @@ def centroid_input(mode: str, w_centroid: np.ndarray, w_reference: np.ndarray,
     ``paper``: ``N k sat(w^d - w_CM)`` (77); ``paper_feedforward``: ``N [ẇ^d + k sat(·)]``.
     """
     term = k * np.clip(np.asarray(w_reference) - np.asarray(w_centroid), -saturation, saturation)
-    if mode == 'paper_feedforward':
+    if mode == TrackingMode.PAPER_FEEDFORWARD:
         term = term + w_reference_rate
     return n_agents * term
 
@@ -120,4 +131,4 @@ def members(agents: tuple[str, ...], leader: str, mode: str) -> tuple[str, ...]:
     """The agents the leader node listens to: every agent (the centroid of their w) in the
     paper modes; in the consensus mode only the leader agent, whose samples pace it (that
     law needs no centroid)."""
-    return (leader,) if mode == 'consensus' else agents
+    return (leader,) if mode == TrackingMode.CONSENSUS else agents

@@ -100,3 +100,5 @@ CRAZYFLIE = _crazyflie()
 1.02506e-6, k_z 7.553e-7, no parasitic drag), which cites Förster 2015 and Eschmann et al.
 2024; a command may ask for what four rotors can make (0.575 N, each torque alone)."""
 PRESETS = {'paper': PAPER, 'crazyflie': CRAZYFLIE}
+DEFAULT_PRESET = 'paper'
+"""the preset of a scenario that names none: the paper's vehicle"""

@@ -27,7 +27,7 @@ from pathlib import Path
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.task import Future
 
 from formation_log.definitions import full_definition, message_class
@@ -40,14 +40,9 @@ from formation_ros.spin import run
 
 def adapted_qos(offered: list[QoSProfile]) -> QoSProfile:
     """The strongest subscription QoS every offering publisher is compatible with, keeping
-    every sample it receives (KEEP_ALL: the recorder never drops one of its own)."""
-    reliable = all(q.reliability == ReliabilityPolicy.RELIABLE for q in offered)
-    durable = all(q.durability == DurabilityPolicy.TRANSIENT_LOCAL for q in offered)
-    return QoSProfile(history=HistoryPolicy.KEEP_ALL,
-                      reliability=ReliabilityPolicy.RELIABLE if reliable
-                      else ReliabilityPolicy.BEST_EFFORT,
-                      durability=DurabilityPolicy.TRANSIENT_LOCAL if durable
-                      else DurabilityPolicy.VOLATILE)
+    every sample it receives (formation_ros.qos.adapted)."""
+    return qos.adapted([q.reliability == ReliabilityPolicy.RELIABLE for q in offered],
+                       [q.durability == DurabilityPolicy.TRANSIENT_LOCAL for q in offered])
 
 
 class RecorderNode(Node):

@@ -31,6 +31,7 @@ from formation_core.formation import ShapeChange
 from formation_core.leader import CentroidOutput
 from formation_core.rotation import body_to_world_row, world_to_body
 from formation_core.timing import LEADER_LAG, NS_PER_S
+from formation_core.tracking import TrackingMode
 from formation_core.tuning import GainChange
 from formation_interfaces.msg import (
     CentroidInput,
@@ -213,9 +214,9 @@ def parse_consensus(data: bytes, period_ns: int) -> Sample:
 
 
 # -- the leader's input ---------------------------------------------------------------------------
-TRACKING_MODE_CODES = {'paper': CentroidInput.MODE_PAPER,
-                       'paper_feedforward': CentroidInput.MODE_PAPER_FEEDFORWARD,
-                       'consensus': CentroidInput.MODE_CONSENSUS}
+TRACKING_MODE_CODES: dict[str, int] = {TrackingMode.PAPER: CentroidInput.MODE_PAPER,
+                                       TrackingMode.PAPER_FEEDFORWARD: CentroidInput.MODE_PAPER_FEEDFORWARD,
+                                       TrackingMode.CONSENSUS: CentroidInput.MODE_CONSENSUS}
 
 
 def centroid_message(mode: str, out: CentroidOutput, ns: int) -> CentroidInput:

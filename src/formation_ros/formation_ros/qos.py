@@ -121,3 +121,17 @@ def subscription(node: Node, msg_type: Any, topic: str, callback: Callable[[Any]
     ``options`` go to rclpy (``event_callbacks``)."""
     return node.create_subscription(msg_type, topic, callback, profile, raw=raw,
                                     qos_overriding_options=DECLARED, **options)
+
+
+def adapted(reliable: list[bool], durable: list[bool], depth: int | None = None) -> QoSProfile:
+    """The strongest subscription QoS that every offering publisher is compatible with
+    (ros2cli's rule, also the recorder's): reliable when every publisher offers reliable,
+    transient local when every one offers it (per publisher: ``reliable``, ``durable``; none:
+    best effort, volatile). ``depth``: keep that many samples; None: keep all (the recorder
+    never drops one of its own)."""
+    return QoSProfile(history=HistoryPolicy.KEEP_ALL if depth is None else HistoryPolicy.KEEP_LAST,
+                      depth=depth or 0,
+                      reliability=ReliabilityPolicy.RELIABLE if reliable and all(reliable)
+                      else ReliabilityPolicy.BEST_EFFORT,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL if durable and all(durable)
+                      else DurabilityPolicy.VOLATILE)

@@ -12,6 +12,7 @@ from typing import Any
 
 from formation_core.graph import Edge, Graph, Topology
 from formation_core.scenario.checker import Checker, show
+from formation_core.tracking import TrackingMode
 
 AGENT_NAME = re.compile(r'^[A-Za-z][A-Za-z0-9_]*$')
 """usable as a ROS namespace"""
@@ -151,7 +152,7 @@ class _Phase:
         if not props.has_spanning_tree:
             self.check.fail(path, 'the graph has no spanning tree: no agent\'s data reaches '
                                   'every other agent, so the agents cannot agree on a formation')
-        elif leader is not None and self.mode == 'consensus':
+        elif leader is not None and self.mode == TrackingMode.CONSENSUS:
             missed = graph.reaches_all_from(leader)
             if missed:
                 self.check.fail(path, f'consensus tracking needs the leader {leader}\'s data to '

@@ -45,13 +45,11 @@ def topic_info(args: argparse.Namespace) -> int:
 
 
 def _subscription_qos(pubs: list[api.Endpoint]) -> Any:
-    """ros2cli's choice: reliable / transient local when every publisher offers it."""
-    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-    reliable = bool(pubs) and all(p.reliability == 'RELIABLE' for p in pubs)
-    durable = bool(pubs) and all(p.durability == 'TRANSIENT_LOCAL' for p in pubs)
-    return QoSProfile(depth=10,
-                      reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
-                      durability=DurabilityPolicy.TRANSIENT_LOCAL if durable else DurabilityPolicy.VOLATILE)
+    """ros2cli's choice: reliable / transient local when every publisher offers it
+    (formation_ros.qos.adapted), 10 deep."""
+    from formation_ros import qos
+    return qos.adapted([p.reliability == 'RELIABLE' for p in pubs],
+                       [p.durability == 'TRANSIENT_LOCAL' for p in pubs], depth=10)
 
 
 def topic_echo(args: argparse.Namespace) -> int:
