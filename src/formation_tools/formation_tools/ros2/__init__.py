@@ -7,6 +7,7 @@ rosbag2's (docs/ros2-cli.md). It is installed as ``ros2`` only where no real ros
 exists (scripts/install_ros2_shim.py).
 
 Layout as ros2cli's: ``cli`` (the parser and main), one module per verb group under
-``verbs`` (arguments and printing only), ``api`` (what talks to ROS), ``daemon`` (the
-discovery cache the graph verbs ask).
+``verbs`` (arguments and printing only), ``api`` (what talks to ROS, and the graph as this
+process discovers it), ``daemon`` (the discovery cache the graph verbs ask; it builds on
+``api``) and ``views`` (which of the two graphs a verb reads).
 """
