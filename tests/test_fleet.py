@@ -11,7 +11,8 @@ from formation_core.disturbance import Disturbances, NoiseConfig
 from formation_core.dynamics import Multirotor, VehicleParams, Wrench, hover_state
 from formation_core.fleet import Fleet, PlantConfig, Status, reported
 from formation_core.lockstep import MAX_CATCH_UP, AgentInputs, CommandLedger, LeaderGate, LockstepGate, Pacer
-from formation_core.safety import FIRST_CONTACT, HUNG, SafetyConfig, silent
+from formation_core.rotation import euler_to_quat
+from formation_core.safety import FIRST_CONTACT, HUNG, SafetyConfig, envelope_violations, silent
 from formation_core.timing import LEADER_LAG, Timing
 
 HOVER = VehicleParams().hover_thrust
@@ -410,3 +411,22 @@ def test_min_altitude_below_the_ground_is_refused_naming_the_key():
     with pytest.raises(ConfigError, match='min_altitude: must be at or above the ground'):
         SafetyConfig(min_altitude=-0.5)
     assert SafetyConfig().min_altitude == 0.0 and SafetyConfig(min_altitude=0.3).min_altitude == 0.3
+
+
+def test_the_envelope_names_each_way_out_of_it():
+    """Each rule of the envelope on its own: altitude above max and below min, a non-finite
+    state, tilt, and a hard ground contact; a state inside it, and a soft landing, are not
+    crashes."""
+    config = SafetyConfig(min_altitude=0.2, max_altitude=5.0, max_tilt=0.5, max_impact_speed=2.0)
+    states = hover_state(np.array([[0.0, 0.0, 1.0]] * 7))
+    states[1, 2] = 5.01
+    states[2, 2] = 0.19
+    states[3, 4] = math.nan
+    states[4, 6:10] = euler_to_quat(np.array([[0.6, 0.0, 0.0]]))[0]  # roll 0.6 rad
+    impact = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 2.5, 1.5])
+    why = envelope_violations(states, config, impact)
+    assert why[0] == '' and why[6] == ''  # inside; a landing at 1.5 m/s
+    assert why[1] == 'altitude 5.010 m outside [0.2, 5] m' and why[2] == 'altitude 0.190 m outside [0.2, 5] m'
+    assert why[3] == 'state is not finite'
+    assert why[4].startswith('tilt 34.4° beyond 28.6°'), why[4]
+    assert why[5].startswith('hit the ground at 2.50 m/s'), why[5]
