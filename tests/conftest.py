@@ -19,11 +19,8 @@ settings.load_profile(os.environ.get('HYPOTHESIS_PROFILE', 'repeatable'))
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / 'config'
-FIXTURE_PLACES = (ROOT.parent / 'shared' / 'fixtures' / 'rosbag2',
-                  Path('/work/shared/fixtures/rosbag2'))
-"""MCAP files written by real rosbag2: beside the checkout, or where this machine keeps them
-(a clone elsewhere, e.g. under /tmp, has no ../shared)"""
-FIXTURES = next((p for p in FIXTURE_PLACES if p.is_dir()), FIXTURE_PLACES[0])
+FIXTURES = ROOT / 'tests' / 'fixtures' / 'rosbag2'
+"""MCAP files written by real rosbag2 (their README says what each holds)"""
 NO_SKIPS_ENV = 'FORMATION_NO_SKIPS'
 """set (CI: .ci/run): a test that skips fails instead, with its reason (a machine that
 should run everything must not pass by running less)"""
@@ -88,13 +85,6 @@ def pytest_runtest_makereport(item, call):
         reason = report.longrepr[2] if isinstance(report.longrepr, tuple) else str(report.longrepr)
         report.outcome = 'failed'
         report.longrepr = f'skipped, and {NO_SKIPS_ENV} is set: {reason}'
-
-
-@pytest.fixture(autouse=True)
-def _rosbag2_fixtures_present(request):
-    """A test that reads the rosbag2 fixtures fails loudly when none can be found."""
-    if 'FIXTURES' in getattr(request.module, '__dict__', {}) and not FIXTURES.is_dir():
-        pytest.fail(f'the rosbag2 fixtures are in none of {[str(p) for p in FIXTURE_PLACES]}')
 
 
 @pytest.fixture

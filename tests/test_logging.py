@@ -174,8 +174,15 @@ def test_recover_refuses_what_it_cannot_recover_and_writes_nothing(tmp_path, flo
     assert sorted(p.name for p in tmp_path.iterdir()) == ['cut.mcap', 'notes.mcap']
 
 
+ROSBAG2_FILES = ('cdr_test_0.mcap', 'only_topics.mcap', 'talker.mcap')
+
+
+def test_the_rosbag2_files_are_in_the_checkout():
+    assert sorted(p.name for p in FIXTURES.glob('*.mcap')) == list(ROSBAG2_FILES)
+
+
 @pytest.mark.flight
-@pytest.mark.parametrize('fixture', sorted(p.name for p in FIXTURES.glob('*.mcap')))
+@pytest.mark.parametrize('fixture', ROSBAG2_FILES)
 def test_analysis_of_foreign_rosbag2_files_fails_cleanly(fixture):
     out = subprocess.run(['formation', 'analyze', str(FIXTURES / fixture), '--out', '/tmp/unused'],
                          capture_output=True, text=True, timeout=60)
