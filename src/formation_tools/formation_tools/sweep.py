@@ -146,6 +146,39 @@ def load_study(path: str | Path) -> Study:
     """Read a study and validate every case; StudyError names each problem."""
     path = Path(path)
     source = str(path)
+    data = _study_file(path)
+    problems = [f'{key}: unknown key (allowed here: {", ".join(STUDY_KEYS)})' for key in data
+                if key not in STUDY_KEYS]
+    base = _base_scenario(path, data.get('scenario'), problems)
+    fixed = data.get('set') or {}
+    grid = data.get('grid') or {}
+    seeds = data.get('seeds')
+    for key, node in (('set', fixed), ('grid', grid)):
+        if not isinstance(node, dict):
+            problems.append(f'{key}: must be a mapping of key paths (got {node!r})')
+    if isinstance(grid, dict):
+        for key, values in grid.items():
+            if not isinstance(values, list) or not values:
+                problems.append(f'grid.{key}: must be a non-empty list of values')
+    draws = _monte_carlo_draws(data.get('monte_carlo'), problems)
+    if seeds is not None and (not isinstance(seeds, list) or not seeds
+                              or not all(isinstance(s, int) and s >= 0 for s in seeds)):
+        problems.append(f'seeds: must be a non-empty list of integers >= 0 (got {seeds!r})')
+    metrics = data.get('metrics', list(DEFAULT_METRICS))
+    if not isinstance(metrics, list) or not all(isinstance(m, str) for m in metrics):
+        problems.append('metrics: must be a list of metrics.json names')
+    if problems:
+        raise StudyError(source, problems)
+    cases = _cases(source, base, fixed, grid, draws, seeds or [None], problems)
+    if problems:
+        raise StudyError(source, list(dict.fromkeys(problems)))
+    varied = tuple(grid) + tuple(draws[0]) + (('seed',) if seeds else ())
+    return Study(str(data.get('name') or path.stem), base, varied, tuple(cases), tuple(metrics))
+
+
+def _study_file(path: Path) -> dict:
+    """The study file's top-level mapping (StudyError when it cannot be read or is none)."""
+    source = str(path)
     try:
         text = path.read_text(encoding='utf-8')
     except (OSError, UnicodeDecodeError) as exc:
@@ -156,63 +189,58 @@ def load_study(path: str | Path) -> Study:
         raise StudyError(source, exc.problems) from None
     if not isinstance(data, dict):
         raise StudyError(source, ['(file): must be a mapping'])
-    problems = [f'{key}: unknown key (allowed here: {", ".join(STUDY_KEYS)})' for key in data
-                if key not in STUDY_KEYS]
-    base_path = data.get('scenario')
-    base: Any = None
+    return data
+
+
+def _base_scenario(path: Path, base_path: Any, problems: list[str]) -> Any:
+    """The base scenario's YAML document (its file relative to the study's), or None with
+    the problem appended."""
     if not isinstance(base_path, str):
         problems.append('scenario: required: the base scenario file (relative to the study)')
+        return None
+    scenario_file = (path.parent / base_path).resolve()
+    try:
+        return read_yaml(scenario_file.read_text(encoding='utf-8'), str(scenario_file))
+    except OSError as exc:
+        problems.append(f'scenario: cannot read {scenario_file}: {exc.strerror or exc}')
+    except ScenarioError as exc:
+        problems += [f'scenario: {p}' for p in exc.problems]
+    return None
+
+
+def _monte_carlo_draws(mc: Any, problems: list[str]) -> list[dict[str, Any]]:
+    """The seeded draws of ``monte_carlo`` (key path -> value, one mapping per draw); one
+    empty draw without it (or with problems, appended)."""
+    if mc is None:
+        return [{}]
+    if not isinstance(mc, dict) or set(mc) - {'draws', 'seed', 'keys'} or 'keys' not in mc:
+        problems.append('monte_carlo: must be {draws: N, seed: S, keys: {path: distribution}}')
+        return [{}]
+    count, seed, keys = mc.get('draws', 1), mc.get('seed', 0), mc['keys']
+    if not isinstance(count, int) or count < 1:
+        problems.append(f'monte_carlo.draws: must be an integer >= 1 (got {count!r})')
+    if not isinstance(seed, int) or seed < 0:
+        problems.append(f'monte_carlo.seed: must be an integer >= 0 (got {seed!r})')
+    if not isinstance(keys, dict) or not keys:
+        problems.append('monte_carlo.keys: must be a non-empty mapping of key paths')
     else:
-        scenario_file = (path.parent / base_path).resolve()
-        try:
-            base = read_yaml(scenario_file.read_text(encoding='utf-8'), str(scenario_file))
-        except OSError as exc:
-            problems.append(f'scenario: cannot read {scenario_file}: {exc.strerror or exc}')
-        except ScenarioError as exc:
-            problems += [f'scenario: {p}' for p in exc.problems]
-    fixed = data.get('set') or {}
-    grid = data.get('grid') or {}
-    mc = data.get('monte_carlo')
-    seeds = data.get('seeds')
-    for key, node in (('set', fixed), ('grid', grid)):
-        if not isinstance(node, dict):
-            problems.append(f'{key}: must be a mapping of key paths (got {node!r})')
-    if isinstance(grid, dict):
-        for key, values in grid.items():
-            if not isinstance(values, list) or not values:
-                problems.append(f'grid.{key}: must be a non-empty list of values')
-    draws: list[dict[str, Any]] = [{}]
-    if mc is not None:
-        if not isinstance(mc, dict) or set(mc) - {'draws', 'seed', 'keys'} or 'keys' not in mc:
-            problems.append('monte_carlo: must be {draws: N, seed: S, keys: {path: distribution}}')
-        else:
-            count, seed, keys = mc.get('draws', 1), mc.get('seed', 0), mc['keys']
-            if not isinstance(count, int) or count < 1:
-                problems.append(f'monte_carlo.draws: must be an integer >= 1 (got {count!r})')
-            if not isinstance(seed, int) or seed < 0:
-                problems.append(f'monte_carlo.seed: must be an integer >= 0 (got {seed!r})')
-            if not isinstance(keys, dict) or not keys:
-                problems.append('monte_carlo.keys: must be a non-empty mapping of key paths')
-            else:
-                problems += [p for k, spec in keys.items()
-                             if (p := _distribution_problem(f'monte_carlo.keys.{k}', spec))]
-            if not problems:
-                rng = np.random.default_rng(seed)
-                draws = [{k: _draw(rng, spec) for k, spec in keys.items()} for _ in range(count)]
-    if seeds is not None and (not isinstance(seeds, list) or not seeds
-                              or not all(isinstance(s, int) and s >= 0 for s in seeds)):
-        problems.append(f'seeds: must be a non-empty list of integers >= 0 (got {seeds!r})')
-    metrics = data.get('metrics', list(DEFAULT_METRICS))
-    if not isinstance(metrics, list) or not all(isinstance(m, str) for m in metrics):
-        problems.append('metrics: must be a list of metrics.json names')
-    if problems:
-        raise StudyError(source, problems)
-    combos = [dict(zip(grid, combo, strict=True)) for combo in itertools.product(*grid.values())]
+        problems += [p for k, spec in keys.items()
+                     if (p := _distribution_problem(f'monte_carlo.keys.{k}', spec))]
+    if problems:  # the study is refused: nothing to draw
+        return [{}]
+    rng = np.random.default_rng(seed)
+    return [{k: _draw(rng, spec) for k, spec in keys.items()} for _ in range(count)]
+
+
+def _cases(source: str, base: Any, fixed: dict, grid: dict, draws: list[dict[str, Any]],
+           seeds: list[int | None], problems: list[str]) -> list[Case]:
+    """Every case of the grid times the draws times the seeds, each checked as the scenario
+    checker checks a file (its problems appended, naming the case)."""
     cases: list[Case] = []
-    for combo in combos:
+    for combo in itertools.product(*grid.values()):
         for draw in draws:
-            for seed in (seeds or [None]):
-                values = {**combo, **draw}
+            for seed in seeds:
+                values = {**dict(zip(grid, combo, strict=True)), **draw}
                 if seed is not None:
                     values['seed'] = seed
                 document = copy.deepcopy(base)
@@ -231,10 +259,7 @@ def load_study(path: str | Path) -> Study:
                     continue
                 digest = hashlib.sha256(json.dumps(values, sort_keys=True, default=str).encode())
                 cases.append(Case(digest.hexdigest()[:12], values, case_text))
-    if problems:
-        raise StudyError(source, list(dict.fromkeys(problems)))
-    varied = tuple(grid) + tuple(draws[0]) + (('seed',) if seeds else ())
-    return Study(str(data.get('name') or path.stem), base, varied, tuple(cases), tuple(metrics))
+    return cases
 
 
 # -- running -----------------------------------------------------------------------------------
