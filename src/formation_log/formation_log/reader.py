@@ -12,6 +12,7 @@ import io
 import struct
 from collections.abc import Iterable
 from dataclasses import dataclass, field
+from enum import IntFlag
 from pathlib import Path
 
 import lz4.frame
@@ -320,6 +321,126 @@ def _message_counts(stream, index: _Index, strings: np.ndarray) -> np.ndarray:
     return counts
 
 
+class _Role(IntFlag):
+    """What :func:`read_log` gathers from a channel (a channel may serve several roles)."""
+
+    SERIES = 1
+    STATES = 2
+    RAW = 4
+
+
+def _channel_roles(index: _Index, types: dict[str, str], series_types: set[str],
+                   series_topics: set[str] | None, stamps_only: set[str], states: bool,
+                   raw_topics: set[str]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per channel id: the CDR strings to skip before the fixed part (-1: not read), its
+    roles (_Role bits) and the doubles a series gathers (0 for a stamps-only one)."""
+    strings = np.full(max(index.channels, default=0) + 1, -1, dtype=np.int64)
+    role = np.zeros(len(strings), dtype=np.int64)
+    doubles = np.zeros(len(strings), dtype=np.int64)
+    for cid, ch in index.channels.items():
+        name = types[ch.topic]
+        if name in LAYOUTS and name in series_types and (series_topics is None or ch.topic in series_topics):
+            strings[cid], role[cid] = LAYOUTS[name][0], _Role.SERIES
+            doubles[cid] = 0 if ch.topic in stamps_only else LAYOUTS[name][1]
+        if states and ch.topic == STATES_TOPIC and name == STATES_TYPE:
+            strings[cid], role[cid] = max(strings[cid], 0), role[cid] | _Role.STATES
+        if ch.topic in raw_topics:
+            strings[cid], role[cid] = max(strings[cid], 0), role[cid] | _Role.RAW
+    return strings, role, doubles
+
+
+class _SeriesGather:
+    """The fixed-layout series of one pass: one set of arrays per width of the values
+    (every channel of one type shares it), each allocated once at its final size."""
+
+    def __init__(self, counts: np.ndarray, series: np.ndarray, doubles: np.ndarray) -> None:
+        self.doubles = doubles
+        self.groups = {}
+        for width in np.unique(doubles[series]):
+            members = np.flatnonzero(series & (doubles == width))
+            slots = _Slots(counts, members)
+            self.groups[int(width)] = (members, slots, np.empty(slots.size, dtype=np.int64),
+                                       np.empty((slots.size, int(width))),
+                                       np.empty(slots.size, dtype=np.int64))
+
+    def add(self, buffer: np.ndarray, typed: np.ndarray) -> None:
+        """The series messages ``typed`` (rows of message_offsets) of one chunk's ``buffer``."""
+        if (buffer[typed[:, scan.DATA] + 1] != 1).any():
+            raise LogError('big-endian CDR message: not supported by the fast reader')
+        width_of = self.doubles[typed[:, scan.CHANNEL]]
+        for width, (_, slots, stamps, values, logs) in self.groups.items():
+            group = typed[width_of == width]
+            if not len(group):
+                continue
+            dest = slots.place(group[:, scan.CHANNEL])
+            stamps[dest] = _stamps(buffer, group[:, scan.DATA])
+            values[dest] = (buffer[group[:, scan.DOUBLES, None] + np.arange(8 * width)]
+                            .copy().view('<f8').reshape(len(group), width))
+            logs[dest] = group[:, scan.LOG_TIME]
+
+    def result(self, index: _Index, types: dict[str, str]) -> dict[str, Series]:
+        """Topic -> its series, ordered by header stamp unless it was written so."""
+        series = {}
+        for members, slots, stamps, values, logs in self.groups.values():
+            for member in members.tolist():
+                lo, hi = int(slots.start[member]), int(slots.start[member] + slots.filled[member])
+                if hi == lo:
+                    continue
+                arrays = _by_stamp([stamps[lo:hi], values[lo:hi], logs[lo:hi]])  # views: no copy
+                topic = index.channels[member].topic
+                series[topic] = Series(types[topic], *arrays)
+        return series
+
+
+class _StatesGather:
+    """The ground truth (/formation/states) of one pass, allocated at the first message
+    (which gives the layout: the agents)."""
+
+    def __init__(self, counts: np.ndarray, channels: np.ndarray) -> None:
+        self.slots = _Slots(counts, channels)
+        self.arrays: list[np.ndarray] | None = None
+        """stamps, states, status, log times; made at the first message"""
+        self.agents: tuple[str, ...] = ()
+        self.starts: list[int] = []
+        """offsets of the state arrays in a message (layouts.states_offsets)"""
+        self.status_at = 0
+
+    def add(self, records: bytes, buffer: np.ndarray, found: np.ndarray) -> None:
+        """The state messages ``found`` (rows of message_offsets) of one chunk."""
+        data = found[:, scan.DATA]
+        if self.arrays is None:
+            head = memoryview(records)[int(data[0]):]
+            self.agents, self.starts, self.status_at = layouts.states_offsets(head)
+            n, size = len(self.agents), self.slots.size
+            self.arrays = [np.empty(size, dtype=np.int64), np.empty((size, n, STATE_SIZE)),
+                           np.empty((size, n), dtype=np.uint8), np.empty(size, dtype=np.int64)]
+        t_stamps, t_states, t_status, t_logs = self.arrays
+        n = len(self.agents)
+        dest = self.slots.place(found[:, scan.CHANNEL])
+        t_stamps[dest] = _stamps(buffer, data)
+        for at, part in zip(self.starts, layouts.STATE_ARRAYS, strict=True):
+            span = part.stop - part.start
+            block = buffer[data[:, None] + at + np.arange(8 * n * span)]
+            t_states[dest, :, part] = block.copy().view('<f8').reshape(len(found), n, span)
+        t_status[dest] = buffer[data[:, None] + self.status_at + np.arange(n)]
+        t_logs[dest] = found[:, scan.LOG_TIME]
+
+    def result(self) -> StateTrack | None:
+        """The track, ordered by header stamp; None when the log has no states."""
+        if self.arrays is None:
+            return None
+        count = int(self.slots.filled.sum())
+        return StateTrack(self.agents, *_by_stamp([a[:count] for a in self.arrays]))
+
+
+def _by_stamp(arrays: list[np.ndarray]) -> list[np.ndarray]:
+    """``arrays`` (stamps first) in stamp order: as they are unless written out of order."""
+    if np.any(np.diff(arrays[0]) < 0):
+        order = np.argsort(arrays[0], kind='stable')
+        return [a[order] for a in arrays]
+    return arrays
+
+
 def read_log(path: str | Path, *, series_types: Iterable[str] = (),
              series_topics: Iterable[str] | None = None, stamps_only: Iterable[str] = (),
              states: bool = False, raw_topics: Iterable[str] = ()) -> LogContents:
@@ -335,85 +456,28 @@ def read_log(path: str | Path, *, series_types: Iterable[str] = (),
     memory a read needs is what it returns plus one chunk.
     """
     path = Path(path)
+    raw: dict[str, list[tuple[int, bytes]]] = {}
     with _open(path) as stream:
         index = _read_index(path, stream)
         types = {ch.topic: index.type_of(cid) for cid, ch in index.channels.items()}
-        wanted_types, topic_filter = set(series_types), None if series_topics is None else set(series_topics)
-        bare, raw_wanted = set(stamps_only), set(raw_topics)
-        strings = np.full(max(index.channels, default=0) + 1, -1, dtype=np.int64)
-        role = np.zeros(len(strings), dtype=np.int64)  # bit 1 series, 2 states, 4 raw
-        doubles = np.zeros(len(strings), dtype=np.int64)  # per series channel: doubles gathered
-        for cid, ch in index.channels.items():
-            name = types[ch.topic]
-            if name in LAYOUTS and name in wanted_types and (topic_filter is None
-                                                             or ch.topic in topic_filter):
-                strings[cid], role[cid] = LAYOUTS[name][0], 1
-                doubles[cid] = 0 if ch.topic in bare else LAYOUTS[name][1]
-            if states and ch.topic == STATES_TOPIC and name == STATES_TYPE:
-                strings[cid], role[cid] = max(strings[cid], 0), role[cid] | 2
-            if ch.topic in raw_wanted:
-                strings[cid], role[cid] = max(strings[cid], 0), role[cid] | 4
-        raw: dict[str, list[tuple[int, bytes]]] = {}
-        series: dict[str, Series] = {}
-        truth_track = None
+        strings, role, doubles = _channel_roles(
+            index, types, set(series_types), None if series_topics is None else set(series_topics),
+            set(stamps_only), states, set(raw_topics))
         if not (strings >= 0).any():
-            return LogContents(series, truth_track, raw, types)
+            return LogContents({}, None, raw, types)
         try:
             counts = _message_counts(stream, index, strings)
-            # one set of arrays per width of the values (every channel of one type shares it)
-            groups = {}
-            for width in np.unique(doubles[(role & 1) != 0]):
-                members = np.flatnonzero(((role & 1) != 0) & (doubles == width))
-                slots = _Slots(counts, members)
-                groups[int(width)] = (members, slots, np.empty(slots.size, dtype=np.int64),
-                                      np.empty((slots.size, int(width))),
-                                      np.empty(slots.size, dtype=np.int64))
-            truth_channel = np.flatnonzero((role & 2) != 0)
-            truth_slots = _Slots(counts, truth_channel)
-            truth: list[np.ndarray] | None = None
-            truth_agents: tuple[str, ...] = ()
+            series = _SeriesGather(counts, (role & _Role.SERIES) != 0, doubles)
+            truth = _StatesGather(counts, np.flatnonzero((role & _Role.STATES) != 0))
             for records in _chunks(stream, index):
                 buffer = np.frombuffer(records, dtype=np.uint8)
                 rows = message_offsets(buffer, strings)
-                if not len(rows):
-                    continue
                 kinds = role[rows[:, scan.CHANNEL]]
-                typed = rows[(kinds & 1) != 0]
-                if len(typed):
-                    if (buffer[typed[:, scan.DATA] + 1] != 1).any():
-                        raise LogError('big-endian CDR message: not supported by the fast reader')
-                    width_of = doubles[typed[:, scan.CHANNEL]]
-                    for width, (_, slots, stamps, values, logs) in groups.items():
-                        group = typed[width_of == width]
-                        if not len(group):
-                            continue
-                        dest = slots.place(group[:, scan.CHANNEL])
-                        stamps[dest] = _stamps(buffer, group[:, scan.DATA])
-                        values[dest] = (buffer[group[:, scan.DOUBLES, None] + np.arange(8 * width)]
-                                        .copy().view('<f8').reshape(len(group), width))
-                        logs[dest] = group[:, scan.LOG_TIME]
-                found = rows[(kinds & 2) != 0]
-                if len(found):
-                    data = found[:, scan.DATA]
-                    if truth is None:
-                        head = memoryview(records)[int(data[0]):]
-                        truth_agents, starts, status_at = layouts.states_offsets(head)
-                        n = len(truth_agents)
-                        truth = [np.empty(truth_slots.size, dtype=np.int64),
-                                 np.empty((truth_slots.size, n, STATE_SIZE)),
-                                 np.empty((truth_slots.size, n), dtype=np.uint8),
-                                 np.empty(truth_slots.size, dtype=np.int64)]
-                    t_stamps, t_states, t_status, t_logs = truth
-                    n = len(truth_agents)
-                    dest = truth_slots.place(found[:, scan.CHANNEL])
-                    t_stamps[dest] = _stamps(buffer, data)
-                    for at, part in zip(starts, layouts.STATE_ARRAYS, strict=True):
-                        span = part.stop - part.start
-                        block = buffer[data[:, None] + at + np.arange(8 * n * span)]
-                        t_states[dest, :, part] = block.copy().view('<f8').reshape(len(found), n, span)
-                    t_status[dest] = buffer[data[:, None] + status_at + np.arange(n)]
-                    t_logs[dest] = found[:, scan.LOG_TIME]
-                for channel, at, length, _, log_time in rows[(kinds & 4) != 0].tolist():
+                if len(typed := rows[(kinds & _Role.SERIES) != 0]):
+                    series.add(buffer, typed)
+                if len(found := rows[(kinds & _Role.STATES) != 0]):
+                    truth.add(records, buffer, found)
+                for channel, at, length, _, log_time in rows[(kinds & _Role.RAW) != 0].tolist():
                     raw.setdefault(index.channels[channel].topic, []).append(
                         (log_time, bytes(records[at:at + length])))
         except LogError:
@@ -421,25 +485,7 @@ def read_log(path: str | Path, *, series_types: Iterable[str] = (),
         except Exception as exc:  # a damaged chunk or record
             raise LogError(f'{path}: damaged ({type(exc).__name__}: {exc}); '
                            f'try `formation recover {path}`') from None
-    for members, slots, stamps, values, logs in groups.values():
-        for member in members.tolist():
-            lo, hi = int(slots.start[member]), int(slots.start[member] + slots.filled[member])
-            if hi == lo:
-                continue
-            arrays = [stamps[lo:hi], values[lo:hi], logs[lo:hi]]  # views: no copy
-            if np.any(np.diff(arrays[0]) < 0):  # ordered by stamp unless written otherwise
-                order = np.argsort(arrays[0], kind='stable')
-                arrays = [a[order] for a in arrays]
-            topic = index.channels[member].topic
-            series[topic] = Series(types[topic], *arrays)
-    if truth is not None:
-        count = int(truth_slots.filled.sum())
-        parts = [a[:count] for a in truth]
-        if np.any(np.diff(parts[0]) < 0):
-            order = np.argsort(parts[0], kind='stable')
-            parts = [a[order] for a in parts]
-        truth_track = StateTrack(truth_agents, *parts)
-    return LogContents(series, truth_track, raw, types)
+    return LogContents(series.result(index, types), truth.result(), raw, types)
 
 
 def read_series(path: str | Path, topics: Iterable[str] | None = None,
