@@ -174,6 +174,26 @@ class Output:
                       (float(self.rate_change[row, 0]), float(self.rate_change[row, 1])), flying)
 
 
+@dataclass(frozen=True)
+class _Edges:
+    """The edges one command uses, senders predicted to its tick (FormationController)."""
+
+    used: np.ndarray
+    """(E,) indices of the controller's edges in use"""
+    shared: ConsensusVariables
+    """rows [0, R): the receivers' own; then one row per edge: its sender, predicted"""
+    rate: np.ndarray
+    """(E, 2) each sender's rate, extrapolated over the sample's extra age"""
+    senders: np.ndarray
+    """(E,) each edge's row in ``shared``"""
+    receivers: np.ndarray
+    """(E,) each edge's receiver row"""
+    weights: np.ndarray
+    """(E,) a_ij, ramped in after a restore"""
+    size: int
+    """rows of ``shared``"""
+
+
 class FormationController:
     """``command(tick, states, leader)`` once per tick (ticks in order); samples come in
     through :meth:`deliver` (or :meth:`deliver_all`) at any time before the tick that uses
@@ -317,13 +337,7 @@ class FormationController:
         dt, lam = cfg.control_dt, cfg.gains.lam
         t = tick * dt
         r = len(cfg.receivers)
-        for i, queue in enumerate(self._queued):
-            while queue and queue[0].tick < tick:
-                self._hold(i, queue.popleft())
-        for i, channel in self._channels.items():
-            got = channel.receive(tick)
-            if got is not None:
-                self._hold(i, got)
+        self._take_samples(tick)
         offset_chain, offset_rate = cfg.offsets.chain(t, lam)
         att = attitude_state(states, cfg.kernels)
         drag = cfg.gains.drag
@@ -332,7 +346,41 @@ class FormationController:
         own = consensus_variables(states, offset_chain, lam, cfg.vehicle.gravity, att)
         position = states[:, POSITION][:, :2]
         changes = self._availability(tick, position)
-        weights = self._weights[:, phase_index(cfg.phase_starts, t)]
+        edges = self._neighbour_edges(tick, own)
+        w_term, yaw_term = disagreement(edges.shared, edges.shared, edges.senders, edges.receivers,
+                                        edges.weights, edges.size)
+        u_bar = self._law_input(tick, w_term, edges, leader)
+        expected = self._predicted_rate(tick, own, u_bar)
+        flown = u_bar if drag == 0.0 else u_bar + drag_input(att, drag, cfg.vehicle.gravity)
+        thrust, torque = commands(states, flown, offset_rate, yaw_term[:r],
+                                  np.full(r, cfg.altitude), cfg.gains, cfg.vehicle, att, cfg.kernels)
+        if drag > 0.0 and cfg.vehicle.model == ROTORS:
+            # the moment the rotors' drag makes against the body rates, given back so that
+            # the linearised attitude is the paper's again (rotors.hover_drag_moment)
+            limit = np.asarray(cfg.vehicle.max_torque)
+            torque = np.clip(torque + states[:, ANGULAR_VELOCITY] @ self._drag_moment.T, -limit, limit)
+        oldest = np.zeros(r, dtype=np.int64)
+        np.maximum.at(oldest, edges.receivers, tick - self.held_tick[edges.used])
+        return Output(thrust, torque, own.w, expected, own.yaw, own.yaw_rate, position.copy(),
+                      self._own_rate_change.copy(), oldest, changes)
+
+    def _take_samples(self, tick: int) -> None:
+        """Hold the newest sample of each edge that the command of ``tick`` may use: queued
+        ones older than the tick, and what each impaired link delivers by then."""
+        for i, queue in enumerate(self._queued):
+            while queue and queue[0].tick < tick:
+                self._hold(i, queue.popleft())
+        for i, channel in self._channels.items():
+            got = channel.receive(tick)
+            if got is not None:
+                self._hold(i, got)
+
+    def _neighbour_edges(self, tick: int, own: ConsensusVariables) -> _Edges:
+        """The receivers' own variables and each edge in use's sender, predicted to ``tick``
+        over its age: rows ``[0, R)`` the receivers, then one row per edge."""
+        cfg = self.config
+        dt, r = cfg.control_dt, len(cfg.receivers)
+        weights = self._weights[:, phase_index(cfg.phase_starts, tick * dt)]
         used = np.nonzero(self._available & (weights > 0.0))[0]
         age = np.minimum((tick - self.held_tick[used]) * dt, PREDICTION_HORIZON)
         # beyond the model's one period (impaired links, free-running) the rate itself
@@ -340,18 +388,22 @@ class FormationController:
         # (ages beyond PREDICTION_HORIZON are predicted over the horizon only)
         extra = np.maximum(age - dt, 0.0)[:, None]
         rate = self._rate[used] + extra * self._rate_change[used]
-        n_all = r + len(used)
         w_all = np.vstack([own.w, self._w[used] + age[:, None] * self._rate[used]
                            + 0.5 * extra ** 2 * self._rate_change[used]])
         yaw_all = np.concatenate([own.yaw, self._yaw[used] + age * self._yaw_rate[used]])
         yaw_rate_all = np.concatenate([own.yaw_rate, self._yaw_rate[used]])
-        senders = np.arange(r, n_all, dtype=np.intp)
-        receivers = self._receiver[used]
-        edge_weights = weights[used] * self._ramp(tick, used)
-        shared = ConsensusVariables(w=w_all, yaw=yaw_all, yaw_rate=yaw_rate_all)
-        w_term, yaw_term = disagreement(shared, shared, senders, receivers, edge_weights, n_all)
+        return _Edges(used, ConsensusVariables(w=w_all, yaw=yaw_all, yaw_rate=yaw_rate_all), rate,
+                      np.arange(r, r + len(used), dtype=np.intp), self._receiver[used],
+                      weights[used] * self._ramp(tick, used), r + len(used))
+
+    def _law_input(self, tick: int, w_term: np.ndarray, edges: _Edges,
+                   leader: LeaderInput | None) -> np.ndarray:
+        """ū of each receiver (R, 2): the consensus-tracking law, or the paper's consensus
+        term with the leader's centroid term; minus the disturbance estimate when observed."""
+        cfg = self.config
+        dt, r = cfg.control_dt, len(cfg.receivers)
         if cfg.tracking.mode == TrackingMode.CONSENSUS:
-            pinned = np.zeros(n_all)
+            pinned = np.zeros(edges.size)
             w_ref = w_ref_rate = np.zeros(2)
             if cfg.leader is not None and leader is not None:
                 pinned[cfg.leader] = 1.0
@@ -359,20 +411,33 @@ class FormationController:
                 late = min((tick - leader.tick) * dt, PREDICTION_HORIZON)
                 if late:  # never in lockstep, where the input is always for this tick
                     w_ref = w_ref + late * w_ref_rate
-            rates = np.vstack([np.zeros((r, 2)), rate])
-            u_bar = consensus_tracking_input(w_all, rates, senders, receivers, edge_weights, pinned,
-                                             w_ref, w_ref_rate, cfg.tracking.gamma)[:r]
+            rates = np.vstack([np.zeros((r, 2)), edges.rate])
+            u_bar = consensus_tracking_input(edges.shared.w, rates, edges.senders, edges.receivers,
+                                             edges.weights, pinned, w_ref, w_ref_rate,
+                                             cfg.tracking.gamma)[:r]
         else:
             u_bar = -w_term[:r]
             if cfg.leader is not None and leader is not None:
                 u_bar[cfg.leader] += leader.u_cm
-        before = self._own_previous if self._own_previous is not None \
-            and self._own_previous[0] == tick - 1 else None
         if cfg.gains.observer_time > 0.0:
-            self._estimate = observe_disturbance(own.w, None if before is None else before[1],
+            before = self._previous(tick)
+            self._estimate = observe_disturbance(edges.shared.w[:r], None if before is None else before[1],
                                                  None if before is None else before[2],
                                                  self._estimate, dt, cfg.gains.observer_time)
             u_bar = u_bar - self._estimate
+        return u_bar
+
+    def _previous(self, tick: int) -> tuple | None:
+        """(tick, w, ū, expected rate) of this controller's command of ``tick - 1``, if it made one."""
+        before = self._own_previous
+        return before if before is not None and before[0] == tick - 1 else None
+
+    def _predicted_rate(self, tick: int, own: ConsensusVariables, u_bar: np.ndarray) -> np.ndarray:
+        """The rate ẇ (R, 2) the receivers' samples announce for the coming period, and the
+        low-passed change of it (kept for the samples)."""
+        cfg = self.config
+        dt, r = cfg.control_dt, len(cfg.receivers)
+        before = self._previous(tick)
         # what the four-integrator model missed over the last period (the ZOH lets the
         # chain's lower derivatives drift within a period): the rate the receivers
         # predict with is the command plus it. Not on rotors that lag: there most of what
@@ -391,18 +456,7 @@ class FormationController:
             self._own_rate_change = self._own_rate_change + min(1.0, dt / RATE_CHANGE_TIME) * (
                 raw - self._own_rate_change)
         self._own_previous = (tick, own.w, u_bar, expected)
-        flown = u_bar if drag == 0.0 else u_bar + drag_input(att, drag, cfg.vehicle.gravity)
-        thrust, torque = commands(states, flown, offset_rate, yaw_term[:r],
-                                  np.full(r, cfg.altitude), cfg.gains, cfg.vehicle, att, cfg.kernels)
-        if drag > 0.0 and cfg.vehicle.model == ROTORS:
-            # the moment the rotors' drag makes against the body rates, given back so that
-            # the linearised attitude is the paper's again (rotors.hover_drag_moment)
-            limit = np.asarray(cfg.vehicle.max_torque)
-            torque = np.clip(torque + states[:, ANGULAR_VELOCITY] @ self._drag_moment.T, -limit, limit)
-        oldest = np.zeros(r, dtype=np.int64)
-        np.maximum.at(oldest, receivers, tick - self.held_tick[used])
-        return Output(thrust, torque, own.w, expected, own.yaw, own.yaw_rate, position.copy(),
-                      self._own_rate_change.copy(), oldest, changes)
+        return expected
 
     def _availability(self, tick: int, position: np.ndarray) -> tuple:
         """Update which edges are available at ``tick``; returns the changes."""
