@@ -78,6 +78,29 @@ def recover(source: str | Path, output: str | Path | None = None,
     :class:`AlreadyComplete` for a finalized file. ``progress(bytes read,
     bytes in all)`` is called as the file is read (every PROGRESS_EVERY bytes, and at the end)."""
     source = log_path(source)
+    output, kept = _places(source, output)
+    _check_recoverable(source, output, kept)
+    total = source.stat().st_size
+    target = output.with_name(output.name + '.recovering') if output == source else output
+    writer = RunLogWriter(target, file_name=output.name, sidecar=False)
+    try:
+        copied = _copy_records(source, writer, total, progress)
+    finally:
+        writer.close()
+    if copied.messages == 0:
+        target.unlink(missing_ok=True)
+        raise ValueError(f'{source}: no complete message in it ({copied.reason}); nothing written')
+    if target != output:  # the original steps aside, then the recovered file takes its name
+        source.rename(kept)
+        target.rename(output)
+    writer.write_bag_metadata()
+    return Recovery(source, output, copied.messages, copied.topics, copied.last_good, total,
+                    copied.last_time, copied.reason, kept)
+
+
+def _places(source: Path, output: str | Path | None) -> tuple[Path, Path]:
+    """Where the recovered file goes and where the original is kept (ValueError when the
+    recovered file would overwrite a source it was not asked to replace)."""
     in_place = output is None
     if output is None:
         output = (source.with_name(source.name[:-len(UNFINISHED_SUFFIX)])
@@ -86,7 +109,12 @@ def recover(source: str | Path, output: str | Path | None = None,
     kept = source.with_name(source.name + UNFINISHED_SUFFIX) if output == source else source
     if output.resolve() == source.resolve() and not in_place:
         raise ValueError('the recovered file must not overwrite its source')
-    total = source.stat().st_size
+    return output, kept
+
+
+def _check_recoverable(source: Path, output: Path, kept: Path) -> None:
+    """``source`` is an MCAP file that was never finalized, nobody writes it, and neither
+    the output nor the kept original would overwrite a file (ValueError, AlreadyComplete)."""
     with open(source, 'rb') as head:
         start = head.read(len(MAGIC))
     if start != MAGIC:
@@ -106,17 +134,32 @@ def recover(source: str | Path, output: str | Path | None = None,
     if being_written(source):
         raise ValueError(f'{source}: still being written (its writer has it open): nothing to '
                          'recover until the run ends')
+
+
+@dataclass
+class _Copied:
+    """What :func:`_copy_records` got out of an unfinished file."""
+
+    messages: int = 0
+    topics: int = 0
+    last_good: int = 0
+    """bytes up to the end of the last complete record"""
+    last_time: int | None = None
+    """the latest log time [ns] copied"""
+    reason: str = 'end of file'
+    """why the copy stopped"""
+
+
+def _copy_records(source: Path, writer: RunLogWriter, total: int,
+                  progress: Callable[[int, int], Any] | None) -> _Copied:
+    """Every complete schema, channel, message and metadata record of ``source`` into
+    ``writer``, until the end of the file or the first cut-off or damaged record."""
     stream = _CountingFile(source)
     schemas: dict[int, Schema] = {}
     channels: dict[int, Channel] = {}
     registered: set[int] = set()
-    last_good = 0
-    last_time = None
-    count = 0
-    reason = 'end of file'
+    out = _Copied()
     reported = 0
-    target = output.with_name(output.name + '.recovering') if output == source else output
-    writer = RunLogWriter(target, file_name=output.name, sidecar=False)
     try:
         records = StreamReader(cast(BinaryIO, stream)).records
         while True:
@@ -125,7 +168,7 @@ def recover(source: str | Path, output: str | Path | None = None,
             except StopIteration:
                 break
             except Exception as exc:  # a cut-off or damaged record: stop here
-                reason = f'{type(exc).__name__} at byte {last_good}: {exc}'
+                out.reason = f'{type(exc).__name__} at byte {out.last_good}: {exc}'
                 break
             # the records of a chunk come out only once the whole chunk was read
             if isinstance(record, Schema):
@@ -140,24 +183,17 @@ def recover(source: str | Path, output: str | Path | None = None,
                                          schema.data if schema else b'', channel.metadata)
                     registered.add(record.channel_id)
                 writer.write(channel.topic, record.data, record.log_time, record.publish_time)
-                count += 1
-                last_time = record.log_time if last_time is None else max(last_time, record.log_time)
+                out.messages += 1
+                out.last_time = max(record.log_time, out.last_time or record.log_time)
             elif isinstance(record, Metadata) and record.name != 'rosbag2':
                 writer.add_metadata(record.name, dict(record.metadata))
-            last_good = stream.position
-            if progress is not None and last_good - reported >= PROGRESS_EVERY:
-                reported = last_good
-                progress(last_good, total)
+            out.last_good = stream.position
+            if progress is not None and out.last_good - reported >= PROGRESS_EVERY:
+                reported = out.last_good
+                progress(out.last_good, total)
         if progress is not None:
-            progress(last_good, total)
+            progress(out.last_good, total)
     finally:
         stream.close()
-        writer.close()
-    if count == 0:
-        target.unlink(missing_ok=True)
-        raise ValueError(f'{source}: no complete message in it ({reason}); nothing written')
-    if target != output:  # the original steps aside, then the recovered file takes its name
-        source.rename(kept)
-        target.rename(output)
-    writer.write_bag_metadata()
-    return Recovery(source, output, count, len(registered), last_good, total, last_time, reason, kept)
+    out.topics = len(registered)
+    return out
