@@ -310,28 +310,10 @@ class _Progress:
 def fly(scenario: Scenario, options: FlyOptions) -> int:
     """Fly ``scenario``; returns the exit code (0 success, 1 a node failed or the run stalled)."""
     run_dir = options.out_dir
-    try:
-        run_dir.mkdir(parents=True, exist_ok=True)
-        probe = run_dir / '.write-test'
-        probe.write_text('ok')
-        probe.unlink()
-    except OSError as exc:
-        raise FlyError(f'output directory {run_dir}: not writable ({exc.strerror or exc})') from None
-    free, needed = shutil.disk_usage(run_dir).free, disk_reserve(scenario.logging.chunk_size) + (1 << 20)
-    if free < needed:
-        raise FlyError(f'output directory {run_dir}: only {free / 2 ** 20:.2f} MiB free, the log needs '
-                       f'at least {needed / 2 ** 20:.2f} MiB to start')
+    _check_output(run_dir, scenario)
     lockstep = not options.realtime
     rate = options.rate if options.rate > 0 else (1.0 if options.realtime else 0.0)
-    params_path = run_dir / 'params.yaml'
-    meta_path = run_dir / 'metadata.json'
-    meta_path.write_text(json.dumps(run_metadata(scenario, FLY_LOCKSTEP if lockstep
-                                                 else FLY_FREE_RUNNING, rate), indent=1))
-    params_path.write_text(P.params_file_text(P.scenario_params(
-        scenario, lockstep=lockstep, rate=rate, autostart=False, log=str(run_dir / RUN_LOG),
-        metadata=str(meta_path), live=options.live_port is not None)))
-    (run_dir / 'scenario.yaml').write_text(scenario.source_text)
-    write_layout(scenario, run_dir)
+    params_path, meta_path = _write_run_files(scenario, options, lockstep, rate)
 
     lock = DomainLock(options.domain)
     domain_file = run_dir / DOMAIN_FILE
@@ -351,14 +333,7 @@ def fly(scenario: Scenario, options: FlyOptions) -> int:
     os.environ.update({k: env[k] for k in shared})
     if warning:
         _say(f'formation fly: warning: {warning}')
-    _say(f'formation fly: {scenario.name}, {scenario.n_agents} agents, '
-          f'{"lockstep" if lockstep else "free-running"}, '
-          f'{"as fast as possible" if rate == 0 else f"{rate:g}x real time"}')
-    _say(f'ROS_DOMAIN_ID={lock.domain}')
-    _say(f'join from another shell:  export ROS_DOMAIN_ID={lock.domain} '
-          f'ROS_AUTOMATIC_DISCOVERY_RANGE={options.discovery_range}'
-          + (f' {fastdds.PROFILE_ENV}={profile}' if profile else '') + '; '
-          f'source {Path(os.environ.get("FORMATION_WS", "ros2_ws")) / "install" / "setup.bash"}')
+    _announce(scenario, lockstep, rate, lock.domain, options.discovery_range, profile)
 
     stop_request: list[str] = []
 
@@ -387,23 +362,77 @@ def fly(scenario: Scenario, options: FlyOptions) -> int:
             failure = _watch_flight(observer, scenario, children, options, stop_request, env,
                                     (lock.fd,))
     finally:
-        sim = next(c for c in children if c.name == SIM)
-        others = [c for c in children if c.name not in (SIM, topics.RECORDER)]
-        processes.stop([sim] + others)
-        processes.stop([c for c in children if c.name == topics.RECORDER], grace=10.0)
+        _stop_all(children)
         for sig, handler in previous.items():
             signal.signal(sig, handler)
         lock.release()
         domain_file.unlink(missing_ok=True)
-        for key, value in outer.items():
-            if value is None:
-                os.environ.pop(key, None)
-            else:
-                os.environ[key] = value
+        os.environ.update({k: v for k, v in outer.items() if v is not None})
+        for key in [k for k, v in outer.items() if v is None]:
+            os.environ.pop(key, None)
         shm.clean_dead()
         # the observer's segment and ports: it is not destroyed (formation_ros/spin.py) nor used again
         shm.release_own(keep=held_before)
 
+    return _outcome(children, stop_request, failure, run_dir)
+
+
+def _announce(scenario: Scenario, lockstep: bool, rate: float, domain: int, discovery_range: str,
+              profile: Path | None) -> None:
+    """What is flown, on which domain, and how to join it from another shell."""
+    _say(f'formation fly: {scenario.name}, {scenario.n_agents} agents, '
+         f'{"lockstep" if lockstep else "free-running"}, '
+         f'{"as fast as possible" if rate == 0 else f"{rate:g}x real time"}')
+    _say(f'ROS_DOMAIN_ID={domain}')
+    _say(f'join from another shell:  export ROS_DOMAIN_ID={domain} '
+         f'ROS_AUTOMATIC_DISCOVERY_RANGE={discovery_range}'
+         + (f' {fastdds.PROFILE_ENV}={profile}' if profile else '') + '; '
+         f'source {Path(os.environ.get("FORMATION_WS", "ros2_ws")) / "install" / "setup.bash"}')
+
+
+def _stop_all(children: list[processes.Child]) -> None:
+    """Stop the simulator first (no more ticks), then the other nodes, the recorder last
+    (with a longer grace: it finalizes the log)."""
+    sim = next(c for c in children if c.name == SIM)
+    others = [c for c in children if c.name not in (SIM, topics.RECORDER)]
+    processes.stop([sim] + others)
+    processes.stop([c for c in children if c.name == topics.RECORDER], grace=10.0)
+
+
+def _check_output(run_dir: Path, scenario: Scenario) -> None:
+    """The run directory exists, is writable and has room for the recorder to start (FlyError)."""
+    try:
+        run_dir.mkdir(parents=True, exist_ok=True)
+        probe = run_dir / '.write-test'
+        probe.write_text('ok')
+        probe.unlink()
+    except OSError as exc:
+        raise FlyError(f'output directory {run_dir}: not writable ({exc.strerror or exc})') from None
+    free, needed = shutil.disk_usage(run_dir).free, disk_reserve(scenario.logging.chunk_size) + (1 << 20)
+    if free < needed:
+        raise FlyError(f'output directory {run_dir}: only {free / 2 ** 20:.2f} MiB free, the log needs '
+                       f'at least {needed / 2 ** 20:.2f} MiB to start')
+
+
+def _write_run_files(scenario: Scenario, options: FlyOptions, lockstep: bool,
+                     rate: float) -> tuple[Path, Path]:
+    """The run directory's params.yaml, metadata.json, scenario.yaml and Foxglove layout; the
+    paths of the first two."""
+    run_dir = options.out_dir
+    params_path = run_dir / 'params.yaml'
+    meta_path = run_dir / 'metadata.json'
+    meta_path.write_text(json.dumps(run_metadata(scenario, FLY_LOCKSTEP if lockstep
+                                                 else FLY_FREE_RUNNING, rate), indent=1))
+    params_path.write_text(P.params_file_text(P.scenario_params(
+        scenario, lockstep=lockstep, rate=rate, autostart=False, log=str(run_dir / RUN_LOG),
+        metadata=str(meta_path), live=options.live_port is not None)))
+    (run_dir / 'scenario.yaml').write_text(scenario.source_text)
+    write_layout(scenario, run_dir)
+    return params_path, meta_path
+
+
+def _outcome(children: list[processes.Child], stop_request: list[str], failure: str, run_dir: Path) -> int:
+    """Say how every node ended, and why the flight failed if it did; its exit code."""
     _say('nodes:')
     for child in children:
         _say(f'  {processes.describe_exit(child)}')
