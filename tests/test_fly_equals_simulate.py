@@ -14,6 +14,8 @@ import yaml
 from conftest import CONFIG
 from ros_helpers import fresh_domain
 
+from formation_core.scenario import parse_scenario
+
 
 def _square_with_an_edge_removed_and_restored() -> dict:
     """Four agents on an undirected square; the edge uav1-uav2 is off from 3 s to 6 s."""
@@ -42,7 +44,6 @@ def _shipped(name: str, duration: float, **changes) -> dict:
 
 
 CASES = {
-    'paper_chain': lambda: _shipped('paper_chain', 6.0),
     'circle_tracking_paper_feedforward': lambda: _shipped('circle_tracking', 6.0,
                                                           tracking={'mode': 'paper_feedforward'}),
     'circle_tracking_consensus': lambda: _shipped('circle_tracking', 6.0),
@@ -77,4 +78,26 @@ def test_lockstep_flight_equals_the_engine_bit_for_bit(tmp_path, name):
                            str(tmp_path / 'sim' / 'run.mcap'), '--tolerance', '0'],
                           capture_output=True, text=True, timeout=120)
     assert same.returncode == 0, same.stdout
+    assert 'max position difference: 0.000e+00 m' in same.stdout
+
+
+@pytest.mark.flight
+def test_a_flight_changed_on_the_command_line_equals_the_engine_changed_alike(tmp_path):
+    """The shipped chain, its duration and gain changed by --duration and --set on both
+    sides: the flight stores the scenario as changed and equals the engine bit for bit."""
+    changes = ['--duration', '6', '--set', 'gains.lambda=1.5', '--set', 'gains.centroid.k=0.75']
+    shipped = str(CONFIG / 'paper_chain.yaml')
+    fly = subprocess.run(['formation', 'fly', shipped, *changes, '--out', str(tmp_path / 'fly'),
+                          '--domain', str(fresh_domain()), '--no-analysis'],
+                         capture_output=True, text=True, timeout=600)
+    assert fly.returncode == 0, fly.stdout + fly.stderr
+    stored = parse_scenario((tmp_path / 'fly' / 'scenario.yaml').read_text())
+    assert (stored.timing.duration, stored.gains.lam, stored.gains.centroid_k) == (6.0, 1.5, 0.75)
+    sim = subprocess.run(['formation', 'simulate', shipped, *changes, '--out', str(tmp_path / 'sim'),
+                          '--no-analysis'], capture_output=True, text=True, timeout=600)
+    assert sim.returncode == 0, sim.stderr
+    same = subprocess.run(['formation', 'compare', str(tmp_path / 'fly' / 'run.mcap'),
+                           str(tmp_path / 'sim' / 'run.mcap'), '--tolerance', '0'],
+                          capture_output=True, text=True, timeout=120)
+    assert same.returncode == 0, same.stdout + same.stderr
     assert 'max position difference: 0.000e+00 m' in same.stdout

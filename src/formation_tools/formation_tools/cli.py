@@ -20,20 +20,36 @@ from formation_tools.options import ON_NODE_EXIT
 
 if TYPE_CHECKING:
     from formation_core.scenario import Scenario
+    from formation_core.scenario.overrides import Override
 
 # Each verb imports what it needs when it runs: the scenario checker alone pulls in scipy
 # and numba, so ``formation --help`` (or a typo) would cost a second of imports.
 
 
-def _load(path: str) -> Scenario:
+def _overrides(args: argparse.Namespace) -> tuple[Override, ...]:
+    """The run's ``--set`` / ``--duration`` / ``--seed``; ScenarioError naming a malformed one."""
+    from formation_core.scenario import ScenarioError
+    from formation_core.scenario.overrides import KeyPathError, command_line
+    try:
+        return command_line(args.set, args.duration, args.seed)
+    except KeyPathError as exc:
+        raise ScenarioError(args.scenario if 'scenario' in args else args.study, [str(exc)]) from None
+
+
+def _load(args: argparse.Namespace) -> Scenario:
+    """The scenario the verb's arguments name, with their overrides."""
     from formation_core.scenario import load_scenario
-    return load_scenario(path)
+    return load_scenario(args.scenario, _overrides(args))
 
 
 def cmd_check(args: argparse.Namespace) -> int:
-    """``formation check SCENARIO``: validate it and print its graph's properties and warnings."""
+    """``formation check SCENARIO``: validate it and print its graph's properties and warnings
+    (``--print``: the scenario as a run would fly it, its overrides applied, instead)."""
     from formation_tools.check import check
-    scenario = _load(args.scenario)
+    scenario = _load(args)
+    if args.print:
+        sys.stdout.write(scenario.source_text)
+        return X.OK
     lines, warnings = check(scenario)
     print(f'{args.scenario}: valid scenario {scenario.name!r}')
     for line in lines:
@@ -80,7 +96,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     """``formation simulate SCENARIO``: the in-process engine run, logged like a flight."""
     from formation_tools.run_dirs import claim
     from formation_tools.simulate import simulate
-    scenario = _load(args.scenario)
+    scenario = _load(args)
     if not _checked(scenario, 'simulate', args.force):
         return X.BAD_PARAMETERS
     out = claim(Path(args.out), args.overwrite)
@@ -95,7 +111,7 @@ def cmd_fly(args: argparse.Namespace) -> int:
     from formation_ros.params import LIVE_PORT
     from formation_tools.fly import FlyError, FlyOptions, fly
     from formation_tools.run_dirs import claim, default_run_dir
-    scenario = _load(args.scenario)
+    scenario = _load(args)
     if not _checked(scenario, 'fly', args.force):
         return X.BAD_PARAMETERS
     if args.rate is not None and args.rate < 0:
@@ -180,7 +196,7 @@ def cmd_params(args: argparse.Namespace) -> int:
     from formation_log.reader import RUN_LOG
     from formation_ros.params import params_file_text, scenario_params
     from formation_tools.run_metadata import FLY_FREE_RUNNING, FLY_LOCKSTEP, run_metadata
-    scenario = _load(args.scenario)
+    scenario = _load(args)
     mode = FLY_FREE_RUNNING if args.realtime else FLY_LOCKSTEP
     if not args.out:
         sys.stdout.write(params_file_text(scenario_params(scenario, lockstep=not args.realtime,
@@ -204,7 +220,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     from formation_tools.progress import Progress
     from formation_tools.sweep import StudyError, load_study, plot_study, run_study
     try:
-        study = load_study(args.study)
+        study = load_study(args.study, _overrides(args))
     except StudyError as exc:
         print(exc, file=sys.stderr)
         return X.BAD_PARAMETERS
@@ -283,10 +299,24 @@ OVERWRITE_HELP = ('--out may name a directory that holds a run: that run is remo
                   '(without it such a directory is refused)')
 
 
+def _override_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--set``, ``--duration`` and ``--seed``: a scenario's keys changed for one run."""
+    group = parser.add_argument_group('changing the scenario for this run (validated like the file; '
+                                      'the run stores the scenario as changed)')
+    group.add_argument('--set', action='append', default=[], metavar='KEY.PATH=VALUE',
+                       help='set a key as the checker names it, the value read as YAML '
+                            '(gains.lambda=2, initial.uav1.position[0]=1.5); repeatable')
+    group.add_argument('--duration', type=float, metavar='S', help='timing.duration [s]')
+    group.add_argument('--seed', type=int, metavar='N', help='the scenario\'s seed')
+
+
 def _check_parser(sub: Any) -> None:
     """``formation check``'s arguments."""
     check = sub.add_parser('check', help='validate a scenario and print its graph properties')
     check.add_argument('scenario', help='scenario YAML file')
+    check.add_argument('--print', action='store_true',
+                       help='print the scenario as a run would fly it (with --set applied)')
+    _override_arguments(check)
     check.set_defaults(func=cmd_check)
 
 
@@ -298,6 +328,7 @@ def _simulate_parser(sub: Any) -> None:
     sim.add_argument('--no-analysis', action='store_true', help='skip metrics and figures')
     sim.add_argument('--overwrite', action='store_true', help=OVERWRITE_HELP)
     sim.add_argument('--force', action='store_true', help=FORCE_HELP)
+    _override_arguments(sim)
     sim.set_defaults(func=cmd_simulate)
 
 
@@ -329,6 +360,7 @@ def _fly_parser(sub: Any) -> None:
                          'docs/faults.md; costs CPU on a loss-free host)')
     fl.add_argument('--respawn', action='store_true',
                     help='restart an agent process that exits mid-flight; it rejoins the formation')
+    _override_arguments(fl)
     fl.set_defaults(func=cmd_fly)
 
 
@@ -359,6 +391,7 @@ def _sweep_parser(sub: Any) -> None:
     sw.add_argument('--scheduler', help='address of a Dask scheduler (tcp://host:8786): run the '
                                         'cases on its cluster instead of locally')
     sw.add_argument('--no-plots', action='store_true', help='only the table')
+    _override_arguments(sw)
     sw.set_defaults(func=cmd_sweep)
 
 
@@ -382,6 +415,7 @@ def _params_parser(sub: Any) -> None:
     prm.add_argument('--log', help='the recorder\'s output (default: run.mcap beside --out)')
     prm.add_argument('--rate', type=float, default=0.0, help='simulator real-time factor (0: unpaced)')
     prm.add_argument('--realtime', action='store_true', help='free-running instead of lockstep')
+    _override_arguments(prm)
     prm.set_defaults(func=cmd_params)
 
 

@@ -32,9 +32,8 @@ import csv
 import hashlib
 import itertools
 import json
-import re
 import tempfile
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -44,6 +43,7 @@ import yaml
 
 from formation_core.scenario import ScenarioError, parse_scenario
 from formation_core.scenario.load import read_yaml
+from formation_core.scenario.overrides import Override, set_path
 
 RESULTS = 'results.csv'
 STUDY_KEYS = ('name', 'description', 'scenario', 'set', 'grid', 'monte_carlo', 'seeds', 'metrics')
@@ -51,7 +51,6 @@ DISTRIBUTIONS = ('uniform', 'normal', 'choice')
 DEFAULT_METRICS = ('settling_time_1cm_s', 'formation_error_final_m', 'formation_error_max_steady_m',
                    'centroid_error_max_steady_m', 'max_tilt_deg')
 """what the plots show unless the study's ``metrics`` says otherwise"""
-_PART = re.compile(r'^([A-Za-z_]\w*)((?:\[\d+\])*)$')
 
 
 class StudyError(ValueError):
@@ -83,42 +82,6 @@ class Study:
     metrics: tuple[str, ...]
 
 
-# -- key paths ---------------------------------------------------------------------------------
-def _steps(path: str) -> list[str | int]:
-    steps: list[str | int] = []
-    for part in path.split('.'):
-        match = _PART.match(part)
-        if not match:
-            raise KeyError(f'{path}: not a key path (parts are names, optionally with [index])')
-        steps.append(match.group(1))
-        steps += [int(i) for i in re.findall(r'\[(\d+)\]', match.group(2))]
-    return steps
-
-
-def set_path(document: dict[str, Any], path: str, value: Any) -> None:
-    """Set ``path`` (``a.b[2].c``) in a YAML document, creating missing mappings."""
-    steps = _steps(path)
-    node: Any = document
-    for step, following in zip(steps, steps[1:], strict=False):
-        if isinstance(step, int):
-            if not isinstance(node, list) or step >= len(node):
-                raise KeyError(f'{path}: no item [{step}] here')
-            node = node[step]
-            continue
-        if not isinstance(node, dict):
-            raise KeyError(f'{path}: {step} is not inside a mapping')
-        if step not in node or node[step] is None:
-            node[step] = [] if isinstance(following, int) else {}
-        node = node[step]
-    last = steps[-1]
-    if isinstance(last, int):
-        if not isinstance(node, list) or last >= len(node):
-            raise KeyError(f'{path}: no item [{last}] here')
-    elif not isinstance(node, dict):
-        raise KeyError(f'{path}: not inside a mapping')
-    node[last] = value
-
-
 # -- the study file ----------------------------------------------------------------------------
 def _draw(rng: np.random.Generator, spec: Any) -> Any:
     (kind, args), = spec.items()
@@ -142,8 +105,10 @@ def _distribution_problem(path: str, spec: Any) -> str | None:
     return None
 
 
-def load_study(path: str | Path) -> Study:
-    """Read a study and validate every case; StudyError names each problem."""
+def load_study(path: str | Path, overrides: Sequence[Override] = ()) -> Study:
+    """Read a study and validate every case; StudyError names each problem. ``overrides``
+    (the command line's ``--set``) join the study's ``set``, winning over it; one of a key
+    that the study varies is refused."""
     path = Path(path)
     source = str(path)
     data = _study_file(path)
@@ -151,6 +116,9 @@ def load_study(path: str | Path) -> Study:
                 if key not in STUDY_KEYS]
     base = _base_scenario(path, data.get('scenario'), problems)
     fixed = data.get('set') or {}
+    if overrides and isinstance(fixed, dict):
+        fixed = {**fixed, **{o.path: o.value for o in overrides}}
+        problems += _varied_overrides(data, overrides)
     grid = data.get('grid') or {}
     seeds = data.get('seeds')
     for key, node in (('set', fixed), ('grid', grid)):
@@ -174,6 +142,18 @@ def load_study(path: str | Path) -> Study:
         raise StudyError(source, list(dict.fromkeys(problems)))
     varied = tuple(grid) + tuple(draws[0]) + (('seed',) if seeds else ())
     return Study(str(data.get('name') or path.stem), base, varied, tuple(cases), tuple(metrics))
+
+
+def _varied_overrides(data: dict, overrides: Sequence[Override]) -> list[str]:
+    """A problem for each override of a key the study varies (its grid, draws or seeds)."""
+    grid = data['grid'] if isinstance(data.get('grid'), dict) else {}
+    mc = data.get('monte_carlo')
+    drawn = mc['keys'] if isinstance(mc, dict) and isinstance(mc.get('keys'), dict) else {}
+    varied = {**{k: 'grid' for k in grid}, **{k: 'monte_carlo.keys' for k in drawn}}
+    if data.get('seeds') is not None:
+        varied['seed'] = 'seeds'
+    return [f'{o.text}: the study varies {o.path} (its {varied[o.path]}): '
+            'a case cannot have one value of it' for o in overrides if o.path in varied]
 
 
 def _study_file(path: Path) -> dict:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -13,6 +14,7 @@ from formation_core.safety import SafetyConfig
 from formation_core.scenario.checker import Checker, show
 from formation_core.scenario.graph import read_agents, read_leader, read_topology
 from formation_core.scenario.model import Scenario, ScenarioError
+from formation_core.scenario.overrides import KeyPathError, Override, apply, as_flown
 from formation_core.scenario.reference import read_reference
 from formation_core.scenario.sections import (
     read_disturbances,
@@ -38,14 +40,24 @@ STALE_PERIODS = 2
 shortest neighbour timeout (¼ of ``safety.command_timeout``) a scenario may ask for"""
 
 
-def load_scenario(path: str | Path) -> Scenario:
-    """Read and validate a scenario file; :class:`ScenarioError` on any problem."""
+def load_scenario(path: str | Path, overrides: Sequence[Override] = ()) -> Scenario:
+    """Read and validate a scenario file, with ``overrides`` (``--set``) applied first;
+    :class:`ScenarioError` on any problem. A changed scenario's ``source_text`` is the
+    document as changed (``overrides.as_flown``), so a run stores what it flew."""
     path = Path(path)
     try:
         text = path.read_text(encoding='utf-8')
     except (OSError, UnicodeDecodeError) as exc:
         raise ScenarioError(str(path), [f'(file): cannot be read: {exc}']) from None
-    return parse_scenario(text, source=str(path), default_name=path.stem)
+    if not overrides:
+        return parse_scenario(text, source=str(path), default_name=path.stem)
+    try:
+        document = apply(read_yaml(text, str(path)), overrides)
+    except KeyPathError as exc:
+        raise ScenarioError(str(path), [str(exc)]) from None
+    changes = ' '.join(o.text for o in overrides)
+    return parse_scenario(as_flown(str(path), document, overrides), source=f'{path} with {changes}',
+                          default_name=path.stem)
 
 
 LOADER = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)
