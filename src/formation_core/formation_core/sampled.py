@@ -192,28 +192,32 @@ def _peak_transient(scenario, period: float) -> tuple[float, float]:
     a, b = lagged_chain(4, period, motor_lag(scenario))
     vehicle = scenario.vehicle
     ticks = int(min(TRANSIENT_LIMIT, max(2.0, 10.0 / lam) / period, scenario.timing.duration / period + 1))
-    tilt, torque = 0.0, 0.0
-    # axis x: ẍ = g θ (pitch, inertia[1]); axis y: ÿ = −g φ (roll, inertia[0])
-    for axis, attitude_index in ((0, 1), (1, 0)):
-        sign = 1.0 if axis == 0 else -1.0
-        x = np.zeros((n, len(b)))
-        for i, state in enumerate(scenario.initial):
-            x[i, 0] = state.position[axis] - scenario.offsets[i][axis]
-            x[i, 1] = state.velocity[axis]
-            x[i, 2] = sign * GRAVITY * state.euler[attitude_index]
-            x[i, 3] = sign * GRAVITY * state.angular_velocity[attitude_index]
-        limit = vehicle.max_torque[attitude_index] / vehicle.inertia[attitude_index]
-        for _ in range(ticks):
-            w = x[:, 3] + 3 * lam * x[:, 2] + 3 * lam ** 2 * x[:, 1] + lam ** 3 * x[:, 0]
-            # (with a motor lag, x[:, 4] is the lagged snap: the chain's input, not fed back)
-            coupling = np.bincount(receivers, weights * (w[receivers] - w[senders]), n) if n else w
-            v = -coupling - 3 * lam * x[:, 3] - 3 * lam ** 2 * x[:, 2] - lam ** 3 * x[:, 1]
-            tilt = max(tilt, float(np.max(np.abs(x[:, 2]))) / GRAVITY)
-            torque = max(torque, float(np.max(np.abs(v))) / GRAVITY / limit)
-            x = x @ a.T + np.outer(v, b)
-            if not np.all(np.isfinite(x)) or tilt > 1e6:
-                return math.inf, math.inf
-    return tilt, torque
+    # both axes at once, axis x in column 0, y in column 1:
+    # ẍ = g θ (pitch, inertia[1]); ÿ = −g φ (roll, inertia[0])
+    sign = np.array([1.0, -1.0])
+    attitude = [1, 0]
+    x = np.zeros((n, 2, len(b)))
+    for i, state in enumerate(scenario.initial):
+        x[i, :, 0] = np.asarray(state.position[:2]) - np.asarray(scenario.offsets[i][:2])
+        x[i, :, 1] = state.velocity[:2]
+        x[i, :, 2] = sign * GRAVITY * np.asarray(state.euler)[attitude]
+        x[i, :, 3] = sign * GRAVITY * np.asarray(state.angular_velocity)[attitude]
+    limit = np.asarray(vehicle.max_torque)[attitude] / np.asarray(vehicle.inertia)[attitude]
+    tilt = np.zeros(2)
+    torque = np.zeros(2)
+    edge_weights = weights[:, None]
+    for _ in range(ticks):
+        w = x[:, :, 3] + 3 * lam * x[:, :, 2] + 3 * lam ** 2 * x[:, :, 1] + lam ** 3 * x[:, :, 0]
+        # (with a motor lag, x[..., 4] is the lagged snap: the chain's input, not fed back)
+        coupling = np.zeros_like(w)
+        np.add.at(coupling, receivers, edge_weights * (w[receivers] - w[senders]))
+        v = -coupling - 3 * lam * x[:, :, 3] - 3 * lam ** 2 * x[:, :, 2] - lam ** 3 * x[:, :, 1]
+        np.maximum(tilt, np.abs(x[:, :, 2]).max(axis=0) / GRAVITY, out=tilt)
+        np.maximum(torque, np.abs(v).max(axis=0) / GRAVITY / limit, out=torque)
+        x = x @ a.T + v[:, :, None] * b
+        if not np.isfinite(x).all() or tilt.max() > 1e6:
+            return math.inf, math.inf
+    return float(tilt.max()), float(torque.max())
 
 
 def sampled_loop(scenario) -> SampledLoop:

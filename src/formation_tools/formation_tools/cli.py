@@ -169,6 +169,35 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     return report(log, out)
 
 
+def cmd_scenario_new(args: argparse.Namespace) -> int:
+    """``formation scenario new``: write a valid, commented scenario file."""
+    import shlex
+
+    from formation_tools.scenario_new import Choices, GeneratorError, scenario_text, warnings
+    given = {key: getattr(args, key) for key in ('agents', 'shape', 'spacing', 'graph', 'k', 'p',
+                                                 'reference', 'tracking', 'vehicle', 'seed', 'name')}
+    choices = Choices(directed=args.directed, **{k: v for k, v in given.items() if v is not None})
+    try:
+        text = scenario_text(choices)
+    except GeneratorError as exc:
+        print(f'formation scenario new: {exc}', file=sys.stderr)
+        return X.BAD_PARAMETERS
+    for warning in warnings(choices):
+        print(f'warning: {warning}', file=sys.stderr)
+    if args.out is None:
+        sys.stdout.write(text)
+        return X.OK
+    out = Path(args.out)
+    if out.exists() and not args.overwrite:
+        print(f'formation scenario new: {out} exists: give --overwrite to replace it, or another --out',
+              file=sys.stderr)
+        return X.BAD_PARAMETERS
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(text, encoding='utf-8')
+    print(f'wrote {out}; check it with  formation check {shlex.quote(str(out))}')
+    return X.OK
+
+
 def cmd_compare(args: argparse.Namespace) -> int:
     """``formation compare A B``: how far apart the ground truth of two runs is."""
     from formation_tools.compare import compare_logs
@@ -419,6 +448,38 @@ def _params_parser(sub: Any) -> None:
     prm.set_defaults(func=cmd_params)
 
 
+def _scenario_parser(sub: Any) -> None:
+    """``formation scenario new``'s arguments."""
+    from formation_tools.options import GRAPHS, NEW_SCENARIO, REFERENCES, SHAPES, VEHICLES
+    defaults = NEW_SCENARIO
+    scenario = sub.add_parser('scenario', help='write scenario files (scenario new)')
+    verbs = scenario.add_subparsers(dest='scenario_command', required=True, metavar='VERB')
+    new = verbs.add_parser('new', help='write a valid, commented scenario YAML (docs/scenario-format.md)')
+    new.add_argument('--agents', type=int, default=defaults.agents,
+                     help=f'how many (default {defaults.agents})')
+    new.add_argument('--shape', choices=SHAPES, default=defaults.shape, help='the formation\'s shape')
+    new.add_argument('--spacing', type=float, default=defaults.spacing,
+                     help=f'[m] between neighbours of the shape (default {defaults.spacing:g})')
+    new.add_argument('--graph', choices=GRAPHS, default=defaults.graph, help='who hears whom')
+    new.add_argument('--directed', action='store_true',
+                     help='one-way links (cycle: i hears i-1; default: both ways)')
+    new.add_argument('--k', type=int, default=defaults.k,
+                     help=f'neighbours per agent of ring and k-nearest (default {defaults.k})')
+    new.add_argument('--p', type=float, help='edge probability of random (default 2 ln N / N)')
+    new.add_argument('--reference', choices=REFERENCES, default=defaults.reference,
+                     help='the centroid\'s trajectory')
+    new.add_argument('--tracking', help='tracking.mode: paper, paper_feedforward or consensus '
+                                        '(default: paper on hover, consensus on a moving reference; '
+                                        'docs/tracking.md)')
+    new.add_argument('--vehicle', choices=VEHICLES, default=defaults.vehicle, help='vehicle.preset')
+    new.add_argument('--seed', type=int, default=defaults.seed,
+                     help='seeds the random shape, graph and initial scatter, and is the scenario\'s seed')
+    new.add_argument('--name', help='the scenario\'s name (default: from the shape and graph)')
+    new.add_argument('--out', help='file to write (default: standard output)')
+    new.add_argument('--overwrite', action='store_true', help='--out may name an existing file')
+    new.set_defaults(func=cmd_scenario_new)
+
+
 def _compare_parser(sub: Any) -> None:
     """``formation compare``'s arguments."""
     cmp_ = sub.add_parser('compare', help='max trajectory difference of two logs')
@@ -441,6 +502,7 @@ def build_parser() -> argparse.ArgumentParser:
     _graph_parser(sub)
     _params_parser(sub)
     _compare_parser(sub)
+    _scenario_parser(sub)
     return parser
 
 
