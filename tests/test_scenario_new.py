@@ -195,3 +195,15 @@ def test_the_file_is_written_once_and_says_how_to_make_it_again(capsys, tmp_path
     assert main(args[:-2] + ['--seed', '4', '--out', str(out)]) == 2
     assert 'exists: give --overwrite' in capsys.readouterr().err and out.read_text() == text
     assert main(args + ['--seed', '4', '--overwrite']) == 0 and out.read_text() != text
+
+
+def test_a_larger_swarm_on_a_moving_reference_flies_to_its_formation():
+    """32 scattered agents, each hearing its 3 nearest, the centroid on a circle: the
+    reference starts where the formation's centre does (a circle centred on the origin
+    would be a step of its radius, 2 x the formation's: the swarm crashed at 8 s)."""
+    choices = Choices(agents=32, shape='random', graph='k-nearest', k=3, reference='circle', seed=2)
+    scenario = parse_scenario(scenario_text(choices))
+    *_, last = Engine(scenario).run()
+    assert not last.status.any()
+    error = formation_errors(last.states[None, :, :3], scenario.offsets).max()
+    assert error < 0.01, f'{choices.command()}: formation error {error:.3g} m at the end'

@@ -3,13 +3,17 @@ key-path errors for a bad study, and an interrupted study that resumes."""
 
 from __future__ import annotations
 
+import csv
+import itertools
 import subprocess
+from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 from conftest import CONFIG
 
-from formation_tools.sweep import done_cases, load_study, read_table, run_study
+from formation_tools.sweep import Study, done_cases, grid_cells, load_study, plot_study, read_table, run_study
 
 
 def _study(tmp_path, **extra) -> str:
@@ -74,3 +78,37 @@ def test_an_interrupted_study_keeps_every_finished_row_and_resumes(tmp_path):
     assert ran[0] == 2 and ran[-1] == 4  # only the two missing cases ran
     assert len(table) == 4 and all(row in table for row in first)
     assert {r['case'] for r in table} == {c.id for c in study.cases}
+
+
+def _table(tmp_path, rows: list[dict]) -> Path:
+    path = tmp_path / 'results.csv'
+    with open(path, 'w', newline='') as stream:
+        writer = csv.DictWriter(stream, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    return path
+
+
+def test_a_two_key_grid_gets_a_heat_map_of_medians_with_its_gaps(tmp_path):
+    """Cells are the median over the seeds; a pair no row has the metric for stays empty."""
+    rows = [{'case': f'c{i}', 'gains.lambda': lam, 'gains.centroid.k': k, 'seed': seed,
+             'formation_error_final_m': '' if (lam, k) == (2.0, 0.5) else lam * k * (1 + seed),
+             'max_tilt_deg': lam + k}
+            for i, (lam, k, seed) in enumerate(itertools.product((1.0, 2.0, 4.0), (0.25, 0.5), (0, 1, 2)))]
+    table = _table(tmp_path, rows)
+    xs, ys, cells = grid_cells(read_table(table), 'gains.lambda', 'gains.centroid.k',
+                               'formation_error_final_m')
+    assert xs == [1.0, 2.0, 4.0] and ys == [0.25, 0.5]
+    assert cells[0].tolist() == [0.5, 1.0, 2.0]  # lam k (1 + seed), median over seeds 0, 1, 2: lam k 2
+    assert cells[1, 0] == 1.0 and np.isnan(cells[1, 1]) and cells[1, 2] == 4.0
+    study = Study('tiny', {}, ('gains.lambda', 'gains.centroid.k', 'seed'), (),
+                  ('formation_error_final_m', 'max_tilt_deg'))
+    written = plot_study(study, table, tmp_path)
+    names = sorted(p.name for p in written)
+    assert names == ['tiny_gains_centroid_k.png', 'tiny_gains_lambda.png',
+                     'tiny_gains_lambda_x_gains_centroid_k.png']
+    from matplotlib.image import imread
+    assert imread(tmp_path / 'tiny_gains_lambda_x_gains_centroid_k.png').shape[1] > 800
+    # one varied key: no heat map
+    one = Study('one', {}, ('gains.lambda', 'seed'), (), ('max_tilt_deg',))
+    assert [p.name for p in plot_study(one, table, tmp_path)] == ['one_gains_lambda.png']

@@ -122,19 +122,68 @@ def trajectories_3d(run, out: Path) -> Path:
     return path
 
 
+def _links(run) -> tuple[list[tuple[int, int]], list[tuple[int, int]]]:
+    """The graph's links as (two-way pairs i < j, one-way (sender, receiver) pairs)."""
+    sc = run.scenario
+    directed = {(sc.index(e.sender), sc.index(e.receiver)) for e in sc.graph.edges}
+    both = sorted({(min(a, b), max(a, b)) for a, b in directed if (b, a) in directed})
+    return both, sorted(e for e in directed if (e[1], e[0]) not in directed)
+
+
+def _arrows(ax, pos: np.ndarray, one_way: list[tuple[int, int]], width: float) -> None:
+    """Arrows sender -> receiver at positions ``pos (N, 2)``, stopped short of both vehicles."""
+    pairs = np.array(one_way, dtype=int).reshape(-1, 2)
+    start, end = pos[pairs[:, 0]], pos[pairs[:, 1]]
+    span = end - start
+    tail = start + 0.15 * span
+    ax.quiver(tail[:, 0], tail[:, 1], 0.7 * span[:, 0], 0.7 * span[:, 1], angles='xy',
+              scale_units='xy', scale=1, color='0.25', width=width, headwidth=4.5, headlength=6,
+              headaxislength=5, zorder=3)
+
+
+def _snapshot_labels(ax, pos: np.ndarray, times: np.ndarray, snapshots: list[int]) -> None:
+    """``t = ... s`` beside each snapshot (above its topmost vehicle); snapshots drawn at
+    nearly the same place (a settled formation) share one label."""
+    span = float(np.ptp(pos[..., :2].reshape(-1, 2), axis=0).max()) or 1.0
+    anchors: list[tuple[np.ndarray, list[float]]] = []
+    for k in snapshots:
+        top = pos[k, int(np.argmax(pos[k, :, 1])), :2]
+        for anchor, labels in anchors:
+            if np.hypot(*(anchor - top)) < 0.04 * span:
+                labels.append(float(times[k]))
+                break
+        else:
+            anchors.append((top, [float(times[k])]))
+    for anchor, labels in anchors:
+        ax.annotate('t = ' + ', '.join(f'{t:.1f}'.removesuffix('.0') for t in labels) + ' s', anchor,
+                    xytext=(0, 6), textcoords='offset points', ha='center', fontsize=7,
+                    color='0.15', bbox={'boxstyle': 'round,pad=0.15', 'fc': 'white', 'ec': 'none',
+                                        'alpha': 0.75}, zorder=4)
+
+
 def top_view(run, out: Path) -> Path:
-    """top_view.png: the paths seen from above, start and end shapes; its path."""
+    """top_view.png: the paths seen from above, the formation at a few instants (labelled
+    with their times) with the graph's links, one-way links as arrows sender -> receiver
+    on the last one; its path."""
     sc, pos = run.scenario, run.positions
     colours = _colours(sc.n_agents)
-    fig, ax = plt.subplots(figsize=(6.5, 6.0))
-    _vehicle_lines(ax, pos[..., 0], pos[..., 1], sc.agents, colours, 1.4)
     few = sc.n_agents <= LEGEND_AGENTS
+    fig, ax = plt.subplots(figsize=(6.5, 6.0) if few else (8.6, 6.0))
+    _vehicle_lines(ax, pos[..., 0], pos[..., 1], sc.agents, colours, 1.4)
     ax.scatter(pos[0, :, 0], pos[0, :, 1], c=colours, marker='o', s=36 if few else 6)
     ax.scatter(pos[-1, :, 0], pos[-1, :, 1], c=colours, marker='^', s=49 if few else 8)
     from matplotlib.collections import LineCollection
-    for k in _snapshot_times(run.times):
-        ax.add_collection(LineCollection(list(_edge_segments(run, k, 2)), colors='0.35', linewidths=0.9,
-                                         linestyles='--'))
+    two_way, one_way = _links(run)
+    snapshots = _snapshot_times(run.times)
+    line_width = 0.9 if few else 0.35
+    for k in snapshots:
+        pairs = two_way + one_way if k != snapshots[-1] else two_way
+        segments = [pos[k, [a, b], :2] for a, b in pairs]
+        ax.add_collection(LineCollection(segments, colors='0.35', linewidths=line_width,
+                                         linestyles='--', alpha=1.0 if few else 0.6))
+    if one_way:
+        _arrows(ax, pos[snapshots[-1], :, :2], one_way, 0.004 if few else 0.0015)
+    _snapshot_labels(ax, pos, run.times, snapshots)
     keep = _every(len(run.times))
     centroid = flying_centroid(run)[keep]
     ax.plot(centroid[:, 0], centroid[:, 1], color='k', lw=1.0, label='centroid')
@@ -143,12 +192,19 @@ def top_view(run, out: Path) -> Path:
                 label='centroid reference')
     ax.plot([], [], 'o', color='0.3', label='start')
     ax.plot([], [], '^', color='0.3', label='end')
+    ax.plot([], [], color='0.35', ls='--', lw=0.9, label='graph links (snapshots)')
+    if one_way:
+        ax.plot([], [], marker=r'$\rightarrow$', ls='', color='0.25', markersize=10,
+                label='one-way link: sender → receiver')
     ax.set_aspect('equal', adjustable='datalim')
     ax.set_xlabel('x (east) [m]')
     ax.set_ylabel('y (north) [m]')
     ax.set_title(f'{sc.name}: top view')
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, loc='best' if sc.n_agents <= LEGEND_AGENTS else 'upper left')
+    if few:
+        ax.legend(fontsize=8, loc='best')
+    else:  # a swarm fills the axes: the legend goes beside them
+        ax.legend(fontsize=8, loc='upper left', bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0)
     path = out / 'top_view.png'
     fig.tight_layout()
     fig.savefig(path, dpi=DPI)

@@ -12,8 +12,9 @@ file that ``formation check`` accepts and ``formation simulate`` flies to the fo
   agents nearest to it in the formation; undirected: i and j are linked when either is
   among the other's ``k`` nearest), ``random`` (each ordered pair, or each pair when
   undirected, an edge with probability ``p``, seeded);
-- **references** for the centroid: ``hover`` (at the origin), ``circle`` (radius twice the
-  formation's, 0.4 m/s), ``figure8`` (a 1:2 Lissajous 3 m x 1.5 m, one lap in 63 s).
+- **references** for the centroid, each starting at the origin, where the formation's
+  centre starts: ``hover``, ``circle`` (radius twice the formation's, at least 2 m, 0.4 m/s,
+  counter-clockwise), ``figure8`` (a 1:2 Lissajous 3 m x 1.5 m, one lap in 63 s).
 
 The file is then read back by the scenario checker and the sampled-loop check that
 ``fly`` and ``simulate`` run. A graph the tracking law cannot use (no spanning tree;
@@ -208,14 +209,17 @@ def _graph_section(agents: list[str], edges: list[tuple[int, int]]) -> dict:
 
 
 def _reference(kind: str, offsets: np.ndarray) -> dict:
+    """The centroid's reference, starting where the formation's centre starts (the origin):
+    a step in it would be a step in every vehicle's command."""
     if kind == 'hover':
         return {'type': 'hover', 'position': [0.0, 0.0], 'altitude': 1.0}
     if kind == 'circle':
         extent = float(np.max(np.linalg.norm(offsets, axis=1)))
-        return {'type': 'circle', 'center': [0.0, 0.0], 'radius': round(max(2.0, 2.0 * extent), 3),
-                'speed': 0.4, 'altitude': 1.0}
+        radius = round(max(2.0, 2.0 * extent), 3)
+        return {'type': 'circle', 'center': [-radius, 0.0], 'radius': radius, 'speed': 0.4,
+                'altitude': 1.0, 'phase': 0.0}
     return {'type': 'lissajous', 'center': [0.0, 0.0], 'amplitude': [3.0, 1.5],
-            'frequency': [0.1, 0.2], 'altitude': 1.0}
+            'frequency': [0.1, 0.2], 'altitude': 1.0, 'phase': [0.0, 0.0]}
 
 
 def _slowest_rate(n: int, edges: list[tuple[int, int]], lam: float) -> float:

@@ -382,8 +382,78 @@ def plot_study(study: Study, table: Path, out: Path) -> list[Path]:
         axes[-1, 0].set_xlabel(key)
         fig.suptitle(f'{study.name}: metrics against {key} ({len(rows)} runs)', fontsize=10)
         fig.tight_layout()
-        path = out / f'{study.name}_{key.replace(".", "_").replace("[", "_").replace("]", "")}.png'
+        path = out / f'{study.name}_{_file_part(key)}.png'
         fig.savefig(path, dpi=110)
         plt.close(fig)
         written.append(path)
+    grid = [key for key in study.varied if key != 'seed'
+            and len({r[key] for r in rows if isinstance(r.get(key), float)}) >= 2]
+    for x_key, y_key in itertools.combinations(grid, 2):
+        written.append(heat_map(study, rows, x_key, y_key, out))
     return written
+
+
+def _file_part(key: str) -> str:
+    return key.replace('.', '_').replace('[', '_').replace(']', '')
+
+
+def grid_cells(rows: list[dict[str, Any]], x_key: str, y_key: str,
+               metric: str) -> tuple[list[float], list[float], np.ndarray]:
+    """The values of ``x_key`` and ``y_key`` in the table and, for each pair, the median of
+    ``metric`` over the rows that have it ``(len(ys), len(xs))``: NaN where none has."""
+    xs = sorted({r[x_key] for r in rows if isinstance(r.get(x_key), float)})
+    ys = sorted({r[y_key] for r in rows if isinstance(r.get(y_key), float)})
+    cells = np.full((len(ys), len(xs)), np.nan)
+    for i, y in enumerate(ys):
+        for j, x in enumerate(xs):
+            got = [r[metric] for r in rows if r.get(x_key) == x and r.get(y_key) == y
+                   and isinstance(r.get(metric), float)]
+            if got:
+                cells[i, j] = float(np.median(got))
+    return xs, ys, cells
+
+
+def heat_map(study: Study, rows: list[dict[str, Any]], x_key: str, y_key: str, out: Path) -> Path:
+    """``<study>_<x>_x_<y>.png``: one heat map per metric over two varied keys, each cell the
+    median over everything else (other keys, draws, seeds) and written in the cell; a cell
+    without the metric (never settled, crashed) is hatched. Errors on a log colour scale."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    from matplotlib.colors import LogNorm
+    columns = min(2, len(study.metrics))
+    lines = -(-len(study.metrics) // columns)
+    size = len({r[y_key] for r in rows if isinstance(r.get(y_key), float)})
+    fig, axes = plt.subplots(lines, columns, figsize=(5.2 * columns, 0.5 * size + 2.6 * lines),
+                             squeeze=False)
+    for ax, metric in zip(axes.flat, study.metrics, strict=False):
+        xs, ys, cells = grid_cells(rows, x_key, y_key, metric)
+        finite = cells[np.isfinite(cells)]
+        log = metric.endswith('_m') and finite.size and finite.min() > 0
+        image = ax.imshow(np.ma.masked_invalid(cells), origin='lower', aspect='auto', cmap='viridis',
+                          norm=LogNorm(finite.min(), finite.max()) if log and finite.min() < finite.max()
+                          else None)
+        ax.set_facecolor('0.85')
+        for i, j in zip(*np.nonzero(~np.isfinite(cells)), strict=True):
+            ax.add_patch(plt.Rectangle((j - 0.5, i - 0.5), 1, 1, fill=False, hatch='//', color='0.5', lw=0))
+            ax.text(j, i, 'none', ha='center', va='center', fontsize=7, color='0.3')
+        if len(xs) * len(ys) <= 64:
+            middle = np.nanmedian(finite) if finite.size else 0.0
+            for i, j in zip(*np.nonzero(np.isfinite(cells)), strict=True):
+                ax.text(j, i, f'{cells[i, j]:.3g}', ha='center', va='center', fontsize=7,
+                        color='k' if cells[i, j] > middle else 'w')
+        ax.set_xticks(range(len(xs)), [f'{x:g}' for x in xs], fontsize=7)
+        ax.set_yticks(range(len(ys)), [f'{y:g}' for y in ys], fontsize=7)
+        ax.set_xlabel(x_key, fontsize=8)
+        ax.set_ylabel(y_key, fontsize=8)
+        ax.set_title(metric, fontsize=8)
+        fig.colorbar(image, ax=ax, shrink=0.85).ax.tick_params(labelsize=7)
+    for ax in list(axes.flat)[len(study.metrics):]:
+        ax.set_visible(False)
+    fig.suptitle(f'{study.name}: {y_key} x {x_key} ({len(rows)} runs; a cell: the median over '
+                 'the rest; hatched: no value)', fontsize=9)
+    fig.tight_layout()
+    path = out / f'{study.name}_{_file_part(x_key)}_x_{_file_part(y_key)}.png'
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
