@@ -18,8 +18,9 @@ lint: bootstrap
 	@bash scripts/in_workspace.sh ruff check src tests bench scripts
 	@bash scripts/in_workspace.sh mypy $(addprefix -p ,$(PACKAGES))
 
+# every test; the 25 slowest are listed at the end (where the suite's wall time goes)
 test: lint
-	@bash scripts/in_workspace.sh python -m pytest tests -q $(PYTEST_ARGS)
+	@bash scripts/in_workspace.sh python -m pytest tests -q --durations=25 $(PYTEST_ARGS)
 
 # what a developer runs while editing: every test that starts no process (no `flight` mark),
 # spread over the cores (they share nothing: no process, no ROS domain, no shared memory)
