@@ -12,6 +12,23 @@ mkdir -p "$logdir"
 
 step_name=""
 step() { step_name="$1"; echo "[bootstrap] $1" >&2; }
+# progress of a long, quiet step: run "$@" with its output in LOG and, every 15 s, say how
+# long it has run and how many lines of LOG match PATTERN (packages done), then WHAT
+with_progress() {
+  local log="$1" pattern="$2" what="$3"; shift 3
+  local started=$SECONDS status=0
+  "$@" > "$log" 2>&1 &
+  local pid=$!
+  # tail --pid returns as soon as the step ends, or after 15 s
+  while ! timeout 15 tail --pid="$pid" -f /dev/null; do
+    local phase=""
+    grep -q '^Installing collected packages' "$log" 2>/dev/null && phase=", installing them"
+    echo "[bootstrap]   $(( SECONDS - started )) s: $(grep -c -E "$pattern" "$log" 2>/dev/null || true) $what$phase" >&2
+  done
+  wait "$pid" || status=$?
+  echo "[bootstrap]   done in $(( SECONDS - started )) s" >&2
+  return "$status"
+}
 fail() {
   echo "[bootstrap] FAILED at step '$step_name': $1" >&2
   [ -n "${2:-}" ] && { echo "[bootstrap] last lines of $2:" >&2; tail -n 25 "$2" >&2; }
@@ -45,11 +62,13 @@ fi
 
 req_hash="$(sha256sum "$root/requirements.txt" | cut -d' ' -f1)"
 if [ ! -x "$venv/bin/python" ] || [ "$(cat "$venv/.requirements.sha256" 2>/dev/null)" != "$req_hash" ]; then
-  step "venv: installing pinned requirements into .venv (first run: about a minute)"
+  pinned="$(grep -c -E '^[A-Za-z0-9]' "$root/requirements.txt")"
+  step "venv: installing $pinned pinned requirements into .venv (first run: minutes, mostly downloads)"
   [ -x "$venv/bin/python" ] || "$python_bin" -m venv "$venv" > "$logdir/venv.log" 2>&1 \
     || fail "could not create the venv" "$logdir/venv.log"
-  "$venv/bin/python" -m pip install --disable-pip-version-check -q -r "$root/requirements.txt" \
-    > "$logdir/pip.log" 2>&1 || fail "pip install -r requirements.txt failed" "$logdir/pip.log"
+  with_progress "$logdir/pip.log" '^Collecting ' 'distributions collected (the pins and what they need)' \
+    "$venv/bin/python" -m pip install --disable-pip-version-check --progress-bar off \
+      -r "$root/requirements.txt" || fail "pip install -r requirements.txt failed" "$logdir/pip.log"
   rm -f "$venv/.cmake-patched"
   echo "$req_hash" > "$venv/.requirements.sha256"
 else
@@ -91,7 +110,7 @@ if [ -f "$stamp" ]; then
              -o -type f -newer "$stamp" -print -quit 2>/dev/null)"
 fi
 if [ ! -f "$stamp" ] || [ -n "$changed" ]; then
-  step "colcon: building ros2_ws (packages in src/)"
+  step "colcon: building ros2_ws (packages in src/; first run: a few minutes, the interfaces' C++)"
   (
     cd "$ws"
     # shellcheck disable=SC1091
@@ -109,8 +128,9 @@ if [ ! -f "$stamp" ] || [ -n "$changed" ]; then
         fi
       done
     done
-    "$venv/bin/colcon" build ${skip[@]:+--packages-skip "${skip[@]}"} \
-      > "$logdir/colcon.log" 2>&1
+    packages="$(find "$root/src" -name package.xml | wc -l)"
+    with_progress "$logdir/colcon.log" '^Finished <<<' "of $(( packages - ${#skip[@]} )) packages built" \
+      "$venv/bin/colcon" build ${skip[@]:+--packages-skip "${skip[@]}"}
   ) || fail "colcon build failed (full log: $logdir/colcon.log and ros2_ws/log/latest_build)" \
           "$logdir/colcon.log"
   touch "$stamp"
