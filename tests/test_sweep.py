@@ -13,7 +13,16 @@ import pytest
 import yaml
 from conftest import CONFIG
 
-from formation_tools.sweep import Study, done_cases, grid_cells, load_study, plot_study, read_table, run_study
+from formation_tools.sweep import (
+    Study,
+    done_cases,
+    grid_cells,
+    load_study,
+    markdown_table,
+    plot_study,
+    read_table,
+    run_study,
+)
 
 
 def _study(tmp_path, **extra) -> str:
@@ -112,3 +121,20 @@ def test_a_two_key_grid_gets_a_heat_map_of_medians_with_its_gaps(tmp_path):
     # one varied key: no heat map
     one = Study('one', {}, ('gains.lambda', 'seed'), (), ('max_tilt_deg',))
     assert [p.name for p in plot_study(one, table, tmp_path)] == ['one_gains_lambda.png']
+
+
+def test_the_markdown_table_folds_the_seeds_into_median_and_range(tmp_path):
+    rows = [{'case': f'c{i}', 'gains.lambda': lam, 'seed': seed,
+             'settling_time_1cm_s': '' if (lam, seed) == (2.0, 2) else 10.0 / lam + seed,
+             'max_tilt_deg': lam}
+            for i, (lam, seed) in enumerate(itertools.product((1.0, 2.0), (0, 1, 2)))]
+    rows.append({'case': 'c9', 'gains.lambda': 0.5, 'seed': 0, 'settling_time_1cm_s': '',
+                 'max_tilt_deg': 0.5})
+    study = Study('tiny', {}, ('gains.lambda', 'seed'), (), ('settling_time_1cm_s', 'max_tilt_deg'))
+    assert markdown_table(study, read_table(_table(tmp_path, rows))).splitlines() == [
+        'tiny: 7 runs (median (min-max) over the seeds)', '',
+        '| gains.lambda | settling_time_1cm_s | max_tilt_deg |',
+        '|---:|---:|---:|',
+        '| 0.5 | never | 0.5 |',
+        '| 1 | 11 (10-12) | 1 |',
+        '| 2 | 5.5 (5-6), 1 never | 2 |']

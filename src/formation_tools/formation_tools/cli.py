@@ -262,6 +262,9 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     with Progress(f'{study.name}', len(study.cases)) as bar:
         table = run_study(study, out, args.workers, args.scheduler, progress=bar.update)
     print(f'results: {table}')
+    if args.table:
+        from formation_tools.sweep import markdown_table, read_table
+        print(markdown_table(study, read_table(table)))
     if not args.no_plots:
         for path in plot_study(study, table, out):
             print(f'figure: {path}')
@@ -420,6 +423,8 @@ def _sweep_parser(sub: Any) -> None:
     sw.add_argument('--scheduler', help='address of a Dask scheduler (tcp://host:8786): run the '
                                         'cases on its cluster instead of locally')
     sw.add_argument('--no-plots', action='store_true', help='only the table')
+    sw.add_argument('--table', action='store_true',
+                    help='print the results as a Markdown table (the seeds as median (min-max))')
     _override_arguments(sw)
     sw.set_defaults(func=cmd_sweep)
 

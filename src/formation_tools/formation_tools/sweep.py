@@ -344,6 +344,38 @@ def read_table(path: Path) -> list[dict[str, Any]]:
     return sorted(rows, key=lambda r: str(r['case']))
 
 
+def _cell(values: list[Any]) -> str:
+    """One table cell: the value, or the median (min-max) over seeds; ``never`` for a
+    metric no run reached (a settling time that never came)."""
+    numbers = [v for v in values if isinstance(v, float)]
+    if not numbers:
+        return 'never'
+    if len(set(numbers)) == 1:
+        return f'{numbers[0]:.4g}'
+    text = f'{float(np.median(numbers)):.4g} ({min(numbers):.4g}-{max(numbers):.4g})'
+    missing = len(values) - len(numbers)
+    return text + (f', {missing} never' if missing else '')
+
+
+def markdown_table(study: Study, rows: list[dict[str, Any]]) -> str:
+    """The results as a Markdown table: one line per combination of the varied keys (the
+    seeds folded into each cell as median (min-max)), a column per metric: what the docs'
+    tables are (``formation sweep STUDY --table``)."""
+    keys = [k for k in study.varied if k != 'seed']
+    groups: dict[tuple, list[dict[str, Any]]] = {}
+    for row in rows:
+        groups.setdefault(tuple(row.get(k) for k in keys), []).append(row)
+    seeds = ' (median (min-max) over the seeds)' if 'seed' in study.varied else ''
+    lines = [f'| {" | ".join(keys + list(study.metrics))} |',
+             '|' + '---:|' * (len(keys) + len(study.metrics))]
+    for combo in sorted(groups, key=lambda c: tuple((str(type(v)), v) for v in c)):
+        members = groups[combo]
+        cells = [f'{v:g}' if isinstance(v, float) else str(v) for v in combo]
+        cells += [_cell([r.get(m) for r in members]) for m in study.metrics]
+        lines.append(f'| {" | ".join(cells)} |')
+    return f'{study.name}: {len(rows)} runs{seeds}\n\n' + '\n'.join(lines) + '\n'
+
+
 def plot_study(study: Study, table: Path, out: Path) -> list[Path]:
     """One figure per varied key: each metric against it, the median over everything else
     (the other keys and the seeds) with its min-max spread."""
@@ -438,10 +470,11 @@ def heat_map(study: Study, rows: list[dict[str, Any]], x_key: str, y_key: str, o
             ax.add_patch(plt.Rectangle((j - 0.5, i - 0.5), 1, 1, fill=False, hatch='//', color='0.5', lw=0))
             ax.text(j, i, 'none', ha='center', va='center', fontsize=7, color='0.3')
         if len(xs) * len(ys) <= 64:
-            middle = np.nanmedian(finite) if finite.size else 0.0
             for i, j in zip(*np.nonzero(np.isfinite(cells)), strict=True):
+                red, green, blue, _ = image.cmap(image.norm(cells[i, j]))
+                light = 0.299 * red + 0.587 * green + 0.114 * blue > 0.5  # the cell's luminance
                 ax.text(j, i, f'{cells[i, j]:.3g}', ha='center', va='center', fontsize=7,
-                        color='k' if cells[i, j] > middle else 'w')
+                        color='k' if light else 'w')
         ax.set_xticks(range(len(xs)), [f'{x:g}' for x in xs], fontsize=7)
         ax.set_yticks(range(len(ys)), [f'{y:g}' for y in ys], fontsize=7)
         ax.set_xlabel(x_key, fontsize=8)
