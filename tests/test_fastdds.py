@@ -11,8 +11,8 @@ from xml.etree import ElementTree
 import pytest
 from ros_helpers import fresh_domain, ros_env, terminate
 
-from formation_ros import shm
-from formation_tools import fastdds
+from formation_tools.transport import fastdds
+from formation_tools.transport import fastdds_shm as shm
 
 PEERS = 40
 """processes on one domain: 8 of them get participant ids beyond the LOCALHOST range"""
@@ -118,3 +118,21 @@ def test_a_visitor_takes_udp_unicast_only_on_the_range_it_discovers_in(monkeypat
     with fastdds.as_visitor():
         assert os.environ[fastdds.PROFILE_ENV] == str(localhost)
     assert fastdds.PROFILE_ENV not in os.environ
+
+
+def test_the_transport_is_the_environments_rmw_and_an_unknown_one_is_left_to_its_defaults(tmp_path):
+    from formation_tools import transport
+    from formation_tools.ros2.daemon import ENVIRONMENT
+    assert isinstance(transport.current({}), fastdds.FastDDS)  # rclpy's default RMW
+    assert isinstance(transport.current({'RMW_IMPLEMENTATION': 'rmw_fastrtps_cpp'}), fastdds.FastDDS)
+    assert set(fastdds.FastDDS().configuration_envs) <= set(transport.CONFIGURATION_ENVS) <= set(ENVIRONMENT)
+    cyclone = transport.current({'RMW_IMPLEMENTATION': 'rmw_cyclonedds_cpp'})
+    env: dict[str, str] = {}
+    assert cyclone.configure(PEERS, 'LOCALHOST', tmp_path, env) == (None, '') and env == {}
+    profile, warning = cyclone.configure(5, 'LOCALHOST', tmp_path, env, heartbeat=0.02)
+    assert profile is None and env == {} and list(tmp_path.iterdir()) == []
+    assert warning == '--heartbeat 0.02 is a Fast DDS setting: rmw_cyclonedds_cpp keeps its own re-send timing'
+    before = dict(os.environ)
+    with cyclone.as_visitor():
+        assert dict(os.environ) == before
+    assert cyclone.held() == frozenset()

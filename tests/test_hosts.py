@@ -14,8 +14,8 @@ import time
 import pytest
 from ros_helpers import fresh_domain, interrupt_all, short_scenario, terminate, wait_for
 
-from formation_tools import fastdds
 from formation_tools.analysis import compute_metrics, load_run
+from formation_tools.transport import fastdds
 
 NEAR, FAR = ('10.77.0.1', '10.77.0.2')
 

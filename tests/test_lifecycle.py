@@ -25,8 +25,8 @@ from ros_helpers import (
 )
 
 from formation_log.reader import read_states
-from formation_ros import shm
 from formation_tools.fly import DOMAIN_LOCKS, _Observer
+from formation_tools.transport import fastdds_shm as shm
 
 
 @pytest.mark.flight
@@ -143,7 +143,7 @@ def test_the_shared_memory_a_sigkilled_participant_leaves_is_cleaned(tmp_path):
 OBSERVER = '''
 import json, os, sys, time
 import rclpy
-from formation_ros import shm
+from formation_tools.transport import fastdds_shm as shm
 from formation_tools.fly import _Observer
 
 def wait_for(new_locks, spin):

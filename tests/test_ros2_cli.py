@@ -271,7 +271,7 @@ def _shm_ports(domain: int) -> set[tuple[str, int]]:
 def test_a_cli_call_takes_the_flights_data_over_udp_and_leaves_no_shared_memory_port(live):
     """Every CLI process ends without DDS teardown and the next one takes its participant id;
     a shared-memory port it left could swallow a flight node's data to every later call
-    (formation_tools/fastdds.py). So a call has none, and still hears the flight."""
+    (formation_tools/transport/fastdds.py). So a call has none, and still hears the flight."""
     domain = int(live['ROS_DOMAIN_ID'])
     before = _shm_ports(domain)
     assert before, 'the flight\'s own nodes use shared memory'

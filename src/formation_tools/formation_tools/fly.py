@@ -35,10 +35,10 @@ from formation_log.reader import RUN_LOG
 from formation_log.recorder_node import disk_reserve
 from formation_ros import exit_codes as X
 from formation_ros import params as P
-from formation_ros import qos, shm, topics
+from formation_ros import qos, topics
 from formation_ros.readiness import ALREADY_RUNNING, NOT_READY, unsubscribed
 from formation_ros.spin import SCHEDULING_ENV
-from formation_tools import fastdds, processes
+from formation_tools import processes, transport
 from formation_tools.foxglove import write_layout
 from formation_tools.graph import DOMAIN_FILE
 from formation_tools.options import ABORT_ON_EXIT, ON_NODE_EXIT
@@ -86,7 +86,7 @@ class FlyOptions:
     """serve the flight to the Foxglove app on this port (the live node); None: no live view"""
     heartbeat: float | None = None
     """[s] reliable writers' heartbeat period (quick re-sends on a lossy wire,
-    formation_tools.fastdds); None: Fast DDS's own 3 s"""
+    formation_tools.transport.fastdds); None: Fast DDS's own 3 s"""
 
 
 class DomainLock:
@@ -323,17 +323,20 @@ def fly(scenario: Scenario, options: FlyOptions) -> int:
         env[SCHEDULING_ENV] = 'batch'
     env.update({'ROS_DOMAIN_ID': str(lock.domain), 'PYTHONUNBUFFERED': '1',
                 'RCUTILS_COLORIZED_OUTPUT': '0',
-                fastdds.DISCOVERY_RANGE_ENV: options.discovery_range})
+                transport.DISCOVERY_RANGE_ENV: options.discovery_range})
     # every node, the live view and this process's own observer
-    profile, warning = fastdds.configure(len(node_names(scenario)) + 2, options.discovery_range,
-                                         run_dir, env, options.heartbeat)
+    dds = transport.current(env)
+    profile, warning = dds.configure(len(node_names(scenario)) + 2, options.discovery_range,
+                                     run_dir, env, options.heartbeat)
     # this process's own observer joins the flight's domain with its profile (until the end)
-    shared = ('ROS_DOMAIN_ID', fastdds.DISCOVERY_RANGE_ENV) + ((fastdds.PROFILE_ENV,) if profile else ())
+    configured = tuple(k for k in dds.configuration_envs if profile and k in env)
+    shared = ('ROS_DOMAIN_ID', transport.DISCOVERY_RANGE_ENV) + configured
     outer = {k: os.environ.get(k) for k in shared}
     os.environ.update({k: env[k] for k in shared})
     if warning:
         _say(f'formation fly: warning: {warning}')
-    _announce(scenario, lockstep, rate, lock.domain, options.discovery_range, profile)
+    _announce(scenario, lockstep, rate, lock.domain, options.discovery_range,
+              ''.join(f' {k}={env[k]}' for k in configured))
 
     stop_request: list[str] = []
 
@@ -342,11 +345,11 @@ def fly(scenario: Scenario, options: FlyOptions) -> int:
 
     # SIGHUP too: a closed terminal or a dropped SSH session stops the flight like Ctrl-C
     previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)}
-    shm.clean_dead()
+    dds.clean_stale()
     children = _children(scenario, run_dir, params_path, meta_path, use_sim_time=True,
                          live_port=options.live_port)
     failure = ''
-    held_before = shm.held_locks()  # of this process's other participants, if any
+    held_before = dds.held()  # of this process's other participants, if any
     try:
         for child in children:
             processes.start(child, env, keep_fds=(lock.fd,))
@@ -370,15 +373,15 @@ def fly(scenario: Scenario, options: FlyOptions) -> int:
         os.environ.update({k: v for k, v in outer.items() if v is not None})
         for key in [k for k, v in outer.items() if v is None]:
             os.environ.pop(key, None)
-        shm.clean_dead()
-        # the observer's segment and ports: it is not destroyed (formation_ros/spin.py) nor used again
-        shm.release_own(keep=held_before)
+        dds.clean_stale()
+        # the observer's own: it is not destroyed (formation_ros/spin.py) nor used again
+        dds.release(held_before)
 
     return _outcome(children, stop_request, failure, run_dir)
 
 
 def _announce(scenario: Scenario, lockstep: bool, rate: float, domain: int, discovery_range: str,
-              profile: Path | None) -> None:
+              configuration: str) -> None:
     """What is flown, on which domain, and how to join it from another shell."""
     _say(f'formation fly: {scenario.name}, {scenario.n_agents} agents, '
          f'{"lockstep" if lockstep else "free-running"}, '
@@ -386,7 +389,7 @@ def _announce(scenario: Scenario, lockstep: bool, rate: float, domain: int, disc
     _say(f'ROS_DOMAIN_ID={domain}')
     _say(f'join from another shell:  export ROS_DOMAIN_ID={domain} '
          f'ROS_AUTOMATIC_DISCOVERY_RANGE={discovery_range}'
-         + (f' {fastdds.PROFILE_ENV}={profile}' if profile else '') + '; '
+         + configuration + '; '
          f'source {Path(os.environ.get("FORMATION_WS", "ros2_ws")) / "install" / "setup.bash"}')
 
 

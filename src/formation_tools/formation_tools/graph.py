@@ -20,7 +20,7 @@ from pathlib import Path
 from formation_core.scenario import Scenario, load_scenario
 from formation_ros import topics
 from formation_ros.topics import consensus_subscriptions
-from formation_tools import fastdds
+from formation_tools import transport
 
 DOMAIN_FILE = 'ros_domain_id'
 """written into a run directory by formation fly while the flight runs"""
@@ -69,7 +69,7 @@ def read_links(scenario: Scenario, domain: int, limit: float = 60.0) -> list[Nod
     import rclpy
     from rclpy.signals import SignalHandlerOptions
     context = rclpy.Context()
-    with fastdds.as_visitor():  # its data over UDP: it leaves no stale shared-memory port
+    with transport.current().as_visitor():  # its data over UDP: it leaves no stale shared-memory port
         rclpy.init(context=context, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO,
                    args=['--ros-args', '--disable-rosout-logs'])
         node = rclpy.create_node(f'_formation_graph_{os.getpid()}', context=context,

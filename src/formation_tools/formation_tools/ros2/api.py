@@ -20,7 +20,7 @@ from typing import Any, Protocol
 import yaml
 
 from formation_ros import topics
-from formation_tools import fastdds
+from formation_tools import transport
 
 GRAPH_SETTLE = 3.0
 """[s] a new participant has heard every live peer once it has been up this long and its
@@ -265,7 +265,7 @@ class Session:
         from rclpy.signals import SignalHandlerOptions
         if self.catch_sigint:
             signal.signal(signal.SIGINT, lambda _sig, _frame: self.fail(KeyboardInterrupt()))
-        with fastdds.as_visitor():  # its data over UDP: it leaves no stale shared-memory port
+        with transport.current().as_visitor():  # its data over UDP: it leaves no stale shared-memory port
             rclpy.init(args=['--ros-args', '--disable-rosout-logs', '--log-level', 'warn'],
                        signal_handler_options=SignalHandlerOptions.NO)
             self.node = rclpy.create_node(self.name, start_parameter_services=False)

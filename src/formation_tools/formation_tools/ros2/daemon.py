@@ -29,6 +29,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+from formation_tools import transport
 from formation_tools.ros2.api import (
     CALL_LIMIT,
     GRAPH_LIMIT,
@@ -48,9 +49,8 @@ START_LIMIT = 20.0
 """[s] longest wait for a new daemon to listen"""
 ANSWER_LIMIT = GRAPH_LIMIT + 2 * CALL_LIMIT + 5.0
 """[s] longest wait for an answer (discovery, then a service call)"""
-ENVIRONMENT = ('ROS_DOMAIN_ID', 'RMW_IMPLEMENTATION', 'ROS_LOCALHOST_ONLY',
-               'ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_STATIC_PEERS', 'ROS_DISCOVERY_SERVER',
-               'FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE', 'AMENT_PREFIX_PATH')
+ENVIRONMENT = ('ROS_DOMAIN_ID', transport.RMW_ENV, 'ROS_LOCALHOST_ONLY', transport.DISCOVERY_RANGE_ENV,
+               'ROS_STATIC_PEERS', 'ROS_DISCOVERY_SERVER', *transport.CONFIGURATION_ENVS, 'AMENT_PREFIX_PATH')
 """what a daemon's view depends on: one daemon per combination"""
 
 

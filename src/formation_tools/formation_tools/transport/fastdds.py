@@ -45,8 +45,12 @@ from __future__ import annotations
 import os
 import tempfile
 from collections.abc import Iterator, Mapping
-from contextlib import contextmanager
+from contextlib import AbstractContextManager, contextmanager
+from dataclasses import dataclass
 from pathlib import Path
+
+from formation_tools.transport import fastdds_shm
+from formation_tools.transport.environment import DISCOVERY_RANGE_ENV
 
 LOSSY_HEARTBEAT = 0.02
 """[s] the heartbeat period measured to hold the paper scenario under 20 % packet loss
@@ -67,7 +71,6 @@ PROFILE_ENV = 'FASTRTPS_DEFAULT_PROFILES_FILE'
 USER_PROFILE_ENVS = (PROFILE_ENV, 'FASTDDS_DEFAULT_PROFILES_FILE', 'RMW_FASTRTPS_USE_QOS_FROM_XML')
 """a user's own Fast DDS configuration: never replaced"""
 PROFILE_FILE = 'fastdds_profile.xml'
-DISCOVERY_RANGE_ENV = 'ROS_AUTOMATIC_DISCOVERY_RANGE'
 
 
 def user_configuration(env: Mapping[str, str]) -> list[str]:
@@ -133,7 +136,7 @@ def profile_xml(peers: int | None, heartbeat: float | None = None) -> str:
     what = [f'reliable streams re-send a lost sample within {heartbeat * 1e3:g} ms'] if heartbeat else []
     what += [] if peers is None else [f'discovery of {peers} participant ids on one host']
     return f'''<?xml version="1.0" encoding="UTF-8" ?>
-<!-- written by formation (formation_tools/fastdds.py): {"; ".join(what) or "Fast DDS defaults"} -->
+<!-- written by formation (formation_tools/transport/fastdds.py): {"; ".join(what) or "Fast DDS defaults"} -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
 {participant}{endpoints}</profiles>
 '''
@@ -165,7 +168,7 @@ def visitor_profile_xml(discovery_range: str) -> str:
     (on 127.0.0.1 under ``LOCALHOST``, any interface otherwise), no shared-memory port."""
     address = '<address>127.0.0.1</address>' if discovery_range == 'LOCALHOST' else ''
     return f'''<?xml version="1.0" encoding="UTF-8" ?>
-<!-- written by formation (formation_tools/fastdds.py): a short-lived participant's data over UDP -->
+<!-- written by formation (formation_tools/transport/fastdds.py): a visitor's data over UDP -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <participant profile_name="formation_visitor" is_default_profile="true">
     <rtps>
@@ -210,3 +213,32 @@ def as_visitor() -> Iterator[None]:
         yield
     finally:
         os.environ.pop(PROFILE_ENV, None)
+
+
+@dataclass(frozen=True)
+class FastDDS:
+    """Fast DDS (rmw_fastrtps_cpp) as a :class:`formation_tools.transport.Transport`."""
+
+    rmw: str = 'rmw_fastrtps_cpp'
+    configuration_envs: tuple[str, ...] = (PROFILE_ENV,)
+
+    def configure(self, participants: int, discovery_range: str, run_dir: Path, env: dict[str, str],
+                  heartbeat: float | None = None) -> tuple[Path | None, str]:
+        """The profile of the flight (:func:`configure`)."""
+        return configure(participants, discovery_range, run_dir, env, heartbeat)
+
+    def as_visitor(self) -> AbstractContextManager[None]:
+        """UDP only (:func:`as_visitor`)."""
+        return as_visitor()
+
+    def held(self) -> frozenset[str]:
+        """The shared-memory locks this process holds."""
+        return fastdds_shm.held_locks()
+
+    def clean_stale(self) -> None:
+        """Dead processes' shared-memory files."""
+        fastdds_shm.clean_dead()
+
+    def release(self, keep: frozenset[str]) -> None:
+        """This process's shared-memory files beyond ``keep``."""
+        fastdds_shm.release_own(keep=keep)
