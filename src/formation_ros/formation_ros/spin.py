@@ -14,7 +14,7 @@ removals, so its peers never enter that path either; they see it go by lease exp
 which the event thread handles alone. What the teardown would have done is done
 explicitly: the node's ``close()`` (the recorder finalizes its file), the publishers'
 last samples acknowledged (bounded), the output flushed. The shared-memory segments the
-process leaves are removed by :mod:`formation_ros.shm` (``formation fly`` does it).
+process leaves are removed by :mod:`formation_tools.transport.fastdds_shm` (``formation fly`` does it).
 
 Stop signals (SIGINT, SIGTERM, SIGHUP) are handled here, not by rclpy, so the context
 stays valid until the flush is over; a second stop signal exits at once, and a C-level
