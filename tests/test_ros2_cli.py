@@ -258,6 +258,34 @@ def test_topic_pub_reaches_topic_echo(live):
     assert echo.returncode == 0 and out == 'data: hello\n---\n', out + err
 
 
+def test_topic_pub_offers_the_liveliness_it_is_given():
+    from formation_ros import qos
+    from formation_tools.ros2.cli import build_parser
+    from formation_tools.ros2.verbs.topic import _publisher_qos
+    base = ['topic', 'pub', '/uav1/consensus', 'formation_interfaces/msg/ConsensusState']
+    plain = _publisher_qos(build_parser().parse_args(base))
+    assert plain.liveliness_lease_duration != qos.STREAM.liveliness_lease_duration
+    given = _publisher_qos(build_parser().parse_args(
+        base + ['--qos-durability', 'transient_local', '--qos-liveliness', 'automatic',
+                '--qos-liveliness-lease-duration-seconds', '0.5']))
+    assert (given.liveliness, given.liveliness_lease_duration, given.durability, given.reliability) == (
+        qos.STREAM.liveliness, qos.STREAM.liveliness_lease_duration, qos.STREAM.durability,
+        qos.STREAM.reliability)
+
+
+@pytest.mark.flight
+def test_topic_pub_matches_the_agents_stream_subscriptions_only_with_their_lease(live):
+    """/uav1/consensus has three readers: uav2's agent and the leader node (which request a
+    0.5 s AUTOMATIC lease) and the recorder. A sample of tick 0 is a replay to them: ignored."""
+    command = ['topic', 'pub', '/uav1/consensus', 'formation_interfaces/msg/ConsensusState',
+               '{flying: true}', '--times', '1', '-w', '3', '--qos-durability', 'transient_local']
+    short = ros2(*command, '--max-wait-time-secs', '5', env=live)
+    assert short.returncode != 0 and 'Expected 3 subcribers but only got 1' in short.stderr, short.stderr
+    matched = ros2(*command, '--qos-liveliness', 'automatic',
+                   '--qos-liveliness-lease-duration-seconds', '0.5', env=live)
+    assert matched.returncode == 0, matched.stderr
+
+
 def _shm_ports(domain: int) -> set[tuple[str, int]]:
     """(name, inode) of the Fast DDS shared-memory ports of ``domain`` in /dev/shm (RTPS
     port numbers 7400 + 250 domain ... + 249): a port made anew, or remade over a dead

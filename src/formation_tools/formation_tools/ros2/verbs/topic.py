@@ -132,11 +132,23 @@ def topic_hz(args: argparse.Namespace) -> int:
     return 0
 
 
+LIVELINESS = ('system_default', 'automatic', 'manual_by_topic', 'best_available')
+"""``--qos-liveliness`` choices (rclpy's QoSLivelinessPolicy short keys, as ros2cli offers)"""
+
+
 def _publisher_qos(args: argparse.Namespace) -> Any:
-    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    """The publisher's QoS of ``ros2 topic pub``'s options. The liveliness ones matter here:
+    formation's stream subscriptions request AUTOMATIC with a 0.5 s lease (formation_ros.qos),
+    which a publisher of the default (infinite) lease never matches."""
+    from rclpy.qos import DurabilityPolicy, LivelinessPolicy, QoSProfile, ReliabilityPolicy
+    extra: dict[str, Any] = {}
+    if args.qos_liveliness is not None:
+        extra['liveliness'] = LivelinessPolicy[args.qos_liveliness.upper()]
+    if args.qos_liveliness_lease_duration_seconds is not None:
+        extra['liveliness_lease_duration'] = _duration(args.qos_liveliness_lease_duration_seconds)
     return QoSProfile(depth=args.qos_depth,
                       reliability=ReliabilityPolicy[args.qos_reliability.upper()],
-                      durability=DurabilityPolicy[args.qos_durability.upper()])
+                      durability=DurabilityPolicy[args.qos_durability.upper()], **extra)
 
 
 def topic_pub(args: argparse.Namespace) -> int:
@@ -254,4 +266,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                      help='Reliability (default: reliable)')
     pub.add_argument('--qos-durability', choices=('volatile', 'transient_local'), default='volatile',
                      help='Durability (default: volatile)')
+    pub.add_argument('--qos-liveliness', choices=LIVELINESS,
+                     help='Liveliness kind (default: the RMW\'s; formation\'s streams: automatic)')
+    pub.add_argument('--qos-liveliness-lease-duration-seconds', type=float, metavar='S',
+                     help='Liveliness lease [s] (default: infinite; formation\'s streams request 0.5 '
+                          'at most)')
     pub.set_defaults(func=topic_pub)
