@@ -1,8 +1,9 @@
 """The core is ROS-free: every formation_core module imports with rclpy made unimportable;
 and no module of the project imports itself back through others (no import cycle)."""
 
-import ast
+import importlib
 import pkgutil
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -11,6 +12,9 @@ import pytest
 from conftest import ROOT
 
 import formation_core
+
+sys.path.insert(0, str(ROOT / 'scripts'))
+import architecture_diagram  # noqa: E402  (scripts/ is no package)
 
 PROBE = '''
 import importlib, sys
@@ -30,27 +34,6 @@ def test_every_core_module_imports_without_ros():
     done = subprocess.run([sys.executable, '-c', PROBE, *names], capture_output=True, text=True,
                           timeout=120)
     assert done.returncode == 0, done.stderr
-
-
-def _module_imports(src: Path) -> dict[str, set[str]]:
-    """module -> the project modules it imports (at the top or inside a function: a cycle
-    hidden in a function-level import is still a cycle), read from the source with ast."""
-    files = {}
-    for package in src.glob('*/formation_*'):
-        for path in package.rglob('*.py'):
-            parts = path.relative_to(package.parent).with_suffix('').parts
-            files['.'.join(parts).removesuffix('.__init__')] = path
-    imports: dict[str, set[str]] = {name: set() for name in files}
-    for name, path in files.items():
-        for node in ast.walk(ast.parse(path.read_text(), str(path))):
-            if isinstance(node, ast.Import):
-                targets = [alias.name for alias in node.names]
-            elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
-                targets = [node.module] + [f'{node.module}.{alias.name}' for alias in node.names]
-            else:
-                continue
-            imports[name].update(t for t in targets if t in files and t != name)
-    return imports
 
 
 def _cycles(graph: dict[str, set[str]]) -> list[list[str]]:
@@ -100,6 +83,13 @@ def test_the_cycle_finder_finds_a_cycle_and_only_one():
     assert _cycles({'a': {'b'}, 'b': set()}) == []
 
 
+def _module_imports(src: Path) -> dict[str, set[str]]:
+    """module -> the project modules it imports (scripts/architecture_diagram.py reads them;
+    the generated interfaces, which import nothing of ours, left out)."""
+    imports = architecture_diagram.module_imports(src)
+    return {module: {t for t in targets if t in imports} for module, targets in imports.items()}
+
+
 def test_no_module_of_the_project_imports_itself_back_through_others():
     imports = _module_imports(ROOT / 'src')
     assert len(imports) > 60 and 'formation_tools.ros2.views' in imports['formation_tools.ros2.verbs.node']
@@ -121,3 +111,25 @@ def test_the_cli_parses_its_arguments_without_the_heavy_libraries():
     when every verb's imports came first): each verb imports what it needs when it runs."""
     done = subprocess.run([sys.executable, '-c', CLI_PROBE], capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
+
+
+def test_the_package_diagram_in_the_docs_is_the_one_the_code_draws():
+    """docs/architecture.md's package diagram: rerun scripts/architecture_diagram.py --write
+    when this fails (an import between packages came or went)."""
+    text = architecture_diagram.DOC.read_text()
+    assert architecture_diagram.diagram() in text
+    assert 'formation_ros -->' in architecture_diagram.diagram()
+    assert 'formation_core -->' not in architecture_diagram.diagram()  # the core imports no package
+
+
+def test_every_function_the_data_path_diagrams_name_exists():
+    """The data-path diagrams of docs/architecture.md name ``package.module:Qualified.name``
+    for each step: every one resolves, so the drawing cannot keep a step the code lost."""
+    text = architecture_diagram.DOC.read_text()
+    section = text[text.index('## Two data paths'):text.index('## Processes')]
+    named = re.findall(r'(formation_\w+(?:\.\w+)*):([A-Za-z_][\w.]*)', section)
+    assert len(named) >= 16, named
+    for module, qualified in named:
+        target = importlib.import_module(module)
+        for part in qualified.split('.'):
+            target = getattr(target, part)  # AttributeError names the missing step
