@@ -19,7 +19,7 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import emit, process_cpu_seconds  # noqa: E402
+from common import THREAD_KINDS, emit, process_cpu_seconds, thread_counters  # noqa: E402
 from scenarios import write_ring  # noqa: E402
 
 from formation_tools.verdicts import EXIT_CODES  # noqa: E402
@@ -71,14 +71,31 @@ def fly(n: int, duration: float, workdir: Path, realtime: bool = False, extra: t
     done = threading.Event()
     cpu_start: dict[int, float] = {}
     cpu_last: dict[int, float] = {}
+    threads_start: dict[int, dict[str, dict[str, float]]] = {}
+    threads_last: dict[int, dict[str, dict[str, float]]] = {}
     role_of: dict[int, str] = {}
     window: list[float] = []
     sim_log = run_dir / 'logs' / 'sim.log'
 
+    def read(pid: int, role: str, threads: bool) -> None:
+        try:
+            cpu = process_cpu_seconds(pid)
+            per_thread = thread_counters(pid) if threads else None
+        except (OSError, ValueError, IndexError):
+            return
+        cpu_start.setdefault(pid, cpu)
+        cpu_last[pid] = cpu
+        role_of[pid] = role
+        if per_thread is not None:
+            threads_start.setdefault(pid, per_thread)
+            threads_last[pid] = per_thread
+
     def sample() -> None:
         """RSS once a second; CPU per process from the run's start (after start-up) to its
         end (the window must not run on through the shutdown and the analysis, when the
-        processes no longer tick: that counted 3x the ticks flown at 3 agents)."""
+        processes no longer tick: that counted 3x the ticks flown at 3 agents). The
+        per-thread counters (hundreds of /proc files) are read at the window's two ends
+        only: read every 0.1 s they cost the flight a core's share."""
         count = 0
         while not done.wait(0.1):
             count += 1
@@ -87,19 +104,15 @@ def fly(n: int, duration: float, workdir: Path, realtime: bool = False, extra: t
                 if rss is not None:
                     samples.append(rss)
             log = sim_log.read_text(errors='replace') if sim_log.is_file() else ''
-            if 'run_complete' in log:
-                return
             if 'run_started' not in log:
                 continue
+            finished = 'run_complete' in log
+            first = not window
             for pid, role in run_processes(run_dir).items():
-                try:
-                    cpu = process_cpu_seconds(pid)
-                except (OSError, ValueError, IndexError):
-                    continue
-                cpu_start.setdefault(pid, cpu)
-                cpu_last[pid] = cpu
-                role_of[pid] = role
+                read(pid, role, threads=first or finished)
             window.append(time.monotonic())
+            if finished:
+                return
 
     sampler = threading.Thread(target=sample, daemon=True)
     sampler.start()
@@ -117,15 +130,34 @@ def fly(n: int, duration: float, workdir: Path, realtime: bool = False, extra: t
     metrics = json.loads((run_dir / 'metrics.json').read_text())
     ticks = (window[-1] - window[0]) * metrics['real_time_factor'] * 100.0 if len(window) > 1 else 0
     cpu_per_tick: dict[str, float] = {}
+    per_tick: dict[tuple[str, str, str], float] = {}
+    """(role, thread kind, counter) -> its growth per tick, summed over the role's processes"""
     if ticks:
         for pid, cpu in cpu_last.items():
             used = (cpu - cpu_start[pid]) / ticks * 1e6
             cpu_per_tick[role_of[pid]] = cpu_per_tick.get(role_of[pid], 0.0) + used
-    return {'cpu_per_tick': cpu_per_tick, 'rtf': metrics['real_time_factor'],
+            for kind, counters in (threads_last[pid] if pid in threads_start else {}).items():
+                for name, value in counters.items():
+                    key = (role_of[pid], kind, name)
+                    per_tick[key] = per_tick.get(key, 0.0) + (value - threads_start[pid][kind][name]) / ticks
+    return {'cpu_per_tick': cpu_per_tick, 'per_tick': per_tick, 'rtf': metrics['real_time_factor'],
             'p50': metrics['tick_wall_p50_ms'],
             'p99': metrics['tick_wall_p99_ms'], 'ready': ready,
             'rss': max(samples) if samples else None, 'misses': metrics['deadline_misses'],
             'age_p50': metrics['neighbour_age_p50_ms'], 'age_p99': metrics['neighbour_age_p99_ms']}
+
+
+def attribute(per_tick: dict[tuple[str, str, str], float], n: int) -> None:
+    """Where a tick's cost goes, per process role and thread kind (common.THREAD_KINDS):
+    CPU, context switches (voluntary: the thread waited for something; involuntary: it was
+    preempted) and run-queue wait (runnable, no core free), each per tick."""
+    units = {'cpu': (1e6, 'us'), 'voluntary': (1.0, '1'), 'involuntary': (1.0, '1'), 'runqueue': (1e6, 'us')}
+    names = {'cpu': 'cpu', 'voluntary': 'voluntary_switches', 'involuntary': 'involuntary_switches',
+             'runqueue': 'runqueue_wait'}
+    for (role, kind, counter), value in sorted(per_tick.items()):
+        if kind in THREAD_KINDS:
+            scale, unit = units[counter]
+            emit(f'lockstep_{names[counter]}_per_tick_{role}_{kind}', round(value * scale, 2), unit, agents=n)
 
 
 def main() -> int:
@@ -150,6 +182,7 @@ def main() -> int:
                 emit('agent_process_rss', round(r['rss'], 1), 'MB', agents=n)
             for role, micros in sorted(r['cpu_per_tick'].items()):
                 emit(f'lockstep_cpu_per_tick_{role}', round(micros, 1), 'us', agents=n)
+            attribute(r['per_tick'], n)
         for n in (int(v) for v in args.realtime_agents.split(',') if v):
             r = fly(n, args.duration, Path(tmp), realtime=True)
             emit('realtime_real_time_factor', round(r['rtf'], 3), 'x', agents=n)

@@ -40,6 +40,43 @@ def process_cpu_seconds(pid: int) -> float:
     return ticks / os.sysconf('SC_CLK_TCK')
 
 
+THREAD_KINDS = ('python', 'dds', 'other')
+"""how a node process's threads are told apart: its main thread runs the Python executor;
+Fast DDS names its own threads dds.* (dds.ev, dds.udp.<port>, dds.shm.<port>, dds.asyn);
+the rest (rclpy's and numpy's helpers) are 'other'"""
+
+
+def thread_kind(pid: int, tid: int, comm: str) -> str:
+    """One of THREAD_KINDS."""
+    if tid == pid:
+        return 'python'
+    return 'dds' if comm.startswith('dds.') else 'other'
+
+
+def thread_counters(pid: int) -> dict[str, dict[str, float]]:
+    """Per thread kind of a process, summed over its live threads: CPU [s], voluntary and
+    involuntary context switches, and time spent runnable but waiting for a core [s]
+    (``/proc/<pid>/task/<tid>/schedstat``'s second field)."""
+    out = {kind: {'cpu': 0.0, 'voluntary': 0.0, 'involuntary': 0.0, 'runqueue': 0.0}
+           for kind in THREAD_KINDS}
+    tick = os.sysconf('SC_CLK_TCK')
+    for task in Path(f'/proc/{pid}/task').iterdir():
+        try:
+            comm = (task / 'comm').read_text().strip()
+            fields = (task / 'stat').read_text().rsplit(')', 1)[1].split()
+            status = dict(line.split(':', 1) for line in (task / 'status').read_text().splitlines()
+                          if ':' in line)
+            wait_ns = int((task / 'schedstat').read_text().split()[1])
+        except (OSError, ValueError, IndexError):
+            continue  # the thread ended while being read
+        counters = out[thread_kind(pid, int(task.name), comm)]
+        counters['cpu'] += (int(fields[11]) + int(fields[12])) / tick
+        counters['voluntary'] += int(status['voluntary_ctxt_switches'])
+        counters['involuntary'] += int(status['nonvoluntary_ctxt_switches'])
+        counters['runqueue'] += wait_ns * 1e-9
+    return out
+
+
 def run(cmd: list[str], **kw) -> subprocess.CompletedProcess:
     return subprocess.run(cmd, capture_output=True, text=True, **kw)
 
