@@ -198,13 +198,13 @@ def _make_node(role: str, index: int, n: int, flow: str, ticks: int):
 def measure(n: int, flow: str, ticks: int, workdir: Path) -> dict:
     """Fly the floor once: ticks per second and CPU per tick by process kind [µs]."""
     from formation_ros.spin import SCHEDULING_ENV
-    from formation_tools import fastdds
+    from formation_tools import transport
     from formation_tools.fly import DomainLock
     lock = DomainLock(None)
     env = dict(os.environ, ROS_DOMAIN_ID=str(lock.domain))
     env[SCHEDULING_ENV] = 'batch'  # as formation fly runs every node in lockstep
-    env.setdefault(fastdds.DISCOVERY_RANGE_ENV, 'LOCALHOST')
-    fastdds.configure(n + 3, env[fastdds.DISCOVERY_RANGE_ENV], workdir, env)
+    env.setdefault(transport.DISCOVERY_RANGE_ENV, 'LOCALHOST')
+    transport.current(env).configure(n + 3, env[transport.DISCOVERY_RANGE_ENV], workdir, env)
     roles = [('sim', 0), ('leader', 0), ('recorder', 0)] + [('agent', i) for i in range(n)]
     procs = {}
     try:

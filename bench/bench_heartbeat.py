@@ -21,7 +21,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_lockstep import fly  # noqa: E402
 from common import emit  # noqa: E402
 
-from formation_tools.fastdds import LOSSY_HEARTBEAT  # noqa: E402
+from formation_tools.transport.fastdds import LOSSY_HEARTBEAT  # noqa: E402
 
 
 def main() -> int:
