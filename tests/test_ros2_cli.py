@@ -26,6 +26,7 @@ from ros_helpers import (
 )
 
 from formation_tools.ros2.verbs.bag import seconds_text
+from formation_tools.transport.fastdds_shm import _unlocked
 
 
 def ros2(*args: str, env: dict | None = None, limit: float = 60.0) -> subprocess.CompletedProcess:
@@ -305,7 +306,12 @@ def test_a_cli_call_takes_the_flights_data_over_udp_and_leaves_no_shared_memory_
     assert before, 'the flight\'s own nodes use shared memory'
     echo = ros2('topic', 'echo', '/uav1/odom', '--once', env=live)
     assert echo.returncode == 0 and 'child_frame_id: uav1/base_link' in echo.stdout, echo.stderr
-    assert _shm_ports(domain) - before == set()
+    # a port the call made or remade is left without a listener once the call has ended;
+    # a new pair whose lock a live process holds is a flight node's own port, remade by its
+    # process (seen once in CI, participant id 5 of the flight's 7, on a loaded host)
+    left = {(name, inode) for name, inode in _shm_ports(domain) - before
+            if _unlocked(Path('/dev/shm') / f'{name}_el')}
+    assert left == set()
 
 
 @pytest.mark.parametrize('verb', [['topic', 'echo', '/uav1/odom'], ['topic', 'hz', '/uav1/odom'],
