@@ -62,38 +62,14 @@ CASES = {
 }
 
 
-@pytest.mark.flight
-@pytest.mark.parametrize('name', list(CASES))
-def test_lockstep_flight_equals_the_engine_bit_for_bit(tmp_path, name):
-    path = tmp_path / f'{name}.yaml'
-    path.write_text(yaml.safe_dump(CASES[name]()))
-    fly = subprocess.run(['formation', 'fly', str(path), '--out', str(tmp_path / 'fly'), '--domain',
-                          str(fresh_domain()), '--no-analysis'], capture_output=True, text=True,
-                         timeout=600)
-    assert fly.returncode == 0, fly.stdout + fly.stderr
-    sim = subprocess.run(['formation', 'simulate', str(path), '--out', str(tmp_path / 'sim'),
-                          '--no-analysis'], capture_output=True, text=True, timeout=600)
-    assert sim.returncode == 0, sim.stderr
-    same = subprocess.run(['formation', 'compare', str(tmp_path / 'fly' / 'run.mcap'),
-                           str(tmp_path / 'sim' / 'run.mcap'), '--tolerance', '0'],
-                          capture_output=True, text=True, timeout=120)
-    assert same.returncode == 0, same.stdout
-    assert 'max position difference: 0.000e+00 m' in same.stdout
-
-
-@pytest.mark.flight
-def test_a_flight_changed_on_the_command_line_equals_the_engine_changed_alike(tmp_path):
-    """The shipped chain, its duration and gain changed by --duration and --set on both
-    sides: the flight stores the scenario as changed and equals the engine bit for bit."""
-    changes = ['--duration', '6', '--set', 'gains.lambda=1.5', '--set', 'gains.centroid.k=0.75']
-    shipped = str(CONFIG / 'paper_chain.yaml')
-    fly = subprocess.run(['formation', 'fly', shipped, *changes, '--out', str(tmp_path / 'fly'),
+def _fly_and_simulate_alike(tmp_path, scenario: str, *changes: str) -> None:
+    """``formation fly`` and ``formation simulate`` of ``scenario`` with the same options:
+    both succeed and their logs are the same to the bit."""
+    fly = subprocess.run(['formation', 'fly', scenario, *changes, '--out', str(tmp_path / 'fly'),
                           '--domain', str(fresh_domain()), '--no-analysis'],
                          capture_output=True, text=True, timeout=600)
     assert fly.returncode == 0, fly.stdout + fly.stderr
-    stored = parse_scenario((tmp_path / 'fly' / 'scenario.yaml').read_text())
-    assert (stored.timing.duration, stored.gains.lam, stored.gains.centroid_k) == (6.0, 1.5, 0.75)
-    sim = subprocess.run(['formation', 'simulate', shipped, *changes, '--out', str(tmp_path / 'sim'),
+    sim = subprocess.run(['formation', 'simulate', scenario, *changes, '--out', str(tmp_path / 'sim'),
                           '--no-analysis'], capture_output=True, text=True, timeout=600)
     assert sim.returncode == 0, sim.stderr
     same = subprocess.run(['formation', 'compare', str(tmp_path / 'fly' / 'run.mcap'),
@@ -101,3 +77,21 @@ def test_a_flight_changed_on_the_command_line_equals_the_engine_changed_alike(tm
                           capture_output=True, text=True, timeout=120)
     assert same.returncode == 0, same.stdout + same.stderr
     assert 'max position difference: 0.000e+00 m' in same.stdout
+
+
+@pytest.mark.flight
+@pytest.mark.parametrize('name', list(CASES))
+def test_lockstep_flight_equals_the_engine_bit_for_bit(tmp_path, name):
+    path = tmp_path / f'{name}.yaml'
+    path.write_text(yaml.safe_dump(CASES[name]()))
+    _fly_and_simulate_alike(tmp_path, str(path))
+
+
+@pytest.mark.flight
+def test_a_flight_changed_on_the_command_line_equals_the_engine_changed_alike(tmp_path):
+    """The shipped chain, its duration and gain changed by --duration and --set on both
+    sides: the flight stores the scenario as changed and equals the engine bit for bit."""
+    changes = ['--duration', '6', '--set', 'gains.lambda=1.5', '--set', 'gains.centroid.k=0.75']
+    _fly_and_simulate_alike(tmp_path, str(CONFIG / 'paper_chain.yaml'), *changes)
+    stored = parse_scenario((tmp_path / 'fly' / 'scenario.yaml').read_text())
+    assert (stored.timing.duration, stored.gains.lam, stored.gains.centroid_k) == (6.0, 1.5, 0.75)
