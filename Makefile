@@ -18,9 +18,15 @@ lint: bootstrap
 	@bash scripts/in_workspace.sh ruff check src tests bench scripts
 	@bash scripts/in_workspace.sh mypy $(addprefix -p ,$(PACKAGES))
 
-# every test; the 25 slowest are listed at the end (where the suite's wall time goes)
+# every test, in two passes: the ones that start no process spread over the cores (as
+# test-fast), then the flights one at a time (they share the machine's DDS and its CPU);
+# both passes always run, and the target fails if either failed. The flights' 25 slowest
+# are listed at the end (where the suite's wall time goes).
 test: lint
-	@bash scripts/in_workspace.sh python -m pytest tests -q --durations=25 $(PYTEST_ARGS)
+	@status=0; \
+	bash scripts/in_workspace.sh python -m pytest tests -q -m 'not flight' -n auto $(PYTEST_ARGS) || status=$$?; \
+	bash scripts/in_workspace.sh python -m pytest tests -q -m flight --durations=25 $(PYTEST_ARGS) || status=$$?; \
+	exit $$status
 
 # what a developer runs while editing: every test that starts no process (no `flight` mark),
 # spread over the cores (they share nothing: no process, no ROS domain, no shared memory)

@@ -59,10 +59,14 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument('--repeats', type=int, default=5, help='warm calls per figure (default 5)')
+    parser.add_argument('--no-live', action='store_true',
+                        help='the empty domain only (no flight: the harness smoke run)')
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', FORMATION_ROS2_DAEMON_DIR=tmp)
         measure('empty', dict(env, ROS_DOMAIN_ID='231'), args.repeats)
+        if args.no_live:
+            return 0
         live = dict(env, ROS_DOMAIN_ID='232')
         flight = subprocess.Popen(
             ['formation', 'fly', str(ROOT / 'config' / 'paper_cyclic.yaml'), '--out', f'{tmp}/fly',

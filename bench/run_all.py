@@ -85,8 +85,9 @@ def main(argv: list[str]) -> int:
 
 
 SMOKE_ARGS = {
-    'bench_lockstep.py': ['--agents', '2', '--duration', '1', '--realtime-agents', '2', '--live-agents', '2',
-                          '--repeats', '1'],
+    # the live view's A/B and the ros2 calls on a live flight are left out of the smoke run:
+    # their code paths are tested by test_live and test_ros2_cli, and they cost three flights
+    'bench_lockstep.py': ['--agents', '2', '--duration', '1', '--realtime-agents', '2', '--live-agents', ''],
     'bench_floor.py': ['--agents', '2', '--ticks', '20'],
     'bench_work.py': ['--agents', '2', '--ticks', '10', '--repeat', '1'],
     'bench_engine.py': ['--agents', '10,100', '--ticks', '5'],
@@ -94,7 +95,7 @@ SMOKE_ARGS = {
     'bench_load.py': ['--agents', '3', '--duration', '2', '--analysis-agents', '12',
                       '--analysis-duration', '2'],
     'bench_recorder.py': ['--agents', '2', '--seconds', '1'],
-    'bench_ros2_cli.py': ['--repeats', '1'],
+    'bench_ros2_cli.py': ['--repeats', '1', '--no-live'],
 }
 
 if __name__ == '__main__':

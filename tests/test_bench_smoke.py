@@ -19,7 +19,8 @@ def test_bench_harness_smoke_run_prints_header_figures_and_table():
     figures = [json.loads(line) for line in lines if line.startswith('{')]
     names = {f['figure'] for f in figures}
     assert {'analysis_load_rate', 'analysis_wall', 'analysis_peak_rss', 'recorder_drops', 'recorder_cpu',
-            'floor_real_time_factor', 'work_per_tick_agents', 'rotor_model_vehicle_steps_per_second'} <= names
+            'floor_real_time_factor', 'work_per_tick_agents', 'rotor_model_vehicle_steps_per_second',
+            'realtime_real_time_factor', 'ros2_cli_node_list_empty_warm'} <= names
     assert all({'figure', 'value', 'unit'} <= set(f) for f in figures)
     assert next(f for f in figures if f['figure'] == 'recorder_drops')['value'] == 0
     assert 'figure' in out.stdout.split('\n\n', 1)[1]
