@@ -147,12 +147,7 @@ class Engine:
             # go out (killed between publishing the command and the sample: silent_from = loss - 1)
             commanding = k < np.maximum(self.silent_tick, self.loss_tick)
             computing = commanding & ((fleet.status == FLYING) | (fleet.status == FAILSAFE))
-            for name in controller.awaited(k):
-                controller.silence(name)
-            for change in self.tuning.due(k):  # as every agent and the leader node apply it
-                controller.retune(change.applied(controller.config.gains, AGENT_GAINS))
-                if observer is not None:
-                    observer.retune(*change.centroid(observer.k, observer.saturation))
+            self._silence_and_retune(k)
             leader_input = None
             applied = messages.pop(k - LEADER_LAG, None)
             if applied is not None and leader_row is not None:
@@ -171,15 +166,7 @@ class Engine:
             flying = ~crashed & ((fleet.status == FLYING) | (fleet.loss_tick == k))
             sending = alive & (~crashed | (fleet.crash_tick == k))
             controller.deliver_all(k, out, sending, flying, self.sender_rows)
-            centroid = None
-            if observer is not None:
-                rows = self.member_rows
-                observer.deliver_all(k, out.w[rows], out.rate[rows], sending[rows], flying[rows])
-                for name in observer.awaited(k):
-                    observer.silence(name)
-                centroid, changes = observer.output(k)
-                events += [agent_event(k, LEADER, agent, member, why)
-                           for agent, member, why in changes]
+            centroid = None if observer is None else self._observe(k, out, sending, flying, events)
             speeds = fleet.rotor_speeds
             yield TickRecord(k, sc.timing.time(k), fleet.states.copy(), fleet.sensed,
                              fleet.sensed_body_velocity, measured, fleet.status.copy(),
@@ -199,6 +186,31 @@ class Engine:
                 return
             if centroid is not None:
                 messages[k] = centroid
+
+    def _silence_and_retune(self, k: int) -> None:
+        """Before tick ``k``'s commands: the samples no longer awaited are silent, and the
+        gain changes due at ``k`` apply, as every agent and the leader node apply them."""
+        controller, observer = self.controller, self.observer
+        for name in controller.awaited(k):
+            controller.silence(name)
+        for change in self.tuning.due(k):
+            controller.retune(change.applied(controller.config.gains, AGENT_GAINS))
+            if observer is not None:
+                observer.retune(*change.centroid(observer.k, observer.saturation))
+
+    def _observe(self, k: int, out: Output, sending: np.ndarray, flying: np.ndarray,
+                 events: list[Event]) -> CentroidOutput | None:
+        """The leader's centroid observer takes tick ``k``'s samples of its members
+        (``sending``, ``flying``: per agent row) and gives its output; its membership
+        changes go to ``events``."""
+        observer, rows = self.observer, self.member_rows
+        assert observer is not None
+        observer.deliver_all(k, out.w[rows], out.rate[rows], sending[rows], flying[rows])
+        for name in observer.awaited(k):
+            observer.silence(name)
+        centroid, changes = observer.output(k)
+        events += [agent_event(k, LEADER, agent, member, why) for agent, member, why in changes]
+        return centroid
 
 
 def simulate_positions(scenario: Scenario, ticks: int | None = None,

@@ -363,33 +363,47 @@ def compute_metrics(run: RunData, settle_from: float | None = None) -> dict:
         'saturated_ticks': cut,
         'saturated_ticks_total': None if cut is None else sum(cut.values()),
     }
-    centroid = flying_centroid(run)
-    if run.reference is not None:
-        c_err = np.linalg.norm(centroid - run.reference[:, :2], axis=1)
-        m.update({'centroid_error_final_m': _number(c_err[-1]),
-                  'centroid_error_max_steady_m': _defined(c_err[late], np.max),
-                  'centroid_error_rms_steady_m': _defined(c_err[late], lambda v: np.sqrt((v ** 2).mean()))})
-    else:
-        m.update({'centroid_error_final_m': None, 'centroid_error_max_steady_m': None,
-                  'centroid_error_rms_steady_m': None})
+    m.update(_centroid_metrics(run, late))
     m.update(health)
-    # over the vehicles flying the formation, as the formation error (NaN: none flies)
+    m.update(_consensus_metrics(run))
+    m.update(_effort_metrics(run))
+    return m
+
+
+def _centroid_metrics(run: RunData, late: np.ndarray) -> dict[str, float | None]:
+    """The flying vehicles' centroid against the reference [m] (None without one);
+    ``late``: the ticks of the steady state."""
+    if run.reference is None:
+        return {'centroid_error_final_m': None, 'centroid_error_max_steady_m': None,
+                'centroid_error_rms_steady_m': None}
+    c_err = np.linalg.norm(flying_centroid(run) - run.reference[:, :2], axis=1)
+    return {'centroid_error_final_m': _number(c_err[-1]),
+            'centroid_error_max_steady_m': _defined(c_err[late], np.max),
+            'centroid_error_rms_steady_m': _defined(c_err[late], lambda v: np.sqrt((v ** 2).mean()))}
+
+
+def _consensus_metrics(run: RunData) -> dict[str, float | None]:
+    """The consensus states' spread over the vehicles flying the formation, as the
+    formation error counts them (NaN: none flies)."""
     mask = run.flying[..., None]
     spread = (np.where(mask, run.consensus_w, -np.inf).max(axis=1)
               - np.where(mask, run.consensus_w, np.inf).min(axis=1)).max(axis=1)
     spread[~run.flying.any(axis=1)] = np.nan
-    m.update({'consensus_disagreement_initial': _number(spread[0]),
-              'consensus_disagreement_final': _number(spread[-1])})
-    if run.thrust is not None and run.torque is not None:
-        dt = np.diff(t).mean()
-        hover = sc.vehicle.hover_thrust
-        # commands missing while an agent was lost are NaN: left out
-        m.update({'thrust_deviation_rms_n': float(np.sqrt(np.nanmean((run.thrust - hover) ** 2))),
-                  'torque_rms_nm': float(np.sqrt(np.nanmean((run.torque ** 2).sum(axis=2)))),
-                  'control_effort_n2s': float((np.nansum((run.thrust - hover) ** 2, axis=1) * dt).sum())})
-    else:
-        m.update({'thrust_deviation_rms_n': None, 'torque_rms_nm': None, 'control_effort_n2s': None})
-    return m
+    return {'consensus_disagreement_initial': _number(spread[0]),
+            'consensus_disagreement_final': _number(spread[-1])}
+
+
+def _effort_metrics(run: RunData) -> dict[str, float | None]:
+    """Thrust about hover [N], torque [N m] and the control effort [N^2 s] (None when
+    the log holds no commands); commands missing while an agent was lost are NaN and left
+    out."""
+    if run.thrust is None or run.torque is None:
+        return {'thrust_deviation_rms_n': None, 'torque_rms_nm': None, 'control_effort_n2s': None}
+    dt = np.diff(run.times).mean()
+    hover = run.scenario.vehicle.hover_thrust
+    return {'thrust_deviation_rms_n': float(np.sqrt(np.nanmean((run.thrust - hover) ** 2))),
+            'torque_rms_nm': float(np.sqrt(np.nanmean((run.torque ** 2).sum(axis=2)))),
+            'control_effort_n2s': float((np.nansum((run.thrust - hover) ** 2, axis=1) * dt).sum())}
 
 
 def completeness(path: Path, run: RunData) -> dict[str, object]:

@@ -16,6 +16,7 @@ import shutil
 import signal
 import sys
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -318,23 +319,9 @@ def fly(scenario: Scenario, options: FlyOptions) -> int:
     lock = DomainLock(options.domain)
     domain_file = run_dir / DOMAIN_FILE
     domain_file.write_text(f'{lock.domain}\n')
-    env = dict(os.environ)
-    if lockstep:
-        env[SCHEDULING_ENV] = 'batch'
-    env.update({'ROS_DOMAIN_ID': str(lock.domain), 'PYTHONUNBUFFERED': '1',
-                'RCUTILS_COLORIZED_OUTPUT': '0',
-                transport.DISCOVERY_RANGE_ENV: options.discovery_range})
-    # every node, the live view and this process's own observer
-    dds = transport.current(env)
-    profile, warning = dds.configure(len(node_names(scenario)) + 2, options.discovery_range,
-                                     run_dir, env, options.heartbeat)
+    env, dds, configured = _flight_environment(scenario, options, lock.domain, lockstep)
     # this process's own observer joins the flight's domain with its profile (until the end)
-    configured = tuple(k for k in dds.configuration_envs if profile and k in env)
-    shared = ('ROS_DOMAIN_ID', transport.DISCOVERY_RANGE_ENV) + configured
-    outer = {k: os.environ.get(k) for k in shared}
-    os.environ.update({k: env[k] for k in shared})
-    if warning:
-        _say(f'formation fly: warning: {warning}')
+    outer = _set_environ(env, ('ROS_DOMAIN_ID', transport.DISCOVERY_RANGE_ENV) + configured)
     _announce(scenario, lockstep, rate, lock.domain, options.discovery_range,
               ''.join(f' {k}={env[k]}' for k in configured))
 
@@ -351,33 +338,69 @@ def fly(scenario: Scenario, options: FlyOptions) -> int:
     failure = ''
     held_before = dds.held()  # of this process's other participants, if any
     try:
-        for child in children:
-            processes.start(child, env, keep_fds=(lock.fd,))
-        observer = _Observer()
-        launched = time.monotonic()
-        failure = _wait_ready(observer, scenario, children, options, stop_request)
-        if not failure and not stop_request:
-            _say(f'all {len(children)} nodes ready after {time.monotonic() - launched:.2f} s', flush=True)
-        if not failure and not stop_request:
-            if not observer.start_simulator(options.ready_timeout):
-                failure = 'the simulator did not accept ~/start'
-        if not failure and not stop_request:
-            failure = _watch_flight(observer, scenario, children, options, stop_request, env,
-                                    (lock.fd,))
+        failure = _launch_and_watch(scenario, options, children, env, lock.fd, stop_request)
     finally:
         _stop_all(children)
         for sig, handler in previous.items():
             signal.signal(sig, handler)
         lock.release()
         domain_file.unlink(missing_ok=True)
-        os.environ.update({k: v for k, v in outer.items() if v is not None})
-        for key in [k for k, v in outer.items() if v is None]:
-            os.environ.pop(key, None)
+        _set_environ(outer, tuple(outer))
         dds.clean_stale()
         # the observer's own: it is not destroyed (formation_ros/spin.py) nor used again
         dds.release(held_before)
 
     return _outcome(children, stop_request, failure, run_dir)
+
+
+def _flight_environment(scenario: Scenario, options: FlyOptions, domain: int,
+                        lockstep: bool) -> tuple[dict[str, str], transport.Transport, tuple[str, ...]]:
+    """The nodes' environment on ``domain``, the transport that configured it, and the
+    names of the variables its configuration set (empty when it needed none)."""
+    env = dict(os.environ)
+    if lockstep:
+        env[SCHEDULING_ENV] = 'batch'
+    env.update({'ROS_DOMAIN_ID': str(domain), 'PYTHONUNBUFFERED': '1',
+                'RCUTILS_COLORIZED_OUTPUT': '0',
+                transport.DISCOVERY_RANGE_ENV: options.discovery_range})
+    # every node, the live view and this process's own observer
+    dds = transport.current(env)
+    profile, warning = dds.configure(len(node_names(scenario)) + 2, options.discovery_range,
+                                     options.out_dir, env, options.heartbeat)
+    if warning:
+        _say(f'formation fly: warning: {warning}')
+    return env, dds, tuple(k for k in dds.configuration_envs if profile and k in env)
+
+
+def _set_environ(values: Mapping[str, str | None], names: tuple[str, ...]) -> dict[str, str | None]:
+    """Set this process's ``names`` to ``values`` (None: unset); returns what they were."""
+    before = {k: os.environ.get(k) for k in names}
+    for key in names:
+        value = values.get(key)
+        if value is None:
+            os.environ.pop(key, None)
+        else:
+            os.environ[key] = value
+    return before
+
+
+def _launch_and_watch(scenario: Scenario, options: FlyOptions, children: list[processes.Child],
+                      env: dict[str, str], lock_fd: int, stop_request: list[str]) -> str:
+    """Start every node, wait until all are ready, start the simulator and watch the flight
+    to its end; returns why it failed ('' when it did not)."""
+    for child in children:
+        processes.start(child, env, keep_fds=(lock_fd,))
+    observer = _Observer()
+    launched = time.monotonic()
+    failure = _wait_ready(observer, scenario, children, options, stop_request)
+    if failure or stop_request:
+        return failure
+    _say(f'all {len(children)} nodes ready after {time.monotonic() - launched:.2f} s', flush=True)
+    if not observer.start_simulator(options.ready_timeout):
+        return 'the simulator did not accept ~/start'
+    if stop_request:
+        return ''
+    return _watch_flight(observer, scenario, children, options, stop_request, env, (lock_fd,))
 
 
 def _announce(scenario: Scenario, lockstep: bool, rate: float, domain: int, discovery_range: str,

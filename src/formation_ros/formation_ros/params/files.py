@@ -33,37 +33,57 @@ def scenario_params(scenario: Scenario, lockstep: bool = True, rate: float = 0.0
     """Parameters of every node of a run, keyed by fully qualified node name; the
     recorder's with ``log`` (its output file) and ``metadata`` (the run metadata JSON); with
     ``live``, the simulator starts only once the live view and the recorder hear its states."""
-    vehicle = _vehicle_values(scenario.vehicle)
     timing = {'control_rate': scenario.timing.control_rate, 'lockstep': lockstep}
-    init = scenario.initial
-    out: dict[str, dict[str, Any]] = {
-        SIM_NODE: {**vehicle, **timing, 'seed': scenario.seed,
-                 'agents': list(scenario.agents),
-                 'initial_position': [float(c) for s in init for c in s.position],
-                 'initial_velocity': [float(c) for s in init for c in s.velocity],
-                 'initial_euler': [float(c) for s in init for c in s.euler],
-                 'initial_angular_velocity': [float(c) for s in init for c in s.angular_velocity],
-                 'physics_rate': scenario.timing.physics_rate,
-                 'duration': scenario.timing.duration,
-                 'rate': float(rate), 'autostart': autostart,
-                 'clock_period_ticks': LOCKSTEP_CLOCK_PERIOD if lockstep else 1,
-                 'display_edges': [f'{e.sender}>{e.receiver}' for e in scenario.graph.edges]
-                 or [''],
-                 'state_listeners': [topics.RECORDER, topics.LIVE] if live else [''],
-                 'recorded_topics': topics.recorded_topics(scenario) if log is not None else [''],
-                 **_plant_values(scenario)},
-    }
-    g = scenario.gains
-    tracking = {'tracking.mode': scenario.tracking.mode}
-    silence = {'silence_timeout': scenario.safety.neighbour_timeout}
+    out = {SIM_NODE: _sim_params(scenario, timing, rate, autostart, log is not None, live)}
     listeners = topics.consensus_listeners(scenario)
     for agent in scenario.agents:
-        cfg = controller_config(scenario, (agent,))
-        phases = list(zip(*(e.weights for e in cfg.edges), strict=True)) if cfg.edges else [()]
-        out[f'/{agent}/agent'] = {
-            **vehicle, **timing, **tracking, **silence, 'seed': scenario.seed, 'agent': agent,
+        out[f'/{agent}/agent'] = _agent_params(scenario, agent, timing, listeners[agent])
+    if scenario.reference is not None and scenario.has_leader_node:
+        out[LEADER_NODE] = _leader_params(scenario, timing)
+    out[topics.LIVE] = {'agents': list(scenario.agents),
+                        'offsets': [float(v) for v in scenario.offsets.ravel()],
+                        'display_edges': out[SIM_NODE]['display_edges'],
+                        'rotors': scenario.vehicle.model == ROTORS}
+    if log is not None:
+        out[topics.RECORDER] = {'output': log, 'metadata_file': metadata or '',
+                                'compression': scenario.logging.compression,
+                                'chunk_size': scenario.logging.chunk_size}
+    return out
+
+
+def _sim_params(scenario: Scenario, timing: dict[str, Any], rate: float, autostart: bool,
+                recorded: bool, live: bool) -> dict[str, Any]:
+    init = scenario.initial
+    return {**_vehicle_values(scenario.vehicle), **timing, 'seed': scenario.seed,
+            'agents': list(scenario.agents),
+            'initial_position': [float(c) for s in init for c in s.position],
+            'initial_velocity': [float(c) for s in init for c in s.velocity],
+            'initial_euler': [float(c) for s in init for c in s.euler],
+            'initial_angular_velocity': [float(c) for s in init for c in s.angular_velocity],
+            'physics_rate': scenario.timing.physics_rate,
+            'duration': scenario.timing.duration,
+            'rate': float(rate), 'autostart': autostart,
+            'clock_period_ticks': LOCKSTEP_CLOCK_PERIOD if timing['lockstep'] else 1,
+            'display_edges': [f'{e.sender}>{e.receiver}' for e in scenario.graph.edges] or [''],
+            'state_listeners': [topics.RECORDER, topics.LIVE] if live else [''],
+            'recorded_topics': topics.recorded_topics(scenario) if recorded else [''],
+            **_plant_values(scenario)}
+
+
+def _agent_params(scenario: Scenario, agent: str, timing: dict[str, Any],
+                  listeners: list[str]) -> dict[str, Any]:
+    g = scenario.gains
+    cfg = controller_config(scenario, (agent,))
+    phases = list(zip(*(e.weights for e in cfg.edges), strict=True)) if cfg.edges else [()]
+
+    def per_link(value) -> list[float]:
+        return [value(e.link) for e in cfg.edges] if scenario.links else [0.0]
+
+    return {**_vehicle_values(scenario.vehicle), **timing,
+            'tracking.mode': scenario.tracking.mode,
+            'silence_timeout': scenario.safety.neighbour_timeout, 'seed': scenario.seed, 'agent': agent,
             'neighbours': [e.sender for e in cfg.edges] or [''],
-            'listeners': listeners[agent] or [''],
+            'listeners': listeners or [''],
             'neighbour_weights': list(phases[0]) or [0.0],
             'offset': [float(v) for v in cfg.offsets.initial[0]],
             'is_leader': cfg.leader is not None, 'altitude': cfg.altitude,
@@ -73,27 +93,23 @@ def scenario_params(scenario: Scenario, lockstep: bool = True, rate: float = 0.0
             'tracking.gamma': scenario.tracking.gamma,
             'switch_times': list(cfg.phase_starts[1:]) or [-1.0],
             'switch_weights': [w for phase in phases[1:] for w in phase] or [0.0],
-            'links.delay': [e.link.delay for e in cfg.edges] if scenario.links else [0.0],
-            'links.jitter': [e.link.jitter for e in cfg.edges] if scenario.links else [0.0],
-            'links.drop': [e.link.drop for e in cfg.edges] if scenario.links else [0.0],
-            'links.range': [e.link.range or 0.0 for e in cfg.edges] if scenario.links else [0.0]}
-    if scenario.reference is not None and scenario.has_leader_node:
-        out[LEADER_NODE] = {**timing, **tracking, 'silence_timeout': scenario.safety.member_timeout,
-                          'agents': list(scenario.agents),
-                          'leader_agent': scenario.leader,
-                          'offsets': [float(v) for v in scenario.offsets.ravel()],
-                          'gains.lambda': g.lam, 'gains.centroid_k': g.centroid_k,
-                          'gains.centroid_saturation': g.centroid_saturation,
-                          'reference': _flow_yaml(scenario.reference.to_mapping())}
-    out[topics.LIVE] = {'agents': list(scenario.agents),
-                    'offsets': [float(v) for v in scenario.offsets.ravel()],
-                    'display_edges': out[SIM_NODE]['display_edges'],
-                    'rotors': scenario.vehicle.model == ROTORS}
-    if log is not None:
-        out[topics.RECORDER] = {'output': log, 'metadata_file': metadata or '',
-                            'compression': scenario.logging.compression,
-                            'chunk_size': scenario.logging.chunk_size}
-    return out
+            'links.delay': per_link(lambda link: link.delay),
+            'links.jitter': per_link(lambda link: link.jitter),
+            'links.drop': per_link(lambda link: link.drop),
+            'links.range': per_link(lambda link: link.range or 0.0)}
+
+
+def _leader_params(scenario: Scenario, timing: dict[str, Any]) -> dict[str, Any]:
+    g = scenario.gains
+    assert scenario.reference is not None
+    return {**timing, 'tracking.mode': scenario.tracking.mode,
+            'silence_timeout': scenario.safety.member_timeout,
+            'agents': list(scenario.agents),
+            'leader_agent': scenario.leader,
+            'offsets': [float(v) for v in scenario.offsets.ravel()],
+            'gains.lambda': g.lam, 'gains.centroid_k': g.centroid_k,
+            'gains.centroid_saturation': g.centroid_saturation,
+            'reference': _flow_yaml(scenario.reference.to_mapping())}
 
 
 def _plant_values(scenario: Scenario) -> dict[str, Any]:

@@ -241,7 +241,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     hz.add_argument('--count', type=int, help='stop after this many reports')
     hz.set_defaults(func=topic_hz)
 
-    pub = verbs.add_parser('pub', help='Publish a message to a topic')
+    _add_pub(verbs.add_parser('pub', help='Publish a message to a topic'))
+
+
+def _add_pub(pub: argparse.ArgumentParser) -> None:
+    """``ros2 topic pub``'s options, as Jazzy's."""
     pub.add_argument('topic_name', help="Name of the ROS topic to publish to (e.g. '/chatter')")
     pub.add_argument('message_type', help="Type of the ROS message (e.g. 'std_msgs/msg/String')")
     pub.add_argument('values', nargs='?', default='{}',
