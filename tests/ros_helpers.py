@@ -9,6 +9,9 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
 from pathlib import Path
 
 import yaml
@@ -82,12 +85,71 @@ def wait_for_run_start(run_dir: Path, limit: float = 90.0) -> None:
              'the run to start')
 
 
-def fly_in_background(scenario: Path, run_dir: Path, domain: int, *options: str) -> subprocess.Popen:
-    """``formation fly SCENARIO --out RUN_DIR --domain DOMAIN OPTIONS...`` started in its own
-    session (``terminate`` stops it and its nodes), stdout and stderr piped."""
-    return subprocess.Popen(['formation', 'fly', str(scenario), '--out', str(run_dir), '--domain', str(domain),
-                             *options], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            start_new_session=True)
+FLY_LIMIT = 240.0
+"""Longest a test's flight may take to its end [s] (the longest shipped one takes ~60 s)"""
+STOP_LIMIT = 60.0
+"""Longest a flight may take to stop after Ctrl-C [s] (it takes about 2 s)"""
+
+
+def fly_command(scenario: Path | str, run_dir: Path, *options: str, domain: int) -> list[str]:
+    """``formation fly SCENARIO --out RUN_DIR --domain DOMAIN OPTIONS...``"""
+    return ['formation', 'fly', str(scenario), '--out', str(run_dir), '--domain', str(domain), *options]
+
+
+def fly(scenario: Path | str, run_dir: Path, *options: str, domain: int | None = None,
+        limit: float = FLY_LIMIT) -> subprocess.CompletedProcess:
+    """``formation fly`` to its end (a fresh domain unless ``domain``), output captured."""
+    domain = fresh_domain() if domain is None else domain
+    return subprocess.run(fly_command(scenario, run_dir, *options, domain=domain), capture_output=True,
+                          text=True, timeout=limit)
+
+
+@dataclass
+class Flight:
+    """A ``formation fly`` running in its own session (see :func:`flying`)."""
+
+    process: subprocess.Popen
+    run_dir: Path
+    domain: int
+
+    @property
+    def env(self) -> dict[str, str]:
+        """The environment of a process that joins the flight's domain."""
+        return ros_env(self.domain)
+
+    def finish(self, limit: float = FLY_LIMIT) -> tuple[str, str]:
+        """Until the flight ends by itself; its stdout and stderr."""
+        return self.process.communicate(timeout=limit)
+
+    def interrupt(self, limit: float = STOP_LIMIT) -> tuple[str, str]:
+        """Ctrl-C (SIGINT to its group), then until it ends; its stdout and stderr."""
+        os.killpg(self.process.pid, signal.SIGINT)
+        return self.finish(limit)
+
+
+@contextmanager
+def flying(scenario: Path | str, run_dir: Path, *options: str, domain: int | None = None,
+           until_started: bool = True) -> Iterator[Flight]:
+    """``formation fly`` started in its own session (a fresh domain unless ``domain``),
+    stdout and stderr piped; with ``until_started``, entered once its simulator has started
+    the run. Leaving stops it like Ctrl-C if it still runs, and SIGKILLs it and its nodes
+    past ``STOP_LIMIT`` (``Flight.finish`` or ``Flight.interrupt`` end it first when the
+    test wants its output)."""
+    domain = fresh_domain() if domain is None else domain
+    process = subprocess.Popen(fly_command(scenario, run_dir, *options, domain=domain),
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                               start_new_session=True)
+    try:
+        if until_started:
+            wait_for_run_start(run_dir)
+        yield Flight(process, run_dir, domain)
+    finally:
+        try:
+            if process.poll() is None:
+                os.killpg(process.pid, signal.SIGINT)
+                process.wait(timeout=STOP_LIMIT)
+        finally:
+            terminate(process)
 
 
 def terminate(process: subprocess.Popen) -> None:

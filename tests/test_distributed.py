@@ -3,21 +3,19 @@
 from __future__ import annotations
 
 import json
-import os
-import signal
 import subprocess
 import time
 
 import pytest
 from conftest import CONFIG
 from ros_helpers import (
+    fly,
+    flying,
     fresh_domain,
     interrupt_all,
     processes_mentioning,
     ros_env,
     short_scenario,
-    terminate,
-    wait_for_run_start,
 )
 
 from formation_core.formation import formation_errors
@@ -26,12 +24,6 @@ from formation_log.reader import RUN_LOG, deserialize_all, read_states
 from formation_ros import exit_codes as X
 from formation_tools.analysis import analyze
 from formation_tools.simulate import simulate
-
-
-def fly(scenario, out, *extra, timeout=240):
-    return subprocess.run(['formation', 'fly', str(scenario), '--out', str(out),
-                           '--domain', str(fresh_domain()), *extra],
-                          capture_output=True, text=True, timeout=timeout)
 
 
 @pytest.fixture(scope='module')
@@ -199,19 +191,12 @@ def test_nodes_started_by_hand_from_the_docs_fly_and_analyse_like_formation_fly(
 @pytest.mark.flight
 def test_ros2_cli_works_from_a_second_shell_and_ctrl_c_leaves_nothing(tmp_path):
     scenario = short_scenario(tmp_path, 600.0)
-    domain = fresh_domain()
     run_dir = tmp_path / 'live'
-    orchestrator = subprocess.Popen(['formation', 'fly', str(scenario), '--out', str(run_dir),
-                                     '--rate', '1.0', '--domain', str(domain)],
-                                    stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                                    start_new_session=True)
-    env = ros_env(domain)
+    with flying(scenario, run_dir, '--rate', '1.0') as flight:
+        def ros2(*args, limit=60):
+            return subprocess.run(['ros2', *args], env=flight.env, capture_output=True, text=True,
+                                  timeout=limit)
 
-    def ros2(*args, limit=60):
-        return subprocess.run(['ros2', *args], env=env, capture_output=True, text=True, timeout=limit)
-
-    try:
-        wait_for_run_start(run_dir)
         echo = ros2('topic', 'echo', '/uav1/odom', '--once')
         assert echo.returncode == 0, echo.stderr
         assert 'child_frame_id: uav1/base_link' in echo.stdout
@@ -232,13 +217,8 @@ def test_ros2_cli_works_from_a_second_shell_and_ctrl_c_leaves_nothing(tmp_path):
         assert 'Durability: TRANSIENT_LOCAL' in info.stdout
         got = ros2('param', 'get', '/uav2/agent', 'neighbours')
         assert got.stdout.strip() == "String values are: ['uav1']", got.stdout + got.stderr
-    finally:
-        os.killpg(orchestrator.pid, signal.SIGINT)
-        try:
-            out, err = orchestrator.communicate(timeout=30)
-        finally:
-            terminate(orchestrator)
-    assert orchestrator.returncode == 130, err
+        out, err = flight.interrupt(30)
+    assert flight.process.returncode == 130, err
     assert 'stopped by SIGINT' in err
     assert processes_mentioning(str(run_dir)) == []
     # the log was finalized and holds the flight up to the interruption

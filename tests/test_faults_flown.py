@@ -16,14 +16,14 @@ import pytest
 import yaml
 from conftest import CONFIG
 from ros_helpers import (
-    fresh_domain,
+    FLY_LIMIT,
+    fly,
+    flying,
     pids_mentioning,
     processes_mentioning,
-    ros_env,
     short_scenario,
     terminate,
     wait_for_progress,
-    wait_for_run_start,
 )
 from test_faults_engine import NOISE
 
@@ -49,12 +49,8 @@ def _fly_and_kill(tmp_path, scenario_path, *options: str, at: float, victim: str
     """Fly with ``options``, SIGKILL ``victim``'s agent once the run's simulation time
     reached ``at`` [s]; returns (exit code, stdout, stderr, run directory)."""
     run_dir = tmp_path / 'fly'
-    orchestrator = subprocess.Popen(['formation', 'fly', str(scenario_path), '--out', str(run_dir),
-                                     '--domain', str(fresh_domain()), *options],
-                                    stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                                    start_new_session=True)
-    try:
-        wait_for_run_start(run_dir)
+    with flying(scenario_path, run_dir, *options) as flight:
+        orchestrator = flight.process
         # let it fly for a while first: until the orchestrator's progress line shows ``at``
         # (observed there, not with a ros2 CLI participant, which dies without DDS teardown
         # in the middle of the flight being tested)
@@ -63,11 +59,9 @@ def _fly_and_kill(tmp_path, scenario_path, *options: str, at: float, victim: str
         assert pids, f'no {victim} agent process'
         for pid in pids:
             os.kill(pid, signal.SIGKILL)
-        orchestrator.wait(timeout=240)
+        orchestrator.wait(timeout=FLY_LIMIT)
         out = progress.text()
         err = orchestrator.stderr.read() if orchestrator.stderr else ''
-    finally:
-        terminate(orchestrator)
     return orchestrator.returncode, out, err, run_dir
 
 
@@ -119,10 +113,8 @@ def _assert_fly_equals_simulate(tmp_path, data: dict) -> None:
     """`formation fly` (lockstep) of ``data`` equals `formation simulate` to 1e-6 m."""
     path = tmp_path / 'scenario.yaml'
     path.write_text(yaml.safe_dump(data))
-    fly = subprocess.run(['formation', 'fly', str(path), '--out', str(tmp_path / 'fly'),
-                          '--domain', str(fresh_domain()), '--no-analysis'],
-                         capture_output=True, text=True, timeout=240)
-    assert fly.returncode == 0, fly.stdout + fly.stderr
+    flown = fly(path, tmp_path / 'fly', '--no-analysis')
+    assert flown.returncode == 0, flown.stdout + flown.stderr
     sim = subprocess.run(['formation', 'simulate', str(path), '--out', str(tmp_path / 'sim'),
                           '--no-analysis'], capture_output=True, text=True, timeout=240)
     assert sim.returncode == 0, sim.stderr
@@ -146,9 +138,7 @@ def test_impaired_links_flown_distributed_equal_the_engine(tmp_path):
 def test_an_unwritable_output_directory_is_refused_before_anything_starts(tmp_path):
     blocker = tmp_path / 'a_file'
     blocker.write_text('not a directory')
-    out = subprocess.run(['formation', 'fly', str(CONFIG / 'paper_cyclic.yaml'), '--out',
-                          str(blocker / 'run'), '--domain', str(fresh_domain())],
-                         capture_output=True, text=True, timeout=60)
+    out = fly(CONFIG / 'paper_cyclic.yaml', blocker / 'run', limit=60)
     assert out.returncode == 1
     assert f'output directory {blocker / "run"}: not writable' in out.stderr
     assert 'Traceback' not in out.stderr and 'ROS_DOMAIN_ID' not in out.stdout
@@ -202,10 +192,8 @@ def test_a_vehicle_leaving_the_envelope_is_marked_crashed_and_the_others_fly_on(
 def test_on_crash_abort_stops_the_run_and_says_why(tmp_path):
     path = tmp_path / 'abort.yaml'
     path.write_text(yaml.safe_dump(_fragile('abort')))
-    fly = subprocess.run(['formation', 'fly', str(path), '--out', str(tmp_path / 'fly'),
-                          '--domain', str(fresh_domain()), '--no-analysis'],
-                         capture_output=True, text=True, timeout=240)
-    assert fly.returncode == 1 and 'the simulator failed: /sim: exited with code 3' in fly.stderr
+    flown = fly(path, tmp_path / 'fly', '--no-analysis')
+    assert flown.returncode == 1 and 'the simulator failed: /sim: exited with code 3' in flown.stderr
     events = deserialize_all(tmp_path / 'fly' / 'run.mcap', ['/formation/events'])['/formation/events']
     aborted = [m for _, m in events if m.kind == 'run_aborted']
     assert len(aborted) == 1 and 'uav1 crashed' in aborted[0].detail
@@ -295,15 +283,9 @@ def _fly_with_intruder(tmp_path, topic: str, sent: int, *options: str):
     """Fly 40 s at double speed while INTRUDER publishes on ``topic`` (``sent`` commands
     once matched, in one burst while the simulator's process is stopped, or, with 0, until
     the simulator reports the topic); returns the run directory and its events."""
-    domain = fresh_domain()
     scenario = short_scenario(tmp_path, 40.0)
-    orchestrator = subprocess.Popen(['formation', 'fly', str(scenario), '--out', str(tmp_path / 'fly'),
-                                     '--domain', str(domain), '--rate', '2.0', '--no-analysis', *options],
-                                    stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                                    start_new_session=True)
-    try:
-        wait_for_run_start(tmp_path / 'fly')
-        intruder = subprocess.Popen([sys.executable, '-c', INTRUDER, topic, str(sent)], env=ros_env(domain),
+    with flying(scenario, tmp_path / 'fly', '--rate', '2.0', '--no-analysis', *options) as flight:
+        intruder = subprocess.Popen([sys.executable, '-c', INTRUDER, topic, str(sent)], env=flight.env,
                                     stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                                     text=True)
         try:
@@ -313,11 +295,9 @@ def _fly_with_intruder(tmp_path, topic: str, sent: int, *options: str):
         finally:
             terminate(intruder)
         assert intruder.returncode == 0, problem
-        assert orchestrator.poll() is None, 'the flight ended before the intruder was done'
-        out, err = orchestrator.communicate(timeout=180)
-    finally:
-        terminate(orchestrator)
-    assert orchestrator.returncode == 0, out + err
+        assert flight.process.poll() is None, 'the flight ended before the intruder was done'
+        out, err = flight.finish()
+    assert flight.process.returncode == 0, out + err
     events = deserialize_all(tmp_path / 'fly' / 'run.mcap', ['/formation/events'])['/formation/events']
     return tmp_path / 'fly', [m for _, m in events]
 
@@ -507,18 +487,15 @@ def small_disk(tmp_path):
 @pytest.mark.skipif(os.geteuid() != 0, reason='mounting a small disk needs root')
 def test_a_full_disk_is_refused_before_the_flight_or_stops_it_keeping_the_log(tmp_path, small_disk):
     tiny = small_disk('1m')
-    refused = subprocess.run(['formation', 'fly', str(CONFIG / 'paper_cyclic.yaml'), '--out',
-                              str(tiny / 'run'), '--domain', str(fresh_domain())],
-                             capture_output=True, text=True, timeout=60)
+    refused = fly(CONFIG / 'paper_cyclic.yaml', tiny / 'run', limit=60)
     assert refused.returncode == 1 and 'MiB free, the log needs at least' in refused.stderr
     assert 'ROS_DOMAIN_ID' not in refused.stdout  # nothing was started
 
     disk = small_disk('3m')
     run_dir = disk / 'run'
-    fly = subprocess.run(['formation', 'fly', str(short_scenario(tmp_path, 60.0)), '--out', str(run_dir),
-                          '--domain', str(fresh_domain())], capture_output=True, text=True, timeout=240)
-    assert fly.returncode == 1
-    assert 'node died during the flight: /recorder: exited with code 4' in fly.stderr, fly.stderr
+    flown = fly(short_scenario(tmp_path, 60.0), run_dir)
+    assert flown.returncode == 1
+    assert 'node died during the flight: /recorder: exited with code 4' in flown.stderr, flown.stderr
     assert 'recording stopped: only' in (run_dir / 'logs' / 'recorder.log').read_text()
     assert processes_mentioning(str(run_dir)) == []
     # what was recorded is a finalized log that every reader opens

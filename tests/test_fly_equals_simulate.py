@@ -12,7 +12,7 @@ import subprocess
 import pytest
 import yaml
 from conftest import CONFIG
-from ros_helpers import fresh_domain
+from ros_helpers import fly
 
 from formation_core.scenario import parse_scenario
 
@@ -65,10 +65,8 @@ CASES = {
 def _fly_and_simulate_alike(tmp_path, scenario: str, *changes: str) -> None:
     """``formation fly`` and ``formation simulate`` of ``scenario`` with the same options:
     both succeed and their logs are the same to the bit."""
-    fly = subprocess.run(['formation', 'fly', scenario, *changes, '--out', str(tmp_path / 'fly'),
-                          '--domain', str(fresh_domain()), '--no-analysis'],
-                         capture_output=True, text=True, timeout=600)
-    assert fly.returncode == 0, fly.stdout + fly.stderr
+    flown = fly(scenario, tmp_path / 'fly', *changes, '--no-analysis', limit=600)
+    assert flown.returncode == 0, flown.stdout + flown.stderr
     sim = subprocess.run(['formation', 'simulate', scenario, *changes, '--out', str(tmp_path / 'sim'),
                           '--no-analysis'], capture_output=True, text=True, timeout=600)
     assert sim.returncode == 0, sim.stderr

@@ -7,15 +7,13 @@ flies); the test reads the live ROS graph itself through rclpy's graph API, and 
 
 from __future__ import annotations
 
-import os
-import signal
 import subprocess
 import time
 
 import pytest
 import yaml
 from conftest import CONFIG
-from ros_helpers import fresh_domain, processes_mentioning, terminate, wait_for_run_start
+from ros_helpers import flying, processes_mentioning
 
 from formation_core.scenario import load_scenario
 
@@ -93,16 +91,10 @@ def test_every_agent_subscribes_exactly_to_its_in_neighbours_samples(tmp_path, n
     path = tmp_path / f'{name}.yaml'
     path.write_text(yaml.safe_dump(data))
     scenario = load_scenario(path)
-    domain = fresh_domain()
     run_dir = tmp_path / 'run'
-    orchestrator = subprocess.Popen(['formation', 'fly', str(path), '--out', str(run_dir), '--rate',
-                                     '1.0', '--domain', str(domain), '--no-analysis'],
-                                    stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                                    start_new_session=True)
-    try:
-        wait_for_run_start(run_dir)
+    with flying(path, run_dir, '--rate', '1.0', '--no-analysis') as flight:
         agents = [f'/{a}/agent' for a in scenario.agents]
-        seen = _subscriptions(domain, agents + ['/leader'])
+        seen = _subscriptions(flight.domain, agents + ['/leader'])
         for agent in scenario.agents:
             heard = {t.split('/')[1] for t in seen[f'/{agent}/agent'] if t.endswith('/consensus')}
             assert heard == set(scenario.phases.in_neighbours(agent)), (agent, heard)
@@ -122,39 +114,21 @@ def test_every_agent_subscribes_exactly_to_its_in_neighbours_samples(tmp_path, n
             row = next(line for line in check.stdout.splitlines() if line.startswith(f'/{agent}/agent'))
             assert row.rstrip().endswith('ok'), row
         assert "exactly the scenario's communication graph" in check.stdout
-    finally:
-        os.killpg(orchestrator.pid, signal.SIGINT)
-        try:
-            orchestrator.communicate(timeout=60)
-        finally:
-            terminate(orchestrator)
     assert processes_mentioning(str(run_dir)) == []
 
 
 @pytest.mark.flight
 def test_formation_graph_reports_a_difference_and_exits_1(tmp_path):
     """The flight is the paper's cycle; checked against a chain, uav1's subscriptions differ."""
-    domain = fresh_domain()
     data = yaml.safe_load((CONFIG / 'paper_cyclic.yaml').read_text())
     data['timing']['duration'] = 600.0
     path = tmp_path / 'cycle.yaml'
     path.write_text(yaml.safe_dump(data))
     run_dir = tmp_path / 'run'
-    orchestrator = subprocess.Popen(['formation', 'fly', str(path), '--out', str(run_dir), '--rate',
-                                     '1.0', '--domain', str(domain), '--no-analysis'],
-                                    stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                                    start_new_session=True)
-    try:
-        wait_for_run_start(run_dir)
+    with flying(path, run_dir, '--rate', '1.0', '--no-analysis') as flight:
         check = subprocess.run(['formation', 'graph', str(CONFIG / 'paper_chain.yaml'), '--domain',
-                                str(domain)], capture_output=True, text=True, timeout=120)
+                                str(flight.domain)], capture_output=True, text=True, timeout=120)
         assert check.returncode == 1, check.stdout + check.stderr
         assert 'differs from the scenario' in check.stderr
         assert any(line.startswith('/uav1/agent') and 'DIFFERENT' in line
                    for line in check.stdout.splitlines()), check.stdout
-    finally:
-        os.killpg(orchestrator.pid, signal.SIGINT)
-        try:
-            orchestrator.communicate(timeout=60)
-        finally:
-            terminate(orchestrator)

@@ -14,6 +14,9 @@ import time
 
 import pytest
 from ros_helpers import (
+    STOP_LIMIT,
+    fly,
+    flying,
     forgetful_server,
     fresh_domain,
     processes_mentioning,
@@ -21,7 +24,6 @@ from ros_helpers import (
     served,
     short_scenario,
     terminate,
-    wait_for_run_start,
 )
 
 from formation_log.reader import read_states
@@ -34,18 +36,11 @@ def test_sighup_stops_the_flight_like_ctrl_c_and_releases_everything(tmp_path):
     """A closed terminal or a dropped SSH session sends SIGHUP to the orchestrator: every
     child gone, the log finalized, the domain free again."""
     run_dir = tmp_path / 'fly'
-    domain = fresh_domain()
-    orchestrator = subprocess.Popen(['formation', 'fly', str(short_scenario(tmp_path, 600.0)), '--out',
-                                     str(run_dir), '--rate', '1.0', '--no-analysis', '--domain', str(domain)],
-                                    stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                                    start_new_session=True)
-    try:
-        wait_for_run_start(run_dir)
-        os.kill(orchestrator.pid, signal.SIGHUP)
-        _, err = orchestrator.communicate(timeout=60)
-    finally:
-        terminate(orchestrator)
-    assert orchestrator.returncode == 130, err
+    with flying(short_scenario(tmp_path, 600.0), run_dir, '--rate', '1.0', '--no-analysis') as flight:
+        os.kill(flight.process.pid, signal.SIGHUP)
+        _, err = flight.finish(STOP_LIMIT)
+    domain = flight.domain
+    assert flight.process.returncode == 130, err
     assert 'stopped by SIGHUP' in err
     assert processes_mentioning(str(run_dir)) == []
     assert len(read_states(run_dir / 'run.mcap').stamps) >= 1  # finalized: the summary reads
@@ -70,9 +65,7 @@ def test_a_domain_still_held_by_a_node_of_an_earlier_run_is_refused_naming_it(tm
                               stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
     try:
         assert holder.stdout is not None and holder.stdout.readline() == 'holding\n'
-        out = subprocess.run(['formation', 'fly', str(short_scenario(tmp_path, 2.0)), '--out',
-                              str(tmp_path / 'fly'), '--domain', str(domain)],
-                             capture_output=True, text=True, timeout=60)
+        out = fly(short_scenario(tmp_path, 2.0), tmp_path / 'fly', domain=domain, limit=60)
     finally:
         holder.kill()
         holder.wait(timeout=10)

@@ -7,13 +7,12 @@ from __future__ import annotations
 import asyncio
 import json
 import os
-import signal
 import struct
 import subprocess
 
 import pytest
 from conftest import CONFIG
-from ros_helpers import fresh_domain, ros_env, short_scenario, terminate, wait_for, wait_for_run_start
+from ros_helpers import flying, fresh_domain, ros_env, short_scenario, terminate, wait_for
 
 from formation_core.scenario import load_scenario
 from formation_log.reader import read_states
@@ -74,20 +73,11 @@ def _live_flight(tmp_path, port: int, name: str = 'paper_cyclic', payloads: dict
     """A paced --live flight watched until 15 metrics messages came, then ended with Ctrl-C:
     (run directory, channels, metrics, counts) of :func:`_watch`."""
     run_dir = tmp_path / 'fly'
-    orchestrator = subprocess.Popen(
-        ['formation', 'fly', str(short_scenario(tmp_path, 600.0, name)), '--out', str(run_dir), '--rate',
-         '1.0', '--domain', str(fresh_domain()), '--no-analysis', '--live', '--port', str(port)],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
-    try:
-        wait_for_run_start(run_dir)
+    with flying(short_scenario(tmp_path, 600.0, name), run_dir, '--rate', '1.0', '--no-analysis',
+                '--live', '--port', str(port)) as flight:
         channels, metrics, counts = asyncio.run(_watch(port, wanted=15, payloads=payloads))
-    finally:
-        os.killpg(orchestrator.pid, signal.SIGINT)
-        try:
-            _, err = orchestrator.communicate(timeout=60)
-        finally:
-            terminate(orchestrator)
-    assert orchestrator.returncode == 130, err
+        _, err = flight.interrupt()
+    assert flight.process.returncode == 130, err
     return run_dir, channels, metrics, counts
 
 

@@ -17,16 +17,12 @@ import numpy as np
 import pytest
 import yaml
 from ros_helpers import (
-    fly_in_background,
-    fresh_domain,
+    flying,
     leader_service,
     pids_mentioning,
     reply_start,
-    ros_env,
     short_scenario,
     stop_python_thread,
-    terminate,
-    wait_for_run_start,
 )
 
 from formation_core.engine import Engine
@@ -49,12 +45,9 @@ SILENCES = ('edge_dropped', 'member_dropped', 'leader_silent', 'agent_lost')
 @pytest.mark.flight
 def test_requests_and_stalled_nodes_cost_no_tick_and_the_flight_equals_the_engine(tmp_path):
     scenario_path = short_scenario(tmp_path, 30.0, 'circle_tracking')
-    domain = fresh_domain()
     run_dir = tmp_path / 'fly'
-    orchestrator = fly_in_background(scenario_path, run_dir, domain, '--rate', '1.0', '--no-analysis')
-    env = ros_env(domain)
-    try:
-        wait_for_run_start(run_dir)
+    with flying(scenario_path, run_dir, '--rate', '1.0', '--no-analysis') as flight:
+        env = flight.env
         refused = [leader_service(env, 'formation', '{formation: "{offsets: {uav1: [0.0, 0.0]}}", duration: 2.0}'),
                    leader_service(env, 'reference', f'{{reference: "{NEW_REFERENCE.replace("1.0}", "2.0}")}", '
                                            'blend_duration: 4.0}'),
@@ -69,10 +62,8 @@ def test_requests_and_stalled_nodes_cost_no_tick_and_the_flight_equals_the_engin
         gains = leader_service(env, 'gains', f'{{gains: "{GAINS}", start: 20.0}}')
         assert all('accepted=True' in r for r in (shape, reference, gains)), (shape, reference, gains)
         stop_python_thread(agent[0], AGENT_STALL)
-        out, err = orchestrator.communicate(timeout=240)
-    finally:
-        terminate(orchestrator)
-    assert orchestrator.returncode == 0, out + err
+        out, err = flight.finish()
+    assert flight.process.returncode == 0, out + err
 
     log = run_dir / 'run.mcap'
     events = [m for _, m in deserialize_all(log, ['/formation/events'])['/formation/events']]

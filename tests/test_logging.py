@@ -13,7 +13,7 @@ import pytest
 import yaml
 from conftest import CONFIG, FIXTURES
 from mcap.reader import make_reader
-from ros_helpers import fresh_domain, processes_mentioning, ros_env, short_scenario, terminate, wait_for
+from ros_helpers import fly, fresh_domain, processes_mentioning, ros_env, short_scenario, terminate, wait_for
 from rosbags.highlevel import AnyReader
 
 from formation_core.scenario import load_scenario
@@ -26,8 +26,7 @@ from formation_tools.foxglove import layout as layout_of
 def flown(tmp_path_factory):
     root = tmp_path_factory.mktemp('logged')
     scenario = short_scenario(root, 5.0)
-    run = subprocess.run(['formation', 'fly', str(scenario), '--out', str(root / 'run'),
-                          '--domain', str(fresh_domain())], capture_output=True, text=True, timeout=240)
+    run = fly(scenario, root / 'run')
     assert run.returncode == 0, run.stdout + run.stderr
     return root / 'run'
 

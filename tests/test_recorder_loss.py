@@ -14,13 +14,13 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 from ros_helpers import (
+    flying,
     fresh_domain,
     pids_mentioning,
     ros_env,
     short_scenario,
     terminate,
     wait_for,
-    wait_for_run_start,
 )
 
 from formation_log.reader import read_series, read_states, summarize
@@ -45,12 +45,8 @@ def test_a_recorder_stalled_for_seconds_mid_flight_still_records_every_tick(tmp_
     and the recorder reports no loss. (Stalls beyond about 1 s trip Fast DDS's port health
     check, after which some writers stop sending to the stalled reader: docs/faults.md.)"""
     run_dir = tmp_path / 'run'
-    fly = subprocess.Popen(['formation', 'fly', str(short_scenario(tmp_path, 12.0)), '--out',
-                            str(run_dir), '--domain', str(fresh_domain()), '--no-analysis'],
-                           stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                           start_new_session=True)
-    try:
-        wait_for_run_start(run_dir)  # the samples flow from here
+    with flying(short_scenario(tmp_path, 12.0), run_dir, '--no-analysis') as flight:
+        # the samples flow from here
         recorder = pids_mentioning(str(run_dir), 'formation_log')
         assert recorder
         for pid in recorder:
@@ -58,10 +54,8 @@ def test_a_recorder_stalled_for_seconds_mid_flight_still_records_every_tick(tmp_
         time.sleep(STALL)  # the stall itself: the stimulus, not a wait for anything
         for pid in recorder:
             os.kill(pid, signal.SIGCONT)
-        out, _ = fly.communicate(timeout=300)
-    finally:
-        terminate(fly)
-    assert fly.returncode == 0, out
+        out, err = flight.finish()
+    assert flight.process.returncode == 0, out + err
     log = run_dir / 'run.mcap'
     # the stall was real and long: the recorder received nothing for most of it, while (at
     # the rate it received the rest of the flight) more samples were sent than its port

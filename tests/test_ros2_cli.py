@@ -15,6 +15,7 @@ import yaml
 from conftest import FIXTURES
 from mcap.reader import make_reader
 from ros_helpers import (
+    flying,
     forgetful_server,
     fresh_domain,
     ros_env,
@@ -22,7 +23,6 @@ from ros_helpers import (
     short_scenario,
     terminate,
     wait_for,
-    wait_for_run_start,
 )
 
 from formation_tools.ros2.verbs.bag import seconds_text
@@ -127,21 +127,9 @@ def test_bag_info_takes_a_run_directory_and_refuses_a_non_log(tmp_path):
 def live(tmp_path_factory):
     """A free-running flight (real time), long enough for every live test; the ros2 env."""
     tmp = tmp_path_factory.mktemp('ros2cli')
-    domain = fresh_domain()
     run_dir = tmp / 'fly'
-    orchestrator = subprocess.Popen(
-        ['formation', 'fly', str(short_scenario(tmp, 600.0)), '--out', str(run_dir), '--realtime',
-         '--domain', str(domain), '--no-analysis'],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
-    try:
-        wait_for_run_start(run_dir)
-        yield {**ros_env(domain), 'FORMATION_TEST_RUN_DIR': str(run_dir)}
-    finally:
-        os.killpg(orchestrator.pid, signal.SIGINT)
-        try:
-            orchestrator.communicate(timeout=60)
-        finally:
-            terminate(orchestrator)
+    with flying(short_scenario(tmp, 600.0), run_dir, '--realtime', '--no-analysis') as flight:
+        yield {**flight.env, 'FORMATION_TEST_RUN_DIR': str(run_dir)}
 
 
 NODES = ['/leader', '/recorder', '/sim', '/uav1/agent', '/uav2/agent', '/uav3/agent']

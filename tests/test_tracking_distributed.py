@@ -10,14 +10,10 @@ import numpy as np
 import pytest
 import yaml
 from ros_helpers import (
-    fly_in_background,
-    fresh_domain,
+    flying,
     leader_service,
     reply_start,
-    ros_env,
     short_scenario,
-    terminate,
-    wait_for_run_start,
 )
 
 from formation_core.engine import Engine
@@ -45,12 +41,9 @@ def _call_reference(env, reference: str, duration: float, start: float) -> str:
 @pytest.mark.flight
 def test_circle_tracking_distributed_with_mid_flight_shape_and_reference_changes(tmp_path):
     scenario_path = short_scenario(tmp_path, 60.0, 'circle_tracking')
-    domain = fresh_domain()
     run_dir = tmp_path / 'fly'
-    orchestrator = fly_in_background(scenario_path, run_dir, domain, '--rate', '2.0')
-    env = ros_env(domain)
-    try:
-        wait_for_run_start(run_dir)
+    with flying(scenario_path, run_dir, '--rate', '2.0') as flight:
+        env = flight.env
         refused = _call(env, '{offsets: {uav1: [0.0, 0.0]}}', 5.0, 0.0)
         assert 'accepted=False' in refused and 'formation.offsets.uav2: missing required key' in refused
         shape = '{offsets: {' + ', '.join(f'{a}: {v}' for a, v in WIDER.items()) + '}}'
@@ -66,10 +59,8 @@ def test_circle_tracking_distributed_with_mid_flight_shape_and_reference_changes
         # its next tick and says when; the test takes the start it reports
         blend_at = reply_start(accepted)
         assert change_at >= CHANGE_AT and blend_at >= BLEND_AT
-        out, err = orchestrator.communicate(timeout=240)
-    finally:
-        terminate(orchestrator)
-    assert orchestrator.returncode == 0, out + err
+        out, err = flight.finish()
+    assert flight.process.returncode == 0, out + err
 
     log = run_dir / 'run.mcap'
     scenario = load_scenario(scenario_path)

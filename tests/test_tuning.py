@@ -8,14 +8,10 @@ import numpy as np
 import pytest
 import yaml
 from ros_helpers import (
-    fly_in_background,
-    fresh_domain,
+    flying,
     leader_service,
     reply_start,
-    ros_env,
     short_scenario,
-    terminate,
-    wait_for_run_start,
 )
 
 from formation_core.engine import Engine
@@ -83,19 +79,14 @@ def test_a_lockstep_flight_tuned_through_set_gains_equals_the_engine_given_the_s
     the untuned one). (The refusals, which need no run under way, are in the hand-start test
     of test_distributed.py.)"""
     scenario_path = short_scenario(tmp_path, 12.0)
-    domain = fresh_domain()
     run_dir = tmp_path / 'fly'
-    orchestrator = fly_in_background(scenario_path, run_dir, domain, '--rate', '0.5')
-    env = ros_env(domain)
-    try:
-        wait_for_run_start(run_dir)
+    with flying(scenario_path, run_dir, '--rate', '0.5') as flight:
+        env = flight.env
         accepted = _set_gains(env, TUNED, TUNE_AT)
         assert 'accepted=True' in accepted, accepted
         start = reply_start(accepted)
-        out, err = orchestrator.communicate(timeout=240)
-    finally:
-        terminate(orchestrator)
-    assert orchestrator.returncode == 0, out + err
+        out, err = flight.finish()
+    assert flight.process.returncode == 0, out + err
     scenario = load_scenario(scenario_path)
     assert TUNE_AT <= start < scenario.timing.duration - 1.0
 
