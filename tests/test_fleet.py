@@ -8,12 +8,14 @@ import numpy as np
 import pytest
 
 from formation_core.disturbance import Disturbances, NoiseConfig
+from formation_core.dynamics import MODELS as MODEL_NAMES
 from formation_core.dynamics import Multirotor, VehicleParams, Wrench, hover_state
 from formation_core.fleet import Fleet, PlantConfig, Status, reported
 from formation_core.lockstep import MAX_CATCH_UP, AgentInputs, CommandLedger, LeaderGate, LockstepGate, Pacer
 from formation_core.rotation import euler_to_quat
 from formation_core.safety import FIRST_CONTACT, HUNG, SafetyConfig, envelope_violations, silent
 from formation_core.timing import LEADER_LAG, Timing
+from formation_core.vehicles import vehicle_model
 
 HOVER = VehicleParams().hover_thrust
 
@@ -67,6 +69,19 @@ def test_without_faults_the_plant_is_the_multirotor():
                                                                           Timing(10.0).control_dt)
     assert np.array_equal(fleet.states, expected)
     assert np.array_equal(fleet.measured, reported(fleet.states))  # no sensor noise
+
+
+@pytest.mark.parametrize('model', MODEL_NAMES)
+def test_every_model_a_scenario_may_name_flies_hover_in_the_plant(model):
+    """Every name the vehicle checker accepts has a model behind it (the seam's two homes:
+    a name in dynamics.MODELS, a constructor in vehicles.MODELS), and it holds hover."""
+    params = VehicleParams(model=model)
+    body = vehicle_model(params, Timing(10.0).physics_dt, 2, ground=None, wind_drag=0.0)
+    start = hover_state(np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 1.0]]))
+    hover = Wrench(np.full(2, params.hover_thrust), np.zeros((2, 3)))
+    after = body.step(start, hover, Timing(10.0).control_dt, None)
+    assert np.abs(after - start).max() < 1e-9
+    assert (body.speeds is not None) == params.has_rotors
 
 
 def test_a_lost_vehicle_flies_the_failsafe_until_it_is_readmitted():

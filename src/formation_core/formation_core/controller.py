@@ -42,7 +42,7 @@ from formation_core.control import (
     drag_input,
     observe_disturbance,
 )
-from formation_core.dynamics import ANGULAR_VELOCITY, POSITION, ROTORS, VELOCITY, VehicleParams
+from formation_core.dynamics import ANGULAR_VELOCITY, POSITION, VELOCITY, VehicleParams
 from formation_core.formation import OffsetSchedule, ShapeChange
 from formation_core.graph import phase_index
 from formation_core.links import Channel, LinkConfig, edge_seed
@@ -201,7 +201,7 @@ class FormationController:
 
     def __init__(self, config: ControllerConfig) -> None:
         self.config = config
-        self._drag_moment = hover_drag_moment(config.vehicle) if config.vehicle.model == ROTORS \
+        self._drag_moment = hover_drag_moment(config.vehicle) if config.vehicle.has_rotors \
             else np.zeros((3, 3))
         r, e = len(config.receivers), len(config.edges)
         for edge in config.edges:
@@ -354,7 +354,7 @@ class FormationController:
         flown = u_bar if drag == 0.0 else u_bar + drag_input(att, drag, cfg.vehicle.gravity)
         thrust, torque = commands(states, flown, offset_rate, yaw_term[:r],
                                   np.full(r, cfg.altitude), cfg.gains, cfg.vehicle, att, cfg.kernels)
-        if drag > 0.0 and cfg.vehicle.model == ROTORS:
+        if drag > 0.0 and cfg.vehicle.has_rotors:
             # the moment the rotors' drag makes against the body rates, given back so that
             # the linearised attitude is the paper's again (rotors.hover_drag_moment)
             limit = np.asarray(cfg.vehicle.max_torque)
@@ -445,7 +445,7 @@ class FormationController:
         # and a neighbour that feeds that back into its command (the consensus mode adds
         # its neighbours' rates) closes a loop through every lag on a cycle, which grows
         # (circle_tracking_crazyflie crashed in 0.8 s with it; docs/vehicle.md)
-        missed = np.zeros((r, 2)) if before is None or cfg.vehicle.model == ROTORS \
+        missed = np.zeros((r, 2)) if before is None or cfg.vehicle.has_rotors \
             else (own.w - before[1]) / dt - before[2]
         expected = u_bar + missed
         # the rate's rate of change, low-passed: raw differences of commands spike when the

@@ -112,6 +112,13 @@ class VehicleParams:
     c_d: tuple[float, float, float] = (0.0, 0.0, 0.0)
     """parasitic drag of the body per body axis [N/(m/s)²]: D = -|v_air| c_d v_air"""
 
+    @property
+    def has_rotors(self) -> bool:
+        """Whether the model flies rotors: their parameters apply, the vehicle reports rotor
+        speeds (``/<a>/motors``) and can saturate, the controller compensates their drag.
+        The one place that says which models do."""
+        return self.model == ROTORS
+
     def __post_init__(self) -> None:
         check = Requirements()
         check(self.mass > 0.0, 'mass', f'must be > 0 (got {self.mass:g})')
@@ -126,7 +133,7 @@ class VehicleParams:
               f'must exceed the weight m g = {self.mass * self.gravity:.4g} N or the vehicle '
               f'cannot hover (got {self.max_thrust:g})')
         check(self.model in MODELS, 'model', f'must be one of {", ".join(MODELS)} (got {self.model!r})')
-        if self.model == ROTORS:
+        if self.has_rotors:
             self._check_rotors(check)
         else:
             check(not any(self.inertia_products), 'inertia_products',

@@ -32,7 +32,6 @@ import numpy as np
 from scipy.linalg import expm
 
 from formation_core.conventions import GRAVITY
-from formation_core.dynamics import ROTORS
 from formation_core.rotors import mix
 
 AGREEMENT = 1e-9
@@ -118,7 +117,7 @@ def yaw_radius(damping: float, mus: np.ndarray, period: float, lag: float = 0.0)
 
 def motor_lag(scenario) -> float:
     """[s] the rotors' time constant the loops see (0 on the rigid body)."""
-    return scenario.vehicle.tau_m if scenario.vehicle.model == ROTORS else 0.0
+    return scenario.vehicle.tau_m if scenario.vehicle.has_rotors else 0.0
 
 
 def initial_rotor_cuts(scenario) -> dict[str, str]:
@@ -126,7 +125,7 @@ def initial_rotor_cuts(scenario) -> dict[str, str]:
     initial state, no torque), for the agents whose first command the mixer must cut; {} on
     the rigid body."""
     vehicle = scenario.vehicle
-    if vehicle.model != ROTORS:
+    if not vehicle.has_rotors:
         return {}
     g = scenario.gains
     out = {}

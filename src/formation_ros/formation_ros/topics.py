@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
-from formation_core.dynamics import ROTORS
 from formation_core.events import LEADER, agent_node
 
 if TYPE_CHECKING:
@@ -70,7 +69,7 @@ def recorded_topics(scenario: Scenario) -> list[str]:
     with a recorder in its params file (``recorded_topics``) waits for them."""
     out = [CLOCK, HEALTH, EVENTS, STATES, MARKERS, TF]
     for agent in scenario.agents:
-        out += [vehicle_topic(agent, t) for t in vehicle_topics(scenario.vehicle.model == ROTORS)]
+        out += [vehicle_topic(agent, t) for t in vehicle_topics(scenario.vehicle.has_rotors)]
     if scenario.has_leader_node:
         out += [REFERENCE, vehicle_topic(scenario.leader or '', CENTROID_INPUT)]
     return out

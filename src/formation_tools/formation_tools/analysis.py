@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from formation_core.control import attitude_state, consensus_variables, drag_compensated, fixed_offset_chain
-from formation_core.dynamics import POSITION, QUATERNION, ROTORS, VELOCITY
+from formation_core.dynamics import POSITION, QUATERNION, VELOCITY
 from formation_core.fleet import Status
 from formation_core.formation import OffsetSchedule, ShapeChange
 from formation_core.rotation import quat_to_euler
@@ -82,7 +82,7 @@ def load_run(path: str | Path) -> RunData:
     summary = summarize(path)
     scenario = scenario_of(path, summary)
     odometry = [T.vehicle_topic(a, T.ODOM) for a in scenario.agents]
-    rotors = scenario.vehicle.model == ROTORS
+    rotors = scenario.vehicle.has_rotors
     motors = [T.vehicle_topic(a, T.MOTORS) for a in scenario.agents] if rotors else []
     contents = read_log(path, series_types=[WRENCH_TYPE, POSE_TYPE, ODOMETRY_TYPE], stamps_only=odometry,
                         states=True, raw_topics=DECODED_TOPICS + tuple(motors))
@@ -334,7 +334,7 @@ def compute_metrics(run: RunData, settle_from: float | None = None) -> dict:
               for level in SETTLE_THRESHOLDS}
     start = settle_from if settle_from is not None else (settle['settling_time_1cm_s'] or t[-1])
     late = t >= start
-    cut = saturated_ticks(run) if sc.vehicle.model == ROTORS else None
+    cut = saturated_ticks(run) if sc.vehicle.has_rotors else None
     euler = quat_to_euler(run.quaternions)
     # the tilt that crashed a vehicle counts: its crash sample is the state that left the envelope
     tilted = run.flying | crash_ticks(run)

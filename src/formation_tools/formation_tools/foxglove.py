@@ -12,7 +12,6 @@ import json
 from pathlib import Path
 from typing import Any
 
-from formation_core.dynamics import ROTORS
 from formation_core.scenario import Scenario
 from formation_ros import topics
 
@@ -59,7 +58,7 @@ def layout(scenario: Scenario) -> dict[str, Any]:
         'layers': {'grid': {'layerId': 'foxglove.Grid', 'visible': True, 'frameId': 'world',
                             'size': 2 * round(extent), 'divisions': 2 * round(extent), 'lineWidth': 1}},
     }
-    rotors = scenario.vehicle.model == ROTORS
+    rotors = scenario.vehicle.has_rotors
     thrust: Any = {'direction': 'row', 'first': 'Plot!thrust', 'second': 'Plot!rotors'} if rotors \
         else 'Plot!thrust'
     return {

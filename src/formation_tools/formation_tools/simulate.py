@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from formation_core.dynamics import POSITION, ROTORS
+from formation_core.dynamics import POSITION
 from formation_core.engine import Engine, TickRecord
 from formation_core.events import Event, sim_event
 from formation_core.fleet import CRASHED, FLYING, Status
@@ -71,7 +71,7 @@ class _FlightTopics:
     def __init__(self, log: RunLogWriter, scenario: Scenario, engine: Engine) -> None:
         self.log, self.agents, self.timing = log, list(scenario.agents), scenario.timing
         self.per_vehicle = {kind: [self._add(topics.vehicle_topic(a, kind), kind) for a in self.agents]
-                            for kind in topics.vehicle_topics(scenario.vehicle.model == ROTORS)}
+                            for kind in topics.vehicle_topics(scenario.vehicle.has_rotors)}
         for kind in (topics.STATES, topics.EVENTS, topics.MARKERS, topics.TF, topics.CLOCK):
             self._add(kind, kind)
         self.leader_topic: str | None = None

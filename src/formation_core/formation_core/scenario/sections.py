@@ -69,7 +69,7 @@ def read_vehicle(check: Checker, node: Any) -> VehicleParams:
     params = check.fields(section, 'vehicle', VehicleParams, PRESETS[preset])
     if params is None:
         return PAPER
-    if params.model != ROTORS:
+    if not params.has_rotors:
         for key in ROTOR_FIELDS:
             if key in section:
                 check.fail(f'vehicle.{key}', f'is a parameter of model: {ROTORS}, and this vehicle '
@@ -132,7 +132,7 @@ GAIN_KEYS = {'lambda': 'lam', 'yaw_damping': 'yaw_damping',
 
 def model_drag(vehicle: VehicleParams) -> float:
     """The horizontal drag c [1/s] the vehicle model has near hover (0 on the rigid body)."""
-    return hover_drag_rate(vehicle) if vehicle.model == ROTORS else 0.0
+    return hover_drag_rate(vehicle) if vehicle.has_rotors else 0.0
 
 
 def read_gains(check: Checker, node: Any, vehicle: VehicleParams = PAPER) -> ControlGains:

@@ -9,7 +9,7 @@ from typing import Any
 import yaml
 
 from formation_core.controller import controller_config
-from formation_core.dynamics import ROTORS, VehicleParams
+from formation_core.dynamics import VehicleParams
 from formation_core.events import LEADER as LEADER_NODE
 from formation_core.events import SIM as SIM_NODE
 from formation_core.scenario import Scenario
@@ -43,7 +43,7 @@ def scenario_params(scenario: Scenario, lockstep: bool = True, rate: float = 0.0
     out[topics.LIVE] = {'agents': list(scenario.agents),
                         'offsets': [float(v) for v in scenario.offsets.ravel()],
                         'display_edges': out[SIM_NODE]['display_edges'],
-                        'rotors': scenario.vehicle.model == ROTORS}
+                        'rotors': scenario.vehicle.has_rotors}
     if log is not None:
         out[topics.RECORDER] = {'output': log, 'metadata_file': metadata or '',
                                 'compression': scenario.logging.compression,
