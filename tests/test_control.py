@@ -150,7 +150,10 @@ def test_leaderless_consensus_meets_at_mean_w0_over_lambda_cubed(cyclic_data):
     data = dict(cyclic_data)
     data['leader'] = None
     data.pop('reference')
-    data['timing'] = {'duration': 40.0, 'control_rate': 1000.0, 'physics_rate': 1000.0}
+    # the claim is continuous-time; sampling moves the meeting point by about 0.08 m/s times
+    # the control period (measured: 9e-5 m at 1 kHz, 3.3e-4 m at 250 Hz, 8e-4 m at 100 Hz),
+    # well inside the tolerance at 250 Hz; the meeting is complete by 20 s
+    data['timing'] = {'duration': 20.0, 'control_rate': 250.0, 'physics_rate': 1000.0}
     rng = np.random.default_rng(2)
     for agent in data['agents']:
         data['initial'][agent] = {'position': [float(v) for v in rng.uniform(-0.3, 0.3, 2)] + [1.0],

@@ -26,8 +26,10 @@ STEADY_FROM = 30.0
 """[s] issue 5 measures after the start transient, from t = 30 s"""
 
 
-def _fly(scenario, shape=None):
-    records = list(Engine(scenario, shape).run())
+def _fly(scenario, shape=None, until: float | None = None):
+    """The engine's run of ``scenario``, to its end or to ``until`` [s]."""
+    ticks = None if until is None else int(round(until / scenario.timing.control_dt))
+    records = list(Engine(scenario, shape).run(ticks))
     t = np.array([r.time for r in records])
     states = np.stack([r.states for r in records])
     reference = np.stack([r.reference[0] for r in records])
@@ -45,12 +47,13 @@ def _errors(scenario, t, states, reference, shape=None):
 
 @pytest.fixture(scope='module')
 def circle_runs():
-    """circle_tracking.yaml flown with each law (90 s each, ~3 s of CPU each)."""
+    """circle_tracking.yaml flown with each law for 60 s (the steady state from 30 s holds
+    two laps; ~2 s of CPU each)."""
     base = load_scenario(CONFIG / 'circle_tracking.yaml')
     out = {}
     for mode in ('paper', 'paper_feedforward', 'consensus'):
         scenario = replace(base, tracking=Tracking(mode, base.tracking.gamma))
-        t, states, reference, _ = _fly(scenario)
+        t, states, reference, _ = _fly(scenario, until=60.0)
         out[mode] = (t,) + _errors(scenario, t, states, reference)
     return out
 
@@ -133,10 +136,13 @@ def test_a_shape_change_is_smooth_and_ends_in_the_new_shape():
     # no command jump: the largest per-tick torque step is a tiny fraction of what the
     # same change made within one tick causes
     abrupt = OffsetSchedule(scenario.offsets).then(ShapeChange(40.0, 0.01, wider - wider.mean(0)))
-    *_, abrupt_torque = _fly(scenario, abrupt)
-    window = (t[1:] >= 39.0) & (t[1:] <= 49.0)
-    smooth_step = np.abs(np.diff(torque, axis=0)).max(axis=(1, 2))[window].max()
-    abrupt_step = np.abs(np.diff(abrupt_torque, axis=0)).max(axis=(1, 2))[window].max()
+    abrupt_t, *_, abrupt_torque = _fly(scenario, abrupt, until=50.0)
+
+    def largest_step(times, torques):  # over the change and the ten seconds after it
+        window = (times[1:] >= 39.0) & (times[1:] <= 49.0)
+        return np.abs(np.diff(torques, axis=0)).max(axis=(1, 2))[window].max()
+
+    smooth_step, abrupt_step = largest_step(t, torque), largest_step(abrupt_t, abrupt_torque)
     assert smooth_step < 0.01 * abrupt_step
     with pytest.raises(FormationError, match='under way'):
         shape.then(ShapeChange(45.0, 1.0, wider))
