@@ -1,6 +1,8 @@
 """The core is ROS-free: every formation_core module imports with rclpy made unimportable;
-and no module of the project imports itself back through others (no import cycle)."""
+no module of the project imports itself back through others (no import cycle); no function
+in src/ is longer than a screen."""
 
+import ast
 import importlib
 import pkgutil
 import re
@@ -95,6 +97,30 @@ def test_no_module_of_the_project_imports_itself_back_through_others():
     assert len(imports) > 60 and 'formation_tools.ros2.views' in imports['formation_tools.ros2.verbs.node']
     assert _cycles(imports) == []
 
+
+
+LONGEST_FUNCTION = 60
+"""[lines] from ``def`` to the last line of the body, docstring included"""
+
+
+def _long_functions(tree: ast.AST, where: str) -> list[str]:
+    return [f'{where}:{node.lineno} {node.name}: {node.end_lineno - node.lineno + 1} lines'
+            for node in ast.walk(tree) if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef))
+            and node.end_lineno - node.lineno + 1 > LONGEST_FUNCTION]
+
+
+def test_the_length_rule_finds_a_long_function_and_only_that():
+    body = ''.join(f'    x{i} = {i}\n' for i in range(LONGEST_FUNCTION))
+    tree = ast.parse(f'def long():\n{body}\ndef short():\n    return 1\n')
+    assert _long_functions(tree, 'm.py') == [f'm.py:1 long: {LONGEST_FUNCTION + 1} lines']
+
+
+def test_no_function_in_src_is_longer_than_a_screen():
+    """Longer means a part of it deserves a name (docs/architecture.md, Habits)."""
+    found = []
+    for path in sorted((ROOT / 'src').glob('*/*/**/*.py')):
+        found += _long_functions(ast.parse(path.read_text()), str(path.relative_to(ROOT)))
+    assert found == []
 
 CLI_PROBE = '''
 import sys
