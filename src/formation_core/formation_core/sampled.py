@@ -29,6 +29,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy import sparse
 from scipy.linalg import expm
 
 from formation_core.conventions import GRAVITY
@@ -181,6 +182,10 @@ class SampledLoop:
         return max(self.horizontal, self.altitude, self.yaw)
 
 
+DENSE_LAPLACIAN = 64
+"""[agents] up to which the transient's Laplacian is a dense matrix"""
+
+
 def _peak_transient(scenario, period: float) -> tuple[float, float]:
     """(peak tilt [rad], peak torque / limit) of the sampled linear horizontal loop from
     the scenario's initial states, on its first graph, over the initial transient."""
@@ -202,20 +207,31 @@ def _peak_transient(scenario, period: float) -> tuple[float, float]:
         x[i, :, 2] = sign * GRAVITY * np.asarray(state.euler)[attitude]
         x[i, :, 3] = sign * GRAVITY * np.asarray(state.angular_velocity)[attitude]
     limit = np.asarray(vehicle.max_torque)[attitude] / np.asarray(vehicle.inertia)[attitude]
+    # the graph's Laplacian (in-degree minus adjacency, receivers' rows): one product a
+    # tick, dense for a few agents (less overhead), sparse for a swarm
+    laplacian = (sparse.csr_array((weights, (receivers, receivers)), shape=(n, n))
+                 - sparse.csr_array((weights, (receivers, senders)), shape=(n, n)))
+    if n <= DENSE_LAPLACIAN:
+        laplacian = laplacian.toarray()
+    # w = [λ³, 3λ², 3λ, 1] · x;  v = −L w − [0, λ³, 3λ², 3λ] · x  (with a motor lag, x[..., 4]
+    # is the lagged snap: the chain's input, not fed back); rows of x: (agent, axis)
+    gains = np.zeros((len(b), 2))
+    gains[:4, 0] = (lam ** 3, 3 * lam ** 2, 3 * lam, 1.0)
+    gains[1:4, 1] = (lam ** 3, 3 * lam ** 2, 3 * lam)
+    x = x.reshape(2 * n, len(b))
+    step, drive = np.ascontiguousarray(a.T), b[None, :]
     tilt = np.zeros(2)
     torque = np.zeros(2)
-    edge_weights = weights[:, None]
-    for _ in range(ticks):
-        w = x[:, :, 3] + 3 * lam * x[:, :, 2] + 3 * lam ** 2 * x[:, :, 1] + lam ** 3 * x[:, :, 0]
-        # (with a motor lag, x[..., 4] is the lagged snap: the chain's input, not fed back)
-        coupling = np.zeros_like(w)
-        np.add.at(coupling, receivers, edge_weights * (w[receivers] - w[senders]))
-        v = -coupling - 3 * lam * x[:, :, 3] - 3 * lam ** 2 * x[:, :, 2] - lam ** 3 * x[:, :, 1]
-        np.maximum(tilt, np.abs(x[:, :, 2]).max(axis=0) / GRAVITY, out=tilt)
+    for tick in range(ticks):
+        w_and_damping = (x @ gains).reshape(n, 2, 2)
+        v = -(laplacian @ w_and_damping[:, :, 0]) - w_and_damping[:, :, 1]
+        np.maximum(tilt, np.abs(x[:, 2]).reshape(n, 2).max(axis=0) / GRAVITY, out=tilt)
         np.maximum(torque, np.abs(v).max(axis=0) / GRAVITY / limit, out=torque)
-        x = x @ a.T + v[:, :, None] * b
-        if not np.isfinite(x).all() or tilt.max() > 1e6:
+        x = x @ step + v.reshape(2 * n, 1) * drive
+        if tick % 64 == 0 and (not np.isfinite(x).all() or tilt.max() > 1e6):
             return math.inf, math.inf
+    if not np.isfinite(x).all() or not np.isfinite(tilt).all():
+        return math.inf, math.inf
     return float(tilt.max()), float(torque.max())
 
 
