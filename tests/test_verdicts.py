@@ -74,7 +74,7 @@ def _log(path, sc, *, ticks=None, mode=SIMULATE, rate=0.0, status=None, events=(
 
 
 def _analyse(tmp_path, capsys):
-    code = main(['analyze', str(tmp_path / RUN_LOG)])
+    code = main(['analyze', str(tmp_path / RUN_LOG), '--no-figures'])
     metrics = json.loads((tmp_path / 'metrics.json').read_text())
     return code, metrics, capsys.readouterr().err
 
@@ -124,6 +124,18 @@ def test_each_verdict_its_exit_code_and_its_reason(tmp_path, capsys, case):
     assert reason in metrics['verdict_reason']
     if verdict != 'completed':
         assert f'formation: {verdict}: {reason}' in err
+
+
+def test_analyze_without_figures_writes_the_same_metrics_and_no_figure(tmp_path, capsys):
+    for run in 'ab':
+        (tmp_path / run).mkdir()
+        _log(tmp_path / run / RUN_LOG, _pair())
+    assert main(['analyze', str(tmp_path / 'a')]) == X.OK
+    assert main(['analyze', str(tmp_path / 'b'), '--no-figures']) == X.OK
+    assert sorted(tmp_path.glob('a/*.png')) and not sorted(tmp_path.glob('b/*.png'))
+    metrics = [json.loads((tmp_path / d / 'metrics.json').read_text()) for d in 'ab']
+    assert metrics[0] == metrics[1]
+    assert 'figures:' not in capsys.readouterr().out.split('metrics (')[-1]
 
 
 def test_every_verdict_has_its_own_exit_code():
@@ -217,7 +229,7 @@ def test_a_real_log_cut_short_is_interrupted(tmp_path, capsys):
     (tmp_path / 'sim' / RUN_LOG).write_bytes(data[:len(data) // 2])
     recover(tmp_path / 'sim')
     capsys.readouterr()
-    assert main(['analyze', str(tmp_path / 'sim')]) == X.RUN_INTERRUPTED
+    assert main(['analyze', str(tmp_path / 'sim'), '--no-figures']) == X.RUN_INTERRUPTED
     assert 'formation: interrupted: the log ends at' in capsys.readouterr().err
 
 

@@ -59,18 +59,19 @@ def cmd_check(args: argparse.Namespace) -> int:
     return X.OK
 
 
-def report(mcap: Path, out: Path | None = None) -> int:
-    """Analyse a run's log: metrics.json, figures and the terminal table."""
+def report(mcap: Path, out: Path | None = None, figures: bool = True) -> int:
+    """Analyse a run's log: metrics.json, figures (unless not ``figures``) and the terminal
+    table; the verdict's exit code."""
     from formation_tools.analysis import ANALYSIS_STEPS, analyze, metrics_table
     from formation_tools.progress import Progress
     from formation_tools.verdicts import EXIT_CODES, Verdict
     with Progress('analyze', ANALYSIS_STEPS, unit='step') as bar:
-        metrics, figures = analyze(mcap, out, progress=bar.update)
+        metrics, made = analyze(mcap, out, figures=figures, progress=bar.update)
     where = (out or mcap.parent).resolve()
     print(f'metrics ({where / "metrics.json"}):')
     print(metrics_table(metrics))
-    if figures:
-        print(f'figures: {", ".join(p.name for p in figures)} in {where}')
+    if made:
+        print(f'figures: {", ".join(p.name for p in made)} in {where}')
     if metrics.get('rate_note'):
         print(f'formation: {metrics["rate_note"]}', file=sys.stderr)
     verdict = Verdict(metrics['verdict'])
@@ -166,7 +167,7 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     if out is not None and (out / RUN_LOG).exists() and (out / RUN_LOG).resolve() != log.resolve():
         raise RunDirError(f'--out {out}: holds another run ({out / RUN_LOG}); its metrics and figures '
                           'would mix with this one\'s: choose another directory')
-    return report(log, out)
+    return report(log, out, figures=not args.no_figures)
 
 
 def cmd_scenario_new(args: argparse.Namespace) -> int:
@@ -410,6 +411,8 @@ def _analyze_parser(sub: Any) -> None:
     an = sub.add_parser('analyze', help='metrics.json, figures and a table of a run.mcap')
     an.add_argument('run', help='a run directory or a rosbag2-layout MCAP file')
     an.add_argument('--out', help='output directory (default: beside the file)')
+    an.add_argument('--no-figures', action='store_true',
+                    help='metrics.json and the table only (a large run\'s figures take the longest)')
     an.set_defaults(func=cmd_analyze)
 
 
