@@ -14,8 +14,6 @@ import numpy as np
 import pytest
 import yaml
 from conftest import CONFIG
-from rotorpy.vehicles.crazyflie_params import quad_params
-from rotorpy.vehicles.multirotor import Multirotor as RotorPyMultirotor
 
 from formation_core import rotors
 from formation_core.controller import FormationController, controller_config
@@ -33,6 +31,9 @@ DRAGGY = replace(CRAZYFLIE, c_d=(5e-4, 7e-4, 1e-3), inertia_products=(1e-7, -2e-
 
 def rotorpy_params(p: VehicleParams) -> dict:
     """RotorPy's parameter dictionary of ``p`` (its Crazyflie file, our values)."""
+    # imported where used: RotorPy takes ~4 s to import, and test-fast's workers each
+    # collect every module
+    from rotorpy.vehicles.crazyflie_params import quad_params
     out = dict(quad_params)
     hubs = rotors.rotor_positions(p)
     out.update(mass=p.mass, Ixx=p.inertia[0], Iyy=p.inertia[1], Izz=p.inertia[2],
@@ -45,8 +46,15 @@ def rotorpy_params(p: VehicleParams) -> dict:
     return out
 
 
-def theirs(p: VehicleParams, abstraction: str = 'cmd_motor_speeds') -> RotorPyMultirotor:
-    vehicle = RotorPyMultirotor(rotorpy_params(p), control_abstraction=abstraction, aero=True)
+def rotorpy_multirotor() -> type:
+    """RotorPy's Multirotor class (imported when a test uses it: see rotorpy_params)."""
+    from rotorpy.vehicles.multirotor import Multirotor
+    return Multirotor
+
+
+def theirs(p: VehicleParams, abstraction: str = 'cmd_motor_speeds'):
+    """RotorPy's Multirotor with ``p``'s parameters."""
+    vehicle = rotorpy_multirotor()(rotorpy_params(p), control_abstraction=abstraction, aero=True)
     assert vehicle.g == p.gravity
     return vehicle
 
@@ -106,7 +114,7 @@ def test_thrust_and_torque_commands_map_to_rotorpys_own_allocation():
     states = random_states(rng, n)
     worst_speed = worst_derivative = 0.0
     for i in range(n):
-        state = RotorPyMultirotor._unpack_state(states[i])
+        state = rotorpy_multirotor()._unpack_state(states[i])
         cmd = np.clip(vehicle.get_cmd_motor_speeds(state, {'cmd_thrust': thrust[i], 'cmd_moment': torque[i]}),
                       DRAGGY.rotor_speed_min, DRAGGY.rotor_speed_max)
         worst_speed = max(worst_speed, np.abs(speeds[i] - cmd).max() / np.abs(cmd).max())
@@ -237,9 +245,9 @@ def test_our_controller_flies_our_plant_and_rotorpys_within_a_millimetre_for_5_s
     scenario = parse_scenario(SCENARIO.format(extra=''))
     ours = np.stack([r.states for r in Engine(scenario).run()])[:, 0]
     controller = FormationController(controller_config(scenario, scenario.agents))
-    vehicle = RotorPyMultirotor(rotorpy_params(scenario.vehicle), control_abstraction='cmd_ctbm',
-                                aero=True, integrator_kwargs={'method': 'DOP853', 'rtol': 1e-11,
-                                                              'atol': 1e-12})
+    vehicle = rotorpy_multirotor()(rotorpy_params(scenario.vehicle), control_abstraction='cmd_ctbm',
+                                  aero=True, integrator_kwargs={'method': 'DOP853', 'rtol': 1e-11,
+                                                                'atol': 1e-12})
     s = initial_states(scenario.initial)[0]
     state = {'x': s[0:3], 'v': s[3:6], 'q': s[6:10], 'w': s[10:13], 'wind': np.zeros(3),
              'rotor_speeds': np.full(4, rotors.hover_speed(scenario.vehicle))}
