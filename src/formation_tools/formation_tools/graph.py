@@ -17,6 +17,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from formation_core.events import LEADER
 from formation_core.scenario import Scenario, load_scenario
 from formation_ros import topics
 from formation_ros.topics import consensus_subscriptions
@@ -100,14 +101,14 @@ def read_links(scenario: Scenario, domain: int, limit: float = 60.0) -> list[Nod
                 continue
             if owner is not None and topic == topics.vehicle_topic(owner, topics.CONSENSUS):
                 subscribed[who].add(owner)
-            elif who != '/leader' and _foreign(topic, who, owner):
+            elif who != LEADER and _foreign(topic, who, owner):
                 foreign[who].add(topic)
         if owner is not None and topic == topics.vehicle_topic(owner, topics.CONSENSUS):
             publishers[owner] = {topics.node_name(i.node_namespace, i.node_name)
                                  for i in node.get_publishers_info_by_topic(topic)}
     out = []
     for name, wanted in expected.items():
-        agent = name.strip('/').split('/')[0] if name != '/leader' else None
+        agent = name.strip('/').split('/')[0] if name != LEADER else None
         out.append(NodeLinks(name, tuple(a for a in scenario.agents if a in subscribed[name]),
                              tuple(a for a in scenario.agents if a in wanted),
                              tuple(sorted(foreign[name])),
