@@ -32,8 +32,10 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import emit, process_cpu_seconds  # noqa: E402
@@ -66,133 +68,181 @@ def _node_process(role: str, index: int, n: int, flow: str, ticks: int) -> None:
     run(lambda: _make_node(role, index, n, flow, ticks), None)
 
 
+@dataclass
+class _Floor:
+    """What every floor node shares: its node, the message type and QoS, the agents, and
+    the two message buffers (a state, a small sample) with the offset of their tick."""
+
+    node: Any
+    msg: type
+    pub_qos: Any
+    sub_qos: Any
+    agents: list[str]
+    flow: str
+    state: bytearray
+    state_at: int
+    small: bytearray
+    small_at: int
+
+    def stamped(self, buffer: bytearray, at: int, tick: int) -> bytes:
+        TICK.pack_into(buffer, at, float(tick))
+        return bytes(buffer)
+
+    def tick(self, data: bytes, at: int) -> int:
+        return int(TICK.unpack_from(data, at)[0])
+
+    def publisher(self, topic: str) -> Any:
+        return self.node.create_publisher(self.msg, topic, self.pub_qos)
+
+    def subscribe(self, topic: str, callback: Callable[[bytes], None], profile: Any = None) -> None:
+        self.node.create_subscription(self.msg, topic, callback, profile or self.sub_qos, raw=True)
+
+
+TICK = struct.Struct('<d')
+
+
 def _make_node(role: str, index: int, n: int, flow: str, ticks: int):
     """The node of one floor process, its publishers and subscriptions."""
     import rclpy
     from std_msgs.msg import Float64MultiArray as Msg
 
-    from formation_log.recorder_node import adapted_qos
     from formation_ros import qos
 
-    pub_qos, sub_qos = qos.STREAM, qos.STREAM_IN
-    agents = [f'uav{i + 1}' for i in range(n)]
     node = rclpy.create_node(f'floor_{role}{index if role == "agent" else ""}')
     state, state_at = _message(STATE_DOUBLES * (n if flow == 'broadcast' else 1))
     small, small_at = _message(8)
-    tick_of = struct.Struct('<d')
-
-    def stamped(buffer: bytearray, at: int, tick: int) -> bytes:
-        tick_of.pack_into(buffer, at, float(tick))
-        return bytes(buffer)
-
+    floor = _Floor(node, Msg, qos.STREAM, qos.STREAM_IN, [f'uav{i + 1}' for i in range(n)], flow,
+                   state, state_at, small, small_at)
     if role == 'sim':
-        pubs = ([node.create_publisher(Msg, '/floor/states', pub_qos)] if flow == 'broadcast'
-                else [node.create_publisher(Msg, f'/floor/{a}/odom', pub_qos) for a in agents])
-        held = {'tick': 0, 'commands': 0, 'started': 0.0}
-
-        def on_command(data: bytes) -> None:
-            if int(tick_of.unpack_from(data, small_at)[0]) != held['tick']:
-                return
-            held['commands'] += 1
-            if held['commands'] < n:
-                return
-            held['tick'] += 1
-            held['commands'] = 0
-            if held['tick'] == WARM_UP:
-                held['started'] = time.monotonic()
-                print('measuring', flush=True)
-            if held['tick'] == WARM_UP + ticks:
-                print(f'ticks_per_second {ticks / (time.monotonic() - held["started"]):.3f}', flush=True)
-                return
-            for pub in pubs:
-                pub.publish(stamped(state, state_at, held['tick']))
-
-        for a in agents:
-            node.create_subscription(Msg, f'/floor/{a}/cmd', on_command, sub_qos, raw=True)
-        expected = {pub.topic_name: (n + 2 if flow == 'broadcast' else 2) for pub in pubs}
-        # a sample's readers: the agent's ring neighbours, the leader, the recorder
-        if flow == 'neighbour':
-            expected.update({f'/floor/{a}/consensus': len(_ring_neighbours(i, n)) + 2
-                             for i, a in enumerate(agents)})
-        deadline = time.monotonic() + READY_LIMIT
-
-        def start() -> None:
-            if any(node.count_subscribers(t) < k for t, k in expected.items()) or \
-                    any(node.count_publishers(f'/floor/{a}/cmd') < 1 for a in agents):
-                if time.monotonic() > deadline:
-                    print('not ready', flush=True)
-                    timer.cancel()
-                return
-            timer.cancel()
-            for pub in pubs:
-                pub.publish(stamped(state, state_at, 0))
-
-        timer = node.create_timer(0.05, start)
+        _floor_sim(floor, ticks)
     elif role == 'agent':
-        me = agents[index]
-        cmd = node.create_publisher(Msg, f'/floor/{me}/cmd', pub_qos)
-        if flow == 'broadcast':
-            def answer(data: bytes) -> None:
-                cmd.publish(stamped(small, small_at, int(tick_of.unpack_from(data, state_at)[0])))
-
-            node.create_subscription(Msg, '/floor/states', answer, sub_qos, raw=True)
-        else:
-            sample = node.create_publisher(Msg, f'/floor/{me}/consensus', pub_qos)
-            neighbours = [agents[j] for j in _ring_neighbours(index, n)]
-            heard = {j: -1 for j in neighbours}
-            odometry: list[int] = []
-
-            def due() -> None:
-                while odometry and all(t >= odometry[0] - 1 for t in heard.values()):
-                    k = odometry.pop(0)
-                    cmd.publish(stamped(small, small_at, k))
-                    sample.publish(stamped(small, small_at, k))
-
-            def on_odometry(data: bytes) -> None:
-                odometry.append(int(tick_of.unpack_from(data, state_at)[0]))
-                due()
-
-            def on_sample(j: str, data: bytes) -> None:
-                heard[j] = int(tick_of.unpack_from(data, small_at)[0])
-                if odometry:
-                    due()
-
-            node.create_subscription(Msg, f'/floor/{me}/odom', on_odometry, sub_qos, raw=True)
-            for j in neighbours:
-                node.create_subscription(Msg, f'/floor/{j}/consensus', lambda data, j=j: on_sample(j, data),
-                                         sub_qos, raw=True)
+        _floor_agent(floor, index)
     elif role == 'leader':
-        out = node.create_publisher(Msg, '/floor/centroid_input', pub_qos)
-        if flow == 'broadcast':
-            def on_states(data: bytes) -> None:
-                out.publish(stamped(small, small_at, int(tick_of.unpack_from(data, state_at)[0])))
-
-            node.create_subscription(Msg, '/floor/states', on_states, sub_qos, raw=True)
-        else:
-            count: dict[int, int] = {}
-
-            def on_sample(data: bytes) -> None:
-                k = int(tick_of.unpack_from(data, small_at)[0])
-                count[k] = count.get(k, 0) + 1
-                if count[k] == n:
-                    del count[k]
-                    out.publish(stamped(small, small_at, k))
-
-            for a in agents:
-                node.create_subscription(Msg, f'/floor/{a}/consensus', on_sample, sub_qos, raw=True)
-    else:  # recorder: every topic, counted
-        received = [0]
-
-        def on_any(data: bytes) -> None:
-            received[0] += 1
-
-        names = ['/floor/centroid_input'] + (['/floor/states'] if flow == 'broadcast' else [])
-        for a in agents:
-            names += [f'/floor/{a}/cmd'] + ([f'/floor/{a}/odom', f'/floor/{a}/consensus']
-                                            if flow == 'neighbour' else [])
-        for topic in names:  # as the recorder subscribes to a stream
-            node.create_subscription(Msg, topic, on_any, adapted_qos([qos.STREAM]), raw=True)
+        _floor_leader(floor)
+    else:
+        _floor_recorder(floor)
     return node
+
+
+def _floor_sim(floor: _Floor, ticks: int) -> None:
+    """Publishes each tick's state once every agent's command of the tick is in; starts once
+    every reader is matched; prints the ticks per second over ``ticks``."""
+    agents, n = floor.agents, len(floor.agents)
+    pubs = ([floor.publisher('/floor/states')] if floor.flow == 'broadcast'
+            else [floor.publisher(f'/floor/{a}/odom') for a in agents])
+    held = {'tick': 0, 'commands': 0, 'started': 0.0}
+
+    def on_command(data: bytes) -> None:
+        if floor.tick(data, floor.small_at) != held['tick']:
+            return
+        held['commands'] += 1
+        if held['commands'] < n:
+            return
+        held['tick'] += 1
+        held['commands'] = 0
+        if held['tick'] == WARM_UP:
+            held['started'] = time.monotonic()
+            print('measuring', flush=True)
+        if held['tick'] == WARM_UP + ticks:
+            print(f'ticks_per_second {ticks / (time.monotonic() - held["started"]):.3f}', flush=True)
+            return
+        for pub in pubs:
+            pub.publish(floor.stamped(floor.state, floor.state_at, held['tick']))
+
+    for a in agents:
+        floor.subscribe(f'/floor/{a}/cmd', on_command)
+    expected = {pub.topic_name: (n + 2 if floor.flow == 'broadcast' else 2) for pub in pubs}
+    # a sample's readers: the agent's ring neighbours, the leader, the recorder
+    if floor.flow == 'neighbour':
+        expected.update({f'/floor/{a}/consensus': len(_ring_neighbours(i, n)) + 2
+                         for i, a in enumerate(agents)})
+    deadline = time.monotonic() + READY_LIMIT
+    node = floor.node
+
+    def start() -> None:
+        if any(node.count_subscribers(t) < k for t, k in expected.items()) or \
+                any(node.count_publishers(f'/floor/{a}/cmd') < 1 for a in agents):
+            if time.monotonic() > deadline:
+                print('not ready', flush=True)
+                timer.cancel()
+            return
+        timer.cancel()
+        for pub in pubs:
+            pub.publish(floor.stamped(floor.state, floor.state_at, 0))
+
+    timer = node.create_timer(0.05, start)
+
+
+def _floor_agent(floor: _Floor, index: int) -> None:
+    """Answers each state with a command; in the neighbour flow, once its ring neighbours'
+    samples of the tick before are in, and sends its own sample too."""
+    me = floor.agents[index]
+    cmd = floor.publisher(f'/floor/{me}/cmd')
+    if floor.flow == 'broadcast':
+        floor.subscribe('/floor/states', lambda data: cmd.publish(
+            floor.stamped(floor.small, floor.small_at, floor.tick(data, floor.state_at))))
+        return
+    sample = floor.publisher(f'/floor/{me}/consensus')
+    neighbours = [floor.agents[j] for j in _ring_neighbours(index, len(floor.agents))]
+    heard = {j: -1 for j in neighbours}
+    odometry: list[int] = []
+
+    def due() -> None:
+        while odometry and all(t >= odometry[0] - 1 for t in heard.values()):
+            k = odometry.pop(0)
+            cmd.publish(floor.stamped(floor.small, floor.small_at, k))
+            sample.publish(floor.stamped(floor.small, floor.small_at, k))
+
+    def on_odometry(data: bytes) -> None:
+        odometry.append(floor.tick(data, floor.state_at))
+        due()
+
+    def on_sample(j: str, data: bytes) -> None:
+        heard[j] = floor.tick(data, floor.small_at)
+        if odometry:
+            due()
+
+    floor.subscribe(f'/floor/{me}/odom', on_odometry)
+    for j in neighbours:
+        floor.subscribe(f'/floor/{j}/consensus', lambda data, j=j: on_sample(j, data))
+
+
+def _floor_leader(floor: _Floor) -> None:
+    """Answers each tick once: on the state (broadcast) or on every agent's sample."""
+    out = floor.publisher('/floor/centroid_input')
+    if floor.flow == 'broadcast':
+        floor.subscribe('/floor/states', lambda data: out.publish(
+            floor.stamped(floor.small, floor.small_at, floor.tick(data, floor.state_at))))
+        return
+    count: dict[int, int] = {}
+
+    def on_sample(data: bytes) -> None:
+        k = floor.tick(data, floor.small_at)
+        count[k] = count.get(k, 0) + 1
+        if count[k] == len(floor.agents):
+            del count[k]
+            out.publish(floor.stamped(floor.small, floor.small_at, k))
+
+    for a in floor.agents:
+        floor.subscribe(f'/floor/{a}/consensus', on_sample)
+
+
+def _floor_recorder(floor: _Floor) -> None:
+    """Every topic, counted, subscribed as the recorder subscribes to a stream."""
+    from formation_log.recorder_node import adapted_qos
+    from formation_ros import qos
+
+    received = [0]
+
+    def on_any(data: bytes) -> None:
+        received[0] += 1
+
+    names = ['/floor/centroid_input'] + (['/floor/states'] if floor.flow == 'broadcast' else [])
+    for a in floor.agents:
+        names += [f'/floor/{a}/cmd'] + ([f'/floor/{a}/odom', f'/floor/{a}/consensus']
+                                        if floor.flow == 'neighbour' else [])
+    for topic in names:
+        floor.subscribe(topic, on_any, adapted_qos([qos.STREAM]))
 
 
 def measure(n: int, flow: str, ticks: int, workdir: Path) -> dict:

@@ -63,64 +63,87 @@ def agent_rss_mb(run_dir: Path) -> float | None:
     return None
 
 
-def fly(n: int, duration: float, workdir: Path, realtime: bool = False, extra: tuple[str, ...] = (),
-        tag: str = '') -> dict:
-    scenario = write_ring(workdir / f'ring{n}.yaml', n, duration)
-    run_dir = workdir / f'run{n}{"rt" if realtime else ""}{tag}'
-    samples: list[float] = []
-    done = threading.Event()
-    cpu_start: dict[int, float] = {}
-    cpu_last: dict[int, float] = {}
-    threads_start: dict[int, dict[str, dict[str, float]]] = {}
-    threads_last: dict[int, dict[str, dict[str, float]]] = {}
-    role_of: dict[int, str] = {}
-    window: list[float] = []
-    sim_log = run_dir / 'logs' / 'sim.log'
+class _Sampler:
+    """Samples a flight's processes from a thread: RSS once a second; CPU per process from
+    the run's start (after start-up) to its end (the window must not run on through the
+    shutdown and the analysis, when the processes no longer tick: that counted 3x the ticks
+    flown at 3 agents). The per-thread counters (hundreds of /proc files) are read at the
+    window's two ends only: read every 0.1 s they cost the flight a core's share."""
 
-    def read(pid: int, role: str, threads: bool) -> None:
+    def __init__(self, run_dir: Path) -> None:
+        self.run_dir, self.sim_log = run_dir, run_dir / 'logs' / 'sim.log'
+        self.rss: list[float] = []
+        self.cpu_start: dict[int, float] = {}
+        self.cpu_last: dict[int, float] = {}
+        self.threads_start: dict[int, dict[str, dict[str, float]]] = {}
+        self.threads_last: dict[int, dict[str, dict[str, float]]] = {}
+        self.role_of: dict[int, str] = {}
+        self.window: list[float] = []
+        self.done = threading.Event()
+        self.thread = threading.Thread(target=self._sample, daemon=True)
+
+    def _read(self, pid: int, role: str, threads: bool) -> None:
         try:
             cpu = process_cpu_seconds(pid)
             per_thread = thread_counters(pid) if threads else None
         except (OSError, ValueError, IndexError):
             return
-        cpu_start.setdefault(pid, cpu)
-        cpu_last[pid] = cpu
-        role_of[pid] = role
+        self.cpu_start.setdefault(pid, cpu)
+        self.cpu_last[pid] = cpu
+        self.role_of[pid] = role
         if per_thread is not None:
-            threads_start.setdefault(pid, per_thread)
-            threads_last[pid] = per_thread
+            self.threads_start.setdefault(pid, per_thread)
+            self.threads_last[pid] = per_thread
 
-    def sample() -> None:
-        """RSS once a second; CPU per process from the run's start (after start-up) to its
-        end (the window must not run on through the shutdown and the analysis, when the
-        processes no longer tick: that counted 3x the ticks flown at 3 agents). The
-        per-thread counters (hundreds of /proc files) are read at the window's two ends
-        only: read every 0.1 s they cost the flight a core's share."""
+    def _sample(self) -> None:
         count = 0
-        while not done.wait(0.1):
+        while not self.done.wait(0.1):
             count += 1
             if count % 10 == 0:
-                rss = agent_rss_mb(run_dir)
+                rss = agent_rss_mb(self.run_dir)
                 if rss is not None:
-                    samples.append(rss)
-            log = sim_log.read_text(errors='replace') if sim_log.is_file() else ''
+                    self.rss.append(rss)
+            log = self.sim_log.read_text(errors='replace') if self.sim_log.is_file() else ''
             if 'run_started' not in log:
                 continue
             finished = 'run_complete' in log
-            first = not window
-            for pid, role in run_processes(run_dir).items():
-                read(pid, role, threads=first or finished)
-            window.append(time.monotonic())
+            first = not self.window
+            for pid, role in run_processes(self.run_dir).items():
+                self._read(pid, role, threads=first or finished)
+            self.window.append(time.monotonic())
             if finished:
                 return
 
-    sampler = threading.Thread(target=sample, daemon=True)
-    sampler.start()
+    def per_tick(self, ticks: float) -> tuple[dict[str, float], dict[tuple[str, str, str], float]]:
+        """CPU per tick by role [us], and (role, thread kind, counter) -> its growth per
+        tick, summed over the role's processes."""
+        cpu_per_tick: dict[str, float] = {}
+        per_tick: dict[tuple[str, str, str], float] = {}
+        if not ticks:
+            return cpu_per_tick, per_tick
+        for pid, cpu in self.cpu_last.items():
+            role = self.role_of[pid]
+            cpu_per_tick[role] = cpu_per_tick.get(role, 0.0) + (cpu - self.cpu_start[pid]) / ticks * 1e6
+            start = self.threads_start.get(pid, {})
+            for kind, counters in (self.threads_last[pid] if start else {}).items():
+                for name, value in counters.items():
+                    key = (role, kind, name)
+                    per_tick[key] = per_tick.get(key, 0.0) + (value - start[kind][name]) / ticks
+        return cpu_per_tick, per_tick
+
+
+def fly(n: int, duration: float, workdir: Path, realtime: bool = False, extra: tuple[str, ...] = (),
+        tag: str = '') -> dict:
+    """One ``formation fly`` of an n-agent ring, sampled: its figures."""
+    scenario = write_ring(workdir / f'ring{n}.yaml', n, duration)
+    run_dir = workdir / f'run{n}{"rt" if realtime else ""}{tag}'
+    sampler = _Sampler(run_dir)
+    sampler.thread.start()
     out = subprocess.run(['formation', 'fly', str(scenario), '--out', str(run_dir), '--ready-timeout',
                           '120', *extra] + (['--realtime'] if realtime else []),
                          capture_output=True, text=True, timeout=duration * 40 + 300)
-    done.set()
-    sampler.join()
+    sampler.done.set()
+    sampler.thread.join()
     # a run whose verdict is not 'completed' (a free-running second that misses its start,
     # say) still measured what it cost; only a failed run (1) or bad input (2) has no figures
     if out.returncode not in VERDICT_CODES:
@@ -128,22 +151,13 @@ def fly(n: int, duration: float, workdir: Path, realtime: bool = False, extra: t
         raise RuntimeError(f'N={n}: formation fly failed: {out.stderr[-800:]}\n{nodes}')
     ready = float(re.search(r'ready after ([0-9.]+) s', out.stdout).group(1))
     metrics = json.loads((run_dir / 'metrics.json').read_text())
+    window = sampler.window
     ticks = (window[-1] - window[0]) * metrics['real_time_factor'] * 100.0 if len(window) > 1 else 0
-    cpu_per_tick: dict[str, float] = {}
-    per_tick: dict[tuple[str, str, str], float] = {}
-    """(role, thread kind, counter) -> its growth per tick, summed over the role's processes"""
-    if ticks:
-        for pid, cpu in cpu_last.items():
-            used = (cpu - cpu_start[pid]) / ticks * 1e6
-            cpu_per_tick[role_of[pid]] = cpu_per_tick.get(role_of[pid], 0.0) + used
-            for kind, counters in (threads_last[pid] if pid in threads_start else {}).items():
-                for name, value in counters.items():
-                    key = (role_of[pid], kind, name)
-                    per_tick[key] = per_tick.get(key, 0.0) + (value - threads_start[pid][kind][name]) / ticks
+    cpu_per_tick, per_tick = sampler.per_tick(ticks)
     return {'cpu_per_tick': cpu_per_tick, 'per_tick': per_tick, 'rtf': metrics['real_time_factor'],
             'p50': metrics['tick_wall_p50_ms'],
             'p99': metrics['tick_wall_p99_ms'], 'ready': ready,
-            'rss': max(samples) if samples else None, 'misses': metrics['deadline_misses'],
+            'rss': max(sampler.rss) if sampler.rss else None, 'misses': metrics['deadline_misses'],
             'age_p50': metrics['neighbour_age_p50_ms'], 'age_p99': metrics['neighbour_age_p99_ms']}
 
 

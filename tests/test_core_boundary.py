@@ -1,6 +1,6 @@
 """The core is ROS-free: every formation_core module imports with rclpy made unimportable;
 no module of the project imports itself back through others (no import cycle); no function
-in src/ is longer than a screen."""
+in src/, bench/ or scripts/ is longer than a screen."""
 
 import ast
 import importlib
@@ -115,10 +115,12 @@ def test_the_length_rule_finds_a_long_function_and_only_that():
     assert _long_functions(tree, 'm.py') == [f'm.py:1 long: {LONGEST_FUNCTION + 1} lines']
 
 
-def test_no_function_in_src_is_longer_than_a_screen():
-    """Longer means a part of it deserves a name (docs/architecture.md, Habits)."""
+def test_no_function_of_the_product_is_longer_than_a_screen():
+    """Longer means a part of it deserves a name (docs/architecture.md, Habits): the
+    packages, the benchmarks and the scripts (the tests' narratives may run longer)."""
     found = []
-    for path in sorted((ROOT / 'src').glob('*/*/**/*.py')):
+    paths = [*(ROOT / 'src').glob('*/*/**/*.py'), *(ROOT / 'bench').glob('*.py'), *(ROOT / 'scripts').glob('*.py')]
+    for path in sorted(paths):
         found += _long_functions(ast.parse(path.read_text()), str(path.relative_to(ROOT)))
     assert found == []
 
