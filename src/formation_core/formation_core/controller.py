@@ -16,16 +16,11 @@ fed with the neighbour's motion instead of a frozen value. The consensus mode ta
 the neighbour's ``ẇ_j`` as its ``ū_j`` of the sample.
 
 An edge is used at tick k when the topology has it (non-zero weight in the phase at
-``t_k``) and it is *available*: a sample has arrived, its sender flies the formation
-(``flying``), the sender has not gone silent (:meth:`FormationController.silence`, or
-no sample for longer than the silence timeout), and, for a range-limited link, the
-sender is within range. An edge that becomes available again after a gap ramps its
-weight back in over ``RESTORE_RAMP`` (C⁴, no command jump).
+``t_k``) and it is available (formation_core.edge_book, which holds the samples).
 """
 
 from __future__ import annotations
 
-from collections import deque
 from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING
 
@@ -43,22 +38,22 @@ from formation_core.control import (
     observe_disturbance,
 )
 from formation_core.dynamics import ANGULAR_VELOCITY, POSITION, VELOCITY, VehicleParams
+from formation_core.edge_book import Edge, EdgeBook, Held, InUse
 from formation_core.formation import OffsetSchedule, ShapeChange
-from formation_core.graph import phase_index
-from formation_core.links import Channel, LinkConfig, edge_seed
+from formation_core.links import LinkConfig
 from formation_core.rotors import hover_drag_moment
-from formation_core.smooth import RESTORE_RAMP, ramp_up
 from formation_core.tracking import Tracking, TrackingMode, consensus_tracking_input
 
 if TYPE_CHECKING:
     from formation_core.scenario import Scenario
 
-NO_TICK = -(2 ** 62)
-"""tick of "never": older than any real tick"""
 RATE_CHANGE_TIME = 1.0
 """[s] time constant of the low-pass on the rate change an agent sends (see command)"""
 PREDICTION_HORIZON = 0.25
 """[s] the longest age a late sample or leader input is predicted over"""
+W, RATE, RATE_CHANGE, YAW, YAW_RATE = slice(0, 2), slice(2, 4), slice(4, 6), 6, 7
+"""columns of a sample's values as an edge holds them (formation_core.edge_book)"""
+SHARED_WIDTH = 8
 
 
 @dataclass(frozen=True)
@@ -85,6 +80,11 @@ class Sample:
     """False: from this tick the sender does not fly the formation (its vehicle crashed or
     flies the failsafe): drop the edge"""
 
+    def held(self) -> Held:
+        """The sample as an edge holds it (columns W, RATE, RATE_CHANGE, YAW, YAW_RATE)."""
+        return Held(self.tick, np.array([*self.w, *self.rate, *self.rate_change, self.yaw, self.yaw_rate]),
+                    self.position, self.flying)
+
 
 @dataclass(frozen=True)
 class LeaderInput:
@@ -100,17 +100,6 @@ class LeaderInput:
     """the tick the input is for: the leader node's message of tick m is for m + LEADER_LAG
     (formation_core.timing). Used later (free-running, a late delivery), the consensus
     mode's w^d is predicted over the lateness with ẇ^d, as a neighbour's sample is."""
-
-
-@dataclass(frozen=True)
-class Edge:
-    """An in-edge: ``receiver`` (a row of the controller) uses ``sender``'s samples."""
-
-    sender: str
-    receiver: int
-    weights: tuple[float, ...]
-    """a_ij in each topology phase (0: no edge then)"""
-    link: LinkConfig = LinkConfig()
 
 
 @dataclass(frozen=True)
@@ -165,6 +154,10 @@ class Output:
     """edges that became unavailable or available again this tick:
     (sender, receiver, available, why)"""
 
+    def shared(self) -> np.ndarray:
+        """(R, SHARED_WIDTH) every receiver's sample values, in the edges' columns."""
+        return np.hstack([self.w, self.rate, self.rate_change, self.yaw[:, None], self.yaw_rate[:, None]])
+
     def sample(self, row: int, tick: int, flying: bool = True) -> Sample:
         """Receiver ``row``'s sample of ``tick``."""
         return Sample(tick, (float(self.w[row, 0]), float(self.w[row, 1])),
@@ -192,6 +185,8 @@ class _Edges:
     """(E,) a_ij, ramped in after a restore"""
     size: int
     """rows of ``shared``"""
+    age: np.ndarray
+    """(E,) [ticks] each edge's sample's age"""
 
 
 class FormationController:
@@ -203,76 +198,26 @@ class FormationController:
         self.config = config
         self._drag_moment = hover_drag_moment(config.vehicle) if config.vehicle.has_rotors \
             else np.zeros((3, 3))
-        r, e = len(config.receivers), len(config.edges)
-        for edge in config.edges:
-            if len(edge.weights) != len(config.phase_starts):
-                raise ValueError(f'{config.receivers[edge.receiver]}: edge from {edge.sender} has '
-                                 f'{len(edge.weights)} weights for {len(config.phase_starts)} phases')
+        r = len(config.receivers)
         if len(config.offsets.initial) != r:
             raise ValueError(f'{r} receivers but {len(config.offsets.initial)} offsets')
-        self.senders = tuple(edge.sender for edge in config.edges)
-        self._receiver = np.array([edge.receiver for edge in config.edges], dtype=np.intp)
-        self._weights = np.array([edge.weights for edge in config.edges], dtype=float).reshape(
-            e, len(config.phase_starts))
-        self._range = np.array([np.inf if edge.link.range is None else edge.link.range
-                                for edge in config.edges])
-        self._limited = bool(np.isfinite(self._range).any())
-        self._channels: dict[int, Channel] = {
-            i: Channel(edge.link, config.control_dt,
-                       edge_seed(config.seed, edge.sender, config.receivers[edge.receiver]))
-            for i, edge in enumerate(config.edges) if edge.link.delays_samples}
-        self._ideal = np.array([i not in self._channels for i in range(e)], dtype=bool)
-        self._by_sender: dict[str, list[int]] = {}
-        for i, name in enumerate(self.senders):
-            self._by_sender.setdefault(name, []).append(i)
-        # the newest sample each edge holds (after its link), as arrays
-        self.held_tick = np.full(e, NO_TICK, dtype=np.int64)
-        self._w = np.zeros((e, 2))
-        self._rate = np.zeros((e, 2))
-        self._rate_change = np.zeros((e, 2))
-        self._yaw = np.zeros(e)
-        self._yaw_rate = np.zeros(e)
-        self._position = np.zeros((e, 2))
-        self._flying = np.zeros(e, dtype=bool)
-        self.heard_tick = np.full(e, NO_TICK, dtype=np.int64)
-        """tick of the newest sample received on each edge (before its link)"""
-        self._heard_flying = np.ones(e, dtype=bool)
-        self._queued: list[deque[Sample]] = [deque() for _ in range(e)]
-        """samples received on ideal edges and not used yet: the command of tick k takes the
-        newest of tick < k, never a fresher one that arrived early"""
-        self._silent = np.zeros(e, dtype=bool)
-        self._available = np.zeros(e, dtype=bool)
-        self._ever = np.zeros(e, dtype=bool)
-        self._back = np.full(e, NO_TICK, dtype=np.int64)
-        """tick at which each edge became available again (its weight ramps from there)"""
+        self.book = EdgeBook(config.receivers, config.edges, config.phase_starts, config.control_dt,
+                             config.silence_timeout, config.seed, SHARED_WIDTH)
+        self.senders = self.book.senders
         self._own_previous: tuple[int, np.ndarray, np.ndarray, np.ndarray] | None = None
         """(tick, own w, own ū, the rate sent) of the last command"""
         self._estimate = np.zeros((r, 2))
         self._own_rate_change = np.zeros((r, 2))
         """(R, 2) each receiver's low-passed rate change (what its samples carry)"""
 
-    # -- incoming samples ------------------------------------------------------------------
+    # -- incoming samples (formation_core.edge_book) ---------------------------------------
     def edges_from(self, sender: str) -> list[int]:
         """The edges on which ``sender``'s samples arrive."""
-        return self._by_sender.get(sender, [])
+        return self.book.edges_from(sender)
 
     def deliver(self, sender: str, sample: Sample) -> None:
         """A sample of ``sender`` arrived; a sender that is no in-neighbour is an error."""
-        edges = self._by_sender.get(sender)
-        if edges is None:
-            raise ValueError(f'{", ".join(self.config.receivers)}: data from {sender}, which is '
-                             'not an in-neighbour')
-        for i in edges:
-            if sample.tick <= self.heard_tick[i]:
-                continue  # a replay of what was heard already
-            self.heard_tick[i] = sample.tick
-            self._heard_flying[i] = sample.flying
-            self._silent[i] = False
-            channel = self._channels.get(i)
-            if channel is None:
-                self._queued[i].append(sample)
-            else:
-                channel.send(sample.tick, sample)
+        self.book.deliver(sender, sample.held())
 
     def deliver_all(self, tick: int, out: Output, sending: np.ndarray, flying: np.ndarray,
                     rows: np.ndarray) -> None:
@@ -280,51 +225,19 @@ class FormationController:
         agents (rows = agent index), ``sending (N,)`` which agents send one, ``flying (N,)``
         whether each sample says the sender flies the formation, ``rows (E,)`` the agent
         index of each edge's sender."""
-        got = sending[rows]
-        ideal = got & self._ideal
-        idx = np.nonzero(ideal)[0]
-        src = rows[idx]
-        self.held_tick[idx] = tick
-        self.heard_tick[idx] = tick
-        self._heard_flying[idx] = flying[src]
-        self._silent[idx] = False
-        self._w[idx], self._rate[idx] = out.w[src], out.rate[src]
-        self._rate_change[idx] = out.rate_change[src]
-        self._yaw[idx], self._yaw_rate[idx] = out.yaw[src], out.yaw_rate[src]
-        self._position[idx], self._flying[idx] = out.position[src], flying[src]
-        for i in np.nonzero(got & ~self._ideal)[0]:
-            self.heard_tick[i] = tick
-            self._heard_flying[i] = flying[rows[i]]
-            self._silent[i] = False
-            self._channels[int(i)].send(tick, out.sample(int(rows[i]), tick, bool(flying[rows[i]])))
+        self.book.deliver_all(tick, out.shared(), out.position, sending, flying, rows)
 
-    def _hold(self, i: int, sample: Sample) -> None:
-        if sample.tick <= self.held_tick[i]:
-            return
-        self.held_tick[i] = sample.tick
-        self._w[i], self._rate[i], self._rate_change[i] = sample.w, sample.rate, sample.rate_change
-        self._yaw[i], self._yaw_rate[i] = sample.yaw, sample.yaw_rate
-        self._position[i], self._flying[i] = sample.position, sample.flying
-
-    # -- lockstep --------------------------------------------------------------------------
     def awaited(self, tick: int) -> list[str]:
-        """Lockstep: the in-neighbours whose sample of ``tick - 1`` the command of ``tick``
-        needs and that have not sent it yet (a silent neighbour, or one that said it leaves
-        the formation, sends none: it is not waited for)."""
-        if tick < 1:
-            return []
-        missing = ~self._silent & (self.heard_tick < tick - 1) & self._heard_flying
-        return list(dict.fromkeys(self.senders[i] for i in np.nonzero(missing)[0]))
+        """See :meth:`EdgeBook.awaited`."""
+        return self.book.awaited(tick)
 
     def heard(self, sender: str) -> bool:
-        """Whether any sample of ``sender`` has arrived (before that, a late one is still
-        being discovered, not silent)."""
-        return any(self.heard_tick[i] != NO_TICK for i in self._by_sender.get(sender, []))
+        """See :meth:`EdgeBook.heard`."""
+        return self.book.heard(sender)
 
     def silence(self, sender: str) -> None:
-        """``sender`` went silent: its edges are unavailable until a newer sample arrives."""
-        for i in self._by_sender.get(sender, []):
-            self._silent[i] = True
+        """See :meth:`EdgeBook.silence`."""
+        self.book.silence(sender)
 
     def retune(self, gains: ControlGains) -> None:
         """Use ``gains`` from the next command on (a live tuning of an agent's own loops)."""
@@ -337,7 +250,7 @@ class FormationController:
         dt, lam = cfg.control_dt, cfg.gains.lam
         t = tick * dt
         r = len(cfg.receivers)
-        self._take_samples(tick)
+        self.book.take(tick)
         offset_chain, offset_rate = cfg.offsets.chain(t, lam)
         att = attitude_state(states, cfg.kernels)
         drag = cfg.gains.drag
@@ -345,8 +258,8 @@ class FormationController:
             att = drag_compensated(att, states[:, VELOCITY][:, :2], drag, cfg.vehicle.gravity)
         own = consensus_variables(states, offset_chain, lam, cfg.vehicle.gravity, att)
         position = states[:, POSITION][:, :2]
-        changes = self._availability(tick, position)
-        edges = self._neighbour_edges(tick, own)
+        changes = self.book.availability(tick, position)
+        edges = self._neighbour_edges(tick, own, self.book.in_use(tick))
         w_term, yaw_term = disagreement(edges.shared, edges.shared, edges.senders, edges.receivers,
                                         edges.weights, edges.size)
         u_bar = self._law_input(tick, w_term, edges, leader)
@@ -360,41 +273,28 @@ class FormationController:
             limit = np.asarray(cfg.vehicle.max_torque)
             torque = np.clip(torque + states[:, ANGULAR_VELOCITY] @ self._drag_moment.T, -limit, limit)
         oldest = np.zeros(r, dtype=np.int64)
-        np.maximum.at(oldest, edges.receivers, tick - self.held_tick[edges.used])
+        np.maximum.at(oldest, edges.receivers, edges.age)
         return Output(thrust, torque, own.w, expected, own.yaw, own.yaw_rate, position.copy(),
                       self._own_rate_change.copy(), oldest, changes)
 
-    def _take_samples(self, tick: int) -> None:
-        """Hold the newest sample of each edge that the command of ``tick`` may use: queued
-        ones older than the tick, and what each impaired link delivers by then."""
-        for i, queue in enumerate(self._queued):
-            while queue and queue[0].tick < tick:
-                self._hold(i, queue.popleft())
-        for i, channel in self._channels.items():
-            got = channel.receive(tick)
-            if got is not None:
-                self._hold(i, got)
-
-    def _neighbour_edges(self, tick: int, own: ConsensusVariables) -> _Edges:
+    def _neighbour_edges(self, tick: int, own: ConsensusVariables, in_use: InUse) -> _Edges:
         """The receivers' own variables and each edge in use's sender, predicted to ``tick``
         over its age: rows ``[0, R)`` the receivers, then one row per edge."""
-        cfg = self.config
-        dt, r = cfg.control_dt, len(cfg.receivers)
-        weights = self._weights[:, phase_index(cfg.phase_starts, tick * dt)]
-        used = np.nonzero(self._available & (weights > 0.0))[0]
-        age = np.minimum((tick - self.held_tick[used]) * dt, PREDICTION_HORIZON)
+        dt, r = self.config.control_dt, len(self.config.receivers)
+        used, held = in_use.edges, self.book.values[in_use.edges]
+        age = np.minimum(in_use.age * dt, PREDICTION_HORIZON)
         # beyond the model's one period (impaired links, free-running) the rate itself
         # has moved on: extrapolate it with the sender's rate change over the extra age
         # (ages beyond PREDICTION_HORIZON are predicted over the horizon only)
         extra = np.maximum(age - dt, 0.0)[:, None]
-        rate = self._rate[used] + extra * self._rate_change[used]
-        w_all = np.vstack([own.w, self._w[used] + age[:, None] * self._rate[used]
-                           + 0.5 * extra ** 2 * self._rate_change[used]])
-        yaw_all = np.concatenate([own.yaw, self._yaw[used] + age * self._yaw_rate[used]])
-        yaw_rate_all = np.concatenate([own.yaw_rate, self._yaw_rate[used]])
+        rate = held[:, RATE] + extra * held[:, RATE_CHANGE]
+        w_all = np.vstack([own.w, held[:, W] + age[:, None] * held[:, RATE]
+                           + 0.5 * extra ** 2 * held[:, RATE_CHANGE]])
+        yaw_all = np.concatenate([own.yaw, held[:, YAW] + age * held[:, YAW_RATE]])
+        yaw_rate_all = np.concatenate([own.yaw_rate, held[:, YAW_RATE]])
         return _Edges(used, ConsensusVariables(w=w_all, yaw=yaw_all, yaw_rate=yaw_rate_all), rate,
-                      np.arange(r, r + len(used), dtype=np.intp), self._receiver[used],
-                      weights[used] * self._ramp(tick, used), r + len(used))
+                      np.arange(r, r + len(used), dtype=np.intp), in_use.receivers, in_use.weights,
+                      r + len(used), in_use.age)
 
     def _law_input(self, tick: int, w_term: np.ndarray, edges: _Edges,
                    leader: LeaderInput | None) -> np.ndarray:
@@ -457,43 +357,6 @@ class FormationController:
                 raw - self._own_rate_change)
         self._own_previous = (tick, own.w, u_bar, expected)
         return expected
-
-    def _availability(self, tick: int, position: np.ndarray) -> tuple:
-        """Update which edges are available at ``tick``; returns the changes."""
-        cfg = self.config
-        heard = self.held_tick != NO_TICK
-        stale = (cfg.silence_timeout > 0.0) & (
-            (tick - self.heard_tick) * cfg.control_dt > cfg.silence_timeout)
-        now = heard & self._flying & ~self._silent & ~stale
-        if self._limited:
-            distance = np.hypot(*(self._position - position[self._receiver]).T)
-            now &= distance <= self._range
-        changed = np.nonzero(now != self._available)[0]
-        out = []
-        for i in changed:
-            if now[i] and self._ever[i]:
-                self._back[i] = tick
-            if now[i] and not self._ever[i]:
-                self._ever[i] = True
-                continue  # first heard: nothing to report or restore
-            why = ('' if now[i] else 'leaves the formation' if not self._flying[i]
-                   else 'silent' if self._silent[i] or np.asarray(stale)[i] else 'out of range')
-            out.append((self.senders[i], cfg.receivers[self._receiver[i]], bool(now[i]), why))
-        self._available = now
-        return tuple(out)
-
-    def _ramp(self, tick: int, used: np.ndarray) -> np.ndarray:
-        """Each used edge's weight factor: 1, or rising C⁴ while it ramps back in."""
-        back = self._back[used]
-        factor = np.ones(len(used))
-        ramping = np.nonzero(back != NO_TICK)[0]
-        for j in ramping:
-            elapsed = (tick - back[j]) * self.config.control_dt
-            if elapsed >= RESTORE_RAMP:
-                self._back[used[j]] = NO_TICK
-            else:
-                factor[j] = ramp_up(elapsed)
-        return factor
 
     def change_shape(self, change: ShapeChange) -> None:
         """Follow a formation change; ``change.offsets`` holds the receivers' rows."""

@@ -205,7 +205,7 @@ class Engine:
         changes go to ``events``."""
         observer, rows = self.observer, self.member_rows
         assert observer is not None
-        observer.deliver_all(k, out.w[rows], out.rate[rows], sending[rows], flying[rows])
+        observer.deliver_all(k, out.shared()[rows], sending[rows], flying[rows])
         for name in observer.awaited(k):
             observer.silence(name)
         centroid, changes = observer.output(k)

@@ -6,21 +6,22 @@ and computes what the leader agent applies at tick k + LEADER_LAG = k + 2
 (:mod:`formation_core.timing`, :mod:`formation_core.tracking`): ``u_CM = N k sat(w^d -
 w_CM)`` in the paper modes, ``w^d, ẇ^d`` of the tick it is applied at in the consensus
 mode. An agent whose vehicle no longer flies the formation (its sample says so, or it
-went silent) is left out of the centroid by the same rule the agents apply to
-their neighbours, and ramps back in (C⁴ weight) when it returns.
+went silent) is left out of the centroid by the rule the agents apply to their
+neighbours, in the same code (formation_core.edge_book: one in-edge per agent), and ramps
+back in (C⁴ weight) when it returns.
 """
 
 from __future__ import annotations
 
-from collections import deque
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
 
-from formation_core.controller import NO_TICK, Sample
+from formation_core.controller import RATE, SHARED_WIDTH, Sample, W
+from formation_core.edge_book import Edge, EdgeBook
+from formation_core.events import LEADER
 from formation_core.reference import Reference
-from formation_core.smooth import RESTORE_RAMP, ramp_up
 from formation_core.timing import LEADER_LAG
 from formation_core.tracking import TrackingMode, centroid_input, centroid_reference, members
 
@@ -57,21 +58,9 @@ class CentroidObserver:
         self.mode, self.lam, self.k, self.saturation = mode, lam, k, saturation
         self.reference = reference
         self.dt = control_dt
-        self.silence_timeout = silence_timeout
-        n = len(agents)
-        self._index = {a: i for i, a in enumerate(agents)}
-        self.heard_tick = np.full(n, NO_TICK, dtype=np.int64)
-        self._w = np.zeros((n, 2))
-        self._rate = np.zeros((n, 2))
-        self._flying = np.zeros(n, dtype=bool)
-        self._silent = np.zeros(n, dtype=bool)
-        self._member = np.zeros(n, dtype=bool)
-        self._heard_flying = np.ones(n, dtype=bool)
-        self._ever = np.zeros(n, dtype=bool)
-        self._back = np.full(n, NO_TICK, dtype=np.int64)
-        self._held_tick = np.full(n, NO_TICK, dtype=np.int64)
-        self._queued: list[deque[Sample]] = [deque() for _ in agents]
-        """samples not used yet: the message of tick k takes the newest of tick <= k"""
+        # one in-edge per member, the samples of the tick itself (lag 0)
+        self.book = EdgeBook((LEADER,), [Edge(a, 0, (1.0,)) for a in agents], (0.0,), control_dt,
+                             silence_timeout, 0, SHARED_WIDTH, lag=0)
 
     def retune(self, k: float, saturation: float) -> None:
         """Use k [1/s] and the saturation bound [m/s³] of (77) from the next output on."""
@@ -80,75 +69,45 @@ class CentroidObserver:
     def deliver(self, agent: str, sample: Sample) -> None:
         """Take an agent's sample (older or repeated ticks are ignored); ValueError for an agent not in the
         formation."""
-        i = self._index.get(agent)
-        if i is None:
-            raise ValueError(f'leader: data from {agent}, which is not in the formation')
-        if sample.tick <= self.heard_tick[i]:
-            return
-        self.heard_tick[i] = sample.tick
-        self._heard_flying[i] = sample.flying
-        self._silent[i] = False
-        self._queued[i].append(sample)
+        self.book.deliver(agent, sample.held())
 
-    def deliver_all(self, tick: int, w: np.ndarray, rate: np.ndarray, sending: np.ndarray,
-                    flying: np.ndarray) -> None:
-        """The engine: every sending agent's sample of ``tick`` (arrays over all agents)."""
-        self.heard_tick[sending] = self._held_tick[sending] = tick
-        self._w[sending], self._rate[sending] = w[sending], rate[sending]
-        self._flying[sending] = self._heard_flying[sending] = flying[sending]
-        self._silent[sending] = False
+    def deliver_all(self, tick: int, values: np.ndarray, sending: np.ndarray, flying: np.ndarray) -> None:
+        """The engine: every sending member's sample of ``tick``: ``values (M, SHARED_WIDTH)``,
+        ``sending``, ``flying (M,)``, members in order."""
+        members = np.arange(len(self.agents))
+        self.book.deliver_all(tick, values, np.zeros((len(self.agents), 2)), sending, flying, members)
 
     def awaited(self, tick: int) -> list[str]:
         """Lockstep: the agents whose sample of ``tick`` is not in yet and is expected (not
         silent, and its last sample did not say it leaves the formation)."""
-        missing = ~self._silent & (self.heard_tick < tick) & self._heard_flying
-        return [self.agents[i] for i in np.nonzero(missing)[0]]
+        return self.book.awaited(tick)
 
     def expected(self) -> int:
         """How many agents a tick's output normally waits for (not silent, flying)."""
-        return int(np.count_nonzero(~self._silent & self._heard_flying))
+        return self.book.expected()
 
     def heard(self, agent: str) -> bool:
         """Whether any sample of ``agent`` has arrived yet."""
-        return bool(self.heard_tick[self._index[agent]] != NO_TICK)
+        return self.book.heard(agent)
 
     def silence(self, agent: str) -> None:
         """Count ``agent`` silent from now: it leaves w_CM until its samples come again."""
-        self._silent[self._index[agent]] = True
+        self.book.silence(agent)
 
     def output(self, tick: int) -> tuple[CentroidOutput | None, tuple[tuple[str, bool, str], ...]]:
         """The message of ``tick`` (None when no agent flies the formation) and the
         membership changes: (agent, member, why)."""
-        for row, queue in enumerate(self._queued):
-            while queue and queue[0].tick <= tick:
-                sample = queue.popleft()
-                self._held_tick[row] = sample.tick
-                self._w[row], self._rate[row], self._flying[row] = sample.w, sample.rate, sample.flying
-        stale = (self.silence_timeout > 0.0) & ((tick - self.heard_tick) * self.dt > self.silence_timeout)
-        now = (self._held_tick != NO_TICK) & self._flying & ~self._silent & ~stale
-        changes = []
-        for i in np.nonzero(now != self._member)[0]:
-            if now[i] and not self._ever[i]:
-                self._ever[i] = True
-                continue
-            if now[i]:
-                self._back[i] = tick
-            why = '' if now[i] else 'leaves the formation' if not self._flying[i] else 'silent'
-            changes.append((self.agents[i], bool(now[i]), why))
-        self._member = now
-        members = np.nonzero(now)[0]
-        if len(members) == 0:
-            return None, tuple(changes)
-        weights = np.ones(len(members))
-        for j, i in enumerate(members):
-            if self._back[i] != NO_TICK:
-                elapsed = (tick - self._back[i]) * self.dt
-                if elapsed >= RESTORE_RAMP:
-                    self._back[i] = NO_TICK
-                else:
-                    weights[j] = ramp_up(elapsed)
-        age = (tick - self._held_tick[members]) * self.dt
-        w = self._w[members] + age[:, None] * self._rate[members]
+        book = self.book
+        book.take(tick)
+        changes = tuple((agent, available, why)
+                        for agent, _, available, why in book.availability(tick, np.zeros((1, 2))))
+        in_use = book.in_use(tick)
+        if len(in_use.edges) == 0:
+            return None, changes
+        held = book.values[in_use.edges]
+        weights = in_use.weights
+        age = in_use.age * self.dt
+        w = held[:, W] + age[:, None] * held[:, RATE]
         count = float(weights.sum())  # N of (77), fractional while an agent ramps back in
         # every member just readmitted (weights all 0): their plain mean, and u_CM = 0 (N = 0);
         # 0 / 0 here once sent NaN to the leader agent, and through it to its neighbours
@@ -165,7 +124,7 @@ class CentroidObserver:
             u_cm = centroid_input(self.mode, w_cm, w_ref, w_ref_rate, count, self.k, self.saturation)
             saturated = bool(np.any(np.abs(w_ref - w_cm) > self.saturation))
         return CentroidOutput(tick, u_cm, w_cm, w_ref, w_ref_rate, saturated, x_d,
-                              len(members)), tuple(changes)
+                              len(in_use.edges)), changes
 
 
 def observer_for(scenario: Scenario) -> CentroidObserver | None:

@@ -12,9 +12,10 @@ import numpy as np
 import yaml
 
 from formation_core.control import ControlGains
-from formation_core.controller import ControllerConfig, Edge
+from formation_core.controller import ControllerConfig
 from formation_core.disturbance import Disturbances, NoiseConfig, WindConfig
 from formation_core.dynamics import VehicleParams
+from formation_core.edge_book import Edge
 from formation_core.failsafe import FailsafeConfig
 from formation_core.fleet import PlantConfig
 from formation_core.formation import OffsetSchedule
