@@ -262,7 +262,7 @@ def measure(n: int, flow: str, ticks: int, workdir: Path) -> dict:
             command = [sys.executable, __file__, '--role', role, '--index', str(i), '--agents', str(n),
                        '--flows', flow, '--ticks', str(ticks)]
             procs[(role, i)] = subprocess.Popen(
-                command, env=env, stdout=subprocess.PIPE if role == 'sim' else subprocess.DEVNULL, text=True,
+                command, env=env, stdout=subprocess.PIPE if role == 'sim' else subprocess.DEVNULL,
                 start_new_session=True, pass_fds=(lock.fd,))
         sim = procs[('sim', 0)]
         cpu0 = {}
@@ -290,16 +290,26 @@ def measure(n: int, flow: str, ticks: int, workdir: Path) -> dict:
 
 def _lines(proc: subprocess.Popen, deadline: float) -> Iterator[str]:
     """The lines ``proc`` prints, until it ends; RuntimeError at ``deadline`` (monotonic [s]):
-    a stalled floor (a process that died) must not hang the benchmark."""
+    a stalled floor (a process that died) must not hang the benchmark. Read from the pipe
+    itself: a buffered reader would take two lines in one read and hand out one, and
+    select() would then wait, with the second line already read, until the deadline
+    (the smoke run's 20 ticks print 'measuring' and the rate within milliseconds; on a
+    loaded host 2 of 18 floors timed out so)."""
     assert proc.stdout is not None
+    fd, pending = proc.stdout.fileno(), b''
     while True:
-        ready, _, _ = select.select([proc.stdout], [], [], max(0.0, deadline - time.monotonic()))
+        while b'\n' in pending:
+            line, pending = pending.split(b'\n', 1)
+            yield line.decode() + '\n'
+        ready, _, _ = select.select([fd], [], [], max(0.0, deadline - time.monotonic()))
         if not ready:
             raise RuntimeError(f'the floor\'s simulator printed nothing more by its deadline: {proc.args}')
-        line = proc.stdout.readline()
-        if not line:
+        chunk = os.read(fd, 65536)
+        if not chunk:
+            if pending:
+                yield pending.decode()
             return
-        yield line
+        pending += chunk
 
 
 def _stop(proc: subprocess.Popen) -> None:

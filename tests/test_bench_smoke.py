@@ -24,3 +24,21 @@ def test_bench_harness_smoke_run_prints_header_figures_and_table():
     assert all({'figure', 'value', 'unit'} <= set(f) for f in figures)
     assert next(f for f in figures if f['figure'] == 'recorder_drops')['value'] == 0
     assert 'figure' in out.stdout.split('\n\n', 1)[1]
+
+
+@pytest.mark.flight
+def test_the_floor_reads_every_line_its_simulator_printed_at_once():
+    """Two lines in one write, then silence: both are read at once, with no wait for more
+    (a buffered reader handed out one and select() then waited out the deadline)."""
+    import time
+    sys.path.insert(0, str(ROOT / 'bench'))
+    from bench_floor import _lines
+    proc = subprocess.Popen([sys.executable, '-c', "import sys, time; sys.stdout.write('measuring\\nticks_per_second 1\\n');"
+                             " sys.stdout.flush(); time.sleep(60)"], stdout=subprocess.PIPE)
+    try:
+        lines = _lines(proc, time.monotonic() + 20.0)
+        # the second line comes at once, not as the deadline's RuntimeError 20 s later
+        assert [next(lines), next(lines)] == ['measuring\n', 'ticks_per_second 1\n']
+    finally:
+        proc.kill()
+        proc.wait(timeout=10)
