@@ -191,7 +191,7 @@ class _Edges:
 
 class FormationController:
     """``command(tick, states, leader)`` once per tick (ticks in order); samples come in
-    through :meth:`deliver` (or :meth:`deliver_all`) at any time before the tick that uses
+    through :meth:`deliver` (the engine: ``book.deliver_all``) at any time before the tick that uses
     them."""
 
     def __init__(self, config: ControllerConfig) -> None:
@@ -218,14 +218,6 @@ class FormationController:
     def deliver(self, sender: str, sample: Sample) -> None:
         """A sample of ``sender`` arrived; a sender that is no in-neighbour is an error."""
         self.book.deliver(sender, sample.held())
-
-    def deliver_all(self, tick: int, out: Output, sending: np.ndarray, flying: np.ndarray,
-                    rows: np.ndarray) -> None:
-        """The engine: every agent's sample of ``tick``. ``out`` holds the samples of all
-        agents (rows = agent index), ``sending (N,)`` which agents send one, ``flying (N,)``
-        whether each sample says the sender flies the formation, ``rows (E,)`` the agent
-        index of each edge's sender."""
-        self.book.deliver_all(tick, out.shared(), out.position, sending, flying, rows)
 
     def awaited(self, tick: int) -> list[str]:
         """See :meth:`EdgeBook.awaited`."""

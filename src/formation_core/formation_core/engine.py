@@ -165,8 +165,9 @@ class Engine:
             crashed = fleet.status == CRASHED
             flying = ~crashed & ((fleet.status == FLYING) | (fleet.loss_tick == k))
             sending = alive & (~crashed | (fleet.crash_tick == k))
-            controller.deliver_all(k, out, sending, flying, self.sender_rows)
-            centroid = None if observer is None else self._observe(k, out, sending, flying, events)
+            shared = out.shared()  # every agent's sample values, for its listeners and the leader
+            controller.book.deliver_all(k, shared, out.position, sending, flying, self.sender_rows)
+            centroid = None if observer is None else self._observe(k, shared, sending, flying, events)
             speeds = fleet.rotor_speeds
             yield TickRecord(k, sc.timing.time(k), fleet.states.copy(), fleet.sensed,
                              fleet.sensed_body_velocity, measured, fleet.status.copy(),
@@ -198,14 +199,14 @@ class Engine:
             if observer is not None:
                 observer.retune(*change.centroid(observer.k, observer.saturation))
 
-    def _observe(self, k: int, out: Output, sending: np.ndarray, flying: np.ndarray,
+    def _observe(self, k: int, shared: np.ndarray, sending: np.ndarray, flying: np.ndarray,
                  events: list[Event]) -> CentroidOutput | None:
         """The leader's centroid observer takes tick ``k``'s samples of its members
         (``sending``, ``flying``: per agent row) and gives its output; its membership
         changes go to ``events``."""
         observer, rows = self.observer, self.member_rows
         assert observer is not None
-        observer.deliver_all(k, out.shared()[rows], sending[rows], flying[rows])
+        observer.deliver_all(k, shared[rows], sending[rows], flying[rows])
         for name in observer.awaited(k):
             observer.silence(name)
         centroid, changes = observer.output(k)

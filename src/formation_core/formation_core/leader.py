@@ -61,6 +61,9 @@ class CentroidObserver:
         # one in-edge per member, the samples of the tick itself (lag 0)
         self.book = EdgeBook((LEADER,), [Edge(a, 0, (1.0,)) for a in agents], (0.0,), control_dt,
                              silence_timeout, 0, SHARED_WIDTH, lag=0)
+        self._rows = np.arange(len(agents))
+        self._nowhere = np.zeros((len(agents), 2))
+        """the members' positions as the book holds them: no range limit to the leader node"""
 
     def retune(self, k: float, saturation: float) -> None:
         """Use k [1/s] and the saturation bound [m/s³] of (77) from the next output on."""
@@ -74,8 +77,7 @@ class CentroidObserver:
     def deliver_all(self, tick: int, values: np.ndarray, sending: np.ndarray, flying: np.ndarray) -> None:
         """The engine: every sending member's sample of ``tick``: ``values (M, SHARED_WIDTH)``,
         ``sending``, ``flying (M,)``, members in order."""
-        members = np.arange(len(self.agents))
-        self.book.deliver_all(tick, values, np.zeros((len(self.agents), 2)), sending, flying, members)
+        self.book.deliver_all(tick, values, self._nowhere, sending, flying, self._rows)
 
     def awaited(self, tick: int) -> list[str]:
         """Lockstep: the agents whose sample of ``tick`` is not in yet and is expected (not
