@@ -6,6 +6,7 @@ import pytest
 from conftest import CONFIG
 
 from formation_core.controller import FormationController, LeaderInput, Sample, controller_config
+from formation_core.law import RATE
 from formation_core.engine import Engine
 from formation_core.scenario import load_scenario
 from formation_core.smooth import RESTORE_RAMP
@@ -152,7 +153,7 @@ def test_a_late_leader_input_is_predicted_to_the_tick_it_is_used_at():
 
     def command(w, rate, tick):  # ū, the consensus-tracking input (the rate sent on)
         return FormationController(controller_config(scenario, (leader,))).command(
-            1000, state, LeaderInput(np.zeros(2), w, rate, tick)).rate[0]
+            1000, state, LeaderInput(np.zeros(2), w, rate, tick)).shared[0, RATE]
 
     w_old, rate_old = reference(995)
     late = command(w_old, rate_old, 995)

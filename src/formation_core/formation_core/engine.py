@@ -165,7 +165,7 @@ class Engine:
             crashed = fleet.status == CRASHED
             flying = ~crashed & ((fleet.status == FLYING) | (fleet.loss_tick == k))
             sending = alive & (~crashed | (fleet.crash_tick == k))
-            shared = out.shared()  # every agent's sample values, for its listeners and the leader
+            shared = out.shared  # every agent's sample values, for its listeners and the leader
             controller.book.deliver_all(k, shared, out.position, sending, flying, self.sender_rows)
             centroid = None if observer is None else self._observe(k, shared, sending, flying, events)
             speeds = fleet.rotor_speeds

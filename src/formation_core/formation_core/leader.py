@@ -18,9 +18,10 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from formation_core.controller import RATE, SHARED_WIDTH, Sample, W
-from formation_core.edge_book import Edge, EdgeBook
+from formation_core.controller import Sample
+from formation_core.edge_book import Edge, EdgeBook, Held
 from formation_core.events import LEADER
+from formation_core.law import CENTROID_SHARES, RATE, W
 from formation_core.reference import Reference
 from formation_core.timing import LEADER_LAG
 from formation_core.tracking import TrackingMode, centroid_input, centroid_reference, members
@@ -58,9 +59,10 @@ class CentroidObserver:
         self.mode, self.lam, self.k, self.saturation = mode, lam, k, saturation
         self.reference = reference
         self.dt = control_dt
-        # one in-edge per member, the samples of the tick itself (lag 0)
+        # one in-edge per member, the samples of the tick itself (lag 0), of which the
+        # centroid takes what every law shares first
         self.book = EdgeBook((LEADER,), [Edge(a, 0, (1.0,)) for a in agents], (0.0,), control_dt,
-                             silence_timeout, 0, SHARED_WIDTH, lag=0)
+                             silence_timeout, 0, len(CENTROID_SHARES), lag=0)
         self._rows = np.arange(len(agents))
         self._nowhere = np.zeros((len(agents), 2))
         """the members' positions as the book holds them: no range limit to the leader node"""
@@ -72,12 +74,15 @@ class CentroidObserver:
     def deliver(self, agent: str, sample: Sample) -> None:
         """Take an agent's sample (older or repeated ticks are ignored); ValueError for an agent not in the
         formation."""
-        self.book.deliver(agent, sample.held())
+        held = sample.held()
+        self.book.deliver(agent, Held(held.tick, held.values[:len(CENTROID_SHARES)], held.position,
+                                      held.flying))
 
     def deliver_all(self, tick: int, values: np.ndarray, sending: np.ndarray, flying: np.ndarray) -> None:
-        """The engine: every sending member's sample of ``tick``: ``values (M, SHARED_WIDTH)``,
-        ``sending``, ``flying (M,)``, members in order."""
-        self.book.deliver_all(tick, values, self._nowhere, sending, flying, self._rows)
+        """The engine: every sending member's sample of ``tick``: ``values (M, S)`` (the law's
+        shared values), ``sending``, ``flying (M,)``, members in order."""
+        self.book.deliver_all(tick, values[:, :len(CENTROID_SHARES)], self._nowhere, sending, flying,
+                              self._rows)
 
     def awaited(self, tick: int) -> list[str]:
         """Lockstep: the agents whose sample of ``tick`` is not in yet and is expected (not
