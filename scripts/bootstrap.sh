@@ -75,6 +75,14 @@ else
   step "venv: up to date"
 fi
 
+# the example law package (examples/laws, docs/laws.md), editable: as a user installs their own
+if ! "$venv/bin/python" -c 'import formation_example_laws' 2>/dev/null; then
+  step "venv: installing the example law package examples/laws (editable)"
+  "$venv/bin/python" -m pip install --disable-pip-version-check -q --no-deps --no-build-isolation \
+    -e "$root/examples/laws" > "$logdir/example-laws.log" 2>&1 \
+    || fail "could not install examples/laws" "$logdir/example-laws.log"
+fi
+
 if [ ! -f "$venv/.cmake-patched" ]; then
   step "venv: pointing the wheels' CMake exports at this venv's Python and numpy headers"
   py_inc="$("$venv/bin/python" -c 'import sysconfig; print(sysconfig.get_paths()["include"])')"

@@ -6,8 +6,8 @@ import pytest
 from conftest import CONFIG
 
 from formation_core.controller import FormationController, LeaderInput, Sample, controller_config
-from formation_core.law import RATE
 from formation_core.engine import Engine
+from formation_core.law import RATE
 from formation_core.scenario import load_scenario
 from formation_core.smooth import RESTORE_RAMP
 from formation_core.tracking import centroid_reference

@@ -15,6 +15,7 @@ from conftest import CONFIG
 from ros_helpers import fly
 
 from formation_core.scenario import parse_scenario
+from formation_log.reader import deserialize_all
 
 
 def _square_with_an_edge_removed_and_restored() -> dict:
@@ -57,6 +58,8 @@ CASES = {
     # a control rate whose period the default physics rate (1 kHz) is no multiple of: each
     # node takes its timing from the scenario (the agents and the leader once assumed 1 kHz
     # and refused to start with a physics_rate error)
+    # a law of the user's kind (examples/laws, docs/laws.md): its samples go as SharedState
+    'high_order_consensus_law': lambda: _shipped('high_order_cyclic', 4.0),
     'paper_cyclic_400hz_control_2khz_physics': lambda: _shipped(
         'paper_cyclic', 2.0, timing={'duration': 2.0, 'control_rate': 400.0, 'physics_rate': 2000.0}),
 }
@@ -83,6 +86,18 @@ def test_lockstep_flight_equals_the_engine_bit_for_bit(tmp_path, name):
     path = tmp_path / f'{name}.yaml'
     path.write_text(yaml.safe_dump(CASES[name]()))
     _fly_and_simulate_alike(tmp_path, str(path))
+    if name == 'high_order_consensus_law':
+        # the nodes sent the law's samples as SharedState, each value named as the law declares
+        from mcap.reader import make_reader
+
+        from formation_core.law import load_law
+        with open(tmp_path / 'fly' / 'run.mcap', 'rb') as stream:
+            summary = make_reader(stream).get_summary()
+        schemas = {c.topic: summary.schemas[c.schema_id].name for c in summary.channels.values()}
+        assert schemas['/uav2/consensus'] == 'formation_interfaces/msg/SharedState', schemas
+        law = load_law(parse_scenario(path.read_text()).law)
+        (_, first), *_ = deserialize_all(tmp_path / 'fly' / 'run.mcap', ['/uav2/consensus'])['/uav2/consensus']
+        assert tuple(first.names) == law.shares and len(first.values) == len(law.shares)
 
 
 @pytest.mark.flight

@@ -11,6 +11,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/ConsensusState.msg"
   "msg/Event.msg"
   "msg/FormationChange.msg"
+  "msg/SharedState.msg"
   "msg/GainsChange.msg"
   "msg/VehicleStates.msg"
   "srv/SetFormation.srv"

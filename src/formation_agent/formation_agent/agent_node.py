@@ -4,7 +4,8 @@ controller, a thin shell around :class:`formation_core.controller.FormationContr
 Hears its vehicle's ``odom`` and ``status``, the ``/<j>/consensus`` of each graph
 in-neighbour j (nothing else with another vehicle's data), ``centroid_input`` (the leader
 agent only), ``/formation/shape`` and ``/formation/gains``; publishes ``cmd``
-(geometry_msgs/WrenchStamped), its ``consensus`` (formation_interfaces/ConsensusState),
+(geometry_msgs/WrenchStamped), its ``consensus`` (formation_interfaces/ConsensusState, or
+SharedState for a law of the user's: formation_core.law),
 events and ``/formation/health``.
 
 Lockstep: tick k is computed once its odometry, every awaited neighbour's sample of k-1 and
@@ -29,14 +30,16 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.publisher import Publisher
 
-from formation_core.controller import FormationController, LeaderInput, Sample
+from formation_core.controller import FormationController, LeaderInput, leaving
+from formation_core.edge_book import Held
 from formation_core.events import agent_node, edge_event
 from formation_core.fleet import Status
 from formation_core.formation import FormationError, ShapeChange
+from formation_core.law import load_law
 from formation_core.lockstep import AgentInputs
 from formation_core.timing import control_grid
 from formation_core.tuning import AGENT_GAINS, GainSchedule
-from formation_interfaces.msg import CentroidInput, ConsensusState, FormationChange, GainsChange
+from formation_interfaces.msg import CentroidInput, FormationChange, GainsChange
 from formation_ros import conversions as C
 from formation_ros import params as P
 from formation_ros import qos, topics
@@ -52,10 +55,13 @@ class AgentNode(Node):
     def __init__(self) -> None:
         super().__init__('agent')
         p = P.declare(self, P.AGENT)
+        p |= P.declare(self, P.law_specs(load_law(p['law'], 'parameter law')))
         self.name = p['agent'] or self.get_namespace().strip('/')
         if not self.name:
             raise ValueError('parameter agent: empty, and the node has no namespace to take it from')
         self.controller = FormationController(P.agent_from(p, self.name))
+        self.codec = C.SampleCodec(self.controller.shares)
+        """the consensus topic's message: ConsensusState for the paper's law, else SharedState"""
         self.timing = control_grid(p['control_rate'])
         self.period = self.timing.control_period_ns
         self.lockstep: bool = p['lockstep']
@@ -70,16 +76,15 @@ class AgentNode(Node):
         self.tuning = GainSchedule(self.timing.control_dt)
         self.ages = AgeWindow(self.timing.control_dt)
 
-        self.consensus_pub = qos.publisher(self, ConsensusState, topics.CONSENSUS, qos.STREAM)
+        self.consensus_pub = qos.publisher(self, self.codec.msg_type, topics.CONSENSUS, qos.STREAM)
         self.cmd_pub: Publisher | None = None  # once the inputs are matched (readiness)
-        self.consensus_encoder = C.ConsensusEncoder()
         self.wrench_encoder = C.WrenchEncoder(self.name)
         self.reporter = Reporter(self, self.period, tick=lambda: self.inputs.next_tick)
         inputs = [qos.subscription(self, Odometry, topics.ODOM, self.on_odometry, qos.STREAM_IN, raw=True),
                   qos.subscription(self, DiagnosticArray, topics.STATUS, self.on_status, qos.STATUS)]
         for sender in dict.fromkeys(self.controller.senders):
             topic = topics.vehicle_topic(sender, topics.CONSENSUS)
-            inputs.append(qos.subscription(self, ConsensusState, topic, partial(self.on_sample, sender),
+            inputs.append(qos.subscription(self, self.codec.msg_type, topic, partial(self.on_sample, sender),
                                            qos.STREAM_IN, raw=True, event_callbacks=self.alive.watch(sender)))
         if self.is_leader:
             inputs.append(qos.subscription(self, CentroidInput, topics.CENTROID_INPUT, self.on_centroid,
@@ -110,7 +115,7 @@ class AgentNode(Node):
 
     def on_sample(self, sender: str, data: bytes) -> None:
         """An in-neighbour's sample: to the controller; it may complete a lockstep tick."""
-        self.controller.deliver(sender, C.parse_consensus(data, self.period))
+        self.controller.deliver(sender, self.codec.parse(data, self.period))
         if self.lockstep and self.inputs.waiting():  # else nothing waits for it
             self.compute_due()
 
@@ -132,7 +137,7 @@ class AgentNode(Node):
         if status != Status.FLYING:
             # tell the neighbours at once: from this tick the vehicle is not in the formation
             tick = max(self.status_tick, self.last_sent + 1)
-            self.send(Sample(tick, (0.0, 0.0), (0.0, 0.0), 0.0, 0.0, (0.0, 0.0), flying=False))
+            self.send(leaving(tick, len(self.controller.shares)))
 
     def on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
         """Live tuning (``ros2 param set``) of its own loops (P.LIVE_GAINS), free-running only:
@@ -207,14 +212,14 @@ class AgentNode(Node):
         self.cmd_pub.publish(self.wrench_encoder.encode(float(out.thrust[0]), out.torque[0],
                                                         self.timing.stamp(tick)))
         flying = self.status == Status.FLYING or tick < self.status_tick
-        self.send(out.sample(0, tick, flying))
+        self.send(out.held(0, tick, flying))
         for sender, receiver, available, why in out.changes:
             self.reporter.emit(edge_event(tick, sender, receiver, available, why))
         self.ages.add(int(out.age[0]))
 
-    def send(self, sample: Sample) -> None:
+    def send(self, sample: Held) -> None:
         """Publish this agent's consensus sample, stamped with its tick."""
-        self.consensus_pub.publish(self.consensus_encoder.encode(sample, self.timing.stamp(sample.tick)))
+        self.consensus_pub.publish(self.codec.encode(sample, self.timing.stamp(sample.tick)))
         self.last_sent = max(self.last_sent, sample.tick)
 
     def publish_health(self) -> None:

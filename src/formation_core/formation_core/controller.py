@@ -53,6 +53,16 @@ class Sample:
     """False: from this tick the sender does not fly the formation (its vehicle crashed or
     flies the failsafe): drop the edge"""
 
+    @staticmethod
+    def of(held: Held) -> Sample:
+        """The paper law's sample an edge holds (values in PAPER_SHARES order)."""
+        v = held.values
+        if len(v) != len(PAPER_SHARES):
+            raise ValueError(f'a sample of {len(v)} shared values is not the paper law\'s')
+        return Sample(held.tick, (float(v[0]), float(v[1])), (float(v[2]), float(v[3])), float(v[YAW]),
+                      float(v[YAW_RATE]), held.position,
+                      (float(v[RATE_CHANGE][0]), float(v[RATE_CHANGE][1])), held.flying)
+
     def held(self) -> Held:
         """The sample as an edge holds it (in PAPER_SHARES order)."""
         return Held(self.tick, np.array([*self.w, *self.rate, *self.rate_change, self.yaw, self.yaw_rate]),
@@ -82,14 +92,20 @@ class Output:
         """(R, 2) [m/s³] each receiver's w (every law shares it: formation_core.law)"""
         return self.shared[:, W]
 
+    def held(self, row: int, tick: int, flying: bool = True) -> Held:
+        """Receiver ``row``'s sample of ``tick``, of any law."""
+        p = self.position[row]
+        return Held(tick, self.shared[row].copy(), (float(p[0]), float(p[1])), flying)
+
     def sample(self, row: int, tick: int, flying: bool = True) -> Sample:
         """Receiver ``row``'s sample of ``tick``, of the paper's law (its shares)."""
-        v, p = self.shared[row], self.position[row]
-        if len(v) != len(PAPER_SHARES):
-            raise ValueError(f'a sample of {len(v)} shared values is not the paper law\'s')
-        return Sample(tick, (float(v[0]), float(v[1])), (float(v[2]), float(v[3])), float(v[YAW]),
-                      float(v[YAW_RATE]), (float(p[0]), float(p[1])),
-                      (float(v[RATE_CHANGE][0]), float(v[RATE_CHANGE][1])), flying)
+        return Sample.of(self.held(row, tick, flying))
+
+
+def leaving(tick: int, width: int) -> Held:
+    """The sample an agent sends when its vehicle stops flying the formation (its values do
+    not matter: the receivers drop the edge)."""
+    return Held(tick, np.zeros(width), (0.0, 0.0), False)
 
 
 class FormationController:
@@ -115,9 +131,9 @@ class FormationController:
         """The edges on which ``sender``'s samples arrive."""
         return self.book.edges_from(sender)
 
-    def deliver(self, sender: str, sample: Sample) -> None:
+    def deliver(self, sender: str, sample: Sample | Held) -> None:
         """A sample of ``sender`` arrived; a sender that is no in-neighbour is an error."""
-        self.book.deliver(sender, sample.held())
+        self.book.deliver(sender, sample.held() if isinstance(sample, Sample) else sample)
 
     def awaited(self, tick: int) -> list[str]:
         """See :meth:`EdgeBook.awaited`."""
@@ -180,4 +196,4 @@ def controller_config(scenario: Scenario, receivers: tuple[str, ...],
         altitude=float(scenario.altitude), gains=scenario.gains, vehicle=scenario.vehicle,
         tracking=scenario.tracking, control_dt=scenario.timing.control_dt,
         phase_starts=topology.starts, silence_timeout=scenario.safety.neighbour_timeout,
-        seed=scenario.seed, kernels=kernels)
+        seed=scenario.seed, kernels=kernels, law=scenario.law, law_params=scenario.law_params)

@@ -33,8 +33,8 @@ from typing import ClassVar
 
 import numpy as np
 
-from formation_core.control import ControlGains
-from formation_core.dynamics import VehicleParams
+from formation_core.control import ControlGains, attitude_state, commands
+from formation_core.dynamics import POSITION, VELOCITY, VehicleParams
 from formation_core.edge_book import Edge
 from formation_core.formation import OffsetSchedule
 from formation_core.tracking import Tracking
@@ -102,7 +102,7 @@ class LawError(ValueError):
     """A law that cannot be used as named or configured; ``key`` is the scenario key path."""
 
     def __init__(self, key: str, message: str) -> None:
-        self.key = key
+        self.key, self.message = key, message
         super().__init__(f'{key}: {message}')
 
 
@@ -208,3 +208,37 @@ def law_params(law: type[FormationLaw], given: Mapping[str, object],
             raise LawError(f'{key}.{name}', f'must be in [{spec.low:g}, {spec.high:g}] (got {value:g})')
         out[name] = float(value)
     return out
+
+
+# -- what a law may build on ---------------------------------------------------------------
+def error_chain(config: ControllerConfig, tick: int, states: np.ndarray) -> np.ndarray:
+    """``(4, R, 2)``: the receivers' horizontal formation error ``e = p - d`` [m] and its
+    1st..3rd time derivatives [m/s, m/s², m/s³], world ENU, at ``tick`` (near hover the
+    acceleration is g times the world tilt, the jerk g times its rate: formation_core.control)."""
+    att = attitude_state(states, config.kernels)
+    g = config.vehicle.gravity
+    measured = np.stack([states[:, POSITION][:, :2], states[:, VELOCITY][:, :2], g * att.tilt,
+                         g * att.tilt_rate])
+    return measured - config.offsets.stack(tick * config.control_dt)[:4]
+
+
+def snap_commands(config: ControllerConfig, tick: int, states: np.ndarray,
+                  snap: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Thrust ``(R,)`` [N], torques ``(R, 3)`` [N·m] and ``ẇ (R, 2)`` [m/s⁴] that fly the
+    horizontal error snap ``e⁗ = snap (R, 2)`` [m/s⁴] through the paper's linearisation
+    (formation_core.control.commands: altitude held at the scenario's, yaw damped), for a law
+    that commands the four-integrator chain directly. ``ẇ`` is the rate of w this command
+    gives (what every law shares as ``rate_x, rate_y``)."""
+    t = tick * config.control_dt
+    att = attitude_state(states, config.kernels)
+    lam, g = config.gains.lam, config.vehicle.gravity
+    offset_rate = config.offsets.chain(t, lam)[1]
+    # ẇ = (d/dt + λ)³ ṗ - (d/dt + λ)³ ḋ, with p⁗ = e⁗ + d⁗ and p̈, p⃛ from the tilt chain
+    rate = (snap + config.offsets.stack(t)[4] + 3.0 * lam * g * att.tilt_rate
+            + 3.0 * lam ** 2 * g * att.tilt + lam ** 3 * states[:, VELOCITY][:, :2])
+    if offset_rate is not None:
+        rate = rate - offset_rate
+    r = len(states)
+    thrust, torque = commands(states, rate, offset_rate, np.zeros(r), np.full(r, config.altitude),
+                              config.gains, config.vehicle, att, config.kernels)
+    return thrust, torque, rate

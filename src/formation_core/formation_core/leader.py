@@ -71,10 +71,10 @@ class CentroidObserver:
         """Use k [1/s] and the saturation bound [m/s³] of (77) from the next output on."""
         self.k, self.saturation = k, saturation
 
-    def deliver(self, agent: str, sample: Sample) -> None:
+    def deliver(self, agent: str, sample: Sample | Held) -> None:
         """Take an agent's sample (older or repeated ticks are ignored); ValueError for an agent not in the
         formation."""
-        held = sample.held()
+        held = sample.held() if isinstance(sample, Sample) else sample
         self.book.deliver(agent, Held(held.tick, held.values[:len(CENTROID_SHARES)], held.position,
                                       held.flying))
 

@@ -37,6 +37,7 @@ from rclpy.parameter import Parameter
 from rclpy.publisher import Publisher
 
 from formation_core.events import LEADER, agent_event, agent_node, base_name
+from formation_core.law import load_law
 from formation_core.lockstep import LeaderGate
 from formation_core.requests import (
     ANNOUNCE_LEAD,
@@ -48,7 +49,7 @@ from formation_core.requests import (
 )
 from formation_core.timing import control_grid
 from formation_core.tuning import GainSchedule
-from formation_interfaces.msg import CentroidInput, ConsensusState, FormationChange, GainsChange
+from formation_interfaces.msg import CentroidInput, FormationChange, GainsChange
 from formation_interfaces.srv import SetFormation, SetGains, SetReference
 from formation_ros import conversions as C
 from formation_ros import params as P
@@ -66,6 +67,8 @@ class LeaderNode(Node):
         super().__init__(base_name(LEADER))
         p = P.declare(self, P.LEADER)
         self.agents, self.leader_agent, self.observer, self.shape = P.leader_from(p)
+        self.codec = C.SampleCodec(load_law(p['law'], 'parameter law').shares)
+        """the agents' consensus message (their law's); the centroid takes w and its rate of it"""
         self.centroid_encoder = C.CentroidEncoder(self.observer.mode)
         self.reference_encoder = C.ReferenceEncoder()
         self.timing = control_grid(p['control_rate'])
@@ -81,7 +84,7 @@ class LeaderNode(Node):
         self.gains_pub = qos.publisher(self, GainsChange, topics.GAINS, qos.EVENTS)
         self.tuning, self.gain_changes = GainSchedule(self.timing.control_dt), 0
         self.reporter = Reporter(self, self.timing.control_period_ns, tick=lambda: self.gate.next_tick)
-        inputs = [qos.subscription(self, ConsensusState, topics.vehicle_topic(agent, topics.CONSENSUS),
+        inputs = [qos.subscription(self, self.codec.msg_type, topics.vehicle_topic(agent, topics.CONSENSUS),
                                    partial(self.on_sample, agent), qos.STREAM_IN, raw=True,
                                    event_callbacks=self.alive.watch(agent))
                   for agent in self.observer.agents]
@@ -120,7 +123,7 @@ class LeaderNode(Node):
 
     def on_sample(self, agent: str, data: bytes) -> None:
         """An agent's consensus sample: to the centroid observer; it may complete a tick."""
-        sample = C.parse_consensus(data, self.timing.control_period_ns)
+        sample = self.codec.parse(data, self.timing.control_period_ns)
         self.observer.deliver(agent, sample)
         complete = self.gate.sample(sample.tick, time.monotonic())
         if not self.lockstep:

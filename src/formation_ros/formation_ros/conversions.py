@@ -25,10 +25,12 @@ from visualization_msgs.msg import Marker, MarkerArray
 from formation_core.controller import LeaderInput, Sample
 from formation_core.conventions import WORLD_FRAME, body_frame
 from formation_core.dynamics import ANGULAR_VELOCITY, POSITION, QUATERNION, STATE_SIZE, VELOCITY
+from formation_core.edge_book import Held
 from formation_core.events import Event as CoreEvent
 from formation_core.fleet import Status
 from formation_core.formation import ShapeChange
 from formation_core.leader import CentroidOutput
+from formation_core.paper_law import PAPER_SHARES
 from formation_core.rotation import body_to_world_row, world_to_body
 from formation_core.timing import LEADER_LAG, NS_PER_S
 from formation_core.tracking import TrackingMode
@@ -39,6 +41,7 @@ from formation_interfaces.msg import (
     Event,
     FormationChange,
     GainsChange,
+    SharedState,
     VehicleStates,
 )
 from formation_ros import layouts as L
@@ -202,6 +205,59 @@ class ConsensusEncoder:
                              *sample.rate_change, sample.yaw, sample.yaw_rate, *sample.position,
                              sample.flying)
         return bytes(out)
+
+
+def _sequence_offset(data: bytes, strings: int) -> tuple[int, int]:
+    """Length and byte offset of the first element of a float64 sequence that follows the
+    header stamp and ``strings`` strings."""
+    offset = 8
+    for _ in range(strings):
+        offset = (offset + 4 + _U32.unpack_from(data, 4 + offset)[0] + 3) & ~3
+    count = _U32.unpack_from(data, 4 + offset)[0]
+    return count, 4 + ((offset + 4 + 7) & ~7)
+
+
+class SampleCodec:
+    """How the samples of a law go on the consensus topic: the paper's law as
+    formation_interfaces/ConsensusState (its fields by name), any other law as
+    formation_interfaces/SharedState, its values with the names the law declares
+    (formation_core.law). Both are encoded by patching a template and decoded from the bytes."""
+
+    def __init__(self, shares: tuple[str, ...]) -> None:
+        self.shares = tuple(shares)
+        self.paper = self.shares == PAPER_SHARES
+        self.msg_type: type = ConsensusState if self.paper else SharedState
+        self.type_name = f'formation_interfaces/msg/{self.msg_type.__name__}'
+        if self.paper:
+            self._paper = ConsensusEncoder()
+            return
+        msg = SharedState()
+        msg.header.frame_id = WORLD_FRAME
+        msg.values, msg.names = [0.0] * len(self.shares), list(self.shares)
+        self._shared = _Template(msg, L.CONSENSUS)  # (its doubles_at is not used here)
+        self._shared.doubles_at = _sequence_offset(bytes(self._shared.data), 1)[1]
+        self._packing = struct.Struct(f'<{len(self.shares) + 2}d?')
+
+    def encode(self, held: Held, ns: int) -> bytes:
+        """CDR bytes of ``held`` stamped ``ns`` [ns]."""
+        if self.paper:
+            return self._paper.encode(Sample.of(held), ns)
+        out = self._shared.stamped(ns)
+        self._packing.pack_into(out, self._shared.doubles_at, *held.values.tolist(), *held.position,
+                                held.flying)
+        return bytes(out)
+
+    def parse(self, data: bytes, period_ns: int) -> Held:
+        """The sample in the bytes (its tick from the stamp); ValueError for a sample of
+        another law (other values)."""
+        if self.paper:
+            return parse_consensus(data, period_ns).held()
+        count, at = _sequence_offset(data, 1)
+        if count != len(self.shares):
+            raise ValueError(f'a sample of {count} values, where this law shares {len(self.shares)}')
+        v = self._packing.unpack_from(data, at)
+        return Held(int(round(_stamp_of(data) / period_ns)), np.array(v[:count]), (v[count], v[count + 1]),
+                    bool(v[count + 2]))
 
 
 def parse_consensus(data: bytes, period_ns: int) -> Sample:

@@ -70,6 +70,7 @@ class _FlightTopics:
 
     def __init__(self, log: RunLogWriter, scenario: Scenario, engine: Engine) -> None:
         self.log, self.agents, self.timing = log, list(scenario.agents), scenario.timing
+        self.consensus = C.SampleCodec(engine.controller.shares)
         self.per_vehicle = {kind: [self._add(topics.vehicle_topic(a, kind), kind) for a in self.agents]
                             for kind in topics.vehicle_topics(scenario.vehicle.has_rotors)}
         for kind in (topics.STATES, topics.EVENTS, topics.MARKERS, topics.TF, topics.CLOCK):
@@ -81,7 +82,6 @@ class _FlightTopics:
                                           topics.CENTROID_INPUT)
         self.odom = [C.OdometryEncoder(a) for a in self.agents]
         self.cmd = [C.WrenchEncoder(a) for a in self.agents]
-        self.consensus = C.ConsensusEncoder()
         self.states = C.VehicleStatesEncoder(self.agents)
         self.centroid, self.reference = C.CentroidEncoder(scenario.tracking.mode), C.ReferenceEncoder()
         pairs = ((scenario.index(e.sender), scenario.index(e.receiver)) for e in scenario.graph.edges)
@@ -91,6 +91,8 @@ class _FlightTopics:
 
     def _add(self, topic: str, kind: str) -> str:
         type_name, profile = TYPES[kind]
+        if kind == topics.CONSENSUS:
+            type_name = self.consensus.type_name  # the law's message
         self.log.add_topic(topic, type_name, [profile])
         return topic
 
@@ -132,7 +134,8 @@ class _FlightTopics:
                                        C.motor_state(self.agents[i], record.rotor_speeds[i], ns), at)
             if record.sent[i]:
                 self.log.write(self.per_vehicle[topics.CONSENSUS][i],
-                               self.consensus.encode(record.sample(i, bool(flying[i])), ns), at)
+                               self.consensus.encode(record.output.held(i, record.tick, bool(flying[i])), ns),
+                               at)
             if record.commanded[i]:
                 self.log.write(self.per_vehicle[topics.CMD][i],
                                self.cmd[i].encode(float(record.thrust[i]), record.torque[i], ns), at)

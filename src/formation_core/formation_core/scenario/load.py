@@ -17,6 +17,7 @@ from formation_core.scenario.model import Scenario, ScenarioError
 from formation_core.scenario.overrides import KeyPathError, Override, apply, as_flown
 from formation_core.scenario.reference import read_reference
 from formation_core.scenario.sections import (
+    read_controller,
     read_disturbances,
     read_formation,
     read_gain_change,
@@ -32,7 +33,7 @@ from formation_core.scenario.sections import (
 
 TOP_REQUIRED = ('agents', 'graph', 'formation', 'gains', 'initial', 'timing')
 TOP_OPTIONAL = ('name', 'description', 'seed', 'leader', 'reference', 'vehicle', 'logging',
-                'tracking', 'links', 'disturbances', 'safety')
+                'tracking', 'links', 'disturbances', 'safety', 'controller')
 
 
 STALE_PERIODS = 2
@@ -98,6 +99,7 @@ def parse_scenario(text: str, source: str = '<scenario>', default_name: str = 's
     agents = read_agents(check, top.get('agents'))
     leader = read_leader(check, top, agents)
     tracking = read_tracking(check, top.get('tracking', {}))
+    law, law_params = read_controller(check, top.get('controller', {}))
     topology = read_topology(check, top.get('graph'), agents, leader, tracking.mode)
     offsets = read_formation(check, top.get('formation'), agents)
     vehicle = read_vehicle(check, top.get('vehicle', {}))
@@ -124,7 +126,8 @@ def parse_scenario(text: str, source: str = '<scenario>', default_name: str = 's
                     graph=topology.graphs[0], offsets=offsets, gains=gains, vehicle=vehicle,
                     initial=initial, reference=reference, timing=timing, logging=logging,
                     tracking=tracking, topology=topology if topology.switching else None,
-                    links=links, disturbances=disturbances, safety=safety, source_text=text)
+                    links=links, disturbances=disturbances, safety=safety, law=law,
+                    law_params=law_params, source_text=text)
 
 
 def parse_gain_change(node: Any, source: str = '<gains>') -> dict[str, float]:

@@ -13,6 +13,7 @@ from formation_core.errors import Requirements
 from formation_core.failsafe import FailsafeConfig
 from formation_core.fleet import InitialState, PlantConfig
 from formation_core.graph import Graph, Topology
+from formation_core.law import DEFAULT_LAW
 from formation_core.links import LinkConfig
 from formation_core.reference import FileReference
 from formation_core.safety import SafetyConfig
@@ -79,6 +80,10 @@ class Scenario:
     """sensor noise and wind (formation_core.disturbance)"""
     safety: SafetyConfig = SafetyConfig()
     """the flight envelope (formation_core.safety)"""
+    law: str = DEFAULT_LAW
+    """the law every agent flies, ``package.module:Class`` (formation_core.law)"""
+    law_params: tuple[tuple[str, float], ...] = ()
+    """the law's parameters, every one, name and value (``controller.params`` and defaults)"""
     source_text: str = field(repr=False, default='')
     """The YAML text the scenario was read from (recorded in the log)."""
 

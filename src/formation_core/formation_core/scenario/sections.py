@@ -19,6 +19,7 @@ from formation_core.dynamics import ROTOR_FIELDS, ROTORS, VehicleParams
 from formation_core.fleet import InitialState
 from formation_core.formation import FormationError, RelativeOffset, centred, offsets_from_relative
 from formation_core.graph import Topology
+from formation_core.law import DEFAULT_LAW, LawError, law_params, load_law
 from formation_core.links import LinkConfig
 from formation_core.rotors import hover_drag_rate
 from formation_core.safety import SafetyConfig
@@ -48,6 +49,26 @@ def read_flat(check: Checker, node: Any, path: str, cls: type, extra: tuple[str,
 def read_tracking(check: Checker, node: Any) -> Tracking:
     """``tracking``: the tracking law (formation_core.tracking)."""
     return read_flat(check, node, 'tracking', Tracking) or Tracking()
+
+
+def read_controller(check: Checker, node: Any) -> tuple[str, tuple[tuple[str, float], ...]]:
+    """``controller``: the law every agent runs, ``law: package.module:Class``
+    (formation_core.law; default the paper's) and its ``params``, every one resolved
+    (default or given, in range). Returns (law, params)."""
+    section = check.mapping(node, 'controller', (), ('law', 'params'))
+    if section is None:
+        return DEFAULT_LAW, ()
+    name = check.string(section.get('law', DEFAULT_LAW), 'controller.law', DEFAULT_LAW)
+    given = section.get('params', {})
+    if not isinstance(given, dict):
+        check.fail('controller.params', f'must be a mapping of names to numbers (got {show(given)})')
+        return name, ()
+    try:
+        law = load_law(name)
+        return name, tuple(law_params(law, given).items())
+    except LawError as exc:
+        check.fail(exc.key, exc.message)
+        return name, ()
 
 
 def read_safety(check: Checker, node: Any) -> SafetyConfig:

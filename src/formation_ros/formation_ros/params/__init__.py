@@ -38,11 +38,12 @@ from formation_ros.params.specs import (
     Spec,
     checked,
     declare,
+    law_specs,
 )
 from formation_ros.params.tuning import LEADER_LIVE_GAINS, LIVE_GAINS, live_change, live_tuning
 
 __all__ = ['AGENT', 'BIG', 'LEADER', 'LEADER_LIVE_GAINS', 'LIVE', 'LIVE_GAINS', 'LIVE_PORT',
            'LOCKSTEP_CLOCK_PERIOD', 'MARKER_PERIOD_TICKS', 'RECORDER', 'SIM', 'Spec', 'agent_from',
-           'checked', 'declare', 'display_edges', 'gains_from', 'leader_from', 'live_change',
+           'checked', 'declare', 'display_edges', 'gains_from', 'law_specs', 'leader_from', 'live_change',
            'live_tuning', 'names', 'params_file_text', 'plant_from', 'scenario_params', 'triples',
            'vehicle_from']

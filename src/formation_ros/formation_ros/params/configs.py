@@ -19,6 +19,7 @@ from formation_core.edge_book import Edge
 from formation_core.failsafe import FailsafeConfig
 from formation_core.fleet import PlantConfig
 from formation_core.formation import OffsetSchedule
+from formation_core.law import law_params, load_law
 from formation_core.leader import CentroidObserver
 from formation_core.links import LinkConfig
 from formation_core.safety import SafetyConfig
@@ -119,13 +120,16 @@ def agent_from(values: dict[str, Any], name: str) -> ControllerConfig:
     tracking = checked(lambda: Tracking(values['tracking.mode'], values['tracking.gamma']), 'tracking.')
     edges = tuple(Edge(n, 0, tuple(float(p[j]) for p in phases), links[j])
                   for j, n in enumerate(neighbours))
+    law = load_law(values['law'], 'parameter law')
+    own = law_params(law, {n: values[f'law.{n}'] for n in law.parameters if f'law.{n}' in values},
+                     'parameter law')
     return ControllerConfig(
         receivers=(name,), edges=edges, offsets=OffsetSchedule(np.array([values["offset"]], dtype=float)),
         leader=0 if values['is_leader'] else None, altitude=values['altitude'],
         gains=gains_from(values), vehicle=vehicle_from(values), tracking=tracking,
         control_dt=control_grid(values['control_rate']).control_dt,
         phase_starts=(0.0,) + tuple(times), silence_timeout=values['silence_timeout'],
-        seed=values['seed'])
+        seed=values['seed'], law=values['law'], law_params=tuple(own.items()))
 
 
 def leader_from(values: dict[str, Any]) -> tuple[tuple[str, ...], str, CentroidObserver, OffsetSchedule]:

@@ -96,13 +96,14 @@ def _agent_params(scenario: Scenario, agent: str, timing: dict[str, Any],
             'links.delay': per_link(lambda link: link.delay),
             'links.jitter': per_link(lambda link: link.jitter),
             'links.drop': per_link(lambda link: link.drop),
-            'links.range': per_link(lambda link: link.range or 0.0)}
+            'links.range': per_link(lambda link: link.range or 0.0),
+            'law': scenario.law, **{f'law.{name}': value for name, value in scenario.law_params}}
 
 
 def _leader_params(scenario: Scenario, timing: dict[str, Any]) -> dict[str, Any]:
     g = scenario.gains
     assert scenario.reference is not None
-    return {**timing, 'tracking.mode': scenario.tracking.mode,
+    return {**timing, 'tracking.mode': scenario.tracking.mode, 'law': scenario.law,
             'silence_timeout': scenario.safety.member_timeout,
             'agents': list(scenario.agents),
             'leader_agent': scenario.leader,

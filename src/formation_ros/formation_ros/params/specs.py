@@ -21,6 +21,7 @@ from formation_core.disturbance import NoiseConfig, WindConfig
 from formation_core.dynamics import VehicleParams
 from formation_core.errors import ConfigError
 from formation_core.failsafe import FailsafeConfig
+from formation_core.law import DEFAULT_LAW, FormationLaw
 from formation_core.safety import SafetyConfig
 from formation_core.scenario import LoggingConfig
 from formation_core.timing import Timing
@@ -173,7 +174,10 @@ SIM = VEHICLE + (CONTROL_RATE, LOCKSTEP, SEED) + (
                               'tick 0; without one in the graph, none is waited for)'),
 )
 
-AGENT = VEHICLE + (CONTROL_RATE, LOCKSTEP, SEED, SILENCE) + (
+LAW = Spec('law', DEFAULT_LAW, "the law the agents fly, 'package.module:Class' (formation_core.law); "
+                               "an agent's own parameters of it are law.<name>")
+
+AGENT = VEHICLE + (CONTROL_RATE, LOCKSTEP, SEED, SILENCE, LAW) + (
     Spec('agent', '', "this agent's name (its namespace)"),
     _names('neighbours', "in-neighbours: agents whose samples this agent uses (in any phase of "
                          "the topology); [''] for none"),
@@ -211,7 +215,7 @@ AGENT = VEHICLE + (CONTROL_RATE, LOCKSTEP, SEED, SILENCE) + (
                                '0 for any distance'),
 )
 
-LEADER = (CONTROL_RATE, LOCKSTEP, SILENCE) + (
+LEADER = (CONTROL_RATE, LOCKSTEP, SILENCE, LAW) + (
     _names('agents', 'every agent of the formation'),
     Spec('leader_agent', '', 'the agent that receives the leader\'s input'),
     Spec('offsets', [0.0], 'formation offsets d_i of every agent, 2 values each [m] (shape changes '
@@ -245,6 +249,14 @@ RECORDER = (
     Spec('metadata_file', '', 'JSON file of run metadata to store in the log (optional)'),
     Spec('discovery_period', 0.5, 'wall-clock period of topic discovery [s]', 0.01, 60.0),
 )
+
+
+def law_specs(law: type[FormationLaw]) -> tuple[Spec, ...]:
+    """The parameters ``law.<name>`` of a law's own numbers (formation_core.law.LawParameter),
+    with their defaults and ranges (an unbounded side as ±BIG)."""
+    return tuple(Spec(f'law.{name}', float(p.default), p.description or f'{law.__name__} parameter',
+                      max(p.low, -BIG), min(p.high, BIG))
+                 for name, p in law.parameters.items())
 
 
 def declare(node: Node, specs: tuple[Spec, ...]) -> dict[str, Any]:

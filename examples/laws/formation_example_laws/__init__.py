@@ -1,0 +1,1 @@
+"""Example formation laws (docs/laws.md): ``formation_example_laws.high_order:HighOrderConsensus``."""
