@@ -122,3 +122,19 @@ def test_the_scenario_names_the_law_and_its_parameters_are_checked_with_key_path
         with pytest.raises(ScenarioError) as raised:
             parse_scenario(yaml.safe_dump(dict(data, controller=change)))
         assert expected in str(raised.value), (change, str(raised.value))
+
+
+def test_the_law_and_its_parameters_are_the_nodes_parameters_with_their_ranges():
+    """What ``formation fly`` and ``formation params`` hand every agent (and the leader
+    node, which decodes the agents' samples by the law's names)."""
+    from formation_ros.params import law_specs, scenario_params
+    scenario = parse_scenario((CONFIG / 'high_order_cyclic.yaml').read_text())
+    params = scenario_params(scenario)
+    agent = params['/uav2/agent']
+    assert agent['law'] == LAW and params['/leader']['law'] == LAW
+    assert {k: v for k, v in agent.items() if k.startswith('law.')} == {
+        f'law.{name}': value for name, value in scenario.law_params}
+    kappa1 = next(s for s in law_specs(load_law(LAW)) if s.name == 'law.kappa1')
+    descriptor = kappa1.descriptor()
+    assert descriptor.read_only and descriptor.floating_point_range[0].from_value == 1e-3
+

@@ -8,6 +8,7 @@ import math
 import numpy as np
 
 from formation_core.graph import SPECTRUM_LIMIT
+from formation_core.law import DEFAULT_LAW
 from formation_core.sampled import SampledLoop, sampled_loop
 from formation_core.scenario import Scenario
 
@@ -28,8 +29,9 @@ def _complex(value: complex) -> str:
     return f'{value.real:.4g}' + (f'{value.imag:+.4g}j' if abs(value.imag) > 1e-12 else '')
 
 
-def summary(scenario: Scenario, loop: SampledLoop) -> list[str]:
-    """The lines ``formation check`` prints under the file name."""
+def summary(scenario: Scenario, loop: SampledLoop | None) -> list[str]:
+    """The lines ``formation check`` prints under the file name (``loop`` None: a law of
+    the user's, whose sampled loop the paper law's analysis does not describe)."""
     props = scenario.graph.properties()
     edges = scenario.graph.edges
     lines = [f'agents ({scenario.n_agents}): {_listed(list(scenario.agents))}; '
@@ -58,6 +60,12 @@ def summary(scenario: Scenario, loop: SampledLoop) -> list[str]:
                      + ', '.join(f'{s:g} s' for s in scenario.phases.starts))
     t = scenario.timing
     lines.append(f'timing: {t.duration:g} s, control {t.control_rate:g} Hz, physics {t.physics_rate:g} Hz')
+    if loop is None:
+        given = ', '.join(f'{name} {value:g}' for name, value in scenario.law_params)
+        lines.append(f'law: {scenario.law}' + (f' ({given})' if given else ''))
+        lines.append("sampled closed loop and initial transient: the paper law's analysis, not this "
+                     "law's (check the law against its own theory: docs/laws.md)")
+        return lines
     lag = f', motor lag {loop.motor_lag * 1e3:g} ms in the loop' if loop.motor_lag else ''
     lines.append(f'sampled at {t.control_rate:g} Hz{lag}: largest |z| {loop.radius:.4f} '
                  f'({"stable" if loop.radius < 1 else "diverges"}; horizontal {loop.horizontal:.4f}, '
@@ -70,9 +78,12 @@ def summary(scenario: Scenario, loop: SampledLoop) -> list[str]:
     return lines
 
 
-def warnings(scenario: Scenario, loop: SampledLoop) -> list[str]:
-    """What makes the scenario unflyable or doubtful at its control rate."""
-    out = []
+def warnings(scenario: Scenario, loop: SampledLoop | None) -> list[str]:
+    """What makes the scenario unflyable or doubtful at its control rate (None: a law of
+    the user's, for which the paper law's sampled loop says nothing)."""
+    out: list[str] = []
+    if loop is None:
+        return out
     rate = scenario.timing.control_rate
     if loop.horizontal >= 1:
         lag = f' with the rotors\' {loop.motor_lag:g} s lag' if loop.motor_lag else ''
@@ -101,9 +112,14 @@ def warnings(scenario: Scenario, loop: SampledLoop) -> list[str]:
     return out
 
 
+def paper_loop(scenario: Scenario) -> SampledLoop | None:
+    """The sampled closed loop of a scenario flown by the paper's law (None for another law)."""
+    return sampled_loop(scenario) if scenario.law == DEFAULT_LAW else None
+
+
 def check(scenario: Scenario) -> tuple[list[str], list[str]]:
     """(summary lines, warnings) of a valid scenario."""
-    loop = sampled_loop(scenario)
+    loop = paper_loop(scenario)
     return summary(scenario, loop), warnings(scenario, loop)
 
 
@@ -111,9 +127,9 @@ def refusal(scenario: Scenario) -> tuple[str | None, list[str]]:
     """What ``fly`` and ``simulate`` say before running: (why they refuse, or None, and the
     warnings). They refuse a sampled closed loop that diverges at the control rate (the run
     would only show the torque limit or the envelope catching it) unless told ``--force``."""
-    loop = sampled_loop(scenario)
+    loop = paper_loop(scenario)
     found = warnings(scenario, loop)
-    if loop.radius < 1:
+    if loop is None or loop.radius < 1:
         return None, found
     return (f'the sampled closed loop diverges at {scenario.timing.control_rate:g} Hz '
             f'(largest |z| {loop.radius:.3f}); give --force to run it anyway'), found

@@ -377,13 +377,18 @@ def markdown_table(study: Study, rows: list[dict[str, Any]]) -> str:
 
 
 def plot_study(study: Study, table: Path, out: Path) -> list[Path]:
-    """One figure per varied key: each metric against it, the median over everything else
-    (the other keys and the seeds) with its min-max spread."""
+    """One figure per varied numeric key: each metric against it, the median over
+    everything else (the other keys and the seeds) with its min-max spread; one line per
+    value of a varied key that is not a number (a law, a reference type), so two laws are
+    compared, never mixed."""
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
     rows = read_table(table)
     written = []
+    kinds = [k for k in study.varied if k != 'seed'
+             and len({str(r.get(k)) for r in rows if not isinstance(r.get(k), float)}) >= 2]
+    series = sorted({tuple(str(r.get(k)) for k in kinds) for r in rows})
     for key in study.varied:
         if key == 'seed':
             continue
@@ -393,22 +398,9 @@ def plot_study(study: Study, table: Path, out: Path) -> list[Path]:
         fig, axes = plt.subplots(len(study.metrics), 1, figsize=(6.5, 2.2 * len(study.metrics)),
                                  sharex=True, squeeze=False)
         for ax, metric in zip(axes[:, 0], study.metrics, strict=True):
-            groups = [[r[metric] for r in rows if r.get(key) == x and isinstance(r.get(metric), float)]
-                      for x in xs]
-            kept = [(x, g) for x, g in zip(xs, groups, strict=True) if g]
-            if kept:
-                gx = [x for x, _ in kept]
-                ax.plot(gx, [float(np.median(g)) for _, g in kept], 'o-', lw=1.4, label='median')
-                ax.fill_between(gx, [min(g) for _, g in kept], [max(g) for _, g in kept], alpha=0.25,
-                                label='min-max over the rest')
-            missing = sum(1 for g in groups if not g)
-            if metric.endswith('_m') and kept and min(min(g) for _, g in kept) > 0:
-                ax.set_yscale('log')  # errors span decades
-            ax.set_ylabel(metric, fontsize=8)
-            ax.grid(alpha=0.3)
-            if missing:
-                ax.set_title(f'{missing} value(s) without this metric (never settled / crashed)',
-                             fontsize=7, loc='right')
+            for kind in series:
+                chosen = [r for r in rows if tuple(str(r.get(k)) for k in kinds) == kind]
+                _metric_against(ax, chosen, key, xs, metric, ', '.join(v.rpartition(':')[2] for v in kind))
         if axes[0, 0].get_legend_handles_labels()[0]:
             axes[0, 0].legend(fontsize=7)
         axes[-1, 0].set_xlabel(key)
@@ -423,6 +415,29 @@ def plot_study(study: Study, table: Path, out: Path) -> list[Path]:
     for x_key, y_key in itertools.combinations(grid, 2):
         written.append(heat_map(study, rows, x_key, y_key, out))
     return written
+
+
+def _metric_against(ax: Any, rows: list[dict[str, Any]], key: str, xs: list[float], metric: str,
+                    label: str) -> None:
+    """One line of ``metric`` against ``key`` (the median of ``rows`` at each x, the
+    min-max band around it) on ``ax``; ``label`` names the line (empty: the only one)."""
+    groups = [[r[metric] for r in rows if r.get(key) == x and isinstance(r.get(metric), float)]
+              for x in xs]
+    kept = [(x, g) for x, g in zip(xs, groups, strict=True) if g]
+    if kept:
+        gx = [x for x, _ in kept]
+        ax.plot(gx, [float(np.median(g)) for _, g in kept], 'o-', lw=1.4,
+                label=f'{label}: median' if label else 'median')
+        ax.fill_between(gx, [min(g) for _, g in kept], [max(g) for _, g in kept], alpha=0.25,
+                        label=None if label else 'min-max over the rest')
+    missing = sum(1 for g in groups if not g)
+    if metric.endswith('_m') and kept and min(min(g) for _, g in kept) > 0:
+        ax.set_yscale('log')  # errors span decades
+    ax.set_ylabel(metric, fontsize=8)
+    ax.grid(alpha=0.3)
+    if missing:
+        ax.set_title(f'{missing} value(s) without this metric (never settled / crashed)',
+                     fontsize=7, loc='right')
 
 
 def _file_part(key: str) -> str:
