@@ -415,14 +415,17 @@ def test_a_respawned_agent_rejoins_and_its_neighbour_restores_the_edge_smoothly(
     log = run_dir / 'run.mcap'
     events = [m for _, m in deserialize_all(log, ['/formation/events'])['/formation/events']]
     kinds = [(e.kind, e.agent) for e in events]
-    assert ('agent_lost', 'uav3') in kinds and ('agent_rejoined', 'uav3') in kinds
+    # every event with its time in a failure's message (pytest cuts a long list short): a
+    # failure seen once on a loaded host (fc14, 2026-12-21) kept only its first six
+    history = '\n'.join(f'{_time(e):8.3f} {e.kind} {e.agent}: {e.detail}' for e in events)
+    assert ('agent_lost', 'uav3') in kinds and ('agent_rejoined', 'uav3') in kinds, history
     restored = [e for e in events if e.kind == 'edge_restored' and e.agent == 'uav1']
-    assert restored, kinds
+    assert restored, history
     back = _time(restored[0])
     # in order: lost, rejoined through the ramp, then uav1 takes uav3's edge back
     first_loss, first_rejoin = (_time(next(e for e in events if e.kind == kind and e.agent == 'uav3'))
                                 for kind in ('agent_lost', 'agent_rejoined'))
-    assert first_loss < first_rejoin <= back, (first_loss, first_rejoin, back)
+    assert first_loss < first_rejoin <= back, history
     # every loss ends in a rejoin, and every drop of uav3's edge at uav1 in its restore.
     # The timeouts are wall-clock limits, so a later stall on a busy host can repeat either,
     # each coming back the same way: the simulator loses an agent after 0.3 s without its
@@ -432,10 +435,10 @@ def test_a_respawned_agent_rejoins_and_its_neighbour_restores_the_edge_smoothly(
     # failed respawn
     losses = [e for e in events if e.kind == 'agent_lost' and e.agent == 'uav3']
     rejoins = [e for e in events if e.kind == 'agent_rejoined' and e.agent == 'uav3']
-    assert len(losses) == len(rejoins), kinds
+    assert len(losses) == len(rejoins), history
     edge = [e.kind for e in events if e.agent == 'uav1' and e.kind in ('edge_dropped', 'edge_restored')
             and e.detail.startswith('uav3 -> uav1')]
-    assert edge == ['edge_dropped', 'edge_restored'] * (len(edge) // 2) and len(edge) >= 2 * len(losses), kinds
+    assert edge == ['edge_dropped', 'edge_restored'] * (len(edge) // 2) and len(edge) >= 2 * len(losses), history
     # the window below holds none of the steps made by design in uav1's command (each at
     # its own tick; a restore ramps instead): uav1's own loss or rejoin, a drop of one of
     # its edges, the leader dropping a vehicle from the centroid. Seen around the respawn,
