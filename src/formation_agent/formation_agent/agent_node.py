@@ -1,5 +1,6 @@
 """``ros2 run formation_agent agent --ros-args -r __ns:=/<agent>``: one quadrotor's
-controller, a thin shell around :class:`formation_core.controller.FormationController`.
+controller, a thin shell around :class:`formation_core.controller.FormationController` (the
+scenario's law and its edge book).
 
 Hears its vehicle's ``odom`` and ``status``, the ``/<j>/consensus`` of each graph
 in-neighbour j (nothing else with another vehicle's data), ``centroid_input`` (the leader
