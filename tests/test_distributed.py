@@ -259,14 +259,18 @@ def test_a_free_running_run_the_machine_cannot_keep_up_with_is_overloaded_not_co
 @pytest.mark.flight
 def test_free_running_mode_never_runs_ahead_of_the_wall_clock_and_reports_deadline_misses(tmp_path):
     """Free-running, the simulator advances on its own wall-clock timer: it can fall behind
-    real time on a busy machine (the figure is bench/bench_lockstep.py's
-    realtime_real_time_factor), never run ahead of it."""
+    its rate on a busy machine (the figure is bench/bench_lockstep.py's
+    realtime_real_time_factor), never run ahead of it. Flown at half real time: a host
+    that cannot keep up is overloaded (the test above), and at 1x this one was, once (a
+    fresh clone on 2026-12-21, when lockstep ran the paper scenario at 0.94x: real-time
+    factor 0.67, 952 deadline misses, verdict overloaded)."""
     scenario = short_scenario(tmp_path, 6.0)
-    out = fly(scenario, tmp_path / 'rt', '--realtime')
+    rate = 0.5
+    out = fly(scenario, tmp_path / 'rt', '--realtime', '--rate', str(rate))
     assert out.returncode == 0, out.stdout + out.stderr
     assert 'free-running' in out.stdout
     metrics = json.loads((tmp_path / 'rt' / 'metrics.json').read_text())
-    assert 0.0 < metrics['real_time_factor'] <= 1.02
+    assert 0.0 < metrics['real_time_factor'] <= 1.02 * rate
     # the log's count of missed deadlines is the simulator's own
     sim_log = (tmp_path / 'rt' / 'logs' / 'sim.log').read_text()
     assert f"deadline misses {metrics['deadline_misses']}," in sim_log, sim_log[-600:]
