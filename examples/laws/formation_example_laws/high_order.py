@@ -28,6 +28,7 @@ from math import factorial
 
 import numpy as np
 
+from formation_core.control import attitude_state
 from formation_core.law import (
     CENTROID_SHARES,
     FormationLaw,
@@ -63,7 +64,8 @@ class HighOrderConsensus(FormationLaw):
         cfg, p = self.config, self.params
         gamma = np.array([p['gamma0'], p['gamma1'], p['gamma2'], p['gamma3']])
         kappa = np.array([0.0, p['kappa1'], p['kappa2'], p['kappa3']])
-        own = error_chain(cfg, tick, states)                        # (4, R, 2)
+        att = attitude_state(states, cfg.kernels)                   # once for both helpers
+        own = error_chain(cfg, tick, states, att)                   # (4, R, 2)
         theirs = _predicted(neighbours, cfg.control_dt)             # (4, E, 2)
         r = len(states)
         rx = neighbours.receivers
@@ -74,7 +76,7 @@ class HighOrderConsensus(FormationLaw):
         snap = -np.einsum('k,kra->ra', kappa, own) - coupling
         if cfg.leader is not None and leader is not None:
             snap[cfg.leader] += leader.u_cm
-        thrust, torque, rate = snap_commands(cfg, tick, states, snap)
+        thrust, torque, rate = snap_commands(cfg, tick, states, snap, att)
         lam = cfg.gains.lam
         w = own[3] + 3.0 * lam * own[2] + 3.0 * lam ** 2 * own[1] + lam ** 3 * own[0]
         shared = np.hstack([w, rate, *own, snap])

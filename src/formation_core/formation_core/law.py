@@ -33,7 +33,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from formation_core.control import ControlGains, attitude_state, commands
+from formation_core.control import AttitudeState, ControlGains, attitude_state, commands
 from formation_core.dynamics import POSITION, VELOCITY, VehicleParams
 from formation_core.edge_book import Edge
 from formation_core.formation import OffsetSchedule
@@ -211,26 +211,28 @@ def law_params(law: type[FormationLaw], given: Mapping[str, object],
 
 
 # -- what a law may build on ---------------------------------------------------------------
-def error_chain(config: ControllerConfig, tick: int, states: np.ndarray) -> np.ndarray:
+def error_chain(config: ControllerConfig, tick: int, states: np.ndarray,
+                attitude: AttitudeState | None = None) -> np.ndarray:
     """``(4, R, 2)``: the receivers' horizontal formation error ``e = p - d`` [m] and its
     1st..3rd time derivatives [m/s, m/s², m/s³], world ENU, at ``tick`` (near hover the
-    acceleration is g times the world tilt, the jerk g times its rate: formation_core.control)."""
-    att = attitude_state(states, config.kernels)
+    acceleration is g times the world tilt, the jerk g times its rate: formation_core.control).
+    ``attitude``: the states' ``attitude_state``, when the caller has it already."""
+    att = attitude_state(states, config.kernels) if attitude is None else attitude
     g = config.vehicle.gravity
     measured = np.stack([states[:, POSITION][:, :2], states[:, VELOCITY][:, :2], g * att.tilt,
                          g * att.tilt_rate])
     return measured - config.offsets.stack(tick * config.control_dt)[:4]
 
 
-def snap_commands(config: ControllerConfig, tick: int, states: np.ndarray,
-                  snap: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def snap_commands(config: ControllerConfig, tick: int, states: np.ndarray, snap: np.ndarray,
+                  attitude: AttitudeState | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Thrust ``(R,)`` [N], torques ``(R, 3)`` [N·m] and ``ẇ (R, 2)`` [m/s⁴] that fly the
     horizontal error snap ``e⁗ = snap (R, 2)`` [m/s⁴] through the paper's linearisation
     (formation_core.control.commands: altitude held at the scenario's, yaw damped), for a law
     that commands the four-integrator chain directly. ``ẇ`` is the rate of w this command
-    gives (what every law shares as ``rate_x, rate_y``)."""
+    gives (what every law shares as ``rate_x, rate_y``). ``attitude`` as in :func:`error_chain`."""
     t = tick * config.control_dt
-    att = attitude_state(states, config.kernels)
+    att = attitude_state(states, config.kernels) if attitude is None else attitude
     lam, g = config.gains.lam, config.vehicle.gravity
     offset_rate = config.offsets.chain(t, lam)[1]
     # ẇ = (d/dt + λ)³ ṗ - (d/dt + λ)³ ḋ, with p⁗ = e⁗ + d⁗ and p̈, p⃛ from the tilt chain
