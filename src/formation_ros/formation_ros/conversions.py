@@ -82,11 +82,13 @@ class _Template:
     """A serialized message whose stamp and doubles are patched in place (rclpy publishes
     serialized bytes as they are)."""
 
-    def __init__(self, msg, layout: L.Layout) -> None:
+    def __init__(self, msg, layout: L.Layout | None) -> None:
+        """``layout`` None: the doubles are a float64 sequence after the header's one string."""
         self.data = bytearray(serialize_message(msg))
         if self.data[1] != 1:
             raise ValueError('expected little-endian CDR')
-        self.doubles_at = _doubles_offset(bytes(self.data), layout.strings)
+        self.doubles_at = _sequence_offset(bytes(self.data), 1)[1] if layout is None \
+            else _doubles_offset(bytes(self.data), layout.strings)
 
     def stamped(self, ns: int) -> bytearray:
         out = bytearray(self.data)
@@ -234,8 +236,7 @@ class SampleCodec:
         msg = SharedState()
         msg.header.frame_id = WORLD_FRAME
         msg.values, msg.names = [0.0] * len(self.shares), list(self.shares)
-        self._shared = _Template(msg, L.CONSENSUS)  # (its doubles_at is not used here)
-        self._shared.doubles_at = _sequence_offset(bytes(self._shared.data), 1)[1]
+        self._shared = _Template(msg, None)
         self._packing = struct.Struct(f'<{len(self.shares) + 2}d?')
 
     def encode(self, held: Held, ns: int) -> bytes:
