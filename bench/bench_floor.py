@@ -12,13 +12,15 @@ agents, a leader and a recorder (which subscribes to every topic and counts), 10
   waits for it and for the samples of tick k - 1 of its two ring neighbours, then publishes
   its command and its sample of tick k; the leader reads every agent's sample (the
   system's flow, docs/timing.md).
+* ``composed``: the neighbour flow with the agents composed, one process of agent nodes per
+  core (``formation fly --agents-per-process auto``): each agent still its own node.
 
 The simulator steps once it holds every command of the tick. Figures, per flow and N: ticks
 per second / 100 (the real-time factor this floor would give at 100 Hz control) and the CPU
 per tick of each kind of process. What the real system adds on top of the floor is its own
 cost; what the floor costs, no design with these processes and topics can avoid.
 
-    python bench/bench_floor.py [--agents 3,16,32] [--ticks 1000] [--flows broadcast,neighbour]
+    python bench/bench_floor.py [--agents 3,16,32] [--ticks 1000] [--flows broadcast,neighbour,composed]
 """
 
 from __future__ import annotations
@@ -61,11 +63,13 @@ def _ring_neighbours(index: int, n: int) -> list[int]:
     return sorted({(index + 1) % n, (index - 1) % n} - {index})
 
 
-def _node_process(role: str, index: int, n: int, flow: str, ticks: int) -> None:
-    """One process of the floor (``role`` = sim, agent, leader or recorder), in the system's
-    own process shell (formation_ros.spin.run: its executor, scheduling and gc.freeze)."""
+def _node_process(role: str, index: int, n: int, flow: str, ticks: int, count: int = 1) -> None:
+    """One process of the floor (``role`` = sim, agent, leader or recorder; ``count`` agents
+    from ``index`` on, composed), in the system's own process shell (formation_ros.spin.run:
+    its executor, scheduling and gc.freeze)."""
     from formation_ros.spin import run
-    run(lambda: _make_node(role, index, n, flow, ticks), None)
+    run(lambda: [_make_node(role, i, n, 'neighbour' if flow == 'composed' else flow, ticks)
+                 for i in range(index, index + count)], None)
 
 
 @dataclass
@@ -250,17 +254,19 @@ def measure(n: int, flow: str, ticks: int, workdir: Path) -> dict:
     from formation_ros.spin import SCHEDULING_ENV
     from formation_tools import transport
     from formation_tools.fly import DomainLock
+    from formation_tools.process_layout import agent_groups
     lock = DomainLock(None)
     env = dict(os.environ, ROS_DOMAIN_ID=str(lock.domain))
     env[SCHEDULING_ENV] = 'batch'  # as formation fly runs every node in lockstep
     env.setdefault(transport.DISCOVERY_RANGE_ENV, 'LOCALHOST')
-    transport.current(env).configure(n + 3, env[transport.DISCOVERY_RANGE_ENV], workdir, env)
-    roles = [('sim', 0), ('leader', 0), ('recorder', 0)] + [('agent', i) for i in range(n)]
+    groups = agent_groups(list(range(n)), 0 if flow == 'composed' else 1)
+    roles = [('sim', 0, 1), ('leader', 0, 1), ('recorder', 0, 1)] + [('agent', g[0], len(g)) for g in groups]
+    transport.current(env).configure(len(roles), env[transport.DISCOVERY_RANGE_ENV], workdir, env)
     procs = {}
     try:
-        for role, i in roles:
+        for role, i, count in roles:
             command = [sys.executable, __file__, '--role', role, '--index', str(i), '--agents', str(n),
-                       '--flows', flow, '--ticks', str(ticks)]
+                       '--flows', flow, '--ticks', str(ticks), '--count', str(count)]
             procs[(role, i)] = subprocess.Popen(
                 command, env=env, stdout=subprocess.PIPE if role == 'sim' else subprocess.DEVNULL,
                 start_new_session=True, pass_fds=(lock.fd,))
@@ -330,12 +336,13 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     parser.add_argument('--agents', default='3,16,32')
     parser.add_argument('--ticks', type=int, default=1000, help='ticks measured (after the warm-up)')
-    parser.add_argument('--flows', default='broadcast,neighbour')
+    parser.add_argument('--flows', default='broadcast,neighbour,composed')
     parser.add_argument('--role', help=argparse.SUPPRESS)
     parser.add_argument('--index', type=int, default=0, help=argparse.SUPPRESS)
+    parser.add_argument('--count', type=int, default=1, help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.role:
-        _node_process(args.role, args.index, int(args.agents), args.flows, args.ticks)
+        _node_process(args.role, args.index, int(args.agents), args.flows, args.ticks, args.count)
     with tempfile.TemporaryDirectory() as tmp:
         for n in (int(v) for v in args.agents.split(',')):
             for flow in args.flows.split(','):

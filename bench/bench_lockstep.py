@@ -1,9 +1,13 @@
 """Lockstep speed of the distributed system: `formation fly` of N agents on a ring.
 
-Every agent is its own process, the recorder is on, 100 Hz control, 1 kHz RK4. Reported
-per N: real-time factor, wall time per tick p50/p99, start-up to all-ready time, and
-the memory (RSS) of one agent process. Then the free-running mode at real time
-(``--realtime``): neighbour-data age p50/p99 and deadline misses.
+The recorder is on, 100 Hz control, 1 kHz RK4. First every agent its own process (the
+default); reported per N: real-time factor, wall time per tick p50/p99, start-up to
+all-ready time, the memory (RSS) of one agent process, and where the tick's CPU goes (per
+process role and thread kind). Then the agents composed (``--agents-per-process auto``,
+one agent process per core) in the same run: the same figures, ``_composed``, and at the
+N both layouts flew their ratio; at the largest N ``formation graph`` is run on the live
+flight. Then the free-running mode at real time (``--realtime``): neighbour-data age
+p50/p99 and deadline misses.
 """
 
 from __future__ import annotations
@@ -48,13 +52,14 @@ def run_processes(run_dir: Path) -> dict[int, str]:
 
 
 def agent_rss_mb(run_dir: Path) -> float | None:
-    """RSS of one of this run's agent processes [MB], or None if none is alive."""
+    """RSS of one of this run's agent processes [MB] (composed: of one process of agents),
+    or None if none is alive."""
     for proc in Path('/proc').iterdir():
         if not proc.name.isdigit():
             continue
         try:
             cmd = (proc / 'cmdline').read_bytes().replace(b'\0', b' ').decode()
-            if 'formation_agent/agent' in cmd and str(run_dir) in cmd:
+            if 'formation_agent/agent' in cmd and str(run_dir) in cmd:  # agent or agents
                 for line in (proc / 'status').read_text().splitlines():
                     if line.startswith('VmRSS:'):
                         return int(line.split()[1]) / 1024.0
@@ -132,36 +137,58 @@ class _Sampler:
         return cpu_per_tick, per_tick
 
 
+def _graph_check(run_dir: Path, result: dict) -> None:
+    """``formation graph`` on the flight in ``run_dir`` once its run started: its exit code
+    and wall time into ``result``."""
+    sim_log = run_dir / 'logs' / 'sim.log'
+    deadline = time.monotonic() + 600
+    while time.monotonic() < deadline and not (sim_log.is_file() and 'run_started' in sim_log.read_text()):
+        time.sleep(0.2)
+    start = time.monotonic()
+    out = subprocess.run(['formation', 'graph', str(run_dir)], capture_output=True, text=True, timeout=600)
+    result.update(code=out.returncode, wall=time.monotonic() - start,
+                  tail=out.stdout[-400:] + out.stderr[-400:])
+
+
 def fly(n: int, duration: float, workdir: Path, realtime: bool = False, extra: tuple[str, ...] = (),
-        tag: str = '') -> dict:
-    """One ``formation fly`` of an n-agent ring, sampled: its figures."""
+        tag: str = '', graph: bool = False) -> dict:
+    """One ``formation fly`` of an n-agent ring, sampled: its figures (with ``graph``, also
+    those of ``formation graph`` run on it while it flies)."""
     scenario = write_ring(workdir / f'ring{n}.yaml', n, duration)
     run_dir = workdir / f'run{n}{"rt" if realtime else ""}{tag}'
     sampler = _Sampler(run_dir)
     sampler.thread.start()
+    checked: dict = {}
+    checker = threading.Thread(target=_graph_check, args=(run_dir, checked), daemon=True)
+    if graph:
+        checker.start()
     out = subprocess.run(['formation', 'fly', str(scenario), '--out', str(run_dir), '--ready-timeout',
                           '120', *extra] + (['--realtime'] if realtime else []),
                          capture_output=True, text=True, timeout=duration * 40 + 300)
     sampler.done.set()
     sampler.thread.join()
+    if graph:
+        checker.join()
     # a run whose verdict is not 'completed' (a free-running second that misses its start,
     # say) still measured what it cost; only a failed run (1) or bad input (2) has no figures
     if out.returncode not in VERDICT_CODES:
         nodes = out.stdout[out.stdout.find('nodes:'):].split('metrics')[0]
         raise RuntimeError(f'N={n}: formation fly failed: {out.stderr[-800:]}\n{nodes}')
     ready = float(re.search(r'ready after ([0-9.]+) s', out.stdout).group(1))
+    started = float(re.search(r'run started ([0-9.]+) s after launch', out.stdout).group(1))
     metrics = json.loads((run_dir / 'metrics.json').read_text())
     window = sampler.window
     ticks = (window[-1] - window[0]) * metrics['real_time_factor'] * 100.0 if len(window) > 1 else 0
     cpu_per_tick, per_tick = sampler.per_tick(ticks)
     return {'cpu_per_tick': cpu_per_tick, 'per_tick': per_tick, 'rtf': metrics['real_time_factor'],
+            'started': started, 'graph': checked,
             'p50': metrics['tick_wall_p50_ms'],
             'p99': metrics['tick_wall_p99_ms'], 'ready': ready,
             'rss': max(sampler.rss) if sampler.rss else None, 'misses': metrics['deadline_misses'],
             'age_p50': metrics['neighbour_age_p50_ms'], 'age_p99': metrics['neighbour_age_p99_ms']}
 
 
-def attribute(per_tick: dict[tuple[str, str, str], float], n: int) -> None:
+def attribute(per_tick: dict[tuple[str, str, str], float], n: int, suffix: str = '') -> None:
     """Where a tick's cost goes, per process role and thread kind (common.THREAD_KINDS):
     CPU, context switches (voluntary: the thread waited for something; involuntary: it was
     preempted) and run-queue wait (runnable, no core free), each per tick."""
@@ -171,13 +198,31 @@ def attribute(per_tick: dict[tuple[str, str, str], float], n: int) -> None:
     for (role, kind, counter), value in sorted(per_tick.items()):
         if kind in THREAD_KINDS:
             scale, unit = units[counter]
-            emit(f'lockstep_{names[counter]}_per_tick_{role}_{kind}', round(value * scale, 2), unit, agents=n)
+            emit(f'lockstep_{names[counter]}_per_tick_{role}_{kind}{suffix}', round(value * scale, 2), unit,
+                 agents=n)
+
+
+def report(r: dict, n: int, suffix: str = '') -> None:
+    """The figures of one lockstep flight; ``suffix`` '_composed' for composed agents."""
+    emit(f'lockstep_real_time_factor{suffix}', round(r['rtf'], 3), 'x', agents=n)
+    emit(f'lockstep_tick_wall_p50{suffix}', round(r['p50'], 3), 'ms', agents=n)
+    emit(f'lockstep_tick_wall_p99{suffix}', round(r['p99'], 3), 'ms', agents=n)
+    emit(f'startup_to_ready{suffix}', round(r['ready'], 2), 's', agents=n)
+    emit(f'startup_to_first_tick{suffix}', round(r['started'], 2), 's', agents=n)
+    if r['rss'] is not None:
+        emit(f'agent_process_rss{suffix}', round(r['rss'], 1), 'MB', agents=n)
+    for role, micros in sorted(r['cpu_per_tick'].items()):
+        emit(f'lockstep_cpu_per_tick_{role}{suffix}', round(micros, 1), 'us', agents=n)
+    emit(f'lockstep_cpu_per_tick_total{suffix}', round(sum(r['cpu_per_tick'].values()), 1), 'us', agents=n)
+    attribute(r['per_tick'], n, suffix)
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     parser.add_argument('--agents', default='3,6,12,16,24,32')
     parser.add_argument('--duration', type=float, default=10.0, help='simulated seconds per run')
+    parser.add_argument('--composed-agents', default='16,32,64,128',
+                        help='agent counts flown composed (--agents-per-process auto); "" for none')
     parser.add_argument('--realtime-agents', default='16',
                         help='agent counts flown free-running at real time (--realtime); "" for none')
     parser.add_argument('--live-agents', default='16',
@@ -186,17 +231,23 @@ def main() -> int:
     parser.add_argument('--repeats', type=int, default=2, help='A/B pairs per --live-agents count')
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
+        per_process: dict[int, float] = {}
         for n in (int(v) for v in args.agents.split(',')):
             r = fly(n, args.duration, Path(tmp))
-            emit('lockstep_real_time_factor', round(r['rtf'], 3), 'x', agents=n)
-            emit('lockstep_tick_wall_p50', round(r['p50'], 3), 'ms', agents=n)
-            emit('lockstep_tick_wall_p99', round(r['p99'], 3), 'ms', agents=n)
-            emit('startup_to_ready', round(r['ready'], 2), 's', agents=n)
-            if r['rss'] is not None:
-                emit('agent_process_rss', round(r['rss'], 1), 'MB', agents=n)
-            for role, micros in sorted(r['cpu_per_tick'].items()):
-                emit(f'lockstep_cpu_per_tick_{role}', round(micros, 1), 'us', agents=n)
-            attribute(r['per_tick'], n)
+            per_process[n] = r['rtf']
+            report(r, n)
+        composed = [int(v) for v in args.composed_agents.split(',') if v]
+        for n in composed:
+            r = fly(n, args.duration, Path(tmp), extra=('--agents-per-process', 'auto'), tag='c',
+                    graph=n == max(composed))
+            report(r, n, '_composed')
+            if n in per_process:
+                emit('lockstep_composed_speedup', round(r['rtf'] / per_process[n], 2), 'x', agents=n)
+            if r['graph']:
+                emit('graph_check_exit_code_composed', r['graph']['code'], '', agents=n)
+                emit('graph_check_wall_composed', round(r['graph']['wall'], 2), 's', agents=n)
+                if r['graph']['code'] != 0:
+                    print(f'formation graph on {n} composed agents: {r["graph"]["tail"]}', file=sys.stderr)
         for n in (int(v) for v in args.realtime_agents.split(',') if v):
             r = fly(n, args.duration, Path(tmp), realtime=True)
             emit('realtime_real_time_factor', round(r['rtf'], 3), 'x', agents=n)

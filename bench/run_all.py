@@ -4,9 +4,18 @@ Figures (one name each; see docs/performance.md):
   lockstep_real_time_factor     formation fly, N agents on a ring, each its own process [x]
   lockstep_tick_wall_p50/_p99   wall time of one control tick of the whole system [ms]
   startup_to_ready              process launch to every node ready [s]
+  startup_to_first_tick         process launch to the simulator's run start [s]
   agent_process_rss             memory of one agent process [MB]
+  lockstep_cpu_per_tick_<role>  CPU per tick by process role; _<role>_<thread kind> and the
+                                context switches and run-queue wait per tick likewise
+  *_composed                    the same with the agents composed, one agent process per core
+                                (--agents-per-process auto), 16 to 128 agents
+  lockstep_composed_speedup     composed over one process per agent, same N, same run [x]
+  graph_check_exit_code_composed  formation graph on the largest composed flight (0: the
+                                graph is the scenario's)
   floor_real_time_factor        bench_floor.py: the same processes and topics with no work but
-                                lockstep's bookkeeping, flow = broadcast or neighbour [x]
+                                lockstep's bookkeeping, flow = broadcast, neighbour or composed
+                                (the neighbour flow, one agent process per core) [x]
   floor_cpu_per_tick_<kind>     that floor's CPU per tick by kind of process [us]
   work_per_tick_<role>          bench_work.py: the nodes' own work per tick without ROS, in one
                                 process: sim, agents (all), leader [us]
@@ -87,7 +96,8 @@ def main(argv: list[str]) -> int:
 SMOKE_ARGS = {
     # the live view's A/B and the ros2 calls on a live flight are left out of the smoke run:
     # their code paths are tested by test_live and test_ros2_cli, and they cost three flights
-    'bench_lockstep.py': ['--agents', '2', '--duration', '1', '--realtime-agents', '2', '--live-agents', ''],
+    'bench_lockstep.py': ['--agents', '2', '--duration', '1', '--composed-agents', '2',
+                          '--realtime-agents', '2', '--live-agents', ''],
     'bench_floor.py': ['--agents', '2', '--ticks', '20'],
     'bench_work.py': ['--agents', '2', '--ticks', '10', '--repeat', '1'],
     'bench_engine.py': ['--agents', '10,100', '--ticks', '5'],

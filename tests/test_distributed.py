@@ -88,28 +88,38 @@ def test_fly_rejects_an_invalid_scenario_before_starting_anything(tmp_path):
     assert not (tmp_path / 'run').exists()
 
 
-def _hand_start_commands() -> list[list[str]]:
-    """The ``ros2 run`` lines of docs/hand-start.md, as argument lists."""
+HAND_START_SECTIONS = ('## The commands', '## Composed agents')
+"""the sections of docs/hand-start.md whose ``ros2 run`` lines start a whole flight"""
+
+
+def _hand_start_commands(section: str = HAND_START_SECTIONS[0]) -> list[list[str]]:
+    """The ``ros2 run`` lines of one section of docs/hand-start.md, as argument lists."""
     text = (CONFIG.parent / 'docs' / 'hand-start.md').read_text()
-    return [line.split() for line in text.splitlines() if line.startswith('ros2 run ')]
+    body = text.split(section + '\n', 1)[1].split('\n## ', 1)[0]
+    return [line.split() for line in body.splitlines() if line.startswith('ros2 run ')]
 
 
 @pytest.mark.flight
-def test_the_documented_hand_start_all_at_once_records_every_sample_and_every_node_exits_0(tmp_path):
-    """docs/hand-start.md to the letter, each command started at once in the documented
-    order: the simulator waits for the recorder to subscribe every recorded topic, so the
-    log holds every sample from tick 0 and the recorder exits 0 (it lost 7 samples of the
-    start and exited 5 before)."""
+@pytest.mark.parametrize('section', HAND_START_SECTIONS, ids=['per_process', 'composed'])
+def test_the_documented_hand_start_all_at_once_records_every_sample_and_every_node_exits_0(tmp_path, section):
+    """docs/hand-start.md to the letter, each command of a section started at once in the
+    documented order (one process per agent; two agents composed into one process): the
+    simulator waits for the recorder to subscribe every recorded topic, so the log holds
+    every sample from tick 0 and the recorder exits 0 (it lost 7 samples of the start and
+    exited 5 before); the flight equals the engine."""
     scenario = short_scenario(tmp_path, 2.0)
     params = tmp_path / 'run' / 'params.yaml'
     made = subprocess.run(['formation', 'params', str(scenario), '--out', str(params)],
                           capture_output=True, text=True, timeout=60)
     assert made.returncode == 0, made.stderr
     env = ros_env(fresh_domain())
-    logs = [tmp_path / f'node{i}.log' for i in range(len(_hand_start_commands()))]
+    commands = _hand_start_commands(section)
+    assert [c[2:4] for c in commands][:3] == [['formation_log', 'recorder'], ['formation_sim', 'sim'],
+                                              ['formation_leader', 'leader']]
+    logs = [tmp_path / f'node{i}.log' for i in range(len(commands))]
     procs = [subprocess.Popen([str(params) if w == 'run/params.yaml' else w for w in cmd], env=env,
                               start_new_session=True, stdout=open(log, 'w'), stderr=subprocess.STDOUT)
-             for cmd, log in zip(_hand_start_commands(), logs, strict=True)]
+             for cmd, log in zip(commands, logs, strict=True)]
     try:
         procs[1].wait(timeout=180)  # the simulator ends its process when the run is complete
     finally:
@@ -120,6 +130,12 @@ def test_the_documented_hand_start_all_at_once_records_every_sample_and_every_no
     metrics, _ = analyze(tmp_path / 'run' / RUN_LOG, figures=False)
     assert metrics['missing_samples_total'] == 0 and metrics['lost_samples'] == {}, metrics['missing_samples']
     assert metrics['verdict'] == 'completed'
+    engine = subprocess.run(['formation', 'simulate', str(scenario), '--out', str(tmp_path / 'sim'),
+                             '--no-analysis'], capture_output=True, text=True, timeout=240)
+    assert engine.returncode == 0, engine.stderr
+    same = subprocess.run(['formation', 'compare', str(tmp_path / 'run'), str(tmp_path / 'sim'),
+                           '--tolerance', '0'], capture_output=True, text=True, timeout=240)
+    assert same.returncode == 0, same.stdout + same.stderr
 
 
 @pytest.mark.flight

@@ -45,9 +45,11 @@ def _last_stamp(log, topic: str) -> float:
     return float(read_series(log, topics=[topic])[topic].stamps[-1]) * 1e-9
 
 
-def _fly_and_kill(tmp_path, scenario_path, *options: str, at: float, victim: str = 'uav3'):
-    """Fly with ``options``, SIGKILL ``victim``'s agent once the run's simulation time
-    reached ``at`` [s]; returns (exit code, stdout, stderr, run directory)."""
+def _fly_and_kill(tmp_path, scenario_path, *options: str, at: float, victim: str = 'uav3',
+                  process: tuple[str, ...] = ()):
+    """Fly with ``options``, SIGKILL ``victim``'s agent process (or the process whose command
+    line holds every text of ``process``) once the run's simulation time reached ``at`` [s];
+    returns (exit code, stdout, stderr, run directory)."""
     run_dir = tmp_path / 'fly'
     with flying(scenario_path, run_dir, *options) as flight:
         orchestrator = flight.process
@@ -55,7 +57,7 @@ def _fly_and_kill(tmp_path, scenario_path, *options: str, at: float, victim: str
         # (observed there, not with a ros2 CLI participant, which dies without DDS teardown
         # in the middle of the flight being tested)
         progress = wait_for_progress(orchestrator, at)
-        pids = pids_mentioning(str(run_dir.parent), 'formation_agent', f'__ns:=/{victim}')
+        pids = pids_mentioning(str(run_dir.parent), 'formation_agent', *(process or (f'__ns:=/{victim}',)))
         assert pids, f'no {victim} agent process'
         for pid in pids:
             os.kill(pid, signal.SIGKILL)
@@ -464,6 +466,75 @@ def test_a_respawned_agent_rejoins_and_its_neighbour_restores_the_edge_smoothly(
     torque = run.torque[window, i1]
     span = np.ptp(torque, axis=0).max()
     assert np.abs(np.diff(torque, axis=0)).max() < 0.05 * span
+
+
+def _hexagon(tmp_path, duration: float, **sections) -> object:
+    """figure8_ring6 hovering on its ring (no switch), ``sections`` replaced."""
+    data = yaml.safe_load((CONFIG / 'figure8_ring6.yaml').read_text())
+    del data['graph']['switches']
+    data['reference'] = {'type': 'hover', 'position': [0.0, 0.0], 'altitude': 1.0}
+    data['timing']['duration'] = duration
+    data.update(sections)
+    path = tmp_path / 'hexagon.yaml'
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+COMPOSED = ('--agents-per-process', '2')
+"""the hexagon's agents as three processes: uav1 + uav2, uav3 + uav4, uav5 + uav6"""
+MIDDLE_GROUP = ('formation_agent/agents', ' uav3 uav4 ')
+
+
+@pytest.mark.flight
+def test_a_sigkilled_process_of_composed_agents_loses_exactly_its_agents(tmp_path):
+    """The process of uav3 and uav4 killed mid-flight: exactly those two are lost, each at
+    its own first missing command; their live neighbours (uav2, uav5) drop the edge by their
+    own silence rule; lockstep goes on, and from the loss on equals the engine."""
+    code, out, err, run_dir = _fly_and_kill(tmp_path, _hexagon(tmp_path, 20.0), '--rate', '2.0', *COMPOSED,
+                                            at=6.0, process=MIDDLE_GROUP)
+    assert code == 1, out + err
+    assert 'node exited during the flight: agents[uav3,uav4]: killed by SIGKILL' in err, err
+    assert processes_mentioning(str(run_dir)) == []
+    log = run_dir / 'run.mcap'
+    events = [m for _, m in deserialize_all(log, ['/formation/events'])['/formation/events']]
+    history = '\n'.join(f'{_time(e):8.3f} {e.kind} {e.agent}: {e.detail}' for e in events)
+    lost = {e.agent: int(round(_time(e) * 100)) for e in events if e.kind == 'agent_lost'}
+    assert sorted(lost) == ['uav3', 'uav4'], history
+    for agent, tick in lost.items():
+        assert tick == int(round(_last_stamp(log, f'/{agent}/cmd') * 100)) + 1, (agent, tick)
+    dropped = sorted((e.agent, e.detail.split(':')[0]) for e in events if e.kind == 'edge_dropped')
+    assert dropped == [('uav2', 'uav3 -> uav2'), ('uav5', 'uav4 -> uav5')], history
+    assert any(e.kind == 'run_complete' and 'lost agents 2' in e.detail for e in events), history
+    run = load_run(log)
+    faults = engine_faults(log, run.scenario)
+    assert faults['losses'] == lost
+    records = list(Engine(run.scenario, **faults).run())
+    engine = np.stack([r.states[:, :3] for r in records])
+    assert np.abs(engine - run.positions).max() <= 1e-6
+
+
+@pytest.mark.flight
+def test_a_respawned_process_of_composed_agents_brings_both_back(tmp_path):
+    """--respawn restarts the killed process with the same two agents; each is lost (0.3 s
+    command timeout), rejoins through the ramp, and its live neighbour restores its edge;
+    the hexagon is whole again by the end."""
+    path = _hexagon(tmp_path, 40.0, safety={'command_timeout': 0.3})
+    code, out, err, run_dir = _fly_and_kill(tmp_path, path, '--rate', '2.0', '--respawn', *COMPOSED,
+                                            at=8.0, process=MIDDLE_GROUP)
+    assert 'respawned agents[uav3,uav4]' in err, out + err
+    assert code == X.FAILED, out + err
+    assert processes_mentioning(str(run_dir)) == []
+    log = run_dir / 'run.mcap'
+    events = [m for _, m in deserialize_all(log, ['/formation/events'])['/formation/events']]
+    history = '\n'.join(f'{_time(e):8.3f} {e.kind} {e.agent}: {e.detail}' for e in events)
+    for agent, neighbour in (('uav3', 'uav2'), ('uav4', 'uav5')):
+        kinds = [e.kind for e in events if e.agent == agent and e.kind in ('agent_lost', 'agent_rejoined')]
+        assert kinds[:2] == ['agent_lost', 'agent_rejoined'] and len(kinds) % 2 == 0, history
+        edge = [e.kind for e in events if e.agent == neighbour and e.kind in ('edge_dropped', 'edge_restored')
+                and e.detail.startswith(f'{agent} -> {neighbour}')]
+        assert edge[:2] == ['edge_dropped', 'edge_restored'] and len(edge) % 2 == 0, history
+    run = load_run(log)
+    assert formation_errors(run.positions[-1:], run.offsets[-1]).max() < 0.01
 
 
 @pytest.fixture

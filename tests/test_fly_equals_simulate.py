@@ -1,8 +1,12 @@
-"""Lockstep `formation fly` equals `formation simulate` on every shipped kind of scenario.
+"""Lockstep `formation fly` equals `formation simulate` on every shipped scenario.
 
 These prove the plumbing (both sides run the same plant and controller: the equality
 says the distributed timing model is the engine's); the physics and the control are
-proven against laws and theory elsewhere.
+proven against laws and theory elsewhere. These flights compose the agents into few
+processes (``--agents-per-process``); one process per agent, the default, is held equal
+to the engine by test_distributed (the paper's cycle), test_faults_flown (impaired links,
+noise and wind) and the command-line changes below. The paper's cycle composed is held
+equal by test_distributed's hand start of docs/hand-start.md's composed block.
 """
 
 from __future__ import annotations
@@ -45,6 +49,7 @@ def _shipped(name: str, duration: float, **changes) -> dict:
 
 
 CASES = {
+    'paper_chain': lambda: _shipped('paper_chain', 6.0),
     'circle_tracking_paper_feedforward': lambda: _shipped('circle_tracking', 6.0,
                                                           tracking={'mode': 'paper_feedforward'}),
     'circle_tracking_consensus': lambda: _shipped('circle_tracking', 6.0),
@@ -65,10 +70,14 @@ CASES = {
 }
 
 
-def _fly_and_simulate_alike(tmp_path, scenario: str, *changes: str) -> None:
-    """``formation fly`` and ``formation simulate`` of ``scenario`` with the same options:
-    both succeed and their logs are the same to the bit."""
-    flown = fly(scenario, tmp_path / 'fly', *changes, '--no-analysis', limit=600)
+PER_PROCESS = {'figure8_ring6_switching': '4'}
+"""agents per process where not ``auto`` (2 processes here): 6 agents as 4 + 2"""
+
+
+def _fly_and_simulate_alike(tmp_path, scenario: str, *changes: str, layout: tuple[str, ...] = ()) -> None:
+    """``formation fly`` (its process ``layout`` options) and ``formation simulate`` of
+    ``scenario`` with the same ``changes``: both succeed and their logs are the same to the bit."""
+    flown = fly(scenario, tmp_path / 'fly', *changes, *layout, '--no-analysis', limit=600)
     assert flown.returncode == 0, flown.stdout + flown.stderr
     sim = subprocess.run(['formation', 'simulate', scenario, *changes, '--out', str(tmp_path / 'sim'),
                           '--no-analysis'], capture_output=True, text=True, timeout=600)
@@ -82,10 +91,12 @@ def _fly_and_simulate_alike(tmp_path, scenario: str, *changes: str) -> None:
 
 @pytest.mark.flight
 @pytest.mark.parametrize('name', list(CASES))
-def test_lockstep_flight_equals_the_engine_bit_for_bit(tmp_path, name):
+def test_lockstep_flight_of_composed_agents_equals_the_engine_bit_for_bit(tmp_path, name):
     path = tmp_path / f'{name}.yaml'
     path.write_text(yaml.safe_dump(CASES[name]()))
-    _fly_and_simulate_alike(tmp_path, str(path))
+    _fly_and_simulate_alike(tmp_path, str(path),
+                            layout=('--agents-per-process', PER_PROCESS.get(name, 'auto')))
+    assert (tmp_path / 'fly' / 'logs' / 'agents2.log').is_file()  # composed: two agent processes
     if name == 'high_order_consensus_law':
         # the nodes sent the law's samples as SharedState, each value named as the law declares
         from mcap.reader import make_reader

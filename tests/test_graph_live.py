@@ -2,7 +2,9 @@
 
 Each scenario is flown for real (paced at real time, so the graph can be read while it
 flies); the test reads the live ROS graph itself through rclpy's graph API, and runs
-``formation graph`` on the run directory, which must agree and exit 0.
+``formation graph`` on the run directory, which must agree and exit 0. The agents are one
+process each, or composed several to a process (``--agents-per-process``): the graph must
+not tell the layouts apart.
 """
 
 from __future__ import annotations
@@ -84,15 +86,16 @@ def _subscriptions(domain: int, nodes: list[str], limit: float = 90.0) -> dict[s
 
 
 @pytest.mark.flight
-@pytest.mark.parametrize('name', list(SCENARIOS))
-def test_every_agent_subscribes_exactly_to_its_in_neighbours_samples(tmp_path, name):
+@pytest.mark.parametrize(('name', 'per_process'), [(name, '1') for name in SCENARIOS]
+                         + [('directed_cycle', '2'), ('ring6_with_chords', '4'), ('switching_ring6', 'auto')])
+def test_every_agent_subscribes_exactly_to_its_in_neighbours_samples(tmp_path, name, per_process):
     data = SCENARIOS[name](tmp_path)
     data['timing']['duration'] = 600.0
     path = tmp_path / f'{name}.yaml'
     path.write_text(yaml.safe_dump(data))
     scenario = load_scenario(path)
     run_dir = tmp_path / 'run'
-    with flying(path, run_dir, '--rate', '1.0', '--no-analysis') as flight:
+    with flying(path, run_dir, '--rate', '1.0', '--no-analysis', '--agents-per-process', per_process) as flight:
         agents = [f'/{a}/agent' for a in scenario.agents]
         seen = _subscriptions(flight.domain, agents + ['/leader'])
         for agent in scenario.agents:
@@ -132,3 +135,46 @@ def test_formation_graph_reports_a_difference_and_exits_1(tmp_path):
         assert 'differs from the scenario' in check.stderr
         assert any(line.startswith('/uav1/agent') and 'DIFFERENT' in line
                    for line in check.stdout.splitlines()), check.stdout
+
+
+def _ros2(env: dict[str, str], *words: str) -> str:
+    out = subprocess.run(['ros2', *words], env=env, capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    return out.stdout
+
+
+def _graph_as_ros2_shows_it(env: dict[str, str]) -> dict[str, object]:
+    """``ros2 node list``, ``ros2 node info`` of every node and ``ros2 topic info -v`` of
+    every agent topic, with what differs from run to run (endpoint GIDs, their order) left out."""
+    nodes = _ros2(env, 'node', 'list').split()
+    seen: dict[str, object] = {'nodes': nodes}
+    for node in nodes:
+        seen[node] = _ros2(env, 'node', 'info', node)
+    for topic in (t for t in _ros2(env, 'topic', 'list').split() if t.startswith('/uav')):
+        head, *endpoints = _ros2(env, 'topic', 'info', '-v', topic).split('\n\n')
+        seen[topic] = (head, sorted('\n'.join(line for line in e.splitlines() if not line.startswith('GID:'))
+                                    for e in endpoints))
+    return seen
+
+
+@pytest.mark.flight
+def test_ros2_shows_the_same_graph_whatever_the_process_layout(tmp_path):
+    """The paper's cycle flown twice, one process per agent and two agents composed in one
+    process: ros2 node list, node info and topic info -v read the same, endpoint by endpoint
+    (QoS included), and the composed agents really share one process."""
+    data = yaml.safe_load((CONFIG / 'paper_cyclic.yaml').read_text())
+    data['timing']['duration'] = 600.0
+    path = tmp_path / 'cycle.yaml'
+    path.write_text(yaml.safe_dump(data))
+    shown = {}
+    for per_process in ('1', '2'):
+        run_dir = tmp_path / f'run{per_process}'
+        with flying(path, run_dir, '--rate', '1.0', '--no-analysis', '--agents-per-process', per_process) as flight:
+            agent_processes = [c for c in processes_mentioning(str(run_dir)) if 'formation_agent/' in c]
+            assert len(agent_processes) == (3 if per_process == '1' else 2), agent_processes
+            # every agent of a shared process has its own parameters (its section of params.yaml)
+            for agent in ('uav1', 'uav2', 'uav3'):
+                assert _ros2(flight.env, 'param', 'get', f'/{agent}/agent', 'agent').split()[-1] == agent
+            shown[per_process] = _graph_as_ros2_shows_it(flight.env)
+    assert shown['1']['nodes'] == ['/leader', '/recorder', '/sim', '/uav1/agent', '/uav2/agent', '/uav3/agent']
+    assert shown['2'] == shown['1']

@@ -20,6 +20,7 @@ setup(
     entry_points={
         'console_scripts': [
             'agent = formation_agent.agent_node:main',
+            'agents = formation_agent.agent_group:main',
         ],
     },
 )

@@ -1,6 +1,6 @@
 """``ros2 run formation_agent agent --ros-args -r __ns:=/<agent>``: one quadrotor's
-controller, a thin shell around :class:`formation_core.controller.FormationController` (the
-scenario's law and its edge book).
+controller (several share a process with formation_agent.agent_group), a thin shell around
+:class:`formation_core.controller.FormationController` (the scenario's law and its edge book).
 
 Hears its vehicle's ``odom`` and ``status``, the ``/<j>/consensus`` of each graph
 in-neighbour j (nothing else with another vehicle's data), ``centroid_input`` (the leader
@@ -53,8 +53,10 @@ from formation_ros.spin import run
 class AgentNode(Node):
     """One agent; see the module docstring."""
 
-    def __init__(self) -> None:
-        super().__init__('agent')
+    def __init__(self, namespace: str | None = None) -> None:
+        """``namespace``: ``/<agent>`` when several agents share a process (agent_group);
+        None takes the process's (``-r __ns:=/<agent>``)."""
+        super().__init__('agent', namespace=namespace)
         p = P.declare(self, P.AGENT)
         p |= P.declare(self, P.law_specs(load_law(p['law'], 'parameter law')))
         self.name = p['agent'] or self.get_namespace().strip('/')

@@ -1,5 +1,5 @@
-"""How every formation node process runs: one node, the events executor, an exit that
-always completes.
+"""How every formation node process runs: its node (or, composed, several agent nodes),
+one events executor, an exit that always completes.
 
 Shaped like Jazzy's demo_nodes_py talker (build the node, spin, clean up), with one
 difference that matters: the process ends with ``os._exit`` after flushing instead of
@@ -30,7 +30,7 @@ import os
 import signal
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import NoReturn
 
 import rclpy
@@ -84,13 +84,14 @@ def exit_now(code: int) -> NoReturn:
     os._exit(code)
 
 
-def run(make_node: Callable[[], Node], args: list[str] | None = None) -> NoReturn:
-    """Create the node, spin it until it is done or stopped, flush, and end the process.
+def run(make_node: Callable[[], Node | Sequence[Node]], args: list[str] | None = None) -> NoReturn:
+    """Create the node (or the nodes of a composed process), spin them on one events
+    executor until done or stopped, flush, and end the process.
 
     A node with a ``done`` future (see :class:`rclpy.task.Future`) spins until it
-    completes; its result, if an int, is the exit code. A node may have ``close()``,
-    called before the flush (the recorder finalizes its file there); an int it returns is
-    the exit code of a run that did not fail otherwise. A node whose
+    completes; its result, if an int, is the exit code (only a single node has one). A node
+    may have ``close()``, called before the flush (the recorder finalizes its file there);
+    an int it returns is the exit code of a run that did not fail otherwise. A node whose
     parameters cannot work raises ValueError (or OSError, for its files) when made:
     logged, exit code BAD_PARAMETERS. Never returns.
     """
@@ -100,16 +101,18 @@ def run(make_node: Callable[[], Node], args: list[str] | None = None) -> NoRetur
     _scheduling()
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     try:
-        node = make_node()
+        made = make_node()
     except (ValueError, OSError) as exc:
         rclpy.logging.get_logger('formation').error(f'cannot start: {exc}')
         exit_now(BAD_PARAMETERS)
+    nodes = [made] if isinstance(made, Node) else list(made)
     executor = EventsExecutor()
-    executor.add_node(node)
-    # Everything made so far (modules, the node) lives for the whole run: keep it out of
+    for node in nodes:
+        executor.add_node(node)
+    # Everything made so far (modules, the nodes) lives for the whole run: keep it out of
     # the cyclic collector, whose full passes over it cost milliseconds at random ticks.
     gc.freeze()
-    done = getattr(node, 'done', None)
+    done = getattr(nodes[0], 'done', None) if len(nodes) == 1 else None
     code = OK
     try:
         # EventsExecutor.spin() and spin_until_future_complete() without a timeout (rclpy
@@ -122,10 +125,10 @@ def run(make_node: Callable[[], Node], args: list[str] | None = None) -> NoRetur
         pass
     faulthandler.dump_traceback_later(WATCHDOG, exit=True)
     if stop.signals:
-        _drain(executor, node)
-    close = getattr(node, 'close', None)
-    if close is not None:
-        closed = close()
+        _drain(executor, nodes)
+    for node in nodes:
+        close = getattr(node, 'close', None)
+        closed = close() if close is not None else None
         if isinstance(closed, int) and code == OK:
             code = closed
     # One deadline for all publishers: a subscriber whose process already ended (the
@@ -133,7 +136,7 @@ def run(make_node: Callable[[], Node], args: list[str] | None = None) -> NoRetur
     # endpoint lingers until its lease expires; a wait per publisher added up past the
     # orchestrator's SIGINT grace (1 flight in 7 ended with SIGTERM, bench/soak.py).
     deadline = time.monotonic() + (ACK_TIMEOUT_STOPPED if stop.signals else ACK_TIMEOUT)
-    for publisher in node.publishers:
+    for publisher in (pub for node in nodes for pub in node.publishers):
         remaining = deadline - time.monotonic()
         if remaining <= 0.0:
             break
@@ -172,12 +175,16 @@ def _scheduling() -> None:
         os.sched_setscheduler(0, os.SCHED_BATCH, os.sched_param(0))
 
 
-def _drain(executor: Executor, node: Node) -> None:
+def _drain(executor: Executor, nodes: list[Node]) -> None:
     """Handle what is still queued (the recorder's last messages), bounded: until a
-    slice passes without the node's ``activity`` count changing."""
-    activity = getattr(node, 'activity', None)
-    if activity is None:
+    slice passes without the nodes' ``activity`` counts changing."""
+    counters = [c for c in (getattr(node, 'activity', None) for node in nodes) if c is not None]
+    if not counters:
         return
+
+    def activity() -> int:
+        return sum(count() for count in counters)
+
     deadline = time.monotonic() + DRAIN_LIMIT
     before = -1
     while time.monotonic() < deadline and activity() != before:

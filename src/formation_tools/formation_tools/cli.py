@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from formation_ros import exit_codes as X
-from formation_tools.options import ON_NODE_EXIT
+from formation_tools.options import ON_NODE_EXIT, agents_per_process
 
 if TYPE_CHECKING:
     from formation_core.scenario import Scenario
@@ -107,7 +107,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def cmd_fly(args: argparse.Namespace) -> int:
-    """``formation fly SCENARIO``: the distributed run, one process per node; its exit code."""
+    """``formation fly SCENARIO``: the distributed run, every node in its own process (or
+    agents composed, ``--agents-per-process``); its exit code."""
     from formation_log.reader import RUN_LOG, LogError
     from formation_ros.params import LIVE_PORT
     from formation_tools.fly import FlyError, FlyOptions, fly
@@ -138,7 +139,7 @@ def cmd_fly(args: argparse.Namespace) -> int:
                          domain=args.domain, ready_timeout=args.ready_timeout,
                          on_node_exit=args.on_node_exit, respawn=args.respawn,
                          live_port=(args.port or LIVE_PORT) if args.live else None,
-                         heartbeat=args.heartbeat)
+                         heartbeat=args.heartbeat, agents_per_process=args.agents_per_process)
     try:
         code = fly(scenario, options)
     except FlyError as exc:
@@ -365,6 +366,13 @@ def _simulate_parser(sub: Any) -> None:
     sim.set_defaults(func=cmd_simulate)
 
 
+def _agents_per_process(text: str) -> int:
+    try:
+        return agents_per_process(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
 def _fly_parser(sub: Any) -> None:
     """``formation fly``'s arguments."""
     fl = sub.add_parser('fly', help='fly a scenario as separate ROS 2 node processes')
@@ -393,6 +401,9 @@ def _fly_parser(sub: Any) -> None:
                          'docs/faults.md; costs CPU on a loss-free host)')
     fl.add_argument('--respawn', action='store_true',
                     help='restart an agent process that exits mid-flight; it rejoins the formation')
+    fl.add_argument('--agents-per-process', type=_agents_per_process, default=1, metavar='K|auto',
+                    help='agents composed into one process, each still its own node (default 1; '
+                         'auto: one agent process per core; docs/performance.md)')
     _override_arguments(fl)
     fl.set_defaults(func=cmd_fly)
 

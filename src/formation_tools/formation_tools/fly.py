@@ -2,7 +2,8 @@
 
 Validates the scenario, writes the run's ``params.yaml`` (every node's parameters, so
 each node can be started by hand the same way), starts the recorder, the simulator,
-the leader and one agent per vehicle with ``ros2 run`` (each in its own process group),
+the leader and one agent per vehicle with ``ros2 run`` (each in its own process group;
+with ``agents_per_process``, several agent nodes share one process),
 waits until the graph shows everything connected, starts the simulator, shows progress,
 and stops everything at the end, on Ctrl-C or SIGTERM, or when a node fails.
 """
@@ -39,6 +40,7 @@ from formation_ros import params as P
 from formation_ros import qos, topics
 from formation_ros.readiness import ALREADY_RUNNING, NOT_READY, unsubscribed
 from formation_ros.spin import SCHEDULING_ENV
+from formation_tools import process_layout as layout
 from formation_tools import processes, transport
 from formation_tools.foxglove import write_layout
 from formation_tools.graph import DOMAIN_FILE
@@ -88,6 +90,9 @@ class FlyOptions:
     heartbeat: float | None = None
     """[s] reliable writers' heartbeat period (quick re-sends on a lossy wire,
     formation_tools.transport.fastdds); None: Fast DDS's own 3 s"""
+    agents_per_process: int = 1
+    """agent nodes composed into one process (formation_agent.agent_group); 0: as many
+    agent processes as cores (``auto``); 1: one process per agent, ``ros2 run ... agent``"""
 
 
 class DomainLock:
@@ -179,29 +184,6 @@ def expected_subscriptions(scenario: Scenario) -> list[tuple[str, str]]:
     for node, senders in topics.consensus_subscriptions(scenario).items():
         out += [(node, topics.vehicle_topic(sender, topics.CONSENSUS)) for sender in senders]
     return out
-
-
-def _children(scenario: Scenario, run_dir: Path, params_path: Path, meta_path: Path,
-              use_sim_time: bool, live_port: int | None = None) -> list[processes.Child]:
-    logs = run_dir / 'logs'
-    sim_time = ['-p', f'use_sim_time:={"true" if use_sim_time else "false"}']
-    common = ['--params-file', str(params_path)]
-    kids = [processes.Child(topics.RECORDER, ['ros2', 'run', 'formation_log', 'recorder', '--ros-args',
-                                          *common], logs / 'recorder.log')]
-    kids.append(processes.Child(SIM, ['ros2', 'run', 'formation_sim', 'sim', '--ros-args',
-                                         *common], logs / 'sim.log'))
-    if scenario.has_leader_node:
-        kids.append(processes.Child(LEADER, ['ros2', 'run', 'formation_leader', 'leader',
-                                                '--ros-args', *common, *sim_time],
-                                    logs / 'leader.log'))
-    for agent in scenario.agents:
-        kids.append(processes.Child(f'/{agent}/agent', [
-            'ros2', 'run', 'formation_agent', 'agent', '--ros-args', '-r', f'__ns:=/{agent}',
-            *common, *sim_time], logs / f'{agent}.log'))
-    if live_port is not None:
-        kids.append(processes.Child(topics.LIVE, ['ros2', 'run', 'formation_tools', 'live', '--ros-args',
-                                              *common, '-p', f'port:={live_port}'], logs / 'live.log'))
-    return kids
 
 
 class _Observer:
@@ -314,12 +296,17 @@ def fly(scenario: Scenario, options: FlyOptions) -> int:
     _check_output(run_dir, scenario)
     lockstep = not options.realtime
     rate = options.rate if options.rate > 0 else (1.0 if options.realtime else 0.0)
-    params_path, meta_path = _write_run_files(scenario, options, lockstep, rate)
+    children = layout.node_processes(scenario, run_dir, options.agents_per_process,
+                                     live_port=options.live_port)
+    refusal = layout.memory_refusal(children)
+    if refusal:
+        raise FlyError(refusal)
+    _write_run_files(scenario, options, lockstep, rate)
 
     lock = DomainLock(options.domain)
     domain_file = run_dir / DOMAIN_FILE
     domain_file.write_text(f'{lock.domain}\n')
-    env, dds, configured = _flight_environment(scenario, options, lock.domain, lockstep)
+    env, dds, configured = _flight_environment(options, len(children), lock.domain, lockstep)
     # this process's own observer joins the flight's domain with its profile (until the end)
     outer = _set_environ(env, ('ROS_DOMAIN_ID', transport.DISCOVERY_RANGE_ENV) + configured)
     _announce(scenario, lockstep, rate, lock.domain, options.discovery_range,
@@ -333,8 +320,6 @@ def fly(scenario: Scenario, options: FlyOptions) -> int:
     # SIGHUP too: a closed terminal or a dropped SSH session stops the flight like Ctrl-C
     previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)}
     dds.clean_stale()
-    children = _children(scenario, run_dir, params_path, meta_path, use_sim_time=True,
-                         live_port=options.live_port)
     failure = ''
     held_before = dds.held()  # of this process's other participants, if any
     try:
@@ -353,19 +338,20 @@ def fly(scenario: Scenario, options: FlyOptions) -> int:
     return _outcome(children, stop_request, failure, run_dir)
 
 
-def _flight_environment(scenario: Scenario, options: FlyOptions, domain: int,
+def _flight_environment(options: FlyOptions, processes_count: int, domain: int,
                         lockstep: bool) -> tuple[dict[str, str], transport.Transport, tuple[str, ...]]:
     """The nodes' environment on ``domain``, the transport that configured it, and the
-    names of the variables its configuration set (empty when it needed none)."""
+    names of the variables its configuration set (empty when it needed none). Each node
+    process is one DDS participant, whatever number of nodes it holds."""
     env = dict(os.environ)
     if lockstep:
         env[SCHEDULING_ENV] = 'batch'
     env.update({'ROS_DOMAIN_ID': str(domain), 'PYTHONUNBUFFERED': '1',
                 'RCUTILS_COLORIZED_OUTPUT': '0',
                 transport.DISCOVERY_RANGE_ENV: options.discovery_range})
-    # every node, the live view and this process's own observer
+    # every node process (the live view's too), this process's own observer and a visitor
     dds = transport.current(env)
-    profile, warning = dds.configure(len(node_names(scenario)) + 2, options.discovery_range,
+    profile, warning = dds.configure(processes_count + 2, options.discovery_range,
                                      options.out_dir, env, options.heartbeat)
     if warning:
         _say(f'formation fly: warning: {warning}')
@@ -395,9 +381,12 @@ def _launch_and_watch(scenario: Scenario, options: FlyOptions, children: list[pr
     failure = _wait_ready(observer, scenario, children, options, stop_request)
     if failure or stop_request:
         return failure
-    _say(f'all {len(children)} nodes ready after {time.monotonic() - launched:.2f} s', flush=True)
+    nodes = len(node_names(scenario)) + (options.live_port is not None)
+    _say(f'all {nodes} nodes ready after {time.monotonic() - launched:.2f} s'
+         + (f' ({len(children)} processes)' if len(children) != nodes else ''), flush=True)
     if not observer.start_simulator(options.ready_timeout):
         return 'the simulator did not accept ~/start'
+    _say(f'run started {time.monotonic() - launched:.2f} s after launch', flush=True)
     if stop_request:
         return ''
     return _watch_flight(observer, scenario, children, options, stop_request, env, (lock_fd,))
@@ -440,12 +429,11 @@ def _check_output(run_dir: Path, scenario: Scenario) -> None:
                        f'at least {needed / 2 ** 20:.2f} MiB to start')
 
 
-def _write_run_files(scenario: Scenario, options: FlyOptions, lockstep: bool,
-                     rate: float) -> tuple[Path, Path]:
-    """The run directory's params.yaml, metadata.json, scenario.yaml and Foxglove layout; the
-    paths of the first two."""
+def _write_run_files(scenario: Scenario, options: FlyOptions, lockstep: bool, rate: float) -> None:
+    """The run directory's params.yaml (layout.PARAMS_FILE), metadata.json, scenario.yaml
+    and Foxglove layout."""
     run_dir = options.out_dir
-    params_path = run_dir / 'params.yaml'
+    params_path = run_dir / layout.PARAMS_FILE
     meta_path = run_dir / 'metadata.json'
     meta_path.write_text(json.dumps(run_metadata(scenario, FLY_LOCKSTEP if lockstep
                                                  else FLY_FREE_RUNNING, rate), indent=1))
@@ -454,7 +442,6 @@ def _write_run_files(scenario: Scenario, options: FlyOptions, lockstep: bool,
         metadata=str(meta_path), live=options.live_port is not None)))
     (run_dir / 'scenario.yaml').write_text(scenario.source_text)
     write_layout(scenario, run_dir)
-    return params_path, meta_path
 
 
 def _outcome(children: list[processes.Child], stop_request: list[str], failure: str, run_dir: Path) -> int:
@@ -523,10 +510,11 @@ def _watch_flight(observer: _Observer, scenario: Scenario, children: list[proces
                 return 'node died during the flight: ' + what
             _say(f'\nformation fly: node exited during the flight: {what}; going on '
                   '(--on-node-exit continue)', file=sys.stderr, flush=True)
-            if options.respawn and child.name.endswith('/agent'):
+            if options.respawn and child.agents:
                 lives = sum(1 for c in children if c.name == child.name)
                 again = processes.Child(child.name, child.argv,
-                                        child.log_path.with_name(f'{child.log_path.stem}.{lives}.log'))
+                                        child.log_path.with_name(f'{child.log_path.stem}.{lives}.log'),
+                                        agents=child.agents)
                 children.append(processes.start(again, env, keep_fds=keep_fds))
                 _say(f'formation fly: respawned {child.name} (log: {again.log_path})',
                       file=sys.stderr, flush=True)

@@ -8,6 +8,24 @@ ON_NODE_EXIT = ('continue', 'abort')
 exits mid-flight, the default first: go on (its vehicle flies the failsafe) or stop the run"""
 ABORT_ON_EXIT = ON_NODE_EXIT[1]
 
+AUTO = 'auto'
+"""``formation fly --agents-per-process auto``: as many agent processes as this machine has cores"""
+
+
+def agents_per_process(text: str) -> int:
+    """``--agents-per-process``'s value: a count >= 1, or 0 for AUTO (argparse type: a
+    ValueError names what is accepted)."""
+    if text == AUTO:
+        return 0
+    try:
+        count = int(text)
+    except ValueError:
+        count = 0
+    if count < 1:
+        raise ValueError(f'{text!r}: give a whole number >= 1 or {AUTO}')
+    return count
+
+
 SHAPES = ('ring', 'line', 'grid', 'wedge', 'random')
 """``formation scenario new --shape``: the formation's shapes (formation_tools.scenario_new)"""
 GRAPHS = ('cycle', 'ring', 'complete', 'k-nearest', 'random')

@@ -25,9 +25,11 @@ class Child:
     """One node process of a run."""
 
     name: str
-    """fully qualified node name, e.g. /uav1/agent"""
+    """fully qualified node name, e.g. /uav1/agent; for composed agents, group_name()"""
     argv: list[str]
     log_path: Path
+    agents: tuple[str, ...] = ()
+    """the agents whose nodes it runs (none: the simulator, the leader...)"""
     process: subprocess.Popen | None = None
     log: IO[bytes] | None = field(default=None, repr=False)
     stop_signal: str = ''
@@ -66,9 +68,19 @@ def start(child: Child, env: dict[str, str], keep_fds: tuple[int, ...] = ()) -> 
     return child
 
 
+def group_name(agents: tuple[str, ...] | list[str]) -> str:
+    """The name of a process of composed agents: "agents[uav1,uav2,uav3]"."""
+    return f'agents[{",".join(agents)}]'
+
+
 def node_of(argv: list[str]) -> str:
-    """A readable name of a node process from its command line: "/uav2/agent", "/sim"..."""
+    """A readable name of a node process from its command line: "/uav2/agent", "/sim",
+    "agents[uav1,uav2]"..."""
     text = ' '.join(argv)
+    group = [i for i, a in enumerate(argv) if 'formation_agent' in text and a.rsplit('/', 1)[-1] == 'agents']
+    if group:  # ros2 run formation_agent agents A B ..., or the script's path and A B ...
+        names = argv[group[0] + 1:]
+        return group_name(names[:names.index('--ros-args')] if '--ros-args' in names else names)
     for package, node in (('formation_agent', 'agent'), ('formation_sim', 'sim'),
                           ('formation_leader', 'leader'), ('formation_log', 'recorder'),
                           ('formation_live', 'live')):
