@@ -7,6 +7,7 @@ times each, and prints the real-time factor of every run and the median per desi
 JSON lines (figure ``ab_real_time_factor``, ``design`` = ``this`` or the commit).
 
     python bench/bench_ab.py [--baseline COMMIT] [--agents 3,16,32] [--repeat 3]
+                             [--agents-per-process K|auto]
 """
 
 from __future__ import annotations
@@ -49,14 +50,14 @@ def build(commit: str) -> Path:
     return tree
 
 
-def fly(tree: Path, scenario: Path, out: Path, policy: str) -> float:
+def fly(tree: Path, scenario: Path, out: Path, policy: str, per_process: str | None = None) -> float:
     """Real-time factor of one lockstep flight with the workspace of ``tree``, every
     process under the scheduling ``policy`` (``other`` or ``batch``, inherited from the
-    orchestrator: the same for both designs)."""
+    orchestrator: the same for both designs), agents composed ``per_process`` if given."""
     setup = tree / 'ros2_ws' / 'install' / 'setup.bash'
     command = (f'. {setup} && FORMATION_WS={tree / "ros2_ws"} chrt --{policy} 0 '
                f'{ROOT / ".venv" / "bin" / "python"} -m formation_tools.cli fly {scenario} --out {out} '
-               '--ready-timeout 120')
+               '--ready-timeout 120' + (f' --agents-per-process {per_process}' if per_process else ''))
     done = subprocess.run(['bash', '-c', command], capture_output=True, text=True, timeout=1800,
                           env={k: v for k, v in os.environ.items()
                                if k not in ('AMENT_PREFIX_PATH', 'COLCON_PREFIX_PATH', 'PYTHONPATH')})
@@ -74,6 +75,8 @@ def main() -> int:
     parser.add_argument('--policy', default='batch', choices=('batch', 'other'),
                         help='scheduling policy of every process of both designs (default batch: '
                              'what formation fly uses in lockstep)')
+    parser.add_argument('--agents-per-process', metavar='K|auto',
+                        help='fly both designs with composed agents (both must have the option)')
     args = parser.parse_args()
     baseline = build(args.baseline)
     designs = {'this': ROOT, args.baseline: baseline}
@@ -83,7 +86,8 @@ def main() -> int:
             results: dict[str, list[float]] = {name: [] for name in designs}
             for rep in range(args.repeat):
                 for name, tree in designs.items():
-                    rtf = fly(tree, scenario, Path(tmp) / f'{name}-{n}-{rep}', args.policy)
+                    rtf = fly(tree, scenario, Path(tmp) / f'{name}-{n}-{rep}', args.policy,
+                              args.agents_per_process)
                     results[name].append(rtf)
                     print(json.dumps({'figure': 'ab_run', 'design': name, 'agents': n, 'repeat': rep,
                                       'policy': args.policy, 'value': rtf, 'unit': 'x'}), flush=True)
