@@ -177,11 +177,13 @@ def fly(n: int, duration: float, workdir: Path, realtime: bool = False, extra: t
     ready = float(re.search(r'ready after ([0-9.]+) s', out.stdout).group(1))
     started = float(re.search(r'run started ([0-9.]+) s after launch', out.stdout).group(1))
     metrics = json.loads((run_dir / 'metrics.json').read_text())
+    exits = [int(code) for code in re.findall(r'exited with code (-?[0-9]+)', out.stdout)]
     window = sampler.window
     ticks = (window[-1] - window[0]) * metrics['real_time_factor'] * 100.0 if len(window) > 1 else 0
     cpu_per_tick, per_tick = sampler.per_tick(ticks)
     return {'cpu_per_tick': cpu_per_tick, 'per_tick': per_tick, 'rtf': metrics['real_time_factor'],
-            'started': started, 'graph': checked,
+            'started': started, 'graph': checked, 'completed': metrics['verdict'] == 'completed',
+            'lost': len(metrics['lost_agents']), 'failed_nodes': sum(code != 0 for code in exits),
             'p50': metrics['tick_wall_p50_ms'],
             'p99': metrics['tick_wall_p99_ms'], 'ready': ready,
             'rss': max(sampler.rss) if sampler.rss else None, 'misses': metrics['deadline_misses'],
@@ -209,6 +211,9 @@ def report(r: dict, n: int, suffix: str = '') -> None:
     emit(f'lockstep_tick_wall_p99{suffix}', round(r['p99'], 3), 'ms', agents=n)
     emit(f'startup_to_ready{suffix}', round(r['ready'], 2), 's', agents=n)
     emit(f'startup_to_first_tick{suffix}', round(r['started'], 2), 's', agents=n)
+    emit(f'flight_completed{suffix}', int(r['completed']), '', agents=n)
+    emit(f'flight_agents_lost{suffix}', r['lost'], 'agents', agents=n)
+    emit(f'flight_nodes_failed{suffix}', r['failed_nodes'], 'nodes', agents=n)
     if r['rss'] is not None:
         emit(f'agent_process_rss{suffix}', round(r['rss'], 1), 'MB', agents=n)
     for role, micros in sorted(r['cpu_per_tick'].items()):
@@ -232,7 +237,7 @@ def main() -> int:
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         per_process: dict[int, float] = {}
-        for n in (int(v) for v in args.agents.split(',')):
+        for n in (int(v) for v in args.agents.split(',') if v):
             r = fly(n, args.duration, Path(tmp))
             per_process[n] = r['rtf']
             report(r, n)

@@ -11,6 +11,8 @@ Figures (one name each; see docs/performance.md):
   *_composed                    the same with the agents composed, one agent process per core
                                 (--agents-per-process auto), 16 to 128 agents
   lockstep_composed_speedup     composed over one process per agent, same N, same run [x]
+  flight_completed / flight_agents_lost / flight_nodes_failed  each flight's verdict (1:
+                                completed), agents it lost, nodes that exited non-zero
   graph_check_exit_code_composed  formation graph on the largest composed flight (0: the
                                 graph is the scenario's)
   floor_real_time_factor        bench_floor.py: the same processes and topics with no work but

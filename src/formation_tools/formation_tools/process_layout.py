@@ -21,7 +21,7 @@ PARAMS_FILE = 'params.yaml'
 
 PROCESS_MIB = 60.0
 """[MiB] private memory of a node process before its nodes' own data (measured: an agent
-process of one agent 55 MiB, docs/performance.md "Memory")"""
+process of one agent 55 MiB, docs/performance.md "Memory and discovery")"""
 AGENT_MIB = 3.0
 """[MiB] private memory each agent adds to a process (measured: 2.6 MiB per agent in a
 process of 32 or 64 agents), and to the simulator, recorder and leader together"""
