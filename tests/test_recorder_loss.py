@@ -76,7 +76,7 @@ def test_a_recorder_stalled_for_seconds_mid_flight_still_records_every_tick(tmp_
 
 
 FLOOD = '''
-import sys, time, os, signal
+import sys, time, os, signal, threading
 import rclpy
 from rclpy.qos import QoSProfile, ReliabilityPolicy, DurabilityPolicy, HistoryPolicy
 from geometry_msgs.msg import PoseStamped
@@ -85,25 +85,43 @@ node = rclpy.create_node('flood')
 pub = node.create_publisher(PoseStamped, '/flood', QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.VOLATILE))
-victim = int(sys.argv[1])
+victim, stall, needed = int(sys.argv[1]), float(sys.argv[2]), int(sys.argv[3])
 while pub.get_subscription_count() < 1:
     rclpy.spin_once(node, timeout_sec=0.1)
 msg = PoseStamped()
+sent = 0
+def publish():
+    global sent
+    msg.header.stamp.nanosec = sent
+    pub.publish(msg)
+    sent += 1
 # matched on both sides: the recorder acknowledged a first sample (one it matched too
 # late for would reach it from no history, and be neither received nor counted lost)
-pub.publish(msg)
+publish()
 if not pub.wait_for_all_acked(rclpy.duration.Duration(seconds=30)):
     sys.exit('flood: the recorder never acknowledged the first sample')
-for phase, count in (('run', 100), ('stopped', 2000), ('run', 100)):
-    if phase == 'stopped':
-        os.kill(victim, signal.SIGSTOP)
-    for i in range(count):
-        msg.header.stamp.nanosec = i
-        pub.publish(msg)
-        time.sleep(0.001)
-    if phase == 'stopped':
-        os.kill(victim, signal.SIGCONT)
+for _ in range(100):
+    publish()
+    time.sleep(0.001)
+# The stall is timed here, not by the publishing: a publish into the stopped reader's
+# full shared-memory port may wait for that port's health check, and a reader stopped
+# past the check's 1 s can be taken for dead, its port not written again (docs/faults.md),
+# so that no later sample tells it what it lost: stopped over 2000 publishes 1 ms apart
+# (2 s at least), the recorder once reported nothing in 60 s, on a loaded host.
+os.kill(victim, signal.SIGSTOP)
+resume = threading.Timer(stall, os.kill, (victim, signal.SIGCONT))
+resume.start()
+before = sent
+while resume.is_alive() and sent - before < 20 * needed:
+    publish()
+resume.join()
+if sent - before < needed:
+    sys.exit(f'flood: only {sent - before} samples published while the recorder was stopped')
+for _ in range(100):
+    publish()
+    time.sleep(0.001)
 pub.wait_for_all_acked(rclpy.duration.Duration(seconds=5))
+print(sent, flush=True)
 os._exit(0)
 '''
 
@@ -122,9 +140,12 @@ def test_samples_a_publisher_dropped_are_counted_per_topic_in_the_log_and_the_ex
                                 text=True, start_new_session=True)
     try:
         wait_for(lambda: output.exists(), 60, 'the recorder to open its file')
-        flood = subprocess.run([sys.executable, '-c', FLOOD, str(recorder.pid)], env=ros_env(domain),
+        # more published while it is stopped than its port and the writer's history hold
+        flood = subprocess.run([sys.executable, '-c', FLOOD, str(recorder.pid), str(STALL),
+                                str(2 * SHM_PORT_MESSAGES)], env=ros_env(domain),
                                capture_output=True, text=True, timeout=120)
         assert flood.returncode == 0, flood.stderr
+        published = int(flood.stdout.split()[-1])
         # the loss is reported (DDS told the recorder) before the recorder is stopped
         wait_for(lambda: 'samples lost' in log.read_text(), 60, 'the recorder to report the loss')
         os.killpg(recorder.pid, signal.SIGINT)
@@ -137,5 +158,5 @@ def test_samples_a_publisher_dropped_are_counted_per_topic_in_the_log_and_the_ex
     lost = json.loads(summary.metadata['formation_recording']['lost_samples'])
     received = summary.topics['/flood'][1]
     # every sample is either in the file or counted lost
-    assert lost['/flood'] > 0 and received + lost['/flood'] == 1 + 2200, (received, lost)
+    assert lost['/flood'] > 0 and received + lost['/flood'] == published, (received, lost, published)
     assert f'lost {lost["/flood"]} samples of /flood' in out
