@@ -11,16 +11,15 @@ given: it would move every node of the process into one namespace.
 
 from __future__ import annotations
 
-import re
 import sys
 
 from rclpy.utilities import remove_ros_args
 
 from formation_agent.agent_node import AgentNode
+from formation_core.scenario.graph import AGENT_NAME
 from formation_ros.spin import run
 
 USAGE = 'ros2 run formation_agent agents AGENT [AGENT ...] --ros-args --params-file PARAMS'
-_NAME = re.compile(r'[A-Za-z][A-Za-z0-9_]*$')
 
 
 def agent_names(argv: list[str]) -> list[str]:
@@ -34,7 +33,7 @@ def agent_names(argv: list[str]) -> list[str]:
     if not names:
         raise ValueError(f'no agents given ({USAGE})')
     for name in names:
-        if not _NAME.match(name):
+        if not AGENT_NAME.match(name):
             raise ValueError(f'agent {name!r}: not a ROS name (a letter, then letters, digits or _)')
     repeated = sorted({n for n in names if names.count(n) > 1})
     if repeated:
