@@ -13,8 +13,6 @@ from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
-from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import breadth_first_order, connected_components
 
 
 @dataclass(frozen=True)
@@ -96,12 +94,9 @@ class Graph:
 
     def reaches_all_from(self, root: str) -> list[str]:
         """The agents that ``root``'s data does not reach along directed edges (empty: all)."""
-        n = len(self.agents)
         senders, receivers, _ = self.edge_arrays()
-        links = csr_matrix((np.ones(len(senders)), (senders, receivers)), shape=(n, n))
-        reached = set(breadth_first_order(links, self.index(root), directed=True,
-                                          return_predecessors=False).tolist())
-        return [a for i, a in enumerate(self.agents) if i not in reached]
+        reached = _reached(_out_lists(len(self.agents), senders, receivers), [self.index(root)])
+        return [a for i, a in enumerate(self.agents) if not reached[i]]
 
     def properties(self) -> GraphProperties:
         """Connectivity and balance in O(N + E); the Laplacian spectrum up to
@@ -194,11 +189,61 @@ def _connectivity(n: int, senders: np.ndarray, receivers: np.ndarray) -> tuple[b
     """
     if n == 0:
         return False, False
-    links = csr_matrix((np.ones(len(senders)), (senders, receivers)), shape=(n, n))
-    count, label = connected_components(links, directed=True, connection='strong')
+    count, label = _strong_components(n, senders, receivers)
     if count == 1:
         return True, True
     entered = np.zeros(count, dtype=bool)
     crossing = label[senders] != label[receivers]
     entered[label[receivers[crossing]]] = True
     return False, int((~entered).sum()) == 1
+
+
+def _out_lists(n: int, senders: np.ndarray, receivers: np.ndarray) -> list[list[int]]:
+    """Each vertex's successors along the edges sender -> receiver."""
+    out: list[list[int]] = [[] for _ in range(n)]
+    for s, r in zip(senders.tolist(), receivers.tolist(), strict=True):
+        out[s].append(r)
+    return out
+
+
+def _reached(out: list[list[int]], order: list[int], reached: list[bool] | None = None,
+             visit: list[int] | None = None) -> list[bool]:
+    """Which vertices a walk along ``out`` reaches from the vertices of ``order``, each
+    in turn; ``visit`` (if given) gets every vertex in the order its walk finishes it."""
+    reached = [False] * len(out) if reached is None else reached
+    for start in order:
+        if reached[start]:
+            continue
+        reached[start] = True
+        stack = [(start, iter(out[start]))]
+        while stack:
+            vertex, successors = stack[-1]
+            following = next((s for s in successors if not reached[s]), None)
+            if following is None:
+                stack.pop()
+                if visit is not None:
+                    visit.append(vertex)
+            else:
+                reached[following] = True
+                stack.append((following, iter(out[following])))
+    return reached
+
+
+def _strong_components(n: int, senders: np.ndarray, receivers: np.ndarray) -> tuple[int, np.ndarray]:
+    """(how many strongly connected components, each vertex's component label), by
+    Kosaraju's two walks in O(N + E): pure Python, so that a node process that checks its
+    graph does not import scipy.sparse (0.4 s of start-up per process)."""
+    finished: list[int] = []
+    _reached(_out_lists(n, senders, receivers), list(range(n)), visit=finished)
+    back = _out_lists(n, receivers, senders)
+    label = np.full(n, -1, dtype=np.intp)
+    assigned = [False] * n
+    count = 0
+    for root in reversed(finished):
+        if assigned[root]:
+            continue
+        members: list[int] = []
+        _reached(back, [root], reached=assigned, visit=members)
+        label[members] = count
+        count += 1
+    return count, label
