@@ -23,6 +23,7 @@ from mcap.records import Channel, Header, Metadata, MetadataIndex, Schema, Stati
 
 from formation_core.dynamics import STATE_SIZE
 from formation_log import scan
+from formation_log.run_files import RUN_LOG
 from formation_log.scan import message_offsets
 from formation_ros import layouts
 
@@ -41,11 +42,6 @@ class LogError(ValueError):
     """A log that cannot be read, or that holds nothing formation-related."""
 
 
-RUN_LOG = 'run.mcap'
-"""the log's name in a run directory (``formation fly`` and ``formation simulate`` write it)"""
-UNFINISHED_SUFFIX = '.unfinished'
-"""``formation recover`` keeps an unfinished log beside its recovered copy under this suffix
-(not ``.mcap``: the recovered log is the run's log)"""
 
 
 def being_written(path: Path) -> bool:

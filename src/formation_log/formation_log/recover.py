@@ -20,7 +20,8 @@ from typing import Any, BinaryIO, cast
 from mcap.records import Channel, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 
-from formation_log.reader import MAGIC, UNFINISHED_SUFFIX, LogError, being_written, log_path, summarize
+from formation_log.reader import MAGIC, LogError, being_written, log_path, summarize
+from formation_log.run_files import UNFINISHED_SUFFIX
 from formation_log.writer import RunLogWriter
 
 

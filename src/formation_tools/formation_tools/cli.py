@@ -109,7 +109,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 def cmd_fly(args: argparse.Namespace) -> int:
     """``formation fly SCENARIO``: the distributed run, every node in its own process (or
     agents composed, ``--agents-per-process``); its exit code."""
-    from formation_log.reader import RUN_LOG, LogError
+    from formation_log.run_files import RUN_LOG
     from formation_ros.params import LIVE_PORT
     from formation_tools.fly import FlyError, FlyOptions, fly
     from formation_tools.run_dirs import claim, default_run_dir
@@ -148,6 +148,7 @@ def cmd_fly(args: argparse.Namespace) -> int:
     mcap = out / RUN_LOG
     # a run that lost a node still flew to the end (on-node-exit continue): analyse it too
     if mcap.is_file() and code in (X.OK, X.FAILED) and not args.no_analysis:
+        from formation_log.reader import LogError
         try:
             verdict = report(mcap)
             code = verdict if code == X.OK else code
@@ -161,7 +162,8 @@ def cmd_fly(args: argparse.Namespace) -> int:
 
 def cmd_analyze(args: argparse.Namespace) -> int:
     """``formation analyze RUN``: metrics and figures of a logged run; its exit code."""
-    from formation_log.reader import RUN_LOG, log_path
+    from formation_log.reader import log_path
+    from formation_log.run_files import RUN_LOG
     from formation_tools.run_dirs import RunDirError
     log = log_path(args.run)
     out = Path(args.out) if args.out else None
@@ -224,7 +226,7 @@ def cmd_params(args: argparse.Namespace) -> int:
     """``formation params SCENARIO``: every node's parameters of the scenario (a params file)."""
     import json
 
-    from formation_log.reader import RUN_LOG
+    from formation_log.run_files import RUN_LOG
     from formation_ros.params import params_file_text, scenario_params
     from formation_tools.run_metadata import FLY_FREE_RUNNING, FLY_LOCKSTEP, run_metadata
     scenario = _load(args)

@@ -33,8 +33,8 @@ from formation_core.fleet import Status
 from formation_core.formation import formation_error_stats
 from formation_core.scenario import Scenario
 from formation_interfaces.msg import Event
-from formation_log.reader import RUN_LOG
 from formation_log.recorder_node import disk_reserve
+from formation_log.run_files import RUN_LOG
 from formation_ros import exit_codes as X
 from formation_ros import params as P
 from formation_ros import qos, topics

@@ -13,7 +13,7 @@ import shutil
 import time
 from pathlib import Path
 
-from formation_log.reader import RUN_LOG, UNFINISHED_SUFFIX
+from formation_log.run_files import RUN_LOG, UNFINISHED_SUFFIX
 
 RUN_FILES = (RUN_LOG, RUN_LOG + UNFINISHED_SUFFIX, 'metrics.json', 'metadata.json', 'params.yaml')
 """files whose presence makes a directory a run directory (what fly, simulate and analyze
