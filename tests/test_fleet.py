@@ -298,15 +298,17 @@ class _Members(_Neighbours):
 def test_the_leader_node_answers_a_tick_once_every_member_is_in_and_silences_only_the_dead():
     members = _Members('uav1', 'uav2', 'uav3')
     gate = LeaderGate(members, timeout=1.5)
+    assert not gate.waiting()  # nothing heard: no watchdog needed
     for agent in ('uav3', 'uav1'):
         members.deliver(agent, 0)
-        assert not gate.sample(0, 10.0)
+        assert not gate.sample(0, 10.0) and gate.waiting()
     members.deliver('uav2', 0)
     assert gate.sample(0, 10.0) and list(gate.due(lambda: 10.0)) == [0] and gate.next_tick == 1
+    assert not gate.waiting()  # tick 0 answered, nothing of tick 1 yet
     for agent in ('uav1', 'uav2'):
         members.deliver(agent, 1)
         gate.sample(1, 10.1)
-    assert list(gate.due(lambda: 10.1)) == []  # uav3's tick 1 is missing
+    assert list(gate.due(lambda: 10.1)) == [] and gate.waiting()  # uav3's tick 1 is missing
     alive = {'uav1': True, 'uav2': True, 'uav3': True}
     assert not gate.check_silent(11.5, alive.get)  # not waited the timeout yet
     assert gate.check_silent(11.7, alive.get) and members.silent == set()  # slow, alive

@@ -242,6 +242,11 @@ class LeaderGate:
         self._count[tick] = self._count.get(tick, 0) + 1
         return self._count.get(self.next_tick, 0) >= self.members.expected()
 
+    def waiting(self) -> bool:
+        """Whether the next tick has heard a sample and waits for the others (only then can
+        :meth:`check_silent` silence anyone: it times the wait from that first sample)."""
+        return self.next_tick in self._first_heard
+
     def due(self, now: Callable[[], float]) -> Iterator[int]:
         """The ticks to answer now, in order; a tick counts as answered once the caller asks
         for the next. ``now()`` [s] is the wall clock."""

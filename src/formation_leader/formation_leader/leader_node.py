@@ -35,6 +35,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.publisher import Publisher
+from rclpy.timer import Timer
 
 from formation_core.events import LEADER, agent_event, agent_node, base_name
 from formation_core.law import load_law
@@ -94,9 +95,13 @@ class LeaderNode(Node):
         self.create_service(SetFormation, '~/set_formation', answering_repeats(self.on_set_formation))
         self.create_service(SetGains, '~/set_gains', answering_repeats(self.on_set_gains))
         self.add_on_set_parameters_callback(self.on_set_parameters)
+        self.watchdog: Timer | None = None
+        """lockstep's silence rule: runs only while a tick waits (publish_due)"""
+        self.watching = False
         if self.lockstep and self.gate.timeout > 0.0:
-            self.create_timer(min(0.05, self.gate.timeout / 4), self.check_silent,
-                              clock=Clock(clock_type=ClockType.STEADY_TIME))
+            self.watchdog = self.create_timer(min(0.05, self.gate.timeout / 4), self.check_silent,
+                                              clock=Clock(clock_type=ClockType.STEADY_TIME),
+                                              autostart=False)
 
     @property
     def stamp_now(self) -> int:
@@ -132,11 +137,22 @@ class LeaderNode(Node):
                 self.gate.answered(sample.tick)
         elif complete:
             self.publish_due()
+        else:
+            self.watch()
 
     def publish_due(self) -> None:
         """Publish every tick whose samples are all in (or whose missing senders count silent)."""
         for tick in self.gate.due(time.monotonic):
             self.publish(tick)
+        self.watch()
+
+    def watch(self) -> None:
+        """Run the silence watchdog only while a tick waits, as the agents do (a timer that
+        always ran woke the leader 20 times a second for nothing)."""
+        waiting = self.gate.waiting()
+        if self.watchdog is not None and waiting != self.watching:
+            self.watchdog.reset() if waiting else self.watchdog.cancel()
+            self.watching = waiting
 
     def check_silent(self) -> None:
         """Watchdog: the agents that kept the next tick waiting ``silence_timeout`` (and whose
