@@ -30,7 +30,6 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.publisher import Publisher
-from rclpy.timer import Timer
 
 from formation_core.controller import FormationController, LeaderInput, leaving
 from formation_core.edge_book import Held
@@ -45,7 +44,7 @@ from formation_interfaces.msg import CentroidInput, FormationChange, GainsChange
 from formation_ros import conversions as C
 from formation_ros import params as P
 from formation_ros import qos, topics
-from formation_ros.liveliness import Liveliness
+from formation_ros.liveliness import Liveliness, WaitWatchdog
 from formation_ros.readiness import WhenMatched
 from formation_ros.reporting import AgeWindow, Reporter, diagnostic_status
 from formation_ros.spin import run
@@ -101,12 +100,8 @@ class AgentNode(Node):
         self.add_on_set_parameters_callback(self.on_set_parameters)
         wall = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(p['health_period'], self.publish_health, clock=wall)
-        self.watchdog: Timer | None = None
+        self.watchdog = WaitWatchdog(self, self.inputs.timeout if self.lockstep else 0.0, self.check_silent)
         """lockstep's silence rule: runs only while a tick waits (compute_due)"""
-        self.watching = False
-        if self.lockstep and self.inputs.timeout > 0.0:
-            self.watchdog = self.create_timer(min(0.05, self.inputs.timeout / 4), self.check_silent,
-                                              clock=wall, autostart=False)
 
     # -- inputs ------------------------------------------------------------------------------
     def on_odometry(self, data: bytes) -> None:
@@ -187,12 +182,7 @@ class AgentNode(Node):
         """Compute every tick whose inputs are complete, in order (formation_core.lockstep)."""
         for tick, state, leader in self.inputs.due(self.status_known, time.monotonic):
             self.compute(tick, state, leader)
-        waiting = self.inputs.waiting()
-        if self.watchdog is not None and waiting != self.watching:
-            # a timer that always ran woke every agent 20 times a second for nothing
-            # (docs/performance.md, "Composed agents"); the wait itself is timed by AgentInputs
-            self.watchdog.reset() if waiting else self.watchdog.cancel()
-            self.watching = waiting
+        self.watchdog.follow(self.inputs.waiting())
 
     def check_silent(self) -> None:
         """Watchdog: the peers that kept the next tick waiting ``silence_timeout`` (and whose

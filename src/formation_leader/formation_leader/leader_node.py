@@ -31,11 +31,9 @@ from functools import partial
 
 from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.publisher import Publisher
-from rclpy.timer import Timer
 
 from formation_core.events import LEADER, agent_event, agent_node, base_name
 from formation_core.law import load_law
@@ -55,7 +53,7 @@ from formation_interfaces.srv import SetFormation, SetGains, SetReference
 from formation_ros import conversions as C
 from formation_ros import params as P
 from formation_ros import qos, topics
-from formation_ros.liveliness import Liveliness
+from formation_ros.liveliness import Liveliness, WaitWatchdog
 from formation_ros.readiness import WhenMatched
 from formation_ros.reporting import Reporter
 from formation_ros.spin import run
@@ -95,13 +93,8 @@ class LeaderNode(Node):
         self.create_service(SetFormation, '~/set_formation', answering_repeats(self.on_set_formation))
         self.create_service(SetGains, '~/set_gains', answering_repeats(self.on_set_gains))
         self.add_on_set_parameters_callback(self.on_set_parameters)
-        self.watchdog: Timer | None = None
+        self.watchdog = WaitWatchdog(self, self.gate.timeout if self.lockstep else 0.0, self.check_silent)
         """lockstep's silence rule: runs only while a tick waits (publish_due)"""
-        self.watching = False
-        if self.lockstep and self.gate.timeout > 0.0:
-            self.watchdog = self.create_timer(min(0.05, self.gate.timeout / 4), self.check_silent,
-                                              clock=Clock(clock_type=ClockType.STEADY_TIME),
-                                              autostart=False)
 
     @property
     def stamp_now(self) -> int:
@@ -138,21 +131,13 @@ class LeaderNode(Node):
         elif complete:
             self.publish_due()
         else:
-            self.watch()
+            self.watchdog.follow(self.gate.waiting())
 
     def publish_due(self) -> None:
         """Publish every tick whose samples are all in (or whose missing senders count silent)."""
         for tick in self.gate.due(time.monotonic):
             self.publish(tick)
-        self.watch()
-
-    def watch(self) -> None:
-        """Run the silence watchdog only while a tick waits, as the agents do (a timer that
-        always ran woke the leader 20 times a second for nothing)."""
-        waiting = self.gate.waiting()
-        if self.watchdog is not None and waiting != self.watching:
-            self.watchdog.reset() if waiting else self.watchdog.cancel()
-            self.watching = waiting
+        self.watchdog.follow(self.gate.waiting())
 
     def check_silent(self) -> None:
         """Watchdog: the agents that kept the next tick waiting ``silence_timeout`` (and whose

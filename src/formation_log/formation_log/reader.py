@@ -42,8 +42,6 @@ class LogError(ValueError):
     """A log that cannot be read, or that holds nothing formation-related."""
 
 
-
-
 def being_written(path: Path) -> bool:
     """Whether a writer still has ``path`` open (:class:`~formation_log.writer.RunLogWriter`
     holds an exclusive ``flock`` on its file until it closes; a killed writer's lock goes

@@ -11,9 +11,13 @@ peer that is merely slow.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from functools import partial
 
+from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import QoSLivelinessChangedInfo, SubscriptionEventCallbacks
+from rclpy.node import Node
+from rclpy.timer import Timer
 
 
 class Liveliness:
@@ -34,3 +38,22 @@ class Liveliness:
     def __call__(self, peer: str) -> bool:
         """Whether a publisher of ``peer``'s watched topic is alive."""
         return self._alive.get(peer, 0) > 0
+
+
+class WaitWatchdog:
+    """A lockstep node's silence watchdog: a wall-clock timer that runs only while a tick
+    waits (a timer that always ran woke every node 20 times a second for nothing,
+    docs/performance.md); the wait itself is timed by the core's gate, not by the timer."""
+
+    def __init__(self, node: Node, timeout: float, check: Callable[[], None]) -> None:
+        """``timeout`` [s]: the silence timeout (0: no watchdog); ``check``: the node's
+        silence check, called four times per timeout (at most every 50 ms) while armed."""
+        self.timer: Timer | None = None if timeout <= 0.0 else node.create_timer(
+            min(0.05, timeout / 4), check, clock=Clock(clock_type=ClockType.STEADY_TIME), autostart=False)
+        self.armed = False
+
+    def follow(self, waiting: bool) -> None:
+        """Arm the timer while ``waiting`` (a tick waits), stop it otherwise."""
+        if self.timer is not None and waiting != self.armed:
+            self.timer.reset() if waiting else self.timer.cancel()
+            self.armed = waiting
