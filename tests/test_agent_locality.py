@@ -4,11 +4,12 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+import yaml
 from conftest import CONFIG
 
 from formation_core.controller import FormationController, LeaderInput, controller_config
 from formation_core.engine import Engine
-from formation_core.scenario import load_scenario
+from formation_core.scenario import load_scenario, parse_scenario
 from formation_core.timing import LEADER_LAG
 
 
@@ -19,15 +20,29 @@ def _leader_input(record):
                                               record.tick + LEADER_LAG)
 
 
-@pytest.mark.parametrize('name', ['paper_cyclic.yaml', 'circle_tracking.yaml', 'figure8_ring6.yaml'])
-def test_one_agent_fed_only_its_neighbours_samples_computes_the_engines_commands_bit_for_bit(name):
+SWITCH_AT = 2.0
+"""[s] figure8_ring6's topology switch, moved here from 40 s (the switch is the point, not the lap)"""
+
+
+def _scenario(name: str):
+    if name != 'figure8_ring6.yaml':
+        return load_scenario(CONFIG / name)
+    data = yaml.safe_load((CONFIG / name).read_text())
+    data['graph']['switches'][0]['at'] = SWITCH_AT
+    return parse_scenario(yaml.safe_dump(data))
+
+
+@pytest.mark.parametrize(('name', 'ticks'), [('paper_cyclic.yaml', 50), ('circle_tracking.yaml', 600),
+                                             ('figure8_ring6.yaml', 250)])
+def test_one_agent_fed_only_its_neighbours_samples_computes_the_engines_commands_bit_for_bit(name, ticks):
     """Each agent's controller alone (as its node runs it), fed tick by tick with its own
     measured state, only its in-neighbours' samples of the previous tick and (the leader)
     the leader node's message of two ticks before, gives exactly
-    the engine's commands: paper law, consensus tracking and across a topology switch
-    (figure8_ring6 switches at 40 s; run to 40.5 s)."""
-    scenario = load_scenario(CONFIG / name)
-    ticks = 50 if name == 'paper_cyclic.yaml' else 4050
+    the engine's commands: paper law, consensus tracking on the moving circle and across a
+    topology switch (figure8_ring6 with its switch at 2 s, run to 2.5 s)."""
+    scenario = _scenario(name)
+    if name == 'figure8_ring6.yaml':  # the run crosses the switch
+        assert scenario.phases.starts == (0.0, SWITCH_AT) and ticks * scenario.timing.control_dt > SWITCH_AT
     alone = {a: FormationController(controller_config(scenario, (a,))) for a in scenario.agents}
     records = []
     for now in Engine(scenario).run(ticks=ticks):

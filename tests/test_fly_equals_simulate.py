@@ -48,13 +48,18 @@ def _shipped(name: str, duration: float, **changes) -> dict:
     return data
 
 
+def _with_switch_at(data: dict, at: float) -> dict:
+    data['graph']['switches'][0]['at'] = at
+    return data
+
+
 CASES = {
     'paper_chain': lambda: _shipped('paper_chain', 6.0),
     'circle_tracking_paper_feedforward': lambda: _shipped('circle_tracking', 6.0,
                                                           tracking={'mode': 'paper_feedforward'}),
     'circle_tracking_consensus': lambda: _shipped('circle_tracking', 6.0),
-    # six agents, consensus mode, across the topology switch at 40 s
-    'figure8_ring6_switching': lambda: _shipped('figure8_ring6', 41.0),
+    # six agents, consensus mode, across the topology switch (moved from 40 s to 4 s)
+    'figure8_ring6_switching': lambda: _with_switch_at(_shipped('figure8_ring6', 5.0), 4.0),
     'edge_removed_and_restored': _square_with_an_edge_removed_and_restored,
     # the rotor model (docs/vehicle.md): its rotor speeds are plant state the engine and the
     # simulator node must carry alike; the circle in consensus mode, on the drag-aware chain

@@ -127,7 +127,7 @@ def test_a_shape_change_is_smooth_and_ends_in_the_new_shape():
     scenario = load_scenario(CONFIG / 'circle_tracking.yaml')
     wider = np.array([[0.8, 0.0], [-0.4, 0.69282032], [-0.4, -0.69282032]])
     shape = OffsetSchedule(scenario.offsets).then(ShapeChange(40.0, 8.0, wider - wider.mean(0)))
-    t, states, reference, torque = _fly(scenario, shape)
+    t, states, reference, torque = _fly(scenario, shape, until=60.0)  # 12 s in the new shape
     formation, centroid, tilt = _errors(scenario, t, states, reference, shape)
     late = t >= STEADY_FROM
     # tracked through the change: the desired shape is followed at every tick
