@@ -18,20 +18,25 @@ lint: bootstrap
 	@bash scripts/in_workspace.sh ruff check src tests bench scripts
 	@bash scripts/in_workspace.sh mypy $(addprefix -p ,$(PACKAGES))
 
-# every test, in two passes: the ones that start no process spread over the cores (as
-# test-fast), then the flights one at a time (they share the machine's DDS and its CPU);
-# both passes always run, and the target fails if either failed. The flights' 25 slowest
-# are listed at the end (where the suite's wall time goes).
+# every test, in three passes: the ones that start no process spread over the cores (as
+# test-fast); the flights two at a time (each has its own ROS domains, run directory and
+# processes, and a lockstep flight's result does not depend on the machine's load); then
+# the `solo` flights one at a time (their claims depend on the wall clock's pace or on
+# machine-wide state: tests/conftest.py). Tests that share a module's fixture (one flight
+# or one long run for several tests) carry one xdist_group, so that fixture runs once.
+# Every pass runs, and the target fails if any failed. Each flight pass lists its slowest
+# tests (where the suite's wall time goes).
 test: lint
 	@status=0; \
-	bash scripts/in_workspace.sh python -m pytest tests -q -m 'not flight' -n auto $(PYTEST_ARGS) || status=$$?; \
-	bash scripts/in_workspace.sh python -m pytest tests -q -m flight --durations=25 $(PYTEST_ARGS) || status=$$?; \
+	bash scripts/in_workspace.sh python -m pytest tests -q -m 'not flight' -n auto --dist loadgroup $(PYTEST_ARGS) || status=$$?; \
+	bash scripts/in_workspace.sh python -m pytest tests -q -m 'flight and not solo' -n 2 --dist loadgroup --durations=15 $(PYTEST_ARGS) || status=$$?; \
+	bash scripts/in_workspace.sh python -m pytest tests -q -m solo --durations=10 $(PYTEST_ARGS) || status=$$?; \
 	exit $$status
 
 # what a developer runs while editing: every test that starts no process (no `flight` mark),
 # spread over the cores (they share nothing: no process, no ROS domain, no shared memory)
 test-fast: lint
-	@bash scripts/in_workspace.sh python -m pytest tests -q -m 'not flight' -n auto $(PYTEST_ARGS)
+	@bash scripts/in_workspace.sh python -m pytest tests -q -m 'not flight' -n auto --dist loadgroup $(PYTEST_ARGS)
 
 # the scenario fuzzer exploring new cases (make test draws the same ones every run)
 fuzz: bootstrap

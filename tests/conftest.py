@@ -31,8 +31,23 @@ FLIGHT = 'flight'
 cluster): `make test-fast` runs every test without it."""
 
 
+SOLO = 'solo'
+"""The marker of a flight that needs the machine to itself: its claim depends on the wall
+clock's pace (free-running flights, stalls timed against the silence rule, the benchmarks)
+or on machine-wide state (every file in /dev/shm, network namespaces, 40 processes).
+`make test` runs the other flights two at a time and these after them, one at a time."""
+
+
 def pytest_configure(config):
     config.addinivalue_line('markers', f'{FLIGHT}: the test starts processes (deselected by make test-fast)')
+    config.addinivalue_line('markers', f'{SOLO}: a flight run alone on the machine (make test: after the others)')
+
+
+def pytest_collection_modifyitems(config, items):
+    """A `solo` test must be a `flight` too: make test-fast would run it beside others."""
+    loose = [item.nodeid for item in items if item.get_closest_marker(SOLO) and not item.get_closest_marker(FLIGHT)]
+    if loose:
+        raise pytest.UsageError(f'marked {SOLO} but not {FLIGHT}: ' + ', '.join(loose))
 
 
 def _refusing_processes(item: pytest.Item) -> pytest.MonkeyPatch:

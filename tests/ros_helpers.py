@@ -17,13 +17,28 @@ from pathlib import Path
 import yaml
 from conftest import CONFIG
 
-_NEXT_DOMAIN = [150 + os.getpid() % 40]
+TEST_DOMAINS = range(150, 230)
+"""the tests' ROS domains (formation fly's own picks are 1-101)"""
+
+
+def _worker_domains() -> range:
+    """This pytest process's share of TEST_DOMAINS: with pytest-xdist each worker (gw0,
+    gw1, ...) has its own slice, so flights running side by side never share a domain."""
+    worker = os.environ.get('PYTEST_XDIST_WORKER', '')
+    count = int(os.environ.get('PYTEST_XDIST_WORKER_COUNT', '1'))
+    index = int(worker[2:]) if worker.startswith('gw') else 0
+    size = len(TEST_DOMAINS) // count
+    return TEST_DOMAINS[index * size:(index + 1) * size]
+
+
+_DOMAINS = _worker_domains()
+_NEXT_DOMAIN = [os.getpid() % len(_DOMAINS)]
 
 
 def fresh_domain() -> int:
-    """A ROS domain for one test (150-229; formation fly's own picks are 1-101)."""
-    _NEXT_DOMAIN[0] = 150 + (_NEXT_DOMAIN[0] - 149) % 80
-    return _NEXT_DOMAIN[0]
+    """A ROS domain for one test, the next of this worker's slice of TEST_DOMAINS."""
+    _NEXT_DOMAIN[0] = (_NEXT_DOMAIN[0] + 1) % len(_DOMAINS)
+    return _DOMAINS[_NEXT_DOMAIN[0]]
 
 
 def ros_env(domain: int) -> dict[str, str]:

@@ -9,6 +9,7 @@ from conftest import ROOT
 
 
 @pytest.mark.flight
+@pytest.mark.solo
 def test_bench_harness_smoke_run_prints_header_figures_and_table():
     out = subprocess.run([sys.executable, str(ROOT / 'bench' / 'run_all.py'), '--smoke'],
                          capture_output=True, text=True, timeout=300)

@@ -37,6 +37,7 @@ def paper_flight(tmp_path_factory):
 
 
 @pytest.mark.flight
+@pytest.mark.xdist_group('test_distributed.paper_flight')
 def test_fly_converges_with_separate_processes_and_leaves_none(paper_flight):
     root, run, _ = paper_flight
     assert run.returncode == 0, run.stdout + run.stderr
@@ -55,6 +56,7 @@ def test_fly_converges_with_separate_processes_and_leaves_none(paper_flight):
 
 
 @pytest.mark.flight
+@pytest.mark.xdist_group('test_distributed.paper_flight')
 def test_lockstep_run_equals_the_in_process_engine(paper_flight):
     root, run, sim = paper_flight
     assert run.returncode == 0 and sim.returncode == 0, sim.stderr
@@ -251,6 +253,7 @@ def test_ros2_run_reports_unknown_package_and_executable_like_ros2cli():
 
 
 @pytest.mark.flight
+@pytest.mark.xdist_group('test_distributed.paper_flight')
 def test_fly_writes_params_metadata_and_scenario(paper_flight):
     root, run, _ = paper_flight
     meta = json.loads((root / 'fly' / 'metadata.json').read_text())
@@ -260,6 +263,7 @@ def test_fly_writes_params_metadata_and_scenario(paper_flight):
 
 
 @pytest.mark.flight
+@pytest.mark.solo
 def test_a_free_running_run_the_machine_cannot_keep_up_with_is_overloaded_not_completed(tmp_path):
     """Free-running at 50x real time (a 0.2 ms tick for three processes exchanging samples
     over DDS) is beyond two cores: the physics no longer waits for the commands, so the run
@@ -273,6 +277,7 @@ def test_a_free_running_run_the_machine_cannot_keep_up_with_is_overloaded_not_co
 
 
 @pytest.mark.flight
+@pytest.mark.solo
 def test_free_running_mode_never_runs_ahead_of_the_wall_clock_and_reports_deadline_misses(tmp_path):
     """Free-running, the simulator advances on its own wall-clock timer: it can fall behind
     its rate on a busy machine (the figure is bench/bench_lockstep.py's

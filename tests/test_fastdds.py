@@ -40,6 +40,7 @@ os._exit(0)  # no DDS teardown: 40 at once can deadlock Fast DDS 2.14 (formation
 
 
 @pytest.mark.flight
+@pytest.mark.solo
 def test_40_processes_on_one_host_discover_each_other_under_localhost_with_the_flight_profile(tmp_path):
     """Every one of 40 processes sees all 40 nodes within its bounded wait. With rmw's own
     range of 32 the processes that got participant ids 32-39 never see each other (the

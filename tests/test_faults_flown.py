@@ -378,6 +378,7 @@ def test_two_runs_at_once_never_cross(tmp_path):
 
 
 @pytest.mark.flight
+@pytest.mark.solo
 def test_a_sigkilled_agent_in_free_running_mode_is_declared_lost(tmp_path):
     code, out, err, run_dir = _fly_and_kill(tmp_path, short_scenario(tmp_path, 20.0), '--realtime',
                                             '--no-analysis', at=4.0)

@@ -89,6 +89,7 @@ class Flight:
 
 
 @pytest.mark.flight
+@pytest.mark.solo
 def test_a_flight_across_two_hosts_survives_a_cut_link_like_agent_loss(tmp_path, hosts):
     near, far, near_dev = hosts
     flight = Flight(tmp_path, hosts, short_scenario(tmp_path, 20.0), '--rate', '1.0')
@@ -140,6 +141,7 @@ def _counters(listing: str) -> list[int]:
 
 
 @pytest.mark.flight
+@pytest.mark.solo
 @pytest.mark.skipif(shutil.which('nft') is None, reason='dropping packets needs nftables (nft)')
 @pytest.mark.parametrize('name', ['paper_cyclic', 'circle_tracking'])
 def test_free_running_across_hosts_holds_the_formation_through_real_packet_loss(tmp_path, hosts, name):

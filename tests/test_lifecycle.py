@@ -32,6 +32,7 @@ from formation_tools.transport import fastdds_shm as shm
 
 
 @pytest.mark.flight
+@pytest.mark.solo
 def test_sighup_stops_the_flight_like_ctrl_c_and_releases_everything(tmp_path):
     """A closed terminal or a dropped SSH session sends SIGHUP to the orchestrator: every
     child gone, the log finalized, the domain free again."""
@@ -58,6 +59,7 @@ sys.stdin.read()
 
 
 @pytest.mark.flight
+@pytest.mark.solo
 def test_a_domain_still_held_by_a_node_of_an_earlier_run_is_refused_naming_it(tmp_path):
     domain = fresh_domain()
     DOMAIN_LOCKS.mkdir(parents=True, exist_ok=True)
@@ -86,6 +88,7 @@ while True:
 
 
 @pytest.mark.flight
+@pytest.mark.solo
 def test_a_lost_start_answer_is_asked_again_and_a_run_started_by_someone_else_is_refused(monkeypatch):
     """The orchestrator's ~/start: its first answer lost, "already running" to the request
     sent again means our run started; "already running" to our only request does not."""
@@ -110,6 +113,7 @@ def test_a_lost_start_answer_is_asked_again_and_a_run_started_by_someone_else_is
 
 
 @pytest.mark.flight
+@pytest.mark.solo
 def test_the_shared_memory_a_sigkilled_participant_leaves_is_cleaned(tmp_path):
     before = set(os.listdir(shm.SHM_DIR))
     doomed = subprocess.Popen([sys.executable, '-c', PARTICIPANT], env=ros_env(fresh_domain()), stdout=subprocess.PIPE,
@@ -160,6 +164,7 @@ os._exit(0)  # as formation fly ends: no DDS teardown
 
 
 @pytest.mark.flight
+@pytest.mark.solo
 def test_the_orchestrators_observer_leaves_nothing_in_shared_memory():
     """formation fly's observer outlives the flight's last clean: it removes its own
     segment and ports as it ends, so no dead owner's file is left for the next run."""

@@ -82,6 +82,7 @@ def _live_flight(tmp_path, port: int, name: str = 'paper_cyclic', payloads: dict
 
 
 @pytest.mark.flight
+@pytest.mark.solo
 def test_the_live_view_serves_the_flight_and_matches_its_log(tmp_path):
     run_dir, channels, metrics, counts = _live_flight(tmp_path, 18765 + os.getpid() % 1000)
     assert {'/live/scene', '/live/tf', '/live/metrics'} <= set(channels)
@@ -105,6 +106,7 @@ def test_the_live_view_serves_the_flight_and_matches_its_log(tmp_path):
 
 
 @pytest.mark.flight
+@pytest.mark.solo
 def test_the_live_view_shows_a_rotorcrafts_rotor_speeds_as_its_log_has_them(tmp_path):
     """On the rotor model the view forwards every /<agent>/motors at the display rate under
     the same name, so the run's layout plots the rotor speeds live as from the MCAP."""
@@ -125,6 +127,7 @@ def test_the_live_view_shows_a_rotorcrafts_rotor_speeds_as_its_log_has_them(tmp_
 
 
 @pytest.mark.flight
+@pytest.mark.solo
 def test_a_live_flights_simulator_waits_until_the_view_hears_its_states(tmp_path):
     """The view reads /formation/states volatile: a match after tick 0 would lose the first
     ticks. So a --live flight's ~/start is refused, naming the view, until it is matched."""

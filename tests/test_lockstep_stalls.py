@@ -43,6 +43,7 @@ SILENCES = ('edge_dropped', 'member_dropped', 'leader_silent', 'agent_lost')
 
 
 @pytest.mark.flight
+@pytest.mark.solo
 def test_requests_and_stalled_nodes_cost_no_tick_and_the_flight_equals_the_engine(tmp_path):
     scenario_path = short_scenario(tmp_path, 30.0, 'circle_tracking')
     run_dir = tmp_path / 'fly'

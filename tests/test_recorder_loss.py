@@ -38,6 +38,7 @@ def _receive_times(log) -> np.ndarray:
 
 
 @pytest.mark.flight
+@pytest.mark.solo
 def test_a_recorder_stalled_for_seconds_mid_flight_still_records_every_tick(tmp_path):
     """SIGSTOP the recorder for 0.8 s of a lockstep flight flying as fast as it can: more
     than its shared-memory port holds (512 messages) arrives meanwhile; the
@@ -127,6 +128,7 @@ os._exit(0)
 
 
 @pytest.mark.flight
+@pytest.mark.solo
 def test_samples_a_publisher_dropped_are_counted_per_topic_in_the_log_and_the_exit_code(tmp_path):
     """A foreign publisher that keeps only 10 samples floods a hand-started recorder that is
     stalled meanwhile: the recorder cannot get those samples back, so it names the topic and

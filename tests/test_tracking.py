@@ -58,6 +58,7 @@ def circle_runs():
     return out
 
 
+@pytest.mark.xdist_group('test_tracking.circle_runs')
 def test_consensus_tracking_keeps_the_formation_and_the_centroid_on_a_moving_reference(circle_runs):
     t, formation, centroid, tilt = circle_runs['consensus']
     late = t >= STEADY_FROM
@@ -65,6 +66,7 @@ def test_consensus_tracking_keeps_the_formation_and_the_centroid_on_a_moving_ref
     assert tilt < 18.0
 
 
+@pytest.mark.xdist_group('test_tracking.circle_runs')
 def test_the_paper_law_lags_and_distorts_on_the_circle_as_errata_6_and_7_predict(circle_runs):
     t, formation, centroid, _ = circle_runs['paper']
     late = t >= STEADY_FROM
@@ -87,7 +89,7 @@ def test_the_paper_law_is_exact_at_a_fixed_set_point_in_every_mode():
 def test_figure_eight_on_a_switching_ring_of_six():
     scenario = load_scenario(CONFIG / 'figure8_ring6.yaml')
     assert scenario.phases.starts == (0.0, 40.0) and len(scenario.phases.graphs[1].edges) == 16
-    t, states, reference, torque = _fly(scenario)
+    t, states, reference, torque = _fly(scenario, until=42.0)  # the steady state, across the switch
     formation, centroid, tilt = _errors(scenario, t, states, reference)
     late = t >= STEADY_FROM
     assert formation[late].max() < 0.01 and centroid[late].max() < 0.01 and tilt < 18.0
