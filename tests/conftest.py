@@ -33,7 +33,7 @@ cluster): `make test-fast` runs every test without it."""
 
 SOLO = 'solo'
 """The marker of a flight that needs the machine to itself: its claim depends on the wall
-clock's pace (free-running flights, stalls timed against the silence rule, the benchmarks)
+clock's pace (free-running flights, stalls timed against the silence rule)
 or on machine-wide state (every file in /dev/shm, network namespaces, 40 processes).
 `make test` runs the other flights two at a time and these after them, one at a time."""
 

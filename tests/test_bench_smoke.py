@@ -9,8 +9,10 @@ from conftest import ROOT
 
 
 @pytest.mark.flight
-@pytest.mark.solo
 def test_bench_harness_smoke_run_prints_header_figures_and_table():
+    """Not solo: the smoke run's figures mean nothing, a free-running flight that falls
+    behind still measures (bench_lockstep), and its ROS domains are its own (230-232, or
+    locked like formation fly's)."""
     out = subprocess.run([sys.executable, str(ROOT / 'bench' / 'run_all.py'), '--smoke'],
                          capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stdout + out.stderr
