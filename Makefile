@@ -23,7 +23,7 @@ lint: bootstrap
 # processes, and a lockstep flight's result does not depend on the machine's load); then
 # the `solo` flights one at a time (their claims depend on the wall clock's pace or on
 # machine-wide state: tests/conftest.py). Tests that share a module's fixture (one flight
-# or one long run for several tests) carry one xdist_group, so that fixture runs once.
+# or one long run for several tests) get one xdist_group from conftest, so it runs once.
 # Every pass runs, and the target fails if any failed. Each flight pass lists its slowest
 # tests (where the suite's wall time goes).
 test: lint

@@ -44,10 +44,23 @@ def pytest_configure(config):
 
 
 def pytest_collection_modifyitems(config, items):
-    """A `solo` test must be a `flight` too: make test-fast would run it beside others."""
+    """A `solo` test must be a `flight` too: make test-fast would run it beside others.
+    Tests that use one module-scoped fixture (a flight, a long engine run) go to one xdist
+    worker (`--dist loadgroup`), so that the fixture runs once, not once per worker."""
     loose = [item.nodeid for item in items if item.get_closest_marker(SOLO) and not item.get_closest_marker(FLIGHT)]
     if loose:
         raise pytest.UsageError(f'marked {SOLO} but not {FLIGHT}: ' + ', '.join(loose))
+    for item in items:
+        shared = _module_fixture(item)
+        if shared is not None:
+            item.add_marker(pytest.mark.xdist_group(f'{item.module.__name__}.{shared}'))
+
+
+def _module_fixture(item: pytest.Item) -> str | None:
+    """The first module-scoped fixture ``item`` uses, if any."""
+    defs = item._fixtureinfo.name2fixturedefs  # type: ignore[attr-defined]  # pytest's own record
+    return next((name for name in item.fixturenames if name in defs and defs[name][-1].scope == 'module'),
+                None)
 
 
 def _refusing_processes(item: pytest.Item) -> pytest.MonkeyPatch:

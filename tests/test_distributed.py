@@ -37,7 +37,6 @@ def paper_flight(tmp_path_factory):
 
 
 @pytest.mark.flight
-@pytest.mark.xdist_group('test_distributed.paper_flight')
 def test_fly_converges_with_separate_processes_and_leaves_none(paper_flight):
     root, run, _ = paper_flight
     assert run.returncode == 0, run.stdout + run.stderr
@@ -56,7 +55,6 @@ def test_fly_converges_with_separate_processes_and_leaves_none(paper_flight):
 
 
 @pytest.mark.flight
-@pytest.mark.xdist_group('test_distributed.paper_flight')
 def test_lockstep_run_equals_the_in_process_engine(paper_flight):
     root, run, sim = paper_flight
     assert run.returncode == 0 and sim.returncode == 0, sim.stderr
@@ -253,7 +251,6 @@ def test_ros2_run_reports_unknown_package_and_executable_like_ros2cli():
 
 
 @pytest.mark.flight
-@pytest.mark.xdist_group('test_distributed.paper_flight')
 def test_fly_writes_params_metadata_and_scenario(paper_flight):
     root, run, _ = paper_flight
     meta = json.loads((root / 'fly' / 'metadata.json').read_text())

@@ -32,7 +32,6 @@ def flown(tmp_path_factory):
 
 
 @pytest.mark.flight
-@pytest.mark.xdist_group('test_logging.flown')
 def test_rosbags_reads_every_message_of_a_real_run(flown):
     expected = {'/uav1/odom', '/uav2/cmd', '/formation/states', '/uav1/centroid_input',
                 '/formation/reference', '/formation/markers', '/formation/health',
@@ -47,7 +46,6 @@ def test_rosbags_reads_every_message_of_a_real_run(flown):
 
 
 @pytest.mark.flight
-@pytest.mark.xdist_group('test_logging.flown')
 def test_every_tick_of_every_stream_was_recorded(flown):
     info = summarize(flown / 'run.mcap')
     for agent in ('uav1', 'uav2', 'uav3'):
@@ -59,7 +57,6 @@ def test_every_tick_of_every_stream_was_recorded(flown):
 
 
 @pytest.mark.flight
-@pytest.mark.xdist_group('test_logging.flown')
 def test_rosbag2_layout_schemas_channels_and_metadata(flown):
     with open(flown / 'run.mcap', 'rb') as stream:
         reader = make_reader(stream)
@@ -157,7 +154,6 @@ def test_recorder_leaves_a_readable_file_on_every_exit(tmp_path, sig):
 
 
 @pytest.mark.flight
-@pytest.mark.xdist_group('test_logging.flown')
 def test_recover_refuses_what_it_cannot_recover_and_writes_nothing(tmp_path, flown):
     text = tmp_path / 'notes.mcap'
     text.write_text('not a log at all\n')
@@ -195,7 +191,6 @@ def test_analysis_of_foreign_rosbag2_files_fails_cleanly(fixture):
 
 
 @pytest.mark.flight
-@pytest.mark.xdist_group('test_logging.flown')
 def test_odometry_reader_matches_rosbags_on_a_real_rosbag2_style_log(flown):
     ours = read_odometry(flown / 'run.mcap')['/uav2/odom']
     with AnyReader([flown / 'run.mcap']) as reader:
@@ -213,7 +208,6 @@ JAZZY_TFMESSAGE_HASH = 'RIHS01_e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22
 
 
 @pytest.mark.flight
-@pytest.mark.xdist_group('test_logging.flown')
 def test_tf_of_every_vehicle_is_recorded_with_jazzys_type_and_reads_back_independently(flown):
     """The simulator's /tf (world -> <agent>/base_link, every 10th tick), decoded by rosbags
     from the file's own schema, holds every vehicle where /formation/states has it."""
@@ -247,7 +241,6 @@ def test_tf_of_every_vehicle_is_recorded_with_jazzys_type_and_reads_back_indepen
 
 
 @pytest.mark.flight
-@pytest.mark.xdist_group('test_logging.flown')
 def test_every_run_carries_a_foxglove_layout_naming_its_vehicles(tmp_path, flown):
     data = yaml.safe_load((CONFIG / 'paper_cyclic.yaml').read_text())
     data['agents'] = [f'uav{i}' for i in range(1, 6)]
@@ -276,7 +269,6 @@ def test_every_run_carries_a_foxglove_layout_naming_its_vehicles(tmp_path, flown
 
 
 @pytest.mark.flight
-@pytest.mark.xdist_group('test_logging.flown')
 def test_recover_and_analyze_report_their_progress(tmp_path, flown):
     """What their progress bars show (on a terminal): recover the bytes read, up to what
     it recovered; analyze its four steps."""

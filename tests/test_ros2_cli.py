@@ -136,7 +136,6 @@ NODES = ['/leader', '/recorder', '/sim', '/uav1/agent', '/uav2/agent', '/uav3/ag
 
 
 @pytest.mark.flight
-@pytest.mark.xdist_group('test_ros2_cli.live')
 def test_node_list_and_info_are_shaped_like_ros2node(live):
     listed = ros2('node', 'list', env=live)
     assert listed.returncode == 0 and listed.stdout.splitlines() == NODES, listed.stdout + listed.stderr
@@ -166,7 +165,6 @@ ENDPOINT_LINES = ['Node name:', 'Node namespace:', 'Topic type:', 'Topic type ha
 
 
 @pytest.mark.flight
-@pytest.mark.xdist_group('test_ros2_cli.live')
 def test_topic_info_verbose_is_shaped_like_ros2topic_and_shows_every_depth(live):
     out = ros2('topic', 'info', '/uav2/consensus', '-v', env=live)
     assert out.returncode == 0, out.stderr
@@ -192,7 +190,6 @@ def test_topic_info_verbose_is_shaped_like_ros2topic_and_shows_every_depth(live)
 
 
 @pytest.mark.flight
-@pytest.mark.xdist_group('test_ros2_cli.live')
 def test_param_verbs_are_shaped_like_ros2param(live):
     every = ros2('param', 'list', env=live)
     assert every.returncode == 0, every.stderr
@@ -214,7 +211,6 @@ def test_param_verbs_are_shaped_like_ros2param(live):
 
 
 @pytest.mark.flight
-@pytest.mark.xdist_group('test_ros2_cli.live')
 def test_service_verbs_are_shaped_like_ros2service(live):
     listed = ros2('service', 'list', '-t', env=live).stdout.splitlines()
     assert listed == sorted(listed)
@@ -231,7 +227,6 @@ def test_service_verbs_are_shaped_like_ros2service(live):
 
 
 @pytest.mark.flight
-@pytest.mark.xdist_group('test_ros2_cli.live')
 def test_topic_pub_reaches_topic_echo(live):
     """echo subscribes first (its type given); pub waits for two subscriptions, echo's and
     the recorder's (which subscribes once the publisher exists), so neither misses it."""
@@ -268,7 +263,6 @@ def test_topic_pub_offers_the_liveliness_it_is_given():
 
 
 @pytest.mark.flight
-@pytest.mark.xdist_group('test_ros2_cli.live')
 def test_topic_pub_matches_the_agents_stream_subscriptions_only_with_their_lease(live):
     """/uav1/consensus has three readers: uav2's agent and the leader node (which request a
     0.5 s AUTOMATIC lease) and the recorder. A sample of tick 0 is a replay to them: ignored."""
@@ -291,7 +285,6 @@ def _shm_ports(domain: int) -> set[tuple[str, int]]:
 
 
 @pytest.mark.flight
-@pytest.mark.xdist_group('test_ros2_cli.live')
 def test_a_cli_call_takes_the_flights_data_over_udp_and_leaves_no_shared_memory_port(live):
     """Every CLI process ends without DDS teardown and the next one takes its participant id;
     a shared-memory port it left could swallow a flight node's data to every later call
@@ -312,7 +305,6 @@ def test_a_cli_call_takes_the_flights_data_over_udp_and_leaves_no_shared_memory_
 @pytest.mark.parametrize('verb', [['topic', 'echo', '/uav1/odom'], ['topic', 'hz', '/uav1/odom'],
                                   ['topic', 'pub', '/scratch', 'std_msgs/msg/String', '{data: x}']])
 @pytest.mark.flight
-@pytest.mark.xdist_group('test_ros2_cli.live')
 def test_ctrl_c_ends_a_verb_quietly_with_status_2(live, verb):
     proc = subprocess.Popen(['ros2', *verb], env=live, text=True, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, start_new_session=True)
@@ -367,7 +359,6 @@ def test_a_lost_parameter_response_is_asked_again_and_a_service_call_is_sent_onc
 
 
 @pytest.mark.flight
-@pytest.mark.xdist_group('test_ros2_cli.live')
 def test_the_leader_answers_a_change_request_sent_again_as_the_first_and_changes_nothing(live):
     """What a re-sent request (its first answer lost) meets: the same request twice, start 0
     (as soon as the agents can hear of it, computed at its arrival)."""
@@ -383,7 +374,6 @@ def test_the_leader_answers_a_change_request_sent_again_as_the_first_and_changes
 
 
 @pytest.mark.flight
-@pytest.mark.xdist_group('test_ros2_cli.live')
 def test_an_agents_own_gains_are_tunable_in_flight_and_lambda_is_not(live):
     for value in ('2.5', '2.5', '3.0'):  # the same value again is no change (RESENT_TYPES)
         tuned = ros2('param', 'set', '/uav2/agent', 'gains.yaw_damping', value, env=live)
@@ -401,7 +391,6 @@ def test_an_agents_own_gains_are_tunable_in_flight_and_lambda_is_not(live):
 
 
 @pytest.mark.flight
-@pytest.mark.xdist_group('test_ros2_cli.live')
 def test_the_leaders_centroid_term_is_tunable_in_a_free_running_flight(live):
     tuned = ros2('param', 'set', '/leader', 'gains.centroid_k', '0.8', env=live)
     assert tuned.returncode == 0 and tuned.stdout == 'Set parameter successful\n', tuned.stderr

@@ -58,7 +58,6 @@ def circle_runs():
     return out
 
 
-@pytest.mark.xdist_group('test_tracking.circle_runs')
 def test_consensus_tracking_keeps_the_formation_and_the_centroid_on_a_moving_reference(circle_runs):
     t, formation, centroid, tilt = circle_runs['consensus']
     late = t >= STEADY_FROM
@@ -66,7 +65,6 @@ def test_consensus_tracking_keeps_the_formation_and_the_centroid_on_a_moving_ref
     assert tilt < 18.0
 
 
-@pytest.mark.xdist_group('test_tracking.circle_runs')
 def test_the_paper_law_lags_and_distorts_on_the_circle_as_errata_6_and_7_predict(circle_runs):
     t, formation, centroid, _ = circle_runs['paper']
     late = t >= STEADY_FROM
