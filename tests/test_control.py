@@ -8,17 +8,21 @@ import pytest
 import yaml
 
 from formation_core.control import (
+    ConsensusVariables,
     ControlGains,
     attitude_state,
     commands,
     consensus_variables,
+    disagreement,
     fixed_offset_chain,
+    kernel_backend,
     linearizing_torque,
 )
 from formation_core.controller import FormationController, controller_config
 from formation_core.dynamics import VehicleParams, hover_state, state_derivative
 from formation_core.engine import Engine
 from formation_core.fleet import initial_states
+from formation_core.paper_law import PAPER_SHARES, PREDICTION_HORIZON, predict_numpy
 from formation_core.rotation import (
     euler_rate_matrix,
     euler_rate_matrix_derivative,
@@ -266,6 +270,36 @@ def test_control_kernels_equal_the_numpy_reference(kernels):
         np.testing.assert_allclose(torque, torque_ref, rtol=1e-12, atol=1e-15)
         saturated = np.abs(torque_ref) >= np.asarray(params.max_torque)
         assert saturated.any() and (~saturated).any()
+
+
+@pytest.mark.parametrize('kernels', ['loops', 'compiled'])
+def test_consensus_kernels_equal_the_numpy_reference(kernels):
+    """w, the neighbour sums (yaw differences across ±π, unequal weights, a receiver
+    without edges) and the paper law's sample prediction (ages of 1 tick, several, and
+    beyond the horizon): bit for bit, since the engine and a node may pick different
+    kernels for the same edge and fly == simulate holds bit for bit."""
+    rng = np.random.default_rng(11)
+    n, e = 40, 90
+    states = rng.normal(size=(n, 13))
+    states[:, 6:10] = euler_to_quat(rng.uniform(-0.5, 0.5, size=(n, 3)) * np.array([1.0, 1.0, 6.0]))
+    chain = rng.normal(size=(n, 2))
+    att = attitude_state(states, 'numpy')
+    fast = consensus_variables(states, chain, 1.3, 9.81, att, kernels)
+    slow = consensus_variables(states, chain, 1.3, 9.81, att, 'numpy')
+    for field in ('w', 'yaw', 'yaw_rate'):
+        np.testing.assert_array_equal(getattr(fast, field), getattr(slow, field))
+    senders, receivers = rng.integers(0, n, e), rng.integers(0, n - 1, e)  # row n-1: no edge
+    weights = rng.uniform(0.1, 2.0, e)
+    sent = ConsensusVariables(w=rng.normal(size=(n, 2)), yaw=rng.uniform(-np.pi, np.pi, n),
+                              yaw_rate=rng.normal(size=n))
+    for got, want in zip(disagreement(slow, sent, senders, receivers, weights, n, kernels),
+                         disagreement(slow, sent, senders, receivers, weights, n, 'numpy'), strict=True):
+        np.testing.assert_array_equal(got, want)
+    held, age = rng.normal(size=(e, len(PAPER_SHARES))), rng.integers(1, 40, e)
+    backend = kernel_backend(e, kernels)
+    for got, want in zip(backend.predict(held, age, 0.01, PREDICTION_HORIZON),
+                         predict_numpy(held, age, 0.01, PREDICTION_HORIZON), strict=True):
+        np.testing.assert_array_equal(got, want)
 
 
 @pytest.mark.flight

@@ -129,7 +129,8 @@ def _yaw_rotation(yaw: np.ndarray) -> np.ndarray:
 
 
 KERNELS = ('auto', 'light', 'numpy', 'loops', 'compiled')
-"""How :func:`attitude_state` and :func:`commands` evaluate the law (same equations):
+"""How :func:`attitude_state`, :func:`consensus_variables`, :func:`disagreement` and
+:func:`commands` evaluate the law (same equations):
 ``numpy`` vectorised (the reference); ``loops`` plain Python per vehicle
 (:mod:`formation_core.control_kernels`); ``compiled`` those loops under numba
 (:mod:`formation_core.fast_control`); ``light`` loops up to ``FEW_ROWS`` vehicles, numpy
@@ -151,7 +152,7 @@ def _compiled():
     return fast_control
 
 
-def _backend(n: int, kernels: str):
+def kernel_backend(n: int, kernels: str):
     """The kernel module for ``n`` vehicles under ``kernels``, or None for numpy."""
     if kernels == 'numpy':
         return None
@@ -166,7 +167,7 @@ def _backend(n: int, kernels: str):
 
 def attitude_state(states: np.ndarray, kernels: str = 'auto') -> AttitudeState:
     """Attitude quantities of states ``(N, 13)``; ``kernels``: see :data:`KERNELS`."""
-    backend = _backend(len(states), kernels)
+    backend = kernel_backend(len(states), kernels)
     if backend is not None:
         euler, euler_rate = backend.attitude(np.ascontiguousarray(states, dtype=float))
         return AttitudeState(euler, euler_rate, *backend.tilt_chain(
@@ -212,29 +213,45 @@ def fixed_offset_chain(offsets: np.ndarray, lam: float) -> np.ndarray:
 
 
 def consensus_variables(states: np.ndarray, offset_chain: np.ndarray, lam: float,
-                        gravity: float, attitude: AttitudeState | None = None) -> ConsensusVariables:
+                        gravity: float, attitude: AttitudeState | None = None,
+                        kernels: str = 'auto') -> ConsensusVariables:
     """``w_i = (d/dt + λ)³ (p_i - d_i)`` per horizontal axis, yaw and yaw rate.
 
     ``states (N, 13)``; ``offset_chain (N, 2)`` is ``(d/dt + λ)³ d_i`` [m/s³]
     (:func:`fixed_offset_chain` for a fixed shape, ``OffsetSchedule.chain`` while it changes).
+    ``kernels``: see :data:`KERNELS`.
     """
-    att = attitude_state(states) if attitude is None else attitude
-    pos = states[:, POSITION][:, :2]
-    vel = states[:, VELOCITY][:, :2]
-    w = (gravity * att.tilt_rate + 3.0 * lam * gravity * att.tilt
-         + 3.0 * lam ** 2 * vel + lam ** 3 * pos - offset_chain)
+    att = attitude_state(states, kernels) if attitude is None else attitude
+    backend = kernel_backend(len(states), kernels)
+    if backend is not None:
+        w = backend.consensus_w(np.ascontiguousarray(states, dtype=float), att.tilt, att.tilt_rate,
+                                np.ascontiguousarray(offset_chain, dtype=float), float(gravity),
+                                3.0 * lam * gravity, 3.0 * lam ** 2, lam ** 3)
+    else:
+        pos = states[:, POSITION][:, :2]
+        vel = states[:, VELOCITY][:, :2]
+        w = (gravity * att.tilt_rate + 3.0 * lam * gravity * att.tilt
+             + 3.0 * lam ** 2 * vel + lam ** 3 * pos - offset_chain)
     return ConsensusVariables(w=w, yaw=att.euler[:, 2].copy(), yaw_rate=att.euler_rate[:, 2].copy())
 
 
 def disagreement(own: ConsensusVariables, neighbours: ConsensusVariables,
                  senders: np.ndarray, receivers: np.ndarray, weights: np.ndarray,
-                 n_agents: int) -> tuple[np.ndarray, np.ndarray]:
+                 n_agents: int, kernels: str = 'auto') -> tuple[np.ndarray, np.ndarray]:
     """Neighbour sums of the receivers, one entry per edge.
 
-    ``own`` holds each agent's current variables, ``neighbours`` the variables each
-    sender last sent (same agent indexing). Returns
-    ``Σ_j a_ij (w_i - w_j)`` (N, 2) and ``Σ_j a_ij [wrap(ψ_i - ψ_j) + (ψ̇_i - ψ̇_j)]`` (N,).
+    ``own`` holds each receiver's current variables (rows ``receivers`` index), ``neighbours``
+    the variables each sender last sent (rows ``senders`` index). Returns
+    ``Σ_j a_ij (w_i - w_j)`` (N, 2) and ``Σ_j a_ij [wrap(ψ_i - ψ_j) + (ψ̇_i - ψ̇_j)]`` (N,),
+    each receiver's sum in the edges' order. ``kernels``: see :data:`KERNELS`, here by the
+    number of edges (the loops' cost grows with them).
     """
+    backend = kernel_backend(len(receivers), kernels)
+    if backend is not None:
+        return backend.disagreement(own.w, own.yaw, own.yaw_rate, neighbours.w, neighbours.yaw,
+                                    neighbours.yaw_rate, np.asarray(senders, dtype=np.intp),
+                                    np.asarray(receivers, dtype=np.intp),
+                                    np.asarray(weights, dtype=float), n_agents)
     dw = weights[:, None] * (own.w[receivers] - neighbours.w[senders])
     dyaw = weights * (wrap_angle(own.yaw[receivers] - neighbours.yaw[senders])
                       + own.yaw_rate[receivers] - neighbours.yaw_rate[senders])
@@ -259,7 +276,7 @@ def commands(states: np.ndarray, u_bar: np.ndarray, offset_rate: np.ndarray | No
     ``kernels``: see :data:`KERNELS`.
     """
     att = attitude_state(states, kernels) if attitude is None else attitude
-    backend = _backend(len(states), kernels)
+    backend = kernel_backend(len(states), kernels)
     if backend is not None:
         rate = np.zeros_like(u_bar) if offset_rate is None else offset_rate
         return backend.commands(np.ascontiguousarray(states, dtype=float),

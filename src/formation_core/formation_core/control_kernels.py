@@ -118,3 +118,50 @@ def commands(states, u_bar, offset_rate, yaw_term, altitude_ref, euler, euler_ra
         torque[i, 1] = min(max(m1, -my), my)
         torque[i, 2] = min(max(m2, -mz), mz)
     return thrust, torque
+
+
+def consensus_w(states, tilt, tilt_rate, offset_chain, g, c1, c2, c3):
+    """w (N, 2) [m/s³] of :func:`control.consensus_variables`: ``g β̇ + c1 β + c2 ṗ + c3 p
+    - (d/dt + λ)³ d`` with ``c1 = 3λg``, ``c2 = 3λ²``, ``c3 = λ³`` computed by the caller
+    (numba's powers round differently from Python's), in the numpy reference's order."""
+    n = states.shape[0]
+    w = np.empty((n, 2))
+    for i in range(n):
+        for axis in range(2):
+            w[i, axis] = (g * float(tilt_rate[i, axis]) + c1 * float(tilt[i, axis])
+                          + c2 * float(states[i, 3 + axis]) + c3 * float(states[i, axis])
+                          - float(offset_chain[i, axis]))
+    return w
+
+
+def disagreement(own_w, own_yaw, own_yaw_rate, w, yaw, yaw_rate, senders, receivers, weights, n):
+    """``Σ_j a_ij (w_i - w_j)`` (n, 2) and ``Σ_j a_ij [wrap(ψ_i - ψ_j) + ψ̇_i - ψ̇_j]`` (n,) of
+    :func:`control.disagreement`, summed edge by edge in the edges' order."""
+    w_term = np.zeros((n, 2))
+    yaw_term = np.zeros(n)
+    for e in range(receivers.shape[0]):
+        i, j, a = int(receivers[e]), int(senders[e]), float(weights[e])
+        w_term[i, 0] += a * (float(own_w[i, 0]) - float(w[j, 0]))
+        w_term[i, 1] += a * (float(own_w[i, 1]) - float(w[j, 1]))
+        wrapped = (float(own_yaw[i]) - float(yaw[j]) + math.pi) % (2.0 * math.pi) - math.pi
+        yaw_term[i] += a * (wrapped + float(own_yaw_rate[i]) - float(yaw_rate[j]))
+    return w_term, yaw_term
+
+
+def predict(held, age, dt, horizon):
+    """The paper law's neighbour samples ``held (E, 8)`` (PAPER_SHARES order) predicted over
+    their ``age (E,)`` [ticks]: w (E, 2), ψ (E,), and the rate (E, 2) extrapolated over
+    the age beyond one period, as :func:`formation_core.paper_law.predict_numpy`."""
+    e = held.shape[0]
+    w = np.empty((e, 2))
+    rate = np.empty((e, 2))
+    yaw = np.empty(e)
+    for k in range(e):
+        t = min(float(age[k]) * dt, horizon)
+        extra = max(t - dt, 0.0)
+        for axis in range(2):
+            r, change = float(held[k, 2 + axis]), float(held[k, 4 + axis])
+            rate[k, axis] = r + extra * change
+            w[k, axis] = float(held[k, axis]) + t * r + 0.5 * (extra * extra) * change
+        yaw[k] = float(held[k, 6]) + t * float(held[k, 7])
+    return w, yaw, rate

@@ -12,3 +12,6 @@ from formation_core import control_kernels
 attitude = njit(cache=True, fastmath=False)(control_kernels.attitude)
 tilt_chain = njit(cache=True, fastmath=False)(control_kernels.tilt_chain)
 commands = njit(cache=True, fastmath=False)(control_kernels.commands)
+consensus_w = njit(cache=True, fastmath=False)(control_kernels.consensus_w)
+disagreement = njit(cache=True, fastmath=False)(control_kernels.disagreement)
+predict = njit(cache=True, fastmath=False)(control_kernels.predict)

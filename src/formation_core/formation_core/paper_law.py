@@ -29,6 +29,7 @@ from formation_core.control import (
     disagreement,
     drag_compensated,
     drag_input,
+    kernel_backend,
     observe_disturbance,
 )
 from formation_core.dynamics import ANGULAR_VELOCITY, VELOCITY
@@ -60,18 +61,30 @@ RATE_CHANGE, YAW, YAW_RATE = slice(4, 6), 6, 7
 class _Edges:
     """The edges one command uses, senders predicted to its tick (PaperLaw)."""
 
-    shared: ConsensusVariables
-    """rows [0, R): the receivers' own; then one row per edge: its sender, predicted"""
+    own: ConsensusVariables
+    """(R rows) the receivers' own variables"""
+    senders: ConsensusVariables
+    """(E rows) each edge's sender, predicted to the tick"""
     rate: np.ndarray
     """(E, 2) each sender's rate, extrapolated over the sample's extra age"""
-    senders: np.ndarray
-    """(E,) each edge's row in ``shared``"""
     receivers: np.ndarray
     """(E,) each edge's receiver row"""
     weights: np.ndarray
     """(E,) a_ij, ramped in after a restore"""
-    size: int
-    """rows of ``shared``"""
+
+
+def predict_numpy(held: np.ndarray, age: np.ndarray, dt: float,
+                  horizon: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Samples ``held (E, 8)`` (PAPER_SHARES order) predicted over their ``age (E,)`` [ticks]
+    of ``dt`` [s] each, at most ``horizon`` [s]: w (E, 2), ψ (E,) and the rate (E, 2); the
+    numpy reference of :func:`formation_core.control_kernels.predict`."""
+    t = np.minimum(age * dt, horizon)
+    # beyond the model's one period (impaired links, free-running) the rate itself
+    # has moved on: extrapolate it with the sender's rate change over the extra age
+    extra = np.maximum(t - dt, 0.0)[:, None]
+    rate = held[:, RATE] + extra * held[:, RATE_CHANGE]
+    w = held[:, W] + t[:, None] * held[:, RATE] + 0.5 * extra ** 2 * held[:, RATE_CHANGE]
+    return w, held[:, YAW] + t * held[:, YAW_RATE], rate
 
 
 class PaperLaw(FormationLaw):
@@ -103,10 +116,10 @@ class PaperLaw(FormationLaw):
         drag = cfg.gains.drag
         if drag > 0.0:
             att = drag_compensated(att, states[:, VELOCITY][:, :2], drag, cfg.vehicle.gravity)
-        own = consensus_variables(states, offset_chain, lam, cfg.vehicle.gravity, att)
+        own = consensus_variables(states, offset_chain, lam, cfg.vehicle.gravity, att, cfg.kernels)
         edges = self._neighbour_edges(own, neighbours)
-        w_term, yaw_term = disagreement(edges.shared, edges.shared, edges.senders, edges.receivers,
-                                        edges.weights, edges.size)
+        w_term, yaw_term = disagreement(own, edges.senders, np.arange(len(edges.receivers)),
+                                        edges.receivers, edges.weights, r, cfg.kernels)
         u_bar = self._law_input(tick, w_term, edges, leader)
         expected = self._predicted_rate(tick, own, u_bar)
         flown = u_bar if drag == 0.0 else u_bar + drag_input(att, drag, cfg.vehicle.gravity)
@@ -123,23 +136,17 @@ class PaperLaw(FormationLaw):
 
     def _neighbour_edges(self, own: ConsensusVariables, neighbours: Neighbours) -> _Edges:
         """The receivers' own variables and each edge in use's sender, predicted to the
-        tick over its age: rows ``[0, R)`` the receivers, then one row per edge."""
-        dt, r = self.config.control_dt, len(self.config.receivers)
+        tick over its age (ages beyond PREDICTION_HORIZON over the horizon only)."""
+        cfg = self.config
         held = neighbours.values
-        e = len(held)
-        age = np.minimum(neighbours.age * dt, PREDICTION_HORIZON)
-        # beyond the model's one period (impaired links, free-running) the rate itself
-        # has moved on: extrapolate it with the sender's rate change over the extra age
-        # (ages beyond PREDICTION_HORIZON are predicted over the horizon only)
-        extra = np.maximum(age - dt, 0.0)[:, None]
-        rate = held[:, RATE] + extra * held[:, RATE_CHANGE]
-        w_all = np.vstack([own.w, held[:, W] + age[:, None] * held[:, RATE]
-                           + 0.5 * extra ** 2 * held[:, RATE_CHANGE]])
-        yaw_all = np.concatenate([own.yaw, held[:, YAW] + age * held[:, YAW_RATE]])
-        yaw_rate_all = np.concatenate([own.yaw_rate, held[:, YAW_RATE]])
-        return _Edges(ConsensusVariables(w=w_all, yaw=yaw_all, yaw_rate=yaw_rate_all), rate,
-                      np.arange(r, r + e, dtype=np.intp), neighbours.receivers, neighbours.weights,
-                      r + e)
+        backend = kernel_backend(len(held), cfg.kernels)
+        if backend is None:
+            w, yaw, rate = predict_numpy(held, neighbours.age, cfg.control_dt, PREDICTION_HORIZON)
+        else:
+            w, yaw, rate = backend.predict(np.ascontiguousarray(held, dtype=float), neighbours.age,
+                                           cfg.control_dt, PREDICTION_HORIZON)
+        senders = ConsensusVariables(w=w, yaw=yaw, yaw_rate=held[:, YAW_RATE])
+        return _Edges(own, senders, rate, neighbours.receivers, neighbours.weights)
 
     def _law_input(self, tick: int, w_term: np.ndarray, edges: _Edges,
                    leader: LeaderInput | None) -> np.ndarray:
@@ -148,7 +155,8 @@ class PaperLaw(FormationLaw):
         cfg = self.config
         dt, r = cfg.control_dt, len(cfg.receivers)
         if cfg.tracking.mode == TrackingMode.CONSENSUS:
-            pinned = np.zeros(edges.size)
+            e = len(edges.receivers)
+            pinned = np.zeros(r + e)
             w_ref = w_ref_rate = np.zeros(2)
             if cfg.leader is not None and leader is not None:
                 pinned[cfg.leader] = 1.0
@@ -156,17 +164,18 @@ class PaperLaw(FormationLaw):
                 late = min((tick - leader.tick) * dt, PREDICTION_HORIZON)
                 if late:  # never in lockstep, where the input is always for this tick
                     w_ref = w_ref + late * w_ref_rate
+            # rows [0, R) the receivers, then one row per edge: its sender
             rates = np.vstack([np.zeros((r, 2)), edges.rate])
-            u_bar = consensus_tracking_input(edges.shared.w, rates, edges.senders, edges.receivers,
-                                             edges.weights, pinned, w_ref, w_ref_rate,
-                                             cfg.tracking.gamma)[:r]
+            u_bar = consensus_tracking_input(np.vstack([edges.own.w, edges.senders.w]), rates,
+                                             np.arange(r, r + e), edges.receivers, edges.weights,
+                                             pinned, w_ref, w_ref_rate, cfg.tracking.gamma)[:r]
         else:
             u_bar = -w_term[:r]
             if cfg.leader is not None and leader is not None:
                 u_bar[cfg.leader] += leader.u_cm
         if cfg.gains.observer_time > 0.0:
             before = self._previous(tick)
-            self._estimate = observe_disturbance(edges.shared.w[:r], None if before is None else before[1],
+            self._estimate = observe_disturbance(edges.own.w, None if before is None else before[1],
                                                  None if before is None else before[2],
                                                  self._estimate, dt, cfg.gains.observer_time)
             u_bar = u_bar - self._estimate
