@@ -85,8 +85,12 @@ class EdgeBook:
                                  f'{len(edge.weights)} weights for {len(self.phase_starts)} phases')
         self.senders = tuple(edge.sender for edge in edges)
         self.receiver = np.array([edge.receiver for edge in edges], dtype=np.intp)
-        self._weights = np.array([edge.weights for edge in edges], dtype=float).reshape(
+        weights = np.array([edge.weights for edge in edges], dtype=float).reshape(
             e, len(self.phase_starts))
+        self._phase_weights = [np.ascontiguousarray(weights[:, p]) for p in range(len(self.phase_starts))]
+        """(E,) a_ij of each topology phase"""
+        self._in_phase = [column > 0.0 for column in self._phase_weights]
+        """(E,) whether each phase has the edge"""
         self._range = np.array([np.inf if edge.link.range is None else edge.link.range for edge in edges])
         self._limited = bool(np.isfinite(self._range).any())
         self._channels: dict[int, Channel] = {
@@ -114,6 +118,8 @@ class EdgeBook:
         self._ever = np.zeros(e, dtype=bool)
         self._back = np.full(e, NO_TICK, dtype=np.int64)
         """tick at which each edge became available again (its weight ramps from there)"""
+        self._ramping = 0
+        """how many edges ramp in (entries of ``_back`` not NO_TICK)"""
 
     # -- incoming samples ------------------------------------------------------------------
     def edges_from(self, sender: str) -> list[int]:
@@ -209,32 +215,41 @@ class EdgeBook:
     def availability(self, tick: int, position: np.ndarray) -> tuple[tuple[str, str, bool, str], ...]:
         """Update which edges are available at ``tick``, the receivers at ``position (R, 2)``;
         returns the changes: (sender, receiver, available, why)."""
-        heard = self.held_tick != NO_TICK
-        stale = (self.silence_timeout > 0.0) & (
-            (tick - self.heard_tick) * self.dt > self.silence_timeout)
-        now = heard & self.flying & ~self._silent & ~stale
+        # flying is set only with a held sample, so it implies one has arrived
+        now = self.flying & ~self._silent
+        if self.silence_timeout > 0.0:
+            now &= (tick - self.heard_tick) * self.dt <= self.silence_timeout
         if self._limited:
             distance = np.hypot(*(self.position - position[self.receiver]).T)
             now &= distance <= self._range
         out = []
-        for i in np.nonzero(now != self._available)[0]:
+        for i in np.flatnonzero(now != self._available):
             if now[i] and self._ever[i]:
+                self._ramping += int(self._back[i] == NO_TICK)
                 self._back[i] = tick
             if now[i] and not self._ever[i]:
                 self._ever[i] = True
                 continue  # first heard: nothing to report or restore
-            why = ('' if now[i] else 'leaves the formation' if not self.flying[i]
-                   else 'silent' if self._silent[i] or np.asarray(stale)[i] else 'out of range')
-            out.append((self.senders[i], self.receivers[self.receiver[i]], bool(now[i]), why))
+            out.append((self.senders[i], self.receivers[self.receiver[i]], bool(now[i]),
+                        '' if now[i] else self._why_unavailable(tick, int(i))))
         self._available = now
         return tuple(out)
 
+    def _why_unavailable(self, tick: int, i: int) -> str:
+        if not self.flying[i]:
+            return 'leaves the formation'
+        stale = self.silence_timeout > 0.0 and (
+            (tick - self.heard_tick[i]) * self.dt > self.silence_timeout)
+        return 'silent' if self._silent[i] or stale else 'out of range'
+
     def in_use(self, tick: int) -> InUse:
         """The edges the command of ``tick`` uses: available and in the tick's topology."""
-        weights = self._weights[:, phase_index(self.phase_starts, tick * self.dt)]
-        used = np.nonzero(self._available & (weights > 0.0))[0]
-        return InUse(used, self.receiver[used], weights[used] * self._ramp(tick, used),
-                     tick - self.held_tick[used])
+        phase = phase_index(self.phase_starts, tick * self.dt)
+        used = np.flatnonzero(self._available & self._in_phase[phase])
+        weights = self._phase_weights[phase][used]
+        if self._ramping:
+            weights = weights * self._ramp(tick, used)
+        return InUse(used, self.receiver[used], weights, tick - self.held_tick[used])
 
     def _ramp(self, tick: int, used: np.ndarray) -> np.ndarray:
         """Each used edge's weight factor: 1, or rising C⁴ while it ramps back in."""
@@ -244,6 +259,7 @@ class EdgeBook:
             elapsed = (tick - back[j]) * self.dt
             if elapsed >= RESTORE_RAMP:
                 self._back[used[j]] = NO_TICK
+                self._ramping -= 1
             else:
                 factor[j] = ramp_up(elapsed)
         return factor
