@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import _posixsubprocess
+import copy
 import os
 import subprocess
 from pathlib import Path
@@ -24,6 +25,36 @@ FIXTURES = ROOT / 'tests' / 'fixtures' / 'rosbag2'
 NO_SKIPS_ENV = 'FORMATION_NO_SKIPS'
 """set (CI: .ci/run): a test that skips fails instead, with its reason (a machine that
 should run everything must not pass by running less)"""
+
+
+def with_changes(data: dict, changes: dict[str, object]) -> dict:
+    """A copy of scenario ``data`` with ``changes`` applied, each key a dotted path into the
+    YAML (``'timing.duration'``, ``'graph.switches.0.at'``: a number indexes a list). The
+    last key may be new; an earlier one that does not exist fails here, naming the path."""
+    out = copy.deepcopy(data)
+    for path, value in changes.items():
+        node, keys = out, path.split('.')
+        for key in keys[:-1]:
+            try:
+                node = node[int(key)] if isinstance(node, list) else node[key]
+            except (KeyError, IndexError, ValueError):
+                raise KeyError(f'{path}: the scenario has no {key!r} there') from None
+        last = keys[-1]
+        if isinstance(node, list):
+            node[int(last)] = value
+        else:
+            node[last] = value
+    return out
+
+
+def shipped(name: str, changes: dict[str, object] | None = None) -> dict:
+    """The shipped scenario ``config/<name>.yaml`` as data, with :func:`with_changes`."""
+    return with_changes(yaml.safe_load((CONFIG / f'{name}.yaml').read_text()), changes or {})
+
+
+def scenario_text(data: dict) -> str:
+    """Scenario ``data`` as the YAML a file would hold (keys in their order)."""
+    return yaml.safe_dump(data, sort_keys=False)
 
 
 FLIGHT = 'flight'

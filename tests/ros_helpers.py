@@ -14,8 +14,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
-import yaml
-from conftest import CONFIG
+from conftest import scenario_text, shipped
 
 TEST_DOMAINS = range(150, 230)
 """the tests' ROS domains (formation fly's own picks are 1-101)"""
@@ -49,10 +48,8 @@ def ros_env(domain: int) -> dict[str, str]:
 
 
 def short_scenario(tmp_path: Path, duration: float, name: str = 'paper_cyclic') -> Path:
-    data = yaml.safe_load((CONFIG / f'{name}.yaml').read_text())
-    data['timing']['duration'] = duration
     path = tmp_path / f'{name}_{duration:g}s.yaml'
-    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    path.write_text(scenario_text(shipped(name, {'timing.duration': duration})))
     return path
 
 

@@ -4,8 +4,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-import yaml
-from conftest import CONFIG
+from conftest import CONFIG, scenario_text, shipped
 
 from formation_core.controller import FormationController, LeaderInput, controller_config
 from formation_core.engine import Engine
@@ -27,9 +26,7 @@ SWITCH_AT = 2.0
 def _scenario(name: str):
     if name != 'figure8_ring6.yaml':
         return load_scenario(CONFIG / name)
-    data = yaml.safe_load((CONFIG / name).read_text())
-    data['graph']['switches'][0]['at'] = SWITCH_AT
-    return parse_scenario(yaml.safe_dump(data))
+    return parse_scenario(scenario_text(shipped('figure8_ring6', {'graph.switches.0.at': SWITCH_AT})))
 
 
 @pytest.mark.parametrize(('name', 'ticks'), [('paper_cyclic.yaml', 50), ('circle_tracking.yaml', 600),

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import pytest
 import yaml
-from conftest import CONFIG
+from conftest import shipped
 
 from formation_core.scenario import parse_scenario
 from formation_ros import exit_codes as X
@@ -15,7 +15,7 @@ from formation_tools.cli import main
 
 
 def _variant(**changes) -> dict:
-    data = yaml.safe_load((CONFIG / 'paper_cyclic.yaml').read_text())
+    data = shipped('paper_cyclic')
     data['timing']['duration'] = 0.5
     for path, value in changes.items():
         node = data

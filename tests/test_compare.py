@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import pytest
 import yaml
-from conftest import CONFIG
+from conftest import shipped
 
 from formation_log.reader import RUN_LOG
 from formation_log.recover import recover
@@ -15,7 +15,7 @@ from formation_tools.cli import main
 
 
 def _run(tmp_path, label, base='paper_cyclic', duration=0.5, **changes):
-    data = yaml.safe_load((CONFIG / f'{base}.yaml').read_text())
+    data = shipped(base)
     data['timing']['duration'] = duration
     for path, value in changes.items():
         node = data

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import yaml
-from conftest import CONFIG
+from conftest import CONFIG, shipped
 from scipy.linalg import expm
 
 from formation_core.controller import controller_config
@@ -20,7 +20,7 @@ LAW = 'formation_example_laws.high_order:HighOrderConsensus'
 def _leaderless(edges: list[list[str]], seed: int, duration: float = 30.0) -> tuple[dict, np.ndarray, np.ndarray]:
     """The example scenario without its leader and reference, on ``edges``, from level
     flight at random positions and velocities; returns (data, e(0) (N, 2), ė(0) (N, 2))."""
-    data = yaml.safe_load((CONFIG / 'high_order_cyclic.yaml').read_text())
+    data = shipped('high_order_cyclic')
     data['leader'] = None
     data.pop('reference')
     data['graph'] = {'directed': True, 'edges': edges}
@@ -111,7 +111,7 @@ def test_the_scenario_names_the_law_and_its_parameters_are_checked_with_key_path
     assert law_params(law, {})['gamma0'] == law.parameters['gamma0'].default
     with pytest.raises(LawError, match=r'controller.params.kappa1: must be in \[0.001, 100\]'):
         law_params(law, {'kappa1': 0.0})
-    data = yaml.safe_load((CONFIG / 'high_order_cyclic.yaml').read_text())
+    data = shipped('high_order_cyclic')
     for change, expected in [
         ({'law': 'formation_example_laws.high_order:Nope'}, "controller.law: module "
                                                              "'formation_example_laws.high_order' has no 'Nope'"),

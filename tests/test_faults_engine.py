@@ -9,7 +9,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 import yaml
-from conftest import CONFIG
+from conftest import CONFIG, scenario_text, shipped
 
 from formation_core.dynamics import Multirotor, VehicleParams, Wrench
 from formation_core.engine import Engine, simulate_positions
@@ -75,7 +75,7 @@ def test_losing_an_agent_leaves_the_rest_in_formation(lost):
 
 
 def _with_links(links: dict, duration: float = 30.0):
-    data = yaml.safe_load((CONFIG / 'paper_cyclic.yaml').read_text())
+    data = shipped('paper_cyclic')
     data['links'] = links
     data['timing']['duration'] = duration
     return parse_scenario(yaml.safe_dump(data))
@@ -125,12 +125,10 @@ def test_link_settings_are_validated_naming_the_key():
 NOISE = {'position': 0.001, 'velocity': 0.005, 'attitude': 0.002, 'angular_velocity': 0.01}
 
 
-def _disturbed(disturbances: dict, observer: float = 0.0, duration: float = 40.0):
-    data = yaml.safe_load((CONFIG / 'paper_cyclic.yaml').read_text())
-    data['disturbances'] = disturbances
-    data['gains']['disturbance_observer'] = observer
-    data['timing']['duration'] = duration
-    return parse_scenario(yaml.safe_dump(data))
+def _disturbed(disturbances: dict, observer: float = 0.0, duration: float = 30.0):
+    return parse_scenario(scenario_text(shipped('paper_cyclic', {
+        'disturbances': disturbances, 'gains.disturbance_observer': observer,
+        'timing.duration': duration})))
 
 
 def _late_formation_error(scenario, after: float = 20.0) -> float:
@@ -173,7 +171,7 @@ def test_consensus_tracking_holds_formation_and_centroid_on_impaired_links():
     """circle_tracking (consensus mode) with 20 % drops, 50 ms delay and 20 ms jitter on every
     edge: each sample is predicted over its age with the rate it carries, so formation and
     centroid stay under 1 cm after 30 s (5 cm before samples carried their tick and rate)."""
-    data = yaml.safe_load((CONFIG / 'circle_tracking.yaml').read_text())
+    data = shipped('circle_tracking')
     data['links'] = {'delay': 0.05, 'jitter': 0.02, 'drop': 0.2}
     data['timing']['duration'] = 60.0
     scenario = parse_scenario(yaml.safe_dump(data))

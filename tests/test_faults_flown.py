@@ -14,7 +14,7 @@ import sys
 import numpy as np
 import pytest
 import yaml
-from conftest import CONFIG
+from conftest import CONFIG, shipped
 from ros_helpers import (
     FLY_LIMIT,
     fly,
@@ -130,7 +130,7 @@ def _assert_fly_equals_simulate(tmp_path, data: dict) -> None:
 def test_impaired_links_flown_distributed_equal_the_engine(tmp_path):
     """The agents' link model is the engine's: a lockstep flight with delays, jitter and
     drops on every edge equals `formation simulate` of the same scenario."""
-    data = yaml.safe_load((CONFIG / 'paper_cyclic.yaml').read_text())
+    data = shipped('paper_cyclic')
     data['links'] = {'delay': 0.05, 'jitter': 0.02, 'drop': 0.2}
     data['timing']['duration'] = 10.0
     _assert_fly_equals_simulate(tmp_path, data)
@@ -149,7 +149,7 @@ def test_an_unwritable_output_directory_is_refused_before_anything_starts(tmp_pa
 @pytest.mark.flight
 def test_noise_wind_and_the_observer_flown_distributed_equal_the_engine(tmp_path):
     """The simulator's noise and gusts and the agents' observer are the engine's."""
-    data = yaml.safe_load((CONFIG / 'paper_cyclic.yaml').read_text())
+    data = shipped('paper_cyclic')
     data['disturbances'] = {'noise': NOISE, 'wind': {'mean': [0.2, 0.1, 0.0], 'gust_std': 0.2}}
     data['gains']['disturbance_observer'] = 0.5
     data['timing']['duration'] = 10.0
@@ -158,7 +158,7 @@ def test_noise_wind_and_the_observer_flown_distributed_equal_the_engine(tmp_path
 
 def _fragile(policy: str, duration: float = 20.0) -> dict:
     """circle_tracking with a 2° tilt envelope: uav1 leaves it while climbing and turning."""
-    data = yaml.safe_load((CONFIG / 'circle_tracking.yaml').read_text())
+    data = shipped('circle_tracking')
     data['safety'] = {'max_tilt': 0.035, 'on_crash': policy}
     data['timing']['duration'] = duration
     return data
@@ -403,7 +403,7 @@ def test_a_respawned_agent_rejoins_and_its_neighbour_restores_the_edge_smoothly(
     vehicle in failsafe and takes it back. (With the default 2 s a respawn is usually
     back before the timeout: it answers the tick the simulator waits on from the
     replayed broadcasts, and nothing is lost at all.)"""
-    data = yaml.safe_load((CONFIG / 'paper_cyclic.yaml').read_text())
+    data = shipped('paper_cyclic')
     data['timing']['duration'] = 50.0
     data['safety'] = {'command_timeout': 0.3}
     scenario_path = tmp_path / 'respawn.yaml'
@@ -471,7 +471,7 @@ def test_a_respawned_agent_rejoins_and_its_neighbour_restores_the_edge_smoothly(
 
 def _hexagon(tmp_path, duration: float, **sections) -> object:
     """figure8_ring6 hovering on its ring (no switch), ``sections`` replaced."""
-    data = yaml.safe_load((CONFIG / 'figure8_ring6.yaml').read_text())
+    data = shipped('figure8_ring6')
     del data['graph']['switches']
     data['reference'] = {'type': 'hover', 'position': [0.0, 0.0], 'altitude': 1.0}
     data['timing']['duration'] = duration

@@ -15,7 +15,7 @@ import subprocess
 
 import pytest
 import yaml
-from conftest import CONFIG
+from conftest import CONFIG, shipped
 from ros_helpers import fly
 
 from formation_core.scenario import parse_scenario
@@ -41,16 +41,7 @@ def _square_with_an_edge_removed_and_restored() -> dict:
 
 
 def _shipped(name: str, duration: float, **changes) -> dict:
-    data = yaml.safe_load((CONFIG / f'{name}.yaml').read_text())
-    data['timing']['duration'] = duration
-    for key, value in changes.items():
-        data[key] = value
-    return data
-
-
-def _with_switch_at(data: dict, at: float) -> dict:
-    data['graph']['switches'][0]['at'] = at
-    return data
+    return shipped(name, {'timing.duration': duration, **changes})
 
 
 CASES = {
@@ -59,7 +50,7 @@ CASES = {
                                                           tracking={'mode': 'paper_feedforward'}),
     'circle_tracking_consensus': lambda: _shipped('circle_tracking', 6.0),
     # six agents, consensus mode, across the topology switch (moved from 40 s to 4 s)
-    'figure8_ring6_switching': lambda: _with_switch_at(_shipped('figure8_ring6', 5.0), 4.0),
+    'figure8_ring6_switching': lambda: _shipped('figure8_ring6', 5.0, **{'graph.switches.0.at': 4.0}),
     'edge_removed_and_restored': _square_with_an_edge_removed_and_restored,
     # the rotor model (docs/vehicle.md): its rotor speeds are plant state the engine and the
     # simulator node must carry alike; the circle in consensus mode, on the drag-aware chain

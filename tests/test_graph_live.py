@@ -14,7 +14,7 @@ import time
 
 import pytest
 import yaml
-from conftest import CONFIG
+from conftest import CONFIG, shipped
 from ros_helpers import flying, processes_mentioning
 
 from formation_core.scenario import load_scenario
@@ -22,16 +22,16 @@ from formation_core.scenario import load_scenario
 
 def _ring_with_chords(tmp_path):
     """figure8_ring6 with its second phase (ring + chords 1-4, 2-5) as a fixed graph."""
-    data = yaml.safe_load((CONFIG / 'figure8_ring6.yaml').read_text())
+    data = shipped('figure8_ring6')
     data['graph'] = {'directed': False, 'edges': data['graph']['switches'][0]['edges']}
     data['name'] = 'ring6_chords'
     return data
 
 
 SCENARIOS = {
-    'directed_cycle': lambda tmp: yaml.safe_load((CONFIG / 'paper_cyclic.yaml').read_text()),
+    'directed_cycle': lambda tmp: shipped('paper_cyclic'),
     'ring6_with_chords': _ring_with_chords,
-    'switching_ring6': lambda tmp: yaml.safe_load((CONFIG / 'figure8_ring6.yaml').read_text()),
+    'switching_ring6': lambda tmp: shipped('figure8_ring6'),
 }
 
 
@@ -123,7 +123,7 @@ def test_every_agent_subscribes_exactly_to_its_in_neighbours_samples(tmp_path, n
 @pytest.mark.flight
 def test_formation_graph_reports_a_difference_and_exits_1(tmp_path):
     """The flight is the paper's cycle; checked against a chain, uav1's subscriptions differ."""
-    data = yaml.safe_load((CONFIG / 'paper_cyclic.yaml').read_text())
+    data = shipped('paper_cyclic')
     data['timing']['duration'] = 600.0
     path = tmp_path / 'cycle.yaml'
     path.write_text(yaml.safe_dump(data))
@@ -162,7 +162,7 @@ def test_ros2_shows_the_same_graph_whatever_the_process_layout(tmp_path):
     """The paper's cycle flown twice, one process per agent and two agents composed in one
     process: ros2 node list, node info and topic info -v read the same, endpoint by endpoint
     (QoS included), and the composed agents really share one process."""
-    data = yaml.safe_load((CONFIG / 'paper_cyclic.yaml').read_text())
+    data = shipped('paper_cyclic')
     data['timing']['duration'] = 600.0
     path = tmp_path / 'cycle.yaml'
     path.write_text(yaml.safe_dump(data))

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from conftest import CONFIG, FIXTURES
+from conftest import CONFIG, FIXTURES, shipped
 from mcap.reader import make_reader
 from ros_helpers import fly, fresh_domain, processes_mentioning, ros_env, short_scenario, terminate, wait_for
 from rosbags.highlevel import AnyReader
@@ -242,7 +242,7 @@ def test_tf_of_every_vehicle_is_recorded_with_jazzys_type_and_reads_back_indepen
 
 @pytest.mark.flight
 def test_every_run_carries_a_foxglove_layout_naming_its_vehicles(tmp_path, flown):
-    data = yaml.safe_load((CONFIG / 'paper_cyclic.yaml').read_text())
+    data = shipped('paper_cyclic')
     data['agents'] = [f'uav{i}' for i in range(1, 6)]
     data['graph']['edges'] = [[f'uav{i}', f'uav{i % 5 + 1}'] for i in range(1, 6)]
     data['formation'] = {'offsets': {f'uav{i}': [float(i), 0.0] for i in range(1, 6)}}
@@ -297,7 +297,7 @@ def test_the_one_pass_reader_equals_rosbags_on_every_topic(tmp_path, chunk_size)
     from formation_log import reader as R
     from formation_log.scan import message_offsets
     from formation_ros import layouts
-    data = yaml.safe_load((CONFIG / 'figure8_ring6.yaml').read_text())
+    data = shipped('figure8_ring6')
     data['timing']['duration'] = 2.0
     data['logging'] = {'compression': 'zstd', 'chunk_size': chunk_size}
     path = tmp_path / 'ring6.yaml'

@@ -6,7 +6,7 @@ import subprocess
 import numpy as np
 import pytest
 import yaml
-from conftest import CONFIG
+from conftest import shipped
 
 from formation_core.fleet import Status
 from formation_core.scenario import parse_scenario
@@ -18,7 +18,7 @@ from formation_tools.run_metadata import run_metadata
 
 
 def _two_agent_scenario():
-    data = yaml.safe_load((CONFIG / 'paper_chain.yaml').read_text())
+    data = shipped('paper_chain')
     data['agents'] = ['a', 'b']
     data['leader'] = 'a'
     data['graph'] = {'directed': False, 'edges': [['a', 'b']]}
@@ -83,7 +83,7 @@ def test_settling_time_definition():
 def test_a_run_where_every_vehicle_crashes_reports_no_formation_and_exits_6(tmp_path):
     """λ = 50 at 100 Hz: every vehicle crashes within 0.1 s. No tick after that has a
     formation to measure (None, not 0 m), nothing is settled, and the verdict is the exit code."""
-    data = yaml.safe_load((CONFIG / 'paper_cyclic.yaml').read_text())
+    data = shipped('paper_cyclic')
     data['gains']['lambda'] = 50.0
     data['timing']['duration'] = 2.0
     path = tmp_path / 'fast.yaml'

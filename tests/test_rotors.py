@@ -13,7 +13,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 import yaml
-from conftest import CONFIG
+from conftest import CONFIG, scenario_text, shipped
 
 from formation_core import rotors
 from formation_core.controller import FormationController, controller_config
@@ -292,7 +292,7 @@ def test_saturation_is_counted_logged_as_events_and_read_back_into_the_metrics(t
     from formation_tools.analysis import compute_metrics, load_run
     from formation_tools.figures import rotor_speeds
     from formation_tools.simulate import simulate
-    data = yaml.safe_load((CONFIG / 'paper_cyclic_crazyflie.yaml').read_text())
+    data = shipped('paper_cyclic_crazyflie')
     data['vehicle']['rotor_speed_max'] = 2000.0
     data['timing']['duration'] = 3.0
     scenario = parse_scenario(yaml.safe_dump(data))
@@ -326,7 +326,7 @@ def test_the_rigid_body_has_no_rotor_metrics_or_topics(tmp_path):
 def _near_formation(lam: float, preset: str) -> Scenario:
     """The paper's triangle on the Crazyflie scenario, each vehicle 1-3 cm off its place at
     hover: the linear regime, no saturation."""
-    data = yaml.safe_load((CONFIG / 'paper_cyclic_crazyflie.yaml').read_text())
+    data = shipped('paper_cyclic_crazyflie')
     data['gains']['lambda'] = lam
     data['vehicle'] = {'preset': preset}
     data['timing']['duration'] = 4.0
@@ -357,7 +357,7 @@ def test_the_sampled_loop_with_the_motor_lag_predicts_the_engine(lam, preset, di
 
 def test_check_warns_when_the_rotors_cannot_make_the_first_command():
     from formation_tools.check import check
-    data = yaml.safe_load((CONFIG / 'paper_cyclic_crazyflie.yaml').read_text())
+    data = shipped('paper_cyclic_crazyflie')
     assert not [w for w in check(parse_scenario(yaml.safe_dump(data)))[1] if 'saturate' in w]
     data['vehicle']['rotor_speed_max'] = 2000.0
     found = [w for w in check(parse_scenario(yaml.safe_dump(data)))[1] if 'saturate' in w]
@@ -399,20 +399,18 @@ def test_with_its_rotor_drag_accounted_for_the_crazyflie_flies_the_paper_scenari
     """The paper's chain on the Crazyflie misses by the rotor drag (1.1 cm at 20 s); with the
     drag in the chain and its moment given back (gains.drag, the model's) it is within 10 %
     of the paper's vehicle (3.2e-6 m at 20 s)."""
-    data = yaml.safe_load((CONFIG / 'paper_cyclic_crazyflie.yaml').read_text())
-    data['timing']['duration'] = 20.0
-    shipped = parse_scenario(yaml.safe_dump(data))
-    rigid = replace(shipped, vehicle=replace(shipped.vehicle, model='rigid_body'),
-                    gains=replace(shipped.gains, drag=0.0))
-    paper_chain = replace(shipped, gains=replace(shipped.gains, drag=0.0))
+    drag_aware = parse_scenario(scenario_text(shipped('paper_cyclic_crazyflie', {'timing.duration': 20.0})))
+    rigid = replace(drag_aware, vehicle=replace(drag_aware.vehicle, model='rigid_body'),
+                    gains=replace(drag_aware.gains, drag=0.0))
+    paper_chain = replace(drag_aware, gains=replace(drag_aware.gains, drag=0.0))
     reference, _ = _formation_error_at(rigid, 20.0)
     assert reference < 1e-5
     assert _formation_error_at(paper_chain, 20.0)[0] > 1e-2
-    assert _formation_error_at(shipped, 20.0)[0] < 1.1 * reference
+    assert _formation_error_at(drag_aware, 20.0)[0] < 1.1 * reference
 
 
 def test_the_crazyflies_track_the_circle_within_a_centimetre_in_the_consensus_mode():
-    data = yaml.safe_load((CONFIG / 'circle_tracking_crazyflie.yaml').read_text())
+    data = shipped('circle_tracking_crazyflie')
     data['timing']['duration'] = 30.0
     error, centroid = _formation_error_at(parse_scenario(yaml.safe_dump(data)), 30.0)
     assert error < 1e-2 and centroid is not None and centroid < 1e-2, (error, centroid)

@@ -9,7 +9,7 @@ import subprocess
 import numpy as np
 import pytest
 import yaml
-from conftest import CONFIG
+from conftest import CONFIG, shipped
 from scipy.linalg import expm
 
 from formation_core.engine import Engine, simulate_positions
@@ -44,7 +44,7 @@ def test_sampled_poles_tend_to_the_continuous_design_as_the_period_shrinks(lam, 
 
 
 def _paper(lam: float, near_hover: bool = False, duration: float = 4.0):
-    data = yaml.safe_load((CONFIG / 'paper_cyclic.yaml').read_text())
+    data = shipped('paper_cyclic')
     data['gains']['lambda'] = lam
     data['timing']['duration'] = duration
     if near_hover:  # 1 mm from the formation, at rest: the linear regime
@@ -104,7 +104,7 @@ def test_check_of_a_500_agent_scenario_stays_readable(tmp_path):
     list, no nan), and the sampled loop is still judged (Gershgorin circles)."""
     n = 500
     agents = [f'uav{i}' for i in range(1, n + 1)]
-    data = yaml.safe_load((CONFIG / 'paper_cyclic.yaml').read_text())
+    data = shipped('paper_cyclic')
     data['agents'] = agents
     data['graph'] = {'directed': False, 'edges': [[agents[i], agents[(i + 1) % n]] for i in range(n)]}
     data['formation'] = {'offsets': {a: [float(i), 0.0] for i, a in enumerate(agents)}}

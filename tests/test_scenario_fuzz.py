@@ -7,13 +7,13 @@ import math
 import re
 
 import yaml
-from conftest import CONFIG
+from conftest import shipped
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from formation_core.scenario import Scenario, ScenarioError, parse_scenario
 
-SCENARIOS = {name: yaml.safe_load((CONFIG / f'{name}.yaml').read_text())
+SCENARIOS = {name: shipped(name)
              for name in ('paper_cyclic', 'paper_chain', 'circle_tracking', 'figure8_ring6')}
 PROBLEM = re.compile(r'^(\(file\)|\(top level\)|[A-Za-z_][\w.\[\]]*): \S')
 """``key.path: message`` (the path may index lists, e.g. graph.edges[2][0])"""

@@ -5,8 +5,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-import yaml
-from conftest import CONFIG
+from conftest import CONFIG, scenario_text, shipped, with_changes
 
 from formation_core.engine import Engine
 from formation_core.formation import FormationError, OffsetSchedule, ShapeChange, formation_errors
@@ -149,18 +148,11 @@ def test_a_shape_change_is_smooth_and_ends_in_the_new_shape():
 
 
 def _with(data, **changes):
-    data = yaml.safe_load(yaml.safe_dump(data))
-    for path, value in changes.items():
-        node = data
-        keys = path.split('.')
-        for key in keys[:-1]:
-            node = node[key]
-        node[keys[-1]] = value
-    return yaml.safe_dump(data)
+    return scenario_text(with_changes(data, changes))
 
 
 def test_a_switch_that_disconnects_the_graph_is_refused_naming_it():
-    data = yaml.safe_load((CONFIG / 'figure8_ring6.yaml').read_text())
+    data = shipped('figure8_ring6')
     text = _with(data, **{'graph.switches': [{'at': 10.0, 'edges': [['uav1', 'uav2'], ['uav3', 'uav4']]}]})
     with pytest.raises(ScenarioError) as info:
         parse_scenario(text)
@@ -173,7 +165,7 @@ def test_a_switch_that_disconnects_the_graph_is_refused_naming_it():
 
 
 def test_consensus_mode_needs_the_leader_to_reach_everyone_and_paper_modes_a_balanced_graph():
-    data = yaml.safe_load((CONFIG / 'circle_tracking.yaml').read_text())
+    data = shipped('circle_tracking')
     # a directed chain out of uav2: uav1 (the leader) reaches nobody
     chain = [['uav2', 'uav1'], ['uav2', 'uav3']]
     with pytest.raises(ScenarioError, match="leader uav1's data to reach every agent.*uav2, uav3"):

@@ -12,7 +12,7 @@ import json
 import numpy as np
 import pytest
 import yaml
-from conftest import CONFIG
+from conftest import shipped
 from ros_helpers import short_scenario
 
 from formation_core.events import sim_event
@@ -33,7 +33,7 @@ PERIOD = 10_000_000
 
 
 def _pair(duration: float = 3.0):
-    data = yaml.safe_load((CONFIG / 'paper_chain.yaml').read_text())
+    data = shipped('paper_chain')
     data['agents'], data['leader'] = ['a', 'b'], 'a'
     data['graph'] = {'directed': False, 'edges': [['a', 'b']]}
     data['formation'] = {'offsets': {'a': [0.5, 0.0], 'b': [-0.5, 0.0]}}
@@ -205,7 +205,7 @@ def test_when_every_vehicle_crashed_nothing_is_measured_as_zero(tmp_path, capsys
                                                       ('abort', 'aborted', X.RUN_ABORTED)])
 def test_real_runs_that_crash_or_abort(tmp_path, capsys, on_crash, verdict, code):
     """λ = 50 on the paper's scenario crashes every vehicle in 0.1 s: the engine's own log."""
-    data = yaml.safe_load((CONFIG / 'paper_cyclic.yaml').read_text())
+    data = shipped('paper_cyclic')
     data['gains']['lambda'] = 50.0
     data['timing']['duration'] = 1.0
     data.setdefault('safety', {})['on_crash'] = on_crash
@@ -238,7 +238,7 @@ def test_a_real_run_whose_vehicle_hits_the_ground_is_crashed(tmp_path, capsys):
     meets the ground faster than safety.max_impact_speed (2 m/s). Before the impact rule it
     stood on the ground FLYING and the run read completed."""
     from formation_log.reader import deserialize_all
-    data = yaml.safe_load((CONFIG / 'paper_cyclic.yaml').read_text())
+    data = shipped('paper_cyclic')
     data['timing']['duration'] = 1.0
     data['initial']['uav1'] = {'position': [2.0, -1.0, 0.3], 'velocity': [0.0, 0.0, -4.0]}
     path = tmp_path / 'dive.yaml'
