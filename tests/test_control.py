@@ -259,8 +259,10 @@ def test_control_kernels_equal_the_numpy_reference(kernels):
                          centroid_k=0.5, centroid_saturation=1.0)
     params = VehicleParams()
     fast, slow = attitude_state(states, kernels), attitude_state(states, 'numpy')
+    loops = attitude_state(states, 'loops')
     for field in ('euler', 'euler_rate', 'tilt', 'tilt_rate', 'body_tilt', 'body_tilt_rate'):
         np.testing.assert_allclose(getattr(fast, field), getattr(slow, field), rtol=1e-12, atol=1e-14)
+        np.testing.assert_array_equal(getattr(fast, field), getattr(loops, field))
     for rate in (offset_rate, None):
         thrust, torque = commands(states, u_bar, rate, yaw_term, altitude, gains, params,
                                   kernels=kernels)
@@ -270,6 +272,10 @@ def test_control_kernels_equal_the_numpy_reference(kernels):
         np.testing.assert_allclose(torque, torque_ref, rtol=1e-12, atol=1e-15)
         saturated = np.abs(torque_ref) >= np.asarray(params.max_torque)
         assert saturated.any() and (~saturated).any()
+        # the engine compiles above FEW_ROWS vehicles, a node runs the loops: bit for bit
+        loops = commands(states, u_bar, rate, yaw_term, altitude, gains, params, kernels='loops')
+        np.testing.assert_array_equal(thrust, loops[0])
+        np.testing.assert_array_equal(torque, loops[1])
 
 
 @pytest.mark.parametrize('kernels', ['loops', 'compiled'])

@@ -323,7 +323,7 @@ def _constants(gains: ControlGains, params: VehicleParams) -> np.ndarray:
     """The scalars of :func:`control_kernels.commands`, in its order."""
     return np.array((gains.lam, params.gravity, params.mass, gains.altitude_a1, gains.altitude_a2,
                      gains.yaw_damping, params.max_thrust, *params.inertia, *params.max_torque,
-                     _SIGNS[0], _SIGNS[1]), dtype=float)
+                     _SIGNS[0], _SIGNS[1], gains.lam ** 2, gains.lam ** 3), dtype=float)
 
 
 def observe_disturbance(w: np.ndarray, w_previous: np.ndarray | None,

@@ -7,8 +7,9 @@ tick; these loops take ~30 µs as plain Python, and :mod:`formation_core.fast_co
 compiles the same functions with numba for large N. A test holds all three within 1e-12.
 
 ``constants`` packs the scalars, in this order: λ [1/s], g [m/s²], mass [kg], a1, a2 of
-(20), yaw damping [1/s], max thrust [N], inertia (3) [kg·m²], max torque (3) [N·m], and
-the signs s_θ, s_φ of :mod:`formation_core.conventions` (see ``control._constants``).
+(20), yaw damping [1/s], max thrust [N], inertia (3) [kg·m²], max torque (3) [N·m], the
+signs s_θ, s_φ of :mod:`formation_core.conventions`, and λ² and λ³ (see
+``control._constants``: Python's powers, which numba's differ from by an ulp).
 """
 
 from __future__ import annotations
@@ -72,6 +73,7 @@ def commands(states, u_bar, offset_rate, yaw_term, altitude_ref, euler, euler_ra
     jx, jy, jz = float(constants[7]), float(constants[8]), float(constants[9])
     mx, my, mz = float(constants[10]), float(constants[11]), float(constants[12])
     sign_theta, sign_phi = float(constants[13]), float(constants[14])
+    lam2, lam3 = float(constants[15]), float(constants[16])
     n = states.shape[0]
     thrust = np.empty(n)
     torque = np.empty((n, 3))
@@ -84,9 +86,9 @@ def commands(states, u_bar, offset_rate, yaw_term, altitude_ref, euler, euler_ra
         thrust[i] = min(max(f, 0.0), max_thrust)
 
         ta0 = (float(u_bar[i, 0]) + float(offset_rate[i, 0]) - 3.0 * lam * g * float(tilt_rate[i, 0])
-               - 3.0 * lam ** 2 * g * float(tilt[i, 0]) - lam ** 3 * float(states[i, 3])) / g
+               - 3.0 * lam2 * g * float(tilt[i, 0]) - lam3 * float(states[i, 3])) / g
         ta1 = (float(u_bar[i, 1]) + float(offset_rate[i, 1]) - 3.0 * lam * g * float(tilt_rate[i, 1])
-               - 3.0 * lam ** 2 * g * float(tilt[i, 1]) - lam ** 3 * float(states[i, 4])) / g
+               - 3.0 * lam2 * g * float(tilt[i, 1]) - lam3 * float(states[i, 4])) / g
         yaw_accel = -float(yaw_term[i]) - yaw_damping * yaw_rate
         c, s = math.cos(yaw), math.sin(yaw)
         al0, al1 = float(body[i, 0]), float(body[i, 1])
