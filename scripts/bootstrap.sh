@@ -113,8 +113,12 @@ stamp="$ws/install/.formation-build-stamp"
 changed=""
 if [ -f "$stamp" ]; then
   # Files only: Python and numba write caches into src/ through the symlink install (new
-  # __pycache__ folders also touch their parent folder), which is not a change.
+  # __pycache__ folders also touch their parent folder), which is not a change. Nor is a
+  # module of a Python package (src/<pkg>/<pkg>/...): the install links the package's
+  # folder, so an edited or new module is live at once; its setup.py, setup.cfg and
+  # package.xml, and every interface file, still rebuild.
   changed="$(find "$root/src" "$ws/colcon_defaults.yaml" -name __pycache__ -prune \
+             -o -type f -path "$root/src/*/*/*.py" -prune \
              -o -type f -newer "$stamp" -print -quit 2>/dev/null)"
 fi
 if [ ! -f "$stamp" ] || [ -n "$changed" ]; then
