@@ -11,6 +11,7 @@ equal by test_distributed's hand start of docs/hand-start.md's composed block.
 
 from __future__ import annotations
 
+import math
 import subprocess
 
 import pytest
@@ -18,6 +19,7 @@ import yaml
 from conftest import CONFIG, shipped
 from ros_helpers import fly
 
+from formation_core.control import FEW_ROWS
 from formation_core.scenario import parse_scenario
 from formation_log.reader import deserialize_all
 
@@ -40,6 +42,28 @@ def _square_with_an_edge_removed_and_restored() -> dict:
     }
 
 
+def _ring_beyond_the_loops() -> dict:
+    """More agents than FEW_ROWS on an undirected ring, hovering into a regular polygon: the
+    engine evaluates them with the compiled kernels, each agent node with the plain loops."""
+    n = FEW_ROWS + 2
+    agents = [f'uav{i + 1}' for i in range(n)]
+    radius = 0.5 / math.sin(math.pi / n)
+    angles = [2.0 * math.pi * i / n for i in range(n)]
+    return {
+        'name': f'ring{n}', 'agents': agents, 'leader': 'uav1',
+        'graph': {'directed': False, 'edges': [[a, agents[(i + 1) % n]] for i, a in enumerate(agents)]},
+        'formation': {'offsets': {a: [radius * math.cos(t), radius * math.sin(t)]
+                                  for a, t in zip(agents, angles, strict=True)}},
+        # λ = 1.3: λ³ rounds differently as two products and as one power (λ = 1 cannot tell)
+        'gains': {'lambda': 1.3, 'altitude': {'a1': 0.12, 'a2': 0.12},
+                  'centroid': {'k': 0.5, 'saturation': 1.0}},
+        'initial': {a: {'position': [1.2 * radius * math.cos(t + 0.3), radius * math.sin(t), 0.2]}
+                    for a, t in zip(agents, angles, strict=True)},
+        'reference': {'type': 'hover', 'position': [0.0, 0.0], 'altitude': 1.0},
+        'timing': {'duration': 3.0},
+    }
+
+
 def _shipped(name: str, duration: float, **changes) -> dict:
     return shipped(name, {'timing.duration': duration, **changes})
 
@@ -52,6 +76,7 @@ CASES = {
     # six agents, consensus mode, across the topology switch (moved from 40 s to 4 s)
     'figure8_ring6_switching': lambda: _shipped('figure8_ring6', 5.0, **{'graph.switches.0.at': 4.0}),
     'edge_removed_and_restored': _square_with_an_edge_removed_and_restored,
+    'ring_beyond_the_loops': _ring_beyond_the_loops,
     # the rotor model (docs/vehicle.md): its rotor speeds are plant state the engine and the
     # simulator node must carry alike; the circle in consensus mode, on the drag-aware chain
     'paper_cyclic_crazyflie': lambda: _shipped('paper_cyclic_crazyflie', 6.0),
