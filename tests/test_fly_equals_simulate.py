@@ -1,4 +1,5 @@
-"""Lockstep `formation fly` equals `formation simulate` on every shipped scenario.
+"""Lockstep `formation fly` equals `formation simulate` on every shipped scenario, and on a
+ring of more agents than the engine evaluates with the plain loops (it compiles them).
 
 These prove the plumbing (both sides run the same plant and controller: the equality
 says the distributed timing model is the engine's); the physics and the control are
