@@ -111,6 +111,16 @@ def nobody_alive(_peer: str) -> bool:
     return False
 
 
+def silence_awaited(wait: NeighbourWait, tick: int, waited: float, timeout: float,
+                    alive: Callable[[str], bool]) -> None:
+    """The peers ``wait`` still awaits for ``tick``, having kept it waiting ``waited`` [s],
+    silenced by :func:`formation_core.safety.silent` (the agents' and the leader node's
+    watchdog alike); ``alive(peer)``: DDS holds it alive."""
+    for peer in wait.awaited(tick):
+        if silent(waited, timeout, wait.heard(peer), alive(peer)):
+            wait.silence(peer)
+
+
 L = TypeVar('L')
 """the leader node's input as the agent holds it"""
 
@@ -204,9 +214,7 @@ class AgentInputs(Generic[L]):
         if not silent(waited, self.timeout, True):
             return None
         k = self.next_tick
-        for sender in self.neighbours.awaited(k):
-            if silent(waited, self.timeout, self.neighbours.heard(sender), alive(sender)):
-                self.neighbours.silence(sender)
+        silence_awaited(self.neighbours, k, waited, self.timeout, alive)
         if self.takes_leader_input and k >= LEADER_LAG and k - LEADER_LAG not in self._leader \
                 and not self.leader_silent \
                 and silent(waited, self.timeout, leader_ever_heard, leader_alive):
@@ -270,9 +278,7 @@ class LeaderGate:
         waited = 0.0 if first is None else now - max(first, self._answered_at)
         if not silent(waited, self.timeout, True):
             return False
-        for member in self.members.awaited(self.next_tick):
-            if silent(waited, self.timeout, self.members.heard(member), alive(member)):
-                self.members.silence(member)
+        silence_awaited(self.members, self.next_tick, waited, self.timeout, alive)
         return True
 
 
