@@ -4,7 +4,8 @@ Same equations as the numpy reference (:func:`control.attitude_state` and
 :func:`control.commands` with ``kernels=False``), written out per vehicle. For the two or
 three rows an agent evaluates, numpy's per-call overhead was ~110 µs of its ~150 µs
 tick; these loops take ~30 µs as plain Python, and :mod:`formation_core.fast_control`
-compiles the same functions with numba for large N. A test holds all three within 1e-12.
+compiles the same functions with numba for large N. Tests hold the loops within 1e-12 of
+numpy (consensus_w, disagreement and predict: to the bit) and the compiled equal to the loops.
 
 ``constants`` packs the scalars, in this order: λ [1/s], g [m/s²], mass [kg], a1, a2 of
 (20), yaw damping [1/s], max thrust [N], inertia (3) [kg·m²], max torque (3) [N·m], the
