@@ -1,7 +1,7 @@
 """The per-vehicle control kernels of :mod:`formation_core.control`, as explicit loops.
 
 Same equations as the numpy reference (:func:`control.attitude_state` and
-:func:`control.commands` with ``kernels=False``), written out per vehicle. For the two or
+:func:`control.commands` with ``kernels='numpy'``), written out per vehicle. For the two or
 three rows an agent evaluates, numpy's per-call overhead was ~110 µs of its ~150 µs
 tick; these loops take ~30 µs as plain Python, and :mod:`formation_core.fast_control`
 compiles the same functions with numba for large N. Tests hold the loops within 1e-12 of
