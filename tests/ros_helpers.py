@@ -212,13 +212,27 @@ def reply_start(reply: str) -> float:
 _PTRACE_DETACH, _PTRACE_SEIZE, _PTRACE_INTERRUPT = 17, 0x4206, 0x4207
 _WALL = 0x40000000
 """waitpid's __WALL: wait for any thread of another process traced by us"""
+_MIDDLEWARE = re.compile(r'lib(fastrtps|fastdds|fastcdr|rmw|rcl(?!py))|typesupport')
+"""the libraries of the ROS middleware below rclpy (rcl, rmw, Fast DDS, type support),
+by file name"""
+_STOP_ATTEMPTS = 1000
+_STACK_READ = 1 << 20
+"""[bytes] of the stopped thread's stack searched for return addresses"""
 
 
 def stop_python_thread(pid: int, seconds: float) -> None:
     """Hold the main thread of process ``pid`` (its Python thread: every callback of its
     node) stopped for ``seconds`` while its other threads (Fast DDS's: they assert its
     liveliness, receive and acknowledge) run on: a node that is slow, not dead. A stop by
-    ptrace, which stops the one thread it traces (SIGSTOP would stop them all)."""
+    ptrace, which stops the one thread it traces (SIGSTOP would stop them all).
+
+    The thread is held only where a slow node's Python thread would be, in Python or in its
+    executor's wait, never inside the middleware: stopped within a Fast DDS write it holds
+    the writer's lock, the participant's one event thread blocks on it at that writer's
+    next heartbeat, and with it stop the liveliness assertions of the whole process. The
+    process is then not asserting, and its peers rightly find its lease lapsed (seen: a
+    stop whose thread was in libfastrtps, ``leader_silent`` 0.52 s into it). So a stop that
+    lands inside the middleware is let go at once and taken again a moment later."""
     import ctypes
     libc = ctypes.CDLL(None, use_errno=True)
     libc.ptrace.argtypes = [ctypes.c_long, ctypes.c_long, ctypes.c_void_p, ctypes.c_void_p]
@@ -227,13 +241,56 @@ def stop_python_thread(pid: int, seconds: float) -> None:
         if libc.ptrace(request, pid, None, None) != 0:
             raise OSError(ctypes.get_errno(), f'ptrace({request:#x}, {pid})')
 
-    ptrace(_PTRACE_SEIZE)
-    try:
-        ptrace(_PTRACE_INTERRUPT)
-        os.waitpid(pid, _WALL)  # stopped
-        time.sleep(seconds)  # the stall itself: the stimulus, not a wait for anything
-    finally:
-        ptrace(_PTRACE_DETACH)
+    code = _code_mappings(pid)
+    for _ in range(_STOP_ATTEMPTS):
+        ptrace(_PTRACE_SEIZE)
+        try:
+            ptrace(_PTRACE_INTERRUPT)
+            os.waitpid(pid, _WALL)  # stopped
+            inside = _in_middleware(pid, code)
+            if not inside:
+                time.sleep(seconds)  # the stall itself: the stimulus, not a wait for anything
+        finally:
+            ptrace(_PTRACE_DETACH)
+        if not inside:
+            return
+        time.sleep(0.001)  # let it leave the middleware call (a write takes µs to ms)
+    raise RuntimeError(f'process {pid}: its main thread was inside the ROS middleware at each of '
+                       f'{_STOP_ATTEMPTS} stops')
+
+
+def _code_mappings(pid: int) -> list[tuple[int, int, str]]:
+    """(start, end, file name) of each executable mapping of process ``pid``."""
+    mappings = []
+    for line in Path(f'/proc/{pid}/maps').read_text().splitlines():
+        fields = line.split()
+        if len(fields) >= 6 and 'x' in fields[1]:
+            start, end = (int(a, 16) for a in fields[0].split('-'))
+            mappings.append((start, end, os.path.basename(fields[5])))
+    return mappings
+
+
+def _in_middleware(pid: int, code: list[tuple[int, int, str]]) -> bool:
+    """Whether the stopped main thread of ``pid`` is within a call into the middleware: its
+    instruction pointer, or a return address on its stack, is in one of its libraries (a
+    stale word on the stack may say so too: then the stop is merely taken again)."""
+    import numpy as np
+    registers = Path(f'/proc/{pid}/task/{pid}/syscall').read_text().split()
+    sp, pc = int(registers[-2], 16), int(registers[-1], 16)
+    with open(f'/proc/{pid}/mem', 'rb') as memory:
+        stack = b''
+        while len(stack) < _STACK_READ:  # page by page: the stack ends at an unmapped page
+            try:
+                memory.seek(sp + len(stack))
+                page = memory.read(4096 - (sp + len(stack)) % 4096)
+            except OSError:
+                break
+            if not page:
+                break
+            stack += page
+    words = np.append(np.frombuffer(stack[:len(stack) // 8 * 8], dtype='<u8'), np.uint64(pc))
+    return any(bool(np.any((words >= start) & (words < end)))
+               for start, end, name in code if _MIDDLEWARE.search(name))
 
 
 class ProgressReader:
