@@ -6,7 +6,7 @@ import yaml
 from formation_core.dynamics import VehicleParams, hover_state
 from formation_core.engine import Engine
 from formation_core.fleet import PlantConfig, Status, initial_states
-from formation_core.safety import SafetyConfig
+from formation_core.safety import FIRST_CONTACT, SafetyConfig
 from formation_core.scenario import parse_scenario, plant_config
 from formation_core.simulator import ABORTED, COMPLETE, Simulator
 from formation_core.timing import Timing
@@ -122,13 +122,38 @@ def test_a_crash_with_on_crash_abort_ends_the_run_and_the_last_tick_completes_it
 def test_free_running_counts_deadline_misses_and_finds_silent_agents():
     sim = _sim(duration=5.0, lockstep=False, paced=True)
     sim.command(0, 0, HOVER, np.zeros(3))
-    sim.pace()
+    sim.command(1, 0, HOVER, np.zeros(3))
+    sim.pace(0.01)
+    sim.command(0, 1, HOVER, np.zeros(3))
+    sim.pace(0.02)
     assert sim.ledger.misses.tolist() == [0, 1]
     lost = []
-    for _ in range(250):
+    for k in range(250):
         sim.command(0, sim.tick, HOVER, np.zeros(3))
-        lost += [e for e in sim.pace().events if e.kind == 'agent_lost']
+        lost += [e for e in sim.pace(0.03 + 0.01 * k).events if e.kind == 'agent_lost']
     assert [e.agent for e in lost] == ['b']
+
+
+def test_free_running_starts_its_clock_once_every_agent_is_heard_or_first_contact_passed():
+    """Tick 0 waits for each agent's first command (its way back to the simulator may be
+    matched seconds after the simulator saw its writer), as lockstep waits for a peer never
+    heard; past FIRST_CONTACT the clock starts all the same, and the silent agent is lost
+    by the usual rule."""
+    sim = _sim(duration=5.0, lockstep=False, paced=True)
+    sim.command(0, 0, HOVER, np.zeros(3))
+    assert sim.pace(0.01) is None and sim.pace(FIRST_CONTACT - 0.01) is None and sim.tick == 0
+    assert sim.ledger.misses.tolist() == [0, 0]
+    heard = _sim(duration=5.0, lockstep=False, paced=True)
+    heard.command(0, 0, HOVER, np.zeros(3))
+    assert heard.pace(0.01) is None
+    heard.command(1, 0, HOVER, np.zeros(3))
+    assert heard.pace(0.02) is not None and heard.tick == 1
+    assert sim.pace(FIRST_CONTACT) is not None and sim.tick == 1
+    lost = []
+    for k in range(250):
+        sim.command(0, sim.tick, HOVER, np.zeros(3))
+        lost += [e for e in sim.pace(FIRST_CONTACT + 0.01 * k).events if e.kind == 'agent_lost']
+    assert [e.agent for e in lost] == ['b'] and 'no command for 2 s' in lost[0].detail
 
 
 def test_the_engine_and_the_simulator_word_a_double_crash_and_the_abort_alike(cyclic_data):

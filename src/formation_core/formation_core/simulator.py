@@ -12,6 +12,8 @@ publishes what they return; the plant itself is :class:`formation_core.fleet.Fle
   declares lost whoever keeps it waiting for ``safety.command_timeout``.
 * **Free-running**: each pacing period integrates the current tick with the newest
   commands, counting deadline misses and declaring lost the agents silent for the timeout.
+  The first period waits until every flying agent's command is heard, as lockstep waits
+  for a peer never heard: at most FIRST_CONTACT of wall time.
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ import numpy as np
 from formation_core.events import Event, saturation_event, sim_event
 from formation_core.fleet import CRASHED, FAILSAFE, FLYING, Crash, Fleet, PlantConfig, Status
 from formation_core.lockstep import CommandLedger, LockstepGate, Pacer
-from formation_core.safety import ABORT_ON_CRASH
+from formation_core.safety import ABORT_ON_CRASH, FIRST_CONTACT
 
 COMPLETE, ABORTED = 'complete', 'aborted'
 """how a run ends: its last tick flown, or a crash with ``safety.on_crash: abort``"""
@@ -53,6 +55,8 @@ class Simulator:
         self._rejoining = np.zeros(n, dtype=bool)
         self._ignored: set[int] = set()
         self.started = False
+        self.started_at = 0.0
+        """[s] wall time (monotonic) the run started"""
         self.finished: str | None = None
 
     @property
@@ -67,7 +71,7 @@ class Simulator:
 
     def start(self, now: float) -> list[Event]:
         """Start the run at wall time ``now`` [s] (monotonic); the run_started event."""
-        self.started = True
+        self.started, self.started_at = True, now
         self.gate.started(now)
         return [sim_event(0, 'INFO', 'run_started', '', f'{len(self.agents)} vehicles, '
                           f'{"lockstep" if self.lockstep else "free-running"}')]
@@ -142,9 +146,18 @@ class Simulator:
                 for i in self.gate.overdue(fleet.tick, fleet.flying, now, self.timeout,
                                            self.ledger.last >= 0, alive)]
 
-    def pace(self) -> Step:
-        """Free-running: one period of wall time passed; integrate the current tick."""
+    def pace(self, now: float) -> Step | None:
+        """Free-running: one period of wall time passed, at wall time ``now`` [s]; integrate
+        the current tick. None (nothing integrated) while tick 0 still waits for a flying
+        agent never heard, for at most FIRST_CONTACT from the start: a command proves the
+        whole way from the simulator to that agent and back works. Matching is per side:
+        across a lossy link an agent's command writer may learn of our subscription seconds
+        after our subscription learnt of it, and a clock started before then declared that
+        agent lost at the command timeout, without a command sent."""
         fleet = self.fleet
+        if fleet.tick == 0 and now - self.started_at < FIRST_CONTACT \
+                and bool(np.any(fleet.flying & (self.ledger.last < 0))):
+            return None
         self.ledger.advance(fleet.tick, fleet.flying)
         lost = [self.declare_lost(i, f'no command for {self.timeout:g} s')
                 for i in self.ledger.silent(fleet.tick, fleet.flying,

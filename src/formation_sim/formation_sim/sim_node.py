@@ -167,7 +167,9 @@ class SimNode(Node):
             self.sim.pacer.period_elapsed()
             self.try_advance()
         elif self.sim.finished is None:
-            self.after(self.sim.pace())
+            step = self.sim.pace(time.monotonic())
+            if step is not None:
+                self.after(step)
 
     def check_lost(self) -> None:
         """Watchdog timer: declare silent agents lost, then step what has become ready."""
