@@ -1,5 +1,6 @@
-"""The flight's Fast DDS profile: discovery of more processes than rmw_fastrtps' LOCALHOST
-range (32) on one host, and a user's own profile kept."""
+"""The flight's Fast DDS profile: quick acknowledgement of the low-rate writers, discovery of
+more processes than rmw_fastrtps' LOCALHOST range (32) on one host, and a user's own
+profile kept."""
 
 from __future__ import annotations
 
@@ -70,31 +71,103 @@ def test_a_users_own_fast_dds_profile_is_kept_with_a_warning(tmp_path, monkeypat
     profile, warning = fastdds.configure(PEERS, 'LOCALHOST', tmp_path, env)
     assert profile is None and env == {} and not (tmp_path / fastdds.PROFILE_FILE).exists()
     assert 'stays in force' in warning and f'above {PEERS}' in warning and 'heartbeat' not in warning
-    assert fastdds.configure(5, 'LOCALHOST', tmp_path, env) == (None, '')   # asks for nothing
+    assert fastdds.configure(5, 'LOCALHOST', tmp_path, env) == (None, '')   # asks for nothing more
     profile, warning = fastdds.configure(5, 'LOCALHOST', tmp_path, env, heartbeat=0.02)
     assert profile is None and env == {} and '20 ms heartbeat' in warning and 'maxInitial' not in warning
 
 
+def _seconds(duration: ElementTree.Element | None, ns: dict[str, str]) -> float:
+    assert duration is not None
+    return int(duration.find('p:sec', ns).text) + int(duration.find('p:nanosec', ns).text) * 1e-9
+
+
 def test_the_profile_holds_what_the_flight_asks_for_and_nothing_else(tmp_path, monkeypatch):
-    """A heartbeat period where --heartbeat asks (Fast DDS parses it from this XML), the
-    many-peers participant only where LOCALHOST discovery needs it, no file for neither."""
+    """The quick acknowledgement of the low-rate writers always; a heartbeat period for every
+    writer where --heartbeat asks (Fast DDS parses it from this XML), the many-peers
+    participant only where LOCALHOST discovery needs it."""
     for name in fastdds.USER_PROFILE_ENVS:
         monkeypatch.delenv(name, raising=False)
-    assert fastdds.configure(5, 'LOCALHOST', tmp_path, {}) == (None, '')
     ns = {'p': 'http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles'}
-    for participants, heartbeat in ((5, 0.02), (PEERS, None), (PEERS, 1.5)):
+    for participants, heartbeat in ((5, None), (5, 0.02), (PEERS, None), (PEERS, 1.5)):
         env: dict[str, str] = {}
         profile, _ = fastdds.configure(participants, 'LOCALHOST', tmp_path, env, heartbeat)
         assert env[fastdds.PROFILE_ENV] == str(profile)
         root = ElementTree.parse(profile).getroot()
-        period = root.find('p:data_writer/p:times/p:heartbeatPeriod', ns)
+        period = root.find("p:data_writer[@is_default_profile='true']/p:times/p:heartbeatPeriod", ns)
         if heartbeat is None:
             assert period is None
         else:
-            assert int(period.find('p:sec', ns).text) + int(period.find('p:nanosec', ns).text) * 1e-9 \
-                == pytest.approx(heartbeat)
+            assert _seconds(period, ns) == pytest.approx(heartbeat)
+        named = {w.get('profile_name'): w for w in root.findall('p:data_writer', ns)
+                 if w.get('is_default_profile') is None}
+        assert set(named) == set(fastdds.QUICK_ACK_TOPICS)
+        for writer in named.values():
+            quick = _seconds(writer.find('p:times/p:heartbeatPeriod', ns), ns)
+            assert quick == pytest.approx(min(fastdds.QUICK_ACK_HEARTBEAT, heartbeat or 1.0))
+            # --heartbeat's zero NACK response delay holds for the named writers too
+            assert (writer.find('p:times/p:nackResponseDelay', ns) is not None) == (heartbeat is not None)
         ranges = [int(e.text) for e in root.iter(f'{{{ns["p"]}}}maxInitialPeersRange')]
         assert ranges == ([fastdds.peers_range(PEERS)] if participants == PEERS else [])
+
+
+ACK_READER = '''
+import os, sys, rclpy
+from formation_interfaces.msg import Event
+from formation_ros import qos, topics
+rclpy.init()
+node = rclpy.create_node('reader')
+node.create_subscription(Event, topics.EVENTS, lambda _m: None, qos.EVENTS)
+print('subscribed', flush=True)
+sys.stdin.read()  # DDS acknowledges from its own threads: no spinning needed
+os._exit(0)
+'''
+ACK_WRITER = '''
+import os, sys, time, rclpy
+from rclpy.duration import Duration
+from formation_interfaces.msg import Event
+from formation_ros import qos, topics
+rclpy.init()
+publisher = rclpy.create_node('writer').create_publisher(Event, topics.EVENTS, qos.EVENTS)
+deadline = time.monotonic() + 30.0
+while publisher.get_subscription_count() < 1:  # DDS matches without any spinning
+    assert time.monotonic() < deadline, 'the reader never matched'
+    time.sleep(0.01)
+# the first sample is acknowledged with the match's own exchange; the flight's last event
+# comes long after every earlier one was acknowledged, as the second one here
+publisher.publish(Event(kind='first'))
+assert publisher.wait_for_all_acked(Duration(seconds=30.0))
+publisher.publish(Event(kind='last'))
+print(publisher.wait_for_all_acked(Duration(seconds=float(sys.argv[1]))), flush=True)
+os._exit(0)
+'''
+
+
+@pytest.mark.flight
+def test_an_event_is_acknowledged_within_the_quick_heartbeat_not_fast_ddss_3_s(tmp_path, monkeypatch):
+    """The simulator's run_complete is the last sample of a flight and its process waits
+    for it to be acknowledged. Under the flight's profile one event is acknowledged well
+    within 2 s; under Fast DDS's own 3 s heartbeat it is not (both measured here, the
+    second one shows the first is the profile's doing)."""
+    for name in fastdds.USER_PROFILE_ENVS:
+        monkeypatch.delenv(name, raising=False)
+    env = ros_env(fresh_domain())
+    fastdds.configure(5, 'LOCALHOST', tmp_path, env)
+    plain = {k: v for k, v in env.items() if k != fastdds.PROFILE_ENV}
+    acked = {}
+    for name, probe_env in (('profile', env), ('default', plain)):
+        # the reader in a process of its own: within one process Fast DDS delivers (and
+        # acknowledges) in-process, whatever the heartbeat
+        reader = subprocess.Popen([sys.executable, '-c', ACK_READER], env=probe_env, text=True,
+                                  stdin=subprocess.PIPE, stdout=subprocess.PIPE, start_new_session=True)
+        try:
+            assert reader.stdout is not None and reader.stdout.readline().strip() == 'subscribed'
+            out = subprocess.run([sys.executable, '-c', ACK_WRITER, '2.0'], env=probe_env,
+                                 capture_output=True, text=True, timeout=60)
+        finally:
+            terminate(reader)
+        assert out.returncode == 0, out.stderr
+        acked[name] = out.stdout.strip()
+    assert acked == {'profile': 'True', 'default': 'False'}, acked
 
 
 def _unicast_addresses(xml: str) -> list[str]:

@@ -1,5 +1,18 @@
-"""The Fast DDS profile of a flight: discovery of more than ~30 processes on one host, and
-(``formation fly --heartbeat``) quick re-sends of lost samples.
+"""The Fast DDS profile of a flight: quick acknowledgement of the samples a node waits on
+before it exits, discovery of more than ~30 processes on one host, and (``formation fly
+--heartbeat``) quick re-sends of lost samples.
+
+Acknowledgements. A node ends by waiting (bounded) until every subscriber has
+acknowledged its publishers' last samples (formation_ros/spin.py), and a Fast DDS reader
+acknowledges only when the writer's heartbeat asks: every 3 s by default, or with every
+sample once a writer's history is full. The simulator's last sample is the run_complete
+event, on a writer whose history (100 events) is never full, so every flight ended with
+the simulator waiting out one whole heartbeat period (measured: 3.00 s of its 3.01 s
+shutdown, twice). The profile gives the low-rate writers whose samples end a run
+(:data:`QUICK_ACK_TOPICS`) a :data:`QUICK_ACK_HEARTBEAT` heartbeat; a writer heartbeats
+only while a sample is unacknowledged, so a writer that publishes a few samples a second
+costs a few heartbeats a second. The per-tick streams keep Fast DDS's 3 s: at their rate
+a short period costs CPU for good (below).
 
 Re-sends. Every stream of the system is reliable, and a reliable Fast DDS writer re-sends
 a lost sample only when the reader answers the writer's heartbeat, sent every 3 s by
@@ -49,6 +62,7 @@ from contextlib import AbstractContextManager, contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
+from formation_ros import topics
 from formation_tools.transport import fastdds_shm
 from formation_tools.transport.environment import DISCOVERY_RANGE_ENV
 
@@ -66,6 +80,15 @@ check before it takes the port for a dead one and makes a new one of that name, 
 peer never reads (Fast DDS's default: 1000). With 40 processes starting on two cores some
 members got no node names from some peers (test_fastdds's 40-process test: 2 of 5 runs
 failed with the default, 9 of 9 passed with this, 2026-12-17, AMD EPYC host)"""
+PARAMETER_EVENTS = '/parameter_events'
+"""rclpy's topic of every node's parameter changes"""
+QUICK_ACK_TOPICS = (topics.EVENTS, topics.HEALTH, topics.SHAPE, topics.GAINS, PARAMETER_EVENTS,
+                    topics.CLOCK, topics.MARKERS, topics.TF)
+"""writers of a few samples a second at most (events, diagnostics, runtime changes, rclpy's
+parameter events, the simulator's clock and display streams), given QUICK_ACK_HEARTBEAT
+by name (rmw_fastrtps loads the data writer profile named as a writer's topic)"""
+QUICK_ACK_HEARTBEAT = 0.05
+"""[s] heartbeat period of the QUICK_ACK_TOPICS writers"""
 PROFILE_ENV = 'FASTRTPS_DEFAULT_PROFILES_FILE'
 """the variable Fast DDS 2.x (Jazzy) reads its XML profile from"""
 USER_PROFILE_ENVS = (PROFILE_ENV, 'FASTDDS_DEFAULT_PROFILES_FILE', 'RMW_FASTRTPS_USE_QOS_FROM_XML')
@@ -133,7 +156,19 @@ def profile_xml(peers: int | None, heartbeat: float | None = None) -> str:
     </times>
   </data_reader>
 '''.format(period=_duration(heartbeat or 0.0), zero=_duration(0.0)) if heartbeat else ''
-    what = [f'reliable streams re-send a lost sample within {heartbeat * 1e3:g} ms'] if heartbeat else []
+    # a named profile replaces the default one for its writer: it keeps --heartbeat's
+    # zero NACK response delay, and the shorter of the two periods
+    quick = min(QUICK_ACK_HEARTBEAT, heartbeat or QUICK_ACK_HEARTBEAT)
+    nack = f'\n      <nackResponseDelay>{_duration(0.0)}</nackResponseDelay>' if heartbeat else ''
+    endpoints += ''.join(f'''  <data_writer profile_name="{topic}">
+    <times>
+      <heartbeatPeriod>{_duration(quick)}</heartbeatPeriod>{nack}
+    </times>
+  </data_writer>
+''' for topic in QUICK_ACK_TOPICS)
+    what = [f'the last samples of {len(QUICK_ACK_TOPICS)} low-rate topics acknowledged within '
+            f'{quick * 1e3:g} ms']
+    what += [f'reliable streams re-send a lost sample within {heartbeat * 1e3:g} ms'] if heartbeat else []
     what += [] if peers is None else [f'discovery of {peers} participant ids on one host']
     return f'''<?xml version="1.0" encoding="UTF-8" ?>
 <!-- written by formation (formation_tools/transport/fastdds.py): {"; ".join(what) or "Fast DDS defaults"} -->
@@ -144,13 +179,15 @@ def profile_xml(peers: int | None, heartbeat: float | None = None) -> str:
 
 def configure(participants: int, discovery_range: str, run_dir: Path, env: dict[str, str],
               heartbeat: float | None = None) -> tuple[Path | None, str]:
-    """Write the profile into ``run_dir`` and point ``env`` at it when the flight needs one
-    (more peers, or a ``heartbeat`` [s]); returns (its path or None, a warning when the
-    user's own Fast DDS configuration stays in force although the flight asks for more)."""
+    """Write the profile into ``run_dir`` and point ``env`` at it (quick acknowledgements;
+    more peers and a ``heartbeat`` [s] where the flight needs them); returns (its path or
+    None, a warning when the user's own Fast DDS configuration stays in force although the
+    flight asks for more). Under the user's own configuration a flight that asks for
+    nothing more gets no profile and no warning: it only ends up to 3 s later."""
     peers = peers_range(participants) if needs_peers(participants, discovery_range) else None
-    if peers is None and heartbeat is None:
-        return None, ''
     own = user_configuration(os.environ)
+    if own and peers is None and heartbeat is None:
+        return None, ''
     if own:
         wants = [f'raises the UDPv4 maxInitialPeersRange above {participants} (else processes '
                  f'beyond the {LOCALHOST_PEERS}th on this host will not discover each other under '
