@@ -320,6 +320,37 @@ def test_the_leader_node_answers_a_tick_once_every_member_is_in_and_silences_onl
     assert not LeaderGate(members, timeout=0.0).check_silent(1e9)  # 0: never
 
 
+def test_a_leader_node_that_fell_behind_catches_up_on_the_samples_it_still_gets():
+    """Frozen while the others flew on without it (its liveliness lapsed), the leader node's
+    subscriptions kept only the newest few samples: those of the next tick are gone. A
+    member heard at a later tick is not awaited for the next one any more, so the node
+    answers the ticks it missed at once, instead of waiting for them for good (a SIGSTOPped
+    leader node never published again)."""
+    members = _Members('uav1', 'uav2', 'uav3')
+    gate = LeaderGate(members, timeout=1.5)
+    for agent in members.newest:
+        members.deliver(agent, 0)
+        gate.sample(0, 10.0)
+    assert list(gate.due(lambda: 10.0)) == [0] and gate.next_tick == 1
+    # ticks 1-9 evicted; tick 10 arrives, member by member
+    members.deliver('uav1', 10)
+    assert not gate.sample(10, 12.0) and gate.waiting()  # uav2 and uav3 may still send tick 1
+    members.deliver('uav2', 10)
+    assert not gate.sample(10, 12.0)
+    members.deliver('uav3', 10)
+    assert gate.sample(10, 12.0) and list(gate.due(lambda: 12.0)) == list(range(1, 11))
+    assert not gate.waiting()
+    # a replay of an answered tick changes nothing
+    assert not gate.sample(4, 12.1) and not gate.waiting()
+    # one member behind (slow, or its samples of tick 11 gone too): the silence watchdog
+    # times the wait from the first sample of any tick not answered yet
+    members.deliver('uav1', 12)
+    assert not gate.sample(12, 13.0) and gate.waiting()
+    alive = {'uav1': True, 'uav2': False, 'uav3': True}
+    assert not gate.check_silent(14.4, alive.get)
+    assert gate.check_silent(14.6, alive.get) and members.silent == {'uav2'}
+
+
 def test_pacing_banks_at_most_a_few_periods_and_an_unpaced_run_never_waits():
     pacer = Pacer(paced=True)
     assert not pacer.allows()

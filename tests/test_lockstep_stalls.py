@@ -11,6 +11,9 @@ leader node's input, and the flight left the engine's by micrometres.
 
 from __future__ import annotations
 
+import os
+import signal
+import time
 from dataclasses import replace
 
 import numpy as np
@@ -29,7 +32,7 @@ from formation_core.engine import Engine
 from formation_core.reference import BlendedReference
 from formation_core.scenario import load_scenario, parse_gain_change, parse_reference
 from formation_log.reader import deserialize_all
-from formation_tools.analysis import gain_changes, load_run, shape_schedule
+from formation_tools.analysis import compute_metrics, gain_changes, load_run, shape_schedule
 
 WIDER = '{offsets: {uav1: [0.8, 0.0], uav2: [-0.4, 0.7], uav3: [-0.4, -0.7]}}'
 NEW_REFERENCE = '{type: circle, center: [0.0, 0.0], radius: 2.5, speed: 0.4, altitude: 1.0}'
@@ -40,6 +43,9 @@ AGENT_STALL = 2.5
 """[s] longer than the simulator's wait for a command (all of command_timeout): a stalled
 agent keeps the simulator waiting, and nobody else (no odometry, no tick due)"""
 SILENCES = ('edge_dropped', 'member_dropped', 'leader_silent', 'agent_lost')
+FREEZE = 2.0
+"""[s] a whole-process stop of the leader node: its liveliness (0.5 s lease) lapses, and the
+leader agent flies on without it (after ¼ of command_timeout, 0.5 s)"""
 
 
 @pytest.mark.flight
@@ -84,3 +90,37 @@ def test_requests_and_stalled_nodes_cost_no_tick_and_the_flight_equals_the_engin
     assert replayed.shape[0] == len(run.times)
     # bit for bit: nothing in the flight depended on when a request came or a node stalled
     assert np.array_equal(replayed[:, :, :3], run.positions), np.abs(replayed[:, :, :3] - run.positions).max()
+
+
+@pytest.mark.flight
+def test_a_frozen_leader_node_catches_up_and_the_formation_tracks_again(tmp_path):
+    """The leader node's process frozen (SIGSTOP, all its threads: a debugger, Ctrl-Z, a
+    paused VM) at the start and again mid-flight: its lease lapses, the leader agent flies
+    on without its input, and the others with it. Resumed, the node has only the newest
+    samples of each member (its subscriptions keep a few), and answers the ticks it missed
+    at once: the leader agent hears it again, and the formation tracks the circle to 1 cm
+    over the last 5 s. Before, it waited for the evicted samples for good: the formation
+    left the circle by 5-7 m, or, frozen at the start, all three vehicles crashed 27 s
+    later."""
+    scenario_path = short_scenario(tmp_path, 25.0, 'circle_tracking')
+    run_dir = tmp_path / 'fly'
+    with flying(scenario_path, run_dir, '--rate', '1.0', '--no-analysis') as flight:
+        leader = pids_mentioning(str(run_dir), 'formation_leader')
+        assert len(leader) == 1, leader
+        for pause in (0.0, 3.0):
+            time.sleep(pause)  # the stimulus' spacing, not a wait for anything
+            os.kill(leader[0], signal.SIGSTOP)
+            try:
+                time.sleep(FREEZE)  # the freeze itself
+            finally:
+                os.kill(leader[0], signal.SIGCONT)
+        out, err = flight.finish()
+    assert flight.process.returncode == 0, out + err
+    log = run_dir / 'run.mcap'
+    kinds = [m.kind for _, m in deserialize_all(log, ['/formation/events'])['/formation/events']]
+    heard = [k for k in kinds if k in ('leader_silent', 'leader_heard')]
+    assert heard == ['leader_silent', 'leader_heard'] * 2, kinds
+    assert not {'agent_lost', 'vehicle_crashed'} & set(kinds), kinds
+    metrics = compute_metrics(load_run(log), settle_from=20.0)
+    assert metrics['centroid_error_max_steady_m'] < 0.01, metrics
+    assert metrics['formation_error_max_steady_m'] < 0.01, metrics

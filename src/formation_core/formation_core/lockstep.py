@@ -243,17 +243,27 @@ class LeaderGate:
         self._answered_at = 0.0
 
     def sample(self, tick: int, now: float) -> bool:
-        """A member's sample of ``tick`` arrived at wall time ``now`` [s]; True when the
-        next tick may be complete now (ask :meth:`due`)."""
+        """A member's sample of ``tick`` arrived at wall time ``now`` [s] (the observer has
+        it already); True when the next tick may be complete now (ask :meth:`due`)."""
+        if tick < self.next_tick:
+            return False  # a replay of a tick answered already
         self.newest_heard = max(self.newest_heard, tick)
         self._first_heard.setdefault(tick, now)
         self._count[tick] = self._count.get(tick, 0) + 1
-        return self._count.get(self.next_tick, 0) >= self.members.expected()
+        if self._count.get(self.next_tick, 0) >= self.members.expected():
+            return True
+        # A member heard at a later tick first sent its samples of the next one, and they
+        # are gone: reliable delivery is in order, and a subscription keeps the newest few,
+        # so a node that fell behind (frozen while the others flew on without it) never
+        # hears the oldest. The observer awaits that member no more; counting samples of
+        # the next tick alone, this node waited for them for good.
+        return tick > self.next_tick and not self.members.awaited(self.next_tick)
 
     def waiting(self) -> bool:
-        """Whether the next tick has heard a sample and waits for the others (only then can
-        :meth:`check_silent` silence anyone: it times the wait from that first sample)."""
-        return self.next_tick in self._first_heard
+        """Whether a tick not answered yet has heard a sample and the next waits for the
+        others (only then can :meth:`check_silent` silence anyone: it times the wait from
+        that first sample)."""
+        return bool(self._first_heard)
 
     def due(self, now: Callable[[], float]) -> Iterator[int]:
         """The ticks to answer now, in order; a tick counts as answered once the caller asks
@@ -272,9 +282,10 @@ class LeaderGate:
 
     def check_silent(self, now: float, alive: Callable[[str], bool] = nobody_alive) -> bool:
         """Silence the members that kept the next tick waiting ``timeout`` [s] (counted from
-        its first sample or the last tick answered); ``alive(member)``: DDS holds it alive.
+        the first sample of a tick not answered yet, or from the last tick answered);
+        ``alive(member)``: DDS holds it alive.
         Whether the tick has waited that long (then ask :meth:`due`)."""
-        first = self._first_heard.get(self.next_tick)
+        first = min(self._first_heard.values(), default=None)
         waited = 0.0 if first is None else now - max(first, self._answered_at)
         if not silent(waited, self.timeout, True):
             return False
