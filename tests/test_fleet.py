@@ -190,9 +190,14 @@ class _Neighbours:
         self.silent.add(sender)
 
 
-def _computed(inputs: AgentInputs, known: bool = True, now: float = 0.0) -> list:
-    """The ticks computed now, each with what AgentInputs says its next tick is meanwhile."""
-    return [(k, inputs.next_tick, leader) for k, _, leader in inputs.due(known, lambda: now)]
+def _computed(inputs: AgentInputs, known: bool = True, now: float = 0.0, flying: bool = True) -> list:
+    """The ticks computed now, each with what AgentInputs says its next tick is meanwhile;
+    each one's sample sent as the agent node does, saying whether it flies (``flying``)."""
+    out = []
+    for k, _, leader in inputs.due(known, lambda: now):
+        out.append((k, inputs.next_tick, leader))
+        inputs.sent(k, flying)
+    return out
 
 
 STATE = np.zeros(13)
@@ -229,6 +234,43 @@ def test_the_leader_agent_waits_for_the_leader_nodes_input_of_k_minus_the_lag():
     assert [k for k, _, _ in _computed(inputs)] == list(range(LEADER_LAG))  # before the lag: none
     assert inputs.leader_input(0, 'w0') is False
     assert _computed(inputs) == [(LEADER_LAG, LEADER_LAG, 'w0')]
+
+
+def test_the_leader_agent_goes_without_a_leader_input_that_a_later_one_shows_is_gone():
+    """Frozen while the others flew on, the leader agent's subscription kept the leader
+    node's newest few messages: a later one heard means the one its next tick needs is gone
+    (delivery is in order), so that tick goes without it instead of waiting for good (a
+    frozen group of agents never got its leader agent back)."""
+    inputs = AgentInputs(_Neighbours(), takes_leader_input=True, timeout=0.5)
+    for k in range(LEADER_LAG + 3):
+        inputs.odometry(k, STATE, 0.0)
+    _computed(inputs)
+    assert inputs.next_tick == LEADER_LAG  # waits for the leader node's message of tick 0
+    inputs.leader_input(2, 'w2')  # 0 and 1 were evicted
+    assert _computed(inputs) == [(LEADER_LAG, LEADER_LAG, None), (LEADER_LAG + 1, LEADER_LAG + 1, None),
+                                 (LEADER_LAG + 2, LEADER_LAG + 2, 'w2')]
+
+
+def test_the_leader_agent_waits_only_for_the_leader_input_of_a_tick_its_own_sample_flew():
+    """The leader node answers a tick only if a member flew it, and the leader agent may be
+    its only member: so the agent waits for the message of tick j only if its own sample of
+    j said it flies the formation. Not if it was out of it (its vehicle lost, catching up),
+    nor for ticks it skipped and never sent (evicted odometry): a frozen group of agents
+    never got its leader agent back."""
+    inputs = AgentInputs(_Neighbours(), takes_leader_input=True, timeout=0.5)
+    for k in range(LEADER_LAG + 2):
+        inputs.odometry(k, STATE, 0.0)
+    assert [k for k, _, _ in _computed(inputs, flying=False)] == list(range(LEADER_LAG + 2))
+    inputs.odometry(LEADER_LAG + 2, STATE, 0.0)
+    assert [k for k, _, _ in _computed(inputs)] == [LEADER_LAG + 2]  # its tick 2 was out of it
+    inputs.odometry(LEADER_LAG + 9, STATE, 0.0)  # the ticks between were evicted
+    assert [k for k, _, _ in _computed(inputs)] == [LEADER_LAG + 9]  # tick 7 was never sent
+    for k in (LEADER_LAG + 10, LEADER_LAG + 11):
+        inputs.odometry(k, STATE, 0.0)
+    # tick 9 + LAG flew: tick 11 + LAG waits for the leader node's message of 9 + LAG
+    assert _computed(inputs) == [(LEADER_LAG + 10, LEADER_LAG + 10, None)]
+    inputs.leader_input(LEADER_LAG + 9, 'w')
+    assert _computed(inputs) == [(LEADER_LAG + 11, LEADER_LAG + 11, 'w')]
 
 
 def test_the_agents_watchdog_silences_who_kept_a_tick_waiting_and_gives_newcomers_time():

@@ -46,6 +46,9 @@ SILENCES = ('edge_dropped', 'member_dropped', 'leader_silent', 'agent_lost')
 FREEZE = 2.0
 """[s] a whole-process stop of the leader node: its liveliness (0.5 s lease) lapses, and the
 leader agent flies on without it (after ¼ of command_timeout, 0.5 s)"""
+GROUP_FREEZE = 3.0
+"""[s] a whole-process stop of a group of agents, longer than command_timeout (2 s): the
+simulator declares them lost"""
 
 
 @pytest.mark.flight
@@ -92,6 +95,40 @@ def test_requests_and_stalled_nodes_cost_no_tick_and_the_flight_equals_the_engin
     assert np.array_equal(replayed[:, :, :3], run.positions), np.abs(replayed[:, :, :3] - run.positions).max()
 
 
+FROZEN_FLIGHT = 25.0
+"""[s] circle_tracking at real time: the freezes in its first 8 s, 12 s to settle again"""
+
+
+def _fly_freezing(tmp_path, process: tuple[str, ...], freezes: tuple[tuple[float, float], ...],
+                  *options: str):
+    """Fly circle_tracking FROZEN_FLIGHT s at real time, freezing (SIGSTOP, every thread)
+    the one process whose command line mentions all of ``process``, for each (pause,
+    seconds) of ``freezes`` in turn: the run's events and the log's path once it ended well."""
+    run_dir = tmp_path / 'fly'
+    with flying(short_scenario(tmp_path, FROZEN_FLIGHT, 'circle_tracking'), run_dir, '--rate', '1.0',
+                '--no-analysis', *options) as flight:
+        pids = pids_mentioning(str(run_dir), *process)
+        assert len(pids) == 1, pids
+        for pause, seconds in freezes:
+            time.sleep(pause)  # the stimulus' spacing, not a wait for anything
+            os.kill(pids[0], signal.SIGSTOP)
+            try:
+                time.sleep(seconds)  # the freeze itself
+            finally:
+                os.kill(pids[0], signal.SIGCONT)
+        out, err = flight.finish()
+    assert flight.process.returncode == 0, out + err
+    log = run_dir / 'run.mcap'
+    return [m for _, m in deserialize_all(log, ['/formation/events'])['/formation/events']], log
+
+
+def _tracks_at_the_end(log) -> None:
+    """Formation and centroid within 1 cm over the last 5 s."""
+    metrics = compute_metrics(load_run(log), settle_from=FROZEN_FLIGHT - 5.0)
+    assert metrics['centroid_error_max_steady_m'] < 0.01, metrics
+    assert metrics['formation_error_max_steady_m'] < 0.01, metrics
+
+
 @pytest.mark.flight
 def test_a_frozen_leader_node_catches_up_and_the_formation_tracks_again(tmp_path):
     """The leader node's process frozen (SIGSTOP, all its threads: a debugger, Ctrl-Z, a
@@ -102,25 +139,26 @@ def test_a_frozen_leader_node_catches_up_and_the_formation_tracks_again(tmp_path
     over the last 5 s. Before, it waited for the evicted samples for good: the formation
     left the circle by 5-7 m, or, frozen at the start, all three vehicles crashed 27 s
     later."""
-    scenario_path = short_scenario(tmp_path, 25.0, 'circle_tracking')
-    run_dir = tmp_path / 'fly'
-    with flying(scenario_path, run_dir, '--rate', '1.0', '--no-analysis') as flight:
-        leader = pids_mentioning(str(run_dir), 'formation_leader')
-        assert len(leader) == 1, leader
-        for pause in (0.0, 3.0):
-            time.sleep(pause)  # the stimulus' spacing, not a wait for anything
-            os.kill(leader[0], signal.SIGSTOP)
-            try:
-                time.sleep(FREEZE)  # the freeze itself
-            finally:
-                os.kill(leader[0], signal.SIGCONT)
-        out, err = flight.finish()
-    assert flight.process.returncode == 0, out + err
-    log = run_dir / 'run.mcap'
-    kinds = [m.kind for _, m in deserialize_all(log, ['/formation/events'])['/formation/events']]
+    events, log = _fly_freezing(tmp_path, ('formation_leader',), ((0.0, FREEZE), (3.0, FREEZE)))
+    kinds = [e.kind for e in events]
     heard = [k for k in kinds if k in ('leader_silent', 'leader_heard')]
     assert heard == ['leader_silent', 'leader_heard'] * 2, kinds
     assert not {'agent_lost', 'vehicle_crashed'} & set(kinds), kinds
-    metrics = compute_metrics(load_run(log), settle_from=20.0)
-    assert metrics['centroid_error_max_steady_m'] < 0.01, metrics
-    assert metrics['formation_error_max_steady_m'] < 0.01, metrics
+    _tracks_at_the_end(log)
+
+
+@pytest.mark.flight
+def test_a_frozen_process_of_composed_agents_with_the_leader_agent_rejoins(tmp_path):
+    """The process of two composed agents, the leader agent one of them, frozen (SIGSTOP)
+    for longer than the command timeout: both are declared lost and, resumed, catch up and
+    rejoin. The leader agent waits for the leader node's input of a tick only if its own
+    sample of that tick flew the formation: of the ticks it skipped, or flew out of it, the
+    leader node (whose only member it is here) has nothing to answer. Before, it waited for
+    that input for good and never rejoined."""
+    events, log = _fly_freezing(tmp_path, ('formation_agent', 'uav1'), ((3.0, GROUP_FREEZE),),
+                                '--agents-per-process', '2')
+    for agent in ('uav1', 'uav2'):
+        kinds = [e.kind for e in events if e.agent == agent and e.kind in ('agent_lost', 'agent_rejoined')]
+        assert kinds == ['agent_lost', 'agent_rejoined'], [(e.kind, e.agent, e.detail) for e in events]
+    assert 'vehicle_crashed' not in [e.kind for e in events]
+    _tracks_at_the_end(log)

@@ -217,6 +217,7 @@ class AgentNode(Node):
                                                         self.timing.stamp(tick)))
         flying = self.status == Status.FLYING or tick < self.status_tick
         self.send(out.held(0, tick, flying))
+        self.inputs.sent(tick, flying)
         for sender, receiver, available, why in out.changes:
             self.reporter.emit(edge_event(tick, sender, receiver, available, why))
         self.ages.add(int(out.age[0]))

@@ -143,6 +143,10 @@ class AgentInputs(Generic[L]):
         """the leader node kept a tick waiting: ticks are computed without its input"""
         self._odometry: dict[int, tuple[np.ndarray, float]] = {}
         self._leader: dict[int, L] = {}
+        self._newest_leader = -1
+        """the newest tick of a leader node's message heard"""
+        self._flew: set[int] = set()
+        """recent ticks whose sample this agent sent saying it flies the formation"""
         self._computed_at = 0.0
 
     def odometry(self, tick: int, state: np.ndarray, now: float) -> bool:
@@ -161,8 +165,14 @@ class AgentInputs(Generic[L]):
         the leader node was silent and is heard again."""
         if tick + LEADER_LAG >= self.next_tick:
             self._leader[tick] = value
+        self._newest_leader = max(self._newest_leader, tick)
         again, self.leader_silent = self.leader_silent, False
         return again
+
+    def sent(self, tick: int, flying: bool) -> None:
+        """This agent's sample of ``tick`` went out, saying whether it flies the formation."""
+        if self.takes_leader_input and flying:
+            self._flew.add(tick)
 
     def waiting(self) -> bool:
         """Whether the next tick's odometry is in (so a neighbour sample may complete it)."""
@@ -186,11 +196,19 @@ class AgentInputs(Generic[L]):
             leader = None
             if self.takes_leader_input and k >= LEADER_LAG and not self.leader_silent:
                 leader = self._leader.get(k - LEADER_LAG)
-                if leader is None:
+                # Waited for only if this agent's own sample of that tick said it flies
+                # the formation (else the leader node may have no member then and answer
+                # nothing: a lost agent catching up, or one that skipped ticks it never
+                # got), and no later message shows it is gone (delivery is in order; an
+                # agent frozen while the others flew on keeps only the newest few). Else
+                # the tick goes without it, as the ticks of a silent leader node do.
+                if leader is None and k - LEADER_LAG in self._flew \
+                        and self._newest_leader <= k - LEADER_LAG:
                     return
             state, _ = self._odometry.pop(k)
             yield k, state, leader
             self._leader.pop(k - LEADER_LAG, None)
+            self._flew.discard(k - LEADER_LAG)
             self.next_tick = k + 1
             self._computed_at = now()
 
