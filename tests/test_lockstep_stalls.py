@@ -142,7 +142,9 @@ def test_a_frozen_leader_node_catches_up_and_the_formation_tracks_again(tmp_path
     events, log = _fly_freezing(tmp_path, ('formation_leader',), ((0.0, FREEZE), (3.0, FREEZE)))
     kinds = [e.kind for e in events]
     heard = [k for k in kinds if k in ('leader_silent', 'leader_heard')]
-    assert heard == ['leader_silent', 'leader_heard'] * 2, kinds
+    # each silence ends with the node heard again; a freeze may fall within the recovery
+    # from the one before (once, heard again 6 s after the first, fcS), so one pair or two
+    assert heard in (['leader_silent', 'leader_heard'], ['leader_silent', 'leader_heard'] * 2), kinds
     assert not {'agent_lost', 'vehicle_crashed'} & set(kinds), kinds
     _tracks_at_the_end(log)
 
