@@ -46,9 +46,10 @@ SILENCES = ('edge_dropped', 'member_dropped', 'leader_silent', 'agent_lost')
 FREEZE = 2.0
 """[s] a whole-process stop of the leader node: its liveliness (0.5 s lease) lapses, and the
 leader agent flies on without it (after ¼ of command_timeout, 0.5 s)"""
-GROUP_FREEZE = 3.0
-"""[s] a whole-process stop of a group of agents, longer than command_timeout (2 s): the
-simulator declares them lost"""
+GROUP_FREEZE = 5.0
+"""[s] a whole-process stop of a group of agents, longer than twice command_timeout (2 s):
+the simulator declares both lost, also when one had sent its command of the tick the
+freeze caught and is waited for only at the next (then 2 s after the other; fcT)"""
 
 
 @pytest.mark.flight
@@ -96,7 +97,7 @@ def test_requests_and_stalled_nodes_cost_no_tick_and_the_flight_equals_the_engin
 
 
 FROZEN_FLIGHT = 25.0
-"""[s] circle_tracking at real time: the freezes in its first 8 s, 12 s to settle again"""
+"""[s] circle_tracking at real time: the freezes in its first 7 s, 13 s to settle again"""
 
 
 def _fly_freezing(tmp_path, process: tuple[str, ...], freezes: tuple[tuple[float, float], ...],
@@ -152,12 +153,12 @@ def test_a_frozen_leader_node_catches_up_and_the_formation_tracks_again(tmp_path
 @pytest.mark.flight
 def test_a_frozen_process_of_composed_agents_with_the_leader_agent_rejoins(tmp_path):
     """The process of two composed agents, the leader agent one of them, frozen (SIGSTOP)
-    for longer than the command timeout: both are declared lost and, resumed, catch up and
+    for over twice the command timeout: both are declared lost and, resumed, catch up and
     rejoin. The leader agent waits for the leader node's input of a tick only if its own
     sample of that tick flew the formation: of the ticks it skipped, or flew out of it, the
     leader node (whose only member it is here) has nothing to answer. Before, it waited for
     that input for good and never rejoined."""
-    events, log = _fly_freezing(tmp_path, ('formation_agent', 'uav1'), ((3.0, GROUP_FREEZE),),
+    events, log = _fly_freezing(tmp_path, ('formation_agent', 'uav1'), ((1.0, GROUP_FREEZE),),
                                 '--agents-per-process', '2')
     for agent in ('uav1', 'uav2'):
         kinds = [e.kind for e in events if e.agent == agent and e.kind in ('agent_lost', 'agent_rejoined')]
