@@ -176,3 +176,10 @@ def test_the_engine_and_the_simulator_word_a_double_crash_and_the_abort_alike(cy
     step = sim.step()
     assert [(e.kind, e.agent, e.detail) for e in step.events
             if e.kind in ('vehicle_crashed', 'run_aborted')] == engine and step.finished == ABORTED
+
+
+def test_every_status_is_announced_once_at_the_start_and_then_on_change():
+    sim = _sim()
+    assert sim.status_changes().tolist() == [0, 1] and sim.status_changes().tolist() == []
+    sim.declare_lost(1, 'test')
+    assert sim.status_changes().tolist() == [1] and sim.status_changes().tolist() == []

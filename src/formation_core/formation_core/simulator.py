@@ -27,6 +27,8 @@ from formation_core.fleet import CRASHED, FAILSAFE, FLYING, Crash, Fleet, PlantC
 from formation_core.lockstep import CommandLedger, LockstepGate, Pacer
 from formation_core.safety import ABORT_ON_CRASH, FIRST_CONTACT
 
+NO_STATUS = 255
+"""no status announced yet (outside every Status)"""
 COMPLETE, ABORTED = 'complete', 'aborted'
 """how a run ends: its last tick flown, or a crash with ``safety.on_crash: abort``"""
 
@@ -57,6 +59,8 @@ class Simulator:
         self.started = False
         self.started_at = 0.0
         """[s] wall time (monotonic) the run started"""
+        self._announced = np.full(n, NO_STATUS, dtype=np.uint8)
+        """the status last announced of each vehicle (NO_STATUS: none yet)"""
         self.finished: str | None = None
 
     @property
@@ -134,6 +138,14 @@ class Simulator:
         kernels; the host may stall) never counts against the agents: timed from before
         the step, a 2 s compile of a fresh checkout declared every agent lost at tick 1."""
         self.gate.started(now)
+
+    def status_changes(self) -> np.ndarray:
+        """The vehicles whose status changed since it was last announced, now counted
+        announced (at the first call all of them: an agent that joins later always finds its
+        vehicle's status latched): their indices (K,)."""
+        changed = np.nonzero(self.fleet.status != self._announced)[0]
+        self._announced[changed] = self.fleet.status[changed]
+        return changed
 
     def watchdog(self, now: float, alive: np.ndarray | None = None) -> list[Event]:
         """Lockstep: declare lost every agent the current tick waited for too long, by

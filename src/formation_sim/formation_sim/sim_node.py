@@ -78,13 +78,9 @@ class SimNode(Node):
         self.marker_period, self.clock_period = p['marker_period_ticks'], p['clock_period_ticks']
         self.edges = P.display_edges(self.agents, P.names(p, 'display_edges'))
         self.done = Future()
-        self.wall_start = 0.0
         self.tick_walls: deque[float] = deque(maxlen=100_001)
         """wall times [s] of the last advances"""
         self.strangers: set[str] = set()
-        self.sent_status = np.full(n, 255, dtype=np.uint8)
-        """the status each /<a>/status last said (255: none yet: all go out at the start, so
-        an agent that joins later always finds its vehicle's status latched)"""
 
         self.reporter = Reporter(self, self.timing.control_period_ns, tick=lambda: self.fleet.tick)
         self.clock_pub = qos.publisher(self, ClockMsg, topics.CLOCK, qos.CLOCK)
@@ -148,8 +144,7 @@ class SimNode(Node):
             return False
         if self.start_timer is not None:
             self.start_timer.cancel()
-        self.wall_start = time.monotonic()
-        self.emit(self.sim.start(self.wall_start))
+        self.emit(self.sim.start(time.monotonic()))
         self.publish_tick()
         if self.pace_timer is not None:
             self.pace_timer.reset()
@@ -199,8 +194,7 @@ class SimNode(Node):
         truth, the rotor speeds, the clock, markers and /tf."""
         fleet = self.fleet
         ns = self.timing.stamp(fleet.tick)
-        for i in np.nonzero(fleet.status != self.sent_status)[0]:
-            self.sent_status[i] = fleet.status[i]
+        for i in self.sim.status_changes():
             self.status_pubs[i].publish(C.vehicle_status(self.agents[i], Status(fleet.status[i]), ns))
         # the agents wait for their odometry: it goes first
         seen, body_velocity = fleet.sensed, fleet.sensed_body_velocity
@@ -224,7 +218,7 @@ class SimNode(Node):
         if self.pace_timer is not None:
             self.pace_timer.cancel()
         self.publish_health()
-        self.emit([self.sim.summary(time.monotonic() - self.wall_start)])
+        self.emit([self.sim.summary(time.monotonic() - self.sim.started_at)])
         self.done.set_result(code)
 
     def emit(self, events: list[Event]) -> None:
@@ -247,7 +241,7 @@ class SimNode(Node):
     def publish_health(self) -> None:
         """The diagnostics of the simulator and of every vehicle."""
         self.report_strangers()
-        wall = time.monotonic() - self.wall_start if self.sim.started else 0.0
+        wall = time.monotonic() - self.sim.started_at if self.sim.started else 0.0
         walls = np.diff(np.array(self.tick_walls)) * 1e3 if len(self.tick_walls) > 1 else None
         self.reporter.health(sim_health(self.sim, list(self.agents), wall, walls),
                              self.timing.stamp(self.fleet.tick))
