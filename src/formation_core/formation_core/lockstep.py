@@ -189,6 +189,7 @@ class AgentInputs(Generic[L]):
             # gone (evicted from the simulator's history before a (re)started agent caught
             # up with the replay): lockstep never waits on us for a tick we cannot have.
             self.next_tick = min(self._odometry)
+            self._flew = {t for t in self._flew if t >= self.next_tick - LEADER_LAG}
         while self.next_tick in self._odometry and not self.neighbours.awaited(self.next_tick):
             if self.next_tick > 0 and not vehicle_known:
                 return
