@@ -3,12 +3,15 @@ which sample a tick uses, when an edge drops, how it comes back."""
 
 import numpy as np
 import pytest
+import yaml
 from conftest import CONFIG
 
+from formation_core.control import FEW_ROWS
 from formation_core.controller import FormationController, LeaderInput, Sample, controller_config
 from formation_core.engine import Engine
+from formation_core.formation import OffsetSchedule, ShapeChange
 from formation_core.law import RATE
-from formation_core.scenario import load_scenario
+from formation_core.scenario import load_scenario, parse_scenario
 from formation_core.smooth import RESTORE_RAMP
 from formation_core.tracking import centroid_reference
 
@@ -161,3 +164,52 @@ def test_a_late_leader_input_is_predicted_to_the_tick_it_is_used_at():
     current = command(*reference(1000), 1000)
     held = command(w_old, rate_old, 1000)         # the old w^d taken as current
     assert np.linalg.norm(late - current) < 0.25 * np.linalg.norm(held - current)
+
+
+def _rows_variant(name, **changes):
+    data = yaml.safe_load((CONFIG / f'{name}.yaml').read_text())
+    for path, value in changes.items():
+        node = data
+        *parents, leaf = path.split('.')
+        for key in parents:
+            node = node.setdefault(key, {})
+        node[leaf] = value
+    return parse_scenario(yaml.safe_dump(data))
+
+
+@pytest.mark.parametrize('variant', [
+    'paper_cyclic', 'circle_tracking', 'circle_tracking_crazyflie', 'paper_cyclic_crazyflie',
+    'figure8_ring6', 'observer', 'late_samples', 'changing_shape', 'consensus_late_samples'])
+def test_paper_rows_equal_the_array_path(variant):
+    """The paper law row by row on floats (formation_core.paper_rows, what a node runs) and
+    its array form (the engine above FEW_ROWS): the same closed loop, bit for bit, in every
+    tracking mode, with the rotors' drag, the disturbance observer, samples aged by impaired
+    links, a topology switch and a formation changing shape."""
+    ticks, shape = 600, None
+    if variant == 'observer':
+        scenario = _rows_variant('paper_cyclic', **{'gains.disturbance_observer': 0.3})
+    elif variant == 'late_samples':
+        scenario = _rows_variant('paper_cyclic', links={'delay': 0.05, 'jitter': 0.02, 'drop': 0.2})
+    elif variant == 'consensus_late_samples':
+        scenario = _rows_variant('circle_tracking', links={'delay': 0.03, 'drop': 0.3})
+    elif variant == 'changing_shape':
+        scenario = load_scenario(CONFIG / 'paper_cyclic.yaml')
+        shape = OffsetSchedule(scenario.offsets).then(ShapeChange(1.0, 3.0, 1.5 * scenario.offsets))
+        ticks = 500
+    elif variant == 'figure8_ring6':
+        scenario = _rows_variant('figure8_ring6', **{'graph.switches': [
+            {'at': 2.0, 'edges': [['uav1', 'uav2'], ['uav2', 'uav3'], ['uav3', 'uav4'], ['uav4', 'uav5'],
+                                  ['uav5', 'uav6'], ['uav6', 'uav1'], ['uav1', 'uav4'], ['uav2', 'uav5']]}]})
+    else:
+        scenario = load_scenario(CONFIG / f'{variant}.yaml')
+    rows, arrays = Engine(scenario, shape), Engine(scenario, shape)
+    assert rows.controller.law._rows and len(scenario.agents) <= FEW_ROWS
+    arrays.controller.law._rows = False
+    used_late = False
+    for a, b in zip(rows.run(ticks), arrays.run(ticks), strict=True):
+        assert np.array_equal(a.output.thrust, b.output.thrust), a.tick
+        assert np.array_equal(a.output.torque, b.output.torque), a.tick
+        assert np.array_equal(a.output.shared, b.output.shared), a.tick
+        assert np.array_equal(a.states, b.states), a.tick
+        used_late |= bool((a.output.age > 1).any())
+    assert used_late == ('late' in variant)

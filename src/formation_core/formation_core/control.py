@@ -285,7 +285,7 @@ def commands(states: np.ndarray, u_bar: np.ndarray, offset_rate: np.ndarray | No
                               np.ascontiguousarray(yaw_term, dtype=float),
                               np.ascontiguousarray(altitude_ref, dtype=float), att.euler,
                               att.euler_rate, att.tilt, att.tilt_rate, att.body_tilt,
-                              att.body_tilt_rate, _constants(gains, params))
+                              att.body_tilt_rate, kernel_constants(gains, params))
     lam, g = gains.lam, params.gravity
     euler, euler_rate = att.euler, att.euler_rate
     roll, pitch, yaw_rate = euler[:, 0], euler[:, 1], euler_rate[:, 2]
@@ -319,8 +319,8 @@ def commands(states: np.ndarray, u_bar: np.ndarray, offset_rate: np.ndarray | No
 
 
 @lru_cache(maxsize=16)
-def _constants(gains: ControlGains, params: VehicleParams) -> np.ndarray:
-    """The scalars of :func:`control_kernels.commands`, in its order."""
+def kernel_constants(gains: ControlGains, params: VehicleParams) -> np.ndarray:
+    """The scalars of :func:`control_kernels.commands` (and ``command_row``), in its order."""
     return np.array((gains.lam, params.gravity, params.mass, gains.altitude_a1, gains.altitude_a2,
                      gains.yaw_damping, params.max_thrust, *params.inertia, *params.max_torque,
                      _SIGNS[0], _SIGNS[1], gains.lam ** 2, gains.lam ** 3), dtype=float)

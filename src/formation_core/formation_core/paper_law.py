@@ -21,6 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from formation_core import control_kernels, paper_rows
 from formation_core.control import (
     ConsensusVariables,
     attitude_state,
@@ -30,6 +31,7 @@ from formation_core.control import (
     drag_compensated,
     drag_input,
     kernel_backend,
+    kernel_constants,
     observe_disturbance,
 )
 from formation_core.dynamics import ANGULAR_VELOCITY, VELOCITY
@@ -104,10 +106,16 @@ class PaperLaw(FormationLaw):
         self._estimate = np.zeros((r, 2))
         self._own_rate_change = np.zeros((r, 2))
         """(R, 2) each receiver's low-passed rate change (what its samples carry)"""
+        self._rows = kernel_backend(r, config.kernels) is control_kernels
+        """whether the tick runs row by row on floats (formation_core.paper_rows)"""
+        self._constants: tuple[ControllerConfig | None, tuple[float, ...]] = (None, ())
+        """(config, its control_kernels constants as floats): made again when config changes"""
 
     def update(self, tick: int, states: np.ndarray, neighbours: Neighbours,
                leader: LeaderInput | None) -> LawCommand:
         """Commands of ``tick`` for the receivers' states ``(R, 13)`` [measured]."""
+        if self._rows:
+            return self._update_rows(tick, states, neighbours, leader)
         cfg = self.config
         lam = cfg.gains.lam
         r = len(cfg.receivers)
@@ -133,6 +141,22 @@ class PaperLaw(FormationLaw):
         shared = np.hstack([own.w, expected, self._own_rate_change, own.yaw[:, None],
                             own.yaw_rate[:, None]])
         return LawCommand(thrust, torque, shared)
+
+    def _update_rows(self, tick: int, states: np.ndarray, neighbours: Neighbours,
+                     leader: LeaderInput | None) -> LawCommand:
+        """:meth:`update` row by row (formation_core.paper_rows), the law's memory kept here."""
+        cfg = self.config
+        if self._constants[0] is not cfg:
+            self._constants = (cfg, tuple(kernel_constants(cfg.gains, cfg.vehicle).tolist()))
+        offset_chain, offset_rate = cfg.offsets.chain(tick * cfg.control_dt, cfg.gains.lam)
+        before = self._previous(tick)
+        given = paper_rows.RowsInput(offset_chain, offset_rate, None if before is None else before[1:],
+                                     self._estimate, self._own_rate_change)
+        out = paper_rows.update_rows(cfg, tick, states, neighbours, leader, given, self._constants[1],
+                                     self._drag_moment, PREDICTION_HORIZON, RATE_CHANGE_TIME)
+        self._estimate, self._own_rate_change = out.estimate, out.rate_change
+        self._own_previous = (tick, out.w, out.u_bar, out.expected)
+        return out.command
 
     def _neighbour_edges(self, own: ConsensusVariables, neighbours: Neighbours) -> _Edges:
         """The receivers' own variables and each edge in use's sender, predicted to the

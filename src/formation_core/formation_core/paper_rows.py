@@ -1,0 +1,180 @@
+"""The paper law's tick for a few rows, on plain floats: what an agent node computes.
+
+:meth:`formation_core.paper_law.PaperLaw.update` runs this for up to ``control.FEW_ROWS``
+receivers under the ``light``, ``auto`` and ``loops`` kernels (a node's one agent, the
+engine's small scenarios), and its array form above that. Same equations, the same row
+functions of :mod:`formation_core.control_kernels` in the same order, so the same bits: for
+one agent, numpy's fixed cost per call on (1, 2) arrays was most of the tick (issue 29;
+docs/performance.md). ``test_paper_rows_equal_the_array_path`` holds the two equal, bit for
+bit, in every tracking mode, with drag, the observer and a changing shape.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from formation_core import control_kernels as k
+from formation_core.dynamics import ANGULAR_VELOCITY
+from formation_core.law import ControllerConfig, LawCommand, LeaderInput, Neighbours
+from formation_core.tracking import TrackingMode
+
+Rows = list[list[float]]
+"""(R, 2) values as Python floats, one list per receiver"""
+
+
+@dataclass(frozen=True)
+class RowsInput:
+    """What the rows path needs besides the config: the tick's offsets and the law's memory
+    (all (R, 2) [see formation_core.paper_law]); ``before``: the last command's
+    (w, ū, expected rate) when it was of the tick before, else None."""
+
+    offset_chain: np.ndarray
+    offset_rate: np.ndarray | None
+    before: tuple[np.ndarray, np.ndarray, np.ndarray] | None
+    estimate: np.ndarray
+    rate_change: np.ndarray
+
+
+@dataclass(frozen=True)
+class RowsOutput:
+    """The command and the law's new memory: own w, ū and the expected rate (R, 2) each,
+    the disturbance estimate and the low-passed rate change (R, 2) each."""
+
+    command: LawCommand
+    w: np.ndarray
+    u_bar: np.ndarray
+    expected: np.ndarray
+    estimate: np.ndarray
+    rate_change: np.ndarray
+
+
+def update_rows(cfg: ControllerConfig, tick: int, states: np.ndarray, neighbours: Neighbours,
+                leader: LeaderInput | None, given: RowsInput, constants: tuple[float, ...],
+                drag_moment: np.ndarray, horizon: float, rate_change_time: float) -> RowsOutput:
+    """One tick of the paper law for the receivers' states ``(R, 13)`` [measured], row by row
+    (the equations: formation_core.paper_law); ``constants``: control_kernels' scalars of
+    the config's gains and vehicle (``control.kernel_constants``, as floats)."""
+    gains, vehicle = cfg.gains, cfg.vehicle
+    lam, g, drag, dt = gains.lam, vehicle.gravity, gains.drag, cfg.control_dt
+    sign_theta, sign_phi = constants[13], constants[14]
+    c1, c2, c3 = 3.0 * lam * g, 3.0 * lam ** 2, lam ** 3
+    rows = states.tolist()
+    chain = given.offset_chain.tolist()
+    # per receiver: the state values, attitude and (drag-compensated) tilt chain, own w
+    own = []
+    for i, row in enumerate(rows):
+        roll, pitch, yaw, droll, dpitch, dyaw = k.attitude_row(*row[6:13])
+        t0, t1, tr0, tr1, b0, b1, br0, br1 = k.tilt_row(roll, pitch, yaw, droll, dpitch, dyaw,
+                                                        sign_theta, sign_phi)
+        if drag > 0.0:  # control.drag_compensated
+            t0, t1, tr0, tr1 = (t0 - (drag / g) * row[3], t1 - (drag / g) * row[4],
+                                tr0 - drag * t0 + (drag ** 2 / g) * row[3],
+                                tr1 - drag * t1 + (drag ** 2 / g) * row[4])
+        w0 = k.consensus_w_row(t0, tr0, row[3], row[0], chain[i][0], g, c1, c2, c3)
+        w1 = k.consensus_w_row(t1, tr1, row[4], row[1], chain[i][1], g, c1, c2, c3)
+        own.append((roll, pitch, yaw, droll, dpitch, dyaw, t0, t1, tr0, tr1, b0, b1, br0, br1, w0, w1))
+    r = len(rows)
+    # the edges in use: each sender predicted over its sample's age, and the neighbour sums
+    senders = [k.edge_predict(held, age, dt, horizon)
+               for held, age in zip(neighbours.values.tolist(), neighbours.age.tolist(), strict=True)]
+    receivers, weights = neighbours.receivers.tolist(), neighbours.weights.tolist()
+    held_yaw_rate = neighbours.values[:, 7].tolist()
+    w_term = [[0.0, 0.0] for _ in range(r)]
+    yaw_term = [0.0] * r
+    for e, (i, a) in enumerate(zip(receivers, weights, strict=True)):
+        mine, theirs = own[i], senders[e]
+        w_term[i][0] += a * (mine[14] - theirs[0])
+        w_term[i][1] += a * (mine[15] - theirs[1])
+        yaw_term[i] += k.edge_yaw_term(mine[2], mine[5], theirs[2], held_yaw_rate[e], a)
+    u_bar = _law_input(cfg, tick, own, senders, receivers, weights, w_term, leader, horizon)
+    w_now = [[o[14], o[15]] for o in own]
+    estimate = given.estimate
+    if gains.observer_time > 0.0:  # control.observe_disturbance
+        if given.before is not None:
+            gain = min(1.0, dt / gains.observer_time)
+            est, wp, up = estimate.tolist(), given.before[0].tolist(), given.before[1].tolist()
+            estimate = np.array([[est[i][a] + gain * (((w_now[i][a] - wp[i][a]) / dt - up[i][a]) - est[i][a])
+                                  for a in (0, 1)] for i in range(r)])
+        est = estimate.tolist()
+        u_bar = [[u[0] - e[0], u[1] - e[1]] for u, e in zip(u_bar, est, strict=True)]
+    expected, rate_change = _predicted_rate(cfg, w_now, u_bar, given, rate_change_time)
+    offset_rate = None if given.offset_rate is None else given.offset_rate.tolist()
+    thrust, torque = [], []
+    for i, (row, o) in enumerate(zip(rows, own, strict=True)):
+        f0, f1 = u_bar[i]
+        if drag > 0.0:  # control.drag_input
+            f0, f1 = f0 + (g * drag) * o[8], f1 + (g * drag) * o[9]
+        rate = (0.0, 0.0) if offset_rate is None else offset_rate[i]
+        f, m0, m1, m2 = k.command_row(row[2], row[5], row[3], row[4], row[10], row[11], row[12],
+                                      *o[:14], f0 + rate[0], f1 + rate[1], yaw_term[i], cfg.altitude,
+                                      constants)
+        thrust.append(f)
+        torque.append((m0, m1, m2))
+    torques = np.array(torque)
+    if drag > 0.0 and vehicle.has_rotors:  # as PaperLaw.update: the same numpy expression
+        limit = np.asarray(vehicle.max_torque)
+        torques = np.clip(torques + states[:, ANGULAR_VELOCITY] @ drag_moment.T, -limit, limit)
+    change = rate_change.tolist()
+    shared = np.array([[*w_now[i], *expected[i], *change[i], own[i][2], own[i][5]] for i in range(r)])
+    return RowsOutput(LawCommand(np.array(thrust), torques, shared), np.array(w_now), np.array(u_bar),
+                      np.array(expected), estimate, rate_change)
+
+
+def _law_input(cfg: ControllerConfig, tick: int, own: list, senders: list, receivers: list,
+               weights: list, w_term: Rows, leader: LeaderInput | None, horizon: float) -> Rows:
+    """ū of each receiver before the observer (PaperLaw._law_input)."""
+    r = len(own)
+    if cfg.tracking.mode != TrackingMode.CONSENSUS:
+        u_bar = [[-w[0], -w[1]] for w in w_term]
+        if cfg.leader is not None and leader is not None:
+            u_cm = leader.u_cm.tolist()
+            u_bar[cfg.leader] = [u_bar[cfg.leader][0] + u_cm[0], u_bar[cfg.leader][1] + u_cm[1]]
+        return u_bar
+    # tracking.consensus_tracking_input: rows [0, R) the receivers, each edge its sender
+    gamma = cfg.tracking.gamma
+    pinned = [0.0] * r
+    w_ref, w_ref_rate = [0.0, 0.0], [0.0, 0.0]
+    if cfg.leader is not None and leader is not None:
+        pinned[cfg.leader] = 1.0
+        w_ref, w_ref_rate = leader.w_reference.tolist(), leader.w_reference_rate.tolist()
+        late = min((tick - leader.tick) * cfg.control_dt, horizon)
+        if late:
+            w_ref = [w_ref[0] + late * w_ref_rate[0], w_ref[1] + late * w_ref_rate[1]]
+    numerator = [[0.0, 0.0] for _ in range(r)]
+    degree = [0.0] * r
+    for e, (i, a) in enumerate(zip(receivers, weights, strict=True)):
+        sender, mine = senders[e], own[i]
+        numerator[i][0] += a * (sender[3] - gamma * (mine[14] - sender[0]))
+        numerator[i][1] += a * (sender[4] - gamma * (mine[15] - sender[1]))
+        degree[i] += a
+    u_bar = []
+    for i in range(r):
+        mine, b = own[i], pinned[i]
+        n0 = numerator[i][0] + b * (w_ref_rate[0] - gamma * (mine[14] - w_ref[0]))
+        n1 = numerator[i][1] + b * (w_ref_rate[1] - gamma * (mine[15] - w_ref[1]))
+        d = degree[i] + b
+        d = d if d > 0.0 else 1.0
+        u_bar.append([n0 / d, n1 / d])
+    return u_bar
+
+
+def _predicted_rate(cfg: ControllerConfig, w_now: Rows, u_bar: Rows, given: RowsInput,
+                    rate_change_time: float) -> tuple[Rows, np.ndarray]:
+    """The rate each receiver's sample announces and the low-passed rate change
+    (PaperLaw._predicted_rate)."""
+    dt, before = cfg.control_dt, given.before
+    if before is None or cfg.vehicle.has_rotors:
+        expected = [[u[0] + 0.0, u[1] + 0.0] for u in u_bar]
+    else:
+        wp, up = before[0].tolist(), before[1].tolist()
+        expected = [[u[a] + ((w[a] - wp[i][a]) / dt - up[i][a]) for a in (0, 1)]
+                    for i, (w, u) in enumerate(zip(w_now, u_bar, strict=True))]
+    rate_change = given.rate_change
+    if before is not None:
+        gain = min(1.0, dt / rate_change_time)
+        rc, previous = rate_change.tolist(), before[2].tolist()
+        rate_change = np.array([[rc[i][a] + gain * ((expected[i][a] - previous[i][a]) / dt - rc[i][a])
+                                 for a in (0, 1)] for i in range(len(u_bar))])
+    return expected, rate_change
