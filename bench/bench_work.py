@@ -57,7 +57,7 @@ class Loop:
         self.odometry = [C.OdometryEncoder(a) for a in self.agents]
         self.states = C.VehicleStatesEncoder(list(self.agents))
         self.wrench = {a: C.WrenchEncoder(a) for a in self.agents}
-        self.consensus = {a: C.ConsensusEncoder() for a in self.agents}
+        self.codec = C.SampleCodec(self.controllers[self.leader].shares)  # as each node has its own
         self.centroid, self.reference = C.CentroidEncoder(observer.mode), C.ReferenceEncoder()
         self.commands: list[bytes] = []
         self.odom_out: list[bytes] = []
@@ -85,16 +85,16 @@ class Loop:
             controller = self.controllers[agent]
             for sender in self.senders[agent]:
                 if sender in previous:
-                    controller.deliver(sender, C.parse_consensus(previous[sender], self.period))
+                    controller.deliver(sender, self.codec.parse(previous[sender], self.period))
             _, state = C.parse_odometry(self.odom_out[i])
             out = controller.command(k, state.reshape(1, -1), leader if agent == self.leader else None)
             ns = self.timing.stamp(k)
             self.commands.append(self.wrench[agent].encode(float(out.thrust[0]), out.torque[0], ns))
-            self.samples[agent] = self.consensus[agent].encode(out.sample(0, k, True), ns)
+            self.samples[agent] = self.codec.encode(out.held(0, k, True), ns)
         t1 = time.perf_counter()
         # the leader node: every sample of k -> its input for k + LEADER_LAG (as the agent parses it)
         for agent in self.observer.agents:
-            self.observer.deliver(agent, C.parse_consensus(self.samples[agent], self.period))
+            self.observer.deliver(agent, self.codec.parse(self.samples[agent], self.period))
         centroid, _ = self.observer.output(k)
         if centroid is not None:
             ns = self.timing.stamp(k)

@@ -203,8 +203,8 @@ def test_paper_rows_equal_the_array_path(variant):
     else:
         scenario = load_scenario(CONFIG / f'{variant}.yaml')
     rows, arrays = Engine(scenario, shape), Engine(scenario, shape)
-    assert rows.controller.law._rows and len(scenario.agents) <= FEW_ROWS
-    arrays.controller.law._rows = False
+    assert rows.controller.law._rows is not None and len(scenario.agents) <= FEW_ROWS
+    arrays.controller.law._rows = None
     used_late = False
     for a, b in zip(rows.run(ticks), arrays.run(ticks), strict=True):
         assert np.array_equal(a.output.thrust, b.output.thrust), a.tick

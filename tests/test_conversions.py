@@ -9,6 +9,7 @@ from rclpy.serialization import deserialize_message
 
 from formation_core.controller import Sample
 from formation_core.leader import CentroidOutput
+from formation_core.paper_law import PAPER_SHARES
 from formation_core.timing import LEADER_LAG
 from formation_interfaces.msg import CentroidInput, ConsensusState
 from formation_ros import conversions as C
@@ -48,6 +49,12 @@ def test_samples_and_commands_round_trip_through_their_bytes():
     sample = Sample(41, (1.5, -2.0), (0.25, 0.5), 0.3, -0.1, (2.0, 3.0), (0.01, -0.02), False)
     sent = C.ConsensusEncoder().encode(sample, 41 * PERIOD)
     assert C.parse_consensus(sent, PERIOD) == sample
+    # the nodes' codec, straight between the bytes and the edge book's Held: the same message
+    codec = C.SampleCodec(PAPER_SHARES)
+    assert C.parse_consensus(codec.encode(sample.held(), 41 * PERIOD), PERIOD) == sample
+    held = codec.parse(sent, PERIOD)
+    assert (held.tick, held.position, held.flying) == (41, sample.position, False)
+    assert np.array_equal(held.values, sample.held().values)
     stamp = deserialize_message(sent, ConsensusState).header.stamp
     assert (stamp.sec, stamp.nanosec) == (0, 410_000_000)  # tick 41 of 10 ms
     torque = RNG.normal(size=3) * 1e-3

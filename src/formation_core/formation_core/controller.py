@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from formation_core.control import ControlGains
+from formation_core.control import FEW_ROWS, ControlGains
 from formation_core.dynamics import POSITION
 from formation_core.edge_book import Edge, EdgeBook, Held
 from formation_core.formation import OffsetSchedule, ShapeChange
@@ -170,7 +170,12 @@ class FormationController:
                                 in_use.weights, in_use.edges)
         command = self.law.update(tick, states, neighbours, leader)
         oldest = np.zeros(len(self.config.receivers), dtype=np.int64)
-        np.maximum.at(oldest, in_use.receivers, in_use.age)
+        if len(in_use.age) > FEW_ROWS:
+            np.maximum.at(oldest, in_use.receivers, in_use.age)
+        else:  # a node's few edges: numpy's ufunc.at costs more than the loop
+            for row, age in zip(in_use.receivers.tolist(), in_use.age.tolist(), strict=True):
+                if age > oldest[row]:
+                    oldest[row] = age
         return Output(command.thrust, command.torque, command.shared, position.copy(), oldest, changes)
 
 

@@ -120,6 +120,18 @@ class EdgeBook:
         """tick at which each edge became available again (its weight ramps from there)"""
         self._ramping = 0
         """how many edges ramp in (entries of ``_back`` not NO_TICK)"""
+        self._recheck = NO_TICK
+        """the first tick at which availability can change by the clock alone (a silence
+        timeout, a range limit: every tick); before it, only ``_changed`` can change it"""
+        self._changed = True
+        """a sample, a silence or the engine's delivery changed what availability reads"""
+        self._timeout_ticks = max(0, int(silence_timeout / control_dt) - 1) if silence_timeout > 0.0 else 0
+        """ticks without a new sample surely within the silence timeout (a lower bound:
+        the rule itself is checked in floats, at ``_recheck``)"""
+        self._version = 0
+        """counts the changes of ``_available`` (in_use's cache)"""
+        self._used: tuple[int, int, np.ndarray, np.ndarray, np.ndarray] | None = None
+        """(version, phase, used edges, their receivers, their weights) of the last in_use"""
 
     # -- incoming samples ------------------------------------------------------------------
     def edges_from(self, sender: str) -> list[int]:
@@ -157,6 +169,7 @@ class EdgeBook:
         self._silent[idx] = False
         self.values[idx] = values[src]
         self.position[idx], self.flying[idx] = position[src], flying[src]
+        self._changed = True
         for i in np.nonzero(got & ~self.ideal)[0]:
             j = int(rows[i])
             self._heard(int(i), tick, bool(flying[j]))
@@ -166,14 +179,19 @@ class EdgeBook:
     def _heard(self, i: int, tick: int, flying: bool) -> None:
         self.heard_tick[i] = tick
         self._heard_flying[i] = flying
-        self._silent[i] = False
+        if self._silent[i] or not self._available[i]:
+            self._silent[i] = False
+            self._changed = True  # may come back (a timed-out edge's flags did not change)
 
     def _hold(self, i: int, sample: Held) -> None:
         if sample.tick <= self.held_tick[i]:
             return
         self.held_tick[i] = sample.tick
         self.values[i] = sample.values
-        self.position[i], self.flying[i] = sample.position, sample.flying
+        self.position[i] = sample.position
+        if sample.flying != self.flying[i]:
+            self.flying[i] = sample.flying
+            self._changed = True
 
     def take(self, tick: int) -> None:
         """Hold the newest sample of each edge that the command of ``tick`` may use: queued
@@ -210,11 +228,15 @@ class EdgeBook:
         """``sender`` went silent: its edges are unavailable until a newer sample arrives."""
         for i in self._by_sender.get(sender, []):
             self._silent[i] = True
+        self._changed = True
 
     # -- what a command uses ---------------------------------------------------------------
     def availability(self, tick: int, position: np.ndarray) -> tuple[tuple[str, str, bool, str], ...]:
         """Update which edges are available at ``tick``, the receivers at ``position (R, 2)``;
         returns the changes: (sender, receiver, available, why)."""
+        if not self._changed and tick < self._recheck:
+            return ()  # nothing it reads has changed, and no timeout can have run out yet
+        self._changed = False
         # flying is set only with a held sample, so it implies one has arrived
         now = self.flying & ~self._silent
         if self.silence_timeout > 0.0:
@@ -222,6 +244,11 @@ class EdgeBook:
         if self._limited:
             distance = np.hypot(*(self.position - position[self.receiver]).T)
             now &= distance <= self._range
+            self._recheck = tick + 1
+        elif self.silence_timeout > 0.0 and now.any():
+            self._recheck = int(self.heard_tick[now].min()) + self._timeout_ticks
+        else:
+            self._recheck = np.iinfo(np.int64).max
         out = []
         for i in np.flatnonzero(now != self._available):
             if now[i] and self._ever[i]:
@@ -232,6 +259,8 @@ class EdgeBook:
                 continue  # first heard: nothing to report or restore
             out.append((self.senders[i], self.receivers[self.receiver[i]], bool(now[i]),
                         '' if now[i] else self._why_unavailable(tick, int(i))))
+        if not np.array_equal(now, self._available):
+            self._version += 1
         self._available = now
         return tuple(out)
 
@@ -245,11 +274,17 @@ class EdgeBook:
     def in_use(self, tick: int) -> InUse:
         """The edges the command of ``tick`` uses: available and in the tick's topology."""
         phase = phase_index(self.phase_starts, tick * self.dt)
-        used = np.flatnonzero(self._available & self._in_phase[phase])
-        weights = self._phase_weights[phase][used]
+        cached = self._used
+        if cached is None or cached[0] != self._version or cached[1] != phase:
+            used = np.flatnonzero(self._available & self._in_phase[phase])
+            parts = (used, self.receiver[used], self._phase_weights[phase][used])
+            for part in parts:
+                part.setflags(write=False)  # handed out again while nothing changes
+            cached = self._used = (self._version, phase, *parts)
+        used, weights = cached[2], cached[4]
         if self._ramping:
             weights = weights * self._ramp(tick, used)
-        return InUse(used, self.receiver[used], weights, tick - self.held_tick[used])
+        return InUse(used, cached[3], weights, tick - self.held_tick[used])
 
     def _ramp(self, tick: int, used: np.ndarray) -> np.ndarray:
         """Each used edge's weight factor: 1, or rising C⁴ while it ramps back in."""

@@ -106,16 +106,18 @@ class PaperLaw(FormationLaw):
         self._estimate = np.zeros((r, 2))
         self._own_rate_change = np.zeros((r, 2))
         """(R, 2) each receiver's low-passed rate change (what its samples carry)"""
-        self._rows = kernel_backend(r, config.kernels) is control_kernels
-        """whether the tick runs row by row on floats (formation_core.paper_rows)"""
+        self._rows = paper_rows.RowsMemory(r) if kernel_backend(r, config.kernels) is control_kernels \
+            else None
+        """the law's memory when the tick runs row by row on floats (formation_core.paper_rows);
+        else the array path's three above"""
         self._constants: tuple[ControllerConfig | None, tuple[float, ...]] = (None, ())
         """(config, its control_kernels constants as floats): made again when config changes"""
 
     def update(self, tick: int, states: np.ndarray, neighbours: Neighbours,
                leader: LeaderInput | None) -> LawCommand:
         """Commands of ``tick`` for the receivers' states ``(R, 13)`` [measured]."""
-        if self._rows:
-            return self._update_rows(tick, states, neighbours, leader)
+        if self._rows is not None:
+            return self._update_rows(tick, states, neighbours, leader, self._rows)
         cfg = self.config
         lam = cfg.gains.lam
         r = len(cfg.receivers)
@@ -143,20 +145,13 @@ class PaperLaw(FormationLaw):
         return LawCommand(thrust, torque, shared)
 
     def _update_rows(self, tick: int, states: np.ndarray, neighbours: Neighbours,
-                     leader: LeaderInput | None) -> LawCommand:
-        """:meth:`update` row by row (formation_core.paper_rows), the law's memory kept here."""
+                     leader: LeaderInput | None, memory: paper_rows.RowsMemory) -> LawCommand:
+        """:meth:`update` row by row (formation_core.paper_rows)."""
         cfg = self.config
         if self._constants[0] is not cfg:
             self._constants = (cfg, tuple(kernel_constants(cfg.gains, cfg.vehicle).tolist()))
-        offset_chain, offset_rate = cfg.offsets.chain(tick * cfg.control_dt, cfg.gains.lam)
-        before = self._previous(tick)
-        given = paper_rows.RowsInput(offset_chain, offset_rate, None if before is None else before[1:],
-                                     self._estimate, self._own_rate_change)
-        out = paper_rows.update_rows(cfg, tick, states, neighbours, leader, given, self._constants[1],
-                                     self._drag_moment, PREDICTION_HORIZON, RATE_CHANGE_TIME)
-        self._estimate, self._own_rate_change = out.estimate, out.rate_change
-        self._own_previous = (tick, out.w, out.u_bar, out.expected)
-        return out.command
+        return paper_rows.update_rows(cfg, tick, states, neighbours, leader, memory, self._constants[1],
+                                      self._drag_moment, PREDICTION_HORIZON, RATE_CHANGE_TIME)
 
     def _neighbour_edges(self, own: ConsensusVariables, neighbours: Neighbours) -> _Edges:
         """The receivers' own variables and each edge in use's sender, predicted to the

@@ -11,7 +11,7 @@ bit, in every tracking mode, with drag, the observer and a changing shape.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -24,44 +24,40 @@ Rows = list[list[float]]
 """(R, 2) values as Python floats, one list per receiver"""
 
 
-@dataclass(frozen=True)
-class RowsInput:
-    """What the rows path needs besides the config: the tick's offsets and the law's memory
-    (all (R, 2) [see formation_core.paper_law]); ``before``: the last command's
-    (w, ū, expected rate) when it was of the tick before, else None."""
+@dataclass
+class RowsMemory:
+    """What the law carries from one tick to the next, per receiver (formation_core.paper_law):
+    the last command's tick, own w [m/s³], ū and expected rate [m/s⁴] (R, 2) each, the
+    disturbance estimate [m/s⁴] and the low-passed rate change [m/s⁵] (R, 2) each."""
 
-    offset_chain: np.ndarray
-    offset_rate: np.ndarray | None
-    before: tuple[np.ndarray, np.ndarray, np.ndarray] | None
-    estimate: np.ndarray
-    rate_change: np.ndarray
+    rows: int
+    tick: int | None = None
+    w: Rows = field(default_factory=list)
+    u_bar: Rows = field(default_factory=list)
+    expected: Rows = field(default_factory=list)
+    estimate: Rows = field(default_factory=list)
+    rate_change: Rows = field(default_factory=list)
 
-
-@dataclass(frozen=True)
-class RowsOutput:
-    """The command and the law's new memory: own w, ū and the expected rate (R, 2) each,
-    the disturbance estimate and the low-passed rate change (R, 2) each."""
-
-    command: LawCommand
-    w: np.ndarray
-    u_bar: np.ndarray
-    expected: np.ndarray
-    estimate: np.ndarray
-    rate_change: np.ndarray
+    def __post_init__(self) -> None:
+        self.estimate = [[0.0, 0.0] for _ in range(self.rows)]
+        self.rate_change = [[0.0, 0.0] for _ in range(self.rows)]
 
 
 def update_rows(cfg: ControllerConfig, tick: int, states: np.ndarray, neighbours: Neighbours,
-                leader: LeaderInput | None, given: RowsInput, constants: tuple[float, ...],
-                drag_moment: np.ndarray, horizon: float, rate_change_time: float) -> RowsOutput:
+                leader: LeaderInput | None, memory: RowsMemory, constants: tuple[float, ...],
+                drag_moment: np.ndarray, horizon: float, rate_change_time: float) -> LawCommand:
     """One tick of the paper law for the receivers' states ``(R, 13)`` [measured], row by row
-    (the equations: formation_core.paper_law); ``constants``: control_kernels' scalars of
-    the config's gains and vehicle (``control.kernel_constants``, as floats)."""
+    (the equations: formation_core.paper_law), ``memory`` brought to this tick;
+    ``constants``: control_kernels' scalars of the config's gains and vehicle
+    (``control.kernel_constants``, as floats)."""
     gains, vehicle = cfg.gains, cfg.vehicle
     lam, g, drag, dt = gains.lam, vehicle.gravity, gains.drag, cfg.control_dt
     sign_theta, sign_phi = constants[13], constants[14]
     c1, c2, c3 = 3.0 * lam * g, 3.0 * lam ** 2, lam ** 3
     rows = states.tolist()
-    chain = given.offset_chain.tolist()
+    offset_chain, offset_rate = cfg.offsets.chain(tick * dt, lam)
+    chain = offset_chain.tolist()
+    before = memory.tick == tick - 1
     # per receiver: the state values, attitude and (drag-compensated) tilt chain, own w
     own = []
     for i, row in enumerate(rows):
@@ -90,23 +86,22 @@ def update_rows(cfg: ControllerConfig, tick: int, states: np.ndarray, neighbours
         yaw_term[i] += k.edge_yaw_term(mine[2], mine[5], theirs[2], held_yaw_rate[e], a)
     u_bar = _law_input(cfg, tick, own, senders, receivers, weights, w_term, leader, horizon)
     w_now = [[o[14], o[15]] for o in own]
-    estimate = given.estimate
     if gains.observer_time > 0.0:  # control.observe_disturbance
-        if given.before is not None:
+        if before:
             gain = min(1.0, dt / gains.observer_time)
-            est, wp, up = estimate.tolist(), given.before[0].tolist(), given.before[1].tolist()
-            estimate = np.array([[est[i][a] + gain * (((w_now[i][a] - wp[i][a]) / dt - up[i][a]) - est[i][a])
-                                  for a in (0, 1)] for i in range(r)])
-        est = estimate.tolist()
+            est, wp, up = memory.estimate, memory.w, memory.u_bar
+            memory.estimate = [[est[i][a] + gain * (((w_now[i][a] - wp[i][a]) / dt - up[i][a]) - est[i][a])
+                                for a in (0, 1)] for i in range(r)]
+        est = memory.estimate
         u_bar = [[u[0] - e[0], u[1] - e[1]] for u, e in zip(u_bar, est, strict=True)]
-    expected, rate_change = _predicted_rate(cfg, w_now, u_bar, given, rate_change_time)
-    offset_rate = None if given.offset_rate is None else given.offset_rate.tolist()
+    expected = _predicted_rate(cfg, w_now, u_bar, memory if before else None, rate_change_time)
+    chain_rate = None if offset_rate is None else offset_rate.tolist()
     thrust, torque = [], []
     for i, (row, o) in enumerate(zip(rows, own, strict=True)):
         f0, f1 = u_bar[i]
         if drag > 0.0:  # control.drag_input
             f0, f1 = f0 + (g * drag) * o[8], f1 + (g * drag) * o[9]
-        rate = (0.0, 0.0) if offset_rate is None else offset_rate[i]
+        rate = (0.0, 0.0) if chain_rate is None else chain_rate[i]
         f, m0, m1, m2 = k.command_row(row[2], row[5], row[3], row[4], row[10], row[11], row[12],
                                       *o[:14], f0 + rate[0], f1 + rate[1], yaw_term[i], cfg.altitude,
                                       constants)
@@ -116,10 +111,10 @@ def update_rows(cfg: ControllerConfig, tick: int, states: np.ndarray, neighbours
     if drag > 0.0 and vehicle.has_rotors:  # as PaperLaw.update: the same numpy expression
         limit = np.asarray(vehicle.max_torque)
         torques = np.clip(torques + states[:, ANGULAR_VELOCITY] @ drag_moment.T, -limit, limit)
-    change = rate_change.tolist()
+    change = memory.rate_change
     shared = np.array([[*w_now[i], *expected[i], *change[i], own[i][2], own[i][5]] for i in range(r)])
-    return RowsOutput(LawCommand(np.array(thrust), torques, shared), np.array(w_now), np.array(u_bar),
-                      np.array(expected), estimate, rate_change)
+    memory.tick, memory.w, memory.u_bar, memory.expected = tick, w_now, u_bar, expected
+    return LawCommand(np.array(thrust), torques, shared)
 
 
 def _law_input(cfg: ControllerConfig, tick: int, own: list, senders: list, receivers: list,
@@ -160,21 +155,20 @@ def _law_input(cfg: ControllerConfig, tick: int, own: list, senders: list, recei
     return u_bar
 
 
-def _predicted_rate(cfg: ControllerConfig, w_now: Rows, u_bar: Rows, given: RowsInput,
-                    rate_change_time: float) -> tuple[Rows, np.ndarray]:
-    """The rate each receiver's sample announces and the low-passed rate change
-    (PaperLaw._predicted_rate)."""
-    dt, before = cfg.control_dt, given.before
+def _predicted_rate(cfg: ControllerConfig, w_now: Rows, u_bar: Rows, before: RowsMemory | None,
+                    rate_change_time: float) -> Rows:
+    """The rate each receiver's sample announces; ``before`` (the memory, when its last
+    command was of the tick before) gets the low-passed rate change (PaperLaw._predicted_rate)."""
+    dt = cfg.control_dt
     if before is None or cfg.vehicle.has_rotors:
         expected = [[u[0] + 0.0, u[1] + 0.0] for u in u_bar]
     else:
-        wp, up = before[0].tolist(), before[1].tolist()
+        wp, up = before.w, before.u_bar
         expected = [[u[a] + ((w[a] - wp[i][a]) / dt - up[i][a]) for a in (0, 1)]
                     for i, (w, u) in enumerate(zip(w_now, u_bar, strict=True))]
-    rate_change = given.rate_change
     if before is not None:
         gain = min(1.0, dt / rate_change_time)
-        rc, previous = rate_change.tolist(), before[2].tolist()
-        rate_change = np.array([[rc[i][a] + gain * ((expected[i][a] - previous[i][a]) / dt - rc[i][a])
-                                 for a in (0, 1)] for i in range(len(u_bar))])
-    return expected, rate_change
+        rc, previous = before.rate_change, before.expected
+        before.rate_change = [[rc[i][a] + gain * ((expected[i][a] - previous[i][a]) / dt - rc[i][a])
+                               for a in (0, 1)] for i in range(len(u_bar))]
+    return expected

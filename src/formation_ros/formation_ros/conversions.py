@@ -29,8 +29,9 @@ from formation_core.edge_book import Held
 from formation_core.events import Event as CoreEvent
 from formation_core.fleet import Status
 from formation_core.formation import ShapeChange
+from formation_core.law import RATE, W
 from formation_core.leader import CentroidOutput
-from formation_core.paper_law import PAPER_SHARES
+from formation_core.paper_law import PAPER_SHARES, RATE_CHANGE, YAW, YAW_RATE
 from formation_core.rotation import body_to_world_row, world_to_body
 from formation_core.timing import LEADER_LAG, NS_PER_S
 from formation_core.tracking import TrackingMode
@@ -208,6 +209,14 @@ class ConsensusEncoder:
                              sample.flying)
         return bytes(out)
 
+    def encode_held(self, held: Held, ns: int) -> bytes:
+        """:meth:`encode` of the paper law's sample as an edge holds it (PAPER_SHARES order,
+        the message's: asserted below)."""
+        out = self._template.stamped(ns)
+        _CONSENSUS.pack_into(out, self._template.doubles_at, *held.values.tolist(), *held.position,
+                             held.flying)
+        return bytes(out)
+
 
 def _sequence_offset(data: bytes, strings: int) -> tuple[int, int]:
     """Length and byte offset of the first element of a float64 sequence that follows the
@@ -242,7 +251,7 @@ class SampleCodec:
     def encode(self, held: Held, ns: int) -> bytes:
         """CDR bytes of ``held`` stamped ``ns`` [ns]."""
         if self.paper:
-            return self._paper.encode(Sample.of(held), ns)
+            return self._paper.encode_held(held, ns)
         out = self._shared.stamped(ns)
         self._packing.pack_into(out, self._shared.doubles_at, *held.values.tolist(), *held.position,
                                 held.flying)
@@ -252,13 +261,26 @@ class SampleCodec:
         """The sample in the bytes (its tick from the stamp); ValueError for a sample of
         another law (other values)."""
         if self.paper:
-            return parse_consensus(data, period_ns).held()
+            return parse_consensus_held(data, period_ns)
         count, at = _sequence_offset(data, 1)
         if count != len(self.shares):
             raise ValueError(f'a sample of {count} values, where this law shares {len(self.shares)}')
         v = self._packing.unpack_from(data, at)
         return Held(int(round(_stamp_of(data) / period_ns)), np.array(v[:count]), (v[count], v[count + 1]),
                     bool(v[count + 2]))
+
+
+# ConsensusState's doubles are the paper law's shared values in their order, then the position
+assert (L.CONSENSUS_W, L.CONSENSUS_RATE, L.CONSENSUS_RATE_CHANGE, L.CONSENSUS_YAW, L.CONSENSUS_YAW_RATE,
+        L.CONSENSUS_POSITION) == (W, RATE, RATE_CHANGE, YAW, YAW_RATE, slice(8, 10)) == (
+    W, RATE, RATE_CHANGE, YAW, YAW_RATE, slice(len(PAPER_SHARES), len(PAPER_SHARES) + 2))
+
+
+def parse_consensus_held(data: bytes, period_ns: int) -> Held:
+    """:func:`parse_consensus` as the edge book holds it (no Sample in between)."""
+    v = _CONSENSUS.unpack_from(data, _doubles_offset(data, L.CONSENSUS.strings))
+    return Held(int(round(_stamp_of(data) / period_ns)), np.array(v[:len(PAPER_SHARES)]),
+                v[L.CONSENSUS_POSITION], bool(v[L.CONSENSUS_FLYING]))
 
 
 def parse_consensus(data: bytes, period_ns: int) -> Sample:
