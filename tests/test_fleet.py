@@ -10,7 +10,7 @@ import pytest
 from formation_core.disturbance import Disturbances, NoiseConfig
 from formation_core.dynamics import MODELS as MODEL_NAMES
 from formation_core.dynamics import Multirotor, VehicleParams, Wrench, hover_state
-from formation_core.fleet import Fleet, PlantConfig, Status, reported
+from formation_core.fleet import Fleet, PlantConfig, Status, StatusSeen, reported
 from formation_core.lockstep import MAX_CATCH_UP, AgentInputs, CommandLedger, LeaderGate, LockstepGate, Pacer
 from formation_core.rotation import euler_to_quat
 from formation_core.safety import FIRST_CONTACT, HUNG, SafetyConfig, envelope_violations, silent
@@ -520,3 +520,23 @@ def test_the_envelope_names_each_way_out_of_it():
     assert why[3] == 'state is not finite'
     assert why[4].startswith('tilt 34.4° beyond 28.6°'), why[4]
     assert why[5].startswith('hit the ground at 2.50 m/s'), why[5]
+
+
+def test_an_agent_knows_from_which_tick_its_vehicle_flies_the_formation_or_not():
+    """The simulator announces changes only; a restarted agent learns the latched one. Its
+    samples must say what its vehicle did at each tick it computes, also ticks before the
+    newest change (catching up after a restart)."""
+    seen = StatusSeen()
+    assert seen.flying(0) and not seen.known
+    seen.heard(Status.FLYING, 0)
+    assert seen.flying(0) and seen.flying(500)
+    seen.heard(Status.FAILSAFE, 895)                  # lost: failsafe from tick 895
+    assert seen.flying(894) and not seen.flying(895) and not seen.flying(1100)
+    seen.heard(Status.FLYING, 1103)                   # taken back from tick 1103
+    assert not seen.flying(1101) and not seen.flying(1102) and seen.flying(1103)
+    seen.heard(Status.FAILSAFE, 1500)
+    seen.heard(Status.CRASHED, 1600)                  # still not flying: from the failsafe's tick
+    assert seen.since == 1500 and seen.flying(1499) and not seen.flying(1550)
+    restarted = StatusSeen()
+    restarted.heard(Status.FAILSAFE, 895)              # the latched status, first heard
+    assert restarted.known and not restarted.flying(1000) and restarted.flying(894)

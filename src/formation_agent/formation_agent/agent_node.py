@@ -34,7 +34,7 @@ from rclpy.publisher import Publisher
 from formation_core.controller import FormationController, LeaderInput, leaving
 from formation_core.edge_book import Held
 from formation_core.events import agent_node, edge_event
-from formation_core.fleet import Status
+from formation_core.fleet import Status, StatusSeen
 from formation_core.formation import FormationError, ShapeChange
 from formation_core.law import load_law
 from formation_core.lockstep import AgentInputs
@@ -73,7 +73,7 @@ class AgentNode(Node):
         self.alive = Liveliness()
         """the in-neighbours (by name) and the leader node (by its topic) DDS holds alive"""
         self.latest_centroid: LeaderInput | None = None
-        self.status, self.status_tick, self.status_known = Status.FLYING, 0, False
+        self.vehicle = StatusSeen()
         self.last_sent = -1
         self.shape_sequence = self.gains_sequence = 0
         self.tuning = GainSchedule(self.timing.control_dt)
@@ -109,7 +109,7 @@ class AgentNode(Node):
         ns, state = C.parse_odometry(data)
         tick = self.timing.tick_of(ns)
         if not self.lockstep:
-            if tick == 0 or self.status_known:
+            if tick == 0 or self.vehicle.known:
                 for k in self.inputs.at_once(tick):
                     self.compute(k, state, self.latest_centroid if self.is_leader else None)
             return
@@ -134,12 +134,12 @@ class AgentNode(Node):
     def on_status(self, msg: DiagnosticArray) -> None:
         """Its own vehicle's status (the simulator: the vehicle's autopilot)."""
         ns, status = C.parse_vehicle_status(msg)
-        self.status, self.status_tick, self.status_known = status, self.timing.tick_of(ns), True
+        self.vehicle.heard(status, self.timing.tick_of(ns))
         if self.lockstep:
             self.compute_due()
         if status != Status.FLYING:
             # tell the neighbours at once: from this tick the vehicle is not in the formation
-            tick = max(self.status_tick, self.last_sent + 1)
+            tick = max(self.vehicle.since, self.last_sent + 1)
             self.send(leaving(tick, len(self.controller.shares)))
 
     def on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
@@ -180,7 +180,7 @@ class AgentNode(Node):
     # -- lockstep ----------------------------------------------------------------------------
     def compute_due(self) -> None:
         """Compute every tick whose inputs are complete, in order (formation_core.lockstep)."""
-        for tick, state, leader in self.inputs.due(self.status_known, time.monotonic):
+        for tick, state, leader in self.inputs.due(self.vehicle.known, time.monotonic):
             self.compute(tick, state, leader)
         self.watchdog.follow(self.inputs.waiting())
 
@@ -215,7 +215,7 @@ class AgentNode(Node):
         # the formation, but its commands go on: hearing them is how a lost agent rejoins)
         self.cmd_pub.publish(self.wrench_encoder.encode(float(out.thrust[0]), out.torque[0],
                                                         self.timing.stamp(tick)))
-        flying = self.status == Status.FLYING or tick < self.status_tick
+        flying = self.vehicle.flying(tick)
         self.send(out.held(0, tick, flying))
         self.inputs.sent(tick, flying)
         for sender, receiver, available, why in out.changes:

@@ -60,6 +60,32 @@ for the array protocol's attributes through the enum's metaclass; measured 10 µ
 1.6 µs per comparison of 3 statuses)."""
 
 
+@dataclass
+class StatusSeen:
+    """What an agent knows of its vehicle's status: the newest one announced (the simulator
+    announces changes only, latched), and the tick from which the vehicle flies the
+    formation, or stops flying it. Before that tick it did the other."""
+
+    status: Status = Status.FLYING
+    since: int = 0
+    """the tick of the newest change between flying the formation and not"""
+    known: bool = False
+    """a status has been heard (a (re)started agent learns it from the latched one)"""
+
+    def heard(self, status: Status, tick: int) -> None:
+        """The simulator's announcement of ``status`` from ``tick`` on."""
+        if not self.known or (status == Status.FLYING) != (self.status == Status.FLYING):
+            self.since = tick
+        self.status, self.known = status, True
+
+    def flying(self, tick: int) -> bool:
+        """Whether the vehicle flew the formation at ``tick``: a restarted agent catching
+        up on ticks its vehicle flew in failsafe says so, even once it knows that it flies
+        again from a later tick."""
+        return (self.status == Status.FLYING) == (tick >= self.since)
+
+
+
 @dataclass(frozen=True)
 class PlantConfig:
     """Everything the plant needs to know about a run."""
