@@ -105,15 +105,16 @@ def edge_yaw_term(own_yaw, own_yaw_rate, yaw, yaw_rate, weight):
 
 def edge_predict(held, age, dt, horizon):
     """One paper-law sample ``held`` (8 values, PAPER_SHARES order) predicted over its
-    ``age`` [ticks]: w (2), ψ and the rate (2), five floats in that order (see
-    :func:`predict`)."""
+    ``age`` [ticks]: w (2), ψ, the rate (2) and ψ̇ (as held), six floats in that order
+    (see :func:`predict`)."""
     t = min(age * dt, horizon)
     extra = max(t - dt, 0.0)
     r0, change0 = float(held[2]), float(held[4])
     r1, change1 = float(held[3]), float(held[5])
     return (float(held[0]) + t * r0 + 0.5 * (extra * extra) * change0,
             float(held[1]) + t * r1 + 0.5 * (extra * extra) * change1,
-            float(held[6]) + t * float(held[7]), r0 + extra * change0, r1 + extra * change1)
+            float(held[6]) + t * float(held[7]), r0 + extra * change0, r1 + extra * change1,
+            float(held[7]))
 
 
 # -- arrays of rows (and numba's) --------------------------------------------------------------
@@ -207,5 +208,6 @@ def predict(held, age, dt, horizon):
     rate = np.empty((e, 2))
     yaw = np.empty(e)
     for k in range(e):
-        w[k, 0], w[k, 1], yaw[k], rate[k, 0], rate[k, 1] = edge_predict(held[k], float(age[k]), dt, horizon)
+        w[k, 0], w[k, 1], yaw[k], rate[k, 0], rate[k, 1], _ = edge_predict(held[k], float(age[k]), dt,
+                                                                            horizon)
     return w, yaw, rate

@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from formation_core.control import FEW_ROWS, ControlGains
-from formation_core.dynamics import POSITION
+from formation_core.dynamics import HORIZONTAL_POSITION
 from formation_core.edge_book import Edge, EdgeBook, Held
 from formation_core.formation import OffsetSchedule, ShapeChange
 from formation_core.law import ControllerConfig, LeaderInput, Neighbours, W, load_law
@@ -163,19 +163,20 @@ class FormationController:
         """Commands of ``tick`` for the receivers' states ``(R, 13)`` [measured]."""
         book = self.book
         book.take(tick)
-        position = states[:, POSITION][:, :2]
+        position = states[:, HORIZONTAL_POSITION]
         changes = book.availability(tick, position)
         in_use = book.in_use(tick)
         neighbours = Neighbours(book.values[in_use.edges], in_use.age, in_use.receivers,
                                 in_use.weights, in_use.edges)
         command = self.law.update(tick, states, neighbours, leader)
-        oldest = np.zeros(len(self.config.receivers), dtype=np.int64)
         if len(in_use.age) > FEW_ROWS:
+            oldest = np.zeros(len(self.config.receivers), dtype=np.int64)
             np.maximum.at(oldest, in_use.receivers, in_use.age)
         else:  # a node's few edges: numpy's ufunc.at costs more than the loop
+            ages = [0] * len(self.config.receivers)
             for row, age in zip(in_use.receivers.tolist(), in_use.age.tolist(), strict=True):
-                if age > oldest[row]:
-                    oldest[row] = age
+                ages[row] = max(ages[row], age)
+            oldest = np.array(ages, dtype=np.int64)
         return Output(command.thrust, command.torque, command.shared, position.copy(), oldest, changes)
 
 

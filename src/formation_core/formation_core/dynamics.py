@@ -47,6 +47,8 @@ POSITION = slice(0, 3)
 VELOCITY = slice(3, 6)
 QUATERNION = slice(6, 10)
 ANGULAR_VELOCITY = slice(10, 13)
+HORIZONTAL_POSITION = slice(0, 2)
+"""x, y of POSITION"""
 
 
 RIGID_BODY = 'rigid_body'

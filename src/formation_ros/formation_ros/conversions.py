@@ -179,7 +179,7 @@ class WrenchEncoder:
     def encode(self, thrust: float, torque: np.ndarray, ns: int) -> bytes:
         """CDR bytes of a command: thrust [N] along body z, torque (3,) [N m], stamped ``ns`` [ns]."""
         out = self._template.stamped(ns)
-        _WRENCH.pack_into(out, self._template.doubles_at, 0.0, 0.0, float(thrust), *torque)
+        _WRENCH.pack_into(out, self._template.doubles_at, 0.0, 0.0, float(thrust), *torque.tolist())
         return bytes(out)
 
 
