@@ -40,6 +40,7 @@ from rclpy.executors import Executor, ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
+from rclpy.task import Future
 
 from formation_ros.exit_codes import BAD_PARAMETERS, OK
 
@@ -113,12 +114,14 @@ def run(make_node: Callable[[], Node | Sequence[Node]], args: list[str] | None =
     # the cyclic collector, whose full passes over it cost milliseconds at random ticks.
     gc.freeze()
     done = getattr(nodes[0], 'done', None) if len(nodes) == 1 else None
+    until = done if done is not None else Future()  # a group of nodes: until stopped
     code = OK
     try:
+        # One call handles every event of a slice in C++ (not one spin_once per message).
         # EventsExecutor.spin() and spin_until_future_complete() without a timeout (rclpy
-        # 7.1.6 wheels) never return; spin_once with a timeout does.
-        while not stop.signals and (done is None or not done.done()):
-            executor.spin_once(timeout_sec=SPIN_SLICE)
+        # 7.1.6 wheels) never return; with one they do, at the latest after the slice.
+        while not stop.signals and not until.done():
+            executor.spin_until_future_complete(until, timeout_sec=SPIN_SLICE)
         if done is not None and done.done() and isinstance(done.result(), int):
             code = done.result()
     except (KeyboardInterrupt, ExternalShutdownException):
