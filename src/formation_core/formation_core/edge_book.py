@@ -30,6 +30,9 @@ from formation_core.smooth import RESTORE_RAMP, ramp_up
 
 NO_TICK = -(2 ** 62)
 """tick of "never": older than any real tick"""
+FEW_EDGES = 8
+"""up to this many edges, a rule over all of them runs as a plain loop (one node's in-edges;
+the leader node's and the engine's many take numpy)"""
 
 
 @dataclass(frozen=True)
@@ -212,7 +215,14 @@ class EdgeBook:
         the formation, sends none: it is not waited for)."""
         if tick < self.lag:
             return []
-        missing = ~self._silent & (self.heard_tick < tick - self.lag) & self._heard_flying
+        last = tick - self.lag
+        if len(self.senders) <= FEW_EDGES:  # a node's few edges: numpy's per-call cost dominates
+            return list(dict.fromkeys(
+                sender for sender, silent, heard, flying in zip(
+                    self.senders, self._silent.tolist(), self.heard_tick.tolist(),
+                    self._heard_flying.tolist(), strict=True)
+                if not silent and heard < last and flying))
+        missing = ~self._silent & (self.heard_tick < last) & self._heard_flying
         return list(dict.fromkeys(self.senders[i] for i in np.nonzero(missing)[0]))
 
     def expected(self) -> int:

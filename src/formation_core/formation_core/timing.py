@@ -9,6 +9,7 @@ into periods or stamps into ticks comes from here.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 from formation_core.errors import Requirements
 
@@ -70,7 +71,7 @@ class Timing:
                                   f'(got {self.control_rate:g})')
         check.done()
 
-    @property
+    @cached_property  # read for every stamp a node makes or parses
     def control_period_ns(self) -> int:
         """The control period T [ns], the step of every stamp."""
         return period_ns(self.control_rate)
