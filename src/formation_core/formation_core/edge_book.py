@@ -24,15 +24,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from formation_core.control import FEW_ROWS
 from formation_core.graph import phase_index
 from formation_core.links import Channel, LinkConfig, edge_seed
 from formation_core.smooth import RESTORE_RAMP, ramp_up
 
 NO_TICK = -(2 ** 62)
 """tick of "never": older than any real tick"""
-FEW_EDGES = 8
-"""up to this many edges, a rule over all of them runs as a plain loop (one node's in-edges;
-the leader node's and the engine's many take numpy)"""
 
 
 @dataclass(frozen=True)
@@ -216,7 +214,7 @@ class EdgeBook:
         if tick < self.lag:
             return []
         last = tick - self.lag
-        if len(self.senders) <= FEW_EDGES:  # a node's few edges: numpy's per-call cost dominates
+        if len(self.senders) <= FEW_ROWS:  # a node's few edges: numpy's per-call cost dominates
             return list(dict.fromkeys(
                 sender for sender, silent, heard, flying in zip(
                     self.senders, self._silent.tolist(), self.heard_tick.tolist(),
@@ -260,7 +258,8 @@ class EdgeBook:
         else:
             self._recheck = np.iinfo(np.int64).max
         out = []
-        for i in np.flatnonzero(now != self._available):
+        flipped = np.flatnonzero(now != self._available)
+        for i in flipped:
             if now[i] and self._ever[i]:
                 self._ramping += int(self._back[i] == NO_TICK)
                 self._back[i] = tick
@@ -269,7 +268,7 @@ class EdgeBook:
                 continue  # first heard: nothing to report or restore
             out.append((self.senders[i], self.receivers[self.receiver[i]], bool(now[i]),
                         '' if now[i] else self._why_unavailable(tick, int(i))))
-        if not np.array_equal(now, self._available):
+        if len(flipped):
             self._version += 1
         self._available = now
         return tuple(out)

@@ -85,7 +85,6 @@ class StatusSeen:
         return (self.status == Status.FLYING) == (tick >= self.since)
 
 
-
 @dataclass(frozen=True)
 class PlantConfig:
     """Everything the plant needs to know about a run."""

@@ -203,11 +203,7 @@ class ConsensusEncoder:
 
     def encode(self, sample: Sample, ns: int) -> bytes:
         """CDR bytes of ``sample`` stamped ``ns`` [ns]."""
-        out = self._template.stamped(ns)
-        _CONSENSUS.pack_into(out, self._template.doubles_at, *sample.w, *sample.rate,
-                             *sample.rate_change, sample.yaw, sample.yaw_rate, *sample.position,
-                             sample.flying)
-        return bytes(out)
+        return self.encode_held(sample.held(), ns)
 
     def encode_held(self, held: Held, ns: int) -> bytes:
         """:meth:`encode` of the paper law's sample as an edge holds it (PAPER_SHARES order,
@@ -272,8 +268,8 @@ class SampleCodec:
 
 # ConsensusState's doubles are the paper law's shared values in their order, then the position
 assert (L.CONSENSUS_W, L.CONSENSUS_RATE, L.CONSENSUS_RATE_CHANGE, L.CONSENSUS_YAW, L.CONSENSUS_YAW_RATE,
-        L.CONSENSUS_POSITION) == (W, RATE, RATE_CHANGE, YAW, YAW_RATE, slice(8, 10)) == (
-    W, RATE, RATE_CHANGE, YAW, YAW_RATE, slice(len(PAPER_SHARES), len(PAPER_SHARES) + 2))
+        L.CONSENSUS_POSITION) == (W, RATE, RATE_CHANGE, YAW, YAW_RATE,
+                                  slice(len(PAPER_SHARES), len(PAPER_SHARES) + 2))
 
 
 def parse_consensus_held(data: bytes, period_ns: int) -> Held:
@@ -285,11 +281,7 @@ def parse_consensus_held(data: bytes, period_ns: int) -> Held:
 
 def parse_consensus(data: bytes, period_ns: int) -> Sample:
     """The sample in a ConsensusState's CDR bytes (its tick from the stamp)."""
-    ns = _stamp_of(data)
-    v = _CONSENSUS.unpack_from(data, _doubles_offset(data, L.CONSENSUS.strings))
-    return Sample(int(round(ns / period_ns)), v[L.CONSENSUS_W], v[L.CONSENSUS_RATE],
-                  v[L.CONSENSUS_YAW], v[L.CONSENSUS_YAW_RATE], v[L.CONSENSUS_POSITION],
-                  v[L.CONSENSUS_RATE_CHANGE], bool(v[L.CONSENSUS_FLYING]))
+    return Sample.of(parse_consensus_held(data, period_ns))
 
 
 # -- the leader's input ---------------------------------------------------------------------------
